@@ -1,0 +1,59 @@
+//! `quadsim-core`: the numerical core of quadsim. Coordinate-free rigid-body quadrotor
+//! dynamics in NED, a geometric controller on SE(3) and the report's hierarchical RPY
+//! controller, a 7th-order rest-to-rest planner and an artificial potential field planner
+//! with obstacles, local-minimum detection and escapes.
+//!
+//! Data flow: a [`ScenarioSpec`] (plain data) becomes a [`Scenario`] only through
+//! [`Scenario::new`], which checks everything; [`run`] then steps planner → controller →
+//! saturation → plant and hands each output [`Sample`] to an [`Observer`].
+//!
+//! Conventions: world frame NED (z down, gravity +z), body frame FRD, SI units,
+//! `r_body_to_world` maps body vectors to the world, Euler angles ZYX
+//! (R = Rz(ψ) Ry(θ) Rx(φ)).
+//!
+//! This crate does no I/O, reads no clock, spawns no thread, keeps no global state and
+//! draws no unseeded random number: the same scenario gives the same bits.
+//!
+//! ```
+//! use std::ops::ControlFlow;
+//! use quadsim_core::{Outcome, ResourceLimits, Scenario, run, presets};
+//!
+//! let scenario = Scenario::new(presets::report_tracking_spec(), &ResourceLimits::default()).unwrap();
+//! let mut rows = 0;
+//! let summary = run(&scenario, &mut |_: &quadsim_core::Sample| { rows += 1; ControlFlow::Continue(()) });
+//! assert_eq!(summary.outcome, Outcome::Completed);
+//! assert!(summary.metrics.position_error_final_m < 1e-3);
+//! assert_eq!(rows, 5001);
+//! ```
+
+pub mod control;
+pub mod dynamics;
+pub mod integrate;
+pub mod jet;
+pub mod math;
+pub mod metrics;
+pub mod plan;
+pub mod presets;
+pub mod reference;
+pub mod rng;
+pub mod scenario;
+pub mod sim;
+pub mod state;
+pub mod vehicle;
+pub mod world;
+
+pub use control::{AttitudeFeedforward, ControlOutput, Controller, SingularityKind};
+pub use integrate::Integrator;
+pub use math::{Mat3, Vec3, Vec4};
+pub use metrics::Metrics;
+pub use reference::Reference;
+pub use scenario::{
+    ControllerSpec, InitialSpec, ObstacleSpec, PlannerSpec, Problem, ResourceLimits, RestToRestSpec,
+    RunSettings, Scenario, ScenarioError, ScenarioSpec, ShapeSpec, SimulationSpec, VehicleSpec,
+};
+pub use sim::{Event, EventKind, MAX_EVENTS, Observer, Outcome, RunSummary, Sample, run};
+pub use state::{Command, State};
+pub use vehicle::Vehicle;
+
+/// The engine's version, for provenance in outputs.
+pub const ENGINE_VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -1,0 +1,198 @@
+//! Summary metrics of a run, accumulated step by step (no trajectory is stored).
+//! Names are part of the output contract: users' scripts read them.
+
+use crate::math::Vec3;
+use crate::vehicle::SaturationFlags;
+
+/// How long each actuator limit was active, s.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SaturationTimes {
+    /// Thrust at its minimum.
+    pub thrust_min_s: f64,
+    /// Thrust at its maximum.
+    pub thrust_max_s: f64,
+    /// Torque at its limit, per body axis.
+    pub torque_s: Vec3,
+}
+
+/// The summary of a run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Metrics {
+    /// max ‖e_p‖, m.
+    pub position_error_max_m: f64,
+    /// RMS of ‖e_p‖ over the steps, m.
+    pub position_error_rms_m: f64,
+    /// ‖e_p‖ at the end, m.
+    pub position_error_final_m: f64,
+    /// max ‖e_v‖, m/s.
+    pub velocity_error_max_m_s: f64,
+    /// max ‖attitude error‖ (e_η or e_R), rad.
+    pub attitude_error_max_rad: f64,
+    /// From when on ‖e_p‖ < 1e-3 m, s; `None` if it is not below at the end.
+    pub settling_time_1e3_s: Option<f64>,
+    /// From when on ‖e_p‖ < 1e-5 m, s; `None` if it is not below at the end.
+    pub settling_time_1e5_s: Option<f64>,
+    /// Smallest applied thrust, N.
+    pub thrust_min_n: f64,
+    /// Largest applied thrust, N.
+    pub thrust_max_n: f64,
+    /// Largest |applied torque| per body axis, N·m.
+    pub torque_max_nm: Vec3,
+    /// ∫ ‖τ‖² dt, N²·m²·s.
+    pub control_effort: f64,
+    /// Time with any limit active, s.
+    pub saturation_time_s: f64,
+    /// Time per limit, s.
+    pub saturation: SaturationTimes,
+    /// Smallest clearance to any obstacle (minus the vehicle radius), m; `None` without obstacles.
+    pub min_clearance_m: Option<f64>,
+    /// Length of the flown path, m.
+    pub path_length_m: f64,
+    /// First time within the goal tolerance, s.
+    pub goal_reached_time_s: Option<f64>,
+    /// Integration steps taken.
+    pub steps: u64,
+    /// Steps on which the controller used a singularity fallback.
+    pub singular_steps: u64,
+}
+
+/// Running accumulator behind [`Metrics`].
+#[derive(Clone, Debug)]
+pub(crate) struct MetricsAccumulator {
+    m: Metrics,
+    sum_sq_pos_err: f64,
+    samples: u64,
+    last_above_1e3: Option<f64>,
+    last_above_1e5: Option<f64>,
+    last_pos_err: f64,
+    dt_s: f64,
+}
+
+/// What one control instant contributes.
+pub(crate) struct Observation {
+    pub(crate) t_s: f64,
+    pub(crate) position_error_m: f64,
+    pub(crate) velocity_error_m_s: f64,
+    pub(crate) attitude_error_rad: f64,
+    pub(crate) thrust_n: f64,
+    pub(crate) torque_nm: Vec3,
+    pub(crate) clearance_m: Option<f64>,
+    pub(crate) goal_distance_m: f64,
+    pub(crate) singular: bool,
+}
+
+impl MetricsAccumulator {
+    pub(crate) fn new(dt_s: f64) -> MetricsAccumulator {
+        MetricsAccumulator {
+            m: Metrics {
+                position_error_max_m: 0.0,
+                position_error_rms_m: 0.0,
+                position_error_final_m: 0.0,
+                velocity_error_max_m_s: 0.0,
+                attitude_error_max_rad: 0.0,
+                settling_time_1e3_s: None,
+                settling_time_1e5_s: None,
+                thrust_min_n: f64::INFINITY,
+                thrust_max_n: f64::NEG_INFINITY,
+                torque_max_nm: Vec3::zeros(),
+                control_effort: 0.0,
+                saturation_time_s: 0.0,
+                saturation: SaturationTimes::default(),
+                min_clearance_m: None,
+                path_length_m: 0.0,
+                goal_reached_time_s: None,
+                steps: 0,
+                singular_steps: 0,
+            },
+            sum_sq_pos_err: 0.0,
+            samples: 0,
+            last_above_1e3: None,
+            last_above_1e5: None,
+            last_pos_err: 0.0,
+            dt_s,
+        }
+    }
+
+    /// Records one control instant; returns true the first time the goal is within
+    /// `goal_tolerance_m`.
+    #[inline]
+    pub(crate) fn observe(&mut self, o: &Observation, goal_tolerance_m: f64) -> bool {
+        let m = &mut self.m;
+        m.position_error_max_m = m.position_error_max_m.max(o.position_error_m);
+        m.velocity_error_max_m_s = m.velocity_error_max_m_s.max(o.velocity_error_m_s);
+        m.attitude_error_max_rad = m.attitude_error_max_rad.max(o.attitude_error_rad);
+        m.thrust_min_n = m.thrust_min_n.min(o.thrust_n);
+        m.thrust_max_n = m.thrust_max_n.max(o.thrust_n);
+        m.torque_max_nm = m.torque_max_nm.sup(&o.torque_nm.abs());
+        if let Some(c) = o.clearance_m {
+            m.min_clearance_m = Some(m.min_clearance_m.map_or(c, |x| x.min(c)));
+        }
+        if o.singular {
+            m.singular_steps += 1;
+        }
+        self.sum_sq_pos_err += o.position_error_m * o.position_error_m;
+        self.samples += 1;
+        if o.position_error_m >= 1e-3 {
+            self.last_above_1e3 = Some(o.t_s);
+        }
+        if o.position_error_m >= 1e-5 {
+            self.last_above_1e5 = Some(o.t_s);
+        }
+        self.last_pos_err = o.position_error_m;
+        if m.goal_reached_time_s.is_none() && o.goal_distance_m <= goal_tolerance_m {
+            m.goal_reached_time_s = Some(o.t_s);
+            return true;
+        }
+        false
+    }
+
+    /// Records one integration interval of length dt under the applied command.
+    #[inline]
+    pub(crate) fn interval(&mut self, torque_nm: &Vec3, sat: &SaturationFlags, path_increment_m: f64) {
+        let dt = self.dt_s;
+        let m = &mut self.m;
+        m.steps += 1;
+        m.control_effort += torque_nm.norm_squared() * dt;
+        m.path_length_m += path_increment_m;
+        if sat.any() {
+            m.saturation_time_s += dt;
+            if sat.thrust_min {
+                m.saturation.thrust_min_s += dt;
+            }
+            if sat.thrust_max {
+                m.saturation.thrust_max_s += dt;
+            }
+            for i in 0..3 {
+                if sat.torque[i] {
+                    m.saturation.torque_s[i] += dt;
+                }
+            }
+        }
+    }
+
+    pub(crate) fn finish(mut self) -> Metrics {
+        let settle = |last: Option<f64>, thr: f64, final_err: f64, dt: f64| {
+            if final_err >= thr {
+                None
+            } else {
+                Some(last.map_or(0.0, |t| t + dt))
+            }
+        };
+        let m = &mut self.m;
+        m.position_error_final_m = self.last_pos_err;
+        m.position_error_rms_m = if self.samples > 0 {
+            (self.sum_sq_pos_err / self.samples as f64).sqrt()
+        } else {
+            0.0
+        };
+        m.settling_time_1e3_s = settle(self.last_above_1e3, 1e-3, self.last_pos_err, self.dt_s);
+        m.settling_time_1e5_s = settle(self.last_above_1e5, 1e-5, self.last_pos_err, self.dt_s);
+        if !m.thrust_min_n.is_finite() {
+            m.thrust_min_n = 0.0;
+        }
+        if !m.thrust_max_n.is_finite() {
+            m.thrust_max_n = 0.0;
+        }
+        self.m
+    }
+}

@@ -1,0 +1,76 @@
+//! Rest-to-rest 7th-order polynomial (the course template's `poly7`, report §3): per axis
+//! and for yaw, p(t) = p0 + (pf − p0) σ(s), s = (t − t0)/T ∈ [0, 1], with
+//! σ(s) = 35 s⁴ − 84 s⁵ + 70 s⁶ − 20 s⁷, the unique degree-7 polynomial with σ(0) = 0,
+//! σ(1) = 1 and zero 1st, 2nd and 3rd derivatives at both ends (σ' = 140 s³ (1 − s)³).
+//! Before t0 the start is held, after t0 + T the goal.
+
+use crate::math::Vec3;
+use crate::reference::Reference;
+
+/// σ(s) and its first four derivatives with respect to s, for s clamped to [0, 1].
+#[inline]
+pub fn poly7_basis(s: f64) -> [f64; 5] {
+    if s <= 0.0 {
+        return [0.0; 5];
+    }
+    if s >= 1.0 {
+        return [1.0, 0.0, 0.0, 0.0, 0.0];
+    }
+    let s2 = s * s;
+    let s3 = s2 * s;
+    let s4 = s3 * s;
+    [
+        s4 * (35.0 + s * (-84.0 + s * (70.0 - 20.0 * s))),
+        140.0 * s3 * (1.0 - s).powi(3),
+        s2 * (420.0 + s * (-1680.0 + s * (2100.0 - 840.0 * s))),
+        s * (840.0 + s * (-5040.0 + s * (8400.0 - 4200.0 * s))),
+        840.0 + s * (-10080.0 + s * (25200.0 - 16800.0 * s)),
+    ]
+}
+
+/// A validated rest-to-rest trajectory.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RestToRest {
+    /// Start position, m.
+    pub start_m: Vec3,
+    /// Goal position, m.
+    pub goal_m: Vec3,
+    /// Start yaw, rad.
+    pub start_yaw_rad: f64,
+    /// Goal yaw, rad.
+    pub goal_yaw_rad: f64,
+    /// When the motion starts, s.
+    pub start_time_s: f64,
+    /// Duration of the motion T (> 0), s.
+    pub arrival_time_s: f64,
+}
+
+impl RestToRest {
+    /// The reference at time `t_s`.
+    #[inline]
+    pub fn reference(&self, t_s: f64) -> Reference {
+        let big_t = self.arrival_time_s;
+        let s = (t_s - self.start_time_s) / big_t;
+        let b = poly7_basis(s);
+        let dp = self.goal_m - self.start_m;
+        let dy = self.goal_yaw_rad - self.start_yaw_rad;
+        let inv = 1.0 / big_t;
+        let (i1, i2) = (inv, inv * inv);
+        let (i3, i4) = (i2 * inv, i2 * i2);
+        Reference {
+            position_m: self.start_m + dp * b[0],
+            velocity_m_s: dp * (b[1] * i1),
+            acceleration_m_s2: dp * (b[2] * i2),
+            jerk_m_s3: dp * (b[3] * i3),
+            snap_m_s4: dp * (b[4] * i4),
+            yaw_rad: self.start_yaw_rad + dy * b[0],
+            yaw_rate_rad_s: dy * b[1] * i1,
+            yaw_acceleration_rad_s2: dy * b[2] * i2,
+        }
+    }
+
+    /// The goal position, m.
+    pub fn goal_m(&self) -> Vec3 {
+        self.goal_m
+    }
+}

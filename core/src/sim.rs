@@ -1,0 +1,376 @@
+//! The run loop: planner → controller → saturation → plant, one fixed step at a time.
+//! Each output sample goes to an [`Observer`], which may stop the run; nothing is
+//! buffered here. A run always ends with an [`Outcome`], never a panic, and never emits a
+//! non-finite number: a state that stops being finite ends the run as `diverged`, and the
+//! last sample is the last finite state.
+
+use std::ops::ControlFlow;
+
+use crate::control::{Controller, SingularityKind};
+use crate::integrate::step;
+use crate::math::{Vec3, Vec4, euler_zyx_from_rotation, quaternion_from_rotation, unwrap_angle};
+use crate::metrics::{Metrics, MetricsAccumulator, Observation};
+use crate::plan::{Planner, PlannerEvent};
+use crate::scenario::Scenario;
+use crate::state::{Command, State};
+
+/// One output row. Frames: world NED unless said; angles rad; SI units.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sample {
+    /// Simulated time, s.
+    pub t_s: f64,
+    /// p, m.
+    pub position_m: Vec3,
+    /// v, m/s.
+    pub velocity_m_s: Vec3,
+    /// ZYX Euler angles (φ, θ, ψ), rad; ψ continuous (unwrapped).
+    pub euler_rad: Vec3,
+    /// Attitude quaternion (w, x, y, z), w ≥ 0.
+    pub quaternion_wxyz: Vec4,
+    /// Body angular velocity, rad/s.
+    pub omega_rad_s: Vec3,
+    /// p_d, m.
+    pub ref_position_m: Vec3,
+    /// v_d, m/s.
+    pub ref_velocity_m_s: Vec3,
+    /// a_d, m/s².
+    pub ref_acceleration_m_s2: Vec3,
+    /// ψ_d, rad.
+    pub ref_yaw_rad: f64,
+    /// e_p = p − p_d, m.
+    pub position_error_m: Vec3,
+    /// e_v = v − v_d, m/s.
+    pub velocity_error_m_s: Vec3,
+    /// e_η (hierarchical) or e_R (geometric), rad.
+    pub attitude_error_rad: Vec3,
+    /// ė_η or e_Ω, rad/s.
+    pub rate_error_rad_s: Vec3,
+    /// Applied thrust, N.
+    pub thrust_n: f64,
+    /// Applied body torque, N·m.
+    pub torque_nm: Vec3,
+    /// APF attraction at the planned point (zero for the polynomial).
+    pub apf_attractive: Vec3,
+    /// APF repulsion at the planned point.
+    pub apf_repulsive: Vec3,
+    /// Smallest clearance of the vehicle to any obstacle, m; `None` without obstacles.
+    pub min_clearance_m: Option<f64>,
+}
+
+/// Receives a run's samples.
+pub trait Observer {
+    /// Called once per output sample, in time order; `Break` stops the run (`stopped`).
+    fn on_sample(&mut self, sample: &Sample) -> ControlFlow<()>;
+
+    /// Called every [`POLL_EVERY_STEPS`] steps between samples so a cancellation is seen
+    /// promptly even at low output rates.
+    fn poll(&mut self, _t_s: f64) -> ControlFlow<()> {
+        ControlFlow::Continue(())
+    }
+}
+
+/// How often [`Observer::poll`] is called, in steps (≈ 0.5 ms of CPU at 2 M steps/s).
+pub const POLL_EVERY_STEPS: u64 = 1024;
+
+impl<F: FnMut(&Sample) -> ControlFlow<()>> Observer for F {
+    fn on_sample(&mut self, sample: &Sample) -> ControlFlow<()> {
+        self(sample)
+    }
+}
+
+/// How a run ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Outcome {
+    /// Ran to the end.
+    Completed,
+    /// APF: reached the goal within the tolerance (and ran to the end).
+    GoalReached,
+    /// APF: stuck in a local minimum with no escape left; the run ended there.
+    Stuck,
+    /// The vehicle touched an obstacle; the run ended there.
+    Collided,
+    /// The state became non-finite or exploded; the run ended at the last finite state.
+    Diverged,
+    /// The observer stopped the run.
+    Stopped,
+}
+
+impl Outcome {
+    /// snake_case name for outputs.
+    pub fn name(self) -> &'static str {
+        match self {
+            Outcome::Completed => "completed",
+            Outcome::GoalReached => "goal_reached",
+            Outcome::Stuck => "stuck",
+            Outcome::Collided => "collided",
+            Outcome::Diverged => "diverged",
+            Outcome::Stopped => "stopped",
+        }
+    }
+}
+
+/// What an event says.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum EventKind {
+    /// The controller entered a singular configuration (recorded on entry).
+    Singularity(SingularityKind),
+    /// The APF planner detected a local minimum at this planned position.
+    LocalMinimum(Vec3),
+    /// An escape began at this planned position.
+    EscapeStarted(Vec3),
+    /// The escape ended at this planned position.
+    EscapeEnded(Vec3),
+    /// The vehicle came within the goal tolerance at this position.
+    GoalReached(Vec3),
+    /// The vehicle touched obstacle `index` at this position.
+    Collision {
+        /// Position, m.
+        position_m: Vec3,
+        /// Index in the world's obstacles (the ground is last when enabled).
+        obstacle: usize,
+    },
+    /// The state stopped being finite or exceeded the bounds.
+    Diverged(&'static str),
+}
+
+impl EventKind {
+    /// snake_case name for outputs.
+    pub fn name(&self) -> &'static str {
+        match self {
+            EventKind::Singularity(_) => "singularity",
+            EventKind::LocalMinimum(_) => "local_minimum",
+            EventKind::EscapeStarted(_) => "escape_started",
+            EventKind::EscapeEnded(_) => "escape_ended",
+            EventKind::GoalReached(_) => "goal_reached",
+            EventKind::Collision { .. } => "collision",
+            EventKind::Diverged(_) => "diverged",
+        }
+    }
+}
+
+/// A timed event.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Event {
+    /// Simulated time, s.
+    pub t_s: f64,
+    /// What happened.
+    pub kind: EventKind,
+}
+
+/// Everything a run reports besides its samples.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunSummary {
+    /// How it ended.
+    pub outcome: Outcome,
+    /// Simulated time at the end, s.
+    pub end_time_s: f64,
+    /// Summary metrics.
+    pub metrics: Metrics,
+    /// Events in time order (at most [`MAX_EVENTS`]).
+    pub events: Vec<Event>,
+    /// Events beyond [`MAX_EVENTS`] that were counted but not kept.
+    pub events_dropped: u64,
+}
+
+/// Events kept per run; a chattering singularity must not grow the output without bound.
+pub const MAX_EVENTS: usize = 256;
+
+/// Bounds past which a finite state counts as diverged: 1000 km, 100 km/s, 10⁵ rad/s.
+const MAX_POSITION_M: f64 = 1e6;
+const MAX_SPEED_M_S: f64 = 1e5;
+const MAX_RATE_RAD_S: f64 = 1e5;
+
+struct EventLog {
+    events: Vec<Event>,
+    dropped: u64,
+}
+
+impl EventLog {
+    fn push(&mut self, t_s: f64, kind: EventKind) {
+        if self.events.len() < MAX_EVENTS {
+            self.events.push(Event { t_s, kind });
+        } else {
+            self.dropped += 1;
+        }
+    }
+}
+
+fn divergence(s: &State) -> Option<&'static str> {
+    if !s.is_finite() {
+        Some("non_finite_state")
+    } else if s.position_m.amax() > MAX_POSITION_M {
+        Some("position_beyond_1e6_m")
+    } else if s.velocity_m_s.amax() > MAX_SPEED_M_S {
+        Some("speed_beyond_1e5_m_s")
+    } else if s.omega_body_rad_s.amax() > MAX_RATE_RAD_S {
+        Some("rate_beyond_1e5_rad_s")
+    } else {
+        None
+    }
+}
+
+/// Runs `scenario` from its initial state, reporting each sample to `observer`.
+pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
+    let vehicle = &scenario.vehicle;
+    let world = &*scenario.world;
+    let settings = scenario.settings;
+    let dt = settings.dt_s;
+    let mut planner: Planner = scenario.planner.clone();
+    let mut controller: Controller = scenario.controller.clone();
+    let goal = planner.goal_m();
+    let has_obstacles = !world.obstacles.is_empty();
+    let radius = vehicle.collision_radius_m;
+
+    let mut state = scenario.initial;
+    let mut metrics = MetricsAccumulator::new(dt);
+    let mut log = EventLog {
+        events: Vec::with_capacity(MAX_EVENTS),
+        dropped: 0,
+    };
+    let mut last_singularity: Option<SingularityKind> = None;
+    let mut yaw_unwrapped = state.euler_zyx_rad().z;
+    let mut reached = false;
+    let mut pending: Option<Outcome> = None;
+    let mut n: u64 = 0;
+
+    let outcome = loop {
+        let t = n as f64 * dt;
+        let reference = planner.reference(t);
+        let out = controller.compute(vehicle, &state, &reference);
+        let (thrust, torque, sat) = vehicle.limits.saturate(out.thrust_n, out.torque_body_nm);
+        let clearance = if has_obstacles {
+            world.clearance(&state.position_m).map(|(d, i)| (d - radius, i))
+        } else {
+            None
+        };
+
+        if out.singularity != last_singularity {
+            if let Some(kind) = out.singularity {
+                log.push(t, EventKind::Singularity(kind));
+            }
+            last_singularity = out.singularity;
+        }
+        let e_p = state.position_m - reference.position_m;
+        let e_v = state.velocity_m_s - reference.velocity_m_s;
+        let first_reach = metrics.observe(
+            &Observation {
+                t_s: t,
+                position_error_m: e_p.norm(),
+                velocity_error_m_s: e_v.norm(),
+                attitude_error_rad: out.attitude_error.norm(),
+                thrust_n: thrust,
+                torque_nm: torque,
+                clearance_m: clearance.map(|(d, _)| d),
+                goal_distance_m: (state.position_m - goal).norm(),
+                singular: out.singularity.is_some(),
+            },
+            settings.goal_tolerance_m,
+        );
+        if first_reach {
+            reached = true;
+            log.push(t, EventKind::GoalReached(state.position_m));
+        }
+
+        let mut terminal = pending.take();
+        if terminal.is_none()
+            && let Some((d, i)) = clearance
+            && d < 0.0
+        {
+            log.push(
+                t,
+                EventKind::Collision {
+                    position_m: state.position_m,
+                    obstacle: i,
+                },
+            );
+            terminal = Some(Outcome::Collided);
+        }
+        if terminal.is_none() && n == settings.steps {
+            terminal = Some(match (&planner, reached) {
+                (Planner::PotentialField(_), true) => Outcome::GoalReached,
+                _ => Outcome::Completed,
+            });
+        }
+
+        let emit = |state: &State, yaw: f64| {
+            let mut euler = euler_zyx_from_rotation(&state.r_body_to_world);
+            euler.z = yaw;
+            let forces = planner.forces();
+            Sample {
+                t_s: t,
+                position_m: state.position_m,
+                velocity_m_s: state.velocity_m_s,
+                euler_rad: euler,
+                quaternion_wxyz: quaternion_from_rotation(&state.r_body_to_world),
+                omega_rad_s: state.omega_body_rad_s,
+                ref_position_m: reference.position_m,
+                ref_velocity_m_s: reference.velocity_m_s,
+                ref_acceleration_m_s2: reference.acceleration_m_s2,
+                ref_yaw_rad: reference.yaw_rad,
+                position_error_m: e_p,
+                velocity_error_m_s: e_v,
+                attitude_error_rad: out.attitude_error,
+                rate_error_rad_s: out.rate_error,
+                thrust_n: thrust,
+                torque_nm: torque,
+                apf_attractive: forces.attractive,
+                apf_repulsive: forces.repulsive,
+                min_clearance_m: clearance.map(|(d, _)| d),
+            }
+        };
+
+        let due = n % settings.output_every == 0;
+        if due || terminal.is_some() {
+            yaw_unwrapped = unwrap_angle(yaw_unwrapped, state.euler_zyx_rad().z);
+            if observer.on_sample(&emit(&state, yaw_unwrapped)).is_break() {
+                break terminal.unwrap_or(Outcome::Stopped);
+            }
+        }
+        if let Some(o) = terminal {
+            break o;
+        }
+        if n % POLL_EVERY_STEPS == 0 && n > 0 && observer.poll(t).is_break() {
+            break Outcome::Stopped;
+        }
+
+        let command = Command {
+            thrust_n: thrust,
+            torque_body_nm: torque,
+        };
+        let next = step(settings.integrator, vehicle, &state, &command, dt);
+        if let Some(reason) = divergence(&next) {
+            log.push(t + dt, EventKind::Diverged(reason));
+            if !due {
+                yaw_unwrapped = unwrap_angle(yaw_unwrapped, state.euler_zyx_rad().z);
+                // The run ends anyway; a stop request changes nothing.
+                let _ = observer.on_sample(&emit(&state, yaw_unwrapped));
+            }
+            break Outcome::Diverged;
+        }
+        metrics.interval(&torque, &sat, (next.position_m - state.position_m).norm());
+        for event in planner.advance(t, dt).into_iter().flatten() {
+            match event {
+                PlannerEvent::LocalMinimum { position_m } => {
+                    log.push(t + dt, EventKind::LocalMinimum(position_m));
+                }
+                PlannerEvent::EscapeStarted { position_m } => {
+                    log.push(t + dt, EventKind::EscapeStarted(position_m));
+                }
+                PlannerEvent::EscapeEnded { position_m } => {
+                    log.push(t + dt, EventKind::EscapeEnded(position_m));
+                }
+                PlannerEvent::GaveUp { .. } => pending = Some(Outcome::Stuck),
+            }
+        }
+        state = next;
+        n += 1;
+    };
+
+    RunSummary {
+        outcome,
+        end_time_s: n as f64 * dt,
+        metrics: metrics.finish(),
+        events: log.events,
+        events_dropped: log.dropped,
+    }
+}

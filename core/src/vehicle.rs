@@ -1,0 +1,109 @@
+//! Vehicle parameters: rigid-body mass properties, gravity, actuator limits and constant
+//! disturbances. Frames: world NED (z down), body FRD; thrust acts along −b3 (up for a
+//! level vehicle), torques are about the body axes.
+
+use crate::math::{Mat3, Vec3};
+
+/// Mass properties and limits of one quadrotor. Built only through a validated
+/// [`crate::Scenario`], so every field here is finite and physically meaningful.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Vehicle {
+    /// Mass, kg (> 0).
+    pub mass_kg: f64,
+    /// Inertia about the centre of mass in body axes, kg·m² (symmetric positive definite).
+    pub inertia_kg_m2: Mat3,
+    /// Inverse of `inertia_kg_m2`, precomputed so the step never inverts a matrix.
+    pub inertia_inv_kg_m2: Mat3,
+    /// Gravitational acceleration, m/s², acting along +z (down) in NED.
+    pub gravity_m_s2: f64,
+    /// Actuator limits; `None` fields are unlimited.
+    pub limits: ActuatorLimits,
+    /// Constant external force in the world frame, N (wind, tether, payload error).
+    pub external_force_n: Vec3,
+    /// Constant external torque in the body frame, N·m.
+    pub external_torque_nm: Vec3,
+    /// Radius of the sphere that must stay clear of obstacles, m (0 = a point).
+    pub collision_radius_m: f64,
+}
+
+/// Saturation bounds applied to every command before it reaches the plant.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct ActuatorLimits {
+    /// Lowest thrust the rotors can produce, N.
+    pub thrust_min_n: Option<f64>,
+    /// Highest thrust, N.
+    pub thrust_max_n: Option<f64>,
+    /// Largest |torque| per body axis, N·m.
+    pub torque_max_nm: Option<Vec3>,
+}
+
+impl Vehicle {
+    /// The course model of the report (Prof. Ruggiero's Simulink template): m = 1.2 kg,
+    /// I = diag(1.2416, 1.2416, 2.4832) kg·m², g = 9.81 m/s², no limits, no disturbance.
+    pub fn report_course_model() -> Vehicle {
+        let inertia = Mat3::from_diagonal(&Vec3::new(1.2416, 1.2416, 2.4832));
+        Vehicle {
+            mass_kg: 1.2,
+            inertia_kg_m2: inertia,
+            inertia_inv_kg_m2: inertia.try_inverse().unwrap_or_else(Mat3::identity),
+            gravity_m_s2: 9.81,
+            limits: ActuatorLimits::default(),
+            external_force_n: Vec3::zeros(),
+            external_torque_nm: Vec3::zeros(),
+            collision_radius_m: 0.0,
+        }
+    }
+
+    /// Hover thrust m·g, N.
+    pub fn hover_thrust_n(&self) -> f64 {
+        self.mass_kg * self.gravity_m_s2
+    }
+}
+
+/// Which limits were active during one step, for the saturation metrics.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SaturationFlags {
+    /// Thrust clipped at its minimum.
+    pub thrust_min: bool,
+    /// Thrust clipped at its maximum.
+    pub thrust_max: bool,
+    /// Torque clipped, per body axis.
+    pub torque: [bool; 3],
+}
+
+impl SaturationFlags {
+    /// True if any limit was active.
+    pub fn any(&self) -> bool {
+        self.thrust_min || self.thrust_max || self.torque.iter().any(|&b| b)
+    }
+}
+
+impl ActuatorLimits {
+    /// Clips a command to the limits and says which were active.
+    pub fn saturate(&self, thrust_n: f64, torque_nm: Vec3) -> (f64, Vec3, SaturationFlags) {
+        let mut flags = SaturationFlags::default();
+        let mut thrust = thrust_n;
+        if let Some(lo) = self.thrust_min_n
+            && thrust < lo
+        {
+            thrust = lo;
+            flags.thrust_min = true;
+        }
+        if let Some(hi) = self.thrust_max_n
+            && thrust > hi
+        {
+            thrust = hi;
+            flags.thrust_max = true;
+        }
+        let mut torque = torque_nm;
+        if let Some(max) = self.torque_max_nm {
+            for i in 0..3 {
+                if torque[i].abs() > max[i] {
+                    torque[i] = torque[i].clamp(-max[i], max[i]);
+                    flags.torque[i] = true;
+                }
+            }
+        }
+        (thrust, torque, flags)
+    }
+}

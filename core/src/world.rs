@@ -1,0 +1,450 @@
+//! Obstacles with analytic signed distance η(q) and unit gradient ∇η(q), written once over
+//! [`Real`] so the APF planner gets exact time derivatives through jets ([`crate::jet`]).
+//! Frame: world NED, the ground is the plane z = 0 and free space is z < 0; a vertical
+//! cylinder stands on the ground and occupies −height ≤ z ≤ 0.
+//!
+//! Point clouds (the report's "points generation": any shape sampled into points) are
+//! searched with a static k-d tree built once when the scenario is validated, so a query
+//! over 10⁵ points costs O(log n) and allocates nothing.
+
+use crate::jet::{Real, V3};
+use crate::math::Vec3;
+
+/// The geometry of one obstacle.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Shape {
+    /// Vertical cylinder on the ground: axis through (x, y), radius, height above ground.
+    Cylinder {
+        /// Axis position (x, y), m.
+        center_xy_m: [f64; 2],
+        /// Radius, m.
+        radius_m: f64,
+        /// Height above the ground, m (top cap at z = −height).
+        height_m: f64,
+    },
+    /// Sphere.
+    Sphere {
+        /// Centre, m.
+        center_m: Vec3,
+        /// Radius, m.
+        radius_m: f64,
+    },
+    /// Axis-aligned box.
+    Box {
+        /// Smallest corner, m.
+        min_m: Vec3,
+        /// Largest corner, m.
+        max_m: Vec3,
+    },
+    /// The ground plane z = 0 (η = altitude = −z).
+    Ground,
+    /// A set of points; η is the distance to the nearest one.
+    PointCloud(KdTree),
+}
+
+/// An obstacle and its optional per-obstacle APF parameters (report §4: k_r,i and η0,i).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Obstacle {
+    /// Geometry.
+    pub shape: Shape,
+    /// Repulsive gain k_r,i; `None` takes the planner's.
+    pub k_repulsive: Option<f64>,
+    /// Range of influence η0,i, m; `None` takes the planner's.
+    pub influence_m: Option<f64>,
+}
+
+/// Everything the vehicle can hit.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub struct World {
+    /// The obstacles, the ground included when enabled.
+    pub obstacles: Vec<Obstacle>,
+}
+
+#[inline]
+fn sign(x: f64) -> f64 {
+    if x < 0.0 { -1.0 } else { 1.0 }
+}
+
+impl Shape {
+    /// Signed distance η (negative inside) and its unit gradient at `q`.
+    #[inline]
+    pub fn distance<T: Real>(&self, q: V3<T>) -> (T, V3<T>) {
+        let zero = T::cst(0.0);
+        match self {
+            Shape::Cylinder {
+                center_xy_m,
+                radius_m,
+                height_m,
+            } => {
+                let dx = q.0 - T::cst(center_xy_m[0]);
+                let dy = q.1 - T::cst(center_xy_m[1]);
+                let rho_sq = dx * dx + dy * dy;
+                let rho = if rho_sq.value() > 1e-24 {
+                    rho_sq.sqrt()
+                } else {
+                    T::cst(1e-12)
+                };
+                let d_r = rho - T::cst(*radius_m);
+                let d_z = T::cst(-*height_m) - q.2;
+                let (ux, uy) = if rho_sq.value() > 1e-24 {
+                    (dx / rho, dy / rho)
+                } else {
+                    (T::cst(1.0), zero)
+                };
+                if d_r.value() > 0.0 && d_z.value() > 0.0 {
+                    let dist = (d_r * d_r + d_z * d_z).sqrt();
+                    (dist, V3(d_r * ux / dist, d_r * uy / dist, -d_z / dist))
+                } else if d_r.value() >= d_z.value() {
+                    (d_r, V3(ux, uy, zero))
+                } else {
+                    (d_z, V3(zero, zero, T::cst(-1.0)))
+                }
+            }
+            Shape::Sphere {
+                center_m,
+                radius_m,
+            } => {
+                let d = q.sub(V3::cst(center_m));
+                let n = d.norm();
+                if n.value() > 1e-12 {
+                    (n - T::cst(*radius_m), d.mul(T::cst(1.0) / n))
+                } else {
+                    (n - T::cst(*radius_m), V3(zero, zero, T::cst(-1.0)))
+                }
+            }
+            Shape::Box { min_m, max_m } => {
+                let c = (min_m + max_m) * 0.5;
+                let h = (max_m - min_m) * 0.5;
+                let d = [q.0 - T::cst(c.x), q.1 - T::cst(c.y), q.2 - T::cst(c.z)];
+                let s = [sign(d[0].value()), sign(d[1].value()), sign(d[2].value())];
+                let a = [
+                    d[0].scale(s[0]) - T::cst(h.x),
+                    d[1].scale(s[1]) - T::cst(h.y),
+                    d[2].scale(s[2]) - T::cst(h.z),
+                ];
+                if a.iter().any(|ai| ai.value() > 0.0) {
+                    let o = [
+                        if a[0].value() > 0.0 { a[0] } else { zero },
+                        if a[1].value() > 0.0 { a[1] } else { zero },
+                        if a[2].value() > 0.0 { a[2] } else { zero },
+                    ];
+                    let dist = (o[0] * o[0] + o[1] * o[1] + o[2] * o[2]).sqrt();
+                    (
+                        dist,
+                        V3(
+                            o[0].scale(s[0]) / dist,
+                            o[1].scale(s[1]) / dist,
+                            o[2].scale(s[2]) / dist,
+                        ),
+                    )
+                } else {
+                    let k = if a[0].value() >= a[1].value() && a[0].value() >= a[2].value() {
+                        0
+                    } else if a[1].value() >= a[2].value() {
+                        1
+                    } else {
+                        2
+                    };
+                    let mut g = [zero, zero, zero];
+                    g[k] = T::cst(s[k]);
+                    (a[k], V3(g[0], g[1], g[2]))
+                }
+            }
+            Shape::Ground => (-q.2, V3(zero, zero, T::cst(-1.0))),
+            Shape::PointCloud(tree) => {
+                let p = tree.nearest(&q.value()).map(|(i, _)| tree.points[i]);
+                match p {
+                    Some(p) => {
+                        let d = q.sub(V3::cst(&p));
+                        let n = d.norm();
+                        if n.value() > 1e-12 {
+                            (n, d.mul(T::cst(1.0) / n))
+                        } else {
+                            (n, V3(zero, zero, T::cst(-1.0)))
+                        }
+                    }
+                    // An empty cloud is rejected at validation; this keeps the type total.
+                    None => (T::cst(f64::MAX), V3::zero()),
+                }
+            }
+        }
+    }
+
+    /// True when ∇η always lies in the horizontal plane for this shape's sides (used by
+    /// the tangential escape, which turns the repulsion about the vertical).
+    pub fn is_ground(&self) -> bool {
+        matches!(self, Shape::Ground)
+    }
+}
+
+impl World {
+    /// The smallest signed distance from `p` to any obstacle and that obstacle's index,
+    /// or `None` in an empty world.
+    #[inline]
+    pub fn clearance(&self, p: &Vec3) -> Option<(f64, usize)> {
+        let q = V3::<f64>::cst(p);
+        let mut best: Option<(f64, usize)> = None;
+        for (i, o) in self.obstacles.iter().enumerate() {
+            let (d, _) = o.shape.distance(q);
+            if best.is_none_or(|(b, _)| d < b) {
+                best = Some((d, i));
+            }
+        }
+        best
+    }
+}
+
+/// A static, balanced k-d tree over 3-D points, stored implicitly: the median of each
+/// slice sits at its middle index, its left half before it and its right half after.
+#[derive(Clone, Debug, PartialEq)]
+pub struct KdTree {
+    points: Vec<Vec3>,
+    axes: Vec<u8>,
+}
+
+impl KdTree {
+    /// Builds the tree (O(n log n)); the points are reordered.
+    pub fn build(mut points: Vec<Vec3>) -> KdTree {
+        let mut axes = vec![0u8; points.len()];
+        build_rec(&mut points, &mut axes);
+        KdTree { points, axes }
+    }
+
+    /// Number of points.
+    pub fn len(&self) -> usize {
+        self.points.len()
+    }
+
+    /// True if the tree has no point.
+    pub fn is_empty(&self) -> bool {
+        self.points.is_empty()
+    }
+
+    /// The points in tree order.
+    pub fn points(&self) -> &[Vec3] {
+        &self.points
+    }
+
+    /// Index (in [`KdTree::points`] order) and squared distance of the nearest point.
+    pub fn nearest(&self, q: &Vec3) -> Option<(usize, f64)> {
+        if self.points.is_empty() {
+            return None;
+        }
+        let mut best = (0usize, f64::INFINITY);
+        self.search(0, self.points.len(), q, &mut best);
+        Some(best)
+    }
+
+    fn search(&self, lo: usize, hi: usize, q: &Vec3, best: &mut (usize, f64)) {
+        if lo >= hi {
+            return;
+        }
+        let mid = lo + (hi - lo) / 2;
+        let p = &self.points[mid];
+        let d2 = (p - q).norm_squared();
+        if d2 < best.1 {
+            *best = (mid, d2);
+        }
+        let axis = self.axes[mid] as usize;
+        let delta = q[axis] - p[axis];
+        let (near, far) = if delta < 0.0 {
+            ((lo, mid), (mid + 1, hi))
+        } else {
+            ((mid + 1, hi), (lo, mid))
+        };
+        self.search(near.0, near.1, q, best);
+        if delta * delta < best.1 {
+            self.search(far.0, far.1, q, best);
+        }
+    }
+}
+
+fn build_rec(points: &mut [Vec3], axes: &mut [u8]) {
+    if points.is_empty() {
+        return;
+    }
+    let mut lo = Vec3::repeat(f64::INFINITY);
+    let mut hi = Vec3::repeat(f64::NEG_INFINITY);
+    for p in points.iter() {
+        lo = lo.inf(p);
+        hi = hi.sup(p);
+    }
+    let extent = hi - lo;
+    let axis = extent.imax();
+    let mid = points.len() / 2;
+    points.select_nth_unstable_by(mid, |a, b| a[axis].total_cmp(&b[axis]));
+    axes[mid] = axis as u8;
+    let (left_p, rest_p) = points.split_at_mut(mid);
+    let (left_a, rest_a) = axes.split_at_mut(mid);
+    build_rec(left_p, left_a);
+    build_rec(&mut rest_p[1..], &mut rest_a[1..]);
+}
+
+/// How many points [`sample_surface`] makes for `shape` at `spacing_m`, computed without
+/// making them, so a resource limit can be checked first. `None` for shapes that cannot be
+/// sampled (the ground, a cloud).
+pub fn sample_count(shape: &Shape, spacing_m: f64) -> Option<u64> {
+    surface_plan(shape, spacing_m).map(|plan| plan.count())
+}
+
+/// Samples the surface of `shape` with points about `spacing_m` apart (the report's
+/// "points generation"). Returns `None` for the ground and for clouds.
+pub fn sample_surface(shape: &Shape, spacing_m: f64) -> Option<Vec<Vec3>> {
+    let plan = surface_plan(shape, spacing_m)?;
+    let mut out = Vec::with_capacity(usize::try_from(plan.count()).unwrap_or(0));
+    plan.emit(&mut out);
+    Some(out)
+}
+
+enum SurfacePlan {
+    Cylinder {
+        c: [f64; 2],
+        r: f64,
+        h: f64,
+        n_theta: u64,
+        n_z: u64,
+        n_rings: u64,
+    },
+    Sphere {
+        c: Vec3,
+        r: f64,
+        n: u64,
+    },
+    Box {
+        min: Vec3,
+        max: Vec3,
+        n: [u64; 3],
+    },
+}
+
+fn steps(length: f64, spacing: f64) -> u64 {
+    // Saturating float → int conversion; lengths are bounded by validation anyway.
+    ((length / spacing).ceil() as u64).max(1)
+}
+
+fn surface_plan(shape: &Shape, spacing: f64) -> Option<SurfacePlan> {
+    match shape {
+        Shape::Cylinder {
+            center_xy_m,
+            radius_m,
+            height_m,
+        } => Some(SurfacePlan::Cylinder {
+            c: *center_xy_m,
+            r: *radius_m,
+            h: *height_m,
+            n_theta: steps(std::f64::consts::TAU * radius_m, spacing).max(3),
+            n_z: steps(*height_m, spacing) + 1,
+            n_rings: steps(*radius_m, spacing),
+        }),
+        Shape::Sphere {
+            center_m,
+            radius_m,
+        } => Some(SurfacePlan::Sphere {
+            c: *center_m,
+            r: *radius_m,
+            n: steps(4.0 * std::f64::consts::PI * radius_m * radius_m, spacing * spacing).max(4),
+        }),
+        Shape::Box { min_m, max_m } => {
+            let e = max_m - min_m;
+            Some(SurfacePlan::Box {
+                min: *min_m,
+                max: *max_m,
+                n: [
+                    steps(e.x, spacing) + 1,
+                    steps(e.y, spacing) + 1,
+                    steps(e.z, spacing) + 1,
+                ],
+            })
+        }
+        Shape::Ground | Shape::PointCloud(_) => None,
+    }
+}
+
+impl SurfacePlan {
+    fn cap_ring_count(n_theta: u64, n_rings: u64, ring: u64) -> u64 {
+        // Ring k of the top cap (radius k/n_rings · r) gets a share of the rim's points.
+        ((n_theta * ring).div_ceil(n_rings)).max(1)
+    }
+
+    fn count(&self) -> u64 {
+        match self {
+            SurfacePlan::Cylinder {
+                n_theta,
+                n_z,
+                n_rings,
+                ..
+            } => {
+                let cap: u64 = (0..*n_rings)
+                    .map(|k| Self::cap_ring_count(*n_theta, *n_rings, k))
+                    .sum();
+                n_theta.saturating_mul(*n_z).saturating_add(cap)
+            }
+            SurfacePlan::Sphere { n, .. } => *n,
+            SurfacePlan::Box { n, .. } => {
+                // Grid points on the boundary of an nx × ny × nz lattice.
+                let total = n[0].saturating_mul(n[1]).saturating_mul(n[2]);
+                let inner = n[0].saturating_sub(2) * n[1].saturating_sub(2) * n[2].saturating_sub(2);
+                total - inner
+            }
+        }
+    }
+
+    fn emit(&self, out: &mut Vec<Vec3>) {
+        match self {
+            SurfacePlan::Cylinder {
+                c,
+                r,
+                h,
+                n_theta,
+                n_z,
+                n_rings,
+            } => {
+                for iz in 0..*n_z {
+                    let z = -h * iz as f64 / (*n_z - 1).max(1) as f64;
+                    for it in 0..*n_theta {
+                        let a = std::f64::consts::TAU * it as f64 / *n_theta as f64;
+                        out.push(Vec3::new(c[0] + r * a.cos(), c[1] + r * a.sin(), z));
+                    }
+                }
+                for k in 0..*n_rings {
+                    let rk = r * k as f64 / *n_rings as f64;
+                    let m = Self::cap_ring_count(*n_theta, *n_rings, k);
+                    for it in 0..m {
+                        let a = std::f64::consts::TAU * it as f64 / m as f64;
+                        out.push(Vec3::new(c[0] + rk * a.cos(), c[1] + rk * a.sin(), -h));
+                    }
+                }
+            }
+            SurfacePlan::Sphere { c, r, n } => {
+                // Fibonacci lattice: near-uniform density with no clustering at the poles.
+                let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+                for i in 0..*n {
+                    let z = 1.0 - 2.0 * (i as f64 + 0.5) / *n as f64;
+                    let rho = (1.0 - z * z).sqrt();
+                    let a = golden * i as f64;
+                    out.push(c + Vec3::new(rho * a.cos(), rho * a.sin(), z) * *r);
+                }
+            }
+            SurfacePlan::Box { min, max, n } => {
+                let at = |i: u64, k: usize| {
+                    min[k] + (max[k] - min[k]) * i as f64 / (n[k] - 1).max(1) as f64
+                };
+                for i in 0..n[0] {
+                    for j in 0..n[1] {
+                        for k in 0..n[2] {
+                            let boundary = i == 0
+                                || j == 0
+                                || k == 0
+                                || i == n[0] - 1
+                                || j == n[1] - 1
+                                || k == n[2] - 1;
+                            if boundary {
+                                out.push(Vec3::new(at(i, 0), at(j, 1), at(k, 2)));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,2 @@
+//! quadsim CLI entry point.
+fn main() {}
