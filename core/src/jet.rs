@@ -186,11 +186,7 @@ impl<T: Real> V3<T> {
 impl V3<Jet> {
     /// The path q(t + h) = q + v h + ½ a h² as a jet vector.
     #[inline]
-    pub fn path(
-        q: &crate::math::Vec3,
-        v: &crate::math::Vec3,
-        a: &crate::math::Vec3,
-    ) -> V3<Jet> {
+    pub fn path(q: &crate::math::Vec3, v: &crate::math::Vec3, a: &crate::math::Vec3) -> V3<Jet> {
         V3(
             Jet(q.x, v.x, 0.5 * a.x),
             Jet(q.y, v.y, 0.5 * a.y),

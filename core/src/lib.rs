@@ -48,8 +48,9 @@ pub use math::{Mat3, Vec3, Vec4};
 pub use metrics::Metrics;
 pub use reference::Reference;
 pub use scenario::{
-    ControllerSpec, InitialSpec, ObstacleSpec, PlannerSpec, Problem, ResourceLimits, RestToRestSpec,
-    RunSettings, Scenario, ScenarioError, ScenarioSpec, ShapeSpec, SimulationSpec, VehicleSpec,
+    ControllerSpec, InitialSpec, ObstacleSpec, PlannerSpec, Problem, ResourceLimits,
+    RestToRestSpec, RunSettings, Scenario, ScenarioError, ScenarioSpec, ShapeSpec, SimulationSpec,
+    VehicleSpec,
 };
 pub use sim::{Event, EventKind, MAX_EVENTS, Observer, Outcome, RunSummary, Sample, run};
 pub use state::{Command, State};

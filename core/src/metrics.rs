@@ -148,7 +148,12 @@ impl MetricsAccumulator {
 
     /// Records one integration interval of length dt under the applied command.
     #[inline]
-    pub(crate) fn interval(&mut self, torque_nm: &Vec3, sat: &SaturationFlags, path_increment_m: f64) {
+    pub(crate) fn interval(
+        &mut self,
+        torque_nm: &Vec3,
+        sat: &SaturationFlags,
+        path_increment_m: f64,
+    ) {
         let dt = self.dt_s;
         let m = &mut self.m;
         m.steps += 1;

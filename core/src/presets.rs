@@ -6,8 +6,8 @@ use crate::integrate::Integrator;
 use crate::math::{Mat3, Vec3};
 use crate::plan::{EscapeStrategy, ForceUse, PotentialFieldParams, StuckDetection, YawMode};
 use crate::scenario::{
-    ControllerSpec, InitialSpec, ObstacleSpec, PlannerSpec, RestToRestSpec, ScenarioSpec, ShapeSpec,
-    SimulationSpec, VehicleSpec,
+    ControllerSpec, InitialSpec, ObstacleSpec, PlannerSpec, RestToRestSpec, ScenarioSpec,
+    ShapeSpec, SimulationSpec, VehicleSpec,
 };
 use crate::vehicle::ActuatorLimits;
 

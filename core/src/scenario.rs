@@ -7,10 +7,14 @@
 use std::fmt;
 use std::sync::Arc;
 
-use crate::control::{Controller, GeometricController, GeometricGains, HierarchicalController, HierarchicalGains};
+use crate::control::{
+    Controller, GeometricController, GeometricGains, HierarchicalController, HierarchicalGains,
+};
 use crate::integrate::Integrator;
 use crate::math::{Mat3, Vec3};
-use crate::plan::{EscapeStrategy, ForceUse, Planner, PotentialField, PotentialFieldParams, RestToRest, YawMode};
+use crate::plan::{
+    EscapeStrategy, ForceUse, Planner, PotentialField, PotentialFieldParams, RestToRest, YawMode,
+};
 use crate::state::State;
 use crate::vehicle::{ActuatorLimits, Vehicle};
 use crate::world::{KdTree, Obstacle, Shape, World, sample_count, sample_surface};
@@ -268,7 +272,11 @@ impl RunSettings {
     /// Number of samples a full run emits.
     pub fn output_rows(&self) -> u64 {
         let n = self.steps / self.output_every + 1;
-        if self.steps % self.output_every == 0 { n } else { n + 1 }
+        if self.steps % self.output_every == 0 {
+            n
+        } else {
+            n + 1
+        }
     }
 }
 
@@ -332,7 +340,9 @@ const MAX_COORDINATE_M: f64 = 1e6;
 impl Scenario {
     /// Validates `spec` against itself and `limits` and builds the scenario.
     pub fn new(spec: ScenarioSpec, limits: &ResourceLimits) -> Result<Scenario, ScenarioError> {
-        let mut c = Checker { problems: Vec::new() };
+        let mut c = Checker {
+            problems: Vec::new(),
+        };
         if spec.name.chars().count() > 200 {
             c.push("name", "must be at most 200 characters");
         }
@@ -358,18 +368,26 @@ impl Scenario {
             if let Some((d, i)) = world.clearance(&spec.initial.position_m)
                 && d < radius
             {
-                c.push("initial.position_m", format!("starts inside {} (clearance {:.3} m)", name(i), d - radius));
+                c.push(
+                    "initial.position_m",
+                    format!("starts inside {} (clearance {:.3} m)", name(i), d - radius),
+                );
             }
             if let PlannerSpec::PotentialField(p) = &spec.planner
                 && let Some((d, i)) = world.clearance(&p.goal_m)
                 && d < radius
             {
-                c.push("planner.goal_m", format!("lies inside {} (clearance {:.3} m)", name(i), d - radius));
+                c.push(
+                    "planner.goal_m",
+                    format!("lies inside {} (clearance {:.3} m)", name(i), d - radius),
+                );
             }
         }
 
         let (Some(world), Some(settings), true) = (world, settings, c.problems.is_empty()) else {
-            return Err(ScenarioError { problems: c.problems });
+            return Err(ScenarioError {
+                problems: c.problems,
+            });
         };
 
         let v = &spec.vehicle;
@@ -411,7 +429,9 @@ impl Scenario {
             }
         };
         let controller = match &spec.controller {
-            ControllerSpec::Hierarchical(g) => Controller::Hierarchical(HierarchicalController::new(*g)),
+            ControllerSpec::Hierarchical(g) => {
+                Controller::Hierarchical(HierarchicalController::new(*g))
+            }
             ControllerSpec::Geometric(g) => Controller::Geometric(GeometricController::new(*g)),
         };
         Ok(Scenario {
@@ -554,8 +574,14 @@ fn check_planner(c: &mut Checker, p: &PlannerSpec) {
             }
             c.positive("planner.stuck.dwell_s", a.stuck.dwell_s);
             c.positive("planner.stuck.force_threshold", a.stuck.force_threshold);
-            c.positive("planner.stuck.progress_threshold_m", a.stuck.progress_threshold_m);
-            c.positive("planner.stuck.min_goal_distance_m", a.stuck.min_goal_distance_m);
+            c.positive(
+                "planner.stuck.progress_threshold_m",
+                a.stuck.progress_threshold_m,
+            );
+            c.positive(
+                "planner.stuck.min_goal_distance_m",
+                a.stuck.min_goal_distance_m,
+            );
             match a.escape {
                 EscapeStrategy::None => {}
                 EscapeStrategy::RandomWalk {
@@ -598,7 +624,11 @@ fn check_controller(c: &mut Checker, s: &ControllerSpec) {
     }
 }
 
-fn check_simulation(c: &mut Checker, s: &SimulationSpec, limits: &ResourceLimits) -> Option<RunSettings> {
+fn check_simulation(
+    c: &mut Checker,
+    s: &SimulationSpec,
+    limits: &ResourceLimits,
+) -> Option<RunSettings> {
     let before = c.problems.len();
     if c.finite("simulation.dt_s", s.dt_s) && !(1e-6..=0.1).contains(&s.dt_s) {
         c.push("simulation.dt_s", "must be between 1e-6 and 0.1 s");
@@ -614,7 +644,10 @@ fn check_simulation(c: &mut Checker, s: &SimulationSpec, limits: &ResourceLimits
     if steps_f > limits.max_steps as f64 {
         c.push(
             "simulation.duration_s",
-            format!("needs {steps_f:.0} steps of dt_s; at most {} are allowed", limits.max_steps),
+            format!(
+                "needs {steps_f:.0} steps of dt_s; at most {} are allowed",
+                limits.max_steps
+            ),
         );
         return None;
     }
@@ -645,7 +678,13 @@ fn check_simulation(c: &mut Checker, s: &SimulationSpec, limits: &ResourceLimits
     Some(settings)
 }
 
-fn check_shape(c: &mut Checker, path: &str, s: &ShapeSpec, points: &mut u64, limits: &ResourceLimits) -> Option<Shape> {
+fn check_shape(
+    c: &mut Checker,
+    path: &str,
+    s: &ShapeSpec,
+    points: &mut u64,
+    limits: &ResourceLimits,
+) -> Option<Shape> {
     let before = c.problems.len();
     let shape = match s {
         ShapeSpec::Cylinder {
@@ -692,7 +731,10 @@ fn check_shape(c: &mut Checker, path: &str, s: &ShapeSpec, points: &mut u64, lim
             if *points > limits.max_cloud_points {
                 c.push(
                     format!("{path}.points_m"),
-                    format!("too many cloud points: at most {} in all", limits.max_cloud_points),
+                    format!(
+                        "too many cloud points: at most {} in all",
+                        limits.max_cloud_points
+                    ),
                 );
                 return None;
             }
@@ -720,14 +762,23 @@ fn check_shape(c: &mut Checker, path: &str, s: &ShapeSpec, points: &mut u64, lim
             if *points > limits.max_cloud_points {
                 c.push(
                     format!("{path}.spacing_m"),
-                    format!("samples {n} points; at most {} cloud points are allowed in all", limits.max_cloud_points),
+                    format!(
+                        "samples {n} points; at most {} cloud points are allowed in all",
+                        limits.max_cloud_points
+                    ),
                 );
                 return None;
             }
-            Shape::PointCloud(KdTree::build(sample_surface(&inner, *spacing_m).unwrap_or_default()))
+            Shape::PointCloud(KdTree::build(
+                sample_surface(&inner, *spacing_m).unwrap_or_default(),
+            ))
         }
     };
-    if c.problems.len() > before { None } else { Some(shape) }
+    if c.problems.len() > before {
+        None
+    } else {
+        Some(shape)
+    }
 }
 
 fn build_world(
@@ -737,7 +788,10 @@ fn build_world(
     limits: &ResourceLimits,
 ) -> Option<World> {
     if obstacles.len() > limits.max_obstacles {
-        c.push("obstacles", format!("at most {} obstacles are allowed", limits.max_obstacles));
+        c.push(
+            "obstacles",
+            format!("at most {} obstacles are allowed", limits.max_obstacles),
+        );
         return None;
     }
     let mut points = 0u64;

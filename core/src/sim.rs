@@ -239,7 +239,9 @@ pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
         let out = controller.compute(vehicle, &state, &reference);
         let (thrust, torque, sat) = vehicle.limits.saturate(out.thrust_n, out.torque_body_nm);
         let clearance = if has_obstacles {
-            world.clearance(&state.position_m).map(|(d, i)| (d - radius, i))
+            world
+                .clearance(&state.position_m)
+                .map(|(d, i)| (d - radius, i))
         } else {
             None
         };

@@ -100,10 +100,7 @@ impl Shape {
                     (d_z, V3(zero, zero, T::cst(-1.0)))
                 }
             }
-            Shape::Sphere {
-                center_m,
-                radius_m,
-            } => {
+            Shape::Sphere { center_m, radius_m } => {
                 let d = q.sub(V3::cst(center_m));
                 let n = d.norm();
                 if n.value() > 1e-12 {
@@ -336,13 +333,14 @@ fn surface_plan(shape: &Shape, spacing: f64) -> Option<SurfacePlan> {
             n_z: steps(*height_m, spacing) + 1,
             n_rings: steps(*radius_m, spacing),
         }),
-        Shape::Sphere {
-            center_m,
-            radius_m,
-        } => Some(SurfacePlan::Sphere {
+        Shape::Sphere { center_m, radius_m } => Some(SurfacePlan::Sphere {
             c: *center_m,
             r: *radius_m,
-            n: steps(4.0 * std::f64::consts::PI * radius_m * radius_m, spacing * spacing).max(4),
+            n: steps(
+                4.0 * std::f64::consts::PI * radius_m * radius_m,
+                spacing * spacing,
+            )
+            .max(4),
         }),
         Shape::Box { min_m, max_m } => {
             let e = max_m - min_m;
@@ -383,7 +381,8 @@ impl SurfacePlan {
             SurfacePlan::Box { n, .. } => {
                 // Grid points on the boundary of an nx × ny × nz lattice.
                 let total = n[0].saturating_mul(n[1]).saturating_mul(n[2]);
-                let inner = n[0].saturating_sub(2) * n[1].saturating_sub(2) * n[2].saturating_sub(2);
+                let inner =
+                    n[0].saturating_sub(2) * n[1].saturating_sub(2) * n[2].saturating_sub(2);
                 total - inner
             }
         }

@@ -29,6 +29,21 @@ pub struct GeometricGains {
     pub kw: Vec3,
 }
 
+/// Output of the position loop.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DesiredRotation {
+    /// f, N.
+    pub thrust_n: f64,
+    /// R_c.
+    pub r_c: Mat3,
+    /// Ω_c, rad/s, body of R_c.
+    pub omega_c_rad_s: Vec3,
+    /// Ω̇_c, rad/s².
+    pub omega_c_dot_rad_s2: Vec3,
+    /// A singularity met.
+    pub singularity: Option<SingularityKind>,
+}
+
 /// The geometric controller; it remembers the last desired b1c to fall back on when the
 /// heading is undefined.
 #[derive(Clone, Debug)]
@@ -50,8 +65,14 @@ impl GeometricController {
         }
     }
 
-    /// One control update (see the module doc for the law).
-    pub fn compute(&mut self, vehicle: &Vehicle, state: &State, r: &Reference) -> ControlOutput {
+    /// Thrust f, the commanded attitude R_c and its angular velocity Ω_c and acceleration
+    /// Ω̇_c (closed loop, see the module doc).
+    pub fn desired_rotation(
+        &self,
+        vehicle: &Vehicle,
+        state: &State,
+        r: &Reference,
+    ) -> DesiredRotation {
         let m = vehicle.mass_kg;
         let g = vehicle.gravity_m_s2;
         let k = &self.gains;
@@ -121,7 +142,6 @@ impl GeometricController {
         let b1 = b2.cross(&b3);
         let b1_dot = b2_dot.cross(&b3) + b2.cross(&b3_dot);
         let b1_ddot = b2_ddot.cross(&b3) + b2_dot.cross(&b3_dot) * 2.0 + b2.cross(&b3_ddot);
-        self.last_b1c = Some(b1);
 
         let rc = Mat3::from_columns(&[b1, b2, b3]);
         let rc_dot = Mat3::from_columns(&[b1_dot, b2_dot, b3_dot]);
@@ -129,7 +149,25 @@ impl GeometricController {
         let omega_c = vee(&(rc.transpose() * rc_dot));
         let hat_wc = hat(&omega_c);
         let omega_c_dot = vee(&(rc.transpose() * rc_ddot - hat_wc * hat_wc));
+        DesiredRotation {
+            thrust_n,
+            r_c: rc,
+            omega_c_rad_s: omega_c,
+            omega_c_dot_rad_s2: omega_c_dot,
+            singularity,
+        }
+    }
 
+    /// One control update (see the module doc for the law).
+    pub fn compute(&mut self, vehicle: &Vehicle, state: &State, r: &Reference) -> ControlOutput {
+        let k = &self.gains;
+        let rot = &state.r_body_to_world;
+        let omega = &state.omega_body_rad_s;
+        let d = self.desired_rotation(vehicle, state, r);
+        self.last_b1c = Some(d.r_c.column(0).into());
+        let (rc, omega_c, omega_c_dot) = (d.r_c, d.omega_c_rad_s, d.omega_c_dot_rad_s2);
+        let thrust_n = d.thrust_n;
+        let singularity = d.singularity;
         let e_r = vee(&(rc.transpose() * rot - rot.transpose() * rc)) * 0.5;
         let rt_rc = rot.transpose() * rc;
         let e_w = omega - rt_rc * omega_c;

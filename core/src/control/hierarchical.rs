@@ -48,12 +48,34 @@ const PITCH_SINGULAR_COS: f64 = 0.05;
 
 /// The report's inversion of the outer loop: (u_T, φ_d, θ_d) from μ and ψ_d, for
 /// μz − g < 0. Exposed for the round-trip test; the controller uses the same formulas.
-pub fn desired_roll_pitch_thrust(mass_kg: f64, gravity_m_s2: f64, mu: &Vec3, yaw_rad: f64) -> (f64, f64, f64) {
+pub fn desired_roll_pitch_thrust(
+    mass_kg: f64,
+    gravity_m_s2: f64,
+    mu: &Vec3,
+    yaw_rad: f64,
+) -> (f64, f64, f64) {
     let u_t = mass_kg * (mu.x * mu.x + mu.y * mu.y + (mu.z - gravity_m_s2).powi(2)).sqrt();
     let (s, c) = yaw_rad.sin_cos();
-    let phi = ((mass_kg / u_t) * (mu.y * c - mu.x * s)).clamp(-1.0, 1.0).asin();
+    let phi = ((mass_kg / u_t) * (mu.y * c - mu.x * s))
+        .clamp(-1.0, 1.0)
+        .asin();
     let theta = ((mu.x * c + mu.y * s) / (mu.z - gravity_m_s2)).atan();
     (u_t, phi, theta)
+}
+
+/// Output of the outer loop.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct DesiredAttitude {
+    /// u_T, N.
+    pub thrust_n: f64,
+    /// η_d, rad.
+    pub eta_rad: Vec3,
+    /// η̇_d, rad/s.
+    pub eta_dot_rad_s: Vec3,
+    /// η̈_d, rad/s².
+    pub eta_ddot_rad_s2: Vec3,
+    /// A singularity met by the outer loop.
+    pub singularity: Option<SingularityKind>,
 }
 
 /// The hierarchical controller and its small memory (the continuous yaw of the state).
@@ -76,8 +98,14 @@ impl HierarchicalController {
         }
     }
 
-    /// One control update (see the module doc for the law).
-    pub fn compute(&mut self, vehicle: &Vehicle, state: &State, r: &Reference) -> ControlOutput {
+    /// The outer loop: thrust and the desired attitude η_d = (φ_d, θ_d, ψ_d) with its
+    /// first and second time derivatives (closed loop, see the module doc).
+    pub fn desired_attitude(
+        &self,
+        vehicle: &Vehicle,
+        state: &State,
+        r: &Reference,
+    ) -> DesiredAttitude {
         let g = vehicle.gravity_m_s2;
         let m = vehicle.mass_kg;
         let k = &self.gains;
@@ -138,8 +166,11 @@ impl HierarchicalController {
                 AttitudeFeedforward::ReferenceOnly => (-r.jerk_m_s3, -r.snap_m_s4),
             }
         };
-        let (n, n_dot, n_ddot) = unit_vector_derivatives(&f, &f_dot, &f_ddot, 1e-9)
-            .unwrap_or((E3, Vec3::zeros(), Vec3::zeros()));
+        let (n, n_dot, n_ddot) = unit_vector_derivatives(&f, &f_dot, &f_ddot, 1e-9).unwrap_or((
+            E3,
+            Vec3::zeros(),
+            Vec3::zeros(),
+        ));
 
         // Into the yaw-rotated frame: m = Rz(ψ)ᵀ n, ṁ = −ψ̇ e3 × m + Rzᵀ ṅ, and so on.
         let psi = r.yaw_rad;
@@ -149,9 +180,9 @@ impl HierarchicalController {
         let mv = rz_t(&n);
         let rz_n_dot = rz_t(&n_dot);
         let mv_dot = -E3.cross(&mv) * psi_dot + rz_n_dot;
-        let mv_ddot = -E3.cross(&mv) * psi_ddot - E3.cross(&mv_dot) * psi_dot
-            - E3.cross(&rz_n_dot) * psi_dot
-            + rz_t(&n_ddot);
+        let mv_ddot =
+            -E3.cross(&mv) * psi_ddot - E3.cross(&mv_dot) * psi_dot - E3.cross(&rz_n_dot) * psi_dot
+                + rz_t(&n_ddot);
 
         let asin_arg = -mv.y;
         if asin_arg.abs() > 1.0 {
@@ -167,13 +198,36 @@ impl HierarchicalController {
             let num = mv.z * mv_dot.x - mv.x * mv_dot.z;
             let num_dot = mv.z * mv_ddot.x - mv.x * mv_ddot.z;
             let d_dot = 2.0 * (mv.x * mv_dot.x + mv.z * mv_dot.z);
-            (phi_dot, phi_ddot, num / d, (num_dot * d - num * d_dot) / (d * d))
+            (
+                phi_dot,
+                phi_ddot,
+                num / d,
+                (num_dot * d - num * d_dot) / (d * d),
+            )
         } else {
             (0.0, 0.0, 0.0, 0.0)
         };
-        let eta_d = Vec3::new(phi_d, theta_d, psi);
-        let eta_d_dot = Vec3::new(phi_d_dot, theta_d_dot, psi_dot);
-        let eta_d_ddot = Vec3::new(phi_d_ddot, theta_d_ddot, psi_ddot);
+        DesiredAttitude {
+            thrust_n,
+            eta_rad: Vec3::new(phi_d, theta_d, psi),
+            eta_dot_rad_s: Vec3::new(phi_d_dot, theta_d_dot, psi_dot),
+            eta_ddot_rad_s2: Vec3::new(phi_d_ddot, theta_d_ddot, psi_ddot),
+            singularity,
+        }
+    }
+
+    /// One control update (see the module doc for the law).
+    pub fn compute(&mut self, vehicle: &Vehicle, state: &State, r: &Reference) -> ControlOutput {
+        let k = &self.gains;
+        let desired = self.desired_attitude(vehicle, state, r);
+        let thrust_n = desired.thrust_n;
+        let singularity = desired.singularity;
+        let (eta_d, eta_d_dot, eta_d_ddot) = (
+            desired.eta_rad,
+            desired.eta_dot_rad_s,
+            desired.eta_ddot_rad_s2,
+        );
+        let psi = r.yaw_rad;
 
         // The vehicle's RPY state, yaw kept continuous across ±π.
         let mut eta = euler_zyx_from_rotation(&state.r_body_to_world);
@@ -193,7 +247,9 @@ impl HierarchicalController {
             // Q(η) is singular: stabilise the attitude on SO(3) instead, with the inner
             // gains as proportional and rate gains (no Q⁻¹ needed).
             let r_d = rotation_from_euler_zyx(&eta_d);
-            let e_r = vee(&(r_d.transpose() * state.r_body_to_world - state.r_body_to_world.transpose() * r_d)) * 0.5;
+            let e_r = vee(&(r_d.transpose() * state.r_body_to_world
+                - state.r_body_to_world.transpose() * r_d))
+                * 0.5;
             let torque = inertia * (-k.k_eta_p.component_mul(&e_r) - k.k_eta_v.component_mul(w))
                 + w.cross(&(inertia * w));
             return ControlOutput {
@@ -223,7 +279,12 @@ impl HierarchicalController {
 }
 
 /// Used by tests: the report's literal inner-loop torque I Q τ̃ + Q⁻ᵀ C η̇.
-pub fn report_inner_loop_torque(inertia: &Mat3, eta: &Vec3, eta_dot: &Vec3, tau_tilde: &Vec3) -> Vec3 {
+pub fn report_inner_loop_torque(
+    inertia: &Mat3,
+    eta: &Vec3,
+    eta_dot: &Vec3,
+    tau_tilde: &Vec3,
+) -> Vec3 {
     let q = q_matrix(eta);
     let c = crate::dynamics::c_matrix(inertia, eta, eta_dot);
     let q_inv_t = q_matrix_inverse(eta).transpose();

@@ -12,9 +12,10 @@
 mod geometric;
 mod hierarchical;
 
-pub use geometric::{GeometricController, GeometricGains};
+pub use geometric::{DesiredRotation, GeometricController, GeometricGains};
 pub use hierarchical::{
-    HierarchicalController, HierarchicalGains, desired_roll_pitch_thrust, report_inner_loop_torque,
+    DesiredAttitude, HierarchicalController, HierarchicalGains, desired_roll_pitch_thrust,
+    report_inner_loop_torque,
 };
 
 use crate::math::Vec3;
@@ -93,7 +94,12 @@ pub enum Controller {
 impl Controller {
     /// One control update.
     #[inline]
-    pub fn compute(&mut self, vehicle: &Vehicle, state: &State, reference: &Reference) -> ControlOutput {
+    pub fn compute(
+        &mut self,
+        vehicle: &Vehicle,
+        state: &State,
+        reference: &Reference,
+    ) -> ControlOutput {
         let out = match self {
             Controller::Hierarchical(c) => c.compute(vehicle, state, reference),
             Controller::Geometric(c) => c.compute(vehicle, state, reference),

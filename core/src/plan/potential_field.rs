@@ -295,7 +295,13 @@ impl PotentialField {
             // Skip the distance query early for far obstacles only when it is cheap to
             // know; the query itself is what tells, so just compute it.
             let (eta, grad) = o.shape.distance(q);
-            let f = repulsive_force(o.k_repulsive.unwrap_or(p.k_repulsive), eta0, p.gamma, eta, grad);
+            let f = repulsive_force(
+                o.k_repulsive.unwrap_or(p.k_repulsive),
+                eta0,
+                p.gamma,
+                eta,
+                grad,
+            );
             repulsive = repulsive.add(f);
             if let Mode::Circulating { sign } = self.mode
                 && !o.shape.is_ground()

@@ -1,1 +1,14 @@
-//! Physics tests.
+//! Physics tests of `quadsim-core`, one binary: invariants (fixed points, conservation,
+//! SO(3)), properties (round trips, finite-difference checks), the closed-loop stability
+//! of the report's gain sets, the report's experiments, robustness and determinism.
+//! Several modules carry the bug from `prior-art.md` §2 they would catch.
+
+mod support;
+
+mod controllers;
+mod invariants;
+mod planners;
+mod report;
+mod robustness;
+mod rotations;
+mod tidy;

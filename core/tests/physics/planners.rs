@@ -1,0 +1,288 @@
+//! Planner tests: polynomial boundary conditions and derivatives, obstacle distance
+//! gradients, the APF force as the gradient of its potential, the exact jerk and snap of
+//! the filtered field, and the k-d tree against brute force.
+
+use std::sync::Arc;
+
+use proptest::prelude::*;
+use quadsim_core::jet::V3;
+use quadsim_core::math::Vec3;
+use quadsim_core::plan::*;
+use quadsim_core::presets;
+use quadsim_core::world::{KdTree, Obstacle, Shape, World, sample_count, sample_surface};
+
+fn rest_to_rest() -> RestToRest {
+    RestToRest {
+        start_m: Vec3::new(1.0, -1.0, -5.0),
+        goal_m: Vec3::new(6.0, -4.0, -7.0),
+        start_yaw_rad: 0.0,
+        goal_yaw_rad: std::f64::consts::FRAC_PI_4,
+        start_time_s: 2.0,
+        arrival_time_s: 20.0,
+    }
+}
+
+#[test]
+fn poly7_meets_its_boundary_conditions() {
+    let b0 = poly7_basis(0.0);
+    let b1 = poly7_basis(1.0);
+    assert_eq!(b0, [0.0; 5]);
+    assert_eq!(b1, [1.0, 0.0, 0.0, 0.0, 0.0]);
+    // The polynomial itself (not the clamp) at the ends: σ(1) = 1, σ'(1) = σ''(1) = σ'''(1) = 0.
+    let s = 1.0 - 1e-9;
+    let b = poly7_basis(s);
+    assert!(
+        (b[0] - 1.0).abs() < 1e-12 && b[1].abs() < 1e-12 && b[2].abs() < 1e-6 && b[3].abs() < 1e-4
+    );
+    let p = rest_to_rest();
+    let start = p.reference(0.0);
+    let end = p.reference(30.0);
+    assert_eq!(start.position_m, p.start_m);
+    assert_eq!(end.position_m, p.goal_m);
+    assert!((end.yaw_rad - p.goal_yaw_rad).abs() < 1e-15);
+    assert_eq!(end.velocity_m_s, Vec3::zeros());
+    // Symmetric profile: half way at mid-time.
+    let mid = p.reference(12.0);
+    assert!((mid.position_m - (p.start_m + p.goal_m) * 0.5).norm() < 1e-12);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    /// Each derivative of the reference against a central difference of the one below.
+    #[test]
+    fn poly7_derivatives_match_finite_differences(t in 2.5..21.5f64) {
+        let p = rest_to_rest();
+        let h = 1e-4;
+        let (a, b) = (p.reference(t + h), p.reference(t - h));
+        let r = p.reference(t);
+        let fd = |x: Vec3, y: Vec3| (x - y) / (2.0 * h);
+        prop_assert!((fd(a.position_m, b.position_m) - r.velocity_m_s).norm() < 1e-8);
+        prop_assert!((fd(a.velocity_m_s, b.velocity_m_s) - r.acceleration_m_s2).norm() < 1e-8);
+        prop_assert!((fd(a.acceleration_m_s2, b.acceleration_m_s2) - r.jerk_m_s3).norm() < 1e-8);
+        prop_assert!((fd(a.jerk_m_s3, b.jerk_m_s3) - r.snap_m_s4).norm() < 1e-8);
+        prop_assert!(((a.yaw_rad - b.yaw_rad) / (2.0 * h) - r.yaw_rate_rad_s).abs() < 1e-9);
+        prop_assert!(((a.yaw_rate_rad_s - b.yaw_rate_rad_s) / (2.0 * h) - r.yaw_acceleration_rad_s2).abs() < 1e-9);
+    }
+}
+
+fn shapes() -> Vec<Shape> {
+    vec![
+        Shape::Cylinder {
+            center_xy_m: [8.0, 0.0],
+            radius_m: 2.5,
+            height_m: 10.0,
+        },
+        Shape::Sphere {
+            center_m: Vec3::new(1.0, 2.0, -3.0),
+            radius_m: 1.5,
+        },
+        Shape::Box {
+            min_m: Vec3::new(-1.0, -2.0, -4.0),
+            max_m: Vec3::new(2.0, 1.0, -1.0),
+        },
+        Shape::Ground,
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+
+    /// ∇η against central differences of η, for every shape, outside and inside.
+    #[test]
+    fn obstacle_gradients_match_finite_differences(x in -5.0..15.0f64, y in -6.0..6.0f64, z in -14.0..-0.2f64) {
+        let q = Vec3::new(x, y, z);
+        for shape in shapes() {
+            let (d, g) = shape.distance(V3::<f64>::cst(&q));
+            let g = g.value();
+            let h = 1e-6;
+            let fd = Vec3::from_fn(|i, _| {
+                let mut e = Vec3::zeros();
+                e[i] = h;
+                (shape.distance(V3::<f64>::cst(&(q + e))).0 - shape.distance(V3::<f64>::cst(&(q - e))).0) / (2.0 * h)
+            });
+            // Skip points within 1e-4 m of a crease, where η is not differentiable.
+            if (fd.norm() - 1.0).abs() < 1e-3 {
+                prop_assert!((g - fd).norm() < 1e-5, "{:?} at {}: {} vs {} (d = {})", shape, q, g, fd, d);
+            }
+            prop_assert!((g.norm() - 1.0).abs() < 1e-12);
+        }
+    }
+
+    /// f_a = −∇U_a, f_r = −∇U_r (finite differences of the potentials), ‖f_a‖ ≤ k_a,
+    /// and no repulsion beyond η0.
+    #[test]
+    fn apf_forces_are_negative_gradients_of_their_potentials(x in -3.0..20.0f64, y in -6.0..6.0f64, z in -9.0..-1.0f64, gamma in 2u8..=3) {
+        let q = Vec3::new(x, y, z);
+        let goal = Vec3::new(19.0, -1.0, -5.0);
+        let (k_a, k_r, eta0) = (0.8, 0.6, 3.5);
+        let fa = attractive_force(k_a, &goal, V3::<f64>::cst(&q)).value();
+        prop_assert!(fa.norm() <= k_a * (1.0 + 1e-12));
+        let shape = Shape::Cylinder { center_xy_m: [8.0, 0.0], radius_m: 2.5, height_m: 10.0 };
+        let h = 1e-6;
+        let grad = |u: &dyn Fn(&Vec3) -> f64| Vec3::from_fn(|i, _| {
+            let mut e = Vec3::zeros();
+            e[i] = h;
+            (u(&(q + e)) - u(&(q - e))) / (2.0 * h)
+        });
+        let ga = grad(&|p| attractive_potential(k_a, &goal, p));
+        prop_assert!((fa + ga).norm() < 1e-6);
+        let (eta, g) = shape.distance(V3::<f64>::cst(&q));
+        let fr = repulsive_force(k_r, eta0, gamma, eta, g).value();
+        if eta > eta0 {
+            prop_assert_eq!(fr, Vec3::zeros());
+        }
+        if eta > 0.2 {
+            let gr = grad(&|p| repulsive_potential(k_r, eta0, gamma, shape.distance(V3::<f64>::cst(p)).0));
+            prop_assert!((fr + gr).norm() < 1e-5 * (1.0 + fr.norm()), "{} vs {}", fr, -gr);
+        }
+    }
+}
+
+fn report_field(force_use: ForceUse) -> PotentialField {
+    let spec = presets::report_apf_spec(0.0, EscapeStrategy::None);
+    let quadsim_core::PlannerSpec::PotentialField(mut params) = spec.planner else {
+        unreachable!()
+    };
+    params.force_use = force_use;
+    let world = World {
+        obstacles: vec![
+            Obstacle {
+                shape: Shape::Cylinder {
+                    center_xy_m: [8.0, 0.0],
+                    radius_m: 2.5,
+                    height_m: 10.0,
+                },
+                k_repulsive: None,
+                influence_m: None,
+            },
+            Obstacle {
+                shape: Shape::Ground,
+                k_repulsive: None,
+                influence_m: None,
+            },
+        ],
+    };
+    PotentialField::new(params, Arc::new(world), Vec3::new(1.0, -1.0, -5.0), 0.0)
+}
+
+/// The reference's velocity, acceleration, jerk and snap against finite differences of
+/// the planner's own trajectory, inside the cylinder's range, for both uses of the force.
+#[test]
+fn apf_reference_derivatives_match_its_trajectory() {
+    for force_use in [
+        ForceUse::Velocity,
+        ForceUse::Acceleration { damping_1_s: 1.0 },
+    ] {
+        let mut p = report_field(force_use);
+        let dt = 1e-3;
+        let mut t = 0.0;
+        while t < 8.0 {
+            let _ = p.advance(t, dt);
+            t += dt;
+        }
+        assert!(
+            p.forces().repulsive.norm() > 0.05,
+            "must be inside the range of influence"
+        );
+        let h = 1e-4;
+        let mut refs = Vec::new();
+        for _ in 0..3 {
+            refs.push(p.reference());
+            let _ = p.advance(t, h);
+            t += h;
+        }
+        let fd = |a: Vec3, b: Vec3| (a - b) / (2.0 * h);
+        let r = refs[1];
+        let checks = [
+            (
+                fd(refs[2].position_m, refs[0].position_m),
+                r.velocity_m_s,
+                "velocity",
+            ),
+            (
+                fd(refs[2].velocity_m_s, refs[0].velocity_m_s),
+                r.acceleration_m_s2,
+                "acceleration",
+            ),
+            (
+                fd(refs[2].acceleration_m_s2, refs[0].acceleration_m_s2),
+                r.jerk_m_s3,
+                "jerk",
+            ),
+            (
+                fd(refs[2].jerk_m_s3, refs[0].jerk_m_s3),
+                r.snap_m_s4,
+                "snap",
+            ),
+        ];
+        for (fd, analytic, what) in checks {
+            assert!(
+                (fd - analytic).norm() < 1e-5 * (1.0 + analytic.norm()),
+                "{force_use:?} {what}: {analytic} vs {fd}"
+            );
+        }
+        assert!(r.snap_m_s4.norm() > 1e-4, "snap must be exercised");
+    }
+}
+
+/// One planner step advances the planned point by the integral of the filtered velocity,
+/// once (prior-art bug 6 added it twice).
+#[test]
+fn a_planner_step_advances_by_the_filtered_velocity_once() {
+    let mut p = report_field(ForceUse::Velocity);
+    for _ in 0..3000 {
+        let _ = p.advance(0.0, 1e-3);
+    }
+    let before = p.reference();
+    let _ = p.advance(3.0, 1e-3);
+    let after = p.reference();
+    let expected = (before.velocity_m_s + after.velocity_m_s) * 0.5e-3;
+    assert!(
+        (after.position_m - before.position_m - expected).norm() < 1e-9 * expected.norm().max(1.0)
+    );
+    assert!(before.velocity_m_s.norm() > 0.5);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(64))]
+
+    #[test]
+    fn kd_tree_finds_the_same_nearest_point_as_brute_force(
+        pts in proptest::collection::vec((-10.0..10.0f64, -10.0..10.0f64, -10.0..10.0f64), 1..300),
+        q in (-12.0..12.0f64, -12.0..12.0f64, -12.0..12.0f64),
+    ) {
+        let points: Vec<Vec3> = pts.iter().map(|&(x, y, z)| Vec3::new(x, y, z)).collect();
+        let q = Vec3::new(q.0, q.1, q.2);
+        let brute = points.iter().map(|p| (p - q).norm_squared()).fold(f64::INFINITY, f64::min);
+        let tree = KdTree::build(points);
+        let (_, d2) = tree.nearest(&q).unwrap();
+        prop_assert_eq!(d2, brute);
+    }
+}
+
+#[test]
+fn sampled_surfaces_have_the_announced_count_and_lie_on_the_surface() {
+    for shape in shapes().into_iter().take(3) {
+        let n = sample_count(&shape, 0.25).unwrap();
+        let pts = sample_surface(&shape, 0.25).unwrap();
+        assert_eq!(pts.len() as u64, n, "{shape:?}");
+        for p in &pts {
+            let (d, _) = shape.distance(V3::<f64>::cst(p));
+            assert!(d.abs() < 1e-9, "{shape:?}: {p} is {d} off the surface");
+        }
+    }
+    // The report's cylinder as a cloud: the distance to the cloud approximates the shape's.
+    let cyl = Shape::Cylinder {
+        center_xy_m: [8.0, 0.0],
+        radius_m: 2.5,
+        height_m: 10.0,
+    };
+    let cloud = Shape::PointCloud(KdTree::build(sample_surface(&cyl, 0.1).unwrap()));
+    let q = Vec3::new(4.0, -1.0, -5.0);
+    let (a, b) = (
+        cyl.distance(V3::<f64>::cst(&q)).0,
+        cloud.distance(V3::<f64>::cst(&q)).0,
+    );
+    assert!((a - b).abs() < 0.01, "{a} vs {b}");
+}

@@ -1,0 +1,82 @@
+//! Architecture rules as a test (rust-analyzer's `tidy.rs`, rapier's grep deny-list):
+//! `quadsim-core` does no I/O, reads no clock or environment, spawns no thread and knows
+//! no wire format; every source file says what it is for; no test hides behind
+//! `should_panic` or `ignore`.
+
+use std::path::{Path, PathBuf};
+
+fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.is_dir() {
+            rust_files(&path, out);
+        } else if path.extension().is_some_and(|e| e == "rs") {
+            out.push(path);
+        }
+    }
+}
+
+#[test]
+fn core_sources_do_no_io_and_carry_a_module_doc() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut files = Vec::new();
+    rust_files(&root.join("src"), &mut files);
+    assert!(files.len() > 10);
+    let forbidden = [
+        "std::fs",
+        "std::net",
+        "std::env",
+        "std::process",
+        "std::thread",
+        "println!",
+        "eprintln!",
+        "print!(",
+        "Instant::",
+        "SystemTime",
+        "serde",
+        "tokio",
+        "thread_rng",
+        "static mut",
+    ];
+    for f in &files {
+        let text = std::fs::read_to_string(f).unwrap();
+        assert!(
+            text.starts_with("//!"),
+            "{} must start with a //! doc",
+            f.display()
+        );
+        for word in forbidden {
+            assert!(!text.contains(word), "{} mentions `{word}`", f.display());
+        }
+    }
+    let manifest = std::fs::read_to_string(root.join("Cargo.toml")).unwrap();
+    let deps = manifest
+        .split("[dependencies]")
+        .nth(1)
+        .unwrap()
+        .split("\n[")
+        .next()
+        .unwrap();
+    for line in deps.lines().filter(|l| !l.trim().is_empty()) {
+        let name = line.split(['.', '=', ' ']).next().unwrap();
+        assert!(
+            ["nalgebra", "thiserror"].contains(&name),
+            "unexpected core dependency {name}"
+        );
+    }
+}
+
+#[test]
+fn tests_neither_expect_panics_nor_hide() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut files = Vec::new();
+    rust_files(&root.join("tests"), &mut files);
+    rust_files(&root.join("src"), &mut files);
+    for f in &files {
+        let text = std::fs::read_to_string(f).unwrap();
+        // Spelled in two halves so this file does not match itself.
+        for word in [concat!("#[should", "_panic"), concat!("#[ig", "nore")] {
+            assert!(!text.contains(word), "{} uses {word}", f.display());
+        }
+    }
+}
