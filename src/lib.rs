@@ -1,1 +1,10 @@
-//! placeholder
+//! `quadsim`: the service and CLI around `quadsim-core`. Scenario files in
+//! ([`scenario`]), runs ([`runner`]), outputs out ([`output`]).
+//!
+//! Dependencies point one way: this package uses the core, never the reverse; the core
+//! knows no file format.
+
+pub mod cli;
+pub mod output;
+pub mod runner;
+pub mod scenario;

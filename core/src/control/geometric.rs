@@ -90,7 +90,8 @@ impl GeometricController {
         let (a_dot, a_ddot) = match self.feedforward {
             AttitudeFeedforward::ClosedLoop => {
                 let r_e3_dot = rot * omega.cross(&E3);
-                let accel = E3 * g - r_e3 * (thrust_n / m);
+                // Measured acceleration, external force included (see the hierarchical loop).
+                let accel = E3 * g - r_e3 * (thrust_n / m) + vehicle.external_force_n / m;
                 let a_dot = -k.kp.component_mul(&e_v)
                     - k.kv.component_mul(&(accel - r.acceleration_m_s2))
                     + r.jerk_m_s3 * m;

@@ -12,7 +12,8 @@
 //! the yaw-rotated frame m = Rz(ψ_d)ᵀ n, φ_d = asin(−m_y) and θ_d = atan2(m_x, m_z); this is
 //! the report's φ_d = asin((m/u_T)(μy cψ − μx sψ)), θ_d = atan((μx cψ + μy sψ)/(μz − g)),
 //! written so that μz − g = 0 is a limit, not a division by zero. η̇_d and η̈_d come from
-//! ṅ and n̈ (closed loop: μ̇ uses the model's acceleration, μ̈ its jerk).
+//! ṅ and n̈ (closed loop: μ̇ uses the measured acceleration, i.e. thrust plus external force
+//! over mass as an accelerometer reports it, and μ̈ its jerk).
 
 use crate::control::{AttitudeFeedforward, ControlOutput, SingularityKind};
 use crate::dynamics::{q_matrix, q_matrix_dot, q_matrix_inverse};
@@ -150,7 +151,10 @@ impl HierarchicalController {
         } else {
             match self.feedforward {
                 AttitudeFeedforward::ClosedLoop => {
-                    let accel = E3 * g - r_e3 * (thrust_n / m);
+                    // The acceleration an accelerometer reports: thrust and the external
+                    // force. Leaving the disturbance out turns a steady wind into a
+                    // phantom rotation of the desired attitude.
+                    let accel = E3 * g - r_e3 * (thrust_n / m) + vehicle.external_force_n / m;
                     let mu_dot = -k.kp.component_mul(&e_v)
                         - k.kv.component_mul(&(accel - r.acceleration_m_s2))
                         + r.jerk_m_s3;

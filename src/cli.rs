@@ -1,0 +1,259 @@
+//! The `quadsim` command line: `run`, `compare` and `validate` a scenario file without
+//! any server. Exit codes: 0 success (whatever the run's outcome), 2 a bad file or bad
+//! arguments (nothing written), 1 anything else (an output that cannot be written).
+//! Progress goes to stderr only when stderr is a terminal.
+
+use std::io::{IsTerminal, Write};
+use std::ops::ControlFlow;
+use std::path::{Path, PathBuf};
+
+use clap::{Args, Parser, Subcommand};
+use quadsim_core::ResourceLimits;
+use serde_json::Value;
+
+use crate::output::{result_json, summary_json, write_parquet};
+use crate::runner::{RunResult, comparison_files, comparison_table, run_collect, run_comparison};
+use crate::scenario::{ScenarioFile, ScenarioProblems, parse};
+
+/// quadsim: quadrotor simulation for control and planning research (NED, SI units).
+#[derive(Debug, Parser)]
+#[command(name = "quadsim", version, about)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run a scenario and print its summary (outcome, metrics, events) as JSON.
+    Run(RunArgs),
+    /// Run one scenario under several controllers and print the metrics side by side.
+    Compare(CompareArgs),
+    /// Check a scenario file and report every problem with its JSON path.
+    Validate(ValidateArgs),
+}
+
+/// `quadsim run`.
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Scenario file (JSON).
+    pub file: PathBuf,
+    /// Also write the full result (samples and summary): `.json` or `.parquet`.
+    #[arg(long, short)]
+    pub output: Option<PathBuf>,
+}
+
+/// `quadsim compare`.
+#[derive(Debug, Args)]
+pub struct CompareArgs {
+    /// Scenario file (JSON).
+    pub file: PathBuf,
+    /// Controllers, comma separated; gains from the file or the documented defaults.
+    #[arg(long, value_delimiter = ',', default_value = "hierarchical,geometric")]
+    pub controllers: Vec<String>,
+    /// Print the table as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `quadsim validate`.
+#[derive(Debug, Args)]
+pub struct ValidateArgs {
+    /// Scenario file (JSON).
+    pub file: PathBuf,
+}
+
+/// A CLI failure and its exit code.
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    /// The input is wrong: exit 2.
+    #[error("{0}")]
+    Usage(String),
+    /// Something else failed: exit 1.
+    #[error("{0}")]
+    Failed(String),
+}
+
+impl CliError {
+    /// The process exit code.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            CliError::Usage(_) => 2,
+            CliError::Failed(_) => 1,
+        }
+    }
+}
+
+fn describe(file: &Path, p: &ScenarioProblems) -> String {
+    let mut s = format!("{}: invalid scenario", file.display());
+    for problem in &p.problems {
+        let path = if problem.path.is_empty() { "(document)" } else { problem.path.as_str() };
+        s.push_str(&format!("\n  {path}: {}", problem.message));
+    }
+    s
+}
+
+fn load(file: &Path) -> Result<(ScenarioFile, quadsim_core::Scenario), CliError> {
+    let bytes = std::fs::read(file).map_err(|e| CliError::Usage(format!("{}: cannot read: {e}", file.display())))?;
+    parse(&bytes, &ResourceLimits::default()).map_err(|p| CliError::Usage(describe(file, &p)))
+}
+
+/// Progress on stderr as a percentage, only on a terminal.
+fn progress(label: String) -> impl FnMut(f64) -> ControlFlow<()> {
+    let tty = std::io::stderr().is_terminal();
+    let mut last = -1i64;
+    move |fraction: f64| {
+        let pct = (fraction * 100.0).floor() as i64;
+        if tty && pct != last {
+            last = pct;
+            let mut err = std::io::stderr().lock();
+            let _ = write!(err, "\r{label}: {pct:3}%");
+            if pct >= 100 {
+                let _ = writeln!(err);
+            }
+        }
+        ControlFlow::Continue(())
+    }
+}
+
+fn out(text: &str) -> Result<(), CliError> {
+    let mut stdout = std::io::stdout().lock();
+    match writeln!(stdout, "{text}") {
+        Ok(()) => Ok(()),
+        // A closed pipe (`quadsim run f | head`) is the reader's choice, not a failure.
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        Err(e) => Err(CliError::Failed(format!("stdout: {e}"))),
+    }
+}
+
+enum Format {
+    Json,
+    Parquet,
+}
+
+fn output_format(path: &Path) -> Result<Format, CliError> {
+    match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+        Some("json") => Ok(Format::Json),
+        Some("parquet") => Ok(Format::Parquet),
+        _ => Err(CliError::Usage(format!("--output {}: must end in .json or .parquet", path.display()))),
+    }
+}
+
+/// Writes a full result to `path` in the format its extension names.
+pub fn write_result(path: &Path, result: &RunResult) -> Result<(), CliError> {
+    let bytes = match output_format(path)? {
+        Format::Json => serde_json::to_vec(&result_json(&result.meta, &result.summary, &result.trajectory))
+            .map_err(|e| CliError::Failed(e.to_string()))?,
+        Format::Parquet => write_parquet(&result.meta, &result.summary, &result.trajectory)
+            .map_err(|e| CliError::Failed(e.to_string()))?,
+    };
+    std::fs::write(path, bytes).map_err(|e| CliError::Failed(format!("{}: {e}", path.display())))
+}
+
+/// `quadsim run`.
+pub fn cmd_run(args: &RunArgs) -> Result<(), CliError> {
+    if let Some(path) = &args.output {
+        output_format(path)?;
+    }
+    let (file, scenario) = load(&args.file)?;
+    let result = run_collect(&file, &scenario, progress(file.name.clone()));
+    if let Some(path) = &args.output {
+        write_result(path, &result)?;
+    }
+    let summary = summary_json(&result.meta, &result.summary);
+    out(&serde_json::to_string_pretty(&summary).unwrap_or_default())
+}
+
+fn fmt_value(v: &Value) -> String {
+    match v {
+        Value::Null => "-".into(),
+        Value::Number(n) => match n.as_f64() {
+            Some(x) if n.is_u64() => format!("{x:.0}"),
+            Some(x) if x != 0.0 && (x.abs() < 1e-3 || x.abs() >= 1e6) => format!("{x:.3e}"),
+            Some(x) => format!("{x:.4}"),
+            None => n.to_string(),
+        },
+        other => other.to_string(),
+    }
+}
+
+/// Renders a comparison table as aligned text, the best value of each row starred.
+pub fn render_table(table: &Value) -> String {
+    let labels: Vec<String> = table["controllers"]
+        .as_array()
+        .map(|a| a.iter().filter_map(|v| v.as_str().map(str::to_string)).collect())
+        .unwrap_or_default();
+    let mut lines: Vec<Vec<String>> = vec![std::iter::once("metric".to_string()).chain(labels.iter().cloned()).collect()];
+    lines.push(
+        std::iter::once("outcome".to_string())
+            .chain(labels.iter().map(|l| table["outcomes"][l].as_str().unwrap_or("?").to_string()))
+            .collect(),
+    );
+    for row in table["rows"].as_array().into_iter().flatten() {
+        let best = row["best"].as_str();
+        let mut line = vec![row["metric"].as_str().unwrap_or("?").to_string()];
+        for l in &labels {
+            let mut cell = fmt_value(&row["values"][l]);
+            if best == Some(l.as_str()) {
+                cell.push_str(" *");
+            }
+            line.push(cell);
+        }
+        lines.push(line);
+    }
+    let widths: Vec<usize> = (0..=labels.len())
+        .map(|c| lines.iter().map(|l| l[c].chars().count()).max().unwrap_or(0))
+        .collect();
+    let mut s = String::new();
+    for line in &lines {
+        let cells: Vec<String> = line.iter().zip(&widths).map(|(cell, w)| format!("{cell:<w$}")).collect();
+        s.push_str(cells.join("  ").trim_end());
+        s.push('\n');
+    }
+    s.push_str("(* = better)");
+    s
+}
+
+/// `quadsim compare`.
+pub fn cmd_compare(args: &CompareArgs) -> Result<(), CliError> {
+    if !(2..=8).contains(&args.controllers.len()) {
+        return Err(CliError::Usage("--controllers: give 2 to 8 controllers".into()));
+    }
+    let (file, _) = load(&args.file)?;
+    let files = comparison_files(&file, &args.controllers).map_err(|p| CliError::Usage(describe(&args.file, &p)))?;
+    let mut report = progress(format!("{} ({})", file.name, args.controllers.join(" vs ")));
+    let _ = report(0.0);
+    let results = run_comparison(&files, &ResourceLimits::default()).map_err(|p| CliError::Usage(describe(&args.file, &p)))?;
+    let _ = report(1.0);
+    // Labels are unique even when a kind is listed twice.
+    let labels: Vec<String> = args
+        .controllers
+        .iter()
+        .enumerate()
+        .map(|(i, k)| if args.controllers[..i].contains(k) { format!("{k}#{}", i + 1) } else { k.clone() })
+        .collect();
+    let summaries: Vec<Value> = results.iter().map(|r| summary_json(&r.meta, &r.summary)).collect();
+    let table = comparison_table(&labels, &summaries);
+    if args.json {
+        let doc = serde_json::json!({ "scenario": file.name, "table": table, "summaries": summaries });
+        out(&serde_json::to_string_pretty(&doc).unwrap_or_default())
+    } else {
+        out(&format!("{}\n{}", file.name, render_table(&table)))
+    }
+}
+
+/// `quadsim validate`.
+pub fn cmd_validate(args: &ValidateArgs) -> Result<(), CliError> {
+    let (file, scenario) = load(&args.file)?;
+    let s = scenario.settings();
+    out(&format!(
+        "{}: valid ({}, {} steps of {} s, {} output rows)",
+        args.file.display(),
+        file.name,
+        s.steps,
+        s.dt_s,
+        s.output_rows()
+    ))
+}

@@ -1,0 +1,10 @@
+//! Run outputs: the column table shared by every format, a collecting observer, the
+//! summary as JSON, the full result as columnar JSON or Parquet. Knows nothing of HTTP.
+
+mod columns;
+mod parquet;
+mod summary;
+
+pub use self::columns::{CLEARANCE_COLUMN, COLUMNS, Column, Trajectory, TrajectoryCollector};
+pub use self::parquet::{ParquetError, read_parquet_columns, write_parquet};
+pub use self::summary::{ResultMeta, result_json, summary_json};

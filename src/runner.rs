@@ -1,0 +1,178 @@
+//! Running a parsed scenario: the one place in this package that calls the core's `run`
+//! (synchronously, on the caller's thread), with provenance for the outputs, and
+//! side-by-side comparison of controllers.
+
+use std::ops::ControlFlow;
+
+use serde_json::{Value, json};
+
+use quadsim_core::{ENGINE_VERSION, ResourceLimits, RunSummary, Scenario, run};
+
+use crate::output::{ResultMeta, Trajectory, TrajectoryCollector};
+use crate::scenario::{ControllerFile, ScenarioFile, ScenarioProblems};
+
+/// A finished run.
+#[derive(Clone, Debug)]
+pub struct RunResult {
+    /// Provenance.
+    pub meta: ResultMeta,
+    /// Outcome, metrics, events.
+    pub summary: RunSummary,
+    /// The samples.
+    pub trajectory: Trajectory,
+}
+
+/// FNV-1a 64-bit: a stable content hash with no dependency (not cryptographic; it names
+/// a scenario, it does not authenticate one).
+pub fn fnv1a64(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= u64::from(*b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    h
+}
+
+/// Provenance for `file` as validated into `scenario`.
+pub fn meta_for(file: &ScenarioFile, scenario: &Scenario) -> ResultMeta {
+    let canonical = file.canonical_json();
+    let hash = fnv1a64(format!("{canonical}\n{ENGINE_VERSION}").as_bytes());
+    let v = scenario.vehicle();
+    ResultMeta {
+        scenario_name: file.name.clone(),
+        controller: file.controller.kind().to_string(),
+        engine_version: ENGINE_VERSION.to_string(),
+        seed: file.simulation.seed,
+        scenario_json: canonical,
+        scenario_hash: format!("{hash:016x}"),
+        mass_kg: v.mass_kg,
+        inertia_kg_m2: std::array::from_fn(|i| std::array::from_fn(|j| v.inertia_kg_m2[(i, j)])),
+    }
+}
+
+/// Runs `scenario`, collecting every sample; `on_progress(fraction)` is called as the
+/// run advances and may stop it.
+pub fn run_collect(
+    file: &ScenarioFile,
+    scenario: &Scenario,
+    mut on_progress: impl FnMut(f64) -> ControlFlow<()>,
+) -> RunResult {
+    let end = scenario.settings().end_time_s().max(f64::MIN_POSITIVE);
+    let rows = usize::try_from(scenario.settings().output_rows()).unwrap_or(0);
+    let mut collector = TrajectoryCollector::with_progress(rows, |t| on_progress(t / end));
+    let summary = run(scenario, &mut collector);
+    RunResult {
+        meta: meta_for(file, scenario),
+        summary,
+        trajectory: collector.trajectory,
+    }
+}
+
+/// How a comparison ranks a metric.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Better {
+    /// Smaller is better.
+    Lower,
+    /// Larger is better.
+    Higher,
+    /// Informative only.
+    Neither,
+}
+
+/// The metrics shown in a comparison, with how each is ranked.
+pub const COMPARED_METRICS: &[(&str, Better)] = &[
+    ("position_error_max_m", Better::Lower),
+    ("position_error_rms_m", Better::Lower),
+    ("position_error_final_m", Better::Lower),
+    ("velocity_error_max_m_s", Better::Lower),
+    ("attitude_error_max_rad", Better::Lower),
+    ("settling_time_1e3_s", Better::Lower),
+    ("settling_time_1e5_s", Better::Lower),
+    ("thrust_min_n", Better::Neither),
+    ("thrust_max_n", Better::Neither),
+    ("control_effort", Better::Lower),
+    ("saturation_time_s", Better::Lower),
+    ("min_clearance_m", Better::Higher),
+    ("path_length_m", Better::Neither),
+    ("goal_reached_time_s", Better::Lower),
+    ("steps", Better::Neither),
+];
+
+/// The scenario files of a comparison: one per controller kind, same everything else.
+/// Gains come from the file when its controller is of that kind, else the documented
+/// defaults (the report's: hierarchical 60/8/60/10, geometric 100/8/(20,20,3.5)/(5,6.5,2.5)).
+pub fn comparison_files(file: &ScenarioFile, kinds: &[String]) -> Result<Vec<ScenarioFile>, ScenarioProblems> {
+    let mut out = Vec::new();
+    for (i, kind) in kinds.iter().enumerate() {
+        let controller = if file.controller.kind() == kind {
+            file.controller.clone()
+        } else {
+            ControllerFile::default_for(kind).ok_or_else(|| ScenarioProblems {
+                problems: vec![quadsim_core::Problem {
+                    path: format!("controllers[{i}]"),
+                    message: format!("unknown controller `{kind}`; expected hierarchical or geometric"),
+                }],
+            })?
+        };
+        out.push(file.with_controller(controller));
+    }
+    Ok(out)
+}
+
+/// Validates and runs each file on its own thread (the runs are independent and
+/// deterministic, so the order of completion does not matter).
+pub fn run_comparison(files: &[ScenarioFile], limits: &ResourceLimits) -> Result<Vec<RunResult>, ScenarioProblems> {
+    let scenarios: Vec<Scenario> = files.iter().map(|f| f.to_scenario(limits)).collect::<Result<_, _>>()?;
+    let results = std::thread::scope(|scope| {
+        let handles: Vec<_> = files
+            .iter()
+            .zip(&scenarios)
+            .map(|(f, s)| scope.spawn(move || run_collect(f, s, |_| ControlFlow::Continue(()))))
+            .collect();
+        handles.into_iter().map(|h| h.join()).collect::<Vec<_>>()
+    });
+    Ok(results
+        .into_iter()
+        .map(|r| r.unwrap_or_else(|panic| std::panic::resume_unwind(panic)))
+        .collect())
+}
+
+/// The side-by-side table: one row per metric, one value per controller, the best marked.
+pub fn comparison_table(labels: &[String], summaries: &[Value]) -> Value {
+    let rows: Vec<Value> = COMPARED_METRICS
+        .iter()
+        .map(|(name, better)| {
+            let values: Vec<Value> = summaries.iter().map(|s| s["metrics"][*name].clone()).collect();
+            let numeric: Vec<Option<f64>> = values.iter().map(Value::as_f64).collect();
+            let best = match better {
+                Better::Neither => None,
+                Better::Lower | Better::Higher => {
+                    let pick = numeric.iter().enumerate().filter_map(|(i, v)| v.map(|x| (i, x)));
+                    let best = if *better == Better::Lower {
+                        pick.min_by(|a, b| a.1.total_cmp(&b.1))
+                    } else {
+                        pick.max_by(|a, b| a.1.total_cmp(&b.1))
+                    };
+                    // No winner when all are equal.
+                    best.filter(|(_, x)| numeric.iter().flatten().any(|y| y != x))
+                        .map(|(i, _)| labels[i].clone())
+                }
+            };
+            let mut map = serde_json::Map::new();
+            for (l, v) in labels.iter().zip(values) {
+                map.insert(l.clone(), v);
+            }
+            json!({
+                "metric": name,
+                "better": match better { Better::Lower => "lower", Better::Higher => "higher", Better::Neither => "none" },
+                "values": map,
+                "best": best,
+            })
+        })
+        .collect();
+    json!({
+        "controllers": labels,
+        "outcomes": labels.iter().zip(summaries).map(|(l, s)| (l.clone(), s["outcome"].clone())).collect::<serde_json::Map<_, _>>(),
+        "rows": rows,
+    })
+}
