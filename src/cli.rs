@@ -89,14 +89,19 @@ impl CliError {
 fn describe(file: &Path, p: &ScenarioProblems) -> String {
     let mut s = format!("{}: invalid scenario", file.display());
     for problem in &p.problems {
-        let path = if problem.path.is_empty() { "(document)" } else { problem.path.as_str() };
+        let path = if problem.path.is_empty() {
+            "(document)"
+        } else {
+            problem.path.as_str()
+        };
         s.push_str(&format!("\n  {path}: {}", problem.message));
     }
     s
 }
 
 fn load(file: &Path) -> Result<(ScenarioFile, quadsim_core::Scenario), CliError> {
-    let bytes = std::fs::read(file).map_err(|e| CliError::Usage(format!("{}: cannot read: {e}", file.display())))?;
+    let bytes = std::fs::read(file)
+        .map_err(|e| CliError::Usage(format!("{}: cannot read: {e}", file.display())))?;
     parse(&bytes, &ResourceLimits::default()).map_err(|p| CliError::Usage(describe(file, &p)))
 }
 
@@ -134,18 +139,30 @@ enum Format {
 }
 
 fn output_format(path: &Path) -> Result<Format, CliError> {
-    match path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() {
+    match path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+        .as_deref()
+    {
         Some("json") => Ok(Format::Json),
         Some("parquet") => Ok(Format::Parquet),
-        _ => Err(CliError::Usage(format!("--output {}: must end in .json or .parquet", path.display()))),
+        _ => Err(CliError::Usage(format!(
+            "--output {}: must end in .json or .parquet",
+            path.display()
+        ))),
     }
 }
 
 /// Writes a full result to `path` in the format its extension names.
 pub fn write_result(path: &Path, result: &RunResult) -> Result<(), CliError> {
     let bytes = match output_format(path)? {
-        Format::Json => serde_json::to_vec(&result_json(&result.meta, &result.summary, &result.trajectory))
-            .map_err(|e| CliError::Failed(e.to_string()))?,
+        Format::Json => serde_json::to_vec(&result_json(
+            &result.meta,
+            &result.summary,
+            &result.trajectory,
+        ))
+        .map_err(|e| CliError::Failed(e.to_string()))?,
         Format::Parquet => write_parquet(&result.meta, &result.summary, &result.trajectory)
             .map_err(|e| CliError::Failed(e.to_string()))?,
     };
@@ -183,12 +200,24 @@ fn fmt_value(v: &Value) -> String {
 pub fn render_table(table: &Value) -> String {
     let labels: Vec<String> = table["controllers"]
         .as_array()
-        .map(|a| a.iter().filter_map(|v| v.as_str().map(str::to_string)).collect())
+        .map(|a| {
+            a.iter()
+                .filter_map(|v| v.as_str().map(str::to_string))
+                .collect()
+        })
         .unwrap_or_default();
-    let mut lines: Vec<Vec<String>> = vec![std::iter::once("metric".to_string()).chain(labels.iter().cloned()).collect()];
+    let mut lines: Vec<Vec<String>> = vec![
+        std::iter::once("metric".to_string())
+            .chain(labels.iter().cloned())
+            .collect(),
+    ];
     lines.push(
         std::iter::once("outcome".to_string())
-            .chain(labels.iter().map(|l| table["outcomes"][l].as_str().unwrap_or("?").to_string()))
+            .chain(
+                labels
+                    .iter()
+                    .map(|l| table["outcomes"][l].as_str().unwrap_or("?").to_string()),
+            )
             .collect(),
     );
     for row in table["rows"].as_array().into_iter().flatten() {
@@ -204,11 +233,21 @@ pub fn render_table(table: &Value) -> String {
         lines.push(line);
     }
     let widths: Vec<usize> = (0..=labels.len())
-        .map(|c| lines.iter().map(|l| l[c].chars().count()).max().unwrap_or(0))
+        .map(|c| {
+            lines
+                .iter()
+                .map(|l| l[c].chars().count())
+                .max()
+                .unwrap_or(0)
+        })
         .collect();
     let mut s = String::new();
     for line in &lines {
-        let cells: Vec<String> = line.iter().zip(&widths).map(|(cell, w)| format!("{cell:<w$}")).collect();
+        let cells: Vec<String> = line
+            .iter()
+            .zip(&widths)
+            .map(|(cell, w)| format!("{cell:<w$}"))
+            .collect();
         s.push_str(cells.join("  ").trim_end());
         s.push('\n');
     }
@@ -219,25 +258,39 @@ pub fn render_table(table: &Value) -> String {
 /// `quadsim compare`.
 pub fn cmd_compare(args: &CompareArgs) -> Result<(), CliError> {
     if !(2..=8).contains(&args.controllers.len()) {
-        return Err(CliError::Usage("--controllers: give 2 to 8 controllers".into()));
+        return Err(CliError::Usage(
+            "--controllers: give 2 to 8 controllers".into(),
+        ));
     }
     let (file, _) = load(&args.file)?;
-    let files = comparison_files(&file, &args.controllers).map_err(|p| CliError::Usage(describe(&args.file, &p)))?;
+    let files = comparison_files(&file, &args.controllers)
+        .map_err(|p| CliError::Usage(describe(&args.file, &p)))?;
     let mut report = progress(format!("{} ({})", file.name, args.controllers.join(" vs ")));
     let _ = report(0.0);
-    let results = run_comparison(&files, &ResourceLimits::default()).map_err(|p| CliError::Usage(describe(&args.file, &p)))?;
+    let results = run_comparison(&files, &ResourceLimits::default())
+        .map_err(|p| CliError::Usage(describe(&args.file, &p)))?;
     let _ = report(1.0);
     // Labels are unique even when a kind is listed twice.
     let labels: Vec<String> = args
         .controllers
         .iter()
         .enumerate()
-        .map(|(i, k)| if args.controllers[..i].contains(k) { format!("{k}#{}", i + 1) } else { k.clone() })
+        .map(|(i, k)| {
+            if args.controllers[..i].contains(k) {
+                format!("{k}#{}", i + 1)
+            } else {
+                k.clone()
+            }
+        })
         .collect();
-    let summaries: Vec<Value> = results.iter().map(|r| summary_json(&r.meta, &r.summary)).collect();
+    let summaries: Vec<Value> = results
+        .iter()
+        .map(|r| summary_json(&r.meta, &r.summary))
+        .collect();
     let table = comparison_table(&labels, &summaries);
     if args.json {
-        let doc = serde_json::json!({ "scenario": file.name, "table": table, "summaries": summaries });
+        let doc =
+            serde_json::json!({ "scenario": file.name, "table": table, "summaries": summaries });
         out(&serde_json::to_string_pretty(&doc).unwrap_or_default())
     } else {
         out(&format!("{}\n{}", file.name, render_table(&table)))

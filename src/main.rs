@@ -12,7 +12,10 @@ fn main() -> anyhow::Result<()> {
         Command::Validate(a) => cmd_validate(a),
     };
     if let Err(e) = result {
-        #[allow(clippy::print_stderr, reason = "the CLI reports its one error on stderr")]
+        #[allow(
+            clippy::print_stderr,
+            reason = "the CLI reports its one error on stderr"
+        )]
         {
             eprintln!("quadsim: {e}");
         }

@@ -101,7 +101,10 @@ pub const COMPARED_METRICS: &[(&str, Better)] = &[
 /// The scenario files of a comparison: one per controller kind, same everything else.
 /// Gains come from the file when its controller is of that kind, else the documented
 /// defaults (the report's: hierarchical 60/8/60/10, geometric 100/8/(20,20,3.5)/(5,6.5,2.5)).
-pub fn comparison_files(file: &ScenarioFile, kinds: &[String]) -> Result<Vec<ScenarioFile>, ScenarioProblems> {
+pub fn comparison_files(
+    file: &ScenarioFile,
+    kinds: &[String],
+) -> Result<Vec<ScenarioFile>, ScenarioProblems> {
     let mut out = Vec::new();
     for (i, kind) in kinds.iter().enumerate() {
         let controller = if file.controller.kind() == kind {
@@ -110,7 +113,9 @@ pub fn comparison_files(file: &ScenarioFile, kinds: &[String]) -> Result<Vec<Sce
             ControllerFile::default_for(kind).ok_or_else(|| ScenarioProblems {
                 problems: vec![quadsim_core::Problem {
                     path: format!("controllers[{i}]"),
-                    message: format!("unknown controller `{kind}`; expected hierarchical or geometric"),
+                    message: format!(
+                        "unknown controller `{kind}`; expected hierarchical or geometric"
+                    ),
                 }],
             })?
         };
@@ -121,8 +126,14 @@ pub fn comparison_files(file: &ScenarioFile, kinds: &[String]) -> Result<Vec<Sce
 
 /// Validates and runs each file on its own thread (the runs are independent and
 /// deterministic, so the order of completion does not matter).
-pub fn run_comparison(files: &[ScenarioFile], limits: &ResourceLimits) -> Result<Vec<RunResult>, ScenarioProblems> {
-    let scenarios: Vec<Scenario> = files.iter().map(|f| f.to_scenario(limits)).collect::<Result<_, _>>()?;
+pub fn run_comparison(
+    files: &[ScenarioFile],
+    limits: &ResourceLimits,
+) -> Result<Vec<RunResult>, ScenarioProblems> {
+    let scenarios: Vec<Scenario> = files
+        .iter()
+        .map(|f| f.to_scenario(limits))
+        .collect::<Result<_, _>>()?;
     let results = std::thread::scope(|scope| {
         let handles: Vec<_> = files
             .iter()
@@ -154,7 +165,7 @@ pub fn comparison_table(labels: &[String], summaries: &[Value]) -> Value {
                         pick.max_by(|a, b| a.1.total_cmp(&b.1))
                     };
                     // No winner when all are equal.
-                    best.filter(|(_, x)| numeric.iter().flatten().any(|y| y != x))
+                    best.filter(|(_, x)| numeric.iter().flatten().any(|y| y.to_bits() != x.to_bits()))
                         .map(|(i, _)| labels[i].clone())
                 }
             };

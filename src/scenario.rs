@@ -14,8 +14,9 @@ use quadsim_core::control::{GeometricGains, HierarchicalGains};
 use quadsim_core::plan::{EscapeStrategy, ForceUse, PotentialFieldParams, StuckDetection, YawMode};
 use quadsim_core::vehicle::ActuatorLimits;
 use quadsim_core::{
-    ControllerSpec, InitialSpec, Integrator, Mat3, ObstacleSpec, PlannerSpec, Problem, ResourceLimits, RestToRestSpec,
-    Scenario, ScenarioSpec, ShapeSpec, SimulationSpec, Vec3, VehicleSpec,
+    ControllerSpec, InitialSpec, Integrator, Mat3, ObstacleSpec, PlannerSpec, Problem,
+    ResourceLimits, RestToRestSpec, Scenario, ScenarioSpec, ShapeSpec, SimulationSpec, Vec3,
+    VehicleSpec,
 };
 
 /// A whole scenario file.
@@ -63,7 +64,10 @@ impl TryFrom<Value> for Gain3 {
     fn try_from(v: Value) -> Result<Gain3, String> {
         const RULE: &str = "expected a number or an array of 3 numbers";
         match &v {
-            Value::Number(n) => n.as_f64().map(|x| Gain3([x; 3])).ok_or_else(|| RULE.to_string()),
+            Value::Number(n) => n
+                .as_f64()
+                .map(|x| Gain3([x; 3]))
+                .ok_or_else(|| RULE.to_string()),
             Value::Array(a) if a.len() == 3 => {
                 let mut out = [0.0; 3];
                 for (i, x) in a.iter().enumerate() {
@@ -91,17 +95,25 @@ impl TryFrom<Value> for Inertia {
     type Error = String;
     fn try_from(v: Value) -> Result<Inertia, String> {
         const RULE: &str = "expected [Ixx, Iyy, Izz] or a 3x3 array of numbers";
-        let Value::Array(rows) = &v else { return Err(RULE.into()) };
+        let Value::Array(rows) = &v else {
+            return Err(RULE.into());
+        };
         if rows.len() != 3 {
             return Err(RULE.into());
         }
         if rows.iter().all(Value::is_number) {
             let d: Vec<f64> = rows.iter().filter_map(Value::as_f64).collect();
-            return Ok(Inertia([[d[0], 0.0, 0.0], [0.0, d[1], 0.0], [0.0, 0.0, d[2]]]));
+            return Ok(Inertia([
+                [d[0], 0.0, 0.0],
+                [0.0, d[1], 0.0],
+                [0.0, 0.0, d[2]],
+            ]));
         }
         let mut m = [[0.0; 3]; 3];
         for (i, row) in rows.iter().enumerate() {
-            let Value::Array(r) = row else { return Err(RULE.into()) };
+            let Value::Array(r) = row else {
+                return Err(RULE.into());
+            };
             if r.len() != 3 {
                 return Err(RULE.into());
             }
@@ -204,24 +216,29 @@ pub struct InitialFile {
 
 /// `planner`: `{"type": "poly7", ...}` or `{"type": "apf", ...}`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+#[serde(tag = "type", rename_all = "snake_case")]
 pub enum PlannerFile {
     /// Rest-to-rest 7th-order polynomial.
-    Poly7 {
-        /// m (required).
-        goal_m: [f64; 3],
-        /// rad. Default: the initial yaw.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        goal_yaw_rad: Option<f64>,
-        /// Duration of the motion, s. Default 20.
-        #[serde(default = "default_arrival")]
-        arrival_time_s: f64,
-        /// When the motion starts, s. Default 0.
-        #[serde(default)]
-        start_time_s: f64,
-    },
+    Poly7(Poly7File),
     /// Artificial potential field.
     Apf(Box<ApfFile>),
+}
+
+/// The rest-to-rest planner's fields.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Poly7File {
+    /// m (required).
+    pub goal_m: [f64; 3],
+    /// rad. Default: the initial yaw.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub goal_yaw_rad: Option<f64>,
+    /// Duration of the motion, s. Default 20.
+    #[serde(default = "default_arrival")]
+    pub arrival_time_s: f64,
+    /// When the motion starts, s. Default 0.
+    #[serde(default)]
+    pub start_time_s: f64,
 }
 
 fn default_arrival() -> f64 {
@@ -300,20 +317,30 @@ pub enum ForceUseFile {
 
 /// `planner.yaw`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "mode", rename_all = "snake_case", deny_unknown_fields)]
+#[serde(tag = "mode", rename_all = "snake_case")]
 pub enum YawFile {
-    /// A constant heading; default the initial yaw.
-    Constant {
-        /// rad.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        yaw_rad: Option<f64>,
-    },
+    /// A constant heading.
+    Constant(ConstantYawFile),
     /// Along the planned velocity.
-    AlongVelocity {
-        /// Below this speed the heading is held, m/s. Default 0.1.
-        #[serde(default = "d_min_speed")]
-        min_speed_m_s: f64,
-    },
+    AlongVelocity(AlongVelocityYawFile),
+}
+
+/// `{"mode": "constant"}`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConstantYawFile {
+    /// rad. Default: the initial yaw.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub yaw_rad: Option<f64>,
+}
+
+/// `{"mode": "along_velocity"}`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AlongVelocityYawFile {
+    /// Below this speed the heading is held, m/s. Default 0.1.
+    #[serde(default = "d_min_speed")]
+    pub min_speed_m_s: f64,
 }
 
 fn d_min_speed() -> f64 {
@@ -322,7 +349,7 @@ fn d_min_speed() -> f64 {
 
 impl Default for YawFile {
     fn default() -> YawFile {
-        YawFile::Constant { yaw_rad: None }
+        YawFile::Constant(ConstantYawFile { yaw_rad: None })
     }
 }
 
@@ -370,32 +397,42 @@ impl Default for StuckFile {
 
 /// `planner.escape`.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "strategy", rename_all = "snake_case", deny_unknown_fields)]
+#[serde(tag = "strategy", rename_all = "snake_case")]
 pub enum EscapeFile {
     /// End the run `stuck`.
     #[default]
     None,
     /// Field off, walk in a seeded random collision-free horizontal direction.
-    RandomWalk {
-        /// s. Default 3.
-        #[serde(default = "d_walk_duration")]
-        duration_s: f64,
-        /// m/s. Default 1.
-        #[serde(default = "d_walk_speed")]
-        speed_m_s: f64,
-        /// Default 5.
-        #[serde(default = "d_attempts")]
-        max_attempts: u32,
-    },
+    RandomWalk(RandomWalkFile),
     /// Circulate round the obstacle (repulsion turned 90° about the vertical).
-    Tangential {
-        /// Tangential/repulsive ratio. Default 1.
-        #[serde(default = "d_gain")]
-        gain: f64,
-        /// Default 5.
-        #[serde(default = "d_attempts")]
-        max_attempts: u32,
-    },
+    Tangential(TangentialFile),
+}
+
+/// `{"strategy": "random_walk"}`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RandomWalkFile {
+    /// s. Default 3.
+    #[serde(default = "d_walk_duration")]
+    pub duration_s: f64,
+    /// m/s. Default 1.
+    #[serde(default = "d_walk_speed")]
+    pub speed_m_s: f64,
+    /// Default 5.
+    #[serde(default = "d_attempts")]
+    pub max_attempts: u32,
+}
+
+/// `{"strategy": "tangential"}`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TangentialFile {
+    /// Tangential/repulsive ratio. Default 1.
+    #[serde(default = "d_gain")]
+    pub gain: f64,
+    /// Default 5.
+    #[serde(default = "d_attempts")]
+    pub max_attempts: u32,
 }
 
 fn d_walk_duration() -> f64 {
@@ -411,134 +448,168 @@ fn d_gain() -> f64 {
     1.0
 }
 
-/// One obstacle, tagged by `type`. Every variant may also carry `k_repulsive` and
-/// `influence_m` (per-obstacle APF parameters; default the planner's).
+/// One obstacle, tagged by `type`. Every kind may also carry `k_repulsive` and
+/// `influence_m` (per-obstacle APF parameters, report §4's k_r,i and η0,i; default the
+/// planner's).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+#[serde(tag = "type", rename_all = "snake_case")]
 pub enum ObstacleFile {
     /// Vertical cylinder standing on the ground (occupies −height ≤ z ≤ 0).
-    Cylinder {
+    Cylinder(CylinderObstacle),
+    /// Sphere.
+    Sphere(SphereObstacle),
+    /// Axis-aligned box.
+    Box(BoxObstacle),
+    /// Explicit points (a cloud): η is the distance to the nearest one.
+    Points(PointsObstacle),
+    /// A cylinder, sphere or box sampled into points `spacing_m` apart (the report's
+    /// "points generation").
+    Sampled(SampledObstacle),
+}
+
+macro_rules! obstacle_struct {
+    ($(#[$doc:meta])* $name:ident { $($(#[$fdoc:meta])* $field:ident : $ty:ty),* $(,)? }) => {
+        $(#[$doc])*
+        #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+        #[serde(deny_unknown_fields)]
+        pub struct $name {
+            $($(#[$fdoc])* pub $field: $ty,)*
+            /// Per-obstacle k_r; default the planner's.
+            #[serde(default, skip_serializing_if = "Option::is_none")]
+            pub k_repulsive: Option<f64>,
+            /// Per-obstacle η0, m; default the planner's.
+            #[serde(default, skip_serializing_if = "Option::is_none")]
+            pub influence_m: Option<f64>,
+        }
+    };
+}
+
+obstacle_struct!(
+    /// `{"type": "cylinder"}`.
+    CylinderObstacle {
         /// Axis (x, y), m.
         center_xy_m: [f64; 2],
         /// m.
         radius_m: f64,
-        /// m.
+        /// Height above the ground, m.
         height_m: f64,
-        /// Per-obstacle k_r.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        k_repulsive: Option<f64>,
-        /// Per-obstacle η0, m.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        influence_m: Option<f64>,
-    },
-    /// Sphere.
-    Sphere {
+    }
+);
+obstacle_struct!(
+    /// `{"type": "sphere"}`.
+    SphereObstacle {
         /// m.
         center_m: [f64; 3],
         /// m.
         radius_m: f64,
-        /// Per-obstacle k_r.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        k_repulsive: Option<f64>,
-        /// Per-obstacle η0, m.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        influence_m: Option<f64>,
-    },
-    /// Axis-aligned box.
-    Box {
-        /// m.
+    }
+);
+obstacle_struct!(
+    /// `{"type": "box"}`.
+    BoxObstacle {
+        /// Smallest corner, m.
         min_m: [f64; 3],
-        /// m.
+        /// Largest corner, m.
         max_m: [f64; 3],
-        /// Per-obstacle k_r.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        k_repulsive: Option<f64>,
-        /// Per-obstacle η0, m.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        influence_m: Option<f64>,
-    },
-    /// Explicit points (a cloud): η is the distance to the nearest one.
-    Points {
+    }
+);
+obstacle_struct!(
+    /// `{"type": "points"}`.
+    PointsObstacle {
         /// m.
         points_m: Vec<[f64; 3]>,
-        /// Per-obstacle k_r.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        k_repulsive: Option<f64>,
-        /// Per-obstacle η0, m.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        influence_m: Option<f64>,
-    },
-    /// A cylinder, sphere or box sampled into points `spacing_m` apart (the report's
-    /// "points generation").
-    Sampled {
+    }
+);
+obstacle_struct!(
+    /// `{"type": "sampled"}`.
+    SampledObstacle {
         /// The shape sampled.
         shape: BasicShapeFile,
         /// m.
         spacing_m: f64,
-        /// Per-obstacle k_r.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        k_repulsive: Option<f64>,
-        /// Per-obstacle η0, m.
-        #[serde(default, skip_serializing_if = "Option::is_none")]
-        influence_m: Option<f64>,
-    },
-}
+    }
+);
 
 /// A shape that can be sampled into points.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+#[serde(tag = "type", rename_all = "snake_case")]
 pub enum BasicShapeFile {
-    /// See [`ObstacleFile::Cylinder`].
-    Cylinder {
-        /// m.
-        center_xy_m: [f64; 2],
-        /// m.
-        radius_m: f64,
-        /// m.
-        height_m: f64,
-    },
-    /// See [`ObstacleFile::Sphere`].
-    Sphere {
-        /// m.
-        center_m: [f64; 3],
-        /// m.
-        radius_m: f64,
-    },
-    /// See [`ObstacleFile::Box`].
-    Box {
-        /// m.
-        min_m: [f64; 3],
-        /// m.
-        max_m: [f64; 3],
-    },
+    /// Vertical cylinder on the ground.
+    Cylinder(CylinderShape),
+    /// Sphere.
+    Sphere(SphereShape),
+    /// Axis-aligned box.
+    Box(BoxShape),
+}
+
+/// A cylinder's geometry.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CylinderShape {
+    /// Axis (x, y), m.
+    pub center_xy_m: [f64; 2],
+    /// m.
+    pub radius_m: f64,
+    /// m.
+    pub height_m: f64,
+}
+
+/// A sphere's geometry.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SphereShape {
+    /// m.
+    pub center_m: [f64; 3],
+    /// m.
+    pub radius_m: f64,
+}
+
+/// A box's geometry.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxShape {
+    /// m.
+    pub min_m: [f64; 3],
+    /// m.
+    pub max_m: [f64; 3],
 }
 
 /// `controller`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
+#[serde(tag = "type", rename_all = "snake_case")]
 pub enum ControllerFile {
     /// Report §2 (RPY, feedback-linearised inner loop).
-    Hierarchical {
-        /// K_p, 1/s².
-        kp: Gain3,
-        /// K_v, 1/s.
-        kv: Gain3,
-        /// K_ηp, 1/s².
-        k_eta_p: Gain3,
-        /// K_ηv, 1/s.
-        k_eta_v: Gain3,
-    },
+    Hierarchical(HierarchicalFile),
     /// Lee, Leok & McClamroch 2010.
-    Geometric {
-        /// k_x, N/m.
-        kp: Gain3,
-        /// k_v, N·s/m.
-        kv: Gain3,
-        /// k_R, N·m/rad.
-        kr: Gain3,
-        /// k_Ω, N·m·s/rad.
-        kw: Gain3,
-    },
+    Geometric(GeometricFile),
+}
+
+/// Hierarchical gains (all required; a number means the same on every axis).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HierarchicalFile {
+    /// K_p, 1/s².
+    pub kp: Gain3,
+    /// K_v, 1/s.
+    pub kv: Gain3,
+    /// K_ηp, 1/s².
+    pub k_eta_p: Gain3,
+    /// K_ηv, 1/s.
+    pub k_eta_v: Gain3,
+}
+
+/// Geometric gains (all required).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GeometricFile {
+    /// k_x, N/m.
+    pub kp: Gain3,
+    /// k_v, N·s/m.
+    pub kv: Gain3,
+    /// k_R, N·m/rad.
+    pub kr: Gain3,
+    /// k_Ω, N·m·s/rad.
+    pub kw: Gain3,
 }
 
 /// The documented default controller.
@@ -551,34 +622,38 @@ impl ControllerFile {
     pub fn from_core(c: &ControllerSpec) -> ControllerFile {
         let g = |v: &Vec3| Gain3([v.x, v.y, v.z]);
         match c {
-            ControllerSpec::Hierarchical(h) => ControllerFile::Hierarchical {
+            ControllerSpec::Hierarchical(h) => ControllerFile::Hierarchical(HierarchicalFile {
                 kp: g(&h.kp),
                 kv: g(&h.kv),
                 k_eta_p: g(&h.k_eta_p),
                 k_eta_v: g(&h.k_eta_v),
-            },
-            ControllerSpec::Geometric(h) => ControllerFile::Geometric {
+            }),
+            ControllerSpec::Geometric(h) => ControllerFile::Geometric(GeometricFile {
                 kp: g(&h.kp),
                 kv: g(&h.kv),
                 kr: g(&h.kr),
                 kw: g(&h.kw),
-            },
+            }),
         }
     }
 
     /// `hierarchical` or `geometric`.
     pub fn kind(&self) -> &'static str {
         match self {
-            ControllerFile::Hierarchical { .. } => "hierarchical",
-            ControllerFile::Geometric { .. } => "geometric",
+            ControllerFile::Hierarchical(_) => "hierarchical",
+            ControllerFile::Geometric(_) => "geometric",
         }
     }
 
     /// The documented default gains of a controller kind, by name.
     pub fn default_for(kind: &str) -> Option<ControllerFile> {
         match kind {
-            "hierarchical" => Some(ControllerFile::from_core(&ControllerSpec::default_hierarchical())),
-            "geometric" => Some(ControllerFile::from_core(&ControllerSpec::default_geometric())),
+            "hierarchical" => Some(ControllerFile::from_core(
+                &ControllerSpec::default_hierarchical(),
+            )),
+            "geometric" => Some(ControllerFile::from_core(
+                &ControllerSpec::default_geometric(),
+            )),
             _ => None,
         }
     }
@@ -694,23 +769,109 @@ pub fn json_pointer(path: &str) -> String {
 /// its path.
 pub fn parse_file(bytes: &[u8]) -> Result<ScenarioFile, ScenarioProblems> {
     let de = &mut serde_json::Deserializer::from_slice(bytes);
-    let file: ScenarioFile = serde_path_to_error::deserialize(de).map_err(|e| {
-        let path = e.path().to_string();
-        let inner = e.into_inner();
-        let message = inner.to_string();
-        // serde_json appends " at line L column C"; keep it for syntax errors only.
-        let message = if inner.is_syntax() || inner.is_eof() {
-            message
-        } else {
-            message.split(" at line ").next().unwrap_or(&message).to_string()
-        };
-        ScenarioProblems::one(if path == "." { String::new() } else { path }, message)
-    })?;
-    Ok(file)
+    let result: Result<ScenarioFile, _> = serde_path_to_error::deserialize(de);
+    let e = match result {
+        Ok(file) => return Ok(file),
+        Err(e) => e,
+    };
+    let path = e.path().to_string();
+    let inner = e.into_inner();
+    if inner.is_syntax() || inner.is_eof() || inner.is_io() {
+        return Err(ScenarioProblems::one("", inner.to_string()));
+    }
+    let message = strip_position(&inner.to_string());
+    let path = if path == "." { String::new() } else { path };
+    // The document is valid JSON: find the exact field inside tagged sections.
+    let (path, message) = match serde_json::from_slice::<Value>(bytes) {
+        Ok(root) => refine(&root, path, message),
+        Err(_) => (path, message),
+    };
+    Err(ScenarioProblems::one(path, message))
+}
+
+/// serde_json appends " at line L column C"; the JSON path says more.
+fn strip_position(message: &str) -> String {
+    message
+        .split(" at line ")
+        .next()
+        .unwrap_or(message)
+        .to_string()
+}
+
+fn lookup<'a>(root: &'a Value, path: &str) -> Option<&'a Value> {
+    let pointer = json_pointer(path);
+    root.pointer(&pointer)
+}
+
+/// Deserializes `v` as `T`; on failure, the path inside `v` and the message.
+fn inner_error<T: serde::de::DeserializeOwned>(v: Value) -> Option<(String, String)> {
+    match serde_path_to_error::deserialize::<_, T>(v) {
+        Ok(_) => None,
+        Err(e) => {
+            let p = e.path().to_string();
+            Some((
+                if p == "." { String::new() } else { p },
+                strip_position(&e.into_inner().to_string()),
+            ))
+        }
+    }
+}
+
+/// serde buffers internally tagged enums, so an error inside one reports only the enum's
+/// path. Re-deserialize that node as the variant its tag names to find the field, and
+/// repeat for tagged sections nested inside.
+fn refine(root: &Value, path: String, message: String) -> (String, String) {
+    let Some(Value::Object(node)) = lookup(root, &path) else {
+        return (path, message);
+    };
+    let last = path.rsplit('.').next().unwrap_or("");
+    let is_obstacle = last.starts_with("obstacles[") && last.ends_with(']');
+    let tag_key = match last {
+        "planner" | "controller" | "shape" => "type",
+        "yaw" => "mode",
+        "escape" => "strategy",
+        _ if is_obstacle => "type",
+        _ => return (path, message),
+    };
+    let Some(tag) = node.get(tag_key).and_then(Value::as_str) else {
+        return (path, message);
+    };
+    let mut body = node.clone();
+    body.remove(tag_key);
+    let body = Value::Object(body);
+    let found = match (last, tag) {
+        ("planner", "poly7") => inner_error::<Poly7File>(body),
+        ("planner", "apf") => inner_error::<ApfFile>(body),
+        ("controller", "hierarchical") => inner_error::<HierarchicalFile>(body),
+        ("controller", "geometric") => inner_error::<GeometricFile>(body),
+        ("yaw", "constant") => inner_error::<ConstantYawFile>(body),
+        ("yaw", "along_velocity") => inner_error::<AlongVelocityYawFile>(body),
+        ("escape", "random_walk") => inner_error::<RandomWalkFile>(body),
+        ("escape", "tangential") => inner_error::<TangentialFile>(body),
+        ("shape", "cylinder") => inner_error::<CylinderShape>(body),
+        ("shape", "sphere") => inner_error::<SphereShape>(body),
+        ("shape", "box") => inner_error::<BoxShape>(body),
+        (_, "cylinder") if is_obstacle => inner_error::<CylinderObstacle>(body),
+        (_, "sphere") if is_obstacle => inner_error::<SphereObstacle>(body),
+        (_, "box") if is_obstacle => inner_error::<BoxObstacle>(body),
+        (_, "points") if is_obstacle => inner_error::<PointsObstacle>(body),
+        (_, "sampled") if is_obstacle => inner_error::<SampledObstacle>(body),
+        _ => None,
+    };
+    match found {
+        Some((inner_path, inner_message)) if !inner_path.is_empty() => {
+            refine(root, format!("{path}.{inner_path}"), inner_message)
+        }
+        Some((_, inner_message)) => (path, inner_message),
+        None => (path, message),
+    }
 }
 
 /// Parses and validates: JSON bytes to a runnable [`Scenario`].
-pub fn parse(bytes: &[u8], limits: &ResourceLimits) -> Result<(ScenarioFile, Scenario), ScenarioProblems> {
+pub fn parse(
+    bytes: &[u8],
+    limits: &ResourceLimits,
+) -> Result<(ScenarioFile, Scenario), ScenarioProblems> {
     let file = parse_file(bytes)?;
     let scenario = file.to_scenario(limits)?;
     Ok((file, scenario))
@@ -723,22 +884,18 @@ fn v3(a: &[f64; 3]) -> Vec3 {
 impl BasicShapeFile {
     fn to_core(&self) -> ShapeSpec {
         match self {
-            BasicShapeFile::Cylinder {
-                center_xy_m,
-                radius_m,
-                height_m,
-            } => ShapeSpec::Cylinder {
-                center_xy_m: *center_xy_m,
-                radius_m: *radius_m,
-                height_m: *height_m,
+            BasicShapeFile::Cylinder(c) => ShapeSpec::Cylinder {
+                center_xy_m: c.center_xy_m,
+                radius_m: c.radius_m,
+                height_m: c.height_m,
             },
-            BasicShapeFile::Sphere { center_m, radius_m } => ShapeSpec::Sphere {
-                center_m: v3(center_m),
-                radius_m: *radius_m,
+            BasicShapeFile::Sphere(c) => ShapeSpec::Sphere {
+                center_m: v3(&c.center_m),
+                radius_m: c.radius_m,
             },
-            BasicShapeFile::Box { min_m, max_m } => ShapeSpec::Box {
-                min_m: v3(min_m),
-                max_m: v3(max_m),
+            BasicShapeFile::Box(c) => ShapeSpec::Box {
+                min_m: v3(&c.min_m),
+                max_m: v3(&c.max_m),
             },
         }
     }
@@ -747,73 +904,49 @@ impl BasicShapeFile {
 impl ObstacleFile {
     fn to_core(&self) -> ObstacleSpec {
         let (shape, k_repulsive, influence_m) = match self {
-            ObstacleFile::Cylinder {
-                center_xy_m,
-                radius_m,
-                height_m,
-                k_repulsive,
-                influence_m,
-            } => (
-                BasicShapeFile::Cylinder {
-                    center_xy_m: *center_xy_m,
-                    radius_m: *radius_m,
-                    height_m: *height_m,
-                }
-                .to_core(),
-                k_repulsive,
-                influence_m,
-            ),
-            ObstacleFile::Sphere {
-                center_m,
-                radius_m,
-                k_repulsive,
-                influence_m,
-            } => (
-                BasicShapeFile::Sphere {
-                    center_m: *center_m,
-                    radius_m: *radius_m,
-                }
-                .to_core(),
-                k_repulsive,
-                influence_m,
-            ),
-            ObstacleFile::Box {
-                min_m,
-                max_m,
-                k_repulsive,
-                influence_m,
-            } => (
-                BasicShapeFile::Box {
-                    min_m: *min_m,
-                    max_m: *max_m,
-                }
-                .to_core(),
-                k_repulsive,
-                influence_m,
-            ),
-            ObstacleFile::Points {
-                points_m,
-                k_repulsive,
-                influence_m,
-            } => (ShapeSpec::Points(points_m.iter().map(v3).collect()), k_repulsive, influence_m),
-            ObstacleFile::Sampled {
-                shape,
-                spacing_m,
-                k_repulsive,
-                influence_m,
-            } => (
-                ShapeSpec::Sampled {
-                    shape: Box::new(shape.to_core()),
-                    spacing_m: *spacing_m,
+            ObstacleFile::Cylinder(o) => (
+                ShapeSpec::Cylinder {
+                    center_xy_m: o.center_xy_m,
+                    radius_m: o.radius_m,
+                    height_m: o.height_m,
                 },
-                k_repulsive,
-                influence_m,
+                o.k_repulsive,
+                o.influence_m,
+            ),
+            ObstacleFile::Sphere(o) => (
+                ShapeSpec::Sphere {
+                    center_m: v3(&o.center_m),
+                    radius_m: o.radius_m,
+                },
+                o.k_repulsive,
+                o.influence_m,
+            ),
+            ObstacleFile::Box(o) => (
+                ShapeSpec::Box {
+                    min_m: v3(&o.min_m),
+                    max_m: v3(&o.max_m),
+                },
+                o.k_repulsive,
+                o.influence_m,
+            ),
+            ObstacleFile::Points(o) => (
+                ShapeSpec::Points(o.points_m.iter().map(v3).collect()),
+                o.k_repulsive,
+                o.influence_m,
+            ),
+            ObstacleFile::Sampled(o) => (
+                ShapeSpec::Sampled {
+                    shape: Box::new(o.shape.to_core()),
+                    spacing_m: o.spacing_m,
+                },
+                o.k_repulsive,
+                o.influence_m,
             ),
         };
         ObstacleSpec {
             shape,
-            k_repulsive: *k_repulsive,
-            influence_m: *influence_m,
+            k_repulsive,
+            influence_m,
         }
     }
 }
@@ -822,17 +955,17 @@ impl ControllerFile {
     /// The core form.
     pub fn to_core(&self) -> ControllerSpec {
         match self {
-            ControllerFile::Hierarchical { kp, kv, k_eta_p, k_eta_v } => ControllerSpec::Hierarchical(HierarchicalGains {
-                kp: v3(&kp.0),
-                kv: v3(&kv.0),
-                k_eta_p: v3(&k_eta_p.0),
-                k_eta_v: v3(&k_eta_v.0),
+            ControllerFile::Hierarchical(h) => ControllerSpec::Hierarchical(HierarchicalGains {
+                kp: v3(&h.kp.0),
+                kv: v3(&h.kv.0),
+                k_eta_p: v3(&h.k_eta_p.0),
+                k_eta_v: v3(&h.k_eta_v.0),
             }),
-            ControllerFile::Geometric { kp, kv, kr, kw } => ControllerSpec::Geometric(GeometricGains {
-                kp: v3(&kp.0),
-                kv: v3(&kv.0),
-                kr: v3(&kr.0),
-                kw: v3(&kw.0),
+            ControllerFile::Geometric(g) => ControllerSpec::Geometric(GeometricGains {
+                kp: v3(&g.kp.0),
+                kv: v3(&g.kv.0),
+                kr: v3(&g.kr.0),
+                kw: v3(&g.kw.0),
             }),
         }
     }
@@ -845,16 +978,11 @@ impl ScenarioFile {
         let v = &self.vehicle;
         let initial_yaw = self.initial.euler_rad[2];
         let planner = match &self.planner {
-            PlannerFile::Poly7 {
-                goal_m,
-                goal_yaw_rad,
-                arrival_time_s,
-                start_time_s,
-            } => PlannerSpec::RestToRest(RestToRestSpec {
-                goal_m: v3(goal_m),
-                goal_yaw_rad: goal_yaw_rad.unwrap_or(initial_yaw),
-                arrival_time_s: *arrival_time_s,
-                start_time_s: *start_time_s,
+            PlannerFile::Poly7(p) => PlannerSpec::RestToRest(RestToRestSpec {
+                goal_m: v3(&p.goal_m),
+                goal_yaw_rad: p.goal_yaw_rad.unwrap_or(initial_yaw),
+                arrival_time_s: p.arrival_time_s,
+                start_time_s: p.start_time_s,
             }),
             PlannerFile::Apf(a) => PlannerSpec::PotentialField(PotentialFieldParams {
                 goal_m: v3(&a.goal_m),
@@ -869,9 +997,11 @@ impl ScenarioFile {
                     },
                 },
                 filter_time_constant_s: a.filter_time_constant_s,
-                yaw: match a.yaw {
-                    YawFile::Constant { yaw_rad } => YawMode::Constant(yaw_rad.unwrap_or(initial_yaw)),
-                    YawFile::AlongVelocity { min_speed_m_s } => YawMode::AlongVelocity { min_speed_m_s },
+                yaw: match &a.yaw {
+                    YawFile::Constant(y) => YawMode::Constant(y.yaw_rad.unwrap_or(initial_yaw)),
+                    YawFile::AlongVelocity(y) => YawMode::AlongVelocity {
+                        min_speed_m_s: y.min_speed_m_s,
+                    },
                 },
                 stuck: StuckDetection {
                     dwell_s: a.stuck.dwell_s,
@@ -879,19 +1009,18 @@ impl ScenarioFile {
                     progress_threshold_m: a.stuck.progress_threshold_m,
                     min_goal_distance_m: a.stuck.min_goal_distance_m,
                 },
-                escape: match a.escape {
+                escape: match &a.escape {
                     EscapeFile::None => EscapeStrategy::None,
-                    EscapeFile::RandomWalk {
-                        duration_s,
-                        speed_m_s,
-                        max_attempts,
-                    } => EscapeStrategy::RandomWalk {
-                        duration_s,
-                        speed_m_s,
-                        max_attempts,
+                    EscapeFile::RandomWalk(w) => EscapeStrategy::RandomWalk {
+                        duration_s: w.duration_s,
+                        speed_m_s: w.speed_m_s,
+                        max_attempts: w.max_attempts,
                         seed: self.simulation.seed,
                     },
-                    EscapeFile::Tangential { gain, max_attempts } => EscapeStrategy::Tangential { gain, max_attempts },
+                    EscapeFile::Tangential(t) => EscapeStrategy::Tangential {
+                        gain: t.gain,
+                        max_attempts: t.max_attempts,
+                    },
                 },
             }),
         };
@@ -936,7 +1065,9 @@ impl ScenarioFile {
 
     /// Validates into a runnable scenario.
     pub fn to_scenario(&self, limits: &ResourceLimits) -> Result<Scenario, ScenarioProblems> {
-        Scenario::new(self.to_spec(), limits).map_err(|e| ScenarioProblems { problems: e.problems })
+        Scenario::new(self.to_spec(), limits).map_err(|e| ScenarioProblems {
+            problems: e.problems,
+        })
     }
 
     /// The same scenario with another controller.

@@ -148,17 +148,17 @@ impl<T: Real> V3<T> {
     }
     /// Componentwise sum.
     #[inline]
-    pub fn add(self, o: V3<T>) -> V3<T> {
+    pub fn plus(self, o: V3<T>) -> V3<T> {
         V3(self.0 + o.0, self.1 + o.1, self.2 + o.2)
     }
     /// Componentwise difference.
     #[inline]
-    pub fn sub(self, o: V3<T>) -> V3<T> {
+    pub fn minus(self, o: V3<T>) -> V3<T> {
         V3(self.0 - o.0, self.1 - o.1, self.2 - o.2)
     }
     /// Product with a scalar.
     #[inline]
-    pub fn mul(self, k: T) -> V3<T> {
+    pub fn times(self, k: T) -> V3<T> {
         V3(self.0 * k, self.1 * k, self.2 * k)
     }
     /// Dot product.

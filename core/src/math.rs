@@ -193,7 +193,8 @@ pub fn unit_vector_derivatives(
     min_norm: f64,
 ) -> Option<(Vec3, Vec3, Vec3)> {
     let r = f.norm();
-    if !(r > min_norm) {
+    // Written so that a NaN norm also takes the early return.
+    if r.is_nan() || r <= min_norm {
         return None;
     }
     let n = f / r;

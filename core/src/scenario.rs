@@ -272,7 +272,7 @@ impl RunSettings {
     /// Number of samples a full run emits.
     pub fn output_rows(&self) -> u64 {
         let n = self.steps / self.output_every + 1;
-        if self.steps % self.output_every == 0 {
+        if self.steps.is_multiple_of(self.output_every) {
             n
         } else {
             n + 1

@@ -321,7 +321,7 @@ pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
             }
         };
 
-        let due = n % settings.output_every == 0;
+        let due = n.is_multiple_of(settings.output_every);
         if due || terminal.is_some() {
             yaw_unwrapped = unwrap_angle(yaw_unwrapped, state.euler_zyx_rad().z);
             if observer.on_sample(&emit(&state, yaw_unwrapped)).is_break() {
@@ -331,7 +331,7 @@ pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
         if let Some(o) = terminal {
             break o;
         }
-        if n % POLL_EVERY_STEPS == 0 && n > 0 && observer.poll(t).is_break() {
+        if n.is_multiple_of(POLL_EVERY_STEPS) && n > 0 && observer.poll(t).is_break() {
             break Outcome::Stopped;
         }
 

@@ -101,10 +101,10 @@ impl Shape {
                 }
             }
             Shape::Sphere { center_m, radius_m } => {
-                let d = q.sub(V3::cst(center_m));
+                let d = q.minus(V3::cst(center_m));
                 let n = d.norm();
                 if n.value() > 1e-12 {
-                    (n - T::cst(*radius_m), d.mul(T::cst(1.0) / n))
+                    (n - T::cst(*radius_m), d.times(T::cst(1.0) / n))
                 } else {
                     (n - T::cst(*radius_m), V3(zero, zero, T::cst(-1.0)))
                 }
@@ -152,10 +152,10 @@ impl Shape {
                 let p = tree.nearest(&q.value()).map(|(i, _)| tree.points[i]);
                 match p {
                     Some(p) => {
-                        let d = q.sub(V3::cst(&p));
+                        let d = q.minus(V3::cst(&p));
                         let n = d.norm();
                         if n.value() > 1e-12 {
-                            (n, d.mul(T::cst(1.0) / n))
+                            (n, d.times(T::cst(1.0) / n))
                         } else {
                             (n, V3(zero, zero, T::cst(-1.0)))
                         }

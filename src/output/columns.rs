@@ -20,7 +20,12 @@ pub struct Column {
 
 macro_rules! col {
     ($name:literal, $unit:literal, $desc:literal, |$s:ident| $e:expr) => {
-        Column { name: $name, unit: $unit, description: $desc, get: |$s: &Sample| $e }
+        Column {
+            name: $name,
+            unit: $unit,
+            description: $desc,
+            get: |$s: &Sample| $e,
+        }
     };
 }
 
@@ -29,57 +34,155 @@ pub static COLUMNS: &[Column] = &[
     col!("t_s", "s", "simulated time", |s| s.t_s),
     col!("x_m", "m", "position north (NED)", |s| s.position_m.x),
     col!("y_m", "m", "position east", |s| s.position_m.y),
-    col!("z_m", "m", "position down (altitude is -z)", |s| s.position_m.z),
+    col!("z_m", "m", "position down (altitude is -z)", |s| s
+        .position_m
+        .z),
     col!("vx_m_s", "m/s", "velocity north", |s| s.velocity_m_s.x),
     col!("vy_m_s", "m/s", "velocity east", |s| s.velocity_m_s.y),
     col!("vz_m_s", "m/s", "velocity down", |s| s.velocity_m_s.z),
     col!("roll_rad", "rad", "roll phi (ZYX Euler)", |s| s.euler_rad.x),
-    col!("pitch_rad", "rad", "pitch theta (ZYX Euler)", |s| s.euler_rad.y),
-    col!("yaw_rad", "rad", "yaw psi (ZYX Euler, continuous)", |s| s.euler_rad.z),
-    col!("qw", "1", "attitude quaternion w (body to world, w >= 0)", |s| s.quaternion_wxyz[0]),
+    col!("pitch_rad", "rad", "pitch theta (ZYX Euler)", |s| s
+        .euler_rad
+        .y),
+    col!("yaw_rad", "rad", "yaw psi (ZYX Euler, continuous)", |s| s
+        .euler_rad
+        .z),
+    col!(
+        "qw",
+        "1",
+        "attitude quaternion w (body to world, w >= 0)",
+        |s| s.quaternion_wxyz[0]
+    ),
     col!("qx", "1", "attitude quaternion x", |s| s.quaternion_wxyz[1]),
     col!("qy", "1", "attitude quaternion y", |s| s.quaternion_wxyz[2]),
     col!("qz", "1", "attitude quaternion z", |s| s.quaternion_wxyz[3]),
-    col!("wx_rad_s", "rad/s", "body angular velocity x (FRD)", |s| s.omega_rad_s.x),
-    col!("wy_rad_s", "rad/s", "body angular velocity y", |s| s.omega_rad_s.y),
-    col!("wz_rad_s", "rad/s", "body angular velocity z", |s| s.omega_rad_s.z),
-    col!("ref_x_m", "m", "reference position north", |s| s.ref_position_m.x),
-    col!("ref_y_m", "m", "reference position east", |s| s.ref_position_m.y),
-    col!("ref_z_m", "m", "reference position down", |s| s.ref_position_m.z),
-    col!("ref_vx_m_s", "m/s", "reference velocity north", |s| s.ref_velocity_m_s.x),
-    col!("ref_vy_m_s", "m/s", "reference velocity east", |s| s.ref_velocity_m_s.y),
-    col!("ref_vz_m_s", "m/s", "reference velocity down", |s| s.ref_velocity_m_s.z),
-    col!("ref_ax_m_s2", "m/s^2", "reference acceleration north", |s| s.ref_acceleration_m_s2.x),
-    col!("ref_ay_m_s2", "m/s^2", "reference acceleration east", |s| s.ref_acceleration_m_s2.y),
-    col!("ref_az_m_s2", "m/s^2", "reference acceleration down", |s| s.ref_acceleration_m_s2.z),
+    col!("wx_rad_s", "rad/s", "body angular velocity x (FRD)", |s| s
+        .omega_rad_s
+        .x),
+    col!("wy_rad_s", "rad/s", "body angular velocity y", |s| s
+        .omega_rad_s
+        .y),
+    col!("wz_rad_s", "rad/s", "body angular velocity z", |s| s
+        .omega_rad_s
+        .z),
+    col!("ref_x_m", "m", "reference position north", |s| s
+        .ref_position_m
+        .x),
+    col!("ref_y_m", "m", "reference position east", |s| s
+        .ref_position_m
+        .y),
+    col!("ref_z_m", "m", "reference position down", |s| s
+        .ref_position_m
+        .z),
+    col!("ref_vx_m_s", "m/s", "reference velocity north", |s| s
+        .ref_velocity_m_s
+        .x),
+    col!("ref_vy_m_s", "m/s", "reference velocity east", |s| s
+        .ref_velocity_m_s
+        .y),
+    col!("ref_vz_m_s", "m/s", "reference velocity down", |s| s
+        .ref_velocity_m_s
+        .z),
+    col!(
+        "ref_ax_m_s2",
+        "m/s^2",
+        "reference acceleration north",
+        |s| s.ref_acceleration_m_s2.x
+    ),
+    col!("ref_ay_m_s2", "m/s^2", "reference acceleration east", |s| s
+        .ref_acceleration_m_s2
+        .y),
+    col!("ref_az_m_s2", "m/s^2", "reference acceleration down", |s| s
+        .ref_acceleration_m_s2
+        .z),
     col!("ref_yaw_rad", "rad", "reference yaw", |s| s.ref_yaw_rad),
-    col!("ex_m", "m", "position error p - p_d, north", |s| s.position_error_m.x),
-    col!("ey_m", "m", "position error, east", |s| s.position_error_m.y),
-    col!("ez_m", "m", "position error, down", |s| s.position_error_m.z),
-    col!("evx_m_s", "m/s", "velocity error, north", |s| s.velocity_error_m_s.x),
-    col!("evy_m_s", "m/s", "velocity error, east", |s| s.velocity_error_m_s.y),
-    col!("evz_m_s", "m/s", "velocity error, down", |s| s.velocity_error_m_s.z),
-    col!("eatt_x_rad", "rad", "attitude error x: e_eta roll (hierarchical) or e_R x (geometric)", |s| s.attitude_error_rad.x),
-    col!("eatt_y_rad", "rad", "attitude error y: e_eta pitch or e_R y", |s| s.attitude_error_rad.y),
-    col!("eatt_z_rad", "rad", "attitude error z: e_eta yaw or e_R z", |s| s.attitude_error_rad.z),
-    col!("erate_x_rad_s", "rad/s", "rate error x: de_eta/dt roll or e_Omega x", |s| s.rate_error_rad_s.x),
-    col!("erate_y_rad_s", "rad/s", "rate error y", |s| s.rate_error_rad_s.y),
-    col!("erate_z_rad_s", "rad/s", "rate error z", |s| s.rate_error_rad_s.z),
+    col!("ex_m", "m", "position error p - p_d, north", |s| s
+        .position_error_m
+        .x),
+    col!("ey_m", "m", "position error, east", |s| s
+        .position_error_m
+        .y),
+    col!("ez_m", "m", "position error, down", |s| s
+        .position_error_m
+        .z),
+    col!("evx_m_s", "m/s", "velocity error, north", |s| s
+        .velocity_error_m_s
+        .x),
+    col!("evy_m_s", "m/s", "velocity error, east", |s| s
+        .velocity_error_m_s
+        .y),
+    col!("evz_m_s", "m/s", "velocity error, down", |s| s
+        .velocity_error_m_s
+        .z),
+    col!(
+        "eatt_x_rad",
+        "rad",
+        "attitude error x: e_eta roll (hierarchical) or e_R x (geometric)",
+        |s| s.attitude_error_rad.x
+    ),
+    col!(
+        "eatt_y_rad",
+        "rad",
+        "attitude error y: e_eta pitch or e_R y",
+        |s| s.attitude_error_rad.y
+    ),
+    col!(
+        "eatt_z_rad",
+        "rad",
+        "attitude error z: e_eta yaw or e_R z",
+        |s| s.attitude_error_rad.z
+    ),
+    col!(
+        "erate_x_rad_s",
+        "rad/s",
+        "rate error x: de_eta/dt roll or e_Omega x",
+        |s| s.rate_error_rad_s.x
+    ),
+    col!("erate_y_rad_s", "rad/s", "rate error y", |s| s
+        .rate_error_rad_s
+        .y),
+    col!("erate_z_rad_s", "rad/s", "rate error z", |s| s
+        .rate_error_rad_s
+        .z),
     col!("thrust_n", "N", "applied collective thrust", |s| s.thrust_n),
-    col!("tau_x_nm", "N m", "applied body torque x", |s| s.torque_nm.x),
-    col!("tau_y_nm", "N m", "applied body torque y", |s| s.torque_nm.y),
-    col!("tau_z_nm", "N m", "applied body torque z", |s| s.torque_nm.z),
-    col!("apf_att_x", "m/s", "APF attractive force north (used as a velocity, or m/s^2 in acceleration use)", |s| s.apf_attractive.x),
-    col!("apf_att_y", "m/s", "APF attractive force east", |s| s.apf_attractive.y),
-    col!("apf_att_z", "m/s", "APF attractive force down", |s| s.apf_attractive.z),
-    col!("apf_rep_x", "m/s", "APF repulsive force north", |s| s.apf_repulsive.x),
-    col!("apf_rep_y", "m/s", "APF repulsive force east", |s| s.apf_repulsive.y),
-    col!("apf_rep_z", "m/s", "APF repulsive force down", |s| s.apf_repulsive.z),
+    col!("tau_x_nm", "N m", "applied body torque x", |s| s
+        .torque_nm
+        .x),
+    col!("tau_y_nm", "N m", "applied body torque y", |s| s
+        .torque_nm
+        .y),
+    col!("tau_z_nm", "N m", "applied body torque z", |s| s
+        .torque_nm
+        .z),
+    col!(
+        "apf_att_x",
+        "m/s",
+        "APF attractive force north (used as a velocity, or m/s^2 in acceleration use)",
+        |s| s.apf_attractive.x
+    ),
+    col!("apf_att_y", "m/s", "APF attractive force east", |s| s
+        .apf_attractive
+        .y),
+    col!("apf_att_z", "m/s", "APF attractive force down", |s| s
+        .apf_attractive
+        .z),
+    col!("apf_rep_x", "m/s", "APF repulsive force north", |s| s
+        .apf_repulsive
+        .x),
+    col!("apf_rep_y", "m/s", "APF repulsive force east", |s| s
+        .apf_repulsive
+        .y),
+    col!("apf_rep_z", "m/s", "APF repulsive force down", |s| s
+        .apf_repulsive
+        .z),
 ];
 
 /// The nullable last column.
-pub const CLEARANCE_COLUMN: (&str, &str, &str) =
-    ("min_clearance_m", "m", "smallest clearance to any obstacle (null without obstacles)");
+pub const CLEARANCE_COLUMN: (&str, &str, &str) = (
+    "min_clearance_m",
+    "m",
+    "smallest clearance to any obstacle (null without obstacles)",
+);
 
 /// A collected trajectory, column-major.
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -103,7 +206,10 @@ impl Trajectory {
 
     /// The column called `name`.
     pub fn column(&self, name: &str) -> Option<&[f64]> {
-        COLUMNS.iter().position(|c| c.name == name).map(|i| self.columns[i].as_slice())
+        COLUMNS
+            .iter()
+            .position(|c| c.name == name)
+            .map(|i| self.columns[i].as_slice())
     }
 }
 

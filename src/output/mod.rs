@@ -6,5 +6,5 @@ mod parquet;
 mod summary;
 
 pub use self::columns::{CLEARANCE_COLUMN, COLUMNS, Column, Trajectory, TrajectoryCollector};
-pub use self::parquet::{ParquetError, read_parquet_columns, write_parquet};
+pub use self::parquet::{NamedColumns, ParquetError, read_parquet_columns, write_parquet};
 pub use self::summary::{ResultMeta, result_json, summary_json};

@@ -12,8 +12,8 @@ use arrow_schema::{DataType, Field, Schema};
 use parquet::arrow::ArrowWriter;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::basic::Compression;
-use parquet::file::properties::WriterProperties;
 use parquet::file::metadata::KeyValue;
+use parquet::file::properties::WriterProperties;
 
 use quadsim_core::RunSummary;
 
@@ -39,9 +39,21 @@ fn field(name: &str, unit: &str, description: &str, nullable: bool) -> Field {
 }
 
 /// Encodes a result as Parquet bytes.
-pub fn write_parquet(meta: &ResultMeta, summary: &RunSummary, t: &Trajectory) -> Result<Vec<u8>, ParquetError> {
-    let mut fields: Vec<Field> = COLUMNS.iter().map(|c| field(c.name, c.unit, c.description, false)).collect();
-    fields.push(field(CLEARANCE_COLUMN.0, CLEARANCE_COLUMN.1, CLEARANCE_COLUMN.2, true));
+pub fn write_parquet(
+    meta: &ResultMeta,
+    summary: &RunSummary,
+    t: &Trajectory,
+) -> Result<Vec<u8>, ParquetError> {
+    let mut fields: Vec<Field> = COLUMNS
+        .iter()
+        .map(|c| field(c.name, c.unit, c.description, false))
+        .collect();
+    fields.push(field(
+        CLEARANCE_COLUMN.0,
+        CLEARANCE_COLUMN.1,
+        CLEARANCE_COLUMN.2,
+        true,
+    ));
     let kv = vec![
         ("quadsim.scenario", meta.scenario_json.clone()),
         ("quadsim.summary", summary_json(meta, summary).to_string()),
@@ -52,36 +64,65 @@ pub fn write_parquet(meta: &ResultMeta, summary: &RunSummary, t: &Trajectory) ->
         ("quadsim.frame", "NED".to_string()),
         ("quadsim.euler_order", "ZYX".to_string()),
     ];
-    let schema = Arc::new(Schema::new(fields).with_metadata(kv.iter().map(|(k, v)| (k.to_string(), v.clone())).collect::<HashMap<String, String>>()));
-    let mut arrays: Vec<ArrayRef> = t.columns.iter().map(|c| Arc::new(Float64Array::from(c.clone())) as ArrayRef).collect();
+    let schema = Arc::new(
+        Schema::new(fields).with_metadata(
+            kv.iter()
+                .map(|(k, v)| (k.to_string(), v.clone()))
+                .collect::<HashMap<String, String>>(),
+        ),
+    );
+    let mut arrays: Vec<ArrayRef> = t
+        .columns
+        .iter()
+        .map(|c| Arc::new(Float64Array::from(c.clone())) as ArrayRef)
+        .collect();
     arrays.push(Arc::new(Float64Array::from(t.clearance.clone())));
     let batch = RecordBatch::try_new(Arc::clone(&schema), arrays)?;
     let props = WriterProperties::builder()
         .set_compression(Compression::SNAPPY)
-        .set_key_value_metadata(Some(kv.into_iter().map(|(k, v)| KeyValue::new(k.to_string(), v)).collect()))
+        .set_key_value_metadata(Some(
+            kv.into_iter()
+                .map(|(k, v)| KeyValue::new(k.to_string(), v))
+                .collect(),
+        ))
         .build();
     let mut writer = ArrowWriter::try_new(Vec::new(), schema, Some(props))?;
     writer.write(&batch)?;
     Ok(writer.into_inner()?)
 }
 
+/// Columns by name, in file order.
+pub type NamedColumns = Vec<(String, Vec<f64>)>;
+
 /// Reads Parquet bytes back: (column name → values with nulls as NaN, key-value metadata).
 /// For tests and tools.
-pub fn read_parquet_columns(bytes: Vec<u8>) -> Result<(Vec<(String, Vec<f64>)>, HashMap<String, String>), ParquetError> {
+pub fn read_parquet_columns(
+    bytes: Vec<u8>,
+) -> Result<(NamedColumns, HashMap<String, String>), ParquetError> {
     let builder = ParquetRecordBatchReaderBuilder::try_new(bytes::Bytes::from(bytes))?;
     let kv: HashMap<String, String> = builder
         .metadata()
         .file_metadata()
         .key_value_metadata()
-        .map(|v| v.iter().map(|k| (k.key.clone(), k.value.clone().unwrap_or_default())).collect())
+        .map(|v| {
+            v.iter()
+                .map(|k| (k.key.clone(), k.value.clone().unwrap_or_default()))
+                .collect()
+        })
         .unwrap_or_default();
     let schema = builder.schema().clone();
-    let mut out: Vec<(String, Vec<f64>)> = schema.fields().iter().map(|f| (f.name().clone(), Vec::new())).collect();
+    let mut out: Vec<(String, Vec<f64>)> = schema
+        .fields()
+        .iter()
+        .map(|f| (f.name().clone(), Vec::new()))
+        .collect();
     for batch in builder.build()? {
         let batch = batch?;
         for (i, col) in batch.columns().iter().enumerate() {
             if let Some(a) = col.as_any().downcast_ref::<Float64Array>() {
-                out[i].1.extend((0..a.len()).map(|k| if a.is_null(k) { f64::NAN } else { a.value(k) }));
+                out[i]
+                    .1
+                    .extend((0..a.len()).map(|k| if a.is_null(k) { f64::NAN } else { a.value(k) }));
             }
         }
     }

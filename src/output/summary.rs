@@ -52,10 +52,16 @@ pub fn summary_json(meta: &ResultMeta, s: &RunSummary) -> Value {
                 EventKind::Singularity(k) => {
                     o.insert("singularity".into(), json!(k.name()));
                 }
-                EventKind::LocalMinimum(p) | EventKind::EscapeStarted(p) | EventKind::EscapeEnded(p) | EventKind::GoalReached(p) => {
+                EventKind::LocalMinimum(p)
+                | EventKind::EscapeStarted(p)
+                | EventKind::EscapeEnded(p)
+                | EventKind::GoalReached(p) => {
                     o.insert("position_m".into(), vec(&p));
                 }
-                EventKind::Collision { position_m, obstacle } => {
+                EventKind::Collision {
+                    position_m,
+                    obstacle,
+                } => {
                     o.insert("position_m".into(), vec(&position_m));
                     o.insert("obstacle".into(), json!(obstacle));
                 }
@@ -109,12 +115,20 @@ pub fn result_json(meta: &ResultMeta, s: &RunSummary, t: &Trajectory) -> Value {
     let mut columns = Map::new();
     let mut units = Map::new();
     for (def, col) in COLUMNS.iter().zip(&t.columns) {
-        columns.insert(def.name.into(), Value::Array(col.iter().map(|&x| num(x)).collect()));
+        columns.insert(
+            def.name.into(),
+            Value::Array(col.iter().map(|&x| num(x)).collect()),
+        );
         units.insert(def.name.into(), json!(def.unit));
     }
     columns.insert(
         CLEARANCE_COLUMN.0.into(),
-        Value::Array(t.clearance.iter().map(|c| c.map_or(Value::Null, num)).collect()),
+        Value::Array(
+            t.clearance
+                .iter()
+                .map(|c| c.map_or(Value::Null, num))
+                .collect(),
+        ),
     );
     units.insert(CLEARANCE_COLUMN.0.into(), json!(CLEARANCE_COLUMN.1));
     json!({

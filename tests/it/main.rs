@@ -1,1 +1,10 @@
-//! Integration tests.
+//! Integration tests of the `quadsim` package, one binary: the scenario format, the
+//! outputs read back, the CLI through the real executable, and golden summaries of every
+//! file in `scenarios/`.
+
+mod support;
+
+mod cli;
+mod golden;
+mod outputs;
+mod scenario_format;

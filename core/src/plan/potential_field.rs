@@ -132,12 +132,12 @@ pub struct ApfForces {
 /// f_a(q) = k_a e (‖e‖ < 1) or k_a e/‖e‖, e = goal − q.
 #[inline]
 pub fn attractive_force<T: Real>(k_a: f64, goal_m: &Vec3, q: V3<T>) -> V3<T> {
-    let e = V3::cst(goal_m).sub(q);
+    let e = V3::cst(goal_m).minus(q);
     let n = e.norm();
     if n.value() < 1.0 {
-        e.mul(T::cst(k_a))
+        e.times(T::cst(k_a))
     } else {
-        e.mul(T::cst(k_a) / n)
+        e.times(T::cst(k_a) / n)
     }
 }
 
@@ -168,7 +168,7 @@ pub fn repulsive_force<T: Real>(k_r: f64, eta0_m: f64, gamma: u8, eta: T, grad: 
     };
     let base = T::cst(1.0) / eta - T::cst(1.0 / eta0_m);
     let pow = if gamma >= 3 { base * base } else { base };
-    grad.mul(pow.scale(k_r) / (eta * eta))
+    grad.times(pow.scale(k_r) / (eta * eta))
 }
 
 /// U_r = (k_r/γ)(1/η − 1/η0)^γ for 0 < η ≤ η0, else 0.
@@ -302,7 +302,7 @@ impl PotentialField {
                 eta,
                 grad,
             );
-            repulsive = repulsive.add(f);
+            repulsive = repulsive.plus(f);
             if let Mode::Circulating { sign } = self.mode
                 && !o.shape.is_ground()
             {
@@ -311,13 +311,13 @@ impl PotentialField {
                     EscapeStrategy::Tangential { gain, .. } => gain * sign,
                     _ => 0.0,
                 };
-                tangential = tangential.add(V3(f.1.scale(-k), f.0.scale(k), T::cst(0.0)));
+                tangential = tangential.plus(V3(f.1.scale(-k), f.0.scale(k), T::cst(0.0)));
             }
         }
         Forces {
             attractive,
             repulsive,
-            total: attractive.add(repulsive).add(tangential),
+            total: attractive.plus(repulsive).plus(tangential),
         }
     }
 

@@ -1,6 +1,10 @@
 //! Planner tests: polynomial boundary conditions and derivatives, obstacle distance
 //! gradients, the APF force as the gradient of its potential, the exact jerk and snap of
 //! the filtered field, and the k-d tree against brute force.
+#![allow(
+    clippy::float_cmp,
+    reason = "boundary values of the polynomial and the k-d tree's distances are exact by construction"
+)]
 
 use std::sync::Arc;
 

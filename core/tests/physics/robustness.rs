@@ -311,3 +311,30 @@ fn runs_are_bit_identical_sequentially_and_across_threads() {
     other.simulation.seed = 7;
     assert_ne!(bits(&run_collect(&scenario(other)).1), expected);
 }
+
+/// A constant crosswind leaves the proportional offset f/(m K_p) (hierarchical) or f/k_x
+/// (geometric) and nothing worse. Regression: the closed-loop derivatives once used the
+/// model's acceleration without the external force, so the steady wind read as a 0.85 rad/s
+/// rotation of the desired attitude and the geometric run diverged.
+#[test]
+fn a_steady_crosswind_leaves_only_the_proportional_offset() {
+    for (controller, offset) in [
+        (
+            presets::hierarchical(60.0, 8.0, 60.0, 10.0),
+            1.5 / (1.2 * 60.0),
+        ),
+        (presets::geometric_report(), 1.5 / 100.0),
+    ] {
+        let mut spec = presets::report_tracking_spec();
+        spec.vehicle.external_force_n = Vec3::new(0.0, 1.5, 0.0);
+        spec.controller = controller;
+        let (summary, samples) = run_collect(&scenario(spec));
+        assert_eq!(summary.outcome, Outcome::Completed);
+        assert!(all_finite(&samples));
+        let e = samples.last().unwrap().position_error_m;
+        assert!(
+            (e.y - offset).abs() < 1e-6 && e.x.abs() < 1e-6 && e.z.abs() < 1e-6,
+            "offset {e}, expected {offset}"
+        );
+    }
+}

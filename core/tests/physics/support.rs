@@ -5,7 +5,7 @@ use std::ops::ControlFlow;
 use quadsim_core::{ResourceLimits, RunSummary, Sample, Scenario, ScenarioSpec, run};
 
 /// Builds a scenario from a spec that must be valid.
-pub fn scenario(spec: ScenarioSpec) -> Scenario {
+pub(crate) fn scenario(spec: ScenarioSpec) -> Scenario {
     match Scenario::new(spec, &ResourceLimits::default()) {
         Ok(s) => s,
         Err(e) => panic!("test spec rejected: {e}"),
@@ -13,7 +13,7 @@ pub fn scenario(spec: ScenarioSpec) -> Scenario {
 }
 
 /// Runs and collects every sample.
-pub fn run_collect(scenario: &Scenario) -> (RunSummary, Vec<Sample>) {
+pub(crate) fn run_collect(scenario: &Scenario) -> (RunSummary, Vec<Sample>) {
     let mut samples = Vec::new();
     let summary = run(scenario, &mut |s: &Sample| {
         samples.push(*s);
@@ -23,7 +23,11 @@ pub fn run_collect(scenario: &Scenario) -> (RunSummary, Vec<Sample>) {
 }
 
 /// Central difference of a vector-valued function of time.
-pub fn central_difference<const N: usize>(f: impl Fn(f64) -> [f64; N], t: f64, h: f64) -> [f64; N] {
+pub(crate) fn central_difference<const N: usize>(
+    f: impl Fn(f64) -> [f64; N],
+    t: f64,
+    h: f64,
+) -> [f64; N] {
     let a = f(t + h);
     let b = f(t - h);
     std::array::from_fn(|i| (a[i] - b[i]) / (2.0 * h))

@@ -1,0 +1,163 @@
+//! The `quadsim` executable end to end: run prints the summary, `--output` writes JSON or
+//! Parquet, compare prints a table, validate checks; a bad file names the JSON path and the
+//! rule, exits 2 and writes nothing; stderr stays silent when it is not a terminal.
+
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+fn quadsim(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_quadsim"))
+        .args(args)
+        .current_dir(crate::support::root())
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn run_prints_the_summary_as_one_json_object() {
+    let out = quadsim(&["run", "scenarios/report-7-local-minimum.json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(summary["scenario"], "report-7-local-minimum");
+    assert_eq!(summary["outcome"], "stuck");
+    for metric in [
+        "position_error_max_m",
+        "position_error_rms_m",
+        "position_error_final_m",
+        "velocity_error_max_m_s",
+        "attitude_error_max_rad",
+        "settling_time_1e3_s",
+        "settling_time_1e5_s",
+        "thrust_min_n",
+        "thrust_max_n",
+        "torque_max_nm",
+        "control_effort",
+        "saturation_time_s",
+        "min_clearance_m",
+        "path_length_m",
+        "goal_reached_time_s",
+        "steps",
+    ] {
+        assert!(
+            summary["metrics"].get(metric).is_some(),
+            "missing metric {metric}"
+        );
+    }
+    assert_eq!(summary["events"][0]["kind"], "local_minimum");
+    assert!(
+        out.stderr.is_empty(),
+        "no progress when stderr is not a terminal"
+    );
+}
+
+#[test]
+fn run_writes_json_or_parquet_by_extension() {
+    let dir = crate::support::scratch("cli-output");
+    let (json_path, parquet_path) = (dir.join("r.json"), dir.join("r.parquet"));
+    for p in [&json_path, &parquet_path] {
+        let out = quadsim(&[
+            "run",
+            "scenarios/report-2-hierarchical-high-gains.json",
+            "--output",
+            p.to_str().unwrap(),
+        ]);
+        assert!(out.status.success());
+    }
+    let doc: Value = serde_json::from_slice(&std::fs::read(&json_path).unwrap()).unwrap();
+    assert_eq!(doc["columns"]["x_m"].as_array().unwrap().len(), 5001);
+    let (cols, kv) =
+        quadsim::output::read_parquet_columns(std::fs::read(&parquet_path).unwrap()).unwrap();
+    assert_eq!(cols[0].1.len(), 5001);
+    assert!(kv["quadsim.summary"].contains("report-2-hierarchical-high-gains"));
+}
+
+#[test]
+fn a_bad_file_names_the_path_and_rule_exits_2_and_writes_nothing() {
+    let dir = crate::support::scratch("cli-bad");
+    let bad = dir.join("bad.json");
+    std::fs::write(&bad, r#"{"initial": {"position_m": [0, 0, -1]}, "planner": {"type": "poly7", "goal_m": [1, 1, -1]},
+        "controller": {"type": "geometric", "kp": [1, 0, 1], "kv": 1, "kr": 1, "kw": 1}}"#).unwrap();
+    let target = dir.join("never.parquet");
+    let out = quadsim(&[
+        "run",
+        bad.to_str().unwrap(),
+        "--output",
+        target.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("controller.kp[1]: must be > 0"), "{err}");
+    assert!(out.stdout.is_empty() && !target.exists());
+
+    let out = quadsim(&["validate", bad.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    let out = quadsim(&[
+        "run",
+        "scenarios/report-1-hierarchical-low-gains.json",
+        "--output",
+        dir.join("x.csv").to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let out = quadsim(&["run", dir.join("missing.json").to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn validate_accepts_every_shipped_scenario() {
+    for f in crate::support::scenario_files() {
+        let out = quadsim(&["validate", f.to_str().unwrap()]);
+        assert!(
+            out.status.success(),
+            "{}: {}",
+            f.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(String::from_utf8_lossy(&out.stdout).contains("valid"));
+    }
+}
+
+#[test]
+fn compare_prints_a_side_by_side_table_and_json() {
+    let out = quadsim(&[
+        "compare",
+        "scenarios/report-5-apf-hierarchical.json",
+        "--controllers",
+        "hierarchical,geometric",
+    ]);
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("hierarchical")
+            && text.contains("geometric")
+            && text.contains("position_error_rms_m")
+    );
+    assert!(text.contains('*'));
+    let out = quadsim(&[
+        "compare",
+        "scenarios/report-5-apf-hierarchical.json",
+        "--json",
+    ]);
+    let doc: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let rows = doc["table"]["rows"].as_array().unwrap();
+    let rms = rows
+        .iter()
+        .find(|r| r["metric"] == "position_error_rms_m")
+        .unwrap();
+    assert_eq!(rms["best"], "geometric");
+    assert_eq!(doc["summaries"][1]["controller"], "geometric");
+    // The geometric run used the documented default gains (the file has hierarchical ones).
+    assert_eq!(doc["summaries"][0]["outcome"], "goal_reached");
+    let out = quadsim(&[
+        "compare",
+        "scenarios/report-5-apf-hierarchical.json",
+        "--controllers",
+        "hierarchical,pid",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown controller `pid`"));
+}

@@ -1,0 +1,176 @@
+//! Golden summaries: every file in `scenarios/` is run and its outcome, events and metrics
+//! compared with `tests/golden/<name>.json` under explicit tolerances. Regenerate after an
+//! intended change of the numerics with
+//!
+//! ```sh
+//! QUADSIM_BLESS=1 cargo test --test it golden
+//! ```
+//!
+//! and review the diff: each changed number is a changed result. Tolerances: the runs are
+//! deterministic, so on one machine they agree to the bit; the slack absorbs floating-point
+//! differences between CPUs and compilers (FMA contraction, libm), and is far below any
+//! physically meaningful change: relative 1e-6 with an absolute floor of 1e-9 in the metric's
+//! unit, and 0.01 s for times that are read off discrete steps.
+
+use std::path::Path;
+
+use quadsim::output::summary_json;
+use quadsim::runner::run_collect;
+use quadsim::scenario::parse;
+use quadsim_core::ResourceLimits;
+use serde_json::{Value, json};
+
+fn golden_of(summary: &Value) -> Value {
+    let events: Vec<Value> = summary["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| {
+            let mut g = json!({ "kind": e["kind"], "t_s": e["t_s"] });
+            if let Some(s) = e.get("singularity") {
+                g["singularity"] = s.clone();
+            }
+            g
+        })
+        .collect();
+    json!({
+        "outcome": summary["outcome"],
+        "end_time_s": summary["end_time_s"],
+        "metrics": summary["metrics"],
+        "events": events,
+    })
+}
+
+fn tolerance(key: &str) -> (f64, f64) {
+    if key.ends_with("time_s")
+        || key.starts_with("settling_time")
+        || key == "t_s"
+        || key.ends_with("_s") && key.contains("saturation")
+    {
+        (0.0, 0.01)
+    } else if key == "steps" || key == "singular_steps" {
+        (0.0, 0.0)
+    } else {
+        (1e-6, 1e-9)
+    }
+}
+
+fn compare(path: &str, key: &str, actual: &Value, expected: &Value, diffs: &mut Vec<String>) {
+    match (actual, expected) {
+        (Value::Number(a), Value::Number(e)) => {
+            let (a, e) = (a.as_f64().unwrap(), e.as_f64().unwrap());
+            let (rel, abs) = tolerance(key);
+            if (a - e).abs() > abs + rel * e.abs() {
+                diffs.push(format!(
+                    "{path}: {a:e} (golden {e:e}, tolerance {abs:e} + {rel:e}·|golden|)"
+                ));
+            }
+        }
+        (Value::Object(a), Value::Object(e)) => {
+            for k in a
+                .keys()
+                .chain(e.keys())
+                .collect::<std::collections::BTreeSet<_>>()
+            {
+                compare(
+                    &format!("{path}.{k}"),
+                    k,
+                    a.get(k).unwrap_or(&Value::Null),
+                    e.get(k).unwrap_or(&Value::Null),
+                    diffs,
+                );
+            }
+        }
+        (Value::Array(a), Value::Array(e)) if a.len() == e.len() => {
+            for (i, (x, y)) in a.iter().zip(e).enumerate() {
+                compare(&format!("{path}[{i}]"), key, x, y, diffs);
+            }
+        }
+        (a, e) if a == e => {}
+        (a, e) => diffs.push(format!("{path}: {a} (golden {e})")),
+    }
+}
+
+/// Runs a scenario file the way `quadsim run` does and returns its golden form.
+pub(crate) fn golden_for(file: &Path) -> Value {
+    let bytes = std::fs::read(file).unwrap();
+    let (f, s) = parse(&bytes, &ResourceLimits::default())
+        .unwrap_or_else(|e| panic!("{}: {e}", file.display()));
+    let r = run_collect(&f, &s, |_| std::ops::ControlFlow::Continue(()));
+    golden_of(&summary_json(&r.meta, &r.summary))
+}
+
+#[test]
+fn every_scenario_matches_its_golden_summary() {
+    let bless = std::env::var_os("QUADSIM_BLESS").is_some();
+    let dir = crate::support::root().join("tests/golden");
+    let files = crate::support::scenario_files();
+    assert!(files.len() >= 8, "the report's eight scenarios at least");
+    let mut failures = Vec::new();
+    for file in &files {
+        let name = file.file_stem().unwrap().to_string_lossy().to_string();
+        let actual = golden_for(file);
+        let golden_path = dir.join(format!("{name}.json"));
+        if bless {
+            std::fs::write(
+                &golden_path,
+                serde_json::to_string_pretty(&actual).unwrap() + "\n",
+            )
+            .unwrap();
+            continue;
+        }
+        let Ok(text) = std::fs::read_to_string(&golden_path) else {
+            failures.push(format!(
+                "{name}: no golden file; run QUADSIM_BLESS=1 cargo test --test it golden"
+            ));
+            continue;
+        };
+        let expected: Value = serde_json::from_str(&text).unwrap();
+        let mut diffs = Vec::new();
+        compare(&name, "", &actual, &expected, &mut diffs);
+        failures.extend(diffs);
+    }
+    assert!(
+        failures.is_empty(),
+        "golden mismatches:\n{}",
+        failures.join("\n")
+    );
+}
+
+/// The report's results, read off the shipped files (the core tests check the same runs
+/// built in Rust; these guard the files themselves).
+#[test]
+fn the_shipped_report_scenarios_show_the_report_results() {
+    let root = crate::support::root().join("scenarios");
+    let g = |n: &str| golden_for(&root.join(format!("{n}.json")));
+    let r1 = g("report-1-hierarchical-low-gains");
+    assert_eq!(r1["outcome"], "completed");
+    assert!(r1["metrics"]["position_error_final_m"].as_f64().unwrap() < 1e-7);
+    let (r2, r4) = (
+        g("report-2-hierarchical-high-gains"),
+        g("report-4-geometric"),
+    );
+    for r in [&r2, &r4] {
+        assert!(r["metrics"]["position_error_max_m"].as_f64().unwrap() < 1e-6);
+    }
+    let r3 = g("report-3-hierarchical-attitude-damping");
+    assert!(
+        r3["metrics"]["attitude_error_max_rad"].as_f64().unwrap()
+            <= r2["metrics"]["attitude_error_max_rad"].as_f64().unwrap() * 1.5
+    );
+    for n in [
+        "report-5-apf-hierarchical",
+        "report-6-apf-geometric",
+        "report-8-local-minimum-escape",
+    ] {
+        let r = g(n);
+        assert_eq!(r["outcome"], "goal_reached", "{n}");
+        assert!(
+            r["metrics"]["min_clearance_m"].as_f64().unwrap() > 0.3,
+            "{n}"
+        );
+    }
+    let r7 = g("report-7-local-minimum");
+    assert_eq!(r7["outcome"], "stuck");
+    assert_eq!(r7["events"][0]["kind"], "local_minimum");
+}

@@ -1,0 +1,82 @@
+//! Outputs read back: Parquet columns, units and metadata; columnar JSON; the recorded
+//! vehicle is exactly the scenario's (prior-art bug 9: a simulator that silently replaced
+//! the inertia).
+
+use quadsim::output::{COLUMNS, read_parquet_columns, result_json, write_parquet};
+use quadsim::runner::run_collect;
+use quadsim::scenario::parse;
+use quadsim_core::ResourceLimits;
+use serde_json::Value;
+
+fn report_run(name: &str) -> quadsim::runner::RunResult {
+    let bytes = std::fs::read(crate::support::root().join("scenarios").join(name)).unwrap();
+    let (file, scenario) = parse(&bytes, &ResourceLimits::default()).unwrap();
+    run_collect(&file, &scenario, |_| std::ops::ControlFlow::Continue(()))
+}
+
+#[test]
+fn parquet_round_trips_columns_units_and_provenance() {
+    let r = report_run("report-5-apf-hierarchical.json");
+    let bytes = write_parquet(&r.meta, &r.summary, &r.trajectory).unwrap();
+    assert_eq!(&bytes[..4], b"PAR1");
+    let (columns, kv) = read_parquet_columns(bytes.clone()).unwrap();
+    assert_eq!(columns.len(), COLUMNS.len() + 1);
+    for ((name, values), (def, expected)) in columns
+        .iter()
+        .zip(COLUMNS.iter().zip(&r.trajectory.columns))
+    {
+        assert_eq!(name, def.name);
+        assert_eq!(values, expected, "{name}");
+    }
+    let (clearance_name, clearance) = columns.last().unwrap();
+    assert_eq!(clearance_name, "min_clearance_m");
+    assert_eq!(clearance.len(), r.trajectory.len());
+    assert!(clearance.iter().all(|c| c.is_finite()));
+    assert_eq!(kv["quadsim.frame"], "NED");
+    assert_eq!(kv["quadsim.engine_version"], quadsim_core::ENGINE_VERSION);
+    assert_eq!(kv["quadsim.seed"], "0");
+    let summary: Value = serde_json::from_str(&kv["quadsim.summary"]).unwrap();
+    assert_eq!(summary["outcome"], "goal_reached");
+    let scenario: Value = serde_json::from_str(&kv["quadsim.scenario"]).unwrap();
+    assert_eq!(
+        scenario["obstacles"][0]["center_xy_m"],
+        serde_json::json!([8.0, 0.0])
+    );
+    // Units live in each field's metadata.
+    let builder = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(
+        bytes::Bytes::from(bytes),
+    )
+    .unwrap();
+    let schema = builder.schema();
+    assert_eq!(
+        schema.field_with_name("thrust_n").unwrap().metadata()["unit"],
+        "N"
+    );
+    assert_eq!(
+        schema.field_with_name("z_m").unwrap().metadata()["unit"],
+        "m"
+    );
+}
+
+#[test]
+fn json_result_is_columnar_with_units_and_the_exact_vehicle() {
+    let r = report_run("report-1-hierarchical-low-gains.json");
+    let doc = result_json(&r.meta, &r.summary, &r.trajectory);
+    let cols = doc["columns"].as_object().unwrap();
+    assert_eq!(cols.len(), COLUMNS.len() + 1);
+    assert_eq!(cols["t_s"].as_array().unwrap().len(), 5001);
+    assert!(
+        cols["min_clearance_m"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(Value::is_null)
+    );
+    assert_eq!(doc["units"]["tau_x_nm"], "N m");
+    assert_eq!(doc["meta"]["vehicle"]["mass_kg"], 1.2);
+    assert_eq!(
+        doc["meta"]["vehicle"]["inertia_kg_m2"],
+        serde_json::json!([[1.2416, 0.0, 0.0], [0.0, 1.2416, 0.0], [0.0, 0.0, 2.4832]])
+    );
+    assert_eq!(doc["meta"]["frame"], "NED");
+}

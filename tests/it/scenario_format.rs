@@ -1,0 +1,207 @@
+//! The scenario file format: defaults, unknown fields, paths in errors, JSON pointers,
+//! canonical form, and a property test that arbitrary JSON never panics validation.
+#![allow(clippy::float_cmp, reason = "defaults are exact literals")]
+
+use proptest::prelude::*;
+use quadsim::scenario::{json_pointer, parse, parse_file};
+use quadsim_core::ResourceLimits;
+use serde_json::{Value, json};
+
+fn minimal() -> Value {
+    json!({ "initial": { "position_m": [0, 0, -2] }, "planner": { "type": "poly7", "goal_m": [1, 0, -2] } })
+}
+
+fn problems(doc: &Value) -> Vec<(String, String)> {
+    match parse(doc.to_string().as_bytes(), &ResourceLimits::default()) {
+        Ok(_) => Vec::new(),
+        Err(p) => p
+            .problems
+            .into_iter()
+            .map(|p| (p.path, p.message))
+            .collect(),
+    }
+}
+
+#[test]
+fn a_minimal_file_takes_the_documented_defaults() {
+    let (file, scenario) =
+        parse(minimal().to_string().as_bytes(), &ResourceLimits::default()).unwrap();
+    assert_eq!(file.name, "unnamed");
+    assert_eq!(file.controller.kind(), "hierarchical");
+    let s = scenario.settings();
+    assert_eq!((s.dt_s, s.steps, s.output_every), (0.001, 50_000, 10));
+    let v = scenario.vehicle();
+    assert_eq!(v.mass_kg, 1.2);
+    assert_eq!(v.inertia_kg_m2[(2, 2)], 2.4832);
+    assert_eq!(v.gravity_m_s2, 9.81);
+}
+
+#[test]
+fn unknown_fields_are_rejected_with_their_path() {
+    let mut doc = minimal();
+    doc["planner"]["goal"] = json!([1, 2, 3]);
+    let p = problems(&doc);
+    assert_eq!(p.len(), 1);
+    assert_eq!(p[0].0, "planner.goal");
+    assert!(p[0].1.contains("unknown field `goal`"), "{}", p[0].1);
+    let mut doc = minimal();
+    doc["simulation"] = json!({ "dt": 0.01 });
+    assert_eq!(problems(&doc)[0].0, "simulation.dt");
+    // Inside tagged sections too, however deep.
+    let mut doc = minimal();
+    doc["planner"] = json!({ "type": "apf", "goal_m": [5, 0, -2], "escape": { "strategy": "tangential", "gian": 2 } });
+    let p = problems(&doc);
+    assert_eq!(p[0].0, "planner.escape.gian");
+    assert!(p[0].1.contains("unknown field `gian`"), "{}", p[0].1);
+}
+
+#[test]
+fn type_errors_name_the_field() {
+    let mut doc = minimal();
+    doc["controller"] = json!({ "type": "geometric", "kp": [1, 2], "kv": 1, "kr": 1, "kw": 1 });
+    let p = problems(&doc);
+    assert_eq!(p[0].0, "controller.kp");
+    assert!(p[0].1.contains("3 numbers"));
+    let mut doc = minimal();
+    doc["obstacles"] =
+        json!([{ "type": "cylinder", "center_xy_m": [1, 2], "radius_m": "big", "height_m": 3 }]);
+    assert_eq!(problems(&doc)[0].0, "obstacles[0].radius_m");
+    let mut doc = minimal();
+    doc["obstacles"] = json!([{ "type": "sampled", "spacing_m": 0.5, "shape": { "type": "sphere", "center_m": [1, 2], "radius_m": 1 } }]);
+    assert_eq!(problems(&doc)[0].0, "obstacles[0].shape.center_m");
+    let mut doc = minimal();
+    doc["planner"]["type"] = json!("rrt");
+    assert!(problems(&doc)[0].1.contains("unknown variant `rrt`"));
+}
+
+#[test]
+fn semantic_problems_are_all_reported_at_once() {
+    let mut doc = minimal();
+    doc["vehicle"] = json!({ "mass_kg": 0, "inertia_kg_m2": [[1, 2, 0], [0, 1, 0], [0, 0, 1]] });
+    doc["controller"] =
+        json!({ "type": "hierarchical", "kp": [1, -1, 1], "kv": 1, "k_eta_p": 1, "k_eta_v": 0 });
+    doc["simulation"] = json!({ "output_rate_hz": 5000 });
+    let p = problems(&doc);
+    let paths: Vec<&str> = p.iter().map(|(a, _)| a.as_str()).collect();
+    assert_eq!(
+        paths,
+        [
+            "vehicle.mass_kg",
+            "vehicle.inertia_kg_m2",
+            "controller.kp[1]",
+            "controller.k_eta_v[0]",
+            "controller.k_eta_v[1]",
+            "controller.k_eta_v[2]",
+            "simulation.output_rate_hz"
+        ]
+    );
+    assert!(p.iter().any(|(_, m)| m == "must be symmetric"));
+    assert!(p.iter().any(|(_, m)| m == "must be at most 1/dt_s"));
+}
+
+#[test]
+fn scalar_gains_and_diagonal_inertia_expand() {
+    let mut doc = minimal();
+    doc["controller"] = json!({ "type": "geometric", "kp": 100, "kv": 8, "kr": [20, 20, 3.5], "kw": [5, 6.5, 2.5] });
+    let (file, _) = parse(doc.to_string().as_bytes(), &ResourceLimits::default()).unwrap();
+    let canonical: Value = serde_json::from_str(&file.canonical_json()).unwrap();
+    assert_eq!(canonical["controller"]["kp"], json!([100.0, 100.0, 100.0]));
+    assert_eq!(
+        canonical["vehicle"]["inertia_kg_m2"][1],
+        json!([0.0, 1.2416, 0.0])
+    );
+    // The canonical form parses back to the same file.
+    assert_eq!(parse_file(file.canonical_json().as_bytes()).unwrap(), file);
+}
+
+#[test]
+fn dotted_paths_become_json_pointers() {
+    assert_eq!(json_pointer("controller.kp[1]"), "/controller/kp/1");
+    assert_eq!(
+        json_pointer("obstacles[0].shape.radius_m"),
+        "/obstacles/0/shape/radius_m"
+    );
+    assert_eq!(json_pointer(""), "");
+    assert_eq!(json_pointer("a/b.c~d"), "/a~1b/c~0d");
+}
+
+fn arbitrary_json() -> impl Strategy<Value = Value> {
+    let leaf = prop_oneof![
+        Just(Value::Null),
+        any::<bool>().prop_map(Value::Bool),
+        any::<f64>()
+            .prop_filter("finite", |x| x.is_finite())
+            .prop_map(|x| json!(x)),
+        any::<i64>().prop_map(|x| json!(x)),
+        "[a-z_]{0,12}".prop_map(Value::String),
+    ];
+    leaf.prop_recursive(4, 64, 8, |inner| {
+        prop_oneof![
+            proptest::collection::vec(inner.clone(), 0..6).prop_map(Value::Array),
+            proptest::collection::btree_map(
+                prop_oneof![
+                    Just("type".to_string()),
+                    Just("initial".to_string()),
+                    Just("planner".to_string()),
+                    Just("position_m".to_string()),
+                    Just("goal_m".to_string()),
+                    Just("obstacles".to_string()),
+                    "[a-z_]{1,10}",
+                ],
+                inner,
+                0..6
+            )
+            .prop_map(|m| Value::Object(m.into_iter().collect())),
+        ]
+    })
+}
+
+/// Replaces the value at a pseudo-random place of `doc` with `replacement`.
+fn mutate(doc: &mut Value, mut choice: usize, replacement: Value) {
+    match doc {
+        Value::Object(m) if !m.is_empty() => {
+            let keys: Vec<String> = m.keys().cloned().collect();
+            let k = &keys[choice % keys.len()];
+            choice /= keys.len();
+            if choice.is_multiple_of(3) {
+                m.insert(k.clone(), replacement);
+            } else {
+                mutate(m.get_mut(k).unwrap(), choice, replacement);
+            }
+        }
+        Value::Array(a) if !a.is_empty() => {
+            let n = a.len();
+            let i = choice % n;
+            if (choice / n).is_multiple_of(3) {
+                a[i] = replacement;
+            } else {
+                mutate(&mut a[i], choice / n, replacement);
+            }
+        }
+        other => *other = replacement,
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+
+    /// Arbitrary JSON never panics the parser, and what it accepts runs with finite output.
+    #[test]
+    fn arbitrary_json_never_panics_validation(doc in arbitrary_json(), choice in any::<usize>(), which in 0usize..11) {
+        let files = crate::support::scenario_files();
+        let mut base: Value = serde_json::from_slice(&std::fs::read(&files[which % files.len()]).unwrap()).unwrap();
+        mutate(&mut base, choice, doc.clone());
+        for candidate in [doc, base] {
+            let limits = ResourceLimits { max_steps: 20_000, max_output_rows: 5_000, ..ResourceLimits::default() };
+            match parse(candidate.to_string().as_bytes(), &limits) {
+                Ok((file, scenario)) => {
+                    let r = quadsim::runner::run_collect(&file, &scenario, |_| std::ops::ControlFlow::Continue(()));
+                    let text = quadsim::output::summary_json(&r.meta, &r.summary).to_string();
+                    prop_assert!(!text.contains("NaN") && !text.contains("inf"));
+                    prop_assert!(r.trajectory.columns.iter().flatten().all(|x| x.is_finite()));
+                }
+                Err(p) => prop_assert!(!p.problems.is_empty()),
+            }
+        }
+    }
+}
