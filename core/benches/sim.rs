@@ -1,2 +1,185 @@
-//! Benchmarks.
-fn main() {}
+//! Benchmarks of `quadsim-core` (divan): each report scenario end to end (50 s at 1 kHz,
+//! samples at 100 Hz to a no-op observer), the bare step of each controller (control +
+//! RK4), the APF planner step, and a nearest-point query in a 10⁵-point cloud.
+//! Run with `cargo bench -p quadsim-core`; results are recorded in BENCHMARKS.md.
+
+use std::ops::ControlFlow;
+use std::sync::Arc;
+
+use divan::{Bencher, black_box};
+use quadsim_core::control::{Controller, GeometricController, HierarchicalController};
+use quadsim_core::integrate::{Integrator, step};
+use quadsim_core::plan::{EscapeStrategy, PotentialField};
+use quadsim_core::world::{KdTree, Obstacle, Shape, World, sample_surface};
+use quadsim_core::{
+    ControllerSpec, PlannerSpec, Reference, ResourceLimits, Sample, Scenario, ScenarioSpec, State,
+    Vec3, Vehicle, presets, run,
+};
+
+fn main() {
+    divan::main();
+}
+
+fn report(name: &str) -> ScenarioSpec {
+    let mut s = match name {
+        "1-hierarchical-low" => presets::report_tracking_spec(),
+        "2-hierarchical-high" | "4-geometric" | "3-hierarchical-damped" => {
+            presets::report_tracking_spec()
+        }
+        "5-apf-hierarchical" | "6-apf-geometric" => {
+            presets::report_apf_spec(0.0, EscapeStrategy::None)
+        }
+        "7-local-minimum" => presets::report_apf_spec(-1.0, EscapeStrategy::None),
+        _ => presets::report_apf_spec(
+            -1.0,
+            EscapeStrategy::Tangential {
+                gain: 1.0,
+                max_attempts: 5,
+            },
+        ),
+    };
+    match name {
+        "2-hierarchical-high" => s.controller = presets::hierarchical(60.0, 8.0, 60.0, 10.0),
+        "3-hierarchical-damped" => s.controller = presets::hierarchical(60.0, 8.0, 60.0, 15.5),
+        "4-geometric" | "6-apf-geometric" => s.controller = presets::geometric_report(),
+        _ => {}
+    }
+    s
+}
+
+const REPORT: &[&str] = &[
+    "1-hierarchical-low",
+    "2-hierarchical-high",
+    "3-hierarchical-damped",
+    "4-geometric",
+    "5-apf-hierarchical",
+    "6-apf-geometric",
+    "7-local-minimum",
+    "8-escape-tangential",
+];
+
+/// One whole report run; divan's throughput counter reports steps per second.
+#[divan::bench(args = REPORT)]
+fn report_scenario(bencher: Bencher, name: &str) {
+    let scenario = Scenario::new(report(name), &ResourceLimits::default()).unwrap();
+    let steps = run(&scenario, &mut |_: &Sample| ControlFlow::Continue(()))
+        .metrics
+        .steps;
+    bencher
+        .counter(divan::counter::ItemsCount::new(steps))
+        .bench(|| {
+            run(black_box(&scenario), &mut |s: &Sample| {
+                black_box(s);
+                ControlFlow::Continue(())
+            })
+        });
+}
+
+fn moving_reference() -> (Vehicle, State, Reference) {
+    let v = Vehicle::report_course_model();
+    let mut s = State::at_rest(Vec3::new(1.0, -1.0, -5.0), Vec3::new(0.02, -0.01, 0.3));
+    s.velocity_m_s = Vec3::new(0.3, -0.2, 0.1);
+    s.omega_body_rad_s = Vec3::new(0.01, 0.02, -0.01);
+    let spec = presets::report_tracking_spec();
+    let PlannerSpec::RestToRest(p) = spec.planner else {
+        unreachable!()
+    };
+    let plan = quadsim_core::plan::RestToRest {
+        start_m: Vec3::new(1.0, -1.0, -5.0),
+        goal_m: p.goal_m,
+        start_yaw_rad: 0.0,
+        goal_yaw_rad: p.goal_yaw_rad,
+        start_time_s: 0.0,
+        arrival_time_s: p.arrival_time_s,
+    };
+    (v, s, plan.reference(7.0))
+}
+
+fn controller(kind: &str) -> Controller {
+    match (
+        kind,
+        presets::hierarchical(60.0, 8.0, 60.0, 10.0),
+        presets::geometric_report(),
+    ) {
+        ("hierarchical", ControllerSpec::Hierarchical(g), _) => {
+            Controller::Hierarchical(HierarchicalController::new(g))
+        }
+        (_, _, ControllerSpec::Geometric(g)) => Controller::Geometric(GeometricController::new(g)),
+        _ => unreachable!(),
+    }
+}
+
+/// One control update plus one RK4 step: the inner loop of a run without planner or I/O.
+#[divan::bench(args = ["hierarchical", "geometric"])]
+fn control_and_rk4_step(bencher: Bencher, kind: &str) {
+    let (v, s, r) = moving_reference();
+    let mut c = controller(kind);
+    bencher.bench_local(|| {
+        let out = c.compute(&v, black_box(&s), black_box(&r));
+        let cmd = quadsim_core::Command {
+            thrust_n: out.thrust_n,
+            torque_body_nm: out.torque_body_nm,
+        };
+        step(Integrator::Rk4, &v, black_box(&s), &cmd, 1e-3)
+    });
+}
+
+/// One APF planner step (RK4 on the filter, jets for jerk and snap) near the report's cylinder.
+#[divan::bench]
+fn apf_planner_step(bencher: Bencher) {
+    let spec = presets::report_apf_spec(0.0, EscapeStrategy::None);
+    let PlannerSpec::PotentialField(params) = spec.planner else {
+        unreachable!()
+    };
+    let world = World {
+        obstacles: vec![
+            Obstacle {
+                shape: Shape::Cylinder {
+                    center_xy_m: [8.0, 0.0],
+                    radius_m: 2.5,
+                    height_m: 10.0,
+                },
+                k_repulsive: None,
+                influence_m: None,
+            },
+            Obstacle {
+                shape: Shape::Ground,
+                k_repulsive: None,
+                influence_m: None,
+            },
+        ],
+    };
+    let mut p = PotentialField::new(params, Arc::new(world), Vec3::new(1.0, -1.0, -5.0), 0.0);
+    for k in 0..5000 {
+        let _ = p.advance(f64::from(k) * 1e-3, 1e-3);
+    }
+    bencher.bench_local(|| {
+        let mut q = p.clone();
+        q.advance(5.0, 1e-3)
+    });
+}
+
+/// Nearest point among 10⁵ (a finely sampled cylinder), from points circling it 1 m
+/// outside, as the APF queries it. (Queries inside a hollow cloud are the worst case: every
+/// point of a ring is nearly equidistant.)
+#[divan::bench]
+fn cloud_nearest_1e5(bencher: Bencher) {
+    let cyl = Shape::Cylinder {
+        center_xy_m: [8.0, 0.0],
+        radius_m: 2.5,
+        height_m: 10.0,
+    };
+    let points = sample_surface(&cyl, 0.028).unwrap();
+    assert!(points.len() > 100_000, "{}", points.len());
+    let tree = KdTree::build(points);
+    let mut k = 0u32;
+    bencher.bench_local(|| {
+        k = k.wrapping_add(1);
+        let a = f64::from(k % 1000) * std::f64::consts::TAU / 1000.0;
+        tree.nearest(black_box(&Vec3::new(
+            8.0 + 3.5 * a.cos(),
+            3.5 * a.sin(),
+            -5.0 - a,
+        )))
+    });
+}

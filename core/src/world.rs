@@ -167,6 +167,33 @@ impl Shape {
         }
     }
 
+    /// Signed distance η alone, without the gradient: the clearance query of every step and
+    /// the range test of the field need only this (about half the cost of [`Shape::distance`]).
+    #[inline]
+    pub fn signed_distance(&self, q: &Vec3) -> f64 {
+        match self {
+            Shape::Cylinder {
+                center_xy_m,
+                radius_m,
+                height_m,
+            } => {
+                // Plain square roots, as in `distance` (hypot is slower and not needed
+                // at these magnitudes).
+                let (dx, dy) = (q.x - center_xy_m[0], q.y - center_xy_m[1]);
+                let d_r = (dx * dx + dy * dy).sqrt() - radius_m;
+                let d_z = -height_m - q.z;
+                if d_r > 0.0 && d_z > 0.0 {
+                    (d_r * d_r + d_z * d_z).sqrt()
+                } else {
+                    d_r.max(d_z)
+                }
+            }
+            Shape::Sphere { center_m, radius_m } => (q - center_m).norm() - radius_m,
+            Shape::Ground => -q.z,
+            Shape::Box { .. } | Shape::PointCloud(_) => self.distance(V3::<f64>::cst(q)).0,
+        }
+    }
+
     /// True when ∇η always lies in the horizontal plane for this shape's sides (used by
     /// the tangential escape, which turns the repulsion about the vertical).
     pub fn is_ground(&self) -> bool {
@@ -179,10 +206,9 @@ impl World {
     /// or `None` in an empty world.
     #[inline]
     pub fn clearance(&self, p: &Vec3) -> Option<(f64, usize)> {
-        let q = V3::<f64>::cst(p);
         let mut best: Option<(f64, usize)> = None;
         for (i, o) in self.obstacles.iter().enumerate() {
-            let (d, _) = o.shape.distance(q);
+            let d = o.shape.signed_distance(p);
             if best.is_none_or(|(b, _)| d < b) {
                 best = Some((d, i));
             }
@@ -191,20 +217,45 @@ impl World {
     }
 }
 
-/// A static, balanced k-d tree over 3-D points, stored implicitly: the median of each
-/// slice sits at its middle index, its left half before it and its right half after.
+/// A static k-d tree over 3-D points with a tight bounding box per node and leaf buckets.
+///
+/// Splits are at the median of the widest axis. Each node stores the bounding box of its
+/// own points (not the partition cell): for points on a surface a partition cell reaches
+/// far along the normal, towards the query, and prunes little, whereas the points' box is
+/// thin (measured at 2.3·10⁵ points 1 m off a sampled cylinder: 27 µs per query with
+/// partition-cell pruning, 1.0 µs with point boxes; brute force 263 µs).
 #[derive(Clone, Debug, PartialEq)]
 pub struct KdTree {
     points: Vec<Vec3>,
-    axes: Vec<u8>,
+    nodes: Vec<KdNode>,
 }
 
+#[derive(Clone, Debug, PartialEq)]
+struct KdNode {
+    min: Vec3,
+    max: Vec3,
+    /// Range of `points` (leaf) or `u32::MAX` children marker in `left`.
+    lo: u32,
+    hi: u32,
+    left: u32,
+    right: u32,
+}
+
+/// Points per leaf: scanning 16 contiguous points costs about one tree level of pointer
+/// chasing, and keeps the node array ~8× smaller than the points.
+const LEAF_POINTS: usize = 16;
+const NO_CHILD: u32 = u32::MAX;
+
 impl KdTree {
-    /// Builds the tree (O(n log n)); the points are reordered.
+    /// Builds the tree (O(n log n)); the points are reordered. At most 2³² points (the
+    /// scenario limit is far below).
     pub fn build(mut points: Vec<Vec3>) -> KdTree {
-        let mut axes = vec![0u8; points.len()];
-        build_rec(&mut points, &mut axes);
-        KdTree { points, axes }
+        let mut nodes = Vec::with_capacity(2 * points.len() / LEAF_POINTS + 1);
+        if !points.is_empty() {
+            let n = points.len();
+            build_node(&mut points, 0, n, &mut nodes);
+        }
+        KdTree { points, nodes }
     }
 
     /// Number of points.
@@ -228,53 +279,71 @@ impl KdTree {
             return None;
         }
         let mut best = (0usize, f64::INFINITY);
-        self.search(0, self.points.len(), q, &mut best);
+        self.search(0, q, &mut best);
         Some(best)
     }
 
-    fn search(&self, lo: usize, hi: usize, q: &Vec3, best: &mut (usize, f64)) {
-        if lo >= hi {
+    fn search(&self, index: u32, q: &Vec3, best: &mut (usize, f64)) {
+        let node = &self.nodes[index as usize];
+        if node.left == NO_CHILD {
+            for i in node.lo as usize..node.hi as usize {
+                let d2 = (self.points[i] - q).norm_squared();
+                if d2 < best.1 {
+                    *best = (i, d2);
+                }
+            }
             return;
         }
-        let mid = lo + (hi - lo) / 2;
-        let p = &self.points[mid];
-        let d2 = (p - q).norm_squared();
-        if d2 < best.1 {
-            *best = (mid, d2);
-        }
-        let axis = self.axes[mid] as usize;
-        let delta = q[axis] - p[axis];
-        let (near, far) = if delta < 0.0 {
-            ((lo, mid), (mid + 1, hi))
+        let dl = box_distance_sq(&self.nodes[node.left as usize], q);
+        let dr = box_distance_sq(&self.nodes[node.right as usize], q);
+        let ((first, d_first), (second, d_second)) = if dl <= dr {
+            ((node.left, dl), (node.right, dr))
         } else {
-            ((mid + 1, hi), (lo, mid))
+            ((node.right, dr), (node.left, dl))
         };
-        self.search(near.0, near.1, q, best);
-        if delta * delta < best.1 {
-            self.search(far.0, far.1, q, best);
+        if d_first < best.1 {
+            self.search(first, q, best);
+        }
+        if d_second < best.1 {
+            self.search(second, q, best);
         }
     }
 }
 
-fn build_rec(points: &mut [Vec3], axes: &mut [u8]) {
-    if points.is_empty() {
-        return;
+#[inline]
+fn box_distance_sq(node: &KdNode, q: &Vec3) -> f64 {
+    let below = node.min - q;
+    let above = q - node.max;
+    below.sup(&above).sup(&Vec3::zeros()).norm_squared()
+}
+
+fn build_node(points: &mut [Vec3], lo: usize, hi: usize, nodes: &mut Vec<KdNode>) -> u32 {
+    let mut min = Vec3::repeat(f64::INFINITY);
+    let mut max = Vec3::repeat(f64::NEG_INFINITY);
+    for p in &points[lo..hi] {
+        min = min.inf(p);
+        max = max.sup(p);
     }
-    let mut lo = Vec3::repeat(f64::INFINITY);
-    let mut hi = Vec3::repeat(f64::NEG_INFINITY);
-    for p in points.iter() {
-        lo = lo.inf(p);
-        hi = hi.sup(p);
+    let index = nodes.len() as u32;
+    nodes.push(KdNode {
+        min,
+        max,
+        lo: lo as u32,
+        hi: hi as u32,
+        left: NO_CHILD,
+        right: NO_CHILD,
+    });
+    if hi - lo > LEAF_POINTS {
+        let axis = (max - min).imax();
+        let mid = lo + (hi - lo) / 2;
+        points[lo..hi].select_nth_unstable_by(mid - lo, |a, b| a[axis].total_cmp(&b[axis]));
+        let left = build_node(points, lo, mid, nodes);
+        let right = build_node(points, mid, hi, nodes);
+        let node = &mut nodes[index as usize];
+        node.left = left;
+        node.right = right;
     }
-    let extent = hi - lo;
-    let axis = extent.imax();
-    let mid = points.len() / 2;
-    points.select_nth_unstable_by(mid, |a, b| a[axis].total_cmp(&b[axis]));
-    axes[mid] = axis as u8;
-    let (left_p, rest_p) = points.split_at_mut(mid);
-    let (left_a, rest_a) = axes.split_at_mut(mid);
-    build_rec(left_p, left_a);
-    build_rec(&mut rest_p[1..], &mut rest_a[1..]);
+    index
 }
 
 /// How many points [`sample_surface`] makes for `shape` at `spacing_m`, computed without

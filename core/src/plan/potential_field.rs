@@ -206,6 +206,15 @@ pub struct PotentialField {
     forces: ApfForces,
 }
 
+/// The order-0 coefficients of jetted forces: the forces themselves.
+fn f_values(f: &Forces<Jet>) -> ApfForces {
+    ApfForces {
+        attractive: f.attractive.value(),
+        repulsive: f.repulsive.value(),
+        total: f.total.value(),
+    }
+}
+
 struct Forces<T> {
     attractive: V3<T>,
     repulsive: V3<T>,
@@ -292,8 +301,11 @@ impl PotentialField {
         let mut tangential = V3::zero();
         for o in &self.world.obstacles {
             let eta0 = o.influence_m.unwrap_or(p.influence_m);
-            // Skip the distance query early for far obstacles only when it is cheap to
-            // know; the query itself is what tells, so just compute it.
+            // Out of range, an obstacle adds nothing, nor do its derivatives: decide that
+            // with the plain distance before computing a gradient (in jets, 3–4× dearer).
+            if o.shape.signed_distance(&q.value()) > eta0 {
+                continue;
+            }
             let (eta, grad) = o.shape.distance(q);
             let f = repulsive_force(
                 o.k_repulsive.unwrap_or(p.k_repulsive),
@@ -323,6 +335,10 @@ impl PotentialField {
 
     fn filter_derivative(&self, q: &Vec3, v: &Vec3, a: &Vec3) -> (Vec3, Vec3, Vec3) {
         let f = self.field(V3::<f64>::cst(q)).total.value();
+        self.filter_derivative_with(&f, v, a)
+    }
+
+    fn filter_derivative_with(&self, f: &Vec3, v: &Vec3, a: &Vec3) -> (Vec3, Vec3, Vec3) {
         let tau = self.params.filter_time_constant_s;
         match self.params.force_use {
             ForceUse::Velocity => (*v, (f - v) / tau, Vec3::zeros()),
@@ -330,26 +346,29 @@ impl PotentialField {
         }
     }
 
-    /// Recomputes the cached reference and forces from (q, v, a).
+    /// Recomputes the cached reference and forces from (q, v, a). One jet evaluation
+    /// gives the force (its order-0 coefficient) and its two time derivatives.
     fn refresh(&mut self) {
         let tau = self.params.filter_time_constant_s;
         let (q, v) = (self.q_m, self.v_m_s);
-        let f0 = self.field(V3::<f64>::cst(&q));
-        let force = f0.total.value();
-        let (acc, jerk, snap) = match self.params.force_use {
+        // In velocity use the path's acceleration is the filter's, (F(q) − v)/τ, so F
+        // is needed before the jet's path can be built: one plain evaluation, then the
+        // jet. In acceleration use the path is known and the jet alone suffices.
+        let (forces, acc, jerk, snap) = match self.params.force_use {
             ForceUse::Velocity => {
-                let acc = (force - v) / tau;
-                let fj = self.field(V3::<Jet>::path(&q, &v, &acc)).total;
-                let jerk = (fj.d1() - acc) / tau;
-                let snap = (fj.d2() - jerk) / tau;
-                (acc, jerk, snap)
+                let f = self.field(V3::<f64>::cst(&q));
+                let acc = (f.total.value() - v) / tau;
+                let fj = self.field(V3::<Jet>::path(&q, &v, &acc));
+                let jerk = (fj.total.d1() - acc) / tau;
+                let snap = (fj.total.d2() - jerk) / tau;
+                (f_values(&fj), acc, jerk, snap)
             }
             ForceUse::Acceleration { damping_1_s } => {
                 let acc = self.a_m_s2;
-                let jerk = (force - v * damping_1_s - acc) / tau;
-                let fj = self.field(V3::<Jet>::path(&q, &v, &acc)).total;
-                let snap = (fj.d1() - acc * damping_1_s - jerk) / tau;
-                (acc, jerk, snap)
+                let fj = self.field(V3::<Jet>::path(&q, &v, &acc));
+                let jerk = (fj.total.value() - v * damping_1_s - acc) / tau;
+                let snap = (fj.total.d1() - acc * damping_1_s - jerk) / tau;
+                (f_values(&fj), acc, jerk, snap)
             }
         };
         let (yaw, yaw_rate, yaw_acc) = match self.params.yaw {
@@ -378,18 +397,15 @@ impl PotentialField {
             yaw_rate_rad_s: yaw_rate,
             yaw_acceleration_rad_s2: yaw_acc,
         };
-        self.forces = ApfForces {
-            attractive: f0.attractive.value(),
-            repulsive: f0.repulsive.value(),
-            total: force,
-        };
+        self.forces = forces;
     }
 
     /// One RK4 step of the filter ODE, then the stuck detector and the escape logic.
     /// Returns at most two events (a minimum and the escape it starts, say).
     pub fn advance(&mut self, t_s: f64, dt_s: f64) -> [Option<PlannerEvent>; 2] {
         let (q, v, a) = (self.q_m, self.v_m_s, self.a_m_s2);
-        let k1 = self.filter_derivative(&q, &v, &a);
+        // F(q) at the current state is cached by the last refresh: RK4's first stage.
+        let k1 = self.filter_derivative_with(&self.forces.total, &v, &a);
         let h = 0.5 * dt_s;
         let k2 = self.filter_derivative(&(q + k1.0 * h), &(v + k1.1 * h), &(a + k1.2 * h));
         let k3 = self.filter_derivative(&(q + k2.0 * h), &(v + k2.1 * h), &(a + k2.2 * h));

@@ -290,3 +290,17 @@ fn sampled_surfaces_have_the_announced_count_and_lie_on_the_surface() {
     );
     assert!((a - b).abs() < 0.01, "{a} vs {b}");
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+
+    /// The gradient-free distance agrees with the full one for every shape.
+    #[test]
+    fn signed_distance_agrees_with_distance(x in -5.0..15.0f64, y in -6.0..6.0f64, z in -14.0..2.0f64) {
+        let q = Vec3::new(x, y, z);
+        for shape in shapes() {
+            let full = shape.distance(V3::<f64>::cst(&q)).0;
+            prop_assert!((shape.signed_distance(&q) - full).abs() < 1e-12, "{:?} at {}", shape, q);
+        }
+    }
+}
