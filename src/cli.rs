@@ -33,6 +33,10 @@ pub enum Command {
     Compare(CompareArgs),
     /// Check a scenario file and report every problem with its JSON path.
     Validate(ValidateArgs),
+    /// Serve the HTTP API with a worker pool and the embedded store.
+    Serve(crate::server::ServeArgs),
+    /// Print the OpenAPI document (the committed `openapi/openapi.json`).
+    Openapi,
 }
 
 /// `quadsim run`.
@@ -309,4 +313,9 @@ pub fn cmd_validate(args: &ValidateArgs) -> Result<(), CliError> {
         s.dt_s,
         s.output_rows()
     ))
+}
+
+/// `quadsim openapi`.
+pub fn cmd_openapi() -> Result<(), CliError> {
+    out(&serde_json::to_string_pretty(&crate::api::openapi_document()).unwrap_or_default())
 }

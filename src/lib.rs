@@ -4,7 +4,13 @@
 //! Dependencies point one way: this package uses the core, never the reverse; the core
 //! knows no file format.
 
+pub mod api;
 pub mod cli;
 pub mod output;
 pub mod runner;
 pub mod scenario;
+pub mod server;
+pub mod store;
+pub mod telemetry;
+pub mod timefmt;
+pub mod worker;

@@ -2,7 +2,7 @@
 //! `anyhow` lives only here.
 
 use clap::Parser;
-use quadsim::cli::{Cli, CliError, Command, cmd_compare, cmd_run, cmd_validate};
+use quadsim::cli::{Cli, CliError, Command, cmd_compare, cmd_openapi, cmd_run, cmd_validate};
 
 fn main() -> anyhow::Result<()> {
     let cli = Cli::parse();
@@ -10,6 +10,15 @@ fn main() -> anyhow::Result<()> {
         Command::Run(a) => cmd_run(a),
         Command::Compare(a) => cmd_compare(a),
         Command::Validate(a) => cmd_validate(a),
+        Command::Openapi => cmd_openapi(),
+        Command::Serve(a) => {
+            // Runtime threads serve HTTP only; simulations run on the blocking pool.
+            let runtime = tokio::runtime::Builder::new_multi_thread()
+                .enable_all()
+                .build()?;
+            runtime.block_on(quadsim::server::serve(a.clone()))?;
+            return Ok(());
+        }
     };
     if let Err(e) = result {
         #[allow(

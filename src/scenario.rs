@@ -7,8 +7,11 @@
 //! Frames and units: world NED (z down, so altitude is −z), SI units, angles in rad, Euler
 //! angles ZYX (R = Rz(ψ) Ry(θ) Rx(φ)).
 
+use std::borrow::Cow;
+
+use schemars::{JsonSchema, Schema, SchemaGenerator, json_schema};
 use serde::{Deserialize, Serialize};
-use serde_json::Value;
+use serde_json::{Value, json};
 
 use quadsim_core::control::{GeometricGains, HierarchicalGains};
 use quadsim_core::plan::{EscapeStrategy, ForceUse, PotentialFieldParams, StuckDetection, YawMode};
@@ -20,7 +23,7 @@ use quadsim_core::{
 };
 
 /// A whole scenario file.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ScenarioFile {
     /// Name shown in outputs. Default `"unnamed"`.
@@ -80,6 +83,21 @@ impl TryFrom<Value> for Gain3 {
     }
 }
 
+impl JsonSchema for Gain3 {
+    fn schema_name() -> Cow<'static, str> {
+        "Gain3".into()
+    }
+    fn json_schema(_: &mut SchemaGenerator) -> Schema {
+        json_schema!({
+            "description": "One gain per axis (x, y, z); a single number means the same on every axis.",
+            "oneOf": [
+                { "type": "number" },
+                { "type": "array", "items": { "type": "number" }, "minItems": 3, "maxItems": 3 }
+            ]
+        })
+    }
+}
+
 impl From<Gain3> for [f64; 3] {
     fn from(g: Gain3) -> [f64; 3] {
         g.0
@@ -125,6 +143,23 @@ impl TryFrom<Value> for Inertia {
     }
 }
 
+impl JsonSchema for Inertia {
+    fn schema_name() -> Cow<'static, str> {
+        "Inertia".into()
+    }
+    fn json_schema(_: &mut SchemaGenerator) -> Schema {
+        let row =
+            json!({ "type": "array", "items": { "type": "number" }, "minItems": 3, "maxItems": 3 });
+        json_schema!({
+            "description": "Inertia about the centre of mass in body axes, kg m^2: [Ixx, Iyy, Izz] or a symmetric 3x3 matrix.",
+            "oneOf": [
+                row.clone(),
+                { "type": "array", "items": row, "minItems": 3, "maxItems": 3 }
+            ]
+        })
+    }
+}
+
 impl From<Inertia> for [[f64; 3]; 3] {
     fn from(i: Inertia) -> [[f64; 3]; 3] {
         i.0
@@ -132,7 +167,7 @@ impl From<Inertia> for [[f64; 3]; 3] {
 }
 
 /// `vehicle`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct VehicleFile {
     /// kg. Default 1.2.
@@ -183,7 +218,7 @@ impl Default for VehicleFile {
 }
 
 /// `vehicle.limits`; an absent field is unlimited.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct LimitsFile {
     /// N.
@@ -198,7 +233,7 @@ pub struct LimitsFile {
 }
 
 /// `initial`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct InitialFile {
     /// NED, m (required; z < 0 is above the ground).
@@ -215,7 +250,7 @@ pub struct InitialFile {
 }
 
 /// `planner`: `{"type": "poly7", ...}` or `{"type": "apf", ...}`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum PlannerFile {
     /// Rest-to-rest 7th-order polynomial.
@@ -225,7 +260,7 @@ pub enum PlannerFile {
 }
 
 /// The rest-to-rest planner's fields.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Poly7File {
     /// m (required).
@@ -246,7 +281,7 @@ fn default_arrival() -> f64 {
 }
 
 /// The APF planner's fields.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ApfFile {
     /// m (required).
@@ -305,7 +340,7 @@ fn d_tau() -> f64 {
 }
 
 /// How the APF force is used.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum ForceUseFile {
     /// As the desired velocity.
@@ -316,7 +351,7 @@ pub enum ForceUseFile {
 }
 
 /// `planner.yaw`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "mode", rename_all = "snake_case")]
 pub enum YawFile {
     /// A constant heading.
@@ -326,7 +361,7 @@ pub enum YawFile {
 }
 
 /// `{"mode": "constant"}`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ConstantYawFile {
     /// rad. Default: the initial yaw.
@@ -335,7 +370,7 @@ pub struct ConstantYawFile {
 }
 
 /// `{"mode": "along_velocity"}`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct AlongVelocityYawFile {
     /// Below this speed the heading is held, m/s. Default 0.1.
@@ -354,7 +389,7 @@ impl Default for YawFile {
 }
 
 /// `planner.stuck`. Defaults: 2 s dwell, ‖F‖ < 0.02, < 0.05 m progress, > 0.5 m from goal.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct StuckFile {
     /// s.
@@ -396,7 +431,7 @@ impl Default for StuckFile {
 }
 
 /// `planner.escape`.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "strategy", rename_all = "snake_case")]
 pub enum EscapeFile {
     /// End the run `stuck`.
@@ -409,7 +444,7 @@ pub enum EscapeFile {
 }
 
 /// `{"strategy": "random_walk"}`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RandomWalkFile {
     /// s. Default 3.
@@ -424,7 +459,7 @@ pub struct RandomWalkFile {
 }
 
 /// `{"strategy": "tangential"}`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TangentialFile {
     /// Tangential/repulsive ratio. Default 1.
@@ -451,7 +486,7 @@ fn d_gain() -> f64 {
 /// One obstacle, tagged by `type`. Every kind may also carry `k_repulsive` and
 /// `influence_m` (per-obstacle APF parameters, report §4's k_r,i and η0,i; default the
 /// planner's).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum ObstacleFile {
     /// Vertical cylinder standing on the ground (occupies −height ≤ z ≤ 0).
@@ -470,7 +505,7 @@ pub enum ObstacleFile {
 macro_rules! obstacle_struct {
     ($(#[$doc:meta])* $name:ident { $($(#[$fdoc:meta])* $field:ident : $ty:ty),* $(,)? }) => {
         $(#[$doc])*
-        #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+        #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
         #[serde(deny_unknown_fields)]
         pub struct $name {
             $($(#[$fdoc])* pub $field: $ty,)*
@@ -531,7 +566,7 @@ obstacle_struct!(
 );
 
 /// A shape that can be sampled into points.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum BasicShapeFile {
     /// Vertical cylinder on the ground.
@@ -543,7 +578,7 @@ pub enum BasicShapeFile {
 }
 
 /// A cylinder's geometry.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CylinderShape {
     /// Axis (x, y), m.
@@ -555,7 +590,7 @@ pub struct CylinderShape {
 }
 
 /// A sphere's geometry.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SphereShape {
     /// m.
@@ -565,7 +600,7 @@ pub struct SphereShape {
 }
 
 /// A box's geometry.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct BoxShape {
     /// m.
@@ -575,7 +610,7 @@ pub struct BoxShape {
 }
 
 /// `controller`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum ControllerFile {
     /// Report §2 (RPY, feedback-linearised inner loop).
@@ -585,7 +620,7 @@ pub enum ControllerFile {
 }
 
 /// Hierarchical gains (all required; a number means the same on every axis).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct HierarchicalFile {
     /// K_p, 1/s².
@@ -599,7 +634,7 @@ pub struct HierarchicalFile {
 }
 
 /// Geometric gains (all required).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct GeometricFile {
     /// k_x, N/m.
@@ -660,7 +695,7 @@ impl ControllerFile {
 }
 
 /// `simulation`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct SimulationFile {
     /// s. Default 0.001 (the report's sampling time).
@@ -710,7 +745,7 @@ impl Default for SimulationFile {
 }
 
 /// Integration scheme.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum IntegratorFile {
     /// Classical RK4 with projection onto SO(3).

@@ -1,0 +1,495 @@
+//! The OpenAPI 3.1 document, generated from the code: the scenario schemas are derived
+//! from the serde types (schemars, JSON Schema 2020-12, which OpenAPI 3.1 uses), the paths
+//! follow [`super::ROUTES`]. Committed as `openapi/openapi.json`; a test fails when the
+//! two drift (`quadsim openapi > openapi/openapi.json` regenerates it).
+
+use schemars::generate::SchemaSettings;
+use serde_json::{Map, Value, json};
+
+use crate::scenario::{ControllerFile, ScenarioFile};
+
+fn problem_response(description: &str) -> Value {
+    json!({ "description": description, "content": { "application/problem+json": { "schema": { "$ref": "#/components/schemas/Problem" } } } })
+}
+
+fn json_response(description: &str, schema: &str) -> Value {
+    json!({ "description": description, "content": { "application/json": { "schema": { "$ref": format!("#/components/schemas/{schema}") } } } })
+}
+
+fn with_errors(mut responses: Value, codes: &[(&str, &str)]) -> Value {
+    for (code, text) in codes {
+        responses[*code] = problem_response(text);
+    }
+    responses
+}
+
+const COMMON: &[(&str, &str)] = &[
+    (
+        "401",
+        "Missing or invalid API key (when keys are configured)",
+    ),
+    ("503", "Storage unavailable"),
+];
+
+fn id_param() -> Value {
+    json!({ "name": "id", "in": "path", "required": true, "schema": { "type": "string" } })
+}
+
+fn format_param() -> Value {
+    json!({ "name": "format", "in": "query", "required": false, "schema": { "type": "string", "enum": ["json", "parquet"] },
+            "description": "Overrides Accept: `json` or `parquet`." })
+}
+
+fn json_body(schema: &str, description: &str) -> Value {
+    json!({ "required": true, "description": description, "content": { "application/json": { "schema": { "$ref": format!("#/components/schemas/{schema}") } } } })
+}
+
+fn result_response(description: &str) -> Value {
+    json!({
+        "description": description,
+        "headers": { "ETag": { "schema": { "type": "string" } } },
+        "content": {
+            "application/json": { "schema": { "type": "object" } },
+            "application/vnd.apache.parquet": { "schema": { "type": "string", "format": "binary" } }
+        }
+    })
+}
+
+fn accepted(schema: &str) -> Value {
+    json!({
+        "202": { "description": "Accepted; poll the Location", "headers": { "Location": { "schema": { "type": "string" } } },
+                 "content": { "application/json": { "schema": { "$ref": format!("#/components/schemas/{schema}") } } } },
+        "200": json_response("Finished within `Prefer: wait=N`", schema),
+    })
+}
+
+fn op(id: &str, summary: &str, params: Vec<Value>, body: Option<Value>, responses: Value) -> Value {
+    let mut o = json!({ "operationId": id, "summary": summary, "responses": responses });
+    if !params.is_empty() {
+        o["parameters"] = Value::Array(params);
+    }
+    if let Some(b) = body {
+        o["requestBody"] = b;
+    }
+    o
+}
+
+fn submission_headers() -> Vec<Value> {
+    vec![
+        json!({ "name": "Idempotency-Key", "in": "header", "required": false, "schema": { "type": "string", "maxLength": 255 },
+                "description": "The same key and body give the same job (kept with the job); the same key with another body is 422." }),
+        json!({ "name": "Prefer", "in": "header", "required": false, "schema": { "type": "string" },
+                "description": "`wait=N` (N <= 30): answer 200 with the finished job if it finishes within N seconds." }),
+    ]
+}
+
+/// The document served at `/openapi.json`.
+pub fn openapi_document() -> Value {
+    let mut generator = SchemaSettings::draft2020_12()
+        .with(|s| s.definitions_path = "/components/schemas".into())
+        .into_generator();
+    let scenario = generator.subschema_for::<ScenarioFile>();
+    let controller = generator.subschema_for::<ControllerFile>();
+    let mut schemas: Map<String, Value> = generator.take_definitions(true).into_iter().collect();
+    schemas.insert(
+        "ScenarioFile".into(),
+        schemas
+            .get("ScenarioFile")
+            .cloned()
+            .unwrap_or_else(|| scenario.to_value()),
+    );
+    schemas.insert("Problem".into(), json!({
+        "type": "object", "required": ["type", "title", "status"],
+        "properties": {
+            "type": { "type": "string" }, "title": { "type": "string" }, "status": { "type": "integer" },
+            "detail": { "type": "string" }, "instance": { "type": "string" },
+            "errors": { "type": "array", "items": { "type": "object", "properties": { "pointer": { "type": "string" }, "detail": { "type": "string" } } } }
+        }
+    }));
+    let state = json!({ "type": "string", "enum": ["queued", "running", "succeeded", "failed", "cancelled"] });
+    schemas.insert("Job".into(), json!({
+        "type": "object", "required": ["id", "kind", "state", "progress", "created_at", "links"],
+        "properties": {
+            "id": { "type": "string" }, "kind": { "type": "string", "enum": ["run", "comparison", "batch"] }, "state": state,
+            "progress": { "type": "number", "minimum": 0, "maximum": 1 }, "attempts": { "type": "integer" },
+            "created_at": { "type": "string" }, "started_at": { "type": ["string", "null"] }, "finished_at": { "type": ["string", "null"] },
+            "scenario": { "type": "object" }, "outcome": { "type": "string" }, "summary": { "type": "object" }, "error": { "$ref": "#/components/schemas/Problem" },
+            "counts": { "type": "object" }, "jobs": { "type": "array", "items": { "type": "object" } }, "table": { "type": "object" },
+            "links": { "type": "object" }
+        }
+    }));
+    schemas.insert("JobList".into(), json!({
+        "type": "object", "required": ["jobs", "next_page_token"],
+        "properties": { "jobs": { "type": "array", "items": { "$ref": "#/components/schemas/Job" } }, "next_page_token": { "type": "string" } }
+    }));
+    schemas.insert("ComparisonRequest".into(), json!({
+        "type": "object", "required": ["scenario"], "additionalProperties": false,
+        "properties": {
+            "scenario": { "$ref": "#/components/schemas/ScenarioFile" },
+            "controllers": { "type": "array", "minItems": 2, "maxItems": 8, "items": { "oneOf": [
+                { "type": "object", "required": ["type"], "additionalProperties": false, "properties": { "type": { "type": "string", "enum": ["hierarchical", "geometric"] } } },
+                controller.to_value()
+            ] } }
+        }
+    }));
+    schemas.insert("BatchRequest".into(), json!({
+        "oneOf": [
+            { "type": "object", "required": ["scenarios"], "additionalProperties": false, "properties": {
+                "name": { "type": "string" },
+                "scenarios": { "type": "array", "minItems": 1, "maxItems": 1000, "items": { "$ref": "#/components/schemas/ScenarioFile" } } } },
+            { "type": "object", "required": ["base", "sweep"], "additionalProperties": false, "properties": {
+                "name": { "type": "string" },
+                "base": { "$ref": "#/components/schemas/ScenarioFile" },
+                "sweep": { "type": "object", "minProperties": 1, "additionalProperties": { "type": "array", "minItems": 1 },
+                           "description": "Dotted JSON paths (`controller.kv`, `obstacles[0].radius_m`) to lists of values, expanded as a grid (paths sorted, the last fastest), at most 1000 jobs." } } }
+        ]
+    }));
+    schemas.insert("Validation".into(), json!({
+        "type": "object", "required": ["valid", "errors"],
+        "properties": { "valid": { "type": "boolean" }, "errors": { "type": "array", "items": { "type": "object" } },
+                        "name": { "type": "string" }, "steps": { "type": "integer" }, "output_rows": { "type": "integer" } }
+    }));
+    schemas.insert("Health".into(), json!({ "type": "object", "required": ["status"], "properties": { "status": { "type": "string" }, "checks": { "type": "object" } } }));
+    schemas.insert("ScenarioList".into(), json!({ "type": "object", "required": ["scenarios"], "properties": { "scenarios": { "type": "array", "items": { "type": "object" } } } }));
+
+    let submit_errors: &[(&str, &str)] = &[
+        ("400", "Malformed JSON or header"),
+        ("413", "Body too large"),
+        ("415", "Not application/json"),
+        (
+            "422",
+            "Invalid scenario (every problem with its JSON pointer) or reused idempotency key",
+        ),
+        ("401", "Missing or invalid API key"),
+        ("503", "Queue full or draining; see Retry-After"),
+    ];
+    let read_errors: &[(&str, &str)] = &[("404", "No such job (or not yours)")];
+    let result_errors: &[(&str, &str)] = &[
+        ("400", "Bad format parameter"),
+        ("404", "No such job"),
+        ("406", "Neither JSON nor Parquet acceptable"),
+        ("409", "No result (yet): see Retry-After"),
+    ];
+    let mut paths = Map::new();
+    let mut add = |path: &str, method: &str, operation: Value| {
+        let entry = paths.entry(path.to_string()).or_insert_with(|| json!({}));
+        entry[method] = operation;
+    };
+    let id = id_param;
+    let wait = json!({ "name": "wait", "in": "query", "required": false, "schema": { "type": "integer", "minimum": 0, "maximum": 30 }, "description": "Long-poll up to N seconds until the job is finished." });
+
+    add(
+        "/v1/jobs",
+        "post",
+        op(
+            "submit_job",
+            "Submit a scenario",
+            submission_headers(),
+            Some(json_body("ScenarioFile", "A scenario file")),
+            with_errors(accepted("Job"), submit_errors),
+        ),
+    );
+    add(
+        "/v1/jobs",
+        "get",
+        op(
+            "list_jobs",
+            "List jobs, newest first",
+            vec![
+                json!({ "name": "state", "in": "query", "required": false, "schema": state }),
+                json!({ "name": "kind", "in": "query", "required": false, "schema": { "type": "string", "enum": ["run", "comparison", "batch"] } }),
+                json!({ "name": "page_size", "in": "query", "required": false, "schema": { "type": "integer", "minimum": 0 } }),
+                json!({ "name": "page_token", "in": "query", "required": false, "schema": { "type": "string" } }),
+            ],
+            None,
+            with_errors(
+                json!({ "200": json_response("A page of jobs", "JobList") }),
+                &[("400", "Bad filter or page token")],
+            ),
+        ),
+    );
+    add(
+        "/v1/jobs/{id}",
+        "get",
+        op(
+            "get_job",
+            "A job's state",
+            vec![id(), wait],
+            None,
+            with_errors(
+                json!({ "200": json_response("The job", "Job") }),
+                read_errors,
+            ),
+        ),
+    );
+    add(
+        "/v1/jobs/{id}",
+        "delete",
+        op(
+            "delete_job",
+            "Delete a finished job and its result",
+            vec![id()],
+            None,
+            with_errors(
+                json!({ "204": { "description": "Deleted" } }),
+                &[("404", "No such job"), ("409", "Not finished")],
+            ),
+        ),
+    );
+    add(
+        "/v1/jobs/{id}/result",
+        "get",
+        op(
+            "get_job_result",
+            "Samples and summary, JSON (columnar) or Parquet",
+            vec![id(), format_param()],
+            None,
+            with_errors(
+                json!({ "200": result_response("The result"), "304": { "description": "Not modified" } }),
+                result_errors,
+            ),
+        ),
+    );
+    add(
+        "/v1/jobs/{id}/cancel",
+        "post",
+        op(
+            "cancel_job",
+            "Cancel (idempotent)",
+            vec![id()],
+            None,
+            with_errors(
+                json!({ "200": json_response("Cancelled or already finished", "Job"), "202": json_response("Stopping", "Job") }),
+                read_errors,
+            ),
+        ),
+    );
+    add(
+        "/v1/comparisons",
+        "post",
+        op(
+            "submit_comparison",
+            "One scenario under 2 to 8 controllers",
+            submission_headers(),
+            Some(json_body("ComparisonRequest", "Scenario and controllers")),
+            with_errors(accepted("Job"), submit_errors),
+        ),
+    );
+    add(
+        "/v1/comparisons/{id}",
+        "get",
+        op(
+            "get_comparison",
+            "State and side-by-side metrics table",
+            vec![id()],
+            None,
+            with_errors(
+                json!({ "200": json_response("The comparison", "Job") }),
+                read_errors,
+            ),
+        ),
+    );
+    add(
+        "/v1/comparisons/{id}/result",
+        "get",
+        op(
+            "get_comparison_result",
+            "Every controller's samples with a controller column",
+            vec![id(), format_param()],
+            None,
+            with_errors(
+                json!({ "200": result_response("The results"), "304": { "description": "Not modified" } }),
+                result_errors,
+            ),
+        ),
+    );
+    add(
+        "/v1/comparisons/{id}/cancel",
+        "post",
+        op(
+            "cancel_comparison",
+            "Cancel every unfinished job",
+            vec![id()],
+            None,
+            with_errors(
+                json!({ "200": json_response("Finished", "Job"), "202": json_response("Stopping", "Job") }),
+                read_errors,
+            ),
+        ),
+    );
+    add(
+        "/v1/batches",
+        "post",
+        op(
+            "submit_batch",
+            "A list of scenarios or a sweep grid",
+            submission_headers(),
+            Some(json_body("BatchRequest", "Scenarios or base and sweep")),
+            with_errors(accepted("Job"), submit_errors),
+        ),
+    );
+    add(
+        "/v1/batches/{id}",
+        "get",
+        op(
+            "get_batch",
+            "Counts by state and the jobs",
+            vec![id()],
+            None,
+            with_errors(
+                json!({ "200": json_response("The batch", "Job") }),
+                read_errors,
+            ),
+        ),
+    );
+    add(
+        "/v1/batches/{id}/metrics",
+        "get",
+        op(
+            "get_batch_metrics",
+            "One row per job: swept values and summary metrics",
+            vec![id(), format_param()],
+            None,
+            with_errors(
+                json!({ "200": result_response("The table") }),
+                &[
+                    ("400", "Bad format parameter"),
+                    ("404", "No such batch"),
+                    ("406", "Not acceptable"),
+                ],
+            ),
+        ),
+    );
+    add(
+        "/v1/batches/{id}/cancel",
+        "post",
+        op(
+            "cancel_batch",
+            "Cancel every unfinished job",
+            vec![id()],
+            None,
+            with_errors(
+                json!({ "200": json_response("Finished", "Job"), "202": json_response("Stopping", "Job") }),
+                read_errors,
+            ),
+        ),
+    );
+    add(
+        "/v1/scenarios",
+        "get",
+        op(
+            "list_scenarios",
+            "The scenarios shipped in the binary",
+            vec![],
+            None,
+            json!({ "200": json_response("Names and descriptions", "ScenarioList") }),
+        ),
+    );
+    add(
+        "/v1/scenarios/{name}",
+        "get",
+        op(
+            "get_scenario",
+            "One shipped scenario file",
+            vec![
+                json!({ "name": "name", "in": "path", "required": true, "schema": { "type": "string" } }),
+            ],
+            None,
+            with_errors(
+                json!({ "200": json_response("The file", "ScenarioFile") }),
+                &[("404", "No such scenario")],
+            ),
+        ),
+    );
+    add(
+        "/v1/scenarios/validate",
+        "post",
+        op(
+            "validate_scenario",
+            "Every problem with its JSON pointer; nothing is run",
+            vec![],
+            Some(json_body("ScenarioFile", "A scenario file")),
+            with_errors(
+                json!({ "200": json_response("The verdict", "Validation") }),
+                &[
+                    ("400", "Malformed JSON"),
+                    ("413", "Body too large"),
+                    ("415", "Not application/json"),
+                ],
+            ),
+        ),
+    );
+    add(
+        "/healthz",
+        "get",
+        op(
+            "healthz",
+            "Liveness (checks nothing)",
+            vec![],
+            None,
+            json!({ "200": json_response("Alive", "Health") }),
+        ),
+    );
+    add(
+        "/readyz",
+        "get",
+        op(
+            "readyz",
+            "Readiness: store, workers, not draining",
+            vec![],
+            None,
+            json!({ "200": json_response("Ready", "Health"), "503": json_response("Not ready", "Health") }),
+        ),
+    );
+    add(
+        "/metrics",
+        "get",
+        op(
+            "metrics",
+            "Prometheus metrics",
+            vec![],
+            None,
+            json!({ "200": { "description": "Text exposition format", "content": { "text/plain": { "schema": { "type": "string" } } } } }),
+        ),
+    );
+    add(
+        "/openapi.json",
+        "get",
+        op(
+            "openapi",
+            "This document",
+            vec![],
+            None,
+            json!({ "200": { "description": "OpenAPI 3.1", "content": { "application/json": { "schema": { "type": "object" } } } } }),
+        ),
+    );
+
+    // Every /v1 operation may also answer 401 and 503.
+    for (path, item) in paths.iter_mut() {
+        if !path.starts_with("/v1/") {
+            continue;
+        }
+        if let Some(ops) = item.as_object_mut() {
+            for operation in ops.values_mut() {
+                for (code, text) in COMMON {
+                    if operation["responses"].get(*code).is_none() {
+                        operation["responses"][*code] = problem_response(text);
+                    }
+                }
+            }
+        }
+    }
+    json!({
+        "openapi": "3.1.0",
+        "info": {
+            "title": "quadsim",
+            "version": env!("CARGO_PKG_VERSION"),
+            "description": "Quadrotor simulation jobs: submit JSON scenarios, poll, fetch results as JSON or Parquet, compare controllers, sweep gains. Frame NED, SI units. Errors are RFC 9457 problem+json."
+        },
+        "paths": paths,
+        "components": {
+            "schemas": schemas,
+            "securitySchemes": { "bearer": { "type": "http", "scheme": "bearer", "description": "Required on /v1 when the server has API keys." } }
+        }
+    })
+}

@@ -1,0 +1,736 @@
+//! `/v1/jobs`: submit one scenario, read its state, long-poll, fetch the result as JSON or
+//! Parquet, cancel, delete, list. Shared helpers for the views and waits of every kind.
+
+use std::time::Duration;
+
+use axum::Json;
+use axum::extract::{Extension, Path, Query, State};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use quadsim_core::ENGINE_VERSION;
+use serde::Deserialize;
+use serde_json::{Value, json};
+
+use super::{
+    ApiError, AppState, Caller, Format, JsonBody, PARQUET_MEDIA_TYPE, json_value, negotiate,
+    prefer_wait,
+};
+use crate::output::run_result_json;
+use crate::runner::fnv1a64;
+use crate::scenario::{ScenarioFile, parse};
+use crate::store::{Idempotency, Inserted, JobKind, JobRecord, JobState, ListQuery, NewJob};
+use crate::timefmt::rfc3339;
+
+/// A new UUIDv7 (time-ordered) id.
+pub(super) fn new_id() -> String {
+    uuid::Uuid::now_v7().to_string()
+}
+
+/// A validated scenario as the row to store.
+pub(super) fn run_row(
+    file: &ScenarioFile,
+    owner: &Option<String>,
+    parent: Option<&str>,
+    label: Option<String>,
+    position: i64,
+) -> NewJob {
+    let spec = file.canonical_json();
+    NewJob {
+        id: new_id(),
+        kind: JobKind::Run,
+        parent_id: parent.map(str::to_string),
+        owner: owner.clone(),
+        name: file.name.clone(),
+        spec_hash: format!(
+            "{:016x}",
+            fnv1a64(format!("{spec}\n{ENGINE_VERSION}").as_bytes())
+        ),
+        spec,
+        label,
+        position,
+    }
+}
+
+/// The `Idempotency-Key` header (≤ 255 chars, quotes allowed) with the request fingerprint.
+pub(super) fn idempotency(
+    headers: &HeaderMap,
+    route: &str,
+    canonical_body: &str,
+) -> Result<Option<Idempotency>, ApiError> {
+    let Some(raw) = headers.get("idempotency-key") else {
+        return Ok(None);
+    };
+    let key = raw
+        .to_str()
+        .map_err(|_| ApiError::bad_request("Idempotency-Key must be visible ASCII"))?
+        .trim()
+        .trim_matches('"');
+    if key.is_empty() || key.len() > 255 {
+        return Err(ApiError::bad_request(
+            "Idempotency-Key must be 1 to 255 characters",
+        ));
+    }
+    Ok(Some(Idempotency {
+        key: key.to_string(),
+        fingerprint: format!(
+            "{:016x}",
+            fnv1a64(format!("{route}\n{canonical_body}").as_bytes())
+        ),
+    }))
+}
+
+/// 503 while draining or when the queue is full.
+pub(super) async fn admit(state: &AppState, new_runs: i64) -> Result<(), ApiError> {
+    if state
+        .shared
+        .draining
+        .load(std::sync::atomic::Ordering::SeqCst)
+    {
+        return Err(ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "draining",
+            "Shutting down",
+            "this server is draining; submit again shortly",
+        )
+        .retry_after(5));
+    }
+    let depth = state.shared.store.queue_depth().await?;
+    if depth + new_runs > state.config.max_queued_jobs {
+        let retry = (depth / (state.config.workers.max(1) as i64 * 20)).clamp(1, 60) as u64;
+        return Err(ApiError::new(
+            StatusCode::SERVICE_UNAVAILABLE,
+            "queue-full",
+            "Queue full",
+            format!(
+                "{depth} jobs are waiting (limit {}); retry later",
+                state.config.max_queued_jobs
+            ),
+        )
+        .retry_after(retry));
+    }
+    Ok(())
+}
+
+/// Inserts and reports (status, job id, replayed).
+pub(super) async fn insert(
+    state: &AppState,
+    rows: &[NewJob],
+    idem: Option<&Idempotency>,
+) -> Result<(String, bool), ApiError> {
+    match state.shared.store.insert(rows, idem).await? {
+        Inserted::Created(id) => {
+            state
+                .shared
+                .metrics
+                .submitted(rows.iter().filter(|r| r.kind == JobKind::Run).count() as u64);
+            state.shared.work_available.notify_waiters();
+            // A worker that was between its claim and its wait misses notify_waiters;
+            // notify_one stores a permit for it.
+            state.shared.work_available.notify_one();
+            Ok((id, false))
+        }
+        Inserted::Replayed(id) => Ok((id, true)),
+        Inserted::KeyReused => Err(ApiError::new(
+            StatusCode::UNPROCESSABLE_ENTITY,
+            "idempotency-key-reused",
+            "Idempotency key reused",
+            "this Idempotency-Key was used with a different request",
+        )),
+    }
+}
+
+/// Looks a job up for `caller`; another owner's job is 404, like a missing one.
+pub(super) async fn owned(
+    state: &AppState,
+    caller: &Caller,
+    id: &str,
+    kind: Option<JobKind>,
+    what: &str,
+) -> Result<JobRecord, ApiError> {
+    let job = state
+        .shared
+        .store
+        .get(id)
+        .await?
+        .ok_or_else(|| ApiError::not_found(what))?;
+    if caller.0.is_some() && job.owner != caller.0 {
+        return Err(ApiError::not_found(what));
+    }
+    if kind.is_some_and(|k| k != job.kind) {
+        return Err(ApiError::not_found(what));
+    }
+    Ok(job)
+}
+
+/// The state of a parent, derived from its children: running while any is unfinished
+/// (queued if none started), then failed if any failed, cancelled if all were, else
+/// succeeded.
+pub(super) fn derived_state(children: &[JobRecord]) -> JobState {
+    if children.iter().any(|c| !c.state.is_terminal()) {
+        return if children.iter().all(|c| c.state == JobState::Queued) {
+            JobState::Queued
+        } else {
+            JobState::Running
+        };
+    }
+    if children.iter().any(|c| c.state == JobState::Failed) {
+        JobState::Failed
+    } else if !children.is_empty() && children.iter().all(|c| c.state == JobState::Cancelled) {
+        JobState::Cancelled
+    } else {
+        JobState::Succeeded
+    }
+}
+
+fn path_for(kind: JobKind) -> &'static str {
+    match kind {
+        JobKind::Run => "jobs",
+        JobKind::Comparison => "comparisons",
+        JobKind::Batch => "batches",
+    }
+}
+
+/// The JSON view of a run job.
+pub(super) fn run_view(j: &JobRecord) -> Value {
+    let base = format!("/v1/jobs/{}", j.id);
+    let mut v = json!({
+        "id": j.id,
+        "kind": "run",
+        "state": j.state.as_str(),
+        "progress": if j.state == JobState::Succeeded { 1.0 } else { j.progress },
+        "attempts": j.attempts,
+        "created_at": rfc3339(j.created_at),
+        "started_at": j.started_at.map(rfc3339),
+        "finished_at": j.finished_at.map(rfc3339),
+        "scenario": { "name": j.name, "hash": j.spec_hash },
+        "cancel_requested": j.cancel_requested,
+        "links": { "self": base, "result": format!("{base}/result"), "cancel": format!("{base}/cancel") },
+    });
+    if let Some(p) = &j.parent_id {
+        v["parent_id"] = json!(p);
+    }
+    if let Some(l) = &j.label {
+        v["label"] = serde_json::from_str::<Value>(l).unwrap_or_else(|_| json!(l));
+    }
+    if let Some(o) = &j.outcome {
+        v["outcome"] = json!(o);
+    }
+    if let Some(s) = &j.summary {
+        v["summary"] = s.clone();
+    }
+    if let Some(e) = &j.error {
+        v["error"] = e.clone();
+    }
+    v
+}
+
+/// The JSON view of a parent (comparison or batch) with its derived state and counts.
+pub(super) fn parent_view(p: &JobRecord, children: &[JobRecord]) -> Value {
+    let base = format!("/v1/{}/{}", path_for(p.kind), p.id);
+    let state = derived_state(children);
+    let mut counts = serde_json::Map::new();
+    for s in JobState::ALL {
+        counts.insert(
+            s.as_str().into(),
+            json!(children.iter().filter(|c| c.state == s).count()),
+        );
+    }
+    let progress = if children.is_empty() {
+        1.0
+    } else {
+        children
+            .iter()
+            .map(|c| {
+                if c.state.is_terminal() {
+                    1.0
+                } else {
+                    c.progress
+                }
+            })
+            .sum::<f64>()
+            / children.len() as f64
+    };
+    json!({
+        "id": p.id,
+        "kind": p.kind.as_str(),
+        "state": state.as_str(),
+        "progress": progress,
+        "created_at": rfc3339(p.created_at),
+        "finished_at": if state.is_terminal() { children.iter().filter_map(|c| c.finished_at).max().map(rfc3339) } else { None },
+        "name": p.name,
+        "counts": counts,
+        "links": { "self": base.clone(), "cancel": format!("{base}/cancel") },
+    })
+}
+
+/// Waits until `id` is terminal or `timeout` passes; returns the latest record.
+pub(super) async fn wait_terminal(
+    state: &AppState,
+    id: &str,
+    timeout: Duration,
+) -> Result<Option<JobRecord>, ApiError> {
+    let deadline = tokio::time::Instant::now() + timeout;
+    loop {
+        let notified = state.shared.job_finished.notified();
+        tokio::pin!(notified);
+        notified.as_mut().enable();
+        let job = state.shared.store.get(id).await?;
+        let done = match &job {
+            None => true,
+            Some(j) if j.kind == JobKind::Run => j.state.is_terminal(),
+            Some(j) => derived_state(&state.shared.store.children(&j.id).await?).is_terminal(),
+        };
+        if done || tokio::time::Instant::now() >= deadline {
+            return Ok(job);
+        }
+        // Also poll every 250 ms: a job finished by another process sends no notification.
+        let _ = tokio::time::timeout_at(
+            deadline.min(tokio::time::Instant::now() + Duration::from_millis(250)),
+            &mut notified,
+        )
+        .await;
+    }
+}
+
+fn with_headers(
+    status: StatusCode,
+    body: Value,
+    location: Option<String>,
+    extra: &[(&'static str, String)],
+) -> Response {
+    let mut res = (status, Json(body)).into_response();
+    let h = res.headers_mut();
+    h.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
+    if let Some(l) = location
+        && let Ok(v) = HeaderValue::from_str(&l)
+    {
+        h.insert(header::LOCATION, v);
+    }
+    for (k, v) in extra {
+        if let Ok(v) = HeaderValue::from_str(v) {
+            h.insert(*k, v);
+        }
+    }
+    res
+}
+
+/// The answer to a submission: 202 + Location + Retry-After, or 200 when `Prefer: wait`
+/// saw it finish; `Idempotent-Replayed: true` on a replay.
+pub(super) async fn submitted(
+    state: &AppState,
+    headers: &HeaderMap,
+    id: String,
+    replayed: bool,
+    kind: JobKind,
+) -> Result<Response, ApiError> {
+    let location = format!("/v1/{}/{id}", path_for(kind));
+    let mut extra = Vec::new();
+    if replayed {
+        extra.push(("idempotent-replayed", "true".to_string()));
+    }
+    let (record, finished) = match prefer_wait(headers) {
+        Some(wait) => {
+            extra.push(("preference-applied", format!("wait={}", wait.as_secs())));
+            let r = wait_terminal(state, &id, wait).await?;
+            let fin = match &r {
+                Some(j) if j.kind == JobKind::Run => j.state.is_terminal(),
+                Some(j) => derived_state(&state.shared.store.children(&j.id).await?).is_terminal(),
+                None => false,
+            };
+            (r, fin)
+        }
+        None => (state.shared.store.get(&id).await?, false),
+    };
+    let record = record.ok_or_else(|| ApiError::not_found("job"))?;
+    let body = view(state, &record).await?;
+    if !finished {
+        extra.push(("retry-after", "1".to_string()));
+    }
+    Ok(with_headers(
+        if finished {
+            StatusCode::OK
+        } else {
+            StatusCode::ACCEPTED
+        },
+        body,
+        Some(location),
+        &extra,
+    ))
+}
+
+/// The view of any job kind.
+pub(super) async fn view(state: &AppState, j: &JobRecord) -> Result<Value, ApiError> {
+    Ok(match j.kind {
+        JobKind::Run => run_view(j),
+        _ => {
+            let children = state.shared.store.children(&j.id).await?;
+            super::groups::group_view(j, &children)
+        }
+    })
+}
+
+/// `POST /v1/jobs`.
+pub(super) async fn submit(
+    State(state): State<AppState>,
+    Extension(caller): Extension<Caller>,
+    headers: HeaderMap,
+    JsonBody(body): JsonBody,
+) -> Result<Response, ApiError> {
+    json_value(&body)?;
+    let (file, _) = parse(&body, &state.config.limits).map_err(|p| ApiError::invalid(&p, ""))?;
+    let row = run_row(&file, &caller.0, None, None, 0);
+    let idem = idempotency(&headers, "/v1/jobs", &row.spec)?;
+    admit(&state, 1).await?;
+    let (id, replayed) = insert(&state, &[row], idem.as_ref()).await?;
+    submitted(&state, &headers, id, replayed, JobKind::Run).await
+}
+
+/// Query of `GET /v1/jobs/{id}`.
+#[derive(Debug, Deserialize)]
+pub(super) struct WaitQuery {
+    wait: Option<u64>,
+}
+
+/// `GET /v1/jobs/{id}`.
+pub(super) async fn get_job(
+    State(state): State<AppState>,
+    Extension(caller): Extension<Caller>,
+    Path(id): Path<String>,
+    Query(q): Query<WaitQuery>,
+) -> Result<Response, ApiError> {
+    let mut job = owned(&state, &caller, &id, None, "job").await?;
+    if let Some(w) = q.wait
+        && let Some(j) = wait_terminal(&state, &id, Duration::from_secs(w.min(30))).await?
+    {
+        job = j;
+    }
+    let body = view(&state, &job).await?;
+    let terminal = body["state"]
+        .as_str()
+        .and_then(JobState::parse)
+        .is_some_and(JobState::is_terminal);
+    let extra: Vec<(&'static str, String)> = if terminal {
+        vec![]
+    } else {
+        vec![("retry-after", "1".into())]
+    };
+    Ok(with_headers(StatusCode::OK, body, None, &extra))
+}
+
+/// `DELETE /v1/jobs/{id}`: a finished job and its result; 409 while it runs.
+pub(super) async fn delete_job(
+    State(state): State<AppState>,
+    Extension(caller): Extension<Caller>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let job = owned(&state, &caller, &id, None, "job").await?;
+    let finished = match job.kind {
+        JobKind::Run => job.state.is_terminal(),
+        _ => derived_state(&state.shared.store.children(&id).await?).is_terminal(),
+    };
+    if !finished {
+        return Err(ApiError::new(
+            StatusCode::CONFLICT,
+            "conflict-state",
+            "Job not finished",
+            "cancel the job first, or wait for it to finish",
+        ));
+    }
+    state.shared.store.delete(&id).await?;
+    Ok(StatusCode::NO_CONTENT.into_response())
+}
+
+/// `POST /v1/jobs/{id}/cancel`: idempotent; 202 while a running job stops, 200 otherwise.
+pub(super) async fn cancel(
+    State(state): State<AppState>,
+    Extension(caller): Extension<Caller>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let job = owned(&state, &caller, &id, Some(JobKind::Run), "job").await?;
+    cancel_ids(&state, std::slice::from_ref(&job.id)).await?;
+    let job = state
+        .shared
+        .store
+        .get(&id)
+        .await?
+        .ok_or_else(|| ApiError::not_found("job"))?;
+    let status = if job.state == JobState::Running {
+        StatusCode::ACCEPTED
+    } else {
+        StatusCode::OK
+    };
+    Ok(with_headers(status, run_view(&job), None, &[]))
+}
+
+/// Requests cancellation in the store and sets the local flags at once.
+pub(super) async fn cancel_ids(state: &AppState, ids: &[String]) -> Result<(), ApiError> {
+    state.shared.store.request_cancel(ids).await?;
+    for id in ids {
+        state.shared.cancel_local(id);
+    }
+    state.shared.job_finished.notify_waiters();
+    Ok(())
+}
+
+/// Query of `GET /v1/jobs/{id}/result`.
+#[derive(Debug, Deserialize)]
+pub(super) struct FormatQuery {
+    format: Option<String>,
+}
+
+impl FormatQuery {
+    /// The `format` parameter.
+    pub(super) fn format_str(&self) -> Option<&str> {
+        self.format.as_deref()
+    }
+}
+
+/// 409 for a run without a result: Retry-After while it can still finish.
+pub(super) fn not_ready(job: &JobRecord) -> ApiError {
+    if job.state.is_terminal() {
+        ApiError::new(
+            StatusCode::CONFLICT,
+            "no-result",
+            "No result",
+            format!("the job ended {} without a result", job.state.as_str()),
+        )
+    } else {
+        ApiError::new(
+            StatusCode::CONFLICT,
+            "result-not-ready",
+            "Result not ready",
+            format!("the job is {}", job.state.as_str()),
+        )
+        .retry_after(1)
+    }
+}
+
+/// An immutable representation with a strong ETag; 304 on a matching If-None-Match.
+pub(super) fn immutable(
+    headers: &HeaderMap,
+    etag: &str,
+    format: Format,
+    body: Vec<u8>,
+    filename: &str,
+) -> Response {
+    let tag = format!(
+        "\"{etag}-{}\"",
+        if format == Format::Json {
+            "json"
+        } else {
+            "parquet"
+        }
+    );
+    let matches = headers
+        .get(header::IF_NONE_MATCH)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| {
+            v.split(',')
+                .any(|t| t.trim() == "*" || t.trim().trim_start_matches("W/") == tag)
+        });
+    let mut res = if matches {
+        StatusCode::NOT_MODIFIED.into_response()
+    } else {
+        (StatusCode::OK, body).into_response()
+    };
+    let h = res.headers_mut();
+    if let Ok(v) = HeaderValue::from_str(&tag) {
+        h.insert(header::ETAG, v);
+    }
+    h.insert(
+        header::CACHE_CONTROL,
+        HeaderValue::from_static("private, max-age=31536000, immutable"),
+    );
+    h.insert(header::VARY, HeaderValue::from_static("Accept"));
+    if !matches {
+        let ct = if format == Format::Json {
+            "application/json"
+        } else {
+            PARQUET_MEDIA_TYPE
+        };
+        h.insert(header::CONTENT_TYPE, HeaderValue::from_static(ct));
+        if format == Format::Parquet
+            && let Ok(v) =
+                HeaderValue::from_str(&format!("attachment; filename=\"{filename}.parquet\""))
+        {
+            h.insert(header::CONTENT_DISPOSITION, v);
+        }
+    }
+    res
+}
+
+/// `GET /v1/jobs/{id}/result`.
+pub(super) async fn result(
+    State(state): State<AppState>,
+    Extension(caller): Extension<Caller>,
+    Path(id): Path<String>,
+    Query(q): Query<FormatQuery>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    let format = negotiate(q.format_str(), &headers)?;
+    let job = owned(&state, &caller, &id, Some(JobKind::Run), "job").await?;
+    if job.state != JobState::Succeeded {
+        return Err(not_ready(&job));
+    }
+    let (parquet, etag) = state
+        .shared
+        .store
+        .result(&id)
+        .await?
+        .ok_or_else(|| not_ready(&job))?;
+    let body = match format {
+        Format::Parquet => parquet,
+        Format::Json => {
+            let doc = tokio::task::spawn_blocking(move || run_result_json(parquet))
+                .await
+                .map_err(|_| {
+                    ApiError::new(
+                        StatusCode::INTERNAL_SERVER_ERROR,
+                        "internal",
+                        "Internal error",
+                        "result rendering failed",
+                    )
+                })?
+                .map_err(|e| {
+                    ApiError::new(
+                        StatusCode::INTERNAL_SERVER_ERROR,
+                        "internal",
+                        "Internal error",
+                        e.to_string(),
+                    )
+                })?;
+            serde_json::to_vec(&doc).unwrap_or_default()
+        }
+    };
+    Ok(immutable(&headers, &etag, format, body, &job.name))
+}
+
+/// Query of `GET /v1/jobs`.
+#[derive(Debug, Deserialize)]
+pub(super) struct ListParams {
+    state: Option<String>,
+    kind: Option<String>,
+    page_size: Option<i64>,
+    page_token: Option<String>,
+}
+
+fn encode_token(created_at: i64, id: &str, filter: &str) -> String {
+    format!("{created_at}.{id}.{filter}")
+        .bytes()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+fn decode_token(token: &str) -> Option<(i64, String, String)> {
+    let bytes: Option<Vec<u8>> = (0..token.len())
+        .step_by(2)
+        .map(|i| {
+            token
+                .get(i..i + 2)
+                .and_then(|h| u8::from_str_radix(h, 16).ok())
+        })
+        .collect();
+    let text = String::from_utf8(bytes?).ok()?;
+    let mut parts = text.splitn(3, '.');
+    Some((
+        parts.next()?.parse().ok()?,
+        parts.next()?.to_string(),
+        parts.next()?.to_string(),
+    ))
+}
+
+/// `GET /v1/jobs`: newest first; `state`, `kind` filters; cursor pages (AIP-158).
+pub(super) async fn list(
+    State(state): State<AppState>,
+    Extension(caller): Extension<Caller>,
+    Query(p): Query<ListParams>,
+) -> Result<Response, ApiError> {
+    let job_state = match p.state.as_deref() {
+        None => None,
+        Some(s) => Some(JobState::parse(s).ok_or_else(|| {
+            ApiError::bad_request(format!(
+                "state={s}: expected queued, running, succeeded, failed or cancelled"
+            ))
+        })?),
+    };
+    let kind = match p.kind.as_deref() {
+        None => None,
+        Some(k @ ("run" | "comparison" | "batch")) => Some(JobKind::parse(k)),
+        Some(k) => {
+            return Err(ApiError::bad_request(format!(
+                "kind={k}: expected run, comparison or batch"
+            )));
+        }
+    };
+    // A parent's state is derived from its children, not stored: the filter is for runs.
+    let kind = match (job_state, kind) {
+        (Some(_), None) => Some(JobKind::Run),
+        (Some(_), Some(k)) if k != JobKind::Run => {
+            return Err(ApiError::bad_request(
+                "state filters run jobs only; use kind=run or leave kind out",
+            ));
+        }
+        (_, k) => k,
+    };
+    let size = match p.page_size {
+        None => 50,
+        Some(n) if n < 0 => return Err(ApiError::bad_request("page_size must be >= 0")),
+        Some(0) => 50,
+        Some(n) => n.min(500),
+    };
+    let filter = format!(
+        "{}:{}",
+        p.state.as_deref().unwrap_or(""),
+        p.kind.as_deref().unwrap_or("")
+    );
+    let before = match p.page_token.as_deref().filter(|t| !t.is_empty()) {
+        None => None,
+        Some(t) => {
+            let (at, id, f) = decode_token(t)
+                .ok_or_else(|| ApiError::bad_request("page_token is not one this server issued"))?;
+            if f != filter {
+                return Err(ApiError::bad_request(
+                    "the filters changed between pages; start again without page_token",
+                ));
+            }
+            Some((at, id))
+        }
+    };
+    let rows = state
+        .shared
+        .store
+        .list(&ListQuery {
+            owner: caller.0.clone(),
+            state: job_state,
+            kind,
+            before,
+            limit: size + 1,
+        })
+        .await?;
+    let more = rows.len() as i64 > size;
+    let page: Vec<&JobRecord> = rows.iter().take(size as usize).collect();
+    let mut jobs = Vec::with_capacity(page.len());
+    for j in &page {
+        jobs.push(view(&state, j).await?);
+    }
+    let next = if more {
+        page.last()
+            .map(|j| encode_token(j.created_at, &j.id, &filter))
+            .unwrap_or_default()
+    } else {
+        String::new()
+    };
+    let mut extra = Vec::new();
+    if !next.is_empty() {
+        extra.push((
+            "link",
+            format!("</v1/jobs?page_token={next}&page_size={size}>; rel=\"next\""),
+        ));
+    }
+    Ok(with_headers(
+        StatusCode::OK,
+        json!({ "jobs": jobs, "next_page_token": next }),
+        None,
+        &extra,
+    ))
+}

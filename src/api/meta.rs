@@ -1,0 +1,169 @@
+//! Operations and catalogue: `/healthz` (alive, checks nothing), `/readyz` (store reachable,
+//! workers alive, not draining), `/metrics` (Prometheus), `/openapi.json`, the scenarios
+//! embedded in the binary, and validation without running.
+
+use std::sync::atomic::Ordering;
+
+use axum::Json;
+use axum::extract::{Path, State};
+use axum::http::{HeaderValue, StatusCode, header};
+use axum::response::{IntoResponse, Response};
+use serde_json::{Value, json};
+
+use super::{ApiError, AppState, JsonBody, json_value};
+use crate::scenario::{json_pointer, parse};
+
+/// The files of `scenarios/`, compiled in (a test checks none is missing).
+pub const EMBEDDED_SCENARIOS: &[(&str, &str)] = &[
+    (
+        "example-actuator-limits-wind",
+        include_str!("../../scenarios/example-actuator-limits-wind.json"),
+    ),
+    (
+        "example-point-cloud-forest",
+        include_str!("../../scenarios/example-point-cloud-forest.json"),
+    ),
+    (
+        "example-random-walk-escape",
+        include_str!("../../scenarios/example-random-walk-escape.json"),
+    ),
+    (
+        "report-1-hierarchical-low-gains",
+        include_str!("../../scenarios/report-1-hierarchical-low-gains.json"),
+    ),
+    (
+        "report-2-hierarchical-high-gains",
+        include_str!("../../scenarios/report-2-hierarchical-high-gains.json"),
+    ),
+    (
+        "report-3-hierarchical-attitude-damping",
+        include_str!("../../scenarios/report-3-hierarchical-attitude-damping.json"),
+    ),
+    (
+        "report-4-geometric",
+        include_str!("../../scenarios/report-4-geometric.json"),
+    ),
+    (
+        "report-5-apf-hierarchical",
+        include_str!("../../scenarios/report-5-apf-hierarchical.json"),
+    ),
+    (
+        "report-6-apf-geometric",
+        include_str!("../../scenarios/report-6-apf-geometric.json"),
+    ),
+    (
+        "report-7-local-minimum",
+        include_str!("../../scenarios/report-7-local-minimum.json"),
+    ),
+    (
+        "report-8-local-minimum-escape",
+        include_str!("../../scenarios/report-8-local-minimum-escape.json"),
+    ),
+];
+
+/// `GET /healthz`.
+pub(super) async fn healthz() -> Response {
+    (StatusCode::OK, Json(json!({ "status": "pass" }))).into_response()
+}
+
+/// `GET /readyz`: 503 + Retry-After unless the store answers, the workers live and the
+/// server is not draining.
+pub(super) async fn readyz(State(state): State<AppState>) -> Response {
+    let store_ok = state.shared.store.ping().await.is_ok();
+    let alive = state.shared.alive.load(Ordering::SeqCst);
+    let workers_ok = alive >= state.config.workers;
+    let draining = state.shared.draining.load(Ordering::SeqCst);
+    let ready = store_ok && workers_ok && !draining;
+    let body = json!({
+        "status": if ready { "pass" } else { "fail" },
+        "checks": {
+            "store": if store_ok { "pass" } else { "fail" },
+            "workers": { "status": if workers_ok { "pass" } else { "fail" }, "alive": alive, "configured": state.config.workers },
+            "draining": draining,
+        },
+    });
+    let mut res = (
+        if ready {
+            StatusCode::OK
+        } else {
+            StatusCode::SERVICE_UNAVAILABLE
+        },
+        Json(body),
+    )
+        .into_response();
+    res.headers_mut()
+        .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
+    if !ready {
+        res.headers_mut()
+            .insert(header::RETRY_AFTER, HeaderValue::from_static("5"));
+    }
+    res
+}
+
+/// `GET /metrics`.
+pub(super) async fn metrics(State(state): State<AppState>) -> Result<Response, ApiError> {
+    let counts = state.shared.store.counts().await?;
+    let depth = state.shared.store.queue_depth().await?;
+    let named: Vec<(&str, i64)> = counts.iter().map(|(s, n)| (s.as_str(), *n)).collect();
+    let text = state
+        .shared
+        .metrics
+        .render(&named, depth, state.shared.busy.load(Ordering::SeqCst));
+    let mut res = (StatusCode::OK, text).into_response();
+    res.headers_mut().insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("text/plain; version=0.0.4; charset=utf-8"),
+    );
+    Ok(res)
+}
+
+/// `GET /openapi.json`.
+pub(super) async fn openapi() -> Response {
+    (StatusCode::OK, Json(super::openapi_document())).into_response()
+}
+
+/// `GET /v1/scenarios`.
+pub(super) async fn list_scenarios() -> Response {
+    let items: Vec<Value> = EMBEDDED_SCENARIOS
+        .iter()
+        .map(|(name, text)| {
+            let doc: Value = serde_json::from_str(text).unwrap_or(Value::Null);
+            json!({ "name": name, "description": doc["description"], "links": { "self": format!("/v1/scenarios/{name}") } })
+        })
+        .collect();
+    (StatusCode::OK, Json(json!({ "scenarios": items }))).into_response()
+}
+
+/// `GET /v1/scenarios/{name}`: the file as shipped, ready to submit.
+pub(super) async fn get_scenario(Path(name): Path<String>) -> Result<Response, ApiError> {
+    let (_, text) = EMBEDDED_SCENARIOS
+        .iter()
+        .find(|(n, _)| *n == name)
+        .ok_or_else(|| ApiError::not_found("scenario"))?;
+    let mut res = (StatusCode::OK, *text).into_response();
+    res.headers_mut().insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("application/json"),
+    );
+    Ok(res)
+}
+
+/// `POST /v1/scenarios/validate`: 200 with `valid` and every problem (pointer and rule);
+/// nothing is run or stored. Malformed JSON is still a 400.
+pub(super) async fn validate(
+    State(state): State<AppState>,
+    JsonBody(body): JsonBody,
+) -> Result<Response, ApiError> {
+    json_value(&body)?;
+    let doc = match parse(&body, &state.config.limits) {
+        Ok((file, scenario)) => {
+            let s = scenario.settings();
+            json!({ "valid": true, "errors": [], "name": file.name, "steps": s.steps, "output_rows": s.output_rows() })
+        }
+        Err(p) => json!({
+            "valid": false,
+            "errors": p.problems.iter().map(|x| json!({ "pointer": json_pointer(&x.path), "detail": x.message })).collect::<Vec<_>>(),
+        }),
+    };
+    Ok((StatusCode::OK, Json(doc)).into_response())
+}

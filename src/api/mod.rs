@@ -1,0 +1,373 @@
+//! The HTTP API (v1, JSON; errors as RFC 9457 problem+json). [`build_app`] wires every
+//! route; handlers by resource live in `jobs` (single runs), `groups` (comparisons and
+//! batches) and `meta` (health, metrics, scenarios, OpenAPI). Handlers never run a
+//! simulation: they write to the store and wake the workers.
+
+mod docs;
+mod groups;
+mod jobs;
+mod meta;
+mod problem;
+
+use std::collections::HashMap;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use axum::Router;
+use axum::body::Bytes;
+use axum::extract::{DefaultBodyLimit, FromRequest, MatchedPath, Request};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::middleware::{self, Next};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use quadsim_core::ResourceLimits;
+
+pub use docs::openapi_document;
+pub use meta::EMBEDDED_SCENARIOS;
+pub use problem::ApiError;
+
+use crate::worker::Shared;
+
+/// API settings.
+#[derive(Clone, Debug)]
+pub struct ApiConfig {
+    /// Largest body for a job, comparison or validation, bytes.
+    pub max_body_bytes: usize,
+    /// Largest body for a batch, bytes.
+    pub max_batch_body_bytes: usize,
+    /// Queue depth at which submissions get 503.
+    pub max_queued_jobs: i64,
+    /// Largest number of jobs one batch may expand to.
+    pub max_batch_jobs: usize,
+    /// Bearer tokens → owner id; `None` leaves the API open.
+    pub api_keys: Option<HashMap<String, String>>,
+    /// Limits every scenario is validated against.
+    pub limits: ResourceLimits,
+    /// Workers this process runs (readiness wants them alive).
+    pub workers: usize,
+}
+
+impl ApiConfig {
+    /// Defaults for tests and the embedded server: 1 MiB bodies, 16 MiB batches, 10 000
+    /// queued jobs, 1 000 jobs per batch, no keys, the core's default limits.
+    pub fn defaults(workers: usize) -> ApiConfig {
+        ApiConfig {
+            max_body_bytes: 1 << 20,
+            max_batch_body_bytes: 16 << 20,
+            max_queued_jobs: 10_000,
+            max_batch_jobs: 1_000,
+            api_keys: None,
+            limits: ResourceLimits::default(),
+            workers,
+        }
+    }
+}
+
+/// Shared state of the handlers.
+#[derive(Clone, Debug)]
+pub struct AppState {
+    /// Store, wake-ups, metrics, cancel flags.
+    pub shared: Arc<Shared>,
+    /// Settings.
+    pub config: Arc<ApiConfig>,
+}
+
+/// Who is asking: the owner id of the API key, or `None` when keys are off.
+#[derive(Clone, Debug)]
+pub struct Caller(pub Option<String>);
+
+/// Every route, as (method, path) in OpenAPI syntax; the drift test checks the document
+/// and the router against it.
+pub const ROUTES: &[(&str, &str)] = &[
+    ("post", "/v1/jobs"),
+    ("get", "/v1/jobs"),
+    ("get", "/v1/jobs/{id}"),
+    ("delete", "/v1/jobs/{id}"),
+    ("get", "/v1/jobs/{id}/result"),
+    ("post", "/v1/jobs/{id}/cancel"),
+    ("post", "/v1/comparisons"),
+    ("get", "/v1/comparisons/{id}"),
+    ("get", "/v1/comparisons/{id}/result"),
+    ("post", "/v1/comparisons/{id}/cancel"),
+    ("post", "/v1/batches"),
+    ("get", "/v1/batches/{id}"),
+    ("get", "/v1/batches/{id}/metrics"),
+    ("post", "/v1/batches/{id}/cancel"),
+    ("get", "/v1/scenarios"),
+    ("get", "/v1/scenarios/{name}"),
+    ("post", "/v1/scenarios/validate"),
+    ("get", "/healthz"),
+    ("get", "/readyz"),
+    ("get", "/metrics"),
+    ("get", "/openapi.json"),
+];
+
+/// The application router (testable without a socket).
+pub fn build_app(state: AppState) -> Router {
+    let body = state.config.max_body_bytes;
+    let batch_body = state.config.max_batch_body_bytes;
+    let v1 = Router::new()
+        .route(
+            "/v1/jobs",
+            post(jobs::submit)
+                .get(jobs::list)
+                .layer(DefaultBodyLimit::max(body)),
+        )
+        .route("/v1/jobs/{id}", get(jobs::get_job).delete(jobs::delete_job))
+        .route("/v1/jobs/{id}/result", get(jobs::result))
+        .route("/v1/jobs/{id}/cancel", post(jobs::cancel))
+        .route(
+            "/v1/comparisons",
+            post(groups::submit_comparison).layer(DefaultBodyLimit::max(body)),
+        )
+        .route("/v1/comparisons/{id}", get(groups::get_comparison))
+        .route(
+            "/v1/comparisons/{id}/result",
+            get(groups::comparison_result),
+        )
+        .route("/v1/comparisons/{id}/cancel", post(groups::cancel_group))
+        .route(
+            "/v1/batches",
+            post(groups::submit_batch).layer(DefaultBodyLimit::max(batch_body)),
+        )
+        .route("/v1/batches/{id}", get(groups::get_batch))
+        .route("/v1/batches/{id}/metrics", get(groups::batch_metrics))
+        .route("/v1/batches/{id}/cancel", post(groups::cancel_group))
+        .route("/v1/scenarios", get(meta::list_scenarios))
+        .route(
+            "/v1/scenarios/validate",
+            post(meta::validate).layer(DefaultBodyLimit::max(body)),
+        )
+        .route("/v1/scenarios/{name}", get(meta::get_scenario))
+        .route_layer(middleware::from_fn_with_state(state.clone(), authenticate));
+    Router::new()
+        .merge(v1)
+        .route("/healthz", get(meta::healthz))
+        .route("/readyz", get(meta::readyz))
+        .route("/metrics", get(meta::metrics))
+        .route("/openapi.json", get(meta::openapi))
+        .fallback(|| async {
+            ApiError::new(
+                StatusCode::NOT_FOUND,
+                "not-found",
+                "Not found",
+                "no such route",
+            )
+        })
+        .method_not_allowed_fallback(|| async {
+            ApiError::new(
+                StatusCode::METHOD_NOT_ALLOWED,
+                "method-not-allowed",
+                "Method not allowed",
+                "this route does not take that method",
+            )
+        })
+        .layer(middleware::from_fn_with_state(state.clone(), observe))
+        .layer(tower_http::catch_panic::CatchPanicLayer::custom(
+            |_: Box<dyn std::any::Any + Send>| {
+                ApiError::new(
+                    StatusCode::INTERNAL_SERVER_ERROR,
+                    "internal",
+                    "Internal error",
+                    "the server failed; this is a bug",
+                )
+                .into_response()
+            },
+        ))
+        .with_state(state)
+}
+
+/// Request id, structured log line, and the HTTP metrics, by matched route.
+async fn observe(
+    axum::extract::State(state): axum::extract::State<AppState>,
+    req: Request,
+    next: Next,
+) -> Response {
+    let request_id = req
+        .headers()
+        .get("x-request-id")
+        .and_then(|v| v.to_str().ok())
+        .filter(|v| !v.is_empty() && v.len() <= 128)
+        .map_or_else(|| uuid::Uuid::now_v7().to_string(), str::to_string);
+    let route = req
+        .extensions()
+        .get::<MatchedPath>()
+        .map_or("unmatched", |m| m.as_str())
+        .to_string();
+    let method = req.method().as_str().to_string();
+    let started = Instant::now();
+    let mut res = next.run(req).await;
+    let status = res.status().as_u16();
+    state.shared.metrics.http(&method, &route, status);
+    let ms = started.elapsed().as_secs_f64() * 1e3;
+    if status >= 500 {
+        tracing::error!(%request_id, %method, %route, status, duration_ms = ms, "request");
+    } else {
+        tracing::info!(%request_id, %method, %route, status, duration_ms = ms, "request");
+    }
+    if let Ok(v) = HeaderValue::from_str(&request_id) {
+        res.headers_mut().insert("x-request-id", v);
+    }
+    res
+}
+
+/// With API keys configured, every /v1 request needs `Authorization: Bearer KEY`.
+async fn authenticate(
+    axum::extract::State(state): axum::extract::State<AppState>,
+    mut req: Request,
+    next: Next,
+) -> Response {
+    let caller = match &state.config.api_keys {
+        None => Caller(None),
+        Some(keys) => {
+            let token = req
+                .headers()
+                .get(header::AUTHORIZATION)
+                .and_then(|v| v.to_str().ok())
+                .and_then(|v| v.strip_prefix("Bearer "))
+                .map(str::trim);
+            match token.and_then(|t| keys.get(t)) {
+                Some(owner) => Caller(Some(owner.clone())),
+                None => {
+                    let mut res = ApiError::new(
+                        StatusCode::UNAUTHORIZED,
+                        "unauthorized",
+                        "Unauthorized",
+                        "send `Authorization: Bearer <key>` with a valid key",
+                    )
+                    .into_response();
+                    res.headers_mut()
+                        .insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
+                    return res;
+                }
+            }
+        }
+    };
+    req.extensions_mut().insert(caller);
+    next.run(req).await
+}
+
+/// A JSON request body: content type checked (415), size limited (413), read whole.
+pub struct JsonBody(pub Bytes);
+
+impl<S: Send + Sync> FromRequest<S> for JsonBody {
+    type Rejection = ApiError;
+
+    async fn from_request(req: Request, state: &S) -> Result<JsonBody, ApiError> {
+        let is_json = req
+            .headers()
+            .get(header::CONTENT_TYPE)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.split(';').next())
+            .map(|m| {
+                let m = m.trim().to_ascii_lowercase();
+                m == "application/json" || (m.starts_with("application/") && m.ends_with("+json"))
+            })
+            .unwrap_or(false);
+        if !is_json {
+            return Err(ApiError::new(
+                StatusCode::UNSUPPORTED_MEDIA_TYPE,
+                "unsupported-media-type",
+                "Unsupported media type",
+                "send the body as application/json",
+            ));
+        }
+        match Bytes::from_request(req, state).await {
+            Ok(b) => Ok(JsonBody(b)),
+            Err(rejection) if rejection.status() == StatusCode::PAYLOAD_TOO_LARGE => {
+                Err(ApiError::new(
+                    StatusCode::PAYLOAD_TOO_LARGE,
+                    "payload-too-large",
+                    "Payload too large",
+                    "the body exceeds this route's limit",
+                ))
+            }
+            Err(rejection) => Err(ApiError::bad_request(rejection.body_text())),
+        }
+    }
+}
+
+/// Parses a body as JSON: a syntax error is 400 `invalid-json`.
+pub fn json_value(body: &Bytes) -> Result<serde_json::Value, ApiError> {
+    serde_json::from_slice(body).map_err(|e| {
+        ApiError::new(
+            StatusCode::BAD_REQUEST,
+            "invalid-json",
+            "Malformed JSON",
+            e.to_string(),
+        )
+    })
+}
+
+/// The representation a client asked for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    /// application/json (default).
+    Json,
+    /// application/vnd.apache.parquet.
+    Parquet,
+}
+
+/// The registered Parquet media type.
+pub const PARQUET_MEDIA_TYPE: &str = "application/vnd.apache.parquet";
+
+/// `?format=` wins; else `Accept` with q-values (RFC 9110 §12.5.1): absent or `*/*` is
+/// JSON, Parquet (or `application/octet-stream`) preferred is Parquet, nothing acceptable
+/// is 406.
+pub fn negotiate(format: Option<&str>, headers: &HeaderMap) -> Result<Format, ApiError> {
+    match format {
+        Some("json") => return Ok(Format::Json),
+        Some("parquet") => return Ok(Format::Parquet),
+        Some(other) => {
+            return Err(ApiError::bad_request(format!(
+                "format={other}: expected json or parquet"
+            )));
+        }
+        None => {}
+    }
+    let Some(accept) = headers.get(header::ACCEPT).and_then(|v| v.to_str().ok()) else {
+        return Ok(Format::Json);
+    };
+    let mut best: Option<(f32, Format)> = None;
+    for part in accept.split(',') {
+        let mut pieces = part.split(';');
+        let media = pieces.next().unwrap_or("").trim().to_ascii_lowercase();
+        let q = pieces
+            .filter_map(|p| {
+                p.trim()
+                    .strip_prefix("q=")
+                    .and_then(|q| q.parse::<f32>().ok())
+            })
+            .next()
+            .unwrap_or(1.0);
+        let format = match media.as_str() {
+            "application/json" | "application/*" | "*/*" => Some(Format::Json),
+            PARQUET_MEDIA_TYPE | "application/octet-stream" => Some(Format::Parquet),
+            _ => None,
+        };
+        if let Some(f) = format
+            && q > 0.0
+            && best.is_none_or(|(bq, _)| q > bq)
+        {
+            best = Some((q, f));
+        }
+    }
+    best.map(|(_, f)| f).ok_or_else(|| {
+        ApiError::new(
+            StatusCode::NOT_ACCEPTABLE,
+            "not-acceptable",
+            "Not acceptable",
+            "available as application/json or application/vnd.apache.parquet",
+        )
+    })
+}
+
+/// `Prefer: wait=N` (RFC 7240), capped at 30 s.
+pub fn prefer_wait(headers: &HeaderMap) -> Option<Duration> {
+    let v = headers.get("prefer")?.to_str().ok()?;
+    v.split(',')
+        .filter_map(|p| p.trim().strip_prefix("wait="))
+        .filter_map(|n| n.trim().parse::<u64>().ok())
+        .map(|n| Duration::from_secs(n.min(30)))
+        .next()
+}

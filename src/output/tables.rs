@@ -1,0 +1,275 @@
+//! Tables of named, typed columns rendered as columnar JSON or Parquet: the shape of the
+//! comparison results (every controller's samples, long format with a `controller`
+//! column) and of a batch's metrics (one row per job). Also renders a stored run result
+//! (Parquet) back to the columnar JSON of [`super::result_json`].
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use arrow_array::{Array, ArrayRef, Float64Array, RecordBatch, StringArray};
+use arrow_schema::{DataType, Field, Schema};
+use parquet::arrow::ArrowWriter;
+use parquet::basic::Compression;
+use parquet::file::metadata::KeyValue;
+use parquet::file::properties::WriterProperties;
+use serde_json::{Map, Value, json};
+
+use super::columns::{CLEARANCE_COLUMN, COLUMNS};
+use super::parquet::{ParquetError, read_parquet_columns};
+
+/// One column's values.
+#[derive(Clone, Debug, PartialEq)]
+pub enum ColumnData {
+    /// Numbers; `None` is null.
+    Number(Vec<Option<f64>>),
+    /// Text; `None` is null.
+    Text(Vec<Option<String>>),
+}
+
+impl ColumnData {
+    fn len(&self) -> usize {
+        match self {
+            ColumnData::Number(v) => v.len(),
+            ColumnData::Text(v) => v.len(),
+        }
+    }
+}
+
+/// A named column with an optional unit.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TableColumn {
+    /// snake_case name.
+    pub name: String,
+    /// Unit, when it has one.
+    pub unit: Option<String>,
+    /// Values.
+    pub data: ColumnData,
+}
+
+/// A table plus file-level metadata.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Table {
+    /// Columns, all of one length.
+    pub columns: Vec<TableColumn>,
+    /// Key-value metadata (Parquet) / `meta` object (JSON).
+    pub metadata: Vec<(String, String)>,
+}
+
+fn num(x: Option<f64>) -> Value {
+    match x {
+        Some(v) if v.is_finite() => json!(v),
+        _ => Value::Null,
+    }
+}
+
+impl Table {
+    /// Rows.
+    pub fn rows(&self) -> usize {
+        self.columns.first().map_or(0, |c| c.data.len())
+    }
+
+    /// `{"units": {...}, "columns": {...}}`, column order kept in a separate `column_order`.
+    pub fn to_json(&self) -> Value {
+        let mut columns = Map::new();
+        let mut units = Map::new();
+        let mut order = Vec::new();
+        for c in &self.columns {
+            order.push(json!(c.name));
+            if let Some(u) = &c.unit {
+                units.insert(c.name.clone(), json!(u));
+            }
+            let values = match &c.data {
+                ColumnData::Number(v) => v.iter().map(|x| num(*x)).collect(),
+                ColumnData::Text(v) => v
+                    .iter()
+                    .map(|x| x.as_ref().map_or(Value::Null, |s| json!(s)))
+                    .collect(),
+            };
+            columns.insert(c.name.clone(), Value::Array(values));
+        }
+        json!({ "rows": self.rows(), "column_order": order, "units": units, "columns": columns })
+    }
+
+    /// Snappy Parquet, units in each field's metadata.
+    pub fn to_parquet(&self) -> Result<Vec<u8>, ParquetError> {
+        let fields: Vec<Field> = self
+            .columns
+            .iter()
+            .map(|c| {
+                let (ty, nullable) = match &c.data {
+                    ColumnData::Number(v) => (DataType::Float64, v.iter().any(Option::is_none)),
+                    ColumnData::Text(v) => (DataType::Utf8, v.iter().any(Option::is_none)),
+                };
+                let mut meta = HashMap::new();
+                if let Some(u) = &c.unit {
+                    meta.insert("unit".to_string(), u.clone());
+                }
+                Field::new(&c.name, ty, nullable).with_metadata(meta)
+            })
+            .collect();
+        let schema = Arc::new(
+            Schema::new(fields).with_metadata(
+                self.metadata
+                    .iter()
+                    .cloned()
+                    .collect::<HashMap<String, String>>(),
+            ),
+        );
+        let arrays: Vec<ArrayRef> = self
+            .columns
+            .iter()
+            .map(|c| match &c.data {
+                ColumnData::Number(v) => Arc::new(Float64Array::from(v.clone())) as ArrayRef,
+                ColumnData::Text(v) => Arc::new(StringArray::from(v.clone())) as ArrayRef,
+            })
+            .collect();
+        let batch = RecordBatch::try_new(Arc::clone(&schema), arrays)?;
+        let props = WriterProperties::builder()
+            .set_compression(Compression::SNAPPY)
+            .set_key_value_metadata(Some(
+                self.metadata
+                    .iter()
+                    .map(|(k, v)| KeyValue::new(k.clone(), v.clone()))
+                    .collect(),
+            ))
+            .build();
+        let mut writer = ArrowWriter::try_new(Vec::new(), schema, Some(props))?;
+        writer.write(&batch)?;
+        Ok(writer.into_inner()?)
+    }
+}
+
+fn unit_of(name: &str) -> Option<String> {
+    COLUMNS
+        .iter()
+        .find(|c| c.name == name)
+        .map(|c| c.unit.to_string())
+        .or_else(|| (name == CLEARANCE_COLUMN.0).then(|| CLEARANCE_COLUMN.1.to_string()))
+}
+
+/// A stored run result as a table (NaN in Parquet's nullable clearance becomes null).
+pub fn run_table(parquet: Vec<u8>) -> Result<Table, ParquetError> {
+    let (columns, kv) = read_parquet_columns(parquet)?;
+    let mut metadata: Vec<(String, String)> = kv.into_iter().collect();
+    metadata.sort();
+    Ok(Table {
+        columns: columns
+            .into_iter()
+            .map(|(name, values)| TableColumn {
+                unit: unit_of(&name),
+                data: ColumnData::Number(
+                    values
+                        .into_iter()
+                        .map(|x| if x.is_nan() { None } else { Some(x) })
+                        .collect(),
+                ),
+                name,
+            })
+            .collect(),
+        metadata,
+    })
+}
+
+/// The columnar JSON of a stored run result, the same document as `quadsim run --output
+/// r.json`: `{meta, summary, units, columns}`.
+pub fn run_result_json(parquet: Vec<u8>) -> Result<Value, ParquetError> {
+    let table = run_table(parquet)?;
+    let kv: HashMap<&str, &str> = table
+        .metadata
+        .iter()
+        .map(|(k, v)| (k.as_str(), v.as_str()))
+        .collect();
+    let summary: Value = kv
+        .get("quadsim.summary")
+        .and_then(|s| serde_json::from_str(s).ok())
+        .unwrap_or(Value::Null);
+    let scenario: Value = kv
+        .get("quadsim.scenario")
+        .and_then(|s| serde_json::from_str(s).ok())
+        .unwrap_or(Value::Null);
+    let mut doc = table.to_json();
+    doc["meta"] = json!({
+        "scenario": summary["scenario"],
+        "controller": kv.get("quadsim.controller"),
+        "engine_version": kv.get("quadsim.engine_version"),
+        "seed": summary["seed"],
+        "scenario_hash": kv.get("quadsim.scenario_hash"),
+        "frame": "NED",
+        "euler_order": "ZYX",
+        "rows": table.rows(),
+        "vehicle": { "mass_kg": scenario["vehicle"]["mass_kg"], "inertia_kg_m2": scenario["vehicle"]["inertia_kg_m2"] },
+    });
+    doc["summary"] = summary;
+    Ok(doc)
+}
+
+/// Several runs' tables stacked in long format with a leading `controller` column.
+pub fn stack_runs(runs: Vec<(String, Table)>, metadata: Vec<(String, String)>) -> Table {
+    let mut out: Vec<TableColumn> = vec![TableColumn {
+        name: "controller".into(),
+        unit: None,
+        data: ColumnData::Text(Vec::new()),
+    }];
+    for (label, table) in runs {
+        let n = table.rows();
+        if let ColumnData::Text(v) = &mut out[0].data {
+            v.extend(std::iter::repeat_n(Some(label.clone()), n));
+        }
+        for col in table.columns {
+            let slot = match out.iter().position(|c| c.name == col.name) {
+                Some(i) => i,
+                None => {
+                    // A column first seen now: earlier rows have no value.
+                    let earlier = out[0].data.len() - n;
+                    out.push(TableColumn {
+                        name: col.name.clone(),
+                        unit: col.unit.clone(),
+                        data: ColumnData::Number(vec![None; earlier]),
+                    });
+                    out.len() - 1
+                }
+            };
+            if let (ColumnData::Number(dst), ColumnData::Number(src)) =
+                (&mut out[slot].data, col.data)
+            {
+                dst.extend(src);
+            }
+        }
+    }
+    Table {
+        columns: out,
+        metadata,
+    }
+}
+
+/// Names of the Parquet columns, for the tests.
+pub fn column_names(t: &Table) -> Vec<&str> {
+    t.columns.iter().map(|c| c.name.as_str()).collect()
+}
+
+/// True if the column is textual.
+pub fn is_text(c: &TableColumn) -> bool {
+    matches!(c.data, ColumnData::Text(_))
+}
+
+/// Reads a text column from Parquet bytes (tests and tools).
+pub fn read_text_column(bytes: Vec<u8>, name: &str) -> Result<Vec<Option<String>>, ParquetError> {
+    let builder = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(
+        bytes::Bytes::from(bytes),
+    )?;
+    let index = builder.schema().index_of(name)?;
+    let mut out = Vec::new();
+    for batch in builder.build()? {
+        let batch = batch?;
+        if let Some(a) = batch.column(index).as_any().downcast_ref::<StringArray>() {
+            out.extend((0..a.len()).map(|i| {
+                if a.is_null(i) {
+                    None
+                } else {
+                    Some(a.value(i).to_string())
+                }
+            }));
+        }
+    }
+    Ok(out)
+}

@@ -1,0 +1,444 @@
+//! The embedded store: one SQLite file in the data directory (WAL, `synchronous = NORMAL`:
+//! a committed transaction survives a process kill; only a power loss can drop the last
+//! few). One process owns the file, so claims need no row locks: SQLite serialises writers
+//! and an `UPDATE … WHERE id = (SELECT …) RETURNING` is atomic. Parquet results are BLOBs
+//! in the same file, so a job and its result are never out of step.
+
+use std::path::Path;
+use std::str::FromStr;
+use std::time::Duration;
+
+use serde_json::Value;
+use sqlx::Row;
+use sqlx::sqlite::{
+    SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteRow,
+    SqliteSynchronous,
+};
+
+use super::{
+    Claimed, Completion, Idempotency, Inserted, JobKind, JobRecord, JobState, ListQuery, NewJob,
+    StoreError,
+};
+use crate::timefmt::now_ms;
+
+/// The schema, applied idempotently at open.
+const SCHEMA: &str = r#"
+CREATE TABLE IF NOT EXISTS jobs (
+    id TEXT PRIMARY KEY,
+    kind TEXT NOT NULL,
+    parent_id TEXT REFERENCES jobs(id) ON DELETE CASCADE,
+    owner TEXT,
+    state TEXT NOT NULL CHECK (state IN ('queued', 'running', 'succeeded', 'failed', 'cancelled')),
+    name TEXT NOT NULL,
+    spec TEXT NOT NULL,
+    spec_hash TEXT NOT NULL,
+    label TEXT,
+    position INTEGER NOT NULL DEFAULT 0,
+    idempotency_key TEXT,
+    request_fingerprint TEXT,
+    attempts INTEGER NOT NULL DEFAULT 0,
+    lease TEXT,
+    lease_owner TEXT,
+    cancel_requested INTEGER NOT NULL DEFAULT 0,
+    progress REAL NOT NULL DEFAULT 0,
+    created_at INTEGER NOT NULL,
+    started_at INTEGER,
+    finished_at INTEGER,
+    outcome TEXT,
+    summary TEXT,
+    error TEXT
+);
+CREATE UNIQUE INDEX IF NOT EXISTS jobs_idempotency ON jobs (coalesce(owner, ''), idempotency_key) WHERE idempotency_key IS NOT NULL;
+CREATE INDEX IF NOT EXISTS jobs_queue ON jobs (created_at, id) WHERE state = 'queued' AND kind = 'run';
+CREATE INDEX IF NOT EXISTS jobs_parent ON jobs (parent_id, position);
+CREATE INDEX IF NOT EXISTS jobs_listing ON jobs (created_at DESC, id DESC);
+CREATE TABLE IF NOT EXISTS results (
+    job_id TEXT PRIMARY KEY REFERENCES jobs(id) ON DELETE CASCADE,
+    parquet BLOB NOT NULL,
+    etag TEXT NOT NULL
+);
+"#;
+
+/// The columns of a [`JobRecord`], as a macro so queries stay `&'static str` (sqlx 0.9
+/// rejects dynamic SQL unless audited).
+macro_rules! columns {
+    () => {
+        "id, kind, parent_id, owner, state, name, spec, spec_hash, label, position, attempts, \
+         progress, cancel_requested, created_at, started_at, finished_at, outcome, summary, error"
+    };
+}
+
+/// The embedded SQLite store.
+#[derive(Clone, Debug)]
+pub struct SqliteStore {
+    pool: SqlitePool,
+}
+
+fn record(row: &SqliteRow) -> Result<JobRecord, StoreError> {
+    let json = |name: &str| -> Result<Option<Value>, StoreError> {
+        let text: Option<String> = row.try_get(name)?;
+        Ok(match text {
+            Some(t) => Some(serde_json::from_str(&t)?),
+            None => None,
+        })
+    };
+    let state: String = row.try_get("state")?;
+    let kind: String = row.try_get("kind")?;
+    let cancel: i64 = row.try_get("cancel_requested")?;
+    Ok(JobRecord {
+        id: row.try_get("id")?,
+        kind: JobKind::parse(&kind),
+        parent_id: row.try_get("parent_id")?,
+        owner: row.try_get("owner")?,
+        state: JobState::parse(&state).unwrap_or(JobState::Failed),
+        name: row.try_get("name")?,
+        spec: row.try_get("spec")?,
+        spec_hash: row.try_get("spec_hash")?,
+        label: row.try_get("label")?,
+        position: row.try_get("position")?,
+        attempts: row.try_get("attempts")?,
+        progress: row.try_get("progress")?,
+        cancel_requested: cancel != 0,
+        created_at: row.try_get("created_at")?,
+        started_at: row.try_get("started_at")?,
+        finished_at: row.try_get("finished_at")?,
+        outcome: row.try_get("outcome")?,
+        summary: json("summary")?,
+        error: json("error")?,
+    })
+}
+
+impl SqliteStore {
+    /// Opens (creating if missing) `dir/quadsim.sqlite3` and applies the schema.
+    pub async fn open(dir: &Path) -> Result<SqliteStore, StoreError> {
+        std::fs::create_dir_all(dir).map_err(|e| StoreError::Database(sqlx::Error::Io(e)))?;
+        let url = format!("sqlite://{}", dir.join("quadsim.sqlite3").display());
+        let options = SqliteConnectOptions::from_str(&url)?
+            .create_if_missing(true)
+            .journal_mode(SqliteJournalMode::Wal)
+            .synchronous(SqliteSynchronous::Normal)
+            .foreign_keys(true)
+            .busy_timeout(Duration::from_secs(5));
+        // Four connections: WAL lets readers proceed beside the one writer.
+        let pool = SqlitePoolOptions::new()
+            .max_connections(4)
+            .connect_with(options)
+            .await?;
+        sqlx::raw_sql(SCHEMA).execute(&pool).await?;
+        Ok(SqliteStore { pool })
+    }
+
+    pub(super) async fn ping(&self) -> Result<(), StoreError> {
+        sqlx::query("SELECT 1").execute(&self.pool).await?;
+        Ok(())
+    }
+
+    pub(super) async fn insert(
+        &self,
+        jobs: &[NewJob],
+        idem: Option<&Idempotency>,
+    ) -> Result<Inserted, StoreError> {
+        let Some(top) = jobs.first() else {
+            return Ok(Inserted::KeyReused);
+        };
+        // BEGIN IMMEDIATE takes the write lock first, so the key check and the insert are
+        // one atomic step and a lock upgrade can never fail with SQLITE_BUSY.
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        if let Some(idem) = idem {
+            let existing = sqlx::query(
+                "SELECT id, request_fingerprint FROM jobs WHERE coalesce(owner, '') = coalesce(?, '') AND idempotency_key = ?",
+            )
+            .bind(&top.owner)
+            .bind(&idem.key)
+            .fetch_optional(&mut *tx)
+            .await?;
+            if let Some(row) = existing {
+                let id: String = row.try_get("id")?;
+                let fp: Option<String> = row.try_get("request_fingerprint")?;
+                tx.rollback().await?;
+                return Ok(if fp.as_deref() == Some(idem.fingerprint.as_str()) {
+                    Inserted::Replayed(id)
+                } else {
+                    Inserted::KeyReused
+                });
+            }
+        }
+        let now = now_ms();
+        for (i, j) in jobs.iter().enumerate() {
+            let (key, fp) = match (i, idem) {
+                (0, Some(idem)) => (Some(idem.key.as_str()), Some(idem.fingerprint.as_str())),
+                _ => (None, None),
+            };
+            sqlx::query(
+                "INSERT INTO jobs (id, kind, parent_id, owner, state, name, spec, spec_hash, label, position, \
+                 idempotency_key, request_fingerprint, created_at) VALUES (?, ?, ?, ?, 'queued', ?, ?, ?, ?, ?, ?, ?, ?)",
+            )
+            .bind(&j.id)
+            .bind(j.kind.as_str())
+            .bind(&j.parent_id)
+            .bind(&j.owner)
+            .bind(&j.name)
+            .bind(&j.spec)
+            .bind(&j.spec_hash)
+            .bind(&j.label)
+            .bind(j.position)
+            .bind(key)
+            .bind(fp)
+            .bind(now)
+            .execute(&mut *tx)
+            .await?;
+        }
+        tx.commit().await?;
+        Ok(Inserted::Created(top.id.clone()))
+    }
+
+    pub(super) async fn get(&self, id: &str) -> Result<Option<JobRecord>, StoreError> {
+        let row = sqlx::query(concat!("SELECT ", columns!(), " FROM jobs WHERE id = ?"))
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await?;
+        row.as_ref().map(record).transpose()
+    }
+
+    pub(super) async fn children(&self, parent_id: &str) -> Result<Vec<JobRecord>, StoreError> {
+        let rows = sqlx::query(concat!(
+            "SELECT ",
+            columns!(),
+            " FROM jobs WHERE parent_id = ? ORDER BY position, id"
+        ))
+        .bind(parent_id)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter().map(record).collect()
+    }
+
+    pub(super) async fn list(&self, q: &ListQuery) -> Result<Vec<JobRecord>, StoreError> {
+        let (before_t, before_id) = q.before.clone().unwrap_or((i64::MAX, String::new()));
+        let rows = sqlx::query(concat!(
+            "SELECT ",
+            columns!(),
+            " FROM jobs WHERE parent_id IS NULL \
+             AND (? IS NULL OR owner = ?) AND (? IS NULL OR state = ?) AND (? IS NULL OR kind = ?) \
+             AND (created_at < ? OR (created_at = ? AND (? = '' OR id < ?))) \
+             ORDER BY created_at DESC, id DESC LIMIT ?"
+        ))
+        .bind(&q.owner)
+        .bind(&q.owner)
+        .bind(q.state.map(JobState::as_str))
+        .bind(q.state.map(JobState::as_str))
+        .bind(q.kind.map(JobKind::as_str))
+        .bind(q.kind.map(JobKind::as_str))
+        .bind(before_t)
+        .bind(before_t)
+        .bind(&before_id)
+        .bind(&before_id)
+        .bind(q.limit)
+        .fetch_all(&self.pool)
+        .await?;
+        rows.iter().map(record).collect()
+    }
+
+    pub(super) async fn queue_depth(&self) -> Result<i64, StoreError> {
+        let n: i64 =
+            sqlx::query_scalar("SELECT count(*) FROM jobs WHERE state = 'queued' AND kind = 'run'")
+                .fetch_one(&self.pool)
+                .await?;
+        Ok(n)
+    }
+
+    pub(super) async fn counts(&self) -> Result<Vec<(JobState, i64)>, StoreError> {
+        let rows =
+            sqlx::query("SELECT state, count(*) AS n FROM jobs WHERE kind = 'run' GROUP BY state")
+                .fetch_all(&self.pool)
+                .await?;
+        let mut out: Vec<(JobState, i64)> = JobState::ALL.iter().map(|s| (*s, 0)).collect();
+        for row in rows {
+            let s: String = row.try_get("state")?;
+            let n: i64 = row.try_get("n")?;
+            if let Some(st) = JobState::parse(&s)
+                && let Some(slot) = out.iter_mut().find(|(x, _)| *x == st)
+            {
+                slot.1 = n;
+            }
+        }
+        Ok(out)
+    }
+
+    pub(super) async fn claim(&self, worker: &str) -> Result<Option<Claimed>, StoreError> {
+        let lease = uuid::Uuid::now_v7().to_string();
+        let row = sqlx::query(concat!(
+            "UPDATE jobs SET state = 'running', attempts = attempts + 1, lease = ?, lease_owner = ?, \
+             started_at = coalesce(started_at, ?), progress = 0 \
+             WHERE id = (SELECT id FROM jobs WHERE state = 'queued' AND kind = 'run' ORDER BY created_at, id LIMIT 1) \
+             RETURNING ",
+            columns!()
+        ))
+        .bind(&lease)
+        .bind(worker)
+        .bind(now_ms())
+        .fetch_optional(&self.pool)
+        .await?;
+        Ok(match row {
+            Some(r) => Some(Claimed {
+                job: record(&r)?,
+                lease,
+            }),
+            None => None,
+        })
+    }
+
+    pub(super) async fn heartbeat(
+        &self,
+        id: &str,
+        lease: &str,
+        progress: f64,
+    ) -> Result<Option<bool>, StoreError> {
+        let row = sqlx::query("UPDATE jobs SET progress = ? WHERE id = ? AND lease = ? AND state = 'running' RETURNING cancel_requested")
+            .bind(progress)
+            .bind(id)
+            .bind(lease)
+            .fetch_optional(&self.pool)
+            .await?;
+        Ok(match row {
+            Some(r) => Some(r.try_get::<i64, _>("cancel_requested")? != 0),
+            None => None,
+        })
+    }
+
+    pub(super) async fn complete(
+        &self,
+        id: &str,
+        lease: &str,
+        c: &Completion,
+    ) -> Result<bool, StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let done = sqlx::query(
+            "UPDATE jobs SET state = 'succeeded', progress = 1, finished_at = ?, outcome = ?, summary = ?, lease = NULL \
+             WHERE id = ? AND lease = ? AND state = 'running'",
+        )
+        .bind(now_ms())
+        .bind(&c.outcome)
+        .bind(c.summary.to_string())
+        .bind(id)
+        .bind(lease)
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        if done == 0 {
+            tx.rollback().await?;
+            return Ok(false);
+        }
+        sqlx::query("INSERT OR REPLACE INTO results (job_id, parquet, etag) VALUES (?, ?, ?)")
+            .bind(id)
+            .bind(&c.parquet)
+            .bind(&c.etag)
+            .execute(&mut *tx)
+            .await?;
+        tx.commit().await?;
+        Ok(true)
+    }
+
+    pub(super) async fn finish(
+        &self,
+        id: &str,
+        lease: &str,
+        state: JobState,
+        error: Option<&Value>,
+    ) -> Result<bool, StoreError> {
+        let n = sqlx::query(
+            "UPDATE jobs SET state = ?, finished_at = ?, error = ?, lease = NULL WHERE id = ? AND lease = ? AND state = 'running'",
+        )
+        .bind(state.as_str())
+        .bind(now_ms())
+        .bind(error.map(Value::to_string))
+        .bind(id)
+        .bind(lease)
+        .execute(&self.pool)
+        .await?
+        .rows_affected();
+        Ok(n > 0)
+    }
+
+    pub(super) async fn release(&self, id: &str, lease: &str) -> Result<bool, StoreError> {
+        let n = sqlx::query(
+            "UPDATE jobs SET state = 'queued', lease = NULL, lease_owner = NULL, progress = 0, attempts = max(attempts - 1, 0) \
+             WHERE id = ? AND lease = ? AND state = 'running'",
+        )
+        .bind(id)
+        .bind(lease)
+        .execute(&self.pool)
+        .await?
+        .rows_affected();
+        Ok(n > 0)
+    }
+
+    pub(super) async fn request_cancel(&self, ids: &[String]) -> Result<u64, StoreError> {
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let now = now_ms();
+        let mut touched = 0;
+        for id in ids {
+            touched += sqlx::query("UPDATE jobs SET state = 'cancelled', finished_at = ?, cancel_requested = 1 WHERE id = ? AND state = 'queued'")
+                .bind(now)
+                .bind(id)
+                .execute(&mut *tx)
+                .await?
+                .rows_affected();
+            touched += sqlx::query(
+                "UPDATE jobs SET cancel_requested = 1 WHERE id = ? AND state = 'running'",
+            )
+            .bind(id)
+            .execute(&mut *tx)
+            .await?
+            .rows_affected();
+        }
+        tx.commit().await?;
+        Ok(touched)
+    }
+
+    pub(super) async fn delete(&self, id: &str) -> Result<bool, StoreError> {
+        let n = sqlx::query("DELETE FROM jobs WHERE id = ?")
+            .bind(id)
+            .execute(&self.pool)
+            .await?
+            .rows_affected();
+        Ok(n > 0)
+    }
+
+    pub(super) async fn result(&self, id: &str) -> Result<Option<(Vec<u8>, String)>, StoreError> {
+        let row = sqlx::query("SELECT parquet, etag FROM results WHERE job_id = ?")
+            .bind(id)
+            .fetch_optional(&self.pool)
+            .await?;
+        Ok(match row {
+            Some(r) => Some((r.try_get("parquet")?, r.try_get("etag")?)),
+            None => None,
+        })
+    }
+
+    pub(super) async fn requeue_orphans(&self) -> Result<u64, StoreError> {
+        // One process owns the file, so every `running` row at start-up is an orphan of a
+        // process that died. Runs are deterministic: the re-run gives the same result.
+        let n = sqlx::query("UPDATE jobs SET state = 'queued', lease = NULL, lease_owner = NULL, progress = 0 WHERE state = 'running'")
+            .execute(&self.pool)
+            .await?
+            .rows_affected();
+        Ok(n)
+    }
+
+    pub(super) async fn purge_finished_before(&self, cutoff_ms: i64) -> Result<u64, StoreError> {
+        // A parent is purged with its children (ON DELETE CASCADE) once every child is final.
+        let n = sqlx::query(
+            "DELETE FROM jobs WHERE parent_id IS NULL AND created_at < ? AND \
+             ((kind = 'run' AND state IN ('succeeded', 'failed', 'cancelled') AND finished_at < ?) OR \
+              (kind != 'run' AND NOT EXISTS (SELECT 1 FROM jobs c WHERE c.parent_id = jobs.id AND \
+                 (c.state IN ('queued', 'running') OR c.finished_at >= ?))))",
+        )
+        .bind(cutoff_ms)
+        .bind(cutoff_ms)
+        .bind(cutoff_ms)
+        .execute(&self.pool)
+        .await?
+        .rows_affected();
+        Ok(n)
+    }
+}

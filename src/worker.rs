@@ -1,0 +1,317 @@
+//! The worker pool: the only code in the service that runs simulations. Each of N worker
+//! tasks claims one job at a time from the store and runs it on tokio's blocking pool
+//! (`spawn_blocking`), never on the runtime's own threads, so HTTP latency does not depend
+//! on the simulation load. Progress and cancellation go through the core's observer; a
+//! heartbeat every 200 ms writes progress and reads cancel requests; a job that panics is
+//! failed with a problem and the worker lives on; a job over its wall-clock budget fails
+//! as timed out; at shutdown running jobs get a grace period, then go back to the queue.
+
+use std::collections::HashMap;
+use std::ops::ControlFlow;
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use quadsim_core::{Outcome, ResourceLimits};
+use serde_json::{Value, json};
+use tokio::sync::{Notify, watch};
+use tracing::Instrument;
+
+use crate::output::{summary_json, write_parquet};
+use crate::runner::{fnv1a64, run_collect};
+use crate::scenario::parse;
+use crate::store::{Claimed, Completion, JobState, Store};
+use crate::telemetry::Metrics;
+
+/// Worker settings.
+#[derive(Clone, Debug)]
+pub struct WorkerConfig {
+    /// Worker tasks (0: this process only serves the API).
+    pub workers: usize,
+    /// Wall-clock budget of one job.
+    pub job_timeout: Duration,
+    /// How long running jobs may finish after shutdown starts.
+    pub drain_timeout: Duration,
+    /// Limits applied when a job's scenario is rebuilt.
+    pub limits: ResourceLimits,
+}
+
+/// State shared by the API and the workers of one process.
+#[derive(Debug)]
+pub struct Shared {
+    /// The store.
+    pub store: Store,
+    /// Wakes idle workers when a job is queued.
+    pub work_available: Notify,
+    /// Wakes waiters (`Prefer: wait`, `?wait=`) when any job finishes.
+    pub job_finished: Notify,
+    /// Cancel flags of the jobs running in this process.
+    pub running: Mutex<HashMap<String, Arc<AtomicBool>>>,
+    /// Workers alive.
+    pub alive: AtomicUsize,
+    /// Workers running a job.
+    pub busy: AtomicUsize,
+    /// Metrics.
+    pub metrics: Metrics,
+    /// True from the start of a shutdown.
+    pub draining: AtomicBool,
+}
+
+impl Shared {
+    /// Shared state around a store.
+    pub fn new(store: Store) -> Shared {
+        Shared {
+            store,
+            work_available: Notify::new(),
+            job_finished: Notify::new(),
+            running: Mutex::new(HashMap::new()),
+            alive: AtomicUsize::new(0),
+            busy: AtomicUsize::new(0),
+            metrics: Metrics::default(),
+            draining: AtomicBool::new(false),
+        }
+    }
+
+    /// Sets the in-process cancel flag of a running job (a cancel request for a job on
+    /// another process reaches it through its heartbeat).
+    pub fn cancel_local(&self, id: &str) {
+        if let Ok(map) = self.running.lock()
+            && let Some(flag) = map.get(id)
+        {
+            flag.store(true, Ordering::SeqCst);
+        }
+    }
+}
+
+/// Why a run stopped early.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum StopReason {
+    Cancelled,
+    TimedOut,
+    Draining,
+}
+
+enum JobEnd {
+    Done(Box<Completion>, u64),
+    Stopped(StopReason),
+    Invalid(Value),
+}
+
+fn problem(kind: &str, title: &str, detail: String) -> Value {
+    json!({ "type": format!("tag:quadsim,2026:problem/{kind}"), "title": title, "status": 500, "detail": detail })
+}
+
+/// Spawns the worker tasks; they stop when `shutdown` turns true (after draining).
+pub fn spawn(
+    shared: Arc<Shared>,
+    config: WorkerConfig,
+    shutdown: watch::Receiver<bool>,
+) -> Vec<tokio::task::JoinHandle<()>> {
+    (0..config.workers)
+        .map(|i| {
+            let shared = Arc::clone(&shared);
+            let config = config.clone();
+            let shutdown = shutdown.clone();
+            tokio::spawn(async move {
+                shared.alive.fetch_add(1, Ordering::SeqCst);
+                worker_loop(i, &shared, &config, shutdown).await;
+                shared.alive.fetch_sub(1, Ordering::SeqCst);
+            })
+        })
+        .collect()
+}
+
+async fn worker_loop(
+    index: usize,
+    shared: &Arc<Shared>,
+    config: &WorkerConfig,
+    mut shutdown: watch::Receiver<bool>,
+) {
+    let name = format!("{}-{index}", std::process::id());
+    loop {
+        if *shutdown.borrow() || shared.draining.load(Ordering::SeqCst) {
+            return;
+        }
+        // Register for the wake-up before looking at the queue: a job queued between the
+        // look and the wait then still wakes us (no lost wake-up).
+        let notified = shared.work_available.notified();
+        tokio::pin!(notified);
+        notified.as_mut().enable();
+        match shared.store.claim(&name).await {
+            Ok(Some(claimed)) => {
+                shared.busy.fetch_add(1, Ordering::SeqCst);
+                let span = tracing::info_span!("job", id = %claimed.job.id, name = %claimed.job.name, attempt = claimed.job.attempts);
+                run_job(shared, config, claimed, shutdown.clone())
+                    .instrument(span)
+                    .await;
+                shared.busy.fetch_sub(1, Ordering::SeqCst);
+                shared.job_finished.notify_waiters();
+            }
+            Ok(None) => {
+                // Idle: wait for a submission, with a 1 s poll as a safety net (jobs made
+                // runnable by another process, or a missed notification).
+                tokio::select! {
+                    _ = &mut notified => {}
+                    _ = tokio::time::sleep(Duration::from_secs(1)) => {}
+                    _ = shutdown.changed() => {}
+                }
+            }
+            Err(e) => {
+                tracing::error!(error = %e, "claim failed; retrying in 1 s");
+                tokio::time::sleep(Duration::from_secs(1)).await;
+            }
+        }
+    }
+}
+
+async fn run_job(
+    shared: &Arc<Shared>,
+    config: &WorkerConfig,
+    claimed: Claimed,
+    mut shutdown: watch::Receiver<bool>,
+) {
+    let Claimed { job, lease } = claimed;
+    let id = job.id.clone();
+    let cancel = Arc::new(AtomicBool::new(false));
+    let reason = Arc::new(Mutex::new(None::<StopReason>));
+    let progress = Arc::new(AtomicU64::new(0f64.to_bits()));
+    if let Ok(mut map) = shared.running.lock() {
+        map.insert(id.clone(), Arc::clone(&cancel));
+    }
+    let started = Instant::now();
+    let deadline = started + config.job_timeout;
+    let limits = config.limits;
+    let spec = job.spec.clone();
+    let (c2, r2, p2) = (
+        Arc::clone(&cancel),
+        Arc::clone(&reason),
+        Arc::clone(&progress),
+    );
+    let mut handle = tokio::task::spawn_blocking(move || -> JobEnd {
+        let (file, scenario) = match parse(spec.as_bytes(), &limits) {
+            Ok(x) => x,
+            Err(p) => {
+                return JobEnd::Invalid(problem(
+                    "invalid-scenario",
+                    "Stored scenario is invalid",
+                    p.to_string(),
+                ));
+            }
+        };
+        let result = run_collect(&file, &scenario, |fraction| {
+            p2.store(fraction.clamp(0.0, 1.0).to_bits(), Ordering::Relaxed);
+            if c2.load(Ordering::Relaxed) {
+                return ControlFlow::Break(());
+            }
+            if Instant::now() > deadline {
+                if let Ok(mut r) = r2.lock() {
+                    r.get_or_insert(StopReason::TimedOut);
+                }
+                return ControlFlow::Break(());
+            }
+            ControlFlow::Continue(())
+        });
+        if result.summary.outcome == Outcome::Stopped {
+            let why = r2
+                .lock()
+                .ok()
+                .and_then(|r| *r)
+                .unwrap_or(StopReason::Cancelled);
+            return JobEnd::Stopped(why);
+        }
+        let summary = summary_json(&result.meta, &result.summary);
+        match write_parquet(&result.meta, &result.summary, &result.trajectory) {
+            Ok(parquet) => {
+                let etag = format!("{:016x}", fnv1a64(&parquet));
+                JobEnd::Done(
+                    Box::new(Completion {
+                        outcome: result.summary.outcome.name().to_string(),
+                        summary,
+                        parquet,
+                        etag,
+                    }),
+                    result.summary.metrics.steps,
+                )
+            }
+            Err(e) => JobEnd::Invalid(problem("internal", "Result encoding failed", e.to_string())),
+        }
+    });
+
+    let mut tick = tokio::time::interval(Duration::from_millis(200));
+    let mut drain_deadline: Option<tokio::time::Instant> = None;
+    let joined = loop {
+        tokio::select! {
+            r = &mut handle => break r,
+            _ = tick.tick() => {
+                let p = f64::from_bits(progress.load(Ordering::Relaxed));
+                match shared.store.heartbeat(&id, &lease, p).await {
+                    Ok(Some(true)) => cancel.store(true, Ordering::SeqCst),
+                    Ok(Some(false)) => {}
+                    Ok(None) => {
+                        // Lease lost (deleted, or claimed elsewhere after expiry): stop, write nothing.
+                        if let Ok(mut r) = reason.lock() { r.get_or_insert(StopReason::Cancelled); }
+                        cancel.store(true, Ordering::SeqCst);
+                    }
+                    Err(e) => tracing::warn!(error = %e, "heartbeat failed"),
+                }
+                if let Some(d) = drain_deadline && tokio::time::Instant::now() >= d {
+                    if let Ok(mut r) = reason.lock() { r.get_or_insert(StopReason::Draining); }
+                    cancel.store(true, Ordering::SeqCst);
+                }
+            }
+            _ = shutdown.changed(), if drain_deadline.is_none() => {
+                drain_deadline = Some(tokio::time::Instant::now() + config.drain_timeout);
+            }
+        }
+    };
+    if let Ok(mut map) = shared.running.lock() {
+        map.remove(&id);
+    }
+    let wall = started.elapsed().as_secs_f64();
+    let store = &shared.store;
+    let write = match joined {
+        Ok(JobEnd::Done(c, steps)) => {
+            shared.metrics.job_finished(&c.outcome, wall, steps);
+            tracing::info!(outcome = %c.outcome, wall_s = wall, steps, "job succeeded");
+            store.complete(&id, &lease, &c).await
+        }
+        Ok(JobEnd::Stopped(StopReason::Draining)) => {
+            tracing::info!("job released for the next start");
+            store.release(&id, &lease).await
+        }
+        Ok(JobEnd::Stopped(StopReason::Cancelled)) => {
+            shared.metrics.job_finished("cancelled", wall, 0);
+            store.finish(&id, &lease, JobState::Cancelled, None).await
+        }
+        Ok(JobEnd::Stopped(StopReason::TimedOut)) => {
+            shared.metrics.job_finished("timed_out", wall, 0);
+            let p = json!({
+                "type": "tag:quadsim,2026:problem/job-timeout", "title": "Job exceeded its time budget", "status": 500,
+                "detail": format!("stopped after {:.1} s of wall-clock time", config.job_timeout.as_secs_f64()),
+            });
+            store.finish(&id, &lease, JobState::Failed, Some(&p)).await
+        }
+        Ok(JobEnd::Invalid(p)) => {
+            shared.metrics.job_finished("failed", wall, 0);
+            store.finish(&id, &lease, JobState::Failed, Some(&p)).await
+        }
+        Err(join_error) => {
+            // A panic inside the simulation: fail this job, keep the worker.
+            shared.metrics.job_finished("failed", wall, 0);
+            tracing::error!(error = %join_error, "job panicked");
+            let p = problem(
+                "internal",
+                "The simulation failed",
+                "the simulation stopped unexpectedly; this is a bug".into(),
+            );
+            store.finish(&id, &lease, JobState::Failed, Some(&p)).await
+        }
+    };
+    match write {
+        Ok(true) => {}
+        Ok(false) => {
+            tracing::warn!("lease lost before the result was written; nothing overwritten")
+        }
+        Err(e) => tracing::error!(error = %e, "could not record the job's end"),
+    }
+}
