@@ -167,6 +167,7 @@ pub async fn start(args: &ServeArgs) -> Result<Running, ServeError> {
             job_timeout: Duration::from_secs(args.job_timeout_s),
             drain_timeout: drain,
             limits: config.limits,
+            before_run: None,
         },
         shutdown_rx.clone(),
     );

@@ -34,6 +34,10 @@ pub struct WorkerConfig {
     pub drain_timeout: Duration,
     /// Limits applied when a job's scenario is rebuilt.
     pub limits: ResourceLimits,
+    /// Test seam: called with the scenario name on the blocking thread before each run
+    /// (tests make it panic to check that a failing job leaves its worker alive). `None`
+    /// in production.
+    pub before_run: Option<fn(&str)>,
 }
 
 /// State shared by the API and the workers of one process.
@@ -181,6 +185,7 @@ async fn run_job(
     let started = Instant::now();
     let deadline = started + config.job_timeout;
     let limits = config.limits;
+    let before_run = config.before_run;
     let spec = job.spec.clone();
     let (c2, r2, p2) = (
         Arc::clone(&cancel),
@@ -198,6 +203,9 @@ async fn run_job(
                 ));
             }
         };
+        if let Some(hook) = before_run {
+            hook(&file.name);
+        }
         let result = run_collect(&file, &scenario, |fraction| {
             p2.store(fraction.clamp(0.0, 1.0).to_bits(), Ordering::Relaxed);
             if c2.load(Ordering::Relaxed) {

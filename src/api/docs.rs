@@ -214,7 +214,7 @@ pub fn openapi_document() -> Value {
         op(
             "get_job",
             "A job's state",
-            vec![id(), wait],
+            vec![id(), wait.clone()],
             None,
             with_errors(
                 json!({ "200": json_response("The job", "Job") }),
@@ -281,7 +281,7 @@ pub fn openapi_document() -> Value {
         op(
             "get_comparison",
             "State and side-by-side metrics table",
-            vec![id()],
+            vec![id(), wait.clone()],
             None,
             with_errors(
                 json!({ "200": json_response("The comparison", "Job") }),
@@ -334,7 +334,7 @@ pub fn openapi_document() -> Value {
         op(
             "get_batch",
             "Counts by state and the jobs",
-            vec![id()],
+            vec![id(), wait.clone()],
             None,
             with_errors(
                 json!({ "200": json_response("The batch", "Job") }),

@@ -9,8 +9,8 @@ use axum::response::{IntoResponse, Response};
 use serde_json::{Value, json};
 
 use super::jobs::{
-    FormatQuery, admit, cancel_ids, derived_state, idempotency, immutable, insert, new_id, owned,
-    parent_view, run_row, submitted,
+    FormatQuery, WaitQuery, admit, cancel_ids, derived_state, idempotency, immutable, insert,
+    new_id, owned, parent_view, run_row, submitted,
 };
 use super::{ApiError, AppState, Caller, Format, JsonBody, json_value, negotiate};
 use crate::output::{ColumnData, Table, TableColumn, run_table, stack_runs};
@@ -138,7 +138,7 @@ pub(super) async fn submit_comparison(
                     })
                     .collect(),
             };
-            ApiError::invalid(&p, &format!("{pointer}/"))
+            ApiError::invalid(&p, &pointer)
         })?;
         let label = if labels.iter().any(|l| l == kind) {
             format!("{kind}#{}", i + 1)
@@ -223,7 +223,9 @@ pub(super) async fn get_comparison(
     State(state): State<AppState>,
     Extension(caller): Extension<Caller>,
     Path(id): Path<String>,
+    Query(q): Query<WaitQuery>,
 ) -> Result<Response, ApiError> {
+    q.wait_for(&state, &id).await?;
     let parent = owned(
         &state,
         &caller,
@@ -505,7 +507,9 @@ pub(super) async fn get_batch(
     State(state): State<AppState>,
     Extension(caller): Extension<Caller>,
     Path(id): Path<String>,
+    Query(q): Query<WaitQuery>,
 ) -> Result<Response, ApiError> {
+    q.wait_for(&state, &id).await?;
     let parent = owned(&state, &caller, &id, Some(JobKind::Batch), "batch").await?;
     let children = state.shared.store.children(&id).await?;
     Ok((StatusCode::OK, axum::Json(group_view(&parent, &children))).into_response())

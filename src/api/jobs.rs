@@ -391,6 +391,16 @@ pub(super) struct WaitQuery {
     wait: Option<u64>,
 }
 
+impl WaitQuery {
+    /// Long-polls (at most 30 s) when `wait` was given.
+    pub(super) async fn wait_for(&self, state: &AppState, id: &str) -> Result<(), ApiError> {
+        if let Some(w) = self.wait {
+            wait_terminal(state, id, Duration::from_secs(w.min(30))).await?;
+        }
+        Ok(())
+    }
+}
+
 /// `GET /v1/jobs/{id}`.
 pub(super) async fn get_job(
     State(state): State<AppState>,
