@@ -9,3 +9,4 @@ mod cli;
 mod golden;
 mod outputs;
 mod scenario_format;
+mod service;

@@ -1,0 +1,249 @@
+//! The service over a real socket and as a real process: the report's scenarios via the
+//! API give the same summary as `quadsim run`; a server killed with SIGKILL mid-batch loses
+//! nothing on restart; a graceful stop puts a running job back in the queue.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use quadsim::server::{ServeArgs, start};
+use serde_json::{Value, json};
+
+use crate::support::{long_scenario, scratch, short_scenario};
+
+fn serve_args(dir: &std::path::Path, workers: usize) -> ServeArgs {
+    ServeArgs {
+        addr: "127.0.0.1:0".parse().unwrap(),
+        data_dir: dir.to_path_buf(),
+        workers: Some(workers),
+        api_keys_file: None,
+        api_keys: None,
+        log_format: quadsim::server::LogFormat::Text,
+        job_timeout_s: 600,
+        drain_timeout_s: 1,
+        max_queued_jobs: 10_000,
+        max_batch_jobs: 1_000,
+        max_body_bytes: 1 << 20,
+        max_batch_body_bytes: 16 << 20,
+        retention_days: 30,
+    }
+}
+
+async fn post(
+    client: &reqwest::Client,
+    url: String,
+    body: &Value,
+    prefer: Option<&str>,
+) -> (u16, Value) {
+    let mut req = client
+        .post(url)
+        .header("content-type", "application/json")
+        .body(body.to_string());
+    if let Some(p) = prefer {
+        req = req.header("prefer", p);
+    }
+    let res = req.send().await.unwrap();
+    let status = res.status().as_u16();
+    (
+        status,
+        serde_json::from_slice(&res.bytes().await.unwrap()).unwrap(),
+    )
+}
+
+async fn get(client: &reqwest::Client, url: String) -> Value {
+    serde_json::from_slice(&client.get(url).send().await.unwrap().bytes().await.unwrap()).unwrap()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn report_scenarios_over_http_match_quadsim_run() {
+    let running = start(&serve_args(&scratch("socket-report"), 2))
+        .await
+        .unwrap();
+    let base = format!("http://{}", running.addr);
+    let client = reqwest::Client::new();
+    for file in crate::support::scenario_files()
+        .iter()
+        .filter(|f| f.to_string_lossy().contains("report-"))
+    {
+        let body: Value = serde_json::from_slice(&std::fs::read(file).unwrap()).unwrap();
+        let (status, job) = post(&client, format!("{base}/v1/jobs"), &body, Some("wait=30")).await;
+        assert_eq!(status, 200, "{}: {job}", file.display());
+        let (f, s) = quadsim::scenario::parse(
+            &std::fs::read(file).unwrap(),
+            &quadsim_core::ResourceLimits::default(),
+        )
+        .unwrap();
+        let local = quadsim::runner::run_collect(&f, &s, |_| std::ops::ControlFlow::Continue(()));
+        let expected = quadsim::output::summary_json(&local.meta, &local.summary);
+        assert_eq!(job["summary"], expected, "{}", file.display());
+        let bytes = client
+            .get(format!(
+                "{base}/v1/jobs/{}/result?format=parquet",
+                job["id"].as_str().unwrap()
+            ))
+            .send()
+            .await
+            .unwrap()
+            .bytes()
+            .await
+            .unwrap();
+        let (cols, _) = quadsim::output::read_parquet_columns(bytes.to_vec()).unwrap();
+        assert_eq!(
+            cols[1].1,
+            local.trajectory.columns[1],
+            "{}: x_m differs",
+            file.display()
+        );
+    }
+    running.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_graceful_stop_releases_the_running_job_to_the_queue() {
+    let dir = scratch("socket-drain");
+    let running = start(&serve_args(&dir, 1)).await.unwrap();
+    let base = format!("http://{}", running.addr);
+    let client = reqwest::Client::new();
+    let (_, job) = post(
+        &client,
+        format!("{base}/v1/jobs"),
+        &long_scenario("long"),
+        None,
+    )
+    .await;
+    let id = job["id"].as_str().unwrap().to_string();
+    let t0 = Instant::now();
+    while get(&client, format!("{base}/v1/jobs/{id}")).await["state"] != "running" {
+        assert!(t0.elapsed() < Duration::from_secs(20));
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    running.stop().await;
+    // Reopen the store: the job is queued again, no attempt spent.
+    let running = start(&serve_args(&dir, 0)).await.unwrap();
+    let job = get(&client, format!("http://{}/v1/jobs/{id}", running.addr)).await;
+    assert_eq!(job["state"], "queued");
+    assert_eq!(job["attempts"], 0);
+    running.stop().await;
+}
+
+struct Server {
+    child: Child,
+    base: String,
+}
+
+impl Server {
+    fn spawn(dir: &std::path::Path, workers: usize) -> Server {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_quadsim"))
+            .args([
+                "serve",
+                "--addr",
+                "127.0.0.1:0",
+                "--log-format",
+                "json",
+                "--workers",
+                &workers.to_string(),
+            ])
+            .arg("--data-dir")
+            .arg(dir)
+            .env("RUST_LOG", "info")
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let stderr = child.stderr.take().unwrap();
+        let mut lines = BufReader::new(stderr).lines();
+        let addr = loop {
+            let line = lines
+                .next()
+                .expect("server exited before listening")
+                .unwrap();
+            let Ok(v) = serde_json::from_str::<Value>(&line) else {
+                continue;
+            };
+            if v["fields"]["message"] == "quadsim listening" {
+                break v["fields"]["addr"].as_str().unwrap().to_string();
+            }
+        };
+        // Keep draining stderr so the child never blocks on a full pipe.
+        std::thread::spawn(move || for _ in lines {});
+        Server {
+            child,
+            base: format!("http://{addr}"),
+        }
+    }
+}
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// SIGKILL during a batch, then a restart on the same data directory: every accepted job
+/// is still there, the interrupted one runs again, and every job ends with its result.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn kill_nine_mid_batch_loses_nothing() {
+    let dir = scratch("process-kill9");
+    let client = reqwest::Client::new();
+    let mut server = Server::spawn(&dir, 1);
+    let mut jobs = Vec::new();
+    for i in 0..6 {
+        let mut s = short_scenario(&format!("k{i}"));
+        s["simulation"]["duration_s"] = json!(400.0);
+        jobs.push(s);
+    }
+    let (status, batch) = post(
+        &client,
+        format!("{}/v1/batches", server.base),
+        &json!({ "scenarios": jobs }),
+        None,
+    )
+    .await;
+    assert_eq!(status, 202);
+    let id = batch["id"].as_str().unwrap().to_string();
+    let t0 = Instant::now();
+    loop {
+        let b = get(&client, format!("{}/v1/batches/{id}", server.base)).await;
+        if b["counts"]["succeeded"].as_u64().unwrap() >= 1 && b["counts"]["running"] == 1 {
+            break;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(60), "{b}");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    server.child.kill().unwrap(); // SIGKILL on Unix
+    server.child.wait().unwrap();
+    drop(server);
+
+    let server = Server::spawn(&dir, 2);
+    let t0 = Instant::now();
+    let done = loop {
+        let b = get(&client, format!("{}/v1/batches/{id}?wait=5", server.base)).await;
+        if b["state"] == "succeeded" {
+            break b;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(120), "{b}");
+    };
+    assert_eq!(done["counts"]["succeeded"], 6);
+    let mut reruns = 0;
+    for j in done["jobs"].as_array().unwrap() {
+        let job = get(
+            &client,
+            format!("{}/v1/jobs/{}", server.base, j["id"].as_str().unwrap()),
+        )
+        .await;
+        assert_eq!(job["state"], "succeeded");
+        reruns += usize::from(job["attempts"].as_u64().unwrap() > 1);
+        let r = client
+            .get(format!(
+                "{}/v1/jobs/{}/result?format=parquet",
+                server.base,
+                j["id"].as_str().unwrap()
+            ))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status().as_u16(), 200);
+    }
+    assert_eq!(reruns, 1, "exactly the interrupted job ran twice");
+}
