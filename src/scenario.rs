@@ -803,6 +803,11 @@ pub fn json_pointer(path: &str) -> String {
 /// Parses JSON bytes into a [`ScenarioFile`], reporting the first structural problem at
 /// its path.
 pub fn parse_file(bytes: &[u8]) -> Result<ScenarioFile, ScenarioProblems> {
+    if let Ok(root) = serde_json::from_slice::<Value>(bytes)
+        && let Some(path) = array_for_object(&root)
+    {
+        return Err(ScenarioProblems::one(path, "expected an object"));
+    }
     let de = &mut serde_json::Deserializer::from_slice(bytes);
     let result: Result<ScenarioFile, _> = serde_path_to_error::deserialize(de);
     let e = match result {
@@ -822,6 +827,41 @@ pub fn parse_file(bytes: &[u8]) -> Result<ScenarioFile, ScenarioProblems> {
         Err(_) => (path, message),
     };
     Err(ScenarioProblems::one(path, message))
+}
+
+/// serde's derived structs also accept a JSON array (fields by position), which the file
+/// format does not allow: the first section that should be an object and is not.
+fn array_for_object(root: &Value) -> Option<String> {
+    const SECTIONS: &[&str] = &[
+        "vehicle",
+        "vehicle.limits",
+        "initial",
+        "planner",
+        "planner.yaw",
+        "planner.stuck",
+        "planner.escape",
+        "controller",
+        "simulation",
+    ];
+    if !root.is_object() {
+        return Some(String::new());
+    }
+    for path in SECTIONS {
+        if lookup(root, path).is_some_and(|v| !v.is_object()) {
+            return Some((*path).to_string());
+        }
+    }
+    if let Some(Value::Array(obstacles)) = root.get("obstacles") {
+        for (i, o) in obstacles.iter().enumerate() {
+            if !o.is_object() {
+                return Some(format!("obstacles[{i}]"));
+            }
+            if o.get("shape").is_some_and(|v| !v.is_object()) {
+                return Some(format!("obstacles[{i}].shape"));
+            }
+        }
+    }
+    None
 }
 
 /// serde_json appends " at line L column C"; the JSON path says more.

@@ -399,7 +399,7 @@ fn surface_plan(shape: &Shape, spacing: f64) -> Option<SurfacePlan> {
             r: *radius_m,
             h: *height_m,
             n_theta: steps(std::f64::consts::TAU * radius_m, spacing).max(3),
-            n_z: steps(*height_m, spacing) + 1,
+            n_z: steps(*height_m, spacing).saturating_add(1),
             n_rings: steps(*radius_m, spacing),
         }),
         Shape::Sphere { center_m, radius_m } => Some(SurfacePlan::Sphere {
@@ -417,9 +417,9 @@ fn surface_plan(shape: &Shape, spacing: f64) -> Option<SurfacePlan> {
                 min: *min_m,
                 max: *max_m,
                 n: [
-                    steps(e.x, spacing) + 1,
-                    steps(e.y, spacing) + 1,
-                    steps(e.z, spacing) + 1,
+                    steps(e.x, spacing).saturating_add(1),
+                    steps(e.y, spacing).saturating_add(1),
+                    steps(e.z, spacing).saturating_add(1),
                 ],
             })
         }
@@ -430,7 +430,7 @@ fn surface_plan(shape: &Shape, spacing: f64) -> Option<SurfacePlan> {
 impl SurfacePlan {
     fn cap_ring_count(n_theta: u64, n_rings: u64, ring: u64) -> u64 {
         // Ring k of the top cap (radius k/n_rings · r) gets a share of the rim's points.
-        ((n_theta * ring).div_ceil(n_rings)).max(1)
+        n_theta.saturating_mul(ring).div_ceil(n_rings).max(1)
     }
 
     fn count(&self) -> u64 {
@@ -441,18 +441,30 @@ impl SurfacePlan {
                 n_rings,
                 ..
             } => {
-                let cap: u64 = (0..*n_rings)
-                    .map(|k| Self::cap_ring_count(*n_theta, *n_rings, k))
-                    .sum();
+                // Closed form of Σ_k ⌈n_theta·k/n_rings⌉ is not needed: bound the loop
+                // instead, since an absurd ring count is rejected by the limit anyway.
+                let mut cap: u64 = 0;
+                for k in 0..(*n_rings).min(1 << 24) {
+                    cap = cap.saturating_add(Self::cap_ring_count(*n_theta, *n_rings, k));
+                }
+                if *n_rings > 1 << 24 {
+                    cap = u64::MAX;
+                }
                 n_theta.saturating_mul(*n_z).saturating_add(cap)
             }
             SurfacePlan::Sphere { n, .. } => *n,
             SurfacePlan::Box { n, .. } => {
                 // Grid points on the boundary of an nx × ny × nz lattice.
                 let total = n[0].saturating_mul(n[1]).saturating_mul(n[2]);
-                let inner =
-                    n[0].saturating_sub(2) * n[1].saturating_sub(2) * n[2].saturating_sub(2);
-                total - inner
+                let inner = n[0]
+                    .saturating_sub(2)
+                    .saturating_mul(n[1].saturating_sub(2))
+                    .saturating_mul(n[2].saturating_sub(2));
+                if total == u64::MAX {
+                    u64::MAX
+                } else {
+                    total - inner
+                }
             }
         }
     }

@@ -176,7 +176,7 @@ pub fn openapi_document() -> Value {
         entry[method] = operation;
     };
     let id = id_param;
-    let wait = json!({ "name": "wait", "in": "query", "required": false, "schema": { "type": "integer", "minimum": 0, "maximum": 30 }, "description": "Long-poll up to N seconds until the job is finished." });
+    let wait = json!({ "name": "wait", "in": "query", "required": false, "schema": { "type": "integer", "minimum": 0 }, "description": "Long-poll up to N seconds (capped at 30) until the job is finished." });
 
     add(
         "/v1/jobs",
@@ -218,7 +218,10 @@ pub fn openapi_document() -> Value {
             None,
             with_errors(
                 json!({ "200": json_response("The job", "Job") }),
-                read_errors,
+                &[
+                    ("400", "Bad query parameter"),
+                    ("404", "No such job (or not yours)"),
+                ],
             ),
         ),
     );
@@ -260,7 +263,10 @@ pub fn openapi_document() -> Value {
             None,
             with_errors(
                 json!({ "200": json_response("Cancelled or already finished", "Job"), "202": json_response("Stopping", "Job") }),
-                read_errors,
+                &[
+                    ("400", "Bad query parameter"),
+                    ("404", "No such job (or not yours)"),
+                ],
             ),
         ),
     );
@@ -285,7 +291,10 @@ pub fn openapi_document() -> Value {
             None,
             with_errors(
                 json!({ "200": json_response("The comparison", "Job") }),
-                read_errors,
+                &[
+                    ("400", "Bad query parameter"),
+                    ("404", "No such job (or not yours)"),
+                ],
             ),
         ),
     );
@@ -313,7 +322,10 @@ pub fn openapi_document() -> Value {
             None,
             with_errors(
                 json!({ "200": json_response("Finished", "Job"), "202": json_response("Stopping", "Job") }),
-                read_errors,
+                &[
+                    ("400", "Bad query parameter"),
+                    ("404", "No such job (or not yours)"),
+                ],
             ),
         ),
     );
@@ -338,7 +350,10 @@ pub fn openapi_document() -> Value {
             None,
             with_errors(
                 json!({ "200": json_response("The batch", "Job") }),
-                read_errors,
+                &[
+                    ("400", "Bad query parameter"),
+                    ("404", "No such job (or not yours)"),
+                ],
             ),
         ),
     );
@@ -370,7 +385,10 @@ pub fn openapi_document() -> Value {
             None,
             with_errors(
                 json!({ "200": json_response("Finished", "Job"), "202": json_response("Stopping", "Job") }),
-                read_errors,
+                &[
+                    ("400", "Bad query parameter"),
+                    ("404", "No such job (or not yours)"),
+                ],
             ),
         ),
     );
@@ -415,6 +433,10 @@ pub fn openapi_document() -> Value {
                     ("400", "Malformed JSON"),
                     ("413", "Body too large"),
                     ("415", "Not application/json"),
+                    (
+                        "422",
+                        "Invalid scenario: every problem with its JSON pointer",
+                    ),
                 ],
             ),
         ),

@@ -3,7 +3,7 @@
 //! JSON paths expanded as a grid). Both are parent jobs whose state is derived from their
 //! run children.
 
-use axum::extract::{Extension, Path, Query, State};
+use axum::extract::{Extension, Path, State};
 use axum::http::{HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
 use serde_json::{Value, json};
@@ -12,10 +12,10 @@ use super::jobs::{
     FormatQuery, WaitQuery, admit, cancel_ids, derived_state, idempotency, immutable, insert,
     new_id, owned, parent_view, run_row, submitted,
 };
-use super::{ApiError, AppState, Caller, Format, JsonBody, json_value, negotiate};
+use super::{ApiError, ApiQuery, AppState, Caller, Format, JsonBody, json_value, negotiate};
 use crate::output::{ColumnData, Table, TableColumn, run_table, stack_runs};
 use crate::runner::{COMPARED_METRICS, comparison_table, fnv1a64};
-use crate::scenario::{ControllerFile, ScenarioFile, ScenarioProblems, json_pointer, parse};
+use crate::scenario::{ControllerFile, ScenarioFile, ScenarioProblems, json_pointer};
 use crate::store::{JobKind, JobRecord, JobState, NewJob};
 
 fn problem_at(pointer: String, detail: String) -> ApiError {
@@ -46,7 +46,7 @@ fn reject_unknown(map: &serde_json::Map<String, Value>, allowed: &[&str]) -> Res
 
 fn parse_scenario(v: &Value, state: &AppState, pointer: &str) -> Result<ScenarioFile, ApiError> {
     let bytes = serde_json::to_vec(v).unwrap_or_default();
-    parse(&bytes, &state.config.limits)
+    super::parse_off_runtime(&bytes, &state.config.limits)
         .map(|(f, _)| f)
         .map_err(|p| ApiError::invalid(&p, pointer))
 }
@@ -126,20 +126,22 @@ pub(super) async fn submit_comparison(
             })?
         };
         let candidate = file.with_controller(controller);
-        candidate.to_scenario(&state.config.limits).map_err(|p| {
-            // Only the gains can differ from the validated scenario.
-            let p = ScenarioProblems {
-                problems: p
-                    .problems
-                    .into_iter()
-                    .map(|mut x| {
-                        x.path = x.path.trim_start_matches("controller.").to_string();
-                        x
-                    })
-                    .collect(),
-            };
-            ApiError::invalid(&p, &pointer)
-        })?;
+        tokio::task::block_in_place(|| candidate.to_scenario(&state.config.limits)).map_err(
+            |p| {
+                // Only the gains can differ from the validated scenario.
+                let p = ScenarioProblems {
+                    problems: p
+                        .problems
+                        .into_iter()
+                        .map(|mut x| {
+                            x.path = x.path.trim_start_matches("controller.").to_string();
+                            x
+                        })
+                        .collect(),
+                };
+                ApiError::invalid(&p, &pointer)
+            },
+        )?;
         let label = if labels.iter().any(|l| l == kind) {
             format!("{kind}#{}", i + 1)
         } else {
@@ -223,7 +225,7 @@ pub(super) async fn get_comparison(
     State(state): State<AppState>,
     Extension(caller): Extension<Caller>,
     Path(id): Path<String>,
-    Query(q): Query<WaitQuery>,
+    ApiQuery(q): ApiQuery<WaitQuery>,
 ) -> Result<Response, ApiError> {
     q.wait_for(&state, &id).await?;
     let parent = owned(
@@ -274,7 +276,7 @@ pub(super) async fn comparison_result(
     State(state): State<AppState>,
     Extension(caller): Extension<Caller>,
     Path(id): Path<String>,
-    Query(q): Query<FormatQuery>,
+    ApiQuery(q): ApiQuery<FormatQuery>,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let format = negotiate(q.format_str(), &headers)?;
@@ -507,7 +509,7 @@ pub(super) async fn get_batch(
     State(state): State<AppState>,
     Extension(caller): Extension<Caller>,
     Path(id): Path<String>,
-    Query(q): Query<WaitQuery>,
+    ApiQuery(q): ApiQuery<WaitQuery>,
 ) -> Result<Response, ApiError> {
     q.wait_for(&state, &id).await?;
     let parent = owned(&state, &caller, &id, Some(JobKind::Batch), "batch").await?;
@@ -521,7 +523,7 @@ pub(super) async fn batch_metrics(
     State(state): State<AppState>,
     Extension(caller): Extension<Caller>,
     Path(id): Path<String>,
-    Query(q): Query<FormatQuery>,
+    ApiQuery(q): ApiQuery<FormatQuery>,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let format = negotiate(q.format_str(), &headers)?;

@@ -4,7 +4,7 @@
 use std::time::Duration;
 
 use axum::Json;
-use axum::extract::{Extension, Path, Query, State};
+use axum::extract::{Extension, Path, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use quadsim_core::ENGINE_VERSION;
@@ -12,12 +12,12 @@ use serde::Deserialize;
 use serde_json::{Value, json};
 
 use super::{
-    ApiError, AppState, Caller, Format, JsonBody, PARQUET_MEDIA_TYPE, json_value, negotiate,
-    prefer_wait,
+    ApiError, ApiQuery, AppState, Caller, Format, JsonBody, PARQUET_MEDIA_TYPE, json_value,
+    negotiate, prefer_wait,
 };
 use crate::output::run_result_json;
 use crate::runner::fnv1a64;
-use crate::scenario::{ScenarioFile, parse};
+use crate::scenario::ScenarioFile;
 use crate::store::{Idempotency, Inserted, JobKind, JobRecord, JobState, ListQuery, NewJob};
 use crate::timefmt::rfc3339;
 
@@ -377,7 +377,8 @@ pub(super) async fn submit(
     JsonBody(body): JsonBody,
 ) -> Result<Response, ApiError> {
     json_value(&body)?;
-    let (file, _) = parse(&body, &state.config.limits).map_err(|p| ApiError::invalid(&p, ""))?;
+    let (file, _) = super::parse_off_runtime(&body, &state.config.limits)
+        .map_err(|p| ApiError::invalid(&p, ""))?;
     let row = run_row(&file, &caller.0, None, None, 0);
     let idem = idempotency(&headers, "/v1/jobs", &row.spec)?;
     admit(&state, 1).await?;
@@ -406,7 +407,7 @@ pub(super) async fn get_job(
     State(state): State<AppState>,
     Extension(caller): Extension<Caller>,
     Path(id): Path<String>,
-    Query(q): Query<WaitQuery>,
+    ApiQuery(q): ApiQuery<WaitQuery>,
 ) -> Result<Response, ApiError> {
     let mut job = owned(&state, &caller, &id, None, "job").await?;
     if let Some(w) = q.wait
@@ -574,7 +575,7 @@ pub(super) async fn result(
     State(state): State<AppState>,
     Extension(caller): Extension<Caller>,
     Path(id): Path<String>,
-    Query(q): Query<FormatQuery>,
+    ApiQuery(q): ApiQuery<FormatQuery>,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let format = negotiate(q.format_str(), &headers)?;
@@ -653,7 +654,7 @@ fn decode_token(token: &str) -> Option<(i64, String, String)> {
 pub(super) async fn list(
     State(state): State<AppState>,
     Extension(caller): Extension<Caller>,
-    Query(p): Query<ListParams>,
+    ApiQuery(p): ApiQuery<ListParams>,
 ) -> Result<Response, ApiError> {
     let job_state = match p.state.as_deref() {
         None => None,

@@ -11,7 +11,6 @@ use axum::response::{IntoResponse, Response};
 use serde_json::{Value, json};
 
 use super::{ApiError, AppState, JsonBody, json_value};
-use crate::scenario::{json_pointer, parse};
 
 /// The files of `scenarios/`, compiled in (a test checks none is missing).
 pub const EMBEDDED_SCENARIOS: &[(&str, &str)] = &[
@@ -148,22 +147,16 @@ pub(super) async fn get_scenario(Path(name): Path<String>) -> Result<Response, A
     Ok(res)
 }
 
-/// `POST /v1/scenarios/validate`: 200 with `valid` and every problem (pointer and rule);
-/// nothing is run or stored. Malformed JSON is still a 400.
+/// `POST /v1/scenarios/validate`: 200 with the run's size when valid; 422 with every
+/// problem (pointer and rule) when not, as a job submission would. Nothing is run or stored.
 pub(super) async fn validate(
     State(state): State<AppState>,
     JsonBody(body): JsonBody,
 ) -> Result<Response, ApiError> {
     json_value(&body)?;
-    let doc = match parse(&body, &state.config.limits) {
-        Ok((file, scenario)) => {
-            let s = scenario.settings();
-            json!({ "valid": true, "errors": [], "name": file.name, "steps": s.steps, "output_rows": s.output_rows() })
-        }
-        Err(p) => json!({
-            "valid": false,
-            "errors": p.problems.iter().map(|x| json!({ "pointer": json_pointer(&x.path), "detail": x.message })).collect::<Vec<_>>(),
-        }),
-    };
+    let (file, scenario) = super::parse_off_runtime(&body, &state.config.limits)
+        .map_err(|p| ApiError::invalid(&p, ""))?;
+    let s = scenario.settings();
+    let doc = json!({ "valid": true, "errors": [], "name": file.name, "steps": s.steps, "output_rows": s.output_rows() });
     Ok((StatusCode::OK, Json(doc)).into_response())
 }

@@ -287,6 +287,37 @@ impl<S: Send + Sync> FromRequest<S> for JsonBody {
     }
 }
 
+/// A query string, its rejections as problem+json 400 (axum's own are text/plain).
+pub struct ApiQuery<T>(pub T);
+
+impl<S: Send + Sync, T: serde::de::DeserializeOwned> axum::extract::FromRequestParts<S>
+    for ApiQuery<T>
+{
+    type Rejection = ApiError;
+
+    async fn from_request_parts(
+        parts: &mut axum::http::request::Parts,
+        state: &S,
+    ) -> Result<ApiQuery<T>, ApiError> {
+        match axum::extract::Query::<T>::from_request_parts(parts, state).await {
+            Ok(axum::extract::Query(v)) => Ok(ApiQuery(v)),
+            Err(e) => Err(ApiError::bad_request(e.body_text())),
+        }
+    }
+}
+
+/// Parses and validates a scenario off the async worker: a large point cloud's k-d tree
+/// takes real CPU time, which must not stall other requests on this runtime thread.
+pub fn parse_off_runtime(
+    bytes: &[u8],
+    limits: &ResourceLimits,
+) -> Result<
+    (crate::scenario::ScenarioFile, quadsim_core::Scenario),
+    crate::scenario::ScenarioProblems,
+> {
+    tokio::task::block_in_place(|| crate::scenario::parse(bytes, limits))
+}
+
 /// Parses a body as JSON: a syntax error is 400 `invalid-json`.
 pub fn json_value(body: &Bytes) -> Result<serde_json::Value, ApiError> {
     serde_json::from_slice(body).map_err(|e| {

@@ -691,11 +691,9 @@ async fn scenarios_are_embedded_and_validation_runs_nothing() {
     let mut bad = short_scenario("v");
     bad["vehicle"]["mass_kg"] = json!(-1);
     bad["obstacles"] = json!([{ "type": "sphere", "center_m": [0, 0, 0], "radius_m": -1 }]);
-    let v = app
-        .post_json("/v1/scenarios/validate", &bad, &[])
-        .await
-        .json();
-    assert_eq!(v["valid"], false);
+    let r = app.post_json("/v1/scenarios/validate", &bad, &[]).await;
+    assert_problem(&r, 422, "invalid-scenario");
+    let v = r.json();
     let pointers: Vec<&str> = v["errors"]
         .as_array()
         .unwrap()
@@ -703,6 +701,18 @@ async fn scenarios_are_embedded_and_validation_runs_nothing() {
         .map(|e| e["pointer"].as_str().unwrap())
         .collect();
     assert_eq!(pointers, ["/vehicle/mass_kg", "/obstacles/0/radius_m"]);
+    let array = app
+        .post_json("/v1/scenarios/validate", &json!([null, null]), &[])
+        .await;
+    assert_problem(&array, 422, "invalid-scenario");
+    let mut arrays = short_scenario("a");
+    arrays["vehicle"]["limits"] = json!([]);
+    let r = app
+        .post_json("/v1/scenarios/validate", &arrays, &[])
+        .await
+        .json();
+    assert_eq!(r["errors"][0]["pointer"], "/vehicle/limits");
+    assert_problem(&app.get("/v1/jobs/x?wait=soon").await, 400, "bad-request");
     assert_eq!(
         app.get("/v1/jobs").await.json()["jobs"]
             .as_array()

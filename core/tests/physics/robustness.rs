@@ -338,3 +338,37 @@ fn a_steady_crosswind_leaves_only_the_proportional_offset() {
         );
     }
 }
+
+/// Sampling counts saturate instead of overflowing for absurd shapes, so the point limit
+/// rejects them. Regression: a box of 1e99 m overflowed `u64` in the count (found by
+/// schemathesis through the API).
+#[test]
+fn absurd_sampled_shapes_are_rejected_not_overflowed() {
+    for shape in [
+        ShapeSpec::Box {
+            min_m: Vec3::new(-4.5e16, 0.0, 1e-7),
+            max_m: Vec3::new(3.9e99, 1e-4, 4.8e16),
+        },
+        ShapeSpec::Cylinder {
+            center_xy_m: [0.0, 0.0],
+            radius_m: 1e300,
+            height_m: 1e300,
+        },
+        ShapeSpec::Sphere {
+            center_m: Vec3::zeros(),
+            radius_m: 1e200,
+        },
+    ] {
+        let mut spec = presets::report_tracking_spec();
+        spec.obstacles.push(ObstacleSpec {
+            shape: ShapeSpec::Sampled {
+                shape: Box::new(shape),
+                spacing_m: 1e-6,
+            },
+            k_repulsive: None,
+            influence_m: None,
+        });
+        let err = Scenario::new(spec, &ResourceLimits::default()).unwrap_err();
+        assert_eq!(err.problems[0].path, "obstacles[0].spacing_m", "{err}");
+    }
+}

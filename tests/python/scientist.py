@@ -1,0 +1,60 @@
+"""What a scientist's script does with quadsim: submit the report's APF scenario,
+wait for it, download the Parquet result, and read it with pyarrow.
+
+Usage: python tests/python/scientist.py http://127.0.0.1:8080
+Exits non-zero (an AssertionError) if anything a user relies on is missing.
+"""
+
+import io
+import json
+import sys
+import time
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import requests
+
+base = sys.argv[1].rstrip("/")
+root = Path(__file__).resolve().parents[2]
+scenario = json.loads((root / "scenarios" / "report-5-apf-hierarchical.json").read_text())
+
+# Submit, then poll the status monitor (the Location header) until it is finished.
+r = requests.post(f"{base}/v1/jobs", json=scenario, timeout=30)
+assert r.status_code == 202, r.text
+job_url = base + r.headers["Location"]
+deadline = time.time() + 120
+while True:
+    job = requests.get(job_url, params={"wait": 10}, timeout=30).json()
+    if job["state"] in ("succeeded", "failed", "cancelled"):
+        break
+    assert time.time() < deadline, job
+assert job["state"] == "succeeded", job
+assert job["outcome"] == "goal_reached", job
+metrics = job["summary"]["metrics"]
+assert metrics["min_clearance_m"] > 0, metrics
+
+# The result as Parquet, read the way pandas/polars users do.
+r = requests.get(f"{job_url}/result", headers={"Accept": "application/vnd.apache.parquet"}, timeout=30)
+assert r.status_code == 200, r.text
+assert r.headers["Content-Type"] == "application/vnd.apache.parquet"
+table = pq.read_table(io.BytesIO(r.content))
+for column in ["t_s", "x_m", "y_m", "z_m", "thrust_n", "tau_x_nm", "apf_rep_y", "min_clearance_m"]:
+    assert column in table.column_names, column
+assert table.num_rows == 5001, table.num_rows
+assert table.schema.field("thrust_n").metadata[b"unit"] == b"N"
+assert table.schema.field("z_m").metadata[b"unit"] == b"m"
+meta = table.schema.metadata
+assert meta[b"quadsim.frame"] == b"NED"
+assert json.loads(meta[b"quadsim.summary"])["outcome"] == "goal_reached"
+assert json.loads(meta[b"quadsim.scenario"])["obstacles"][0]["center_xy_m"] == [8.0, 0.0]
+t = table.column("t_s").to_pylist()
+assert t[0] == 0.0 and abs(t[-1] - 50.0) < 1e-9
+ys = table.column("y_m").to_pylist()
+assert min(ys) < -2.5, "the vehicle goes round the cylinder on the -y side"
+
+# The JSON form is columnar, with units.
+doc = requests.get(f"{job_url}/result", params={"format": "json"}, timeout=30).json()
+assert doc["units"]["thrust_n"] == "N"
+assert len(doc["columns"]["t_s"]) == 5001
+
+print("scientist: 1 passed, 0 failed")
