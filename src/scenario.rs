@@ -803,10 +803,16 @@ pub fn json_pointer(path: &str) -> String {
 /// Parses JSON bytes into a [`ScenarioFile`], reporting the first structural problem at
 /// its path.
 pub fn parse_file(bytes: &[u8]) -> Result<ScenarioFile, ScenarioProblems> {
-    if let Ok(root) = serde_json::from_slice::<Value>(bytes)
-        && let Some(path) = array_for_object(&root)
-    {
-        return Err(ScenarioProblems::one(path, "expected an object"));
+    if let Ok(root) = serde_json::from_slice::<Value>(bytes) {
+        if let Some(path) = array_for_object(&root) {
+            return Err(ScenarioProblems::one(path, "expected an object"));
+        }
+        if let Some(path) = non_string_tag(&root) {
+            return Err(ScenarioProblems::one(
+                path,
+                "expected a string naming the kind",
+            ));
+        }
     }
     let de = &mut serde_json::Deserializer::from_slice(bytes);
     let result: Result<ScenarioFile, _> = serde_path_to_error::deserialize(de);
@@ -862,6 +868,25 @@ fn array_for_object(root: &Value) -> Option<String> {
         }
     }
     None
+}
+
+/// serde's tagged enums also accept a variant's index as its tag (`"type": 0`): the first
+/// tag that is present and not a string.
+fn non_string_tag(root: &Value) -> Option<String> {
+    let mut tags = vec![
+        "planner.type".to_string(),
+        "planner.yaw.mode".into(),
+        "planner.escape.strategy".into(),
+        "controller.type".into(),
+    ];
+    if let Some(Value::Array(obstacles)) = root.get("obstacles") {
+        for i in 0..obstacles.len() {
+            tags.push(format!("obstacles[{i}].type"));
+            tags.push(format!("obstacles[{i}].shape.type"));
+        }
+    }
+    tags.into_iter()
+        .find(|path| lookup(root, path).is_some_and(|v| !v.is_string()))
 }
 
 /// serde_json appends " at line L column C"; the JSON path says more.

@@ -163,7 +163,6 @@ pub fn openapi_document() -> Value {
         ("401", "Missing or invalid API key"),
         ("503", "Queue full or draining; see Retry-After"),
     ];
-    let read_errors: &[(&str, &str)] = &[("404", "No such job (or not yours)")];
     let result_errors: &[(&str, &str)] = &[
         ("400", "Bad format parameter"),
         ("404", "No such job"),

@@ -205,3 +205,19 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn sections_must_be_objects_and_tags_strings() {
+    let mut doc = minimal();
+    doc["simulation"] = json!([0.001, 10.0]);
+    assert_eq!(
+        problems(&doc)[0],
+        ("simulation".to_string(), "expected an object".to_string())
+    );
+    let mut doc = minimal();
+    doc["planner"]["type"] = json!(0);
+    assert_eq!(problems(&doc)[0].0, "planner.type");
+    let mut doc = minimal();
+    doc["obstacles"] = json!([{ "type": "sampled", "spacing_m": 1, "shape": { "type": 2 } }]);
+    assert_eq!(problems(&doc)[0].0, "obstacles[0].shape.type");
+}
