@@ -200,7 +200,10 @@ async fn observe(
     let status = res.status().as_u16();
     state.shared.metrics.http(&method, &route, status);
     let ms = started.elapsed().as_secs_f64() * 1e3;
-    if status >= 500 {
+    if status == 503 {
+        // Backpressure (queue full, draining) is the service working as designed.
+        tracing::warn!(%request_id, %method, %route, status, duration_ms = ms, "request");
+    } else if status >= 500 {
         tracing::error!(%request_id, %method, %route, status, duration_ms = ms, "request");
     } else {
         tracing::info!(%request_id, %method, %route, status, duration_ms = ms, "request");
