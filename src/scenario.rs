@@ -775,6 +775,9 @@ impl ScenarioProblems {
 }
 
 /// A dotted path (`controller.kp[1]`) as an RFC 6901 JSON pointer (`/controller/kp/1`).
+/// Total for any input: only a trailing `[digits]` is an index, anything else (a key a
+/// client sent, brackets and all) is literal text. Regression: a key `[m]]x` once made the
+/// bracket parsing slice backwards and panic (found by cargo-fuzz).
 pub fn json_pointer(path: &str) -> String {
     if path.is_empty() || path == "." {
         return String::new();
@@ -782,19 +785,23 @@ pub fn json_pointer(path: &str) -> String {
     let mut out = String::new();
     for part in path.split('.') {
         let mut rest = part;
-        let (head, tail) = match rest.find('[') {
-            Some(i) => (&rest[..i], &rest[i..]),
-            None => (rest, ""),
-        };
-        if !head.is_empty() {
-            out.push('/');
-            out.push_str(&head.replace('~', "~0").replace('/', "~1"));
+        let mut indices = Vec::new();
+        while rest.ends_with(']') {
+            let Some(open) = rest.rfind('[') else { break };
+            let index = &rest[open + 1..rest.len() - 1];
+            if index.is_empty() || !index.bytes().all(|b| b.is_ascii_digit()) {
+                break;
+            }
+            indices.push(index);
+            rest = &rest[..open];
         }
-        rest = tail;
-        while let Some(end) = rest.find(']') {
+        if !rest.is_empty() {
             out.push('/');
-            out.push_str(&rest[1..end]);
-            rest = &rest[end + 1..];
+            out.push_str(&rest.replace('~', "~0").replace('/', "~1"));
+        }
+        for index in indices.iter().rev() {
+            out.push('/');
+            out.push_str(index);
         }
     }
     out

@@ -221,3 +221,21 @@ fn sections_must_be_objects_and_tags_strings() {
     doc["obstacles"] = json!([{ "type": "sampled", "spacing_m": 1, "shape": { "type": 2 } }]);
     assert_eq!(problems(&doc)[0].0, "obstacles[0].shape.type");
 }
+
+/// Regression (cargo-fuzz): an unknown key with brackets made the pointer conversion panic.
+#[test]
+fn keys_with_brackets_are_reported_not_panicked_on() {
+    let p = parse_file(b"{\n\"[m]]hch]cle\": {\n   }\n}\n").unwrap_err();
+    assert!(p.problems[0].message.contains("unknown field"), "{p}");
+    assert_eq!(json_pointer("[m]]hch]cle"), "/[m]]hch]cle");
+    assert_eq!(json_pointer("a[1][22].b"), "/a/1/22/b");
+    assert_eq!(json_pointer("a[x]"), "/a[x]");
+}
+
+proptest! {
+    #[test]
+    fn json_pointer_is_total(path in ".{0,40}") {
+        let p = json_pointer(&path);
+        prop_assert!(p.is_empty() || p.starts_with('/'));
+    }
+}
