@@ -10,7 +10,7 @@ use divan::{Bencher, black_box};
 use quadsim_core::control::{Controller, GeometricController, HierarchicalController};
 use quadsim_core::integrate::{Integrator, step};
 use quadsim_core::plan::{EscapeStrategy, PotentialField};
-use quadsim_core::world::{KdTree, Obstacle, Shape, World, sample_surface};
+use quadsim_core::world::{KdTree, Shape, sample_surface};
 use quadsim_core::{
     ControllerSpec, PlannerSpec, Reference, ResourceLimits, Sample, Scenario, ScenarioSpec, State,
     Vec3, Vehicle, presets, run,
@@ -131,24 +131,14 @@ fn apf_planner_step(bencher: Bencher) {
     let PlannerSpec::PotentialField(params) = spec.planner else {
         unreachable!()
     };
-    let world = World {
-        obstacles: vec![
-            Obstacle {
-                shape: Shape::Cylinder {
-                    center_xy_m: [8.0, 0.0],
-                    radius_m: 2.5,
-                    height_m: 10.0,
-                },
-                k_repulsive: None,
-                influence_m: None,
-            },
-            Obstacle {
-                shape: Shape::Ground,
-                k_repulsive: None,
-                influence_m: None,
-            },
-        ],
-    };
+    // The world exactly as a scenario builds it from the preset (cylinder and ground).
+    let world = quadsim_core::Scenario::new(
+        presets::report_apf_spec(0.0, EscapeStrategy::None),
+        &quadsim_core::ResourceLimits::default(),
+    )
+    .unwrap()
+    .world()
+    .clone();
     let mut p = PotentialField::new(params, Arc::new(world), Vec3::new(1.0, -1.0, -5.0), 0.0);
     for k in 0..5000 {
         let _ = p.advance(f64::from(k) * 1e-3, 1e-3);

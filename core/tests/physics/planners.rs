@@ -13,7 +13,7 @@ use quadsim_core::jet::V3;
 use quadsim_core::math::Vec3;
 use quadsim_core::plan::*;
 use quadsim_core::presets;
-use quadsim_core::world::{KdTree, Obstacle, Shape, World, sample_count, sample_surface};
+use quadsim_core::world::{KdTree, Shape, sample_count, sample_surface};
 
 fn rest_to_rest() -> RestToRest {
     RestToRest {
@@ -149,24 +149,14 @@ fn report_field(force_use: ForceUse) -> PotentialField {
         unreachable!()
     };
     params.force_use = force_use;
-    let world = World {
-        obstacles: vec![
-            Obstacle {
-                shape: Shape::Cylinder {
-                    center_xy_m: [8.0, 0.0],
-                    radius_m: 2.5,
-                    height_m: 10.0,
-                },
-                k_repulsive: None,
-                influence_m: None,
-            },
-            Obstacle {
-                shape: Shape::Ground,
-                k_repulsive: None,
-                influence_m: None,
-            },
-        ],
-    };
+    // The world exactly as a scenario builds it from the preset (cylinder and ground).
+    let world = quadsim_core::Scenario::new(
+        presets::report_apf_spec(0.0, EscapeStrategy::None),
+        &quadsim_core::ResourceLimits::default(),
+    )
+    .unwrap()
+    .world()
+    .clone();
     PotentialField::new(params, Arc::new(world), Vec3::new(1.0, -1.0, -5.0), 0.0)
 }
 
