@@ -11,7 +11,7 @@ use arrow_array::{Array, ArrayRef, Float64Array, RecordBatch};
 use arrow_schema::{DataType, Field, Schema};
 use parquet::arrow::ArrowWriter;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
-use parquet::basic::Compression;
+use parquet::basic::{Compression, Encoding};
 use parquet::file::metadata::KeyValue;
 use parquet::file::properties::WriterProperties;
 
@@ -78,7 +78,13 @@ pub fn write_parquet(
         .collect();
     arrays.push(Arc::new(Float64Array::from(t.clearance.clone())));
     let batch = RecordBatch::try_new(Arc::clone(&schema), arrays)?;
+    // Simulated floats barely repeat: dictionaries cost time and then fall back, and
+    // snappy finds little in raw IEEE bytes. BYTE_STREAM_SPLIT groups each byte position
+    // (exponents together), which snappy does compress. Measured on the 50 s report result
+    // (BENCHMARKS.md): 1.45 MB in 4.9 ms before, 1.00 MB in 2.7 ms with this.
     let props = WriterProperties::builder()
+        .set_dictionary_enabled(false)
+        .set_encoding(Encoding::BYTE_STREAM_SPLIT)
         .set_compression(Compression::SNAPPY)
         .set_key_value_metadata(Some(
             kv.into_iter()
