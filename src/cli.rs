@@ -35,6 +35,8 @@ pub enum Command {
     Validate(ValidateArgs),
     /// Serve the HTTP API with a worker pool and the embedded store.
     Serve(crate::server::ServeArgs),
+    /// Run workers only (no HTTP) on a PostgreSQL store shared with `serve` replicas.
+    Worker(crate::server::WorkerArgs),
     /// Print the OpenAPI document (the committed `openapi/openapi.json`).
     Openapi,
 }

@@ -11,14 +11,8 @@ fn main() -> anyhow::Result<()> {
         Command::Compare(a) => cmd_compare(a),
         Command::Validate(a) => cmd_validate(a),
         Command::Openapi => cmd_openapi(),
-        Command::Serve(a) => {
-            // Runtime threads serve HTTP only; simulations run on the blocking pool.
-            let runtime = tokio::runtime::Builder::new_multi_thread()
-                .enable_all()
-                .build()?;
-            runtime.block_on(quadsim::server::serve(a.clone()))?;
-            return Ok(());
-        }
+        Command::Serve(a) => return serve_blocking(quadsim::server::serve(a.clone())),
+        Command::Worker(a) => return serve_blocking(quadsim::server::worker(a.clone())),
     };
     if let Err(e) = result {
         #[allow(
@@ -30,5 +24,17 @@ fn main() -> anyhow::Result<()> {
         }
         std::process::exit(e.exit_code());
     }
+    Ok(())
+}
+
+/// Runs a long-lived command on a multi-threaded runtime. Its threads serve HTTP and talk
+/// to the store only; simulations run on the blocking pool.
+fn serve_blocking(
+    f: impl std::future::Future<Output = Result<(), quadsim::server::ServeError>>,
+) -> anyhow::Result<()> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?;
+    runtime.block_on(f)?;
     Ok(())
 }

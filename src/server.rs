@@ -1,7 +1,9 @@
-//! `quadsim serve`: configuration (flags and environment, read once here), the embedded
-//! store, the worker pool, retention, and graceful shutdown. On SIGTERM or SIGINT the
-//! server stops accepting work (`/readyz` turns 503), running jobs get the drain timeout
-//! to finish, and those that do not go back to the queue for the next start.
+//! `quadsim serve` and `quadsim worker`: configuration (flags and environment, read once
+//! here), the store (embedded SQLite, or PostgreSQL shared by replicas), the worker pool,
+//! the lease reaper, wake-ups, retention, and graceful shutdown. On SIGTERM or SIGINT a
+//! process stops taking work (`/readyz` turns 503), running jobs get the drain timeout to
+//! finish, and those that do not go back to the queue for the next start (or, on
+//! PostgreSQL, for another worker at once).
 
 use std::collections::HashMap;
 use std::net::SocketAddr;
@@ -15,7 +17,7 @@ use tokio::sync::watch;
 
 use crate::api::{ApiConfig, AppState, build_app};
 use crate::runner::fnv1a64;
-use crate::store::{SqliteStore, Store, StoreError};
+use crate::store::{PgStore, SqliteStore, Store, StoreError, StoreOptions};
 use crate::worker::{Shared, WorkerConfig, spawn};
 
 /// Log line format.
@@ -27,18 +29,103 @@ pub enum LogFormat {
     Json,
 }
 
+/// Options shared by `serve` and `worker`: where jobs live and how they are run.
+#[derive(Clone, Debug, Args)]
+pub struct BackendArgs {
+    /// Directory of the embedded store (created if missing); ignored with --database-url.
+    #[arg(long, env = "QUADSIM_DATA_DIR", default_value = "./quadsim-data")]
+    pub data_dir: PathBuf,
+    /// PostgreSQL URL (`postgres://user@host:5432/db`): a queue and result store shared by
+    /// every replica and worker process, instead of the embedded store.
+    #[arg(long, env = "QUADSIM_DATABASE_URL", hide_env_values = true)]
+    pub database_url: Option<String>,
+    /// Worker threads running simulations (default: the number of cores; 0: none, the API only).
+    #[arg(long, env = "QUADSIM_WORKERS")]
+    pub workers: Option<usize>,
+    /// Wall-clock budget of one job, s.
+    #[arg(long, env = "QUADSIM_JOB_TIMEOUT_S", default_value_t = 600)]
+    pub job_timeout_s: u64,
+    /// Grace period for running jobs at shutdown, s.
+    #[arg(long, env = "QUADSIM_DRAIN_TIMEOUT_S", default_value_t = 20)]
+    pub drain_timeout_s: u64,
+    /// A claimed job's lease, s: a worker silent this long (killed, cut off) loses the job
+    /// to another. Heartbeats renew it every 200 ms.
+    #[arg(long, env = "QUADSIM_LEASE_S", default_value_t = 30.0)]
+    pub lease_s: f64,
+    /// Runs started before a job whose worker keeps being lost fails for good.
+    #[arg(long, env = "QUADSIM_MAX_ATTEMPTS", default_value_t = 3)]
+    pub max_attempts: i64,
+    /// Log format.
+    #[arg(long, env = "QUADSIM_LOG_FORMAT", value_enum, default_value = "text")]
+    pub log_format: LogFormat,
+}
+
+impl BackendArgs {
+    /// Defaults with the embedded store in `data_dir` and `workers` workers (tests, benches).
+    pub fn embedded(data_dir: &std::path::Path, workers: usize) -> BackendArgs {
+        BackendArgs {
+            data_dir: data_dir.to_path_buf(),
+            database_url: None,
+            workers: Some(workers),
+            job_timeout_s: 600,
+            drain_timeout_s: 20,
+            lease_s: 30.0,
+            max_attempts: 3,
+            log_format: LogFormat::Text,
+        }
+    }
+
+    fn workers(&self) -> usize {
+        self.workers
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, usize::from))
+    }
+
+    fn store_options(&self) -> Result<StoreOptions, ServeError> {
+        if !(self.lease_s.is_finite() && (0.5..=86_400.0).contains(&self.lease_s)) {
+            return Err(ServeError::Config(format!(
+                "--lease-s must be between 0.5 and 86400 (heartbeats come every 0.2 s), got {}",
+                self.lease_s
+            )));
+        }
+        if self.max_attempts < 1 {
+            return Err(ServeError::Config(format!(
+                "--max-attempts must be at least 1, got {}",
+                self.max_attempts
+            )));
+        }
+        Ok(StoreOptions {
+            lease: Duration::from_secs_f64(self.lease_s),
+            max_attempts: self.max_attempts,
+        })
+    }
+
+    /// Opens the configured store.
+    pub async fn open_store(&self) -> Result<Store, ServeError> {
+        let options = self.store_options()?;
+        Ok(match &self.database_url {
+            Some(url) => Store::Postgres(PgStore::connect(url, self.workers(), options).await?),
+            None => Store::Sqlite(SqliteStore::open(&self.data_dir, options).await?),
+        })
+    }
+}
+
+/// `quadsim worker` options: workers only, no HTTP, on a shared PostgreSQL store.
+#[derive(Clone, Debug, Args)]
+pub struct WorkerArgs {
+    /// Store and workers.
+    #[command(flatten)]
+    pub backend: BackendArgs,
+}
+
 /// `quadsim serve` options; each flag has an environment variable.
 #[derive(Clone, Debug, Args)]
 pub struct ServeArgs {
     /// Address to listen on (port 0 picks a free one).
     #[arg(long, env = "QUADSIM_ADDR", default_value = "127.0.0.1:8080")]
     pub addr: SocketAddr,
-    /// Directory of the embedded store (created if missing).
-    #[arg(long, env = "QUADSIM_DATA_DIR", default_value = "./quadsim-data")]
-    pub data_dir: PathBuf,
-    /// Worker threads running simulations (default: the number of cores; 0 serves the API only).
-    #[arg(long, env = "QUADSIM_WORKERS")]
-    pub workers: Option<usize>,
+    /// Store and workers.
+    #[command(flatten)]
+    pub backend: BackendArgs,
     /// File of API keys, one per line: `KEY` or `OWNER:KEY`. With keys, /v1 needs a bearer key
     /// and each key sees only its own jobs.
     #[arg(long, env = "QUADSIM_API_KEYS_FILE")]
@@ -46,15 +133,6 @@ pub struct ServeArgs {
     /// API keys, comma separated, same syntax as the file.
     #[arg(long, env = "QUADSIM_API_KEYS", hide_env_values = true)]
     pub api_keys: Option<String>,
-    /// Log format.
-    #[arg(long, env = "QUADSIM_LOG_FORMAT", value_enum, default_value = "text")]
-    pub log_format: LogFormat,
-    /// Wall-clock budget of one job, s.
-    #[arg(long, env = "QUADSIM_JOB_TIMEOUT_S", default_value_t = 600)]
-    pub job_timeout_s: u64,
-    /// Grace period for running jobs at shutdown, s.
-    #[arg(long, env = "QUADSIM_DRAIN_TIMEOUT_S", default_value_t = 20)]
-    pub drain_timeout_s: u64,
     /// Queue depth at which submissions get 503.
     #[arg(long, env = "QUADSIM_MAX_QUEUED_JOBS", default_value_t = 10_000)]
     pub max_queued_jobs: i64,
@@ -70,6 +148,23 @@ pub struct ServeArgs {
     /// Finished jobs and results are deleted after this many days (0 keeps them).
     #[arg(long, env = "QUADSIM_RETENTION_DAYS", default_value_t = 30)]
     pub retention_days: u64,
+}
+
+impl ServeArgs {
+    /// Defaults on `127.0.0.1:0` with the embedded store (tests, benches).
+    pub fn embedded(data_dir: &std::path::Path, workers: usize) -> ServeArgs {
+        ServeArgs {
+            addr: SocketAddr::from(([127, 0, 0, 1], 0)),
+            backend: BackendArgs::embedded(data_dir, workers),
+            api_keys_file: None,
+            api_keys: None,
+            max_queued_jobs: 10_000,
+            max_batch_jobs: 1_000,
+            max_body_bytes: 1 << 20,
+            max_batch_body_bytes: 16 << 20,
+            retention_days: 30,
+        }
+    }
 }
 
 /// Startup failures.
@@ -99,21 +194,62 @@ pub fn parse_keys(text: &str) -> HashMap<String, String> {
         .collect()
 }
 
-/// A server started in this process.
-pub struct Running {
-    /// The bound address.
-    pub addr: SocketAddr,
+/// Workers, reaper and wake-ups running in this process.
+pub struct WorkerPool {
     /// The shared state (for tests: the store, the metrics).
     pub shared: Arc<Shared>,
     shutdown: watch::Sender<bool>,
-    server: tokio::task::JoinHandle<std::io::Result<()>>,
     workers: Vec<tokio::task::JoinHandle<()>>,
+    /// Reaper, listener, retention: they end on the shutdown signal.
+    background: Vec<tokio::task::JoinHandle<()>>,
     drain: Duration,
 }
 
-impl Running {
-    /// Graceful stop: stop accepting, let running jobs finish within the drain timeout,
-    /// release the rest to the queue, then return.
+impl WorkerPool {
+    /// Starts `backend`'s workers on `shared`, the lease reaper, and (on PostgreSQL) the
+    /// listener that turns notifications into wake-ups.
+    pub fn start(
+        shared: Arc<Shared>,
+        backend: &BackendArgs,
+        limits: quadsim_core::ResourceLimits,
+    ) -> Result<WorkerPool, ServeError> {
+        let options = backend.store_options()?;
+        let (shutdown, shutdown_rx) = watch::channel(false);
+        let drain = Duration::from_secs(backend.drain_timeout_s);
+        let workers = spawn(
+            Arc::clone(&shared),
+            WorkerConfig {
+                workers: backend.workers(),
+                job_timeout: Duration::from_secs(backend.job_timeout_s),
+                drain_timeout: drain,
+                limits,
+                before_run: None,
+            },
+            shutdown_rx.clone(),
+        );
+        let mut background = vec![spawn_reaper(
+            Arc::clone(&shared),
+            options.lease,
+            shutdown_rx.clone(),
+        )];
+        if let Store::Postgres(pg) = &shared.store {
+            background.push(spawn_listener(Arc::clone(&shared), pg.clone(), shutdown_rx));
+        }
+        Ok(WorkerPool {
+            shared,
+            shutdown,
+            workers,
+            background,
+            drain,
+        })
+    }
+
+    /// A receiver that turns true when the pool stops.
+    pub fn stopping(&self) -> watch::Receiver<bool> {
+        self.shutdown.subscribe()
+    }
+
+    /// Graceful stop: running jobs get the drain timeout, the rest go back to the queue.
     pub async fn stop(self) {
         self.shared.draining.store(true, Ordering::SeqCst);
         let _ = self.shutdown.send(true);
@@ -121,24 +257,109 @@ impl Running {
         for w in self.workers {
             let _ = tokio::time::timeout(self.drain + Duration::from_secs(5), w).await;
         }
-        // In-flight requests (long polls wait at most 30 s) get a bounded grace too.
-        let _ = tokio::time::timeout(Duration::from_secs(5), self.server).await;
+        // Joined, not detached: after `stop` nothing of this pool holds the store (the
+        // embedded store's directory lock is free for the next start in this process).
+        for b in self.background {
+            let _ = tokio::time::timeout(Duration::from_secs(5), b).await;
+        }
     }
 }
 
-/// Opens the store, starts the workers and the HTTP server.
-pub async fn start(args: &ServeArgs) -> Result<Running, ServeError> {
-    let store = Store::Sqlite(SqliteStore::open(&args.data_dir).await?);
-    let orphans = store.requeue_orphans().await?;
-    if orphans > 0 {
-        tracing::info!(
-            orphans,
-            "jobs left running by the previous process are queued again"
-        );
+/// Every lease/2 (at least every 5 s, at most every 0.25 s), expired leases are reaped.
+/// Every process does this: no leader to elect, and row locks split the work.
+fn spawn_reaper(
+    shared: Arc<Shared>,
+    lease: Duration,
+    mut stop: watch::Receiver<bool>,
+) -> tokio::task::JoinHandle<()> {
+    let every = (lease / 2).clamp(Duration::from_millis(250), Duration::from_secs(5));
+    tokio::spawn(async move {
+        loop {
+            tokio::select! {
+                _ = tokio::time::sleep(every) => {}
+                _ = stop.changed() => return,
+            }
+            match shared.store.reap_expired().await {
+                Ok(r) if r.requeued + r.failed > 0 => {
+                    shared.metrics.lease_expired.inc_by(r.requeued + r.failed);
+                    tracing::warn!(
+                        requeued = r.requeued,
+                        failed = r.failed,
+                        "expired leases reaped: a worker was lost"
+                    );
+                    if r.requeued > 0 {
+                        shared.work_available.notify_waiters();
+                    }
+                }
+                Ok(_) => {}
+                Err(e) => tracing::warn!(error = %e, "lease reaper pass failed"),
+            }
+        }
+    })
+}
+
+/// LISTEN for new jobs (wake the workers) and finished ones (wake long polls), so neither
+/// waits for a poll. Reconnects after a lost connection; the 1 s polls cover the gap.
+fn spawn_listener(
+    shared: Arc<Shared>,
+    pg: PgStore,
+    mut stop: watch::Receiver<bool>,
+) -> tokio::task::JoinHandle<()> {
+    tokio::spawn(async move {
+        loop {
+            let mut listener = match pg.listener().await {
+                Ok(l) => l,
+                Err(e) => {
+                    tracing::warn!(error = %e, "LISTEN failed; retrying in 1 s");
+                    tokio::select! {
+                        _ = tokio::time::sleep(Duration::from_secs(1)) => continue,
+                        _ = stop.changed() => return,
+                    }
+                }
+            };
+            loop {
+                tokio::select! {
+                    n = listener.recv() => match n {
+                        Ok(n) if n.channel() == crate::store::DONE_CHANNEL => {
+                            // Payload: "ID PARENT_ID" (the parent may be empty).
+                            let (id, parent) = n.payload().split_once(' ').unwrap_or((n.payload(), ""));
+                            shared.announce_finished(id, (!parent.is_empty()).then_some(parent));
+                        }
+                        Ok(_) => shared.work_available.notify_waiters(),
+                        Err(e) => {
+                            tracing::warn!(error = %e, "notification connection lost; reconnecting");
+                            break;
+                        }
+                    },
+                    _ = stop.changed() => return,
+                }
+            }
+        }
+    })
+}
+
+/// A server started in this process.
+pub struct Running {
+    /// The bound address.
+    pub addr: SocketAddr,
+    /// The shared state (for tests: the store, the metrics).
+    pub shared: Arc<Shared>,
+    pool: WorkerPool,
+    server: tokio::task::JoinHandle<std::io::Result<()>>,
+}
+
+impl Running {
+    /// Graceful stop: stop accepting, let running jobs finish within the drain timeout,
+    /// release the rest to the queue, then return.
+    pub async fn stop(self) {
+        self.pool.stop().await;
+        // In-flight requests (long polls wait at most 30 s) get a bounded grace too.
+        let _ = tokio::time::timeout(Duration::from_secs(5), self.server).await;
+        drop(self.shared);
     }
-    let workers = args
-        .workers
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, usize::from));
+}
+
+fn api_keys(args: &ServeArgs) -> Result<HashMap<String, String>, ServeError> {
     let mut keys = HashMap::new();
     if let Some(path) = &args.api_keys_file {
         let text = std::fs::read_to_string(path)
@@ -148,6 +369,21 @@ pub async fn start(args: &ServeArgs) -> Result<Running, ServeError> {
     if let Some(text) = &args.api_keys {
         keys.extend(parse_keys(text));
     }
+    Ok(keys)
+}
+
+/// Opens the store, starts the workers and the HTTP server.
+pub async fn start(args: &ServeArgs) -> Result<Running, ServeError> {
+    let keys = api_keys(args)?;
+    let store = args.backend.open_store().await?;
+    let orphans = store.requeue_orphans().await?;
+    if orphans > 0 {
+        tracing::info!(
+            orphans,
+            "jobs left running by the previous process are queued again"
+        );
+    }
+    let workers = args.backend.workers();
     let config = ApiConfig {
         max_body_bytes: args.max_body_bytes,
         max_batch_body_bytes: args.max_batch_body_bytes,
@@ -158,25 +394,13 @@ pub async fn start(args: &ServeArgs) -> Result<Running, ServeError> {
         workers,
     };
     let shared = Arc::new(Shared::new(store));
-    let (shutdown, shutdown_rx) = watch::channel(false);
-    let drain = Duration::from_secs(args.drain_timeout_s);
-    let worker_handles = spawn(
-        Arc::clone(&shared),
-        WorkerConfig {
-            workers,
-            job_timeout: Duration::from_secs(args.job_timeout_s),
-            drain_timeout: drain,
-            limits: config.limits,
-            before_run: None,
-        },
-        shutdown_rx.clone(),
-    );
+    let mut pool = WorkerPool::start(Arc::clone(&shared), &args.backend, config.limits)?;
     if args.retention_days > 0 {
         let shared = Arc::clone(&shared);
         let keep_ms =
             i64::try_from(args.retention_days.saturating_mul(86_400_000)).unwrap_or(i64::MAX);
-        let mut rx = shutdown_rx.clone();
-        tokio::spawn(async move {
+        let mut rx = pool.stopping();
+        pool.background.push(tokio::spawn(async move {
             loop {
                 match shared
                     .store
@@ -192,7 +416,7 @@ pub async fn start(args: &ServeArgs) -> Result<Running, ServeError> {
                     _ = rx.changed() => return,
                 }
             }
-        });
+        }));
     }
     let app = build_app(AppState {
         shared: Arc::clone(&shared),
@@ -200,8 +424,8 @@ pub async fn start(args: &ServeArgs) -> Result<Running, ServeError> {
     });
     let listener = tokio::net::TcpListener::bind(args.addr).await?;
     let addr = listener.local_addr()?;
-    tracing::info!(%addr, workers, data_dir = %args.data_dir.display(), "quadsim listening");
-    let mut rx = shutdown_rx;
+    tracing::info!(%addr, workers, store = shared.store.backend(), data_dir = %args.backend.data_dir.display(), "quadsim listening");
+    let mut rx = pool.stopping();
     let server = tokio::spawn(async move {
         axum::serve(listener, app)
             .with_graceful_shutdown(async move {
@@ -212,10 +436,8 @@ pub async fn start(args: &ServeArgs) -> Result<Running, ServeError> {
     Ok(Running {
         addr,
         shared,
-        shutdown,
+        pool,
         server,
-        workers: worker_handles,
-        drain,
     })
 }
 
@@ -243,11 +465,45 @@ pub async fn shutdown_signal() {
 
 /// Runs `quadsim serve` until a signal, then shuts down gracefully.
 pub async fn serve(args: ServeArgs) -> Result<(), ServeError> {
-    crate::telemetry::init_tracing(args.log_format == LogFormat::Json);
+    crate::telemetry::init_tracing(args.backend.log_format == LogFormat::Json);
     let running = start(&args).await?;
     shutdown_signal().await;
     tracing::info!("shutting down: draining running jobs");
     running.stop().await;
+    tracing::info!("stopped");
+    Ok(())
+}
+
+/// Runs `quadsim worker` (workers on the shared PostgreSQL store, no HTTP) until a signal,
+/// then drains like `serve`.
+pub async fn worker(args: WorkerArgs) -> Result<(), ServeError> {
+    crate::telemetry::init_tracing(args.backend.log_format == LogFormat::Json);
+    if args.backend.database_url.is_none() {
+        return Err(ServeError::Config(
+            "quadsim worker needs --database-url (or QUADSIM_DATABASE_URL): the embedded store belongs to one `serve` process"
+                .to_string(),
+        ));
+    }
+    if args.backend.workers() == 0 {
+        return Err(ServeError::Config(
+            "quadsim worker needs --workers of at least 1".to_string(),
+        ));
+    }
+    let store = args.backend.open_store().await?;
+    let shared = Arc::new(Shared::new(store));
+    let pool = WorkerPool::start(
+        Arc::clone(&shared),
+        &args.backend,
+        quadsim_core::ResourceLimits::default(),
+    )?;
+    tracing::info!(
+        workers = args.backend.workers(),
+        pid = std::process::id(),
+        "quadsim worker running"
+    );
+    shutdown_signal().await;
+    tracing::info!("shutting down: draining running jobs");
+    pool.stop().await;
     tracing::info!("stopped");
     Ok(())
 }

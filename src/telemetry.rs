@@ -24,6 +24,23 @@ pub struct Metrics {
     steps_total: AtomicU64,
     busy_s_us: AtomicU64,
     submitted_total: AtomicU64,
+    /// Leases that expired (a worker lost), reaped by this process.
+    pub lease_expired: Counter,
+}
+
+/// A monotonic counter.
+#[derive(Debug, Default)]
+pub struct Counter(AtomicU64);
+
+impl Counter {
+    /// Adds `n`.
+    pub fn inc_by(&self, n: u64) {
+        self.0.fetch_add(n, Ordering::Relaxed);
+    }
+    /// The count.
+    pub fn get(&self) -> u64 {
+        self.0.load(Ordering::Relaxed)
+    }
 }
 
 impl Metrics {
@@ -82,6 +99,11 @@ impl Metrics {
             s,
             "# HELP quadsim_jobs_submitted_total Run jobs accepted.\n# TYPE quadsim_jobs_submitted_total counter\nquadsim_jobs_submitted_total {}",
             self.submitted_total.load(Ordering::Relaxed)
+        );
+        let _ = writeln!(
+            s,
+            "# HELP quadsim_lease_expired_total Leases of lost workers reaped by this process.\n# TYPE quadsim_lease_expired_total counter\nquadsim_lease_expired_total {}",
+            self.lease_expired.get()
         );
         let _ = writeln!(
             s,

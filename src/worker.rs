@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 
 use quadsim_core::{Outcome, ResourceLimits};
 use serde_json::{Value, json};
-use tokio::sync::{Notify, watch};
+use tokio::sync::{Notify, broadcast, watch};
 use tracing::Instrument;
 
 use crate::output::{summary_json, write_parquet};
@@ -47,8 +47,9 @@ pub struct Shared {
     pub store: Store,
     /// Wakes idle workers when a job is queued.
     pub work_available: Notify,
-    /// Wakes waiters (`Prefer: wait`, `?wait=`) when any job finishes.
-    pub job_finished: Notify,
+    /// Announces finished jobs to waiters (`Prefer: wait`, `?wait=`), who re-read only
+    /// the job they wait for: no herd of reads on every completion.
+    pub finished: broadcast::Sender<Finished>,
     /// Cancel flags of the jobs running in this process.
     pub running: Mutex<HashMap<String, Arc<AtomicBool>>>,
     /// Workers alive.
@@ -67,13 +68,22 @@ impl Shared {
         Shared {
             store,
             work_available: Notify::new(),
-            job_finished: Notify::new(),
+            finished: broadcast::channel(1024).0,
             running: Mutex::new(HashMap::new()),
             alive: AtomicUsize::new(0),
             busy: AtomicUsize::new(0),
             metrics: Metrics::default(),
             draining: AtomicBool::new(false),
         }
+    }
+
+    /// Tells waiters that `id` (a child of `parent_id`, if any) may have finished.
+    pub fn announce_finished(&self, id: &str, parent_id: Option<&str>) {
+        // No receiver is not an error: nobody is waiting.
+        let _ = self.finished.send(Finished {
+            id: id.to_string(),
+            parent_id: parent_id.map(str::to_string),
+        });
     }
 
     /// Sets the in-process cancel flag of a running job (a cancel request for a job on
@@ -84,6 +94,22 @@ impl Shared {
         {
             flag.store(true, Ordering::SeqCst);
         }
+    }
+}
+
+/// A job that reached a terminal state (or may have: waiters re-read it).
+#[derive(Clone, Debug)]
+pub struct Finished {
+    /// The job.
+    pub id: String,
+    /// Its comparison or batch.
+    pub parent_id: Option<String>,
+}
+
+impl Finished {
+    /// Whether a waiter on `id` should look again.
+    pub fn concerns(&self, id: &str) -> bool {
+        self.id == id || self.parent_id.as_deref() == Some(id)
     }
 }
 
@@ -145,11 +171,12 @@ async fn worker_loop(
             Ok(Some(claimed)) => {
                 shared.busy.fetch_add(1, Ordering::SeqCst);
                 let span = tracing::info_span!("job", id = %claimed.job.id, name = %claimed.job.name, attempt = claimed.job.attempts);
+                let (id, parent) = (claimed.job.id.clone(), claimed.job.parent_id.clone());
                 run_job(shared, config, claimed, shutdown.clone())
                     .instrument(span)
                     .await;
                 shared.busy.fetch_sub(1, Ordering::SeqCst);
-                shared.job_finished.notify_waiters();
+                shared.announce_finished(&id, parent.as_deref());
             }
             Ok(None) => {
                 // Idle: wait for a submission, with a 1 s poll as a safety net (jobs made
@@ -245,7 +272,10 @@ async fn run_job(
         }
     });
 
-    let mut tick = tokio::time::interval(Duration::from_millis(200));
+    // The first heartbeat after 200 ms, not at once: the claim has just written the row,
+    // and most short jobs finish before any heartbeat is due.
+    let beat = Duration::from_millis(200);
+    let mut tick = tokio::time::interval_at(tokio::time::Instant::now() + beat, beat);
     let mut drain_deadline: Option<tokio::time::Instant> = None;
     let joined = loop {
         tokio::select! {

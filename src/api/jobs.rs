@@ -271,9 +271,8 @@ pub(super) async fn wait_terminal(
 ) -> Result<Option<JobRecord>, ApiError> {
     let deadline = tokio::time::Instant::now() + timeout;
     loop {
-        let notified = state.shared.job_finished.notified();
-        tokio::pin!(notified);
-        notified.as_mut().enable();
+        // Subscribe before reading: a finish between the read and the wait is still seen.
+        let mut finished = state.shared.finished.subscribe();
         let job = state.shared.store.get(id).await?;
         let done = match &job {
             None => true,
@@ -283,10 +282,19 @@ pub(super) async fn wait_terminal(
         if done || tokio::time::Instant::now() >= deadline {
             return Ok(job);
         }
-        // Also poll every 250 ms: a job finished by another process sends no notification.
+        // Wait for news of this job (or, if we fell behind, any news), and read again at
+        // least every second: a missed cross-process notification costs a second at most.
+        let news = async {
+            loop {
+                match finished.recv().await {
+                    Ok(f) if !f.concerns(id) => {}
+                    Ok(_) | Err(_) => return,
+                }
+            }
+        };
         let _ = tokio::time::timeout_at(
-            deadline.min(tokio::time::Instant::now() + Duration::from_millis(250)),
-            &mut notified,
+            deadline.min(tokio::time::Instant::now() + Duration::from_secs(1)),
+            news,
         )
         .await;
     }
@@ -478,8 +486,8 @@ pub(super) async fn cancel_ids(state: &AppState, ids: &[String]) -> Result<(), A
     state.shared.store.request_cancel(ids).await?;
     for id in ids {
         state.shared.cancel_local(id);
+        state.shared.announce_finished(id, None);
     }
-    state.shared.job_finished.notify_waiters();
     Ok(())
 }
 

@@ -8,11 +8,15 @@
 //! `queued` again when a worker is lost (restart, lease expiry). Comparisons and batches are
 //! parent rows whose state is derived on read from their children.
 
+mod postgres;
 mod sqlite;
 
+pub use postgres::{CHANNEL, DONE_CHANNEL, PgStore};
 pub use sqlite::SqliteStore;
 
-use serde_json::Value;
+use std::time::Duration;
+
+use serde_json::{Value, json};
 
 /// Kind of a job row.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -203,6 +207,11 @@ pub enum StoreError {
     /// Stored JSON did not parse.
     #[error("stored JSON: {0}")]
     Json(#[from] serde_json::Error),
+    /// Another process has the embedded store's directory open.
+    #[error(
+        "data directory {0} is in use by another quadsim process (the embedded store has one owner; share a queue through PostgreSQL with --database-url)"
+    )]
+    Locked(String),
 }
 
 /// A claimed job handed to a worker.
@@ -227,17 +236,113 @@ pub struct Completion {
     pub etag: String,
 }
 
+/// Lease and retry policy, the same for both backends.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct StoreOptions {
+    /// How long a claim lasts without a heartbeat. Workers heartbeat every 200 ms, so this
+    /// is the time to notice a dead worker, not a limit on a job's length.
+    pub lease: Duration,
+    /// Runs started before a job whose worker keeps being lost fails for good.
+    pub max_attempts: i64,
+}
+
+impl Default for StoreOptions {
+    /// 30 s: 150 missed heartbeats, far beyond a pause of the database or the network that
+    /// a healthy worker survives; 3 attempts, as River and Oban default to.
+    fn default() -> StoreOptions {
+        StoreOptions {
+            lease: Duration::from_secs(30),
+            max_attempts: 3,
+        }
+    }
+}
+
+/// What a reaper pass did with expired leases.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Reaped {
+    /// Put back in the queue (attempts left).
+    pub requeued: u64,
+    /// Failed (no attempts left).
+    pub failed: u64,
+}
+
+/// A running job whose lease expired, as a reaper read it.
+struct Expired {
+    id: String,
+    lease_owner: Option<String>,
+    attempts: i64,
+    /// JSON array text of earlier lost attempts.
+    errors: Option<String>,
+    now_ms: i64,
+}
+
+/// What to write for an [`Expired`] job.
+struct Verdict {
+    /// The attempt history with this loss appended (JSON text).
+    errors: String,
+    /// The problem when no attempt is left; `None`: queue it again.
+    error: Option<Value>,
+}
+
+impl Expired {
+    fn verdict(&self, max_attempts: i64) -> Verdict {
+        let mut history: Vec<Value> = self
+            .errors
+            .as_deref()
+            .and_then(|t| serde_json::from_str(t).ok())
+            .unwrap_or_default();
+        history.push(json!({
+            "attempt": self.attempts,
+            "worker": self.lease_owner,
+            "reason": "lease expired: the worker stopped heartbeating (killed, or cut off from the store)",
+            "at": crate::timefmt::rfc3339(self.now_ms),
+        }));
+        let error = (self.attempts >= max_attempts).then(|| {
+            json!({
+                "type": "tag:quadsim,2026:problem/attempts-exhausted",
+                "title": "Every attempt was lost",
+                "status": 500,
+                "detail": format!(
+                    "the job's worker was lost {} times (killed, or cut off from the store); it is not retried again",
+                    self.attempts
+                ),
+                "errors": history,
+            })
+        });
+        Verdict {
+            errors: Value::Array(history).to_string(),
+            error,
+        }
+    }
+}
+
+/// Counts per state from (state, count) rows, every state present.
+fn state_counts(rows: Vec<(String, i64)>) -> Vec<(JobState, i64)> {
+    let mut out: Vec<(JobState, i64)> = JobState::ALL.iter().map(|s| (*s, 0)).collect();
+    for (s, n) in rows {
+        if let Some(st) = JobState::parse(&s)
+            && let Some(slot) = out.iter_mut().find(|(x, _)| *x == st)
+        {
+            slot.1 = n;
+        }
+    }
+    out
+}
+
 /// The configured backend.
 #[derive(Clone, Debug)]
 pub enum Store {
     /// Embedded SQLite.
     Sqlite(SqliteStore),
+    /// Shared PostgreSQL.
+    Postgres(PgStore),
 }
 
 macro_rules! dispatch {
     ($self:ident, $s:ident => $e:expr) => {
         match $self {
             Store::Sqlite($s) => $e,
+            Store::Postgres($s) => $e,
         }
     };
 }
@@ -327,6 +432,18 @@ impl Store {
     /// At start-up: runs left `running` by a dead process go back to the queue.
     pub async fn requeue_orphans(&self) -> Result<u64, StoreError> {
         dispatch!(self, s => s.requeue_orphans().await)
+    }
+    /// Expired leases: queued again while attempts are left, else failed with each
+    /// attempt's reason. Every process runs this (no leader); row locks split the work.
+    pub async fn reap_expired(&self) -> Result<Reaped, StoreError> {
+        dispatch!(self, s => s.reap_expired().await)
+    }
+    /// Which backend, for logs and metrics.
+    pub fn backend(&self) -> &'static str {
+        match self {
+            Store::Sqlite(_) => "sqlite",
+            Store::Postgres(_) => "postgres",
+        }
     }
     /// Deletes terminal top-level jobs finished before `cutoff_ms`; returns how many.
     pub async fn purge_finished_before(&self, cutoff_ms: i64) -> Result<u64, StoreError> {

@@ -2,7 +2,9 @@
 //! a committed transaction survives a process kill; only a power loss can drop the last
 //! few). One process owns the file, so claims need no row locks: SQLite serialises writers
 //! and an `UPDATE … WHERE id = (SELECT …) RETURNING` is atomic. Parquet results are BLOBs
-//! in the same file, so a job and its result are never out of step.
+//! in the same file, so a job and its result are never out of step. An exclusive lock on
+//! `quadsim.lock` makes "one process owns the file" true rather than assumed: a second
+//! process on the same directory is refused at start (use PostgreSQL to share a queue).
 
 use std::path::Path;
 use std::str::FromStr;
@@ -16,8 +18,8 @@ use sqlx::sqlite::{
 };
 
 use super::{
-    Claimed, Completion, Idempotency, Inserted, JobKind, JobRecord, JobState, ListQuery, NewJob,
-    StoreError,
+    Claimed, Completion, Expired, Idempotency, Inserted, JobKind, JobRecord, JobState, ListQuery,
+    NewJob, Reaped, StoreError, StoreOptions,
 };
 use crate::timefmt::now_ms;
 
@@ -59,6 +61,12 @@ CREATE TABLE IF NOT EXISTS results (
 );
 "#;
 
+/// Later schema versions, applied in order when `PRAGMA user_version` is below theirs.
+const MIGRATIONS: &[(i64, &str)] = &[(
+    2,
+    "ALTER TABLE jobs ADD COLUMN lease_expires_at INTEGER; ALTER TABLE jobs ADD COLUMN errors TEXT;",
+)];
+
 /// The columns of a [`JobRecord`], as a macro so queries stay `&'static str` (sqlx 0.9
 /// rejects dynamic SQL unless audited).
 macro_rules! columns {
@@ -72,6 +80,9 @@ macro_rules! columns {
 #[derive(Clone, Debug)]
 pub struct SqliteStore {
     pool: SqlitePool,
+    options: StoreOptions,
+    /// Held open for the store's life: the lock is released when the last clone drops.
+    _lock: std::sync::Arc<std::fs::File>,
 }
 
 fn record(row: &SqliteRow) -> Result<JobRecord, StoreError> {
@@ -109,11 +120,26 @@ fn record(row: &SqliteRow) -> Result<JobRecord, StoreError> {
 }
 
 impl SqliteStore {
-    /// Opens (creating if missing) `dir/quadsim.sqlite3` and applies the schema.
-    pub async fn open(dir: &Path) -> Result<SqliteStore, StoreError> {
-        std::fs::create_dir_all(dir).map_err(|e| StoreError::Database(sqlx::Error::Io(e)))?;
+    /// Opens (creating if missing) `dir/quadsim.sqlite3` and applies the schema; fails with
+    /// [`StoreError::Locked`] when another process has the directory open.
+    pub async fn open(dir: &Path, options: StoreOptions) -> Result<SqliteStore, StoreError> {
+        let io = |e| StoreError::Database(sqlx::Error::Io(e));
+        std::fs::create_dir_all(dir).map_err(io)?;
+        let lock = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(dir.join("quadsim.lock"))
+            .map_err(io)?;
+        match lock.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                return Err(StoreError::Locked(dir.display().to_string()));
+            }
+            Err(std::fs::TryLockError::Error(e)) => return Err(io(e)),
+        }
         let url = format!("sqlite://{}", dir.join("quadsim.sqlite3").display());
-        let options = SqliteConnectOptions::from_str(&url)?
+        let connect = SqliteConnectOptions::from_str(&url)?
             .create_if_missing(true)
             .journal_mode(SqliteJournalMode::Wal)
             .synchronous(SqliteSynchronous::Normal)
@@ -122,10 +148,34 @@ impl SqliteStore {
         // Four connections: WAL lets readers proceed beside the one writer.
         let pool = SqlitePoolOptions::new()
             .max_connections(4)
-            .connect_with(options)
+            .connect_with(connect)
             .await?;
         sqlx::raw_sql(SCHEMA).execute(&pool).await?;
-        Ok(SqliteStore { pool })
+        let version: i64 = sqlx::query_scalar("PRAGMA user_version")
+            .fetch_one(&pool)
+            .await?;
+        for (v, sql) in MIGRATIONS {
+            if *v > version {
+                let mut tx = pool.begin_with("BEGIN IMMEDIATE").await?;
+                sqlx::raw_sql(*sql).execute(&mut *tx).await?;
+                // PRAGMA takes no bind parameters; the versions are this file's constants.
+                let set: &'static str = match v {
+                    2 => "PRAGMA user_version = 2",
+                    _ => unreachable!("a migration without its PRAGMA"),
+                };
+                sqlx::raw_sql(set).execute(&mut *tx).await?;
+                tx.commit().await?;
+            }
+        }
+        Ok(SqliteStore {
+            pool,
+            options,
+            _lock: std::sync::Arc::new(lock),
+        })
+    }
+
+    fn lease_ms(&self) -> i64 {
+        i64::try_from(self.options.lease.as_millis()).unwrap_or(i64::MAX)
     }
 
     pub(super) async fn ping(&self) -> Result<(), StoreError> {
@@ -251,30 +301,25 @@ impl SqliteStore {
             sqlx::query("SELECT state, count(*) AS n FROM jobs WHERE kind = 'run' GROUP BY state")
                 .fetch_all(&self.pool)
                 .await?;
-        let mut out: Vec<(JobState, i64)> = JobState::ALL.iter().map(|s| (*s, 0)).collect();
+        let mut pairs = Vec::new();
         for row in rows {
-            let s: String = row.try_get("state")?;
-            let n: i64 = row.try_get("n")?;
-            if let Some(st) = JobState::parse(&s)
-                && let Some(slot) = out.iter_mut().find(|(x, _)| *x == st)
-            {
-                slot.1 = n;
-            }
+            pairs.push((row.try_get::<String, _>("state")?, row.try_get("n")?));
         }
-        Ok(out)
+        Ok(super::state_counts(pairs))
     }
 
     pub(super) async fn claim(&self, worker: &str) -> Result<Option<Claimed>, StoreError> {
         let lease = uuid::Uuid::now_v7().to_string();
         let row = sqlx::query(concat!(
             "UPDATE jobs SET state = 'running', attempts = attempts + 1, lease = ?, lease_owner = ?, \
-             started_at = coalesce(started_at, ?), progress = 0 \
+             lease_expires_at = ?, started_at = coalesce(started_at, ?), progress = 0 \
              WHERE id = (SELECT id FROM jobs WHERE state = 'queued' AND kind = 'run' ORDER BY created_at, id LIMIT 1) \
              RETURNING ",
             columns!()
         ))
         .bind(&lease)
         .bind(worker)
+        .bind(now_ms().saturating_add(self.lease_ms()))
         .bind(now_ms())
         .fetch_optional(&self.pool)
         .await?;
@@ -293,8 +338,9 @@ impl SqliteStore {
         lease: &str,
         progress: f64,
     ) -> Result<Option<bool>, StoreError> {
-        let row = sqlx::query("UPDATE jobs SET progress = ? WHERE id = ? AND lease = ? AND state = 'running' RETURNING cancel_requested")
+        let row = sqlx::query("UPDATE jobs SET progress = ?, lease_expires_at = ? WHERE id = ? AND lease = ? AND state = 'running' RETURNING cancel_requested")
             .bind(progress)
+            .bind(now_ms().saturating_add(self.lease_ms()))
             .bind(id)
             .bind(lease)
             .fetch_optional(&self.pool)
@@ -313,7 +359,7 @@ impl SqliteStore {
     ) -> Result<bool, StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let done = sqlx::query(
-            "UPDATE jobs SET state = 'succeeded', progress = 1, finished_at = ?, outcome = ?, summary = ?, lease = NULL \
+            "UPDATE jobs SET state = 'succeeded', progress = 1, finished_at = ?, outcome = ?, summary = ?, lease = NULL, lease_expires_at = NULL \
              WHERE id = ? AND lease = ? AND state = 'running'",
         )
         .bind(now_ms())
@@ -346,7 +392,8 @@ impl SqliteStore {
         error: Option<&Value>,
     ) -> Result<bool, StoreError> {
         let n = sqlx::query(
-            "UPDATE jobs SET state = ?, finished_at = ?, error = ?, lease = NULL WHERE id = ? AND lease = ? AND state = 'running'",
+            "UPDATE jobs SET state = ?, finished_at = ?, error = ?, lease = NULL, lease_expires_at = NULL \
+             WHERE id = ? AND lease = ? AND state = 'running'",
         )
         .bind(state.as_str())
         .bind(now_ms())
@@ -361,7 +408,8 @@ impl SqliteStore {
 
     pub(super) async fn release(&self, id: &str, lease: &str) -> Result<bool, StoreError> {
         let n = sqlx::query(
-            "UPDATE jobs SET state = 'queued', lease = NULL, lease_owner = NULL, progress = 0, attempts = max(attempts - 1, 0) \
+            "UPDATE jobs SET state = 'queued', lease = NULL, lease_owner = NULL, lease_expires_at = NULL, progress = 0, \
+             attempts = max(attempts - 1, 0) \
              WHERE id = ? AND lease = ? AND state = 'running'",
         )
         .bind(id)
@@ -418,11 +466,67 @@ impl SqliteStore {
     pub(super) async fn requeue_orphans(&self) -> Result<u64, StoreError> {
         // One process owns the file, so every `running` row at start-up is an orphan of a
         // process that died. Runs are deterministic: the re-run gives the same result.
-        let n = sqlx::query("UPDATE jobs SET state = 'queued', lease = NULL, lease_owner = NULL, progress = 0 WHERE state = 'running'")
+        let n = sqlx::query("UPDATE jobs SET state = 'queued', lease = NULL, lease_owner = NULL, lease_expires_at = NULL, progress = 0 WHERE state = 'running'")
             .execute(&self.pool)
             .await?
             .rows_affected();
         Ok(n)
+    }
+
+    pub(super) async fn reap_expired(&self) -> Result<Reaped, StoreError> {
+        // Within one process this only matters for a worker task that hung; the same rules
+        // as PostgreSQL keep the two backends' state machines identical.
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
+        let now = now_ms();
+        let rows = sqlx::query(
+            "SELECT id, lease, lease_owner, attempts, errors FROM jobs \
+             WHERE state = 'running' AND lease_expires_at < ? ORDER BY lease_expires_at LIMIT 100",
+        )
+        .bind(now)
+        .fetch_all(&mut *tx)
+        .await?;
+        let mut reaped = Reaped::default();
+        for row in rows {
+            let expired = Expired {
+                id: row.try_get("id")?,
+                lease_owner: row.try_get("lease_owner")?,
+                attempts: row.try_get("attempts")?,
+                errors: row.try_get("errors")?,
+                now_ms: now,
+            };
+            let lease: Option<String> = row.try_get("lease")?;
+            let verdict = expired.verdict(self.options.max_attempts);
+            match &verdict.error {
+                None => {
+                    sqlx::query(
+                        "UPDATE jobs SET state = 'queued', lease = NULL, lease_owner = NULL, \
+                         lease_expires_at = NULL, progress = 0, errors = ? WHERE id = ? AND lease = ?",
+                    )
+                    .bind(&verdict.errors)
+                    .bind(&expired.id)
+                    .bind(&lease)
+                    .execute(&mut *tx)
+                    .await?;
+                    reaped.requeued += 1;
+                }
+                Some(problem) => {
+                    sqlx::query(
+                        "UPDATE jobs SET state = 'failed', finished_at = ?, lease = NULL, \
+                         lease_expires_at = NULL, errors = ?, error = ? WHERE id = ? AND lease = ?",
+                    )
+                    .bind(now)
+                    .bind(&verdict.errors)
+                    .bind(problem.to_string())
+                    .bind(&expired.id)
+                    .bind(&lease)
+                    .execute(&mut *tx)
+                    .await?;
+                    reaped.failed += 1;
+                }
+            }
+        }
+        tx.commit().await?;
+        Ok(reaped)
     }
 
     pub(super) async fn purge_finished_before(&self, cutoff_ms: i64) -> Result<u64, StoreError> {
