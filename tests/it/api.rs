@@ -5,7 +5,9 @@ use std::time::{Duration, Instant};
 
 use serde_json::{Value, json};
 
-use crate::support::{long_scenario, scenario_json, short_scenario, test_app};
+use crate::support::{
+    Backend, long_scenario, on_both_stores, scenario_json, short_scenario, test_app,
+};
 
 #[track_caller]
 fn assert_problem(r: &crate::support::Reply, status: u16, kind: &str) {
@@ -17,9 +19,8 @@ fn assert_problem(r: &crate::support::Reply, status: u16, kind: &str) {
     assert!(p["title"].is_string() && p["detail"].is_string());
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_job_runs_and_its_result_comes_as_json_or_parquet() {
-    let app = test_app("api-run", 1, |_| {}, None).await;
+async fn a_job_runs_and_its_result_comes_as_json_or_parquet(backend: Backend) {
+    let app = test_app(backend, "api-run", 1, |_| {}, None).await;
     let r = app
         .post_json("/v1/jobs", &short_scenario("short"), &[])
         .await;
@@ -103,9 +104,8 @@ async fn a_job_runs_and_its_result_comes_as_json_or_parquet() {
     );
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn prefer_wait_answers_with_the_finished_job() {
-    let app = test_app("api-prefer", 1, |_| {}, None).await;
+async fn prefer_wait_answers_with_the_finished_job(backend: Backend) {
+    let app = test_app(backend, "api-prefer", 1, |_| {}, None).await;
     let r = app
         .post_json(
             "/v1/jobs",
@@ -118,9 +118,8 @@ async fn prefer_wait_answers_with_the_finished_job() {
     assert_eq!(r.json()["state"], "succeeded");
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn bad_requests_are_problems_never_500s() {
-    let app = test_app("api-errors", 0, |c| c.max_body_bytes = 4096, None).await;
+async fn bad_requests_are_problems_never_500s(backend: Backend) {
+    let app = test_app(backend, "api-errors", 0, |c| c.max_body_bytes = 4096, None).await;
     let ok = serde_json::to_vec(&short_scenario("s")).unwrap();
     assert_problem(
         &app.request(
@@ -200,9 +199,8 @@ async fn bad_requests_are_problems_never_500s() {
     );
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn idempotency_keys_replay_or_refuse() {
-    let app = test_app("api-idem", 0, |_| {}, None).await;
+async fn idempotency_keys_replay_or_refuse(backend: Backend) {
+    let app = test_app(backend, "api-idem", 0, |_| {}, None).await;
     let body = short_scenario("idem");
     let a = app
         .post_json("/v1/jobs", &body, &[("idempotency-key", "k1")])
@@ -229,9 +227,8 @@ async fn idempotency_keys_replay_or_refuse() {
     );
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_full_queue_answers_503_with_retry_after() {
-    let app = test_app("api-full", 0, |c| c.max_queued_jobs = 2, None).await;
+async fn a_full_queue_answers_503_with_retry_after(backend: Backend) {
+    let app = test_app(backend, "api-full", 0, |c| c.max_queued_jobs = 2, None).await;
     for _ in 0..2 {
         assert_eq!(
             app.post_json("/v1/jobs", &short_scenario("q"), &[])
@@ -254,9 +251,8 @@ async fn a_full_queue_answers_503_with_retry_after() {
     assert_problem(&b, 503, "queue-full");
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn cancel_stops_a_running_job_promptly_and_is_idempotent() {
-    let app = test_app("api-cancel", 1, |_| {}, None).await;
+async fn cancel_stops_a_running_job_promptly_and_is_idempotent(backend: Backend) {
+    let app = test_app(backend, "api-cancel", 1, |_| {}, None).await;
     let id = app
         .post_json("/v1/jobs", &long_scenario("long"), &[])
         .await
@@ -291,7 +287,7 @@ async fn cancel_stops_a_running_job_promptly_and_is_idempotent() {
     );
     assert_eq!(app.get(&format!("{path}/result")).await.status, 409);
     // A queued job is cancelled at once.
-    let app0 = test_app("api-cancel-queued", 0, |_| {}, None).await;
+    let app0 = test_app(backend, "api-cancel-queued", 0, |_| {}, None).await;
     let id = app0
         .post_json("/v1/jobs", &short_scenario("q"), &[])
         .await
@@ -308,9 +304,8 @@ async fn cancel_stops_a_running_job_promptly_and_is_idempotent() {
     );
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn results_before_the_end_are_409_and_deletion_needs_a_finished_job() {
-    let app = test_app("api-delete", 0, |_| {}, None).await;
+async fn results_before_the_end_are_409_and_deletion_needs_a_finished_job(backend: Backend) {
+    let app = test_app(backend, "api-delete", 0, |_| {}, None).await;
     let id = app
         .post_json("/v1/jobs", &short_scenario("d"), &[])
         .await
@@ -338,9 +333,8 @@ async fn results_before_the_end_are_409_and_deletion_needs_a_finished_job() {
     assert_eq!(app.get(&format!("/v1/jobs/{id}")).await.status, 404);
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn listing_is_newest_first_with_cursor_pages() {
-    let app = test_app("api-list", 0, |_| {}, None).await;
+async fn listing_is_newest_first_with_cursor_pages(backend: Backend) {
+    let app = test_app(backend, "api-list", 0, |_| {}, None).await;
     let mut ids = Vec::new();
     for i in 0..5 {
         ids.push(
@@ -403,9 +397,8 @@ async fn listing_is_newest_first_with_cursor_pages() {
     );
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn comparisons_run_each_controller_and_tabulate_them() {
-    let app = test_app("api-compare", 2, |_| {}, None).await;
+async fn comparisons_run_each_controller_and_tabulate_them(backend: Backend) {
+    let app = test_app(backend, "api-compare", 2, |_| {}, None).await;
     let mut sc = scenario_json("report-5-apf-hierarchical");
     sc["simulation"]["duration_s"] = json!(35.0);
     let r = app
@@ -464,9 +457,8 @@ async fn comparisons_run_each_controller_and_tabulate_them() {
     assert_eq!(r.json()["errors"][0]["pointer"], "/controllers/0/type");
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn batches_expand_sweeps_and_tabulate_metrics() {
-    let app = test_app("api-batch", 2, |c| c.max_batch_jobs = 10, None).await;
+async fn batches_expand_sweeps_and_tabulate_metrics(backend: Backend) {
+    let app = test_app(backend, "api-batch", 2, |c| c.max_batch_jobs = 10, None).await;
     let body = json!({ "base": short_scenario("sweep"), "sweep": { "controller.kv": [2, 8], "controller.kp": [[10, 10, 10], [60, 60, 60]], "simulation.seed": [0] } });
     let r = app.post_json("/v1/batches", &body, &[]).await;
     assert_eq!(r.status, 202);
@@ -532,9 +524,8 @@ async fn batches_expand_sweeps_and_tabulate_metrics() {
     );
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn batches_and_comparisons_can_be_cancelled_whole() {
-    let app = test_app("api-cancel-batch", 0, |_| {}, None).await;
+async fn batches_and_comparisons_can_be_cancelled_whole(backend: Backend) {
+    let app = test_app(backend, "api-cancel-batch", 0, |_| {}, None).await;
     let r = app
         .post_json(
             "/v1/batches",
@@ -559,9 +550,8 @@ fn panic_on_purpose(name: &str) {
     assert!(name != "panic-please", "injected failure");
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_panicking_job_fails_alone_and_the_worker_lives_on() {
-    let app = test_app("api-panic", 1, |_| {}, Some(panic_on_purpose)).await;
+async fn a_panicking_job_fails_alone_and_the_worker_lives_on(backend: Backend) {
+    let app = test_app(backend, "api-panic", 1, |_| {}, Some(panic_on_purpose)).await;
     let bad = app
         .post_json("/v1/jobs", &short_scenario("panic-please"), &[])
         .await
@@ -586,10 +576,16 @@ async fn a_panicking_job_fails_alone_and_the_worker_lives_on() {
     assert_eq!(app.get("/readyz").await.status, 200);
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn api_keys_isolate_owners_and_leave_operations_open() {
+async fn api_keys_isolate_owners_and_leave_operations_open(backend: Backend) {
     let keys = quadsim::server::parse_keys("alice:secret-a\nsecret-b\n# comment");
-    let app = test_app("api-keys", 0, move |c| c.api_keys = Some(keys), None).await;
+    let app = test_app(
+        backend,
+        "api-keys",
+        0,
+        move |c| c.api_keys = Some(keys),
+        None,
+    )
+    .await;
     let r = app.post_json("/v1/jobs", &short_scenario("k"), &[]).await;
     assert_problem(&r, 401, "unauthorized");
     assert_eq!(r.header("www-authenticate"), Some("Bearer"));
@@ -655,9 +651,8 @@ async fn api_keys_isolate_owners_and_leave_operations_open() {
     }
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn scenarios_are_embedded_and_validation_runs_nothing() {
-    let app = test_app("api-scenarios", 0, |_| {}, None).await;
+async fn scenarios_are_embedded_and_validation_runs_nothing(backend: Backend) {
+    let app = test_app(backend, "api-scenarios", 0, |_| {}, None).await;
     let list = app.get("/v1/scenarios").await.json();
     let names: Vec<&str> = list["scenarios"]
         .as_array()
@@ -722,9 +717,8 @@ async fn scenarios_are_embedded_and_validation_runs_nothing() {
     );
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn health_readiness_and_metrics() {
-    let app = test_app("api-health", 1, |_| {}, None).await;
+async fn health_readiness_and_metrics(backend: Backend) {
+    let app = test_app(backend, "api-health", 1, |_| {}, None).await;
     assert_eq!(app.get("/healthz").await.json()["status"], "pass");
     tokio::time::sleep(Duration::from_millis(50)).await;
     let ready = app.get("/readyz").await;
@@ -764,8 +758,7 @@ async fn health_readiness_and_metrics() {
 
 /// The committed `openapi/openapi.json` is the generated document, and the document, the
 /// route table and the router agree.
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn openapi_document_matches_the_code_and_the_routes() {
+async fn openapi_document_matches_the_code_and_the_routes(backend: Backend) {
     let generated = quadsim::api::openapi_document();
     let path = crate::support::root().join("openapi/openapi.json");
     if std::env::var_os("QUADSIM_BLESS").is_some() {
@@ -797,7 +790,7 @@ async fn openapi_document_matches_the_code_and_the_routes() {
     routes.sort();
     assert_eq!(documented, routes);
     // Each route exists in the router for its method (neither the 404 fallback nor 405).
-    let app = test_app("api-routes", 0, |_| {}, None).await;
+    let app = test_app(backend, "api-routes", 0, |_| {}, None).await;
     for (method, p) in quadsim::api::ROUTES {
         let uri = p
             .replace("{id}", "00000000-0000-0000-0000-000000000000")
@@ -820,3 +813,22 @@ async fn openapi_document_matches_the_code_and_the_routes() {
         }
     }
 }
+
+on_both_stores!(
+    a_job_runs_and_its_result_comes_as_json_or_parquet,
+    prefer_wait_answers_with_the_finished_job,
+    bad_requests_are_problems_never_500s,
+    idempotency_keys_replay_or_refuse,
+    a_full_queue_answers_503_with_retry_after,
+    cancel_stops_a_running_job_promptly_and_is_idempotent,
+    results_before_the_end_are_409_and_deletion_needs_a_finished_job,
+    listing_is_newest_first_with_cursor_pages,
+    comparisons_run_each_controller_and_tabulate_them,
+    batches_expand_sweeps_and_tabulate_metrics,
+    batches_and_comparisons_can_be_cancelled_whole,
+    a_panicking_job_fails_alone_and_the_worker_lives_on,
+    api_keys_isolate_owners_and_leave_operations_open,
+    scenarios_are_embedded_and_validation_runs_nothing,
+    health_readiness_and_metrics,
+    openapi_document_matches_the_code_and_the_routes,
+);

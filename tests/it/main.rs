@@ -8,5 +8,7 @@ mod api;
 mod cli;
 mod golden;
 mod outputs;
+mod replicas;
 mod scenario_format;
 mod service;
+mod store;

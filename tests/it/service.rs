@@ -2,56 +2,17 @@
 //! API give the same summary as `quadsim run`; a server killed with SIGKILL mid-batch loses
 //! nothing on restart; a graceful stop puts a running job back in the queue.
 
-use std::io::{BufRead, BufReader};
-use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use quadsim::server::{ServeArgs, start};
 use serde_json::{Value, json};
 
-use crate::support::{long_scenario, scratch, short_scenario};
+use crate::support::{Proc, get, long_scenario, post, scratch, short_scenario};
 
 fn serve_args(dir: &std::path::Path, workers: usize) -> ServeArgs {
-    ServeArgs {
-        addr: "127.0.0.1:0".parse().unwrap(),
-        data_dir: dir.to_path_buf(),
-        workers: Some(workers),
-        api_keys_file: None,
-        api_keys: None,
-        log_format: quadsim::server::LogFormat::Text,
-        job_timeout_s: 600,
-        drain_timeout_s: 1,
-        max_queued_jobs: 10_000,
-        max_batch_jobs: 1_000,
-        max_body_bytes: 1 << 20,
-        max_batch_body_bytes: 16 << 20,
-        retention_days: 30,
-    }
-}
-
-async fn post(
-    client: &reqwest::Client,
-    url: String,
-    body: &Value,
-    prefer: Option<&str>,
-) -> (u16, Value) {
-    let mut req = client
-        .post(url)
-        .header("content-type", "application/json")
-        .body(body.to_string());
-    if let Some(p) = prefer {
-        req = req.header("prefer", p);
-    }
-    let res = req.send().await.unwrap();
-    let status = res.status().as_u16();
-    (
-        status,
-        serde_json::from_slice(&res.bytes().await.unwrap()).unwrap(),
-    )
-}
-
-async fn get(client: &reqwest::Client, url: String) -> Value {
-    serde_json::from_slice(&client.get(url).send().await.unwrap().bytes().await.unwrap()).unwrap()
+    let mut a = ServeArgs::embedded(dir, workers);
+    a.backend.drain_timeout_s = 1;
+    a
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -126,67 +87,13 @@ async fn a_graceful_stop_releases_the_running_job_to_the_queue() {
     running.stop().await;
 }
 
-struct Server {
-    child: Child,
-    base: String,
-}
-
-impl Server {
-    fn spawn(dir: &std::path::Path, workers: usize) -> Server {
-        let mut child = Command::new(env!("CARGO_BIN_EXE_quadsim"))
-            .args([
-                "serve",
-                "--addr",
-                "127.0.0.1:0",
-                "--log-format",
-                "json",
-                "--workers",
-                &workers.to_string(),
-            ])
-            .arg("--data-dir")
-            .arg(dir)
-            .env("RUST_LOG", "info")
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let stderr = child.stderr.take().unwrap();
-        let mut lines = BufReader::new(stderr).lines();
-        let addr = loop {
-            let line = lines
-                .next()
-                .expect("server exited before listening")
-                .unwrap();
-            let Ok(v) = serde_json::from_str::<Value>(&line) else {
-                continue;
-            };
-            if v["fields"]["message"] == "quadsim listening" {
-                break v["fields"]["addr"].as_str().unwrap().to_string();
-            }
-        };
-        // Keep draining stderr so the child never blocks on a full pipe.
-        std::thread::spawn(move || for _ in lines {});
-        Server {
-            child,
-            base: format!("http://{addr}"),
-        }
-    }
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
 /// SIGKILL during a batch, then a restart on the same data directory: every accepted job
 /// is still there, the interrupted one runs again, and every job ends with its result.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn kill_nine_mid_batch_loses_nothing() {
     let dir = scratch("process-kill9");
     let client = reqwest::Client::new();
-    let mut server = Server::spawn(&dir, 1);
+    let mut server = Proc::serve(&dir, 1);
     let mut jobs = Vec::new();
     for i in 0..6 {
         let mut s = short_scenario(&format!("k{i}"));
@@ -195,7 +102,7 @@ async fn kill_nine_mid_batch_loses_nothing() {
     }
     let (status, batch) = post(
         &client,
-        format!("{}/v1/batches", server.base),
+        format!("{}/v1/batches", server.base()),
         &json!({ "scenarios": jobs }),
         None,
     )
@@ -204,21 +111,20 @@ async fn kill_nine_mid_batch_loses_nothing() {
     let id = batch["id"].as_str().unwrap().to_string();
     let t0 = Instant::now();
     loop {
-        let b = get(&client, format!("{}/v1/batches/{id}", server.base)).await;
+        let b = get(&client, format!("{}/v1/batches/{id}", server.base())).await;
         if b["counts"]["succeeded"].as_u64().unwrap() >= 1 && b["counts"]["running"] == 1 {
             break;
         }
         assert!(t0.elapsed() < Duration::from_secs(60), "{b}");
         tokio::time::sleep(Duration::from_millis(20)).await;
     }
-    server.child.kill().unwrap(); // SIGKILL on Unix
-    server.child.wait().unwrap();
+    server.kill9();
     drop(server);
 
-    let server = Server::spawn(&dir, 2);
+    let server = Proc::serve(&dir, 2);
     let t0 = Instant::now();
     let done = loop {
-        let b = get(&client, format!("{}/v1/batches/{id}?wait=5", server.base)).await;
+        let b = get(&client, format!("{}/v1/batches/{id}?wait=5", server.base())).await;
         if b["state"] == "succeeded" {
             break b;
         }
@@ -229,7 +135,7 @@ async fn kill_nine_mid_batch_loses_nothing() {
     for j in done["jobs"].as_array().unwrap() {
         let job = get(
             &client,
-            format!("{}/v1/jobs/{}", server.base, j["id"].as_str().unwrap()),
+            format!("{}/v1/jobs/{}", server.base(), j["id"].as_str().unwrap()),
         )
         .await;
         assert_eq!(job["state"], "succeeded");
@@ -237,7 +143,7 @@ async fn kill_nine_mid_batch_loses_nothing() {
         let r = client
             .get(format!(
                 "{}/v1/jobs/{}/result?format=parquet",
-                server.base,
+                server.base(),
                 j["id"].as_str().unwrap()
             ))
             .send()

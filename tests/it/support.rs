@@ -34,10 +34,106 @@ use axum::body::Body;
 use axum::http::{Request, Response};
 use http_body_util::BodyExt;
 use quadsim::api::{ApiConfig, AppState, build_app};
-use quadsim::store::{SqliteStore, Store};
+use quadsim::store::{PgStore, SqliteStore, Store, StoreOptions};
 use quadsim::worker::{Shared, WorkerConfig, spawn};
 use serde_json::Value;
 use tower::ServiceExt;
+
+/// The store a test runs on: the service suite runs on both.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Backend {
+    /// The embedded store in a scratch directory.
+    Sqlite,
+    /// A fresh schema in the database at `QUADSIM_TEST_PG_URL`.
+    Postgres,
+}
+
+/// The test database's URL, or `None` with a notice that the test is skipped.
+pub(crate) fn pg_base_url(test: &str) -> Option<String> {
+    match std::env::var("QUADSIM_TEST_PG_URL") {
+        Ok(url) if !url.is_empty() => Some(url),
+        _ => {
+            // Straight to the stream, past the test harness's capture: a skip must show.
+            use std::io::Write;
+            let _ = writeln!(
+                std::io::stderr(),
+                "SKIPPED {test} on PostgreSQL: QUADSIM_TEST_PG_URL is not set \
+                 (.ci/run sets it to postgres://127.0.0.1:5432/test)"
+            );
+            None
+        }
+    }
+}
+
+/// A fresh, empty schema named after the test, and a URL whose connections use it (so
+/// tests running at once never see each other's jobs).
+pub(crate) async fn pg_schema_url(test: &str) -> Option<String> {
+    let base = pg_base_url(test)?;
+    let schema: String = format!("t_{test}")
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() {
+                c.to_ascii_lowercase()
+            } else {
+                '_'
+            }
+        })
+        .take(60)
+        .collect();
+    let admin = sqlx::PgPool::connect(&base)
+        .await
+        .expect("test database reachable");
+    sqlx::raw_sql(sqlx::AssertSqlSafe(format!(
+        "DROP SCHEMA IF EXISTS {schema} CASCADE; CREATE SCHEMA {schema}"
+    )))
+    .execute(&admin)
+    .await
+    .unwrap();
+    admin.close().await;
+    let sep = if base.contains('?') { '&' } else { '?' };
+    Some(format!("{base}{sep}options=-c%20search_path%3D{schema}"))
+}
+
+/// A fresh store for `test` on `backend`; `None` when PostgreSQL is not configured.
+pub(crate) async fn open_store(
+    backend: Backend,
+    test: &str,
+    options: StoreOptions,
+) -> Option<Store> {
+    Some(match backend {
+        Backend::Sqlite => Store::Sqlite(SqliteStore::open(&scratch(test), options).await.unwrap()),
+        Backend::Postgres => {
+            let url = pg_schema_url(test).await?;
+            Store::Postgres(PgStore::connect(&url, 4, options).await.unwrap())
+        }
+    })
+}
+
+/// Runs each named `async fn(Backend)` as two tests, `sqlite::NAME` and `postgres::NAME`
+/// (skipped with a notice when `QUADSIM_TEST_PG_URL` is unset).
+macro_rules! on_both_stores {
+    ($($name:ident),* $(,)?) => {
+        mod sqlite {
+            $(
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                async fn $name() {
+                    super::$name($crate::support::Backend::Sqlite).await;
+                }
+            )*
+        }
+        mod postgres {
+            $(
+                #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+                async fn $name() {
+                    if $crate::support::pg_base_url(stringify!($name)).is_some() {
+                        super::$name($crate::support::Backend::Postgres).await;
+                    }
+                }
+            )*
+        }
+    };
+}
+pub(crate) use on_both_stores;
 
 /// An in-process app on a fresh store, with `workers` worker tasks.
 pub(crate) struct TestApp {
@@ -48,13 +144,15 @@ pub(crate) struct TestApp {
 
 /// Builds an app; `tweak` edits the API config before it is frozen.
 pub(crate) async fn test_app(
+    backend: Backend,
     name: &str,
     workers: usize,
     tweak: impl FnOnce(&mut ApiConfig),
     before_run: Option<fn(&str)>,
 ) -> TestApp {
-    let dir = scratch(name);
-    let store = Store::Sqlite(SqliteStore::open(&dir).await.unwrap());
+    let store = open_store(backend, name, StoreOptions::default())
+        .await
+        .expect("the caller checked the backend is configured");
     let shared = Arc::new(Shared::new(store));
     let mut config = ApiConfig::defaults(workers);
     tweak(&mut config);
@@ -181,4 +279,130 @@ pub(crate) fn long_scenario(name: &str) -> Value {
     v["simulation"]["duration_s"] = serde_json::json!(9_999.0);
     v["simulation"]["output_rate_hz"] = serde_json::json!(1.0);
     v
+}
+
+/// POSTs JSON; the status and the JSON body.
+pub(crate) async fn post(
+    client: &reqwest::Client,
+    url: String,
+    body: &Value,
+    prefer: Option<&str>,
+) -> (u16, Value) {
+    let mut req = client
+        .post(url)
+        .header("content-type", "application/json")
+        .body(body.to_string());
+    if let Some(p) = prefer {
+        req = req.header("prefer", p);
+    }
+    let res = req.send().await.unwrap();
+    let status = res.status().as_u16();
+    (
+        status,
+        serde_json::from_slice(&res.bytes().await.unwrap()).unwrap(),
+    )
+}
+
+/// GETs JSON.
+pub(crate) async fn get(client: &reqwest::Client, url: String) -> Value {
+    serde_json::from_slice(&client.get(url).send().await.unwrap().bytes().await.unwrap()).unwrap()
+}
+
+/// A `quadsim` process (`serve` or `worker`) whose JSON log lines are kept; killed when
+/// dropped.
+pub(crate) struct Proc {
+    child: std::process::Child,
+    base: Option<String>,
+    log: Arc<std::sync::Mutex<Vec<Value>>>,
+}
+
+impl Proc {
+    /// Starts `quadsim ARGS --log-format json` and waits for the log line `ready` (for
+    /// `serve`, "quadsim listening", whose address becomes [`Proc::base`]).
+    pub(crate) fn spawn<S: AsRef<std::ffi::OsStr>>(args: &[S], ready: &str) -> Proc {
+        use std::io::{BufRead, BufReader};
+        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_quadsim"))
+            .args(args)
+            .args(["--log-format", "json"])
+            .env("RUST_LOG", "info")
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let stderr = child.stderr.take().unwrap();
+        let mut lines = BufReader::new(stderr).lines();
+        let log = Arc::new(std::sync::Mutex::new(Vec::new()));
+        let base = loop {
+            let line = lines
+                .next()
+                .unwrap_or_else(|| panic!("quadsim exited before logging {ready:?}"))
+                .unwrap();
+            let Ok(v) = serde_json::from_str::<Value>(&line) else {
+                continue;
+            };
+            let found = v["fields"]["message"] == ready;
+            let addr = v["fields"]["addr"].as_str().map(|a| format!("http://{a}"));
+            log.lock().unwrap().push(v);
+            if found {
+                break addr;
+            }
+        };
+        // Keep reading stderr so the child never blocks on a full pipe.
+        let sink = Arc::clone(&log);
+        std::thread::spawn(move || {
+            for line in lines.map_while(Result::ok) {
+                if let Ok(v) = serde_json::from_str::<Value>(&line) {
+                    sink.lock().unwrap().push(v);
+                }
+            }
+        });
+        Proc { child, base, log }
+    }
+
+    /// `quadsim serve` on the embedded store in `dir`.
+    pub(crate) fn serve(dir: &Path, workers: usize) -> Proc {
+        let args: Vec<std::ffi::OsString> = vec![
+            "serve".into(),
+            "--addr".into(),
+            "127.0.0.1:0".into(),
+            "--workers".into(),
+            workers.to_string().into(),
+            "--data-dir".into(),
+            dir.into(),
+        ];
+        Proc::spawn(&args, "quadsim listening")
+    }
+
+    /// The HTTP base URL of a `serve` process.
+    pub(crate) fn base(&self) -> &str {
+        self.base.as_deref().expect("a serve process")
+    }
+
+    /// The process id.
+    pub(crate) fn pid(&self) -> u32 {
+        self.child.id()
+    }
+
+    /// SIGKILL, and reap it.
+    pub(crate) fn kill9(&mut self) {
+        self.child.kill().unwrap(); // SIGKILL on Unix
+        self.child.wait().unwrap();
+    }
+
+    /// How many log lines so far carry `message`.
+    pub(crate) fn logged(&self, message: &str) -> usize {
+        self.log
+            .lock()
+            .unwrap()
+            .iter()
+            .filter(|v| v["fields"]["message"] == message)
+            .count()
+    }
+}
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
 }

@@ -1,0 +1,345 @@
+//! The store conformance suite: one set of queue semantics, run on both backends
+//! (embedded SQLite always; PostgreSQL when `QUADSIM_TEST_PG_URL` is set). Claims are
+//! exclusive under concurrent claimers, leases expire and fence their stale holders,
+//! attempts are bounded, cancel/release/delete/idempotency/pagination behave the same.
+
+use std::collections::HashSet;
+use std::time::Duration;
+
+use quadsim::store::{
+    Completion, Idempotency, Inserted, JobKind, JobState, ListQuery, NewJob, Store, StoreOptions,
+};
+use serde_json::json;
+
+use crate::support::{Backend, on_both_stores, open_store};
+
+fn run_job(id: &str, name: &str) -> NewJob {
+    NewJob {
+        id: id.to_string(),
+        kind: JobKind::Run,
+        parent_id: None,
+        owner: None,
+        name: name.to_string(),
+        spec: format!("{{\"name\":\"{name}\"}}"),
+        spec_hash: "0".to_string(),
+        label: None,
+        position: 0,
+    }
+}
+
+fn new_id() -> String {
+    uuid::Uuid::now_v7().to_string()
+}
+
+/// Short leases so expiry is testable in well under a second.
+fn quick() -> StoreOptions {
+    StoreOptions {
+        lease: Duration::from_millis(300),
+        max_attempts: 2,
+    }
+}
+
+async fn store(backend: Backend, test: &str) -> Store {
+    open_store(backend, test, quick())
+        .await
+        .expect("the caller checked the backend is configured")
+}
+
+fn completion(bytes: &[u8]) -> Completion {
+    Completion {
+        outcome: "completed".to_string(),
+        summary: json!({"outcome": "completed"}),
+        parquet: bytes.to_vec(),
+        etag: "e".to_string(),
+    }
+}
+
+async fn concurrent_claimers_take_each_job_exactly_once(backend: Backend) {
+    let s = store(backend, "conf-claims").await;
+    let jobs: Vec<NewJob> = (0..200)
+        .map(|i| run_job(&new_id(), &format!("j{i}")))
+        .collect();
+    // One insert per job, as 200 separate submissions would be.
+    for j in &jobs {
+        assert!(matches!(
+            s.insert(std::slice::from_ref(j), None).await.unwrap(),
+            Inserted::Created(_)
+        ));
+    }
+    let mut tasks = Vec::new();
+    for w in 0..8 {
+        let s = s.clone();
+        tasks.push(tokio::spawn(async move {
+            let mut got = Vec::new();
+            while let Some(c) = s.claim(&format!("w{w}")).await.unwrap() {
+                got.push(c.job.id);
+            }
+            got
+        }));
+    }
+    let mut all = Vec::new();
+    for t in tasks {
+        all.extend(t.await.unwrap());
+    }
+    let unique: HashSet<&String> = all.iter().collect();
+    assert_eq!(all.len(), 200, "every job claimed once, none twice");
+    assert_eq!(unique.len(), 200);
+    assert_eq!(s.queue_depth().await.unwrap(), 0);
+    let counts = s.counts().await.unwrap();
+    assert!(counts.contains(&(JobState::Running, 200)), "{counts:?}");
+}
+
+async fn an_expired_lease_is_requeued_and_its_stale_holder_fenced(backend: Backend) {
+    let s = store(backend, "conf-lease").await;
+    let id = new_id();
+    s.insert(&[run_job(&id, "lease")], None).await.unwrap();
+    let first = s.claim("lost-worker").await.unwrap().unwrap();
+    assert_eq!(first.job.attempts, 1);
+    // A heartbeat renews the lease: nothing is reaped while it keeps coming.
+    for _ in 0..4 {
+        tokio::time::sleep(Duration::from_millis(150)).await;
+        assert_eq!(
+            s.heartbeat(&id, &first.lease, 0.5).await.unwrap(),
+            Some(false)
+        );
+        assert_eq!(s.reap_expired().await.unwrap().requeued, 0);
+    }
+    // Then the worker goes silent past its lease.
+    tokio::time::sleep(Duration::from_millis(400)).await;
+    let r = s.reap_expired().await.unwrap();
+    assert_eq!((r.requeued, r.failed), (1, 0));
+    assert_eq!(s.get(&id).await.unwrap().unwrap().state, JobState::Queued);
+    let second = s.claim("new-worker").await.unwrap().unwrap();
+    assert_eq!(second.job.attempts, 2);
+    assert_ne!(second.lease, first.lease);
+    // The stale holder can neither heartbeat, complete, fail nor release.
+    assert_eq!(s.heartbeat(&id, &first.lease, 0.9).await.unwrap(), None);
+    assert!(
+        !s.complete(&id, &first.lease, &completion(b"stale"))
+            .await
+            .unwrap()
+    );
+    assert!(
+        !s.finish(&id, &first.lease, JobState::Failed, None)
+            .await
+            .unwrap()
+    );
+    assert!(!s.release(&id, &first.lease).await.unwrap());
+    assert!(
+        s.complete(&id, &second.lease, &completion(b"fresh"))
+            .await
+            .unwrap()
+    );
+    let (bytes, _) = s.result(&id).await.unwrap().unwrap();
+    assert_eq!(bytes, b"fresh", "exactly one result, the lease holder's");
+    let job = s.get(&id).await.unwrap().unwrap();
+    assert_eq!(job.state, JobState::Succeeded);
+    assert!(job.finished_at.is_some());
+}
+
+async fn attempts_are_bounded_and_the_failure_lists_each(backend: Backend) {
+    let s = store(backend, "conf-attempts").await;
+    let id = new_id();
+    s.insert(&[run_job(&id, "doomed")], None).await.unwrap();
+    for attempt in 1..=2 {
+        let c = s.claim(&format!("w{attempt}")).await.unwrap().unwrap();
+        assert_eq!(c.job.attempts, attempt);
+        tokio::time::sleep(Duration::from_millis(400)).await;
+        let r = s.reap_expired().await.unwrap();
+        let expected = if attempt < 2 { (1, 0) } else { (0, 1) };
+        assert_eq!((r.requeued, r.failed), expected, "attempt {attempt}");
+    }
+    assert!(s.claim("w3").await.unwrap().is_none());
+    let job = s.get(&id).await.unwrap().unwrap();
+    assert_eq!(job.state, JobState::Failed);
+    let err = job.error.unwrap();
+    assert_eq!(err["type"], "tag:quadsim,2026:problem/attempts-exhausted");
+    let errors = err["errors"].as_array().unwrap();
+    assert_eq!(errors.len(), 2);
+    assert_eq!(errors[0]["worker"], "w1");
+    assert_eq!(errors[1]["worker"], "w2");
+    assert!(
+        errors[1]["reason"]
+            .as_str()
+            .unwrap()
+            .contains("lease expired")
+    );
+}
+
+async fn cancel_release_and_delete(backend: Backend) {
+    let s = store(backend, "conf-cancel").await;
+    // Ids are time-ordered: the one made first sorts first among jobs of the same ms.
+    let running = new_id();
+    let queued = new_id();
+    s.insert(&[run_job(&running, "r")], None).await.unwrap();
+    s.insert(&[run_job(&queued, "q")], None).await.unwrap();
+    let c = s.claim("w").await.unwrap().unwrap();
+    assert_eq!(c.job.id, running, "oldest first");
+    assert_eq!(
+        s.request_cancel(&[queued.clone(), running.clone()])
+            .await
+            .unwrap(),
+        2
+    );
+    assert_eq!(
+        s.get(&queued).await.unwrap().unwrap().state,
+        JobState::Cancelled
+    );
+    assert_eq!(
+        s.heartbeat(&running, &c.lease, 0.1).await.unwrap(),
+        Some(true)
+    );
+    assert!(
+        s.finish(&running, &c.lease, JobState::Cancelled, None)
+            .await
+            .unwrap()
+    );
+    assert_eq!(
+        s.get(&running).await.unwrap().unwrap().state,
+        JobState::Cancelled
+    );
+
+    // Release: back to the queue with the attempt given back.
+    let r = new_id();
+    s.insert(&[run_job(&r, "release")], None).await.unwrap();
+    let c = s.claim("w").await.unwrap().unwrap();
+    assert!(s.release(&r, &c.lease).await.unwrap());
+    let j = s.get(&r).await.unwrap().unwrap();
+    assert_eq!((j.state, j.attempts), (JobState::Queued, 0));
+    let c = s.claim("w").await.unwrap().unwrap();
+    assert!(
+        s.complete(&r, &c.lease, &completion(b"PAR1"))
+            .await
+            .unwrap()
+    );
+    assert!(s.result(&r).await.unwrap().is_some());
+    assert!(s.delete(&r).await.unwrap());
+    assert!(s.get(&r).await.unwrap().is_none());
+    assert!(
+        s.result(&r).await.unwrap().is_none(),
+        "the result goes with its job"
+    );
+    assert!(!s.delete(&r).await.unwrap());
+}
+
+async fn idempotent_inserts_replay_refuse_and_race_to_one_job(backend: Backend) {
+    let s = store(backend, "conf-idem").await;
+    let idem = Idempotency {
+        key: "k1".to_string(),
+        fingerprint: "fp-a".to_string(),
+    };
+    let first = new_id();
+    assert_eq!(
+        s.insert(&[run_job(&first, "a")], Some(&idem))
+            .await
+            .unwrap(),
+        Inserted::Created(first.clone())
+    );
+    assert_eq!(
+        s.insert(&[run_job(&new_id(), "a")], Some(&idem))
+            .await
+            .unwrap(),
+        Inserted::Replayed(first.clone())
+    );
+    let other = Idempotency {
+        key: "k1".to_string(),
+        fingerprint: "fp-b".to_string(),
+    };
+    assert_eq!(
+        s.insert(&[run_job(&new_id(), "b")], Some(&other))
+            .await
+            .unwrap(),
+        Inserted::KeyReused
+    );
+    // Eight racing requests with one new key: one job, seven replays, no error.
+    let race = Idempotency {
+        key: "k2".to_string(),
+        fingerprint: "fp".to_string(),
+    };
+    let mut tasks = Vec::new();
+    for _ in 0..8 {
+        let (s, race) = (s.clone(), race.clone());
+        tasks.push(tokio::spawn(async move {
+            s.insert(&[run_job(&new_id(), "race")], Some(&race))
+                .await
+                .unwrap()
+        }));
+    }
+    let mut ids = HashSet::new();
+    let mut created = 0;
+    for t in tasks {
+        match t.await.unwrap() {
+            Inserted::Created(id) => {
+                created += 1;
+                ids.insert(id);
+            }
+            Inserted::Replayed(id) => {
+                ids.insert(id);
+            }
+            Inserted::KeyReused => panic!("same fingerprint"),
+        }
+    }
+    assert_eq!((created, ids.len()), (1, 1));
+}
+
+async fn pages_are_stable_while_jobs_arrive(backend: Backend) {
+    let s = store(backend, "conf-pages").await;
+    let mut made = Vec::new();
+    for i in 0..25 {
+        let id = new_id();
+        s.insert(&[run_job(&id, &format!("p{i}"))], None)
+            .await
+            .unwrap();
+        made.push(id);
+        // Distinct creation times, so the order is by time, not only by id.
+        tokio::time::sleep(Duration::from_millis(2)).await;
+    }
+    let mut seen = Vec::new();
+    let mut before = None;
+    loop {
+        let page = s
+            .list(&ListQuery {
+                before: before.clone(),
+                limit: 10,
+                ..ListQuery::default()
+            })
+            .await
+            .unwrap();
+        // A job arriving mid-listing must not shift later pages.
+        s.insert(&[run_job(&new_id(), "late")], None).await.unwrap();
+        let Some(last) = page.last() else { break };
+        before = Some((last.created_at, last.id.clone()));
+        seen.extend(page.iter().map(|j| j.id.clone()));
+    }
+    made.reverse();
+    assert_eq!(seen, made, "newest first, each once, none of the late ones");
+}
+
+async fn retention_purges_finished_jobs_only(backend: Backend) {
+    let s = store(backend, "conf-purge").await;
+    let (done, waiting) = (new_id(), new_id());
+    s.insert(&[run_job(&done, "done")], None).await.unwrap();
+    let c = s.claim("w").await.unwrap().unwrap();
+    assert!(
+        s.complete(&done, &c.lease, &completion(b"x"))
+            .await
+            .unwrap()
+    );
+    s.insert(&[run_job(&waiting, "waiting")], None)
+        .await
+        .unwrap();
+    let future = quadsim::timefmt::now_ms() + 60_000;
+    assert_eq!(s.purge_finished_before(future).await.unwrap(), 1);
+    assert!(s.get(&done).await.unwrap().is_none());
+    assert!(s.get(&waiting).await.unwrap().is_some());
+}
+
+on_both_stores!(
+    concurrent_claimers_take_each_job_exactly_once,
+    an_expired_lease_is_requeued_and_its_stale_holder_fenced,
+    attempts_are_bounded_and_the_failure_lists_each,
+    cancel_release_and_delete,
+    idempotent_inserts_replay_refuse_and_race_to_one_job,
+    pages_are_stable_while_jobs_arrive,
+    retention_purges_finished_jobs_only,
+);
