@@ -1,0 +1,422 @@
+//! Service benchmarks (issue 3), recorded in BENCHMARKS.md. Run with
+//! `cargo bench --bench service` (release profile; `-- throughput`, `-- latency` or
+//! `-- encode` runs one part).
+//!
+//! - **throughput**: jobs per second end to end (HTTP submit → worker → SQLite result)
+//!   with 2 workers, for a 1 s and the report's 50 s scenario, against the core's own
+//!   speed on the same 2 threads (the same runs to a no-op observer).
+//! - **latency**: p50/p99 of `POST /v1/jobs` and `GET /v1/jobs/{id}` from 100 concurrent
+//!   clients while both workers are busy with long jobs.
+//! - **encode**: size and encode time of the 50 s result as Parquet (what the worker
+//!   stores) and as columnar JSON (what `GET …/result` builds from it).
+//!
+//! The server runs in this process on its own runtime (2 threads, as `quadsim serve` on
+//! this machine); clients run on another runtime. Everything shares the machine's 2 cores,
+//! which is the point of the latency part: the simulation must not starve the API.
+
+#![allow(clippy::print_stdout, missing_docs)]
+
+use std::ops::ControlFlow;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use quadsim::output::{run_result_json, write_parquet};
+use quadsim::runner::run_collect;
+use quadsim::scenario::parse;
+use quadsim::server::{ServeArgs, start};
+use quadsim_core::{ResourceLimits, Sample, run};
+use serde_json::Value;
+
+const REPORT_4: &str = include_str!("../scenarios/report-4-geometric.json");
+
+fn with_duration(text: &str, duration_s: f64) -> Value {
+    let mut v: Value = serde_json::from_str(text).expect("scenario JSON");
+    v["simulation"]["duration_s"] = duration_s.into();
+    v
+}
+
+fn serve_args(dir: &std::path::Path, workers: usize) -> ServeArgs {
+    let mut a = ServeArgs::embedded(dir, workers);
+    a.backend.drain_timeout_s = 1;
+    a.max_queued_jobs = 100_000;
+    a.retention_days = 0;
+    a
+}
+
+fn scratch(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("quadsim-bench-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("scratch dir");
+    d
+}
+
+/// The core's own speed: `jobs` runs of `scenario` split over 2 threads, no-op observer.
+fn core_jobs_per_s(scenario: &Value, jobs: usize) -> (f64, f64) {
+    let bytes = serde_json::to_vec(scenario).expect("json");
+    let (_, sc) = parse(&bytes, &ResourceLimits::default()).expect("valid scenario");
+    let sc = Arc::new(sc);
+    let t0 = Instant::now();
+    let threads: Vec<_> = (0..2)
+        .map(|k| {
+            let sc = Arc::clone(&sc);
+            std::thread::spawn(move || {
+                let mut steps = 0;
+                for _ in (k..jobs).step_by(2) {
+                    let mut noop = |_: &Sample| ControlFlow::Continue(());
+                    steps += run(&sc, &mut noop).metrics.steps;
+                }
+                steps
+            })
+        })
+        .collect();
+    let steps: u64 = threads.into_iter().map(|t| t.join().expect("thread")).sum();
+    let dt = t0.elapsed().as_secs_f64();
+    (jobs as f64 / dt, steps as f64 / dt)
+}
+
+/// The same runs as the worker does them (collect every sample, encode Parquet), no HTTP
+/// and no store: splits the overhead into "results" and "service".
+fn collect_encode_jobs_per_s(scenario: &Value, jobs: usize) -> f64 {
+    let bytes = serde_json::to_vec(scenario).expect("json");
+    let parsed = Arc::new(parse(&bytes, &ResourceLimits::default()).expect("valid scenario"));
+    let t0 = Instant::now();
+    let threads: Vec<_> = (0..2)
+        .map(|k| {
+            let parsed = Arc::clone(&parsed);
+            std::thread::spawn(move || {
+                for _ in (k..jobs).step_by(2) {
+                    let r = run_collect(&parsed.0, &parsed.1, |_| ControlFlow::Continue(()));
+                    let p = write_parquet(&r.meta, &r.summary, &r.trajectory).expect("parquet");
+                    std::hint::black_box(p);
+                }
+            })
+        })
+        .collect();
+    for t in threads {
+        t.join().expect("thread");
+    }
+    jobs as f64 / t0.elapsed().as_secs_f64()
+}
+
+async fn service_jobs_per_s(
+    client: &reqwest::Client,
+    base: &str,
+    scenario: &Value,
+    jobs: usize,
+) -> f64 {
+    let body = serde_json::to_vec(scenario).expect("json");
+    let t0 = Instant::now();
+    // 32 submitters in flight, as a batch script with a connection pool would.
+    let next = Arc::new(std::sync::atomic::AtomicUsize::new(0));
+    let mut tasks = Vec::new();
+    for _ in 0..32 {
+        let (client, base, body, next) = (
+            client.clone(),
+            base.to_string(),
+            body.clone(),
+            Arc::clone(&next),
+        );
+        tasks.push(tokio::spawn(async move {
+            let mut ids = Vec::new();
+            while next.fetch_add(1, std::sync::atomic::Ordering::Relaxed) < jobs {
+                let r = client
+                    .post(format!("{base}/v1/jobs"))
+                    .header("content-type", "application/json")
+                    .body(body.clone())
+                    .send()
+                    .await
+                    .expect("submit");
+                assert_eq!(r.status().as_u16(), 202, "submit status");
+                let v = body_json(r).await;
+                ids.push(v["id"].as_str().expect("id").to_string());
+            }
+            for id in ids {
+                loop {
+                    let r = client
+                        .get(format!("{base}/v1/jobs/{id}?wait=30"))
+                        .send()
+                        .await
+                        .expect("get");
+                    let v = body_json(r).await;
+                    match v["state"].as_str() {
+                        Some("succeeded") => break,
+                        Some("queued" | "running") => {}
+                        other => panic!("job {id} ended {other:?}"),
+                    }
+                }
+            }
+        }));
+    }
+    for t in tasks {
+        t.await.expect("task");
+    }
+    jobs as f64 / t0.elapsed().as_secs_f64()
+}
+
+async fn body_json(r: reqwest::Response) -> Value {
+    serde_json::from_slice(&r.bytes().await.expect("body")).expect("JSON body")
+}
+
+fn percentile(sorted: &[Duration], p: f64) -> Duration {
+    if sorted.is_empty() {
+        return Duration::ZERO;
+    }
+    let i = ((sorted.len() as f64 - 1.0) * p).round() as usize;
+    sorted[i.min(sorted.len() - 1)]
+}
+
+fn ms(d: Duration) -> f64 {
+    d.as_secs_f64() * 1e3
+}
+
+fn throughput(server_rt: &tokio::runtime::Runtime, client_rt: &tokio::runtime::Runtime) {
+    println!("## throughput: 2 workers, report-4 (poly7 + geometric), 100 Hz samples");
+    println!(
+        "| scenario | jobs | core jobs/s (2 threads) | collect + Parquet jobs/s | service jobs/s | service / core | worker ms per job |"
+    );
+    println!("| --- | --- | --- | --- | --- | --- | --- |");
+    for (label, duration_s, jobs) in [("1 s", 1.0, 3000), ("50 s", 50.0, 200)] {
+        let scenario = with_duration(REPORT_4, duration_s);
+        let (core, _) = core_jobs_per_s(&scenario, jobs);
+        let collect = collect_encode_jobs_per_s(&scenario, jobs);
+        let dir = scratch("throughput");
+        let running = server_rt
+            .block_on(start(&serve_args(&dir, 2)))
+            .expect("server");
+        let base = format!("http://{}", running.addr);
+        let client = reqwest::Client::new();
+        let service = client_rt.block_on(service_jobs_per_s(&client, &base, &scenario, jobs));
+        let metrics = client_rt.block_on(async {
+            let r = client
+                .get(format!("{base}/metrics"))
+                .send()
+                .await
+                .expect("metrics");
+            String::from_utf8(r.bytes().await.expect("body").to_vec()).expect("utf8")
+        });
+        let value = |name: &str| -> f64 {
+            metrics
+                .lines()
+                .find_map(|l| l.strip_prefix(name)?.trim().parse().ok())
+                .unwrap_or(f64::NAN)
+        };
+        let per_job_ms = 1e3 * value("quadsim_job_run_duration_seconds_sum")
+            / value("quadsim_job_run_duration_seconds_count");
+        server_rt.block_on(running.stop());
+        let _ = std::fs::remove_dir_all(&dir);
+        println!(
+            "| {label} | {jobs} | {core:.1} | {collect:.1} | {service:.1} | {:.3} | {per_job_ms:.2} |",
+            service / core
+        );
+    }
+}
+
+/// 100 clients, each a POST then a GET of what it posted. `every`: each client starts a
+/// pair on that schedule (open loop; latency counted from the scheduled start, so a late
+/// send is not hidden), or `None`: back to back (closed loop, the server saturated).
+fn latency(
+    server_rt: &tokio::runtime::Runtime,
+    client_rt: &tokio::runtime::Runtime,
+    every: Option<Duration>,
+) {
+    const CLIENTS: usize = 100;
+    const MEASURE: Duration = Duration::from_secs(10);
+    let dir = scratch("latency");
+    let running = server_rt
+        .block_on(start(&serve_args(&dir, 2)))
+        .expect("server");
+    let base = format!("http://{}", running.addr);
+    let client = reqwest::Client::builder()
+        .pool_max_idle_per_host(CLIENTS)
+        .build()
+        .expect("client");
+    let (posts, gets, busy_during) = client_rt.block_on(async {
+        // Keep both workers busy for longer than the measurement: 80 jobs of 2 000 s
+        // simulated (≈ 0.6 s of CPU each), sampled at 1 Hz so that storing their results
+        // is not what is measured.
+        let mut busy = with_duration(REPORT_4, 2000.0);
+        busy["simulation"]["output_rate_hz"] = 1.0.into();
+        let busy = serde_json::to_vec(&busy).expect("json");
+        for _ in 0..80 {
+            let r = client
+                .post(format!("{base}/v1/jobs"))
+                .header("content-type", "application/json")
+                .body(busy.clone())
+                .send()
+                .await
+                .expect("submit");
+            assert_eq!(r.status().as_u16(), 202);
+        }
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        let small = serde_json::to_vec(&with_duration(REPORT_4, 1.0)).expect("json");
+        let stop_at = Instant::now() + MEASURE;
+        let mut tasks = Vec::new();
+        for _ in 0..CLIENTS {
+            let (client, base, small) = (client.clone(), base.clone(), small.clone());
+            tasks.push(tokio::spawn(async move {
+                let (mut posts, mut gets) = (Vec::new(), Vec::new());
+                let mut schedule = every.map(|p| {
+                    let mut i = tokio::time::interval(p);
+                    i.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
+                    i
+                });
+                while Instant::now() < stop_at {
+                    let t = match schedule.as_mut() {
+                        Some(i) => i.tick().await.into_std(),
+                        None => Instant::now(),
+                    };
+                    let r = client
+                        .post(format!("{base}/v1/jobs"))
+                        .header("content-type", "application/json")
+                        .body(small.clone())
+                        .send()
+                        .await
+                        .expect("submit");
+                    assert_eq!(r.status().as_u16(), 202);
+                    let v = body_json(r).await;
+                    posts.push(t.elapsed());
+                    let id = v["id"].as_str().expect("id").to_string();
+                    let t = Instant::now();
+                    let r = client
+                        .get(format!("{base}/v1/jobs/{id}"))
+                        .send()
+                        .await
+                        .expect("get");
+                    assert_eq!(r.status().as_u16(), 200);
+                    let _ = r.bytes().await.expect("body");
+                    gets.push(t.elapsed());
+                }
+                (posts, gets)
+            }));
+        }
+        let (mut posts, mut gets) = (Vec::new(), Vec::new());
+        for t in tasks {
+            let (p, g) = t.await.expect("task");
+            posts.extend(p);
+            gets.extend(g);
+        }
+        let r = client
+            .get(format!("{base}/v1/jobs?state=running&page_size=10"))
+            .send()
+            .await
+            .expect("list");
+        let v = body_json(r).await;
+        let busy_during = v["jobs"].as_array().map_or(0, Vec::len);
+        (posts, gets, busy_during)
+    });
+    server_rt.block_on(running.stop());
+    let _ = std::fs::remove_dir_all(&dir);
+    let mode = match every {
+        Some(p) => format!(
+            "open loop, one POST + GET per client every {} ms",
+            p.as_millis()
+        ),
+        None => "closed loop, back to back".to_string(),
+    };
+    println!(
+        "## latency: {CLIENTS} clients for {} s, {mode}; both workers busy (running at the end: {busy_during})",
+        MEASURE.as_secs()
+    );
+    println!("| request | count | per s | p50 ms | p99 ms | max ms |");
+    println!("| --- | --- | --- | --- | --- | --- |");
+    for (label, mut d) in [("POST /v1/jobs", posts), ("GET /v1/jobs/{id}", gets)] {
+        d.sort();
+        println!(
+            "| {label} | {} | {:.0} | {:.2} | {:.2} | {:.2} |",
+            d.len(),
+            d.len() as f64 / MEASURE.as_secs_f64(),
+            ms(percentile(&d, 0.5)),
+            ms(percentile(&d, 0.99)),
+            ms(*d.last().unwrap_or(&Duration::ZERO))
+        );
+    }
+}
+
+fn encode() {
+    const REPS: usize = 30;
+    let bytes = REPORT_4.as_bytes();
+    let (file, sc) = parse(bytes, &ResourceLimits::default()).expect("valid");
+    let r = run_collect(&file, &sc, |_| ControlFlow::Continue(()));
+    let median = |mut v: Vec<Duration>| {
+        v.sort();
+        v[v.len() / 2]
+    };
+    let mut run_times = Vec::new();
+    let mut collect_times = Vec::new();
+    for _ in 0..REPS {
+        let t = Instant::now();
+        let mut noop = |_: &Sample| ControlFlow::Continue(());
+        std::hint::black_box(run(&sc, &mut noop));
+        run_times.push(t.elapsed());
+        let t = Instant::now();
+        std::hint::black_box(run_collect(&file, &sc, |_| ControlFlow::Continue(())));
+        collect_times.push(t.elapsed());
+    }
+    let mut pq_times = Vec::new();
+    let mut parquet = Vec::new();
+    for _ in 0..REPS {
+        let t = Instant::now();
+        parquet = write_parquet(&r.meta, &r.summary, &r.trajectory).expect("parquet");
+        pq_times.push(t.elapsed());
+    }
+    let mut json_times = Vec::new();
+    let mut json = Vec::new();
+    for _ in 0..REPS {
+        let t = Instant::now();
+        let doc = run_result_json(parquet.clone()).expect("json");
+        json = serde_json::to_vec(&doc).expect("bytes");
+        json_times.push(t.elapsed());
+    }
+    println!(
+        "## encode: report-4, 50 s at 100 Hz = {} rows × {} columns (median of {REPS})",
+        r.trajectory.len(),
+        r.trajectory.columns.len() + 1
+    );
+    println!(
+        "one thread: core run to a no-op observer {:.2} ms, run collecting every sample {:.2} ms",
+        ms(median(run_times.clone())),
+        ms(median(collect_times.clone()))
+    );
+    println!("| format | bytes | encode ms |");
+    println!("| --- | --- | --- |");
+    println!(
+        "| Parquet (snappy; stored by the worker) | {} | {:.2} |",
+        parquet.len(),
+        ms(median(pq_times))
+    );
+    println!(
+        "| columnar JSON (built from the stored Parquet per request) | {} | {:.2} |",
+        json.len(),
+        ms(median(json_times))
+    );
+}
+
+fn main() {
+    // `cargo bench` passes `--bench`; any other argument picks parts.
+    let parts: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with('-'))
+        .collect();
+    let want = |p: &str| parts.is_empty() || parts.iter().any(|a| a == p);
+    let server_rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("runtime");
+    let client_rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .expect("runtime");
+    if want("encode") {
+        encode();
+    }
+    if want("throughput") {
+        throughput(&server_rt, &client_rt);
+    }
+    if want("latency") {
+        // 100 clients × 5 pairs/s = 1 000 requests/s, far above a lab's scripts.
+        latency(&server_rt, &client_rt, Some(Duration::from_millis(200)));
+        latency(&server_rt, &client_rt, None);
+    }
+}
