@@ -9,6 +9,9 @@
 //!   clients while both workers are busy with long jobs.
 //! - **encode**: size and encode time of the 50 s result as Parquet (what the worker
 //!   stores) and as columnar JSON (what `GET …/result` builds from it).
+//! - **queue**: jobs/s and submit-to-running latency, embedded store with 1/2/4 worker
+//!   threads against PostgreSQL with 1/2/4 `quadsim worker` processes (PostgreSQL from
+//!   `QUADSIM_BENCH_PG_URL` or `QUADSIM_TEST_PG_URL`; skipped without either).
 //!
 //! The server runs in this process on its own runtime (2 threads, as `quadsim serve` on
 //! this machine); clients run on another runtime. Everything shares the machine's 2 cores,
@@ -251,12 +254,15 @@ fn latency(
         let small = serde_json::to_vec(&with_duration(REPORT_4, 1.0)).expect("json");
         let stop_at = Instant::now() + MEASURE;
         let mut tasks = Vec::new();
-        for _ in 0..CLIENTS {
+        for k in 0..CLIENTS {
             let (client, base, small) = (client.clone(), base.clone(), small.clone());
             tasks.push(tokio::spawn(async move {
                 let (mut posts, mut gets) = (Vec::new(), Vec::new());
+                // Each client starts at its own phase of the period, as independent scripts
+                // would; in lockstep, 100 clients are one burst of 100 every period.
+                let phase = every.map_or(Duration::ZERO, |p| p * (k as u32) / (CLIENTS as u32));
                 let mut schedule = every.map(|p| {
-                    let mut i = tokio::time::interval(p);
+                    let mut i = tokio::time::interval_at(tokio::time::Instant::now() + phase, p);
                     i.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Burst);
                     i
                 });
@@ -329,6 +335,119 @@ fn latency(
             ms(percentile(&d, 0.99)),
             ms(*d.last().unwrap_or(&Duration::ZERO))
         );
+    }
+}
+
+/// Milliseconds since midnight of an RFC 3339 UTC time (same-day differences only).
+fn ms_of_day(t: &str) -> i64 {
+    let time = t.split('T').nth(1).unwrap_or("").trim_end_matches('Z');
+    let mut parts = time.split(':');
+    let h: i64 = parts.next().and_then(|x| x.parse().ok()).unwrap_or(0);
+    let m: i64 = parts.next().and_then(|x| x.parse().ok()).unwrap_or(0);
+    let s: f64 = parts.next().and_then(|x| x.parse().ok()).unwrap_or(0.0);
+    (h * 3600 + m * 60) * 1000 + (s * 1000.0).round() as i64
+}
+
+/// A fresh schema in the benchmark database; the URL whose connections use it.
+async fn pg_schema(base: &str, schema: &str) -> String {
+    let admin = sqlx::PgPool::connect(base).await.expect("benchmark database");
+    sqlx::raw_sql(sqlx::AssertSqlSafe(format!(
+        "DROP SCHEMA IF EXISTS {schema} CASCADE; CREATE SCHEMA {schema}"
+    )))
+    .execute(&admin)
+    .await
+    .expect("schema");
+    admin.close().await;
+    let sep = if base.contains('?') { '&' } else { '?' };
+    format!("{base}{sep}options=-c%20search_path%3D{schema}")
+}
+
+/// Jobs/s and submit-to-running latency: the embedded store with N worker threads in the
+/// server, and PostgreSQL with N `quadsim worker` processes beside an API-only server.
+fn queue(server_rt: &tokio::runtime::Runtime, client_rt: &tokio::runtime::Runtime) {
+    const JOBS: usize = 400;
+    let pg = std::env::var("QUADSIM_BENCH_PG_URL")
+        .or_else(|_| std::env::var("QUADSIM_TEST_PG_URL"))
+        .ok();
+    // 10 s of flight at 10 Hz: ≈ 3 ms of simulation, so the queue's own cost shows.
+    let mut scenario = with_duration(REPORT_4, 10.0);
+    scenario["simulation"]["output_rate_hz"] = 10.0.into();
+    let body = serde_json::to_vec(&scenario).expect("json");
+    println!("## queue: {JOBS} jobs of 10 s simulated (10 Hz samples); then 100 submissions 20 ms apart to idle workers");
+    println!("| store | workers | jobs/s | submit→running p50 ms | p99 ms |");
+    println!("| --- | --- | --- | --- | --- |");
+    for backend in ["embedded", "postgres"] {
+        if backend == "postgres" && pg.is_none() {
+            println!("| postgres | — | skipped: set QUADSIM_BENCH_PG_URL | | |");
+            continue;
+        }
+        for n in [1usize, 2, 4] {
+            let dir = scratch("queue");
+            let mut args = serve_args(&dir, n);
+            let mut procs = Vec::new();
+            if let Some(base) = pg.as_deref().filter(|_| backend == "postgres") {
+                let url = client_rt.block_on(pg_schema(base, "bench_queue"));
+                args.backend.database_url = Some(url.clone());
+                args.backend.workers = Some(0);
+                for _ in 0..n {
+                    procs.push(
+                        std::process::Command::new(env!("CARGO_BIN_EXE_quadsim"))
+                            .args(["worker", "--workers", "1", "--database-url", &url])
+                            .stderr(std::process::Stdio::null())
+                            .spawn()
+                            .expect("worker process"),
+                    );
+                }
+            }
+            let running = server_rt.block_on(start(&args)).expect("server");
+            // Let worker processes connect and LISTEN before the clock starts.
+            std::thread::sleep(Duration::from_millis(1500));
+            let base = format!("http://{}", running.addr);
+            let client = reqwest::Client::new();
+            let rate = client_rt.block_on(service_jobs_per_s(&client, &base, &scenario, JOBS));
+            let mut waits: Vec<i64> = client_rt.block_on(async {
+                let mut ids = Vec::new();
+                for _ in 0..100 {
+                    let r = client
+                        .post(format!("{base}/v1/jobs"))
+                        .header("content-type", "application/json")
+                        .body(body.clone())
+                        .send()
+                        .await
+                        .expect("submit");
+                    ids.push(body_json(r).await["id"].as_str().expect("id").to_string());
+                    tokio::time::sleep(Duration::from_millis(20)).await;
+                }
+                let mut waits = Vec::new();
+                for id in ids {
+                    let r = client
+                        .get(format!("{base}/v1/jobs/{id}?wait=30"))
+                        .send()
+                        .await
+                        .expect("get");
+                    let v = body_json(r).await;
+                    let (c, s) = (v["created_at"].as_str(), v["started_at"].as_str());
+                    if let (Some(c), Some(s)) = (c, s) {
+                        waits.push(ms_of_day(s) - ms_of_day(c));
+                    }
+                }
+                waits
+            });
+            waits.sort_unstable();
+            let pick = |p: f64| waits[((waits.len() as f64 - 1.0) * p).round() as usize];
+            server_rt.block_on(running.stop());
+            for mut p in procs {
+                let _ = p.kill();
+                let _ = p.wait();
+            }
+            let _ = std::fs::remove_dir_all(&dir);
+            let what = if backend == "postgres" { "processes" } else { "threads" };
+            println!(
+                "| {backend} | {n} {what} | {rate:.0} | {} | {} |",
+                pick(0.5),
+                pick(0.99)
+            );
+        }
     }
 }
 
@@ -413,6 +532,9 @@ fn main() {
     }
     if want("throughput") {
         throughput(&server_rt, &client_rt);
+    }
+    if want("queue") {
+        queue(&server_rt, &client_rt);
     }
     if want("latency") {
         // 100 clients × 5 pairs/s = 1 000 requests/s, far above a lab's scripts.
