@@ -350,7 +350,9 @@ fn ms_of_day(t: &str) -> i64 {
 
 /// A fresh schema in the benchmark database; the URL whose connections use it.
 async fn pg_schema(base: &str, schema: &str) -> String {
-    let admin = sqlx::PgPool::connect(base).await.expect("benchmark database");
+    let admin = sqlx::PgPool::connect(base)
+        .await
+        .expect("benchmark database");
     sqlx::raw_sql(sqlx::AssertSqlSafe(format!(
         "DROP SCHEMA IF EXISTS {schema} CASCADE; CREATE SCHEMA {schema}"
     )))
@@ -373,7 +375,9 @@ fn queue(server_rt: &tokio::runtime::Runtime, client_rt: &tokio::runtime::Runtim
     let mut scenario = with_duration(REPORT_4, 10.0);
     scenario["simulation"]["output_rate_hz"] = 10.0.into();
     let body = serde_json::to_vec(&scenario).expect("json");
-    println!("## queue: {JOBS} jobs of 10 s simulated (10 Hz samples); then 100 submissions 20 ms apart to idle workers");
+    println!(
+        "## queue: {JOBS} jobs of 10 s simulated (10 Hz samples); then 100 submissions 20 ms apart to idle workers"
+    );
     println!("| store | workers | jobs/s | submit→running p50 ms | p99 ms |");
     println!("| --- | --- | --- | --- | --- |");
     for backend in ["embedded", "postgres"] {
@@ -441,7 +445,11 @@ fn queue(server_rt: &tokio::runtime::Runtime, client_rt: &tokio::runtime::Runtim
                 let _ = p.wait();
             }
             let _ = std::fs::remove_dir_all(&dir);
-            let what = if backend == "postgres" { "processes" } else { "threads" };
+            let what = if backend == "postgres" {
+                "processes"
+            } else {
+                "threads"
+            };
             println!(
                 "| {backend} | {n} {what} | {rate:.0} | {} | {} |",
                 pick(0.5),
