@@ -7,6 +7,7 @@
 pub mod api;
 pub mod cli;
 pub mod output;
+pub mod plot;
 pub mod runner;
 pub mod scenario;
 pub mod server;

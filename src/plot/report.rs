@@ -1,0 +1,183 @@
+//! One self-contained HTML page per job or comparison: the scenario, the outcome, the
+//! metrics (side by side for a comparison, the better value marked), the events and every
+//! figure inline as SVG. No external assets and no JavaScript: it opens from a file, a
+//! mail attachment or a CI artefact, and prints.
+
+use std::fmt::Write;
+
+use serde_json::Value;
+
+use super::svg::esc;
+use super::{FIGURES, RunData, figure};
+use crate::runner::{COMPARED_METRICS, comparison_table};
+
+const STYLE: &str = "body{font-family:sans-serif;margin:24px auto;max-width:860px;color:#222}\
+h1{font-size:22px}h2{font-size:17px;margin-top:28px;border-bottom:1px solid #ddd}\
+table{border-collapse:collapse;font-size:13px}td,th{border:1px solid #ccc;padding:3px 8px;text-align:right}\
+th:first-child,td:first-child{text-align:left}td.best{font-weight:bold;background:#e8f4e8}\
+figure{margin:16px 0}figcaption{font-size:12px;color:#555}pre{background:#f6f6f6;padding:8px;overflow:auto;font-size:12px}\
+.outcome{font-size:16px;font-weight:bold}";
+
+fn fmt(v: &Value) -> String {
+    match v {
+        Value::Null => "–".to_string(),
+        Value::Number(n) => match n.as_f64() {
+            Some(x) if n.is_u64() || n.is_i64() => format!("{x:.0}"),
+            Some(x) if x != 0.0 && (x.abs() < 1e-3 || x.abs() >= 1e6) => format!("{x:.3e}"),
+            Some(x) => format!("{x:.4}"),
+            None => n.to_string(),
+        },
+        Value::Array(a) => a.iter().map(fmt).collect::<Vec<_>>().join(", "),
+        Value::String(s) => s.clone(),
+        Value::Object(o) => o
+            .iter()
+            .map(|(k, v)| format!("{k}: {}", fmt(v)))
+            .collect::<Vec<_>>()
+            .join("; "),
+        Value::Bool(b) => b.to_string(),
+    }
+}
+
+fn head(out: &mut String, title: &str) {
+    let _ = write!(
+        out,
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{t}</title><style>{STYLE}</style></head><body><h1>{t}</h1>",
+        t = esc(title)
+    );
+}
+
+fn figures(out: &mut String, runs: &[RunData]) {
+    out.push_str("<h2>Figures</h2>");
+    for (name, what) in FIGURES {
+        if let Some(svg) = figure(name, runs) {
+            let _ = write!(
+                out,
+                "<figure id=\"{name}\">{svg}<figcaption>{}</figcaption></figure>",
+                esc(what)
+            );
+        }
+    }
+}
+
+fn scenario_block(out: &mut String, run: &RunData) {
+    if let Some(s) = &run.scenario {
+        let text = serde_json::to_string_pretty(s).unwrap_or_default();
+        let _ = write!(
+            out,
+            "<h2>Scenario</h2><details><summary>{} (JSON)</summary><pre>{}</pre></details>",
+            esc(&s.name),
+            esc(&text)
+        );
+    }
+}
+
+fn events(out: &mut String, runs: &[RunData]) {
+    out.push_str("<h2>Events</h2>");
+    let mut any = false;
+    out.push_str("<table><tr><th>run</th><th>event</th><th>t (s)</th></tr>");
+    for r in runs {
+        for e in r.summary["events"].as_array().into_iter().flatten() {
+            any = true;
+            let _ = write!(
+                out,
+                "<tr><td>{}</td><td>{}</td><td>{}</td></tr>",
+                esc(&r.label),
+                esc(e["kind"].as_str().unwrap_or("?")),
+                fmt(&e["t_s"])
+            );
+        }
+    }
+    out.push_str("</table>");
+    if !any {
+        out.push_str("<p>None.</p>");
+    }
+}
+
+/// The page of one run.
+pub fn run_report(run: &RunData) -> String {
+    let mut out = String::with_capacity(512 * 1024);
+    head(&mut out, &format!("quadsim: {}", run.name()));
+    let s = &run.summary;
+    let _ = write!(
+        out,
+        "<p class=\"outcome\">Outcome: {} at t = {} s</p><p>Controller: {}; engine {}; seed {}; scenario hash {}. Frame NED (z down), Euler ZYX, SI units.</p>",
+        esc(s["outcome"].as_str().unwrap_or("?")),
+        fmt(&s["end_time_s"]),
+        esc(s["controller"].as_str().unwrap_or("?")),
+        esc(s["engine_version"].as_str().unwrap_or("?")),
+        fmt(&s["seed"]),
+        esc(s["scenario_hash"].as_str().unwrap_or("?")),
+    );
+    out.push_str("<h2>Metrics</h2><table><tr><th>metric</th><th>value</th></tr>");
+    if let Some(m) = s["metrics"].as_object() {
+        for (k, v) in m {
+            let _ = write!(out, "<tr><td>{}</td><td>{}</td></tr>", esc(k), esc(&fmt(v)));
+        }
+    }
+    out.push_str("</table>");
+    events(&mut out, std::slice::from_ref(run));
+    figures(&mut out, std::slice::from_ref(run));
+    scenario_block(&mut out, run);
+    out.push_str("</body></html>\n");
+    out
+}
+
+/// The page of a comparison: one column per controller, the better value marked.
+pub fn comparison_report(runs: &[RunData]) -> String {
+    let mut out = String::with_capacity(1024 * 1024);
+    let name = runs.first().map(RunData::name).unwrap_or_default();
+    let labels: Vec<String> = runs.iter().map(|r| r.label.clone()).collect();
+    head(
+        &mut out,
+        &format!("quadsim: {name} — {}", labels.join(" vs ")),
+    );
+    let summaries: Vec<Value> = runs.iter().map(|r| r.summary.clone()).collect();
+    let table = comparison_table(&labels, &summaries);
+    out.push_str(
+        "<h2>Outcome</h2><table><tr><th>controller</th><th>outcome</th><th>end (s)</th></tr>",
+    );
+    for r in runs {
+        let _ = write!(
+            out,
+            "<tr><td>{}</td><td>{}</td><td>{}</td></tr>",
+            esc(&r.label),
+            esc(r.summary["outcome"].as_str().unwrap_or("?")),
+            fmt(&r.summary["end_time_s"])
+        );
+    }
+    out.push_str("</table><h2>Metrics</h2><table><tr><th>metric</th>");
+    for l in &labels {
+        let _ = write!(out, "<th>{}</th>", esc(l));
+    }
+    out.push_str("</tr>");
+    for row in table["rows"].as_array().into_iter().flatten() {
+        let metric = row["metric"].as_str().unwrap_or("?");
+        let _ = write!(out, "<tr><td>{}</td>", esc(metric));
+        let best = row["best"].as_str();
+        for l in &labels {
+            let cls = if best == Some(l.as_str()) {
+                " class=\"best\""
+            } else {
+                ""
+            };
+            let _ = write!(
+                out,
+                "<td{cls}>{}</td>",
+                esc(&fmt(&row["values"][l.as_str()]))
+            );
+        }
+        out.push_str("</tr>");
+    }
+    let _ = write!(
+        out,
+        "</table><p>Bold: the better value ({} metrics ranked; lower is better except clearance).</p>",
+        COMPARED_METRICS.len()
+    );
+    events(&mut out, runs);
+    figures(&mut out, runs);
+    if let Some(r) = runs.first() {
+        scenario_block(&mut out, r);
+    }
+    out.push_str("</body></html>\n");
+    out
+}
