@@ -40,6 +40,28 @@ fn format_param() -> Value {
             "description": "Overrides Accept: `json` or `parquet`." })
 }
 
+fn file_param(names: Vec<String>, description: &str) -> Value {
+    json!({ "name": "file", "in": "path", "required": true, "schema": { "type": "string", "enum": names }, "description": description })
+}
+
+fn figure_param() -> Value {
+    file_param(
+        crate::plot::FIGURES
+            .iter()
+            .map(|(n, _)| format!("{n}.svg"))
+            .collect(),
+        "The figure: `NAME.svg`.",
+    )
+}
+
+fn drawing_response(description: &str, media: &str, immutable: bool) -> Value {
+    let mut r = json!({ "description": description, "content": { media: { "schema": { "type": "string" } } } });
+    if immutable {
+        r["headers"] = json!({ "ETag": { "schema": { "type": "string" } } });
+    }
+    r
+}
+
 fn json_body(schema: &str, description: &str) -> Value {
     json!({ "required": true, "description": description, "content": { "application/json": { "schema": { "$ref": format!("#/components/schemas/{schema}") } } } })
 }
@@ -249,6 +271,79 @@ pub fn openapi_document() -> Value {
             with_errors(
                 json!({ "200": result_response("The result"), "304": { "description": "Not modified" } }),
                 result_errors,
+            ),
+        ),
+    );
+    for (kind, what, one) in [
+        ("jobs", "job", "the run"),
+        (
+            "comparisons",
+            "comparison",
+            "every controller, one line each",
+        ),
+    ] {
+        add(
+            &format!("/v1/{kind}/{{id}}/plots/{{file}}"),
+            "get",
+            op(
+                &format!("get_{what}_plot"),
+                &format!("A figure (SVG) of {one}"),
+                vec![id(), figure_param()],
+                None,
+                with_errors(
+                    json!({ "200": drawing_response("The figure", "image/svg+xml", true), "304": { "description": "Not modified" } }),
+                    &[
+                        ("404", "No such job (or not yours), or no such figure"),
+                        ("409", "No result (yet): see Retry-After"),
+                    ],
+                ),
+            ),
+        );
+        add(
+            &format!("/v1/{kind}/{{id}}/report"),
+            "get",
+            op(
+                &format!("get_{what}_report"),
+                &format!(
+                    "One self-contained HTML page of {one}: scenario, outcome, metrics, figures"
+                ),
+                vec![id()],
+                None,
+                with_errors(
+                    json!({ "200": drawing_response("The page", "text/html", true), "304": { "description": "Not modified" } }),
+                    &[
+                        ("404", "No such job (or not yours)"),
+                        ("409", "No result (yet): see Retry-After"),
+                    ],
+                ),
+            ),
+        );
+    }
+    add(
+        "/v1/batches/{id}/plots/{file}",
+        "get",
+        op(
+            "get_batch_plot",
+            "A summary metric of every succeeded job against a swept value (SVG)",
+            vec![
+                id(),
+                file_param(
+                    crate::runner::COMPARED_METRICS
+                        .iter()
+                        .map(|(n, _)| format!("{n}.svg"))
+                        .collect(),
+                    "The metric: `METRIC.svg`.",
+                ),
+                json!({ "name": "x", "in": "query", "required": false, "schema": { "type": "string" },
+                        "description": "The swept JSON path on the x axis (default: the first swept path)." }),
+            ],
+            None,
+            with_errors(
+                json!({ "200": drawing_response("The figure", "image/svg+xml", false) }),
+                &[
+                    ("400", "Not a sweep, or x is not one of its swept paths"),
+                    ("404", "No such batch (or not yours), or no such metric"),
+                ],
             ),
         ),
     );

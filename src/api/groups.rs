@@ -211,7 +211,7 @@ pub(super) fn group_view(parent: &JobRecord, children: &[JobRecord]) -> Value {
     body
 }
 
-fn label_text(c: &JobRecord) -> String {
+pub(super) fn label_text(c: &JobRecord) -> String {
     c.label
         .as_deref()
         .and_then(|l| serde_json::from_str::<Value>(l).ok())
@@ -261,7 +261,7 @@ async fn all_results(
     Ok(out)
 }
 
-fn internal(e: impl std::fmt::Display) -> ApiError {
+pub(super) fn internal(e: impl std::fmt::Display) -> ApiError {
     ApiError::new(
         StatusCode::INTERNAL_SERVER_ERROR,
         "internal",

@@ -524,6 +524,17 @@ pub(super) fn not_ready(job: &JobRecord) -> ApiError {
     }
 }
 
+/// Whether `If-None-Match` names the entity tag `tag` (quoted), or `*`.
+pub(super) fn if_none_match(headers: &HeaderMap, tag: &str) -> bool {
+    headers
+        .get(header::IF_NONE_MATCH)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| {
+            v.split(',')
+                .any(|t| t.trim() == "*" || t.trim().trim_start_matches("W/") == tag)
+        })
+}
+
 /// An immutable representation with a strong ETag; 304 on a matching If-None-Match.
 pub(super) fn immutable(
     headers: &HeaderMap,
@@ -540,13 +551,7 @@ pub(super) fn immutable(
             "parquet"
         }
     );
-    let matches = headers
-        .get(header::IF_NONE_MATCH)
-        .and_then(|v| v.to_str().ok())
-        .is_some_and(|v| {
-            v.split(',')
-                .any(|t| t.trim() == "*" || t.trim().trim_start_matches("W/") == tag)
-        });
+    let matches = if_none_match(headers, &tag);
     let mut res = if matches {
         StatusCode::NOT_MODIFIED.into_response()
     } else {

@@ -7,6 +7,7 @@ mod docs;
 mod groups;
 mod jobs;
 mod meta;
+mod plots;
 mod problem;
 
 use std::collections::HashMap;
@@ -84,14 +85,19 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("get", "/v1/jobs/{id}"),
     ("delete", "/v1/jobs/{id}"),
     ("get", "/v1/jobs/{id}/result"),
+    ("get", "/v1/jobs/{id}/plots/{file}"),
+    ("get", "/v1/jobs/{id}/report"),
     ("post", "/v1/jobs/{id}/cancel"),
     ("post", "/v1/comparisons"),
     ("get", "/v1/comparisons/{id}"),
     ("get", "/v1/comparisons/{id}/result"),
+    ("get", "/v1/comparisons/{id}/plots/{file}"),
+    ("get", "/v1/comparisons/{id}/report"),
     ("post", "/v1/comparisons/{id}/cancel"),
     ("post", "/v1/batches"),
     ("get", "/v1/batches/{id}"),
     ("get", "/v1/batches/{id}/metrics"),
+    ("get", "/v1/batches/{id}/plots/{file}"),
     ("post", "/v1/batches/{id}/cancel"),
     ("get", "/v1/scenarios"),
     ("get", "/v1/scenarios/{name}"),
@@ -115,6 +121,8 @@ pub fn build_app(state: AppState) -> Router {
         )
         .route("/v1/jobs/{id}", get(jobs::get_job).delete(jobs::delete_job))
         .route("/v1/jobs/{id}/result", get(jobs::result))
+        .route("/v1/jobs/{id}/plots/{file}", get(plots::job_plot))
+        .route("/v1/jobs/{id}/report", get(plots::job_report))
         .route("/v1/jobs/{id}/cancel", post(jobs::cancel))
         .route(
             "/v1/comparisons",
@@ -127,11 +135,17 @@ pub fn build_app(state: AppState) -> Router {
         )
         .route("/v1/comparisons/{id}/cancel", post(groups::cancel_group))
         .route(
+            "/v1/comparisons/{id}/plots/{file}",
+            get(plots::comparison_plot),
+        )
+        .route("/v1/comparisons/{id}/report", get(plots::comparison_page))
+        .route(
             "/v1/batches",
             post(groups::submit_batch).layer(DefaultBodyLimit::max(batch_body)),
         )
         .route("/v1/batches/{id}", get(groups::get_batch))
         .route("/v1/batches/{id}/metrics", get(groups::batch_metrics))
+        .route("/v1/batches/{id}/plots/{file}", get(plots::batch_plot))
         .route("/v1/batches/{id}/cancel", post(groups::cancel_group))
         .route("/v1/scenarios", get(meta::list_scenarios))
         .route(
