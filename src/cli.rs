@@ -4,6 +4,9 @@
 //! Progress goes to stderr only when stderr is a terminal.
 
 use std::io::{IsTerminal, Write};
+
+use crate::plot::report::{comparison_report, run_report};
+use crate::plot::{FIGURES, RunData, figure};
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 
@@ -49,6 +52,9 @@ pub struct RunArgs {
     /// Also write the full result (samples and summary): `.json` or `.parquet`.
     #[arg(long, short)]
     pub output: Option<PathBuf>,
+    /// Also write every figure as `DIR/NAME.svg` (created if missing) and `DIR/report.html`.
+    #[arg(long, value_name = "DIR")]
+    pub plots: Option<PathBuf>,
 }
 
 /// `quadsim compare`.
@@ -62,6 +68,9 @@ pub struct CompareArgs {
     /// Print the table as JSON.
     #[arg(long)]
     pub json: bool,
+    /// Also write the side-by-side HTML report (metrics and every figure) to this file.
+    #[arg(long, value_name = "FILE.html")]
+    pub report: Option<PathBuf>,
 }
 
 /// `quadsim validate`.
@@ -175,6 +184,24 @@ pub fn write_result(path: &Path, result: &RunResult) -> Result<(), CliError> {
     std::fs::write(path, bytes).map_err(|e| CliError::Failed(format!("{}: {e}", path.display())))
 }
 
+fn write_file(path: &Path, text: &str) -> Result<(), CliError> {
+    std::fs::write(path, text).map_err(|e| CliError::Failed(format!("{}: {e}", path.display())))
+}
+
+/// Writes every figure of `result` as `dir/NAME.svg`, and `dir/report.html`: the same
+/// bytes as `GET /v1/jobs/{id}/plots/NAME.svg` and `…/report`.
+pub fn write_plots(dir: &Path, result: &RunResult) -> Result<(), CliError> {
+    std::fs::create_dir_all(dir)
+        .map_err(|e| CliError::Failed(format!("{}: {e}", dir.display())))?;
+    let run = RunData::from_result(&result.meta.controller, result);
+    for (name, _) in FIGURES {
+        if let Some(svg) = figure(name, std::slice::from_ref(&run)) {
+            write_file(&dir.join(format!("{name}.svg")), &svg)?;
+        }
+    }
+    write_file(&dir.join("report.html"), &run_report(&run))
+}
+
 /// `quadsim run`.
 pub fn cmd_run(args: &RunArgs) -> Result<(), CliError> {
     if let Some(path) = &args.output {
@@ -184,6 +211,9 @@ pub fn cmd_run(args: &RunArgs) -> Result<(), CliError> {
     let result = run_collect(&file, &scenario, progress(file.name.clone()));
     if let Some(path) = &args.output {
         write_result(path, &result)?;
+    }
+    if let Some(dir) = &args.plots {
+        write_plots(dir, &result)?;
     }
     let summary = summary_json(&result.meta, &result.summary);
     out(&serde_json::to_string_pretty(&summary).unwrap_or_default())
@@ -294,6 +324,14 @@ pub fn cmd_compare(args: &CompareArgs) -> Result<(), CliError> {
         .map(|r| summary_json(&r.meta, &r.summary))
         .collect();
     let table = comparison_table(&labels, &summaries);
+    if let Some(path) = &args.report {
+        let runs: Vec<RunData> = labels
+            .iter()
+            .zip(&results)
+            .map(|(l, r)| RunData::from_result(l, r))
+            .collect();
+        write_file(path, &comparison_report(&runs))?;
+    }
     if args.json {
         let doc =
             serde_json::json!({ "scenario": file.name, "table": table, "summaries": summaries });
