@@ -8,6 +8,7 @@ mod api;
 mod cli;
 mod golden;
 mod outputs;
+mod plots;
 mod replicas;
 mod scenario_format;
 mod service;

@@ -1,0 +1,405 @@
+//! Figures and reports: every figure parses as SVG and holds its series, axis labels and
+//! legend; the trajectory draws the scenario's cylinder at its centre and radius, to
+//! scale; the CLI and the API give the same bytes; comparisons overlay one line per
+//! controller; batch figures plot a metric against the swept value; reports are one
+//! self-contained page.
+
+use std::collections::HashSet;
+use std::process::Command;
+
+use serde_json::json;
+
+use crate::support::{Backend, scenario_json, scratch, short_scenario, test_app};
+
+/// Runs `quadsim run FILE --plots DIR` and returns DIR.
+fn cli_plots(scenario: &str) -> std::path::PathBuf {
+    let dir = scratch(&format!("plots-{scenario}"));
+    let out = Command::new(env!("CARGO_BIN_EXE_quadsim"))
+        .args(["run", &format!("scenarios/{scenario}.json"), "--plots"])
+        .arg(&dir)
+        .current_dir(crate::support::root())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    dir
+}
+
+fn read(dir: &std::path::Path, name: &str) -> String {
+    std::fs::read_to_string(dir.join(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+fn by_class<'a>(doc: &'a roxmltree::Document<'a>, class: &str) -> Vec<roxmltree::Node<'a, 'a>> {
+    doc.descendants()
+        .filter(|n| n.attribute("class") == Some(class))
+        .collect()
+}
+
+fn text_of(doc: &roxmltree::Document<'_>, class: &str) -> Vec<String> {
+    by_class(doc, class)
+        .iter()
+        .map(|n| n.text().unwrap_or("").to_string())
+        .collect()
+}
+
+fn nums(s: &str) -> Vec<f64> {
+    s.split_whitespace().map(|x| x.parse().unwrap()).collect()
+}
+
+/// The plot box and ranges, to map data to px as the figure did.
+struct Plot {
+    x: (f64, f64),
+    y: (f64, f64),
+    px: [f64; 4],
+}
+
+impl Plot {
+    fn of(doc: &roxmltree::Document<'_>) -> Plot {
+        let g = by_class(doc, "plot")[0];
+        let (x, y, px) = (
+            nums(g.attribute("data-x-range").unwrap()),
+            nums(g.attribute("data-y-range").unwrap()),
+            nums(g.attribute("data-px").unwrap()),
+        );
+        Plot {
+            x: (x[0], x[1]),
+            y: (y[0], y[1]),
+            px: [px[0], px[1], px[2], px[3]],
+        }
+    }
+    fn sx(&self, v: f64) -> f64 {
+        self.px[0] + (v - self.x.0) / (self.x.1 - self.x.0) * self.px[2]
+    }
+    fn sy(&self, v: f64) -> f64 {
+        self.px[1] + self.px[3] - (v - self.y.0) / (self.y.1 - self.y.0) * self.px[3]
+    }
+}
+
+#[test]
+fn every_figure_parses_and_holds_its_series_labels_and_legend() {
+    let dir = cli_plots("report-5-apf-hierarchical");
+    let expected: &[(&str, &[&str], &str, &str)] = &[
+        (
+            "position_error",
+            &["e_x (north)", "e_y (east)", "e_z (down)", "‖e_p‖"],
+            "time t (s)",
+            "position error (m, NED)",
+        ),
+        (
+            "velocity_error",
+            &["e_vx (north)", "e_vy (east)", "e_vz (down)", "‖e_v‖"],
+            "time t (s)",
+            "velocity error (m/s, NED)",
+        ),
+        (
+            "attitude_error",
+            &["x (roll)", "y (pitch)", "z (yaw)"],
+            "time t (s)",
+            "attitude error (rad)",
+        ),
+        (
+            "attitude_rate_error",
+            &["x (roll)", "y (pitch)", "z (yaw)"],
+            "time t (s)",
+            "attitude-rate error (rad/s, body FRD)",
+        ),
+        ("thrust", &["thrust"], "time t (s)", "thrust (N)"),
+        (
+            "torques",
+            &["τ_x", "τ_y", "τ_z"],
+            "time t (s)",
+            "torque (N m, body FRD)",
+        ),
+        (
+            "apf_forces",
+            &[
+                "attractive x (north)",
+                "repulsive x (north)",
+                "attractive y (east)",
+                "repulsive y (east)",
+                "attractive z (down)",
+                "repulsive z (down)",
+            ],
+            "time t (s)",
+            "APF force (m/s as a velocity command, NED)",
+        ),
+        (
+            "error_norm_log",
+            &["‖e_p‖ (m)", "‖e_v‖ (m/s)"],
+            "time t (s)",
+            "error norm (m, m/s; log scale)",
+        ),
+    ];
+    for (name, series, x_label, y_label) in expected {
+        let text = read(&dir, &format!("{name}.svg"));
+        let doc = roxmltree::Document::parse(&text)
+            .unwrap_or_else(|e| panic!("{name}.svg is not XML: {e}"));
+        assert_eq!(doc.root_element().tag_name().name(), "svg");
+        let title = text_of(&doc, "title");
+        assert!(title[0].contains("report-5-apf-hierarchical"), "{title:?}");
+        let labels: Vec<&str> = by_class(&doc, "series")
+            .iter()
+            .map(|n| n.attribute("data-label").unwrap())
+            .collect();
+        assert_eq!(&labels, series, "{name}");
+        for s in by_class(&doc, "series") {
+            let path = s.first_element_child().unwrap();
+            assert!(
+                path.attribute("d").unwrap().matches('L').count() > 10,
+                "{name}: series {:?} is drawn",
+                s.attribute("data-label")
+            );
+        }
+        assert_eq!(text_of(&doc, "x-label"), vec![x_label.to_string()]);
+        assert_eq!(text_of(&doc, "y-label"), vec![y_label.to_string()]);
+        assert_eq!(text_of(&doc, "legend-entry"), *series, "{name}: legend");
+    }
+    // The APF forces are non-zero somewhere: the repulsion is drawn off the zero line.
+    let apf = read(&dir, "apf_forces.svg");
+    let doc = roxmltree::Document::parse(&apf).unwrap();
+    let plot = Plot::of(&doc);
+    assert!(plot.y.1 - plot.y.0 > 0.1, "{:?}", plot.y);
+    // The report page holds every figure inline, and nothing external.
+    let html = read(&dir, "report.html");
+    assert_eq!(html.matches("<svg ").count(), 10);
+    assert!(!html.contains("<script") && !html.contains("src=") && !html.contains("href=\"http"));
+    assert!(html.contains("goal_reached"));
+}
+
+#[test]
+fn the_trajectory_draws_the_cylinder_to_scale_with_start_goal_and_events() {
+    let dir = cli_plots("report-8-local-minimum-escape");
+    let scenario = scenario_json("report-8-local-minimum-escape");
+    let cyl = &scenario["obstacles"][0];
+    let (north, east, radius, height) = (
+        cyl["center_xy_m"][0].as_f64().unwrap(),
+        cyl["center_xy_m"][1].as_f64().unwrap(),
+        cyl["radius_m"].as_f64().unwrap(),
+        cyl["height_m"].as_f64().unwrap(),
+    );
+
+    let top = read(&dir, "trajectory_top.svg");
+    let doc = roxmltree::Document::parse(&top).unwrap();
+    let plot = Plot::of(&doc);
+    let (kx, ky) = (
+        plot.px[2] / (plot.x.1 - plot.x.0),
+        plot.px[3] / (plot.y.1 - plot.y.0),
+    );
+    assert!(
+        (kx - ky).abs() < 1e-6 * kx,
+        "equal scales: {kx} vs {ky} px/m"
+    );
+    let circle = by_class(&doc, "obstacle")[0];
+    assert_eq!(circle.tag_name().name(), "circle");
+    assert_eq!(circle.attribute("data-kind"), Some("cylinder"));
+    let attr =
+        |n: &roxmltree::Node<'_, '_>, a: &str| -> f64 { n.attribute(a).unwrap().parse().unwrap() };
+    // Top view: horizontal east, vertical north.
+    assert!((attr(&circle, "cx") - plot.sx(east)).abs() < 0.01);
+    assert!((attr(&circle, "cy") - plot.sy(north)).abs() < 0.01);
+    assert!((attr(&circle, "r") - radius * kx).abs() < 0.01);
+    assert_eq!(
+        text_of(&doc, "x-label"),
+        vec!["east y (m, NED)".to_string()]
+    );
+    assert_eq!(
+        text_of(&doc, "y-label"),
+        vec!["north x (m, NED)".to_string()]
+    );
+    let markers: HashSet<&str> = by_class(&doc, "marker")
+        .iter()
+        .map(|m| m.attribute("data-kind").unwrap())
+        .collect();
+    for kind in [
+        "start",
+        "goal",
+        "local_minimum",
+        "escape_started",
+        "escape_ended",
+    ] {
+        assert!(markers.contains(kind), "{kind} marked: {markers:?}");
+    }
+    let start = by_class(&doc, "marker")
+        .into_iter()
+        .find(|m| m.attribute("data-kind") == Some("start"))
+        .unwrap();
+    let p = &scenario["initial"]["position_m"];
+    assert_eq!(
+        nums(start.attribute("data-at-m").unwrap()),
+        vec![p[1].as_f64().unwrap(), p[0].as_f64().unwrap()]
+    );
+    // The path is coloured by time: many pieces, colours from dark to light.
+    let pieces = by_class(&doc, "series");
+    assert!(pieces.len() > 30);
+    let colour = |n: &roxmltree::Node<'_, '_>| {
+        n.first_element_child()
+            .unwrap()
+            .attribute("stroke")
+            .unwrap()
+            .to_string()
+    };
+    assert_ne!(colour(&pieces[0]), colour(pieces.last().unwrap()));
+
+    // Side view: north against altitude; the cylinder from the ground to its height.
+    let side = read(&dir, "trajectory_side.svg");
+    let doc = roxmltree::Document::parse(&side).unwrap();
+    let plot = Plot::of(&doc);
+    let rect = by_class(&doc, "obstacle")[0];
+    assert_eq!(rect.tag_name().name(), "rect");
+    assert!((attr(&rect, "x") - plot.sx(north - radius)).abs() < 0.01);
+    assert!((attr(&rect, "y") - plot.sy(height)).abs() < 0.01);
+    assert!((attr(&rect, "height") - height * plot.px[3] / (plot.y.1 - plot.y.0)).abs() < 0.01);
+    assert_eq!(
+        text_of(&doc, "y-label"),
+        vec!["altitude −z (m, NED z is down)".to_string()]
+    );
+    assert_eq!(by_class(&doc, "ground").len(), 1);
+}
+
+#[test]
+fn the_log_scale_shows_convergence_far_below_a_millimetre() {
+    let dir = cli_plots("report-1-hierarchical-low-gains");
+    let doc_text = read(&dir, "error_norm_log.svg");
+    let doc = roxmltree::Document::parse(&doc_text).unwrap();
+    let g = by_class(&doc, "plot")[0];
+    assert_eq!(g.attribute("data-y-scale"), Some("log10"));
+    let plot = Plot::of(&doc);
+    // The report's 1e-5 convergence (and our 2e-9 at 50 s) is on the axis.
+    assert!(plot.y.0 <= -8.0, "decades shown: {:?}", plot.y);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_api_draws_the_same_bytes_as_the_cli_and_reports_comparisons_and_batches() {
+    let dir = cli_plots("report-6-apf-geometric");
+    let app = test_app(Backend::Sqlite, "api-plots", 2, |_| {}, None).await;
+    let scenario = scenario_json("report-6-apf-geometric");
+    let r = app
+        .post_json("/v1/jobs", &scenario, &[("prefer", "wait=30")])
+        .await;
+    let id = r.json()["id"].as_str().unwrap().to_string();
+    let job = app.wait(&format!("/v1/jobs/{id}")).await;
+    assert_eq!(job["state"], "succeeded");
+    for (name, _) in quadsim::plot::FIGURES {
+        let r = app.get(&format!("/v1/jobs/{id}/plots/{name}.svg")).await;
+        assert_eq!(r.status, 200, "{name}");
+        assert_eq!(r.header("content-type"), Some("image/svg+xml"));
+        assert_eq!(
+            String::from_utf8(r.body.clone()).unwrap(),
+            read(&dir, &format!("{name}.svg")),
+            "{name}: API and CLI give the same bytes"
+        );
+        let etag = r.header("etag").unwrap().to_string();
+        let again = app
+            .request(
+                "GET",
+                &format!("/v1/jobs/{id}/plots/{name}.svg"),
+                &[("if-none-match", &etag)],
+                None,
+            )
+            .await;
+        assert_eq!(again.status, 304);
+    }
+    let page = app.get(&format!("/v1/jobs/{id}/report")).await;
+    assert_eq!(page.status, 200);
+    assert_eq!(
+        page.header("content-type"),
+        Some("text/html; charset=utf-8")
+    );
+    assert_eq!(
+        String::from_utf8(page.body).unwrap(),
+        read(&dir, "report.html")
+    );
+
+    let missing = app.get(&format!("/v1/jobs/{id}/plots/nonsense.svg")).await;
+    assert_eq!(missing.status, 404);
+    assert!(String::from_utf8_lossy(&missing.body).contains("position_error.svg"));
+
+    // Comparison: one line per controller, overlaid, in every figure.
+    let r = app
+        .post_json(
+            "/v1/comparisons",
+            &json!({ "scenario": short_scenario("cmp-plots") }),
+            &[],
+        )
+        .await;
+    assert_eq!(r.status, 202);
+    let cid = r.json()["id"].as_str().unwrap().to_string();
+    let not_yet = app.get(&format!("/v1/comparisons/{cid}/report")).await;
+    assert!(matches!(not_yet.status, 200 | 409));
+    app.wait(&format!("/v1/comparisons/{cid}")).await;
+    let r = app
+        .get(&format!("/v1/comparisons/{cid}/plots/position_error.svg"))
+        .await;
+    assert_eq!(r.status, 200);
+    let text = String::from_utf8(r.body).unwrap();
+    let doc = roxmltree::Document::parse(&text).unwrap();
+    assert_eq!(
+        text_of(&doc, "legend-entry"),
+        vec!["hierarchical".to_string(), "geometric".to_string()]
+    );
+    let page = app.get(&format!("/v1/comparisons/{cid}/report")).await;
+    let html = String::from_utf8(page.body).unwrap();
+    assert!(html.contains("<th>hierarchical</th><th>geometric</th>"));
+    assert!(html.contains("class=\"best\""));
+    assert_eq!(html.matches("<svg ").count(), 10);
+
+    // Batch: a metric against the swept gain.
+    let r = app
+        .post_json(
+            "/v1/batches",
+            &json!({ "base": short_scenario("sweep-plot"), "sweep": { "controller.kp": [20, 40, 60] } }),
+            &[],
+        )
+        .await;
+    assert_eq!(r.status, 202, "{}", String::from_utf8_lossy(&r.body));
+    let bid = r.json()["id"].as_str().unwrap().to_string();
+    app.wait(&format!("/v1/batches/{bid}")).await;
+    let r = app
+        .get(&format!("/v1/batches/{bid}/plots/position_error_max_m.svg"))
+        .await;
+    assert_eq!(r.status, 200, "{}", String::from_utf8_lossy(&r.body));
+    let text = String::from_utf8(r.body).unwrap();
+    let doc = roxmltree::Document::parse(&text).unwrap();
+    let xs: Vec<f64> = by_class(&doc, "point")
+        .iter()
+        .map(|p| p.attribute("data-x").unwrap().parse().unwrap())
+        .collect();
+    assert_eq!(xs, vec![20.0, 40.0, 60.0]);
+    assert_eq!(
+        text_of(&doc, "x-label"),
+        vec!["controller.kp (swept)".to_string()]
+    );
+    let bad = app
+        .get(&format!(
+            "/v1/batches/{bid}/plots/position_error_max_m.svg?x=vehicle.mass_kg"
+        ))
+        .await;
+    assert_eq!(bad.status, 400);
+    let bad = app
+        .get(&format!("/v1/batches/{bid}/plots/nonsense.svg"))
+        .await;
+    assert_eq!(bad.status, 404);
+}
+
+#[test]
+fn figures_are_deterministic() {
+    let a = cli_plots("report-7-local-minimum");
+    let first: Vec<String> = quadsim::plot::FIGURES
+        .iter()
+        .map(|(n, _)| read(&a, &format!("{n}.svg")))
+        .collect();
+    let b = cli_plots("report-7-local-minimum");
+    for ((n, _), f) in quadsim::plot::FIGURES.iter().zip(&first) {
+        assert_eq!(&read(&b, &format!("{n}.svg")), f, "{n}");
+    }
+    let doc = roxmltree::Document::parse(&first[8]).unwrap();
+    assert!(
+        by_class(&doc, "marker")
+            .iter()
+            .any(|m| m.attribute("data-kind") == Some("local_minimum")),
+        "the local minimum is marked where the run stalled"
+    );
+}
