@@ -9,6 +9,7 @@
 //!   clients while both workers are busy with long jobs.
 //! - **encode**: size and encode time of the 50 s result as Parquet (what the worker
 //!   stores) and as columnar JSON (what `GET …/result` builds from it).
+//! - **plots**: every figure and the HTML report of the 50 s APF run at 100 Hz.
 //! - **queue**: jobs/s and submit-to-running latency, embedded store with 1/2/4 worker
 //!   threads against PostgreSQL with 1/2/4 `quadsim worker` processes (PostgreSQL from
 //!   `QUADSIM_BENCH_PG_URL` or `QUADSIM_TEST_PG_URL`; skipped without either).
@@ -24,6 +25,8 @@ use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use quadsim::output::{run_result_json, write_parquet};
+use quadsim::plot::report::run_report;
+use quadsim::plot::{FIGURES, RunData, figure};
 use quadsim::runner::run_collect;
 use quadsim::scenario::parse;
 use quadsim::server::{ServeArgs, start};
@@ -459,6 +462,56 @@ fn queue(server_rt: &tokio::runtime::Runtime, client_rt: &tokio::runtime::Runtim
     }
 }
 
+/// Every figure and the report of the 50 s APF run at 100 Hz, from its stored Parquet
+/// (as the service draws them). Target: all figures under 200 ms.
+fn plots() {
+    const REPS: usize = 10;
+    let text = include_str!("../scenarios/report-5-apf-hierarchical.json");
+    let (file, sc) = parse(text.as_bytes(), &ResourceLimits::default()).expect("valid");
+    let r = run_collect(&file, &sc, |_| ControlFlow::Continue(()));
+    let parquet = write_parquet(&r.meta, &r.summary, &r.trajectory).expect("parquet");
+    let mut decode = Vec::new();
+    let mut all = Vec::new();
+    let mut page = Vec::new();
+    let mut bytes = 0;
+    for _ in 0..REPS {
+        let t = Instant::now();
+        let run = RunData::from_parquet("hierarchical", parquet.clone()).expect("read");
+        decode.push(t.elapsed());
+        let t = Instant::now();
+        bytes = FIGURES
+            .iter()
+            .filter_map(|(n, _)| figure(n, std::slice::from_ref(&run)))
+            .map(|s| s.len())
+            .sum::<usize>();
+        all.push(t.elapsed());
+        let t = Instant::now();
+        std::hint::black_box(run_report(&run));
+        page.push(t.elapsed());
+    }
+    let median = |mut v: Vec<Duration>| {
+        v.sort();
+        v[v.len() / 2]
+    };
+    println!(
+        "## plots: report-5, 50 s at 100 Hz = {} rows (median of {REPS})",
+        r.trajectory.len()
+    );
+    println!("| step | ms |");
+    println!("| --- | --- |");
+    println!("| read the stored Parquet | {:.2} |", ms(median(decode)));
+    println!(
+        "| all {} figures ({} KB of SVG) | {:.2} |",
+        FIGURES.len(),
+        bytes / 1000,
+        ms(median(all))
+    );
+    println!(
+        "| the HTML report (all figures + tables) | {:.2} |",
+        ms(median(page))
+    );
+}
+
 fn encode() {
     const REPS: usize = 30;
     let bytes = REPORT_4.as_bytes();
@@ -540,6 +593,9 @@ fn main() {
     }
     if want("throughput") {
         throughput(&server_rt, &client_rt);
+    }
+    if want("plots") {
+        plots();
     }
     if want("queue") {
         queue(&server_rt, &client_rt);
