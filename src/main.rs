@@ -28,7 +28,7 @@ fn main() -> anyhow::Result<()> {
 }
 
 /// Runs a long-lived command on a multi-threaded runtime. Its threads serve HTTP and talk
-/// to the store only; simulations run on the blocking pool.
+/// to the store only; simulations run on the workers' own threads.
 fn serve_blocking(
     f: impl std::future::Future<Output = Result<(), quadsim::server::ServeError>>,
 ) -> anyhow::Result<()> {

@@ -1,7 +1,8 @@
 //! The worker pool: the only code in the service that runs simulations. Each of N worker
-//! tasks claims one job at a time from the store and runs it on tokio's blocking pool
-//! (`spawn_blocking`), never on the runtime's own threads, so HTTP latency does not depend
-//! on the simulation load. Progress and cancellation go through the core's observer; a
+//! tasks claims one job at a time from the store and runs it on its own simulation thread,
+//! never on the runtime's threads, at a lower scheduling priority (nice 10 on Linux): when
+//! requests and simulations compete for the cores, requests go first, so HTTP latency does
+//! not depend on the simulation load. Progress and cancellation go through the core's observer; a
 //! heartbeat every 200 ms writes progress and reads cancel requests; a job that panics is
 //! failed with a problem and the worker lives on; a job over its wall-clock budget fails
 //! as timed out; at shutdown running jobs get a grace period, then go back to the queue.
@@ -113,6 +114,67 @@ impl Finished {
     }
 }
 
+/// A worker's own simulation thread. Jobs run there one at a time; a panic fails that job
+/// and the thread lives on. The thread ends when its worker drops this.
+struct SimThread {
+    jobs: std::sync::mpsc::Sender<Box<dyn FnOnce() + Send>>,
+}
+
+/// Niceness of the simulation threads: weight 110 against the runtime's 1024 under the
+/// Linux scheduler, so a request waiting for a core gets it within a scheduler tick.
+pub const SIM_NICENESS: i32 = 10;
+
+impl SimThread {
+    fn spawn(index: usize) -> std::io::Result<SimThread> {
+        let (jobs, queue) = std::sync::mpsc::channel::<Box<dyn FnOnce() + Send>>();
+        std::thread::Builder::new()
+            .name(format!("quadsim-sim-{index}"))
+            .spawn(move || {
+                lower_priority();
+                for job in queue {
+                    job();
+                }
+            })?;
+        Ok(SimThread { jobs })
+    }
+
+    /// Runs `f` on the thread; `Err` with the panic's message if it panicked.
+    async fn run<T: Send + 'static>(
+        &self,
+        f: impl FnOnce() -> T + Send + 'static,
+    ) -> Result<T, String> {
+        let (done, result) = tokio::sync::oneshot::channel();
+        let job = Box::new(move || {
+            let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).map_err(|p| {
+                p.downcast_ref::<&str>()
+                    .map(|s| (*s).to_string())
+                    .or_else(|| p.downcast_ref::<String>().cloned())
+                    .unwrap_or_else(|| "a panic".to_string())
+            });
+            let _ = done.send(r);
+        });
+        if self.jobs.send(job).is_err() {
+            return Err("the simulation thread is gone".to_string());
+        }
+        result
+            .await
+            .unwrap_or_else(|_| Err("the simulation thread is gone".to_string()))
+    }
+}
+
+/// Lowers the calling thread's priority to [`SIM_NICENESS`]; where the system refuses, the
+/// thread keeps the default priority (correct, only less responsive under load).
+fn lower_priority() {
+    use thread_priority::{ThreadPriority, ThreadPriorityValue, set_current_thread_priority};
+    // The crate maps 0..=99 onto niceness 19..=-20, truncating: 22 is nice 10 (tested).
+    let value = ThreadPriorityValue::try_from(22u8);
+    if let Ok(v) = value
+        && let Err(e) = set_current_thread_priority(ThreadPriority::Crossplatform(v))
+    {
+        tracing::warn!(error = ?e, "could not lower the simulation thread's priority");
+    }
+}
+
 /// Why a run stopped early.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum StopReason {
@@ -158,6 +220,13 @@ async fn worker_loop(
     mut shutdown: watch::Receiver<bool>,
 ) {
     let name = format!("{}-{index}", std::process::id());
+    let sim = match SimThread::spawn(index) {
+        Ok(t) => t,
+        Err(e) => {
+            tracing::error!(error = %e, "could not start a simulation thread; worker not started");
+            return;
+        }
+    };
     loop {
         if *shutdown.borrow() || shared.draining.load(Ordering::SeqCst) {
             return;
@@ -172,7 +241,7 @@ async fn worker_loop(
                 shared.busy.fetch_add(1, Ordering::SeqCst);
                 let span = tracing::info_span!("job", id = %claimed.job.id, name = %claimed.job.name, attempt = claimed.job.attempts);
                 let (id, parent) = (claimed.job.id.clone(), claimed.job.parent_id.clone());
-                run_job(shared, config, claimed, shutdown.clone())
+                run_job(shared, config, &sim, claimed, shutdown.clone())
                     .instrument(span)
                     .await;
                 shared.busy.fetch_sub(1, Ordering::SeqCst);
@@ -198,6 +267,7 @@ async fn worker_loop(
 async fn run_job(
     shared: &Arc<Shared>,
     config: &WorkerConfig,
+    sim: &SimThread,
     claimed: Claimed,
     mut shutdown: watch::Receiver<bool>,
 ) {
@@ -219,7 +289,7 @@ async fn run_job(
         Arc::clone(&reason),
         Arc::clone(&progress),
     );
-    let mut handle = tokio::task::spawn_blocking(move || -> JobEnd {
+    let handle = sim.run(move || -> JobEnd {
         let (file, scenario) = match parse(spec.as_bytes(), &limits) {
             Ok(x) => x,
             Err(p) => {
@@ -276,6 +346,7 @@ async fn run_job(
     // and most short jobs finish before any heartbeat is due.
     let beat = Duration::from_millis(200);
     let mut tick = tokio::time::interval_at(tokio::time::Instant::now() + beat, beat);
+    tokio::pin!(handle);
     let mut drain_deadline: Option<tokio::time::Instant> = None;
     let joined = loop {
         tokio::select! {
@@ -333,10 +404,10 @@ async fn run_job(
             shared.metrics.job_finished("failed", wall, 0);
             store.finish(&id, &lease, JobState::Failed, Some(&p)).await
         }
-        Err(join_error) => {
+        Err(panic) => {
             // A panic inside the simulation: fail this job, keep the worker.
             shared.metrics.job_finished("failed", wall, 0);
-            tracing::error!(error = %join_error, "job panicked");
+            tracing::error!(error = %panic, "job panicked");
             let p = problem(
                 "internal",
                 "The simulation failed",
@@ -351,5 +422,40 @@ async fn run_job(
             tracing::warn!("lease lost before the result was written; nothing overwritten")
         }
         Err(e) => tracing::error!(error = %e, "could not record the job's end"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The nice value of the calling thread (Linux: field 19 of its stat line).
+    #[cfg(target_os = "linux")]
+    fn own_niceness() -> Option<i32> {
+        let stat = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
+        // The command name may hold spaces: count fields after its closing parenthesis.
+        let rest = &stat[stat.rfind(')')? + 2..];
+        rest.split(' ').nth(16)?.parse().ok()
+    }
+
+    #[cfg(target_os = "linux")]
+    #[tokio::test]
+    async fn simulations_run_on_a_lower_priority_thread_that_survives_panics() {
+        let sim = SimThread::spawn(0).unwrap();
+        let (nice, name) = sim
+            .run(|| {
+                (
+                    own_niceness(),
+                    std::thread::current().name().map(str::to_string),
+                )
+            })
+            .await
+            .unwrap();
+        assert_eq!(nice, Some(SIM_NICENESS));
+        assert_eq!(name.as_deref(), Some("quadsim-sim-0"));
+        assert_eq!(own_niceness(), Some(0), "the runtime's threads keep theirs");
+        let boom = sim.run(|| -> u8 { panic!("on purpose") }).await;
+        assert_eq!(boom, Err("on purpose".to_string()));
+        assert_eq!(sim.run(|| 7).await, Ok(7), "the thread lives on");
     }
 }

@@ -77,6 +77,15 @@ async fn runs_of(
     } else {
         state.shared.store.children(id).await?
     };
+    if members.is_empty() {
+        // Every run of the comparison was deleted one by one.
+        return Err(ApiError::new(
+            StatusCode::CONFLICT,
+            "no-result",
+            "No result",
+            "the comparison has no runs left to draw",
+        ));
+    }
     let mut runs = Vec::new();
     let mut etags = Vec::new();
     for m in &members {

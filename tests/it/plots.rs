@@ -345,6 +345,29 @@ async fn the_api_draws_the_same_bytes_as_the_cli_and_reports_comparisons_and_bat
     assert!(html.contains("<th>hierarchical</th><th>geometric</th>"));
     assert!(html.contains("class=\"best\""));
     assert_eq!(html.matches("<svg ").count(), 10);
+    // A comparison whose runs were all deleted has nothing to draw: 409, not a 500
+    // (found by schemathesis).
+    let jobs = app.get(&format!("/v1/comparisons/{cid}")).await.json()["jobs"].clone();
+    for j in jobs.as_array().unwrap() {
+        let r = app
+            .request(
+                "DELETE",
+                &format!("/v1/jobs/{}", j["id"].as_str().unwrap()),
+                &[],
+                None,
+            )
+            .await;
+        assert_eq!(r.status, 204);
+    }
+    for path in ["plots/thrust.svg", "report"] {
+        let r = app.get(&format!("/v1/comparisons/{cid}/{path}")).await;
+        assert_eq!(
+            r.status,
+            409,
+            "{path}: {}",
+            String::from_utf8_lossy(&r.body)
+        );
+    }
 
     // Batch: a metric against the swept gain.
     let r = app
