@@ -36,6 +36,8 @@ pub enum Command {
     Compare(CompareArgs),
     /// Check a scenario file and report every problem with its JSON path.
     Validate(ValidateArgs),
+    /// Start the service and show a client session against it (the README's first command).
+    Demo(crate::server::ServeArgs),
     /// Serve the HTTP API with a worker pool and the embedded store.
     Serve(crate::server::ServeArgs),
     /// Run workers only (no HTTP) on a PostgreSQL store shared with `serve` replicas.

@@ -12,6 +12,7 @@ fn main() -> anyhow::Result<()> {
         Command::Validate(a) => cmd_validate(a),
         Command::Openapi => cmd_openapi(),
         Command::Serve(a) => return serve_blocking(quadsim::server::serve(a.clone())),
+        Command::Demo(a) => return serve_blocking(quadsim::demo::demo(a.clone())),
         Command::Worker(a) => return serve_blocking(quadsim::server::worker(a.clone())),
     };
     if let Err(e) = result {

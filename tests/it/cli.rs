@@ -161,3 +161,48 @@ fn compare_prints_a_side_by_side_table_and_json() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown controller `pid`"));
 }
+
+/// The README's first command: `quadsim demo` serves and shows a client session against
+/// itself over the socket (submit, wait, summary, Parquet, report), then keeps serving.
+#[test]
+fn demo_serves_and_walks_through_a_client_session() {
+    use std::io::{BufRead, BufReader};
+    let dir = crate::support::scratch("cli-demo");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_quadsim"))
+        .args(["demo", "--addr", "127.0.0.1:0", "--data-dir"])
+        .arg(&dir)
+        .current_dir(crate::support::root())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut text = String::new();
+    for line in BufReader::new(child.stdout.take().unwrap()).lines() {
+        let line = line.unwrap();
+        text.push_str(&line);
+        text.push('\n');
+        if line.starts_with("The server keeps running") {
+            break;
+        }
+    }
+    // Still serving after the session.
+    assert!(child.try_wait().unwrap().is_none(), "{text}");
+    let _ = child.kill();
+    let _ = child.wait();
+    assert!(text.contains("succeeded, outcome completed"), "{text}");
+    assert!(
+        text.contains("\"scenario\": \"report-1-hierarchical-low-gains\""),
+        "{text}"
+    );
+    assert!(text.contains("\"position_error_final_m\""), "{text}");
+    assert!(
+        text.contains("200 · ") && text.contains("bytes of Parquet"),
+        "{text}"
+    );
+    assert!(text.contains("an HTML page of"), "{text}");
+    let statuses: Vec<&str> = text
+        .lines()
+        .filter_map(|l| l.strip_prefix("  ")?.split_once(" · ").map(|(s, _)| s))
+        .collect();
+    assert_eq!(statuses, vec!["200"; 3], "{text}");
+}
