@@ -9,11 +9,15 @@ use std::process::Command;
 
 use serde_json::json;
 
-use crate::support::{Backend, scenario_json, scratch, short_scenario, test_app};
+use crate::support::{Backend, on_both_stores, scenario_json, scratch, short_scenario, test_app};
 
-/// Runs `quadsim run FILE --plots DIR` and returns DIR.
-fn cli_plots(scenario: &str) -> std::path::PathBuf {
-    let dir = scratch(&format!("plots-{scenario}"));
+/// Runs `quadsim run FILE --plots DIR` and returns DIR (`FILE-SUFFIX` names a separate
+/// DIR for the same file).
+fn cli_plots(scenario_and_suffix: &str) -> std::path::PathBuf {
+    let dir = scratch(&format!("plots-{scenario_and_suffix}"));
+    let scenario = scenario_and_suffix
+        .trim_end_matches("-Sqlite")
+        .trim_end_matches("-Postgres");
     let out = Command::new(env!("CARGO_BIN_EXE_quadsim"))
         .args(["run", &format!("scenarios/{scenario}.json"), "--plots"])
         .arg(&dir)
@@ -271,10 +275,11 @@ fn the_log_scale_shows_convergence_far_below_a_millimetre() {
     assert!(plot.y.0 <= -8.0, "decades shown: {:?}", plot.y);
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn the_api_draws_the_same_bytes_as_the_cli_and_reports_comparisons_and_batches() {
-    let dir = cli_plots("report-6-apf-geometric");
-    let app = test_app(Backend::Sqlite, "api-plots", 2, |_| {}, None).await;
+async fn the_api_draws_the_same_bytes_as_the_cli_and_reports_comparisons_and_batches(
+    backend: Backend,
+) {
+    let dir = cli_plots(&format!("report-6-apf-geometric-{backend:?}"));
+    let app = test_app(backend, "api-plots", 2, |_| {}, None).await;
     let scenario = scenario_json("report-6-apf-geometric");
     let r = app
         .post_json("/v1/jobs", &scenario, &[("prefer", "wait=30")])
@@ -426,3 +431,34 @@ fn figures_are_deterministic() {
         "the local minimum is marked where the run stalled"
     );
 }
+
+#[test]
+fn compare_writes_the_side_by_side_report() {
+    let dir = scratch("cli-compare-report");
+    let page = dir.join("cmp.html");
+    let out = Command::new(env!("CARGO_BIN_EXE_quadsim"))
+        .args([
+            "compare",
+            "scenarios/report-5-apf-hierarchical.json",
+            "--report",
+        ])
+        .arg(&page)
+        .current_dir(crate::support::root())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let html = std::fs::read_to_string(&page).unwrap();
+    assert!(html.contains("<th>hierarchical</th><th>geometric</th>"));
+    assert_eq!(html.matches("<svg ").count(), 10);
+    // Every time-series figure has one line per controller.
+    let start = html.find("<svg ").unwrap();
+    let end = html[start..].find("</svg>").unwrap() + start + 6;
+    let doc = roxmltree::Document::parse(&html[start..end]).unwrap();
+    assert_eq!(by_class(&doc, "series").len(), 2);
+}
+
+on_both_stores!(the_api_draws_the_same_bytes_as_the_cli_and_reports_comparisons_and_batches);

@@ -7,17 +7,22 @@ use std::time::{Duration, Instant};
 use quadsim::server::{ServeArgs, start};
 use serde_json::{Value, json};
 
-use crate::support::{Proc, get, long_scenario, post, scratch, short_scenario};
+use crate::support::{
+    Backend, Proc, get, long_scenario, on_both_stores, pg_schema_url, post, scratch, short_scenario,
+};
 
-fn serve_args(dir: &std::path::Path, workers: usize) -> ServeArgs {
-    let mut a = ServeArgs::embedded(dir, workers);
+/// Server options on a fresh store for `name`: the embedded one, or a fresh schema.
+async fn serve_args(backend: Backend, name: &str, workers: usize) -> ServeArgs {
+    let mut a = ServeArgs::embedded(&scratch(name), workers);
     a.backend.drain_timeout_s = 1;
+    if backend == Backend::Postgres {
+        a.backend.database_url = pg_schema_url(name).await;
+    }
     a
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn report_scenarios_over_http_match_quadsim_run() {
-    let running = start(&serve_args(&scratch("socket-report"), 2))
+async fn report_scenarios_over_http_match_quadsim_run(backend: Backend) {
+    let running = start(&serve_args(backend, "socket-report", 2).await)
         .await
         .unwrap();
     let base = format!("http://{}", running.addr);
@@ -59,10 +64,9 @@ async fn report_scenarios_over_http_match_quadsim_run() {
     running.stop().await;
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_graceful_stop_releases_the_running_job_to_the_queue() {
-    let dir = scratch("socket-drain");
-    let running = start(&serve_args(&dir, 1)).await.unwrap();
+async fn a_graceful_stop_releases_the_running_job_to_the_queue(backend: Backend) {
+    let mut args = serve_args(backend, "socket-drain", 1).await;
+    let running = start(&args).await.unwrap();
     let base = format!("http://{}", running.addr);
     let client = reqwest::Client::new();
     let (_, job) = post(
@@ -80,7 +84,8 @@ async fn a_graceful_stop_releases_the_running_job_to_the_queue() {
     }
     running.stop().await;
     // Reopen the store: the job is queued again, no attempt spent.
-    let running = start(&serve_args(&dir, 0)).await.unwrap();
+    args.backend.workers = Some(0);
+    let running = start(&args).await.unwrap();
     let job = get(&client, format!("http://{}/v1/jobs/{id}", running.addr)).await;
     assert_eq!(job["state"], "queued");
     assert_eq!(job["attempts"], 0);
@@ -153,3 +158,8 @@ async fn kill_nine_mid_batch_loses_nothing() {
     }
     assert_eq!(reruns, 1, "exactly the interrupted job ran twice");
 }
+
+on_both_stores!(
+    report_scenarios_over_http_match_quadsim_run,
+    a_graceful_stop_releases_the_running_job_to_the_queue,
+);
