@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use serde_json::{Value, json};
 
-use crate::support::{Proc, get, pg_schema_url, post, short_scenario};
+use crate::support::{Proc, get, pg_schema_url, poll_until, post, short_scenario};
 
 fn worker(url: &str, lease_s: &str) -> Proc {
     Proc::spawn(
@@ -145,15 +145,11 @@ async fn a_killed_worker_loses_its_job_to_another_and_cancel_crosses_processes()
     .await;
     assert_eq!(status, 202);
     let id = job["id"].as_str().unwrap().to_string();
-    let t0 = Instant::now();
-    loop {
-        let j = get(&client, format!("{}/v1/jobs/{id}", api.base())).await;
-        if j["state"] == "running" {
-            break;
-        }
-        assert!(t0.elapsed() < Duration::from_secs(20), "{j}");
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
+    let url_of = |id: &str| format!("{}/v1/jobs/{id}", api.base());
+    poll_until(&client, &url_of(&id), Duration::from_secs(20), |j| {
+        j["state"] == "running"
+    })
+    .await;
     let holder: String = sqlx::query_scalar("SELECT lease_owner FROM jobs WHERE id = $1")
         .bind(&id)
         .fetch_one(&pool)
@@ -197,11 +193,10 @@ async fn a_killed_worker_loses_its_job_to_another_and_cancel_crosses_processes()
     )
     .await;
     let long_id = long["id"].as_str().unwrap().to_string();
-    let t0 = Instant::now();
-    while get(&client, format!("{}/v1/jobs/{long_id}", api.base())).await["state"] != "running" {
-        assert!(t0.elapsed() < Duration::from_secs(20));
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
+    poll_until(&client, &url_of(&long_id), Duration::from_secs(20), |j| {
+        j["state"] == "running"
+    })
+    .await;
     let t0 = Instant::now();
     let (status, _) = post(
         &client,
@@ -244,19 +239,17 @@ async fn an_api_replica_restarted_mid_batch_loses_nothing() {
     .await;
     assert_eq!(status, 202);
     let id = batch["id"].as_str().unwrap().to_string();
-    let t0 = Instant::now();
-    loop {
-        let b = get(&client, format!("{}/v1/batches/{id}", first.base())).await;
-        if b["counts"]["succeeded"].as_u64().unwrap() >= 1 {
-            assert!(
-                b["counts"]["queued"].as_u64().unwrap() >= 1,
-                "restart mid-batch: {b}"
-            );
-            break;
-        }
-        assert!(t0.elapsed() < Duration::from_secs(60), "{b}");
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
+    let b = poll_until(
+        &client,
+        &format!("{}/v1/batches/{id}", first.base()),
+        Duration::from_secs(60),
+        |b| b["counts"]["succeeded"].as_u64() >= Some(1),
+    )
+    .await;
+    assert!(
+        b["counts"]["queued"].as_u64() >= Some(1),
+        "restart mid-batch: {b}"
+    );
     first.kill9();
     let second = api(&url);
     let done = wait_batch(&client, second.base(), &id, Duration::from_secs(180)).await;

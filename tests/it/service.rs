@@ -8,7 +8,8 @@ use quadsim::server::{ServeArgs, start};
 use serde_json::{Value, json};
 
 use crate::support::{
-    Backend, Proc, get, long_scenario, on_both_stores, pg_schema_url, post, scratch, short_scenario,
+    Backend, Proc, get, long_scenario, on_both_stores, pg_schema_url, poll_until, post, scratch,
+    short_scenario,
 };
 
 /// Server options on a fresh store for `name`: the embedded one, or a fresh schema.
@@ -77,11 +78,13 @@ async fn a_graceful_stop_releases_the_running_job_to_the_queue(backend: Backend)
     )
     .await;
     let id = job["id"].as_str().unwrap().to_string();
-    let t0 = Instant::now();
-    while get(&client, format!("{base}/v1/jobs/{id}")).await["state"] != "running" {
-        assert!(t0.elapsed() < Duration::from_secs(20));
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
+    poll_until(
+        &client,
+        &format!("{base}/v1/jobs/{id}"),
+        Duration::from_secs(20),
+        |j| j["state"] == "running",
+    )
+    .await;
     running.stop().await;
     // Reopen the store: the job is queued again, no attempt spent.
     args.backend.workers = Some(0);
@@ -114,15 +117,13 @@ async fn kill_nine_mid_batch_loses_nothing() {
     .await;
     assert_eq!(status, 202);
     let id = batch["id"].as_str().unwrap().to_string();
-    let t0 = Instant::now();
-    loop {
-        let b = get(&client, format!("{}/v1/batches/{id}", server.base())).await;
-        if b["counts"]["succeeded"].as_u64().unwrap() >= 1 && b["counts"]["running"] == 1 {
-            break;
-        }
-        assert!(t0.elapsed() < Duration::from_secs(60), "{b}");
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
+    poll_until(
+        &client,
+        &format!("{}/v1/batches/{id}", server.base()),
+        Duration::from_secs(60),
+        |b| b["counts"]["succeeded"].as_u64() >= Some(1) && b["counts"]["running"] == 1,
+    )
+    .await;
     server.kill9();
     drop(server);
 

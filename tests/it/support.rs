@@ -308,6 +308,25 @@ pub(crate) async fn get(client: &reqwest::Client, url: String) -> Value {
     serde_json::from_slice(&client.get(url).send().await.unwrap().bytes().await.unwrap()).unwrap()
 }
 
+/// GETs `url` every 20 ms until `done` holds for the JSON, and returns it; panics with
+/// the last answer after `limit`.
+pub(crate) async fn poll_until(
+    client: &reqwest::Client,
+    url: &str,
+    limit: Duration,
+    done: impl Fn(&Value) -> bool,
+) -> Value {
+    let t0 = std::time::Instant::now();
+    loop {
+        let v = get(client, url.to_string()).await;
+        if done(&v) {
+            return v;
+        }
+        assert!(t0.elapsed() < limit, "{url} not there after {limit:?}: {v}");
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+}
+
 /// A `quadsim` process (`serve` or `worker`) whose JSON log lines are kept; killed when
 /// dropped.
 pub(crate) struct Proc {
