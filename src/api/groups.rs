@@ -405,6 +405,12 @@ pub(super) async fn submit_batch(
     let body = json_value(&body)?;
     let map = object(&body)?;
     reject_unknown(map, &["name", "scenarios", "base", "sweep"])?;
+    let given_name = match map.get("name") {
+        None => None,
+        Some(Value::String(n)) => Some(n.clone()),
+        // Found by schemathesis: `"name": {}` was accepted and ignored.
+        Some(_) => return Err(problem_at("/name".into(), "must be a string".into())),
+    };
     let cap = state.config.max_batch_jobs;
     let mut files: Vec<(ScenarioFile, Value)> = Vec::new();
     match (map.get("scenarios"), map.get("base"), map.get("sweep")) {
@@ -482,10 +488,7 @@ pub(super) async fn submit_batch(
             ));
         }
     }
-    let name = map
-        .get("name")
-        .and_then(Value::as_str)
-        .map_or_else(|| files[0].0.name.clone(), str::to_string);
+    let name = given_name.unwrap_or_else(|| files[0].0.name.clone());
     let spec = json!({ "name": name, "jobs": files.len(), "sweep": map.get("sweep"), "request_hash": format!("{:016x}", fnv1a64(body.to_string().as_bytes())) });
     let mut rows = vec![parent_row(JobKind::Batch, &caller.0, name, &spec)];
     let parent = rows[0].id.clone();

@@ -509,6 +509,11 @@ async fn batches_expand_sweeps_and_tabulate_metrics(backend: Backend) {
         422,
         "invalid-request",
     );
+    // A name that is not a string is refused, not ignored (found by schemathesis).
+    let bad_name = json!({ "name": {}, "scenarios": [short_scenario("n")] });
+    let r = app.post_json("/v1/batches", &bad_name, &[]).await;
+    assert_problem(&r, 422, "invalid-request");
+    assert_eq!(r.json()["errors"][0]["pointer"], "/name");
     let invalid = json!({ "base": short_scenario("x"), "sweep": { "controller.kv": [1, -1] } });
     let r = app.post_json("/v1/batches", &invalid, &[]).await;
     assert_problem(&r, 422, "invalid-scenario");
