@@ -31,6 +31,9 @@ services:
         condition: service_healthy
 
   worker:
+    # Same build and tag as the API: compose builds it once (the second is all cache)
+    # instead of trying to pull an image named `quadsim`.
+    build: .
     image: quadsim
     entrypoint: ["quadsim", "worker"]
     environment:
