@@ -119,6 +119,31 @@ fn record(row: &SqliteRow) -> Result<JobRecord, StoreError> {
     })
 }
 
+/// Every 500 ms, a PASSIVE checkpoint on a connection of its own: it copies committed WAL
+/// frames into the database and fsyncs without taking the write lock, so writers never
+/// wait for the disk. Ends when the store is dropped (`alive` no longer upgrades).
+fn spawn_checkpointer(connect: SqliteConnectOptions, alive: std::sync::Weak<std::fs::File>) {
+    use sqlx::ConnectOptions;
+    tokio::spawn(async move {
+        let mut conn = match connect.connect().await {
+            Ok(c) => c,
+            Err(e) => {
+                tracing::warn!(error = %e, "no WAL checkpointer: SQLite checkpoints at close only");
+                return;
+            }
+        };
+        while alive.strong_count() > 0 {
+            if let Err(e) = sqlx::query("PRAGMA wal_checkpoint(PASSIVE)")
+                .execute(&mut conn)
+                .await
+            {
+                tracing::warn!(error = %e, "WAL checkpoint failed; retrying");
+            }
+            tokio::time::sleep(Duration::from_millis(500)).await;
+        }
+    });
+}
+
 impl SqliteStore {
     /// Opens (creating if missing) `dir/quadsim.sqlite3` and applies the schema; fails with
     /// [`StoreError::Locked`] when another process has the directory open.
@@ -144,11 +169,15 @@ impl SqliteStore {
             .journal_mode(SqliteJournalMode::Wal)
             .synchronous(SqliteSynchronous::Normal)
             .foreign_keys(true)
-            .busy_timeout(Duration::from_secs(5));
+            .busy_timeout(Duration::from_secs(5))
+            // No checkpoint inside a commit: a checkpoint's fsync took up to 1.3 s on this
+            // machine's disk and held up the submission that triggered it (BENCHMARKS.md).
+            // The checkpointer below does them in the background instead.
+            .pragma("wal_autocheckpoint", "0");
         // Four connections: WAL lets readers proceed beside the one writer.
         let pool = SqlitePoolOptions::new()
             .max_connections(4)
-            .connect_with(connect)
+            .connect_with(connect.clone())
             .await?;
         sqlx::raw_sql(SCHEMA).execute(&pool).await?;
         let version: i64 = sqlx::query_scalar("PRAGMA user_version")
@@ -167,10 +196,12 @@ impl SqliteStore {
                 tx.commit().await?;
             }
         }
+        let lock = std::sync::Arc::new(lock);
+        spawn_checkpointer(connect, std::sync::Arc::downgrade(&lock));
         Ok(SqliteStore {
             pool,
             options,
-            _lock: std::sync::Arc::new(lock),
+            _lock: lock,
         })
     }
 
