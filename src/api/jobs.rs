@@ -535,22 +535,15 @@ pub(super) fn if_none_match(headers: &HeaderMap, tag: &str) -> bool {
         })
 }
 
-/// An immutable representation with a strong ETag; 304 on a matching If-None-Match.
-pub(super) fn immutable(
+/// A representation of immutable data with the strong ETag `"tag"`: 200 with
+/// `content_type`, or 304 on a matching If-None-Match; cached for a year either way.
+pub(super) fn immutable_as(
     headers: &HeaderMap,
-    etag: &str,
-    format: Format,
+    tag: &str,
+    content_type: &'static str,
     body: Vec<u8>,
-    filename: &str,
 ) -> Response {
-    let tag = format!(
-        "\"{etag}-{}\"",
-        if format == Format::Json {
-            "json"
-        } else {
-            "parquet"
-        }
-    );
+    let tag = format!("\"{tag}\"");
     let matches = if_none_match(headers, &tag);
     let mut res = if matches {
         StatusCode::NOT_MODIFIED.into_response()
@@ -565,20 +558,35 @@ pub(super) fn immutable(
         header::CACHE_CONTROL,
         HeaderValue::from_static("private, max-age=31536000, immutable"),
     );
-    h.insert(header::VARY, HeaderValue::from_static("Accept"));
     if !matches {
-        let ct = if format == Format::Json {
-            "application/json"
-        } else {
-            PARQUET_MEDIA_TYPE
-        };
-        h.insert(header::CONTENT_TYPE, HeaderValue::from_static(ct));
-        if format == Format::Parquet
-            && let Ok(v) =
-                HeaderValue::from_str(&format!("attachment; filename=\"{filename}.parquet\""))
-        {
-            h.insert(header::CONTENT_DISPOSITION, v);
-        }
+        h.insert(header::CONTENT_TYPE, HeaderValue::from_static(content_type));
+    }
+    res
+}
+
+/// A result in `format` ([`immutable_as`], varying by Accept; Parquet as an attachment).
+pub(super) fn immutable(
+    headers: &HeaderMap,
+    etag: &str,
+    format: Format,
+    body: Vec<u8>,
+    filename: &str,
+) -> Response {
+    let (suffix, ct) = if format == Format::Json {
+        ("json", "application/json")
+    } else {
+        ("parquet", PARQUET_MEDIA_TYPE)
+    };
+    let mut res = immutable_as(headers, &format!("{etag}-{suffix}"), ct, body);
+    let not_modified = res.status() == StatusCode::NOT_MODIFIED;
+    let h = res.headers_mut();
+    h.insert(header::VARY, HeaderValue::from_static("Accept"));
+    if !not_modified
+        && format == Format::Parquet
+        && let Ok(v) =
+            HeaderValue::from_str(&format!("attachment; filename=\"{filename}.parquet\""))
+    {
+        h.insert(header::CONTENT_DISPOSITION, v);
     }
     res
 }

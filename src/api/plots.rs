@@ -10,7 +10,7 @@ use serde::Deserialize;
 use serde_json::Value;
 
 use super::groups::{internal, label_text};
-use super::jobs::{if_none_match, not_ready, owned};
+use super::jobs::{immutable_as, not_ready, owned};
 use super::problem::ApiError;
 use super::{ApiQuery, AppState, Caller};
 use crate::plot::report::{comparison_report, run_report};
@@ -34,29 +34,6 @@ fn figure_name(file: &str) -> Result<&str, ApiError> {
                 format!("figures are {}", names.join(", ")),
             )
         })
-}
-
-/// A representation derived from immutable results: strong ETag, 304 on a match.
-fn immutable(headers: &HeaderMap, tag: &str, content_type: &'static str, body: String) -> Response {
-    let tag = format!("\"{tag}\"");
-    let matches = if_none_match(headers, &tag);
-    let mut res = if matches {
-        StatusCode::NOT_MODIFIED.into_response()
-    } else {
-        (StatusCode::OK, body).into_response()
-    };
-    let h = res.headers_mut();
-    if let Ok(v) = HeaderValue::from_str(&tag) {
-        h.insert(header::ETAG, v);
-    }
-    h.insert(
-        header::CACHE_CONTROL,
-        HeaderValue::from_static("private, max-age=31536000, immutable"),
-    );
-    if !matches {
-        h.insert(header::CONTENT_TYPE, HeaderValue::from_static(content_type));
-    }
-    res
 }
 
 /// Every run of a job (one) or comparison (one per controller), with its result's ETag.
@@ -144,7 +121,7 @@ async fn plot(
         .await?
         .ok_or_else(|| internal("figure missing"))?;
     let tag = format!("{:016x}-{name}", fnv1a64(etags.as_bytes()));
-    Ok(immutable(&headers, &tag, SVG, svg))
+    Ok(immutable_as(&headers, &tag, SVG, svg.into_bytes()))
 }
 
 /// `GET /v1/jobs/{id}/plots/{name}.svg`.
@@ -185,7 +162,7 @@ async fn report(
     .await?
     .unwrap_or_default();
     let tag = format!("{:016x}-report", fnv1a64(etags.as_bytes()));
-    Ok(immutable(&headers, &tag, HTML, html))
+    Ok(immutable_as(&headers, &tag, HTML, html.into_bytes()))
 }
 
 /// `GET /v1/jobs/{id}/report`: one self-contained HTML page.
