@@ -92,7 +92,7 @@ fn collect_encode_jobs_per_s(scenario: &Value, jobs: usize) -> f64 {
             std::thread::spawn(move || {
                 for _ in (k..jobs).step_by(2) {
                     let r = run_collect(&parsed.0, &parsed.1, |_| ControlFlow::Continue(()));
-                    let p = write_parquet(&r.meta, &r.summary, &r.trajectory).expect("parquet");
+                    let p = write_parquet(&r.meta, &r.summary, r.trajectory).expect("parquet");
                     std::hint::black_box(p);
                 }
             })
@@ -181,7 +181,15 @@ fn throughput(server_rt: &tokio::runtime::Runtime, client_rt: &tokio::runtime::R
         "| scenario | jobs | core jobs/s (2 threads) | collect + Parquet jobs/s | service jobs/s | service / core | worker ms per job |"
     );
     println!("| --- | --- | --- | --- | --- | --- | --- |");
+    // QUADSIM_BENCH_ONLY=1s or 50s runs one of the two (to profile it alone).
+    let only = std::env::var("QUADSIM_BENCH_ONLY").ok();
     for (label, duration_s, jobs) in [("1 s", 1.0, 3000), ("50 s", 50.0, 200)] {
+        if only
+            .as_deref()
+            .is_some_and(|o| o.replace(' ', "") != label.replace(' ', ""))
+        {
+            continue;
+        }
         let scenario = with_duration(REPORT_4, duration_s);
         let (core, _) = core_jobs_per_s(&scenario, jobs);
         let collect = collect_encode_jobs_per_s(&scenario, jobs);
@@ -469,7 +477,7 @@ fn plots() {
     let text = include_str!("../scenarios/report-5-apf-hierarchical.json");
     let (file, sc) = parse(text.as_bytes(), &ResourceLimits::default()).expect("valid");
     let r = run_collect(&file, &sc, |_| ControlFlow::Continue(()));
-    let parquet = write_parquet(&r.meta, &r.summary, &r.trajectory).expect("parquet");
+    let parquet = write_parquet(&r.meta, &r.summary, r.trajectory.clone()).expect("parquet");
     let mut decode = Vec::new();
     let mut all = Vec::new();
     let mut page = Vec::new();
@@ -535,9 +543,19 @@ fn encode() {
     let mut pq_times = Vec::new();
     let mut parquet = Vec::new();
     for _ in 0..REPS {
+        let trajectory = r.trajectory.clone();
         let t = Instant::now();
-        parquet = write_parquet(&r.meta, &r.summary, &r.trajectory).expect("parquet");
+        parquet = write_parquet(&r.meta, &r.summary, trajectory).expect("parquet");
         pq_times.push(t.elapsed());
+    }
+    let (mut fnv_times, mut etag_times) = (Vec::new(), Vec::new());
+    for _ in 0..REPS {
+        let t = Instant::now();
+        std::hint::black_box(quadsim::runner::fnv1a64(&parquet));
+        fnv_times.push(t.elapsed());
+        let t = Instant::now();
+        std::hint::black_box(quadsim::runner::etag_hash(&parquet));
+        etag_times.push(t.elapsed());
     }
     let mut json_times = Vec::new();
     let mut json = Vec::new();
@@ -556,6 +574,11 @@ fn encode() {
         "one thread: core run to a no-op observer {:.2} ms, run collecting every sample {:.2} ms",
         ms(median(run_times.clone())),
         ms(median(collect_times.clone()))
+    );
+    println!(
+        "ETag of the Parquet: FNV-1a byte by byte {:.3} ms, etag_hash {:.3} ms",
+        ms(median(fnv_times)),
+        ms(median(etag_times))
     );
     println!("| format | bytes | encode ms |");
     println!("| --- | --- | --- |");
@@ -580,11 +603,13 @@ fn main() {
     let want = |p: &str| parts.is_empty() || parts.iter().any(|a| a == p);
     let server_rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
+        .thread_name("server-rt")
         .enable_all()
         .build()
         .expect("runtime");
     let client_rt = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
+        .thread_name("client-rt")
         .enable_all()
         .build()
         .expect("runtime");

@@ -180,7 +180,7 @@ pub fn write_result(path: &Path, result: &RunResult) -> Result<(), CliError> {
             &result.trajectory,
         ))
         .map_err(|e| CliError::Failed(e.to_string()))?,
-        Format::Parquet => write_parquet(&result.meta, &result.summary, &result.trajectory)
+        Format::Parquet => write_parquet(&result.meta, &result.summary, result.trajectory.clone())
             .map_err(|e| CliError::Failed(e.to_string()))?,
     };
     std::fs::write(path, bytes).map_err(|e| CliError::Failed(format!("{}: {e}", path.display())))

@@ -38,11 +38,13 @@ fn field(name: &str, unit: &str, description: &str, nullable: bool) -> Field {
     ]))
 }
 
-/// Encodes a result as Parquet bytes.
+/// Encodes a result as Parquet bytes. Takes the trajectory by value: its columns become
+/// the Arrow arrays without a copy (copying the 2 MB of a 50 s run into fresh pages cost
+/// more than the copy itself suggests).
 pub fn write_parquet(
     meta: &ResultMeta,
     summary: &RunSummary,
-    t: &Trajectory,
+    t: Trajectory,
 ) -> Result<Vec<u8>, ParquetError> {
     let mut fields: Vec<Field> = COLUMNS
         .iter()
@@ -73,10 +75,10 @@ pub fn write_parquet(
     );
     let mut arrays: Vec<ArrayRef> = t
         .columns
-        .iter()
-        .map(|c| Arc::new(Float64Array::from(c.clone())) as ArrayRef)
+        .into_iter()
+        .map(|c| Arc::new(Float64Array::from(c)) as ArrayRef)
         .collect();
-    arrays.push(Arc::new(Float64Array::from(t.clearance.clone())));
+    arrays.push(Arc::new(Float64Array::from(t.clearance)));
     let batch = RecordBatch::try_new(Arc::clone(&schema), arrays)?;
     // Simulated floats barely repeat: dictionaries cost time and then fall back, and
     // snappy finds little in raw IEEE bytes. BYTE_STREAM_SPLIT groups each byte position

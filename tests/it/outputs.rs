@@ -17,7 +17,7 @@ fn report_run(name: &str) -> quadsim::runner::RunResult {
 #[test]
 fn parquet_round_trips_columns_units_and_provenance() {
     let r = report_run("report-5-apf-hierarchical.json");
-    let bytes = write_parquet(&r.meta, &r.summary, &r.trajectory).unwrap();
+    let bytes = write_parquet(&r.meta, &r.summary, r.trajectory.clone()).unwrap();
     assert_eq!(&bytes[..4], b"PAR1");
     let (columns, kv) = read_parquet_columns(bytes.clone()).unwrap();
     assert_eq!(columns.len(), COLUMNS.len() + 1);
