@@ -388,7 +388,7 @@ async fn run_job(
         Ok(JobEnd::Done(c, steps)) => {
             shared.metrics.job_finished(&c.outcome, wall, steps);
             tracing::info!(outcome = %c.outcome, wall_s = wall, steps, "job succeeded");
-            store.complete(&id, &lease, &c).await
+            store.complete(&id, &lease, *c).await
         }
         Ok(JobEnd::Stopped(StopReason::Draining)) => {
             tracing::info!("job released for the next start");

@@ -394,12 +394,7 @@ impl Store {
         dispatch!(self, s => s.heartbeat(id, lease, progress).await)
     }
     /// Fenced completion; false if the lease was lost.
-    pub async fn complete(
-        &self,
-        id: &str,
-        lease: &str,
-        c: &Completion,
-    ) -> Result<bool, StoreError> {
+    pub async fn complete(&self, id: &str, lease: &str, c: Completion) -> Result<bool, StoreError> {
         dispatch!(self, s => s.complete(id, lease, c).await)
     }
     /// Fenced terminal failure or cancellation.

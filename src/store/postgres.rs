@@ -371,7 +371,7 @@ impl PgStore {
         &self,
         id: &str,
         lease: &str,
-        c: &Completion,
+        c: Completion,
     ) -> Result<bool, StoreError> {
         let mut tx = self.pool.begin().await?;
         let done = sqlx::query(
@@ -395,7 +395,7 @@ impl PgStore {
              ON CONFLICT (job_id) DO UPDATE SET parquet = excluded.parquet, etag = excluded.etag",
         )
         .bind(id)
-        .bind(&c.parquet)
+        .bind(c.parquet)
         .bind(&c.etag)
         .execute(&mut *tx)
         .await?;

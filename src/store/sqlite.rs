@@ -386,7 +386,7 @@ impl SqliteStore {
         &self,
         id: &str,
         lease: &str,
-        c: &Completion,
+        c: Completion,
     ) -> Result<bool, StoreError> {
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let done = sqlx::query(
@@ -407,7 +407,7 @@ impl SqliteStore {
         }
         sqlx::query("INSERT OR REPLACE INTO results (job_id, parquet, etag) VALUES (?, ?, ?)")
             .bind(id)
-            .bind(&c.parquet)
+            .bind(c.parquet)
             .bind(&c.etag)
             .execute(&mut *tx)
             .await?;

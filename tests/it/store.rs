@@ -115,7 +115,7 @@ async fn an_expired_lease_is_requeued_and_its_stale_holder_fenced(backend: Backe
     // The stale holder can neither heartbeat, complete, fail nor release.
     assert_eq!(s.heartbeat(&id, &first.lease, 0.9).await.unwrap(), None);
     assert!(
-        !s.complete(&id, &first.lease, &completion(b"stale"))
+        !s.complete(&id, &first.lease, completion(b"stale"))
             .await
             .unwrap()
     );
@@ -126,7 +126,7 @@ async fn an_expired_lease_is_requeued_and_its_stale_holder_fenced(backend: Backe
     );
     assert!(!s.release(&id, &first.lease).await.unwrap());
     assert!(
-        s.complete(&id, &second.lease, &completion(b"fresh"))
+        s.complete(&id, &second.lease, completion(b"fresh"))
             .await
             .unwrap()
     );
@@ -207,11 +207,7 @@ async fn cancel_release_and_delete(backend: Backend) {
     let j = s.get(&r).await.unwrap().unwrap();
     assert_eq!((j.state, j.attempts), (JobState::Queued, 0));
     let c = s.claim("w").await.unwrap().unwrap();
-    assert!(
-        s.complete(&r, &c.lease, &completion(b"PAR1"))
-            .await
-            .unwrap()
-    );
+    assert!(s.complete(&r, &c.lease, completion(b"PAR1")).await.unwrap());
     assert!(s.result(&r).await.unwrap().is_some());
     assert!(s.delete(&r).await.unwrap());
     assert!(s.get(&r).await.unwrap().is_none());
@@ -320,11 +316,7 @@ async fn retention_purges_finished_jobs_only(backend: Backend) {
     let (done, waiting) = (new_id(), new_id());
     s.insert(&[run_job(&done, "done")], None).await.unwrap();
     let c = s.claim("w").await.unwrap().unwrap();
-    assert!(
-        s.complete(&done, &c.lease, &completion(b"x"))
-            .await
-            .unwrap()
-    );
+    assert!(s.complete(&done, &c.lease, completion(b"x")).await.unwrap());
     s.insert(&[run_job(&waiting, "waiting")], None)
         .await
         .unwrap();
