@@ -159,6 +159,63 @@ async fn service_jobs_per_s(
     jobs as f64 / t0.elapsed().as_secs_f64()
 }
 
+/// Jobs per second through `POST /v1/batches`: `jobs` runs of `scenario` as batches of
+/// 1 000 (a gain sweep over `controller.kp`, every job distinct), one client per batch
+/// long-polling `GET /v1/batches/{id}?wait=30` as a gain-study script does.
+async fn batch_jobs_per_s(
+    client: &reqwest::Client,
+    base: &str,
+    scenario: &Value,
+    jobs: usize,
+) -> f64 {
+    const PER_BATCH: usize = 1000;
+    let t0 = Instant::now();
+    let mut tasks = Vec::new();
+    for b in 0..jobs.div_ceil(PER_BATCH) {
+        let n = PER_BATCH.min(jobs - b * PER_BATCH);
+        let kp: Vec<Value> = (0..n)
+            .map(|i| {
+                let k = 100.0 + (b * PER_BATCH + i) as f64 * 1e-3;
+                serde_json::json!([k, k, k])
+            })
+            .collect();
+        let body = serde_json::json!({
+            "name": format!("bench-sweep-{b}"),
+            "base": scenario,
+            "sweep": { "controller.kp": kp },
+        });
+        let (client, base) = (client.clone(), base.to_string());
+        tasks.push(tokio::spawn(async move {
+            let r = client
+                .post(format!("{base}/v1/batches"))
+                .header("content-type", "application/json")
+                .body(serde_json::to_vec(&body).expect("json"))
+                .send()
+                .await
+                .expect("submit");
+            assert_eq!(r.status().as_u16(), 202, "batch submit status");
+            let id = body_json(r).await["id"].as_str().expect("id").to_string();
+            loop {
+                let r = client
+                    .get(format!("{base}/v1/batches/{id}?wait=30"))
+                    .send()
+                    .await
+                    .expect("get");
+                let v = body_json(r).await;
+                match v["state"].as_str() {
+                    Some("succeeded") => break,
+                    Some("queued" | "running") => {}
+                    other => panic!("batch {id} ended {other:?}"),
+                }
+            }
+        }));
+    }
+    for t in tasks {
+        t.await.expect("task");
+    }
+    jobs as f64 / t0.elapsed().as_secs_f64()
+}
+
 async fn body_json(r: reqwest::Response) -> Value {
     serde_json::from_slice(&r.bytes().await.expect("body")).expect("JSON body")
 }
@@ -181,9 +238,13 @@ fn throughput(server_rt: &tokio::runtime::Runtime, client_rt: &tokio::runtime::R
         "| scenario | jobs | core jobs/s (2 threads) | collect + Parquet jobs/s | service jobs/s | service / core | worker ms per job |"
     );
     println!("| --- | --- | --- | --- | --- | --- | --- |");
-    // QUADSIM_BENCH_ONLY=1s or 50s runs one of the two (to profile it alone).
+    // QUADSIM_BENCH_ONLY=1s, "1s,batches" or 50s runs one row (to profile it alone).
     let only = std::env::var("QUADSIM_BENCH_ONLY").ok();
-    for (label, duration_s, jobs) in [("1 s", 1.0, 3000), ("50 s", 50.0, 200)] {
+    for (label, duration_s, jobs, batched) in [
+        ("1 s", 1.0, 3000, false),
+        ("1 s, batches", 1.0, 3000, true),
+        ("50 s", 50.0, 200, false),
+    ] {
         if only
             .as_deref()
             .is_some_and(|o| o.replace(' ', "") != label.replace(' ', ""))
@@ -199,7 +260,11 @@ fn throughput(server_rt: &tokio::runtime::Runtime, client_rt: &tokio::runtime::R
             .expect("server");
         let base = format!("http://{}", running.addr);
         let client = reqwest::Client::new();
-        let service = client_rt.block_on(service_jobs_per_s(&client, &base, &scenario, jobs));
+        let service = if batched {
+            client_rt.block_on(batch_jobs_per_s(&client, &base, &scenario, jobs))
+        } else {
+            client_rt.block_on(service_jobs_per_s(&client, &base, &scenario, jobs))
+        };
         let metrics = client_rt.block_on(async {
             let r = client
                 .get(format!("{base}/metrics"))

@@ -264,6 +264,9 @@ pub(super) fn parent_view(p: &JobRecord, children: &[JobRecord]) -> Value {
 }
 
 /// Waits until `id` is terminal or `timeout` passes; returns the latest record.
+/// The shortest interval between two looks at a waited-for group (see `wait_terminal`).
+const GROUP_RECHECK: Duration = Duration::from_millis(20);
+
 pub(super) async fn wait_terminal(
     state: &AppState,
     id: &str,
@@ -274,13 +277,23 @@ pub(super) async fn wait_terminal(
         // Subscribe before reading: a finish between the read and the wait is still seen.
         let mut finished = state.shared.finished.subscribe();
         let job = state.shared.store.get(id).await?;
+        let group = job.as_ref().is_some_and(|j| j.kind != JobKind::Run);
         let done = match &job {
             None => true,
             Some(j) if j.kind == JobKind::Run => j.state.is_terminal(),
-            Some(j) => derived_state(&state.shared.store.children(&j.id).await?).is_terminal(),
+            // A group is terminal when none of its children is queued or running (as
+            // `derived_state` has it): counted, not read, since this runs on every
+            // child's end.
+            Some(j) => state.shared.store.unfinished_children(&j.id).await? == 0,
         };
         if done || tokio::time::Instant::now() >= deadline {
             return Ok(job);
+        }
+        if group {
+            // Children of a batch end hundreds a second: look again at most every
+            // 20 ms, so a waiter costs O(checks), not one count per child.
+            tokio::time::sleep_until(deadline.min(tokio::time::Instant::now() + GROUP_RECHECK))
+                .await;
         }
         // Wait for news of this job (or, if we fell behind, any news), and read again at
         // least every second: a missed cross-process notification costs a second at most.

@@ -368,6 +368,11 @@ impl Store {
     pub async fn children(&self, parent_id: &str) -> Result<Vec<JobRecord>, StoreError> {
         dispatch!(self, s => s.children(parent_id).await)
     }
+    /// How many children of a parent are queued or running (0: the group is terminal).
+    /// A count, not the rows: a batch's waiters ask it on every child's end.
+    pub async fn unfinished_children(&self, parent_id: &str) -> Result<i64, StoreError> {
+        dispatch!(self, s => s.unfinished_children(parent_id).await)
+    }
     /// Newest first.
     pub async fn list(&self, q: &ListQuery) -> Result<Vec<JobRecord>, StoreError> {
         dispatch!(self, s => s.list(q).await)

@@ -293,6 +293,16 @@ impl SqliteStore {
         rows.iter().map(record).collect()
     }
 
+    pub(super) async fn unfinished_children(&self, parent_id: &str) -> Result<i64, StoreError> {
+        let n: i64 = sqlx::query_scalar(
+            "SELECT count(*) FROM jobs WHERE parent_id = ? AND state IN ('queued', 'running')",
+        )
+        .bind(parent_id)
+        .fetch_one(&self.pool)
+        .await?;
+        Ok(n)
+    }
+
     pub(super) async fn list(&self, q: &ListQuery) -> Result<Vec<JobRecord>, StoreError> {
         let (before_t, before_id) = q.before.clone().unwrap_or((i64::MAX, String::new()));
         let rows = sqlx::query(concat!(

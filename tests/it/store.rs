@@ -326,6 +326,60 @@ async fn retention_purges_finished_jobs_only(backend: Backend) {
     assert!(s.get(&waiting).await.unwrap().is_some());
 }
 
+async fn a_group_counts_its_unfinished_children(backend: Backend) {
+    let s = store(backend, "conf-group").await;
+    let parent = new_id();
+    let mut rows = vec![NewJob {
+        kind: JobKind::Batch,
+        ..run_job(&parent, "sweep")
+    }];
+    let kids: Vec<String> = (0..3).map(|_| new_id()).collect();
+    for (i, k) in kids.iter().enumerate() {
+        rows.push(NewJob {
+            parent_id: Some(parent.clone()),
+            position: i as i64,
+            ..run_job(k, &format!("kid{i}"))
+        });
+    }
+    s.insert(&rows, None).await.unwrap();
+    // Another group's and a lone job's states do not count.
+    s.insert(&[run_job(&new_id(), "lone")], None).await.unwrap();
+    assert_eq!(s.unfinished_children(&parent).await.unwrap(), 3);
+    let c = s.claim("w").await.unwrap().unwrap();
+    assert_eq!(c.job.id, kids[0]);
+    assert_eq!(
+        s.unfinished_children(&parent).await.unwrap(),
+        3,
+        "running counts"
+    );
+    assert!(
+        s.complete(&kids[0], &c.lease, completion(b"PAR1"))
+            .await
+            .unwrap()
+    );
+    assert_eq!(s.unfinished_children(&parent).await.unwrap(), 2);
+    let c = s.claim("w").await.unwrap().unwrap();
+    assert!(
+        s.finish(&kids[1], &c.lease, JobState::Failed, None)
+            .await
+            .unwrap()
+    );
+    assert_eq!(s.unfinished_children(&parent).await.unwrap(), 1);
+    s.request_cancel(std::slice::from_ref(&kids[2]))
+        .await
+        .unwrap();
+    assert_eq!(
+        s.unfinished_children(&parent).await.unwrap(),
+        0,
+        "all ended"
+    );
+    assert_eq!(
+        s.unfinished_children(&new_id()).await.unwrap(),
+        0,
+        "no such group"
+    );
+}
+
 on_both_stores!(
     concurrent_claimers_take_each_job_exactly_once,
     an_expired_lease_is_requeued_and_its_stale_holder_fenced,
@@ -334,4 +388,5 @@ on_both_stores!(
     idempotent_inserts_replay_refuse_and_race_to_one_job,
     pages_are_stable_while_jobs_arrive,
     retention_purges_finished_jobs_only,
+    a_group_counts_its_unfinished_children,
 );
