@@ -657,6 +657,28 @@ fn encode() {
         json.len(),
         ms(median(json_times))
     );
+    // The same for the 1 s run (101 rows): what a short job pays per file.
+    let short = serde_json::to_vec(&with_duration(REPORT_4, 1.0)).expect("json");
+    let (file, sc) = parse(&short, &ResourceLimits::default()).expect("valid");
+    let r = run_collect(&file, &sc, |_| ControlFlow::Continue(()));
+    let (mut run_times, mut pq_times) = (Vec::new(), Vec::new());
+    for _ in 0..300 {
+        let t = Instant::now();
+        let mut noop = |_: &Sample| ControlFlow::Continue(());
+        std::hint::black_box(run(&sc, &mut noop));
+        run_times.push(t.elapsed());
+        let trajectory = r.trajectory.clone();
+        let t = Instant::now();
+        parquet = write_parquet(&r.meta, &r.summary, trajectory).expect("parquet");
+        pq_times.push(t.elapsed());
+    }
+    println!(
+        "1 s run ({} rows): core run {:.3} ms, Parquet {} bytes in {:.3} ms (median of 300)",
+        r.trajectory.len(),
+        ms(median(run_times)),
+        parquet.len(),
+        ms(median(pq_times))
+    );
 }
 
 fn main() {
