@@ -1,8 +1,7 @@
 //! The embedded store: one SQLite file in the data directory (WAL, `synchronous = NORMAL`:
 //! a committed transaction survives a process kill; only a power loss can drop the last
-//! few). One process owns the file, so claims need no row locks: every write goes through
-//! one connection (readers have four of their own) and an `UPDATE … WHERE id = (SELECT …)
-//! RETURNING` is atomic. Parquet results are BLOBs
+//! few). One process owns the file, so claims need no row locks: SQLite serialises writers
+//! and an `UPDATE … WHERE id = (SELECT …) RETURNING` is atomic. Parquet results are BLOBs
 //! in the same file, so a job and its result are never out of step. An exclusive lock on
 //! `quadsim.lock` makes "one process owns the file" true rather than assumed: a second
 //! process on the same directory is refused at start (use PostgreSQL to share a queue).
@@ -80,14 +79,7 @@ macro_rules! columns {
 /// The embedded SQLite store.
 #[derive(Clone, Debug)]
 pub struct SqliteStore {
-    /// Readers: WAL lets them proceed beside the writer.
     pool: SqlitePool,
-    /// The one connection that writes. SQLite has one write lock per database; with
-    /// writes spread over several connections, a writer that finds it taken sleeps in
-    /// SQLite's busy handler (1, 2, 5, 10 … ms) and its worker idles. Queued on this
-    /// pool instead, writers wait their turn asynchronously and start the moment the
-    /// previous write commits (measured in BENCHMARKS.md: 1 s jobs as batches 698 -> 829 jobs/s).
-    writer: SqlitePool,
     options: StoreOptions,
     /// Held open for the store's life: the lock is released when the last clone drops.
     _lock: std::sync::Arc<std::fs::File>,
@@ -182,17 +174,18 @@ impl SqliteStore {
             // machine's disk and held up the submission that triggered it (BENCHMARKS.md).
             // The checkpointer below does them in the background instead.
             .pragma("wal_autocheckpoint", "0");
-        let writer = SqlitePoolOptions::new()
-            .max_connections(1)
+        // Four connections: WAL lets readers proceed beside the one writer.
+        let pool = SqlitePoolOptions::new()
+            .max_connections(4)
             .connect_with(connect.clone())
             .await?;
-        sqlx::raw_sql(SCHEMA).execute(&writer).await?;
+        sqlx::raw_sql(SCHEMA).execute(&pool).await?;
         let version: i64 = sqlx::query_scalar("PRAGMA user_version")
-            .fetch_one(&writer)
+            .fetch_one(&pool)
             .await?;
         for (v, sql) in MIGRATIONS {
             if *v > version {
-                let mut tx = writer.begin_with("BEGIN IMMEDIATE").await?;
+                let mut tx = pool.begin_with("BEGIN IMMEDIATE").await?;
                 sqlx::raw_sql(*sql).execute(&mut *tx).await?;
                 // PRAGMA takes no bind parameters; the versions are this file's constants.
                 let set: &'static str = match v {
@@ -203,16 +196,10 @@ impl SqliteStore {
                 tx.commit().await?;
             }
         }
-        // Four readers, opened after the schema exists.
-        let pool = SqlitePoolOptions::new()
-            .max_connections(4)
-            .connect_with(connect.clone())
-            .await?;
         let lock = std::sync::Arc::new(lock);
         spawn_checkpointer(connect, std::sync::Arc::downgrade(&lock));
         Ok(SqliteStore {
             pool,
-            writer,
             options,
             _lock: lock,
         })
@@ -237,7 +224,7 @@ impl SqliteStore {
         };
         // BEGIN IMMEDIATE takes the write lock first, so the key check and the insert are
         // one atomic step and a lock upgrade can never fail with SQLITE_BUSY.
-        let mut tx = self.writer.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         if let Some(idem) = idem {
             let existing = sqlx::query(
                 "SELECT id, request_fingerprint FROM jobs WHERE coalesce(owner, '') = coalesce(?, '') AND idempotency_key = ?",
@@ -375,7 +362,7 @@ impl SqliteStore {
         .bind(worker)
         .bind(now_ms().saturating_add(self.lease_ms()))
         .bind(now_ms())
-        .fetch_optional(&self.writer)
+        .fetch_optional(&self.pool)
         .await?;
         Ok(match row {
             Some(r) => Some(Claimed {
@@ -397,7 +384,7 @@ impl SqliteStore {
             .bind(now_ms().saturating_add(self.lease_ms()))
             .bind(id)
             .bind(lease)
-            .fetch_optional(&self.writer)
+            .fetch_optional(&self.pool)
             .await?;
         Ok(match row {
             Some(r) => Some(r.try_get::<i64, _>("cancel_requested")? != 0),
@@ -411,7 +398,7 @@ impl SqliteStore {
         lease: &str,
         c: Completion,
     ) -> Result<bool, StoreError> {
-        let mut tx = self.writer.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let done = sqlx::query(
             "UPDATE jobs SET state = 'succeeded', progress = 1, finished_at = ?, outcome = ?, summary = ?, lease = NULL, lease_expires_at = NULL \
              WHERE id = ? AND lease = ? AND state = 'running'",
@@ -454,7 +441,7 @@ impl SqliteStore {
         .bind(error.map(Value::to_string))
         .bind(id)
         .bind(lease)
-        .execute(&self.writer)
+        .execute(&self.pool)
         .await?
         .rows_affected();
         Ok(n > 0)
@@ -468,14 +455,14 @@ impl SqliteStore {
         )
         .bind(id)
         .bind(lease)
-        .execute(&self.writer)
+        .execute(&self.pool)
         .await?
         .rows_affected();
         Ok(n > 0)
     }
 
     pub(super) async fn request_cancel(&self, ids: &[String]) -> Result<u64, StoreError> {
-        let mut tx = self.writer.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let now = now_ms();
         let mut touched = 0;
         for id in ids {
@@ -500,7 +487,7 @@ impl SqliteStore {
     pub(super) async fn delete(&self, id: &str) -> Result<bool, StoreError> {
         let n = sqlx::query("DELETE FROM jobs WHERE id = ?")
             .bind(id)
-            .execute(&self.writer)
+            .execute(&self.pool)
             .await?
             .rows_affected();
         Ok(n > 0)
@@ -521,7 +508,7 @@ impl SqliteStore {
         // One process owns the file, so every `running` row at start-up is an orphan of a
         // process that died. Runs are deterministic: the re-run gives the same result.
         let n = sqlx::query("UPDATE jobs SET state = 'queued', lease = NULL, lease_owner = NULL, lease_expires_at = NULL, progress = 0 WHERE state = 'running'")
-            .execute(&self.writer)
+            .execute(&self.pool)
             .await?
             .rows_affected();
         Ok(n)
@@ -530,7 +517,7 @@ impl SqliteStore {
     pub(super) async fn reap_expired(&self) -> Result<Reaped, StoreError> {
         // Within one process this only matters for a worker task that hung; the same rules
         // as PostgreSQL keep the two backends' state machines identical.
-        let mut tx = self.writer.begin_with("BEGIN IMMEDIATE").await?;
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let now = now_ms();
         let rows = sqlx::query(
             "SELECT id, lease, lease_owner, attempts, errors FROM jobs \
@@ -594,7 +581,7 @@ impl SqliteStore {
         .bind(cutoff_ms)
         .bind(cutoff_ms)
         .bind(cutoff_ms)
-        .execute(&self.writer)
+        .execute(&self.pool)
         .await?
         .rows_affected();
         Ok(n)
