@@ -137,19 +137,7 @@ async fn service_jobs_per_s(
                 ids.push(v["id"].as_str().expect("id").to_string());
             }
             for id in ids {
-                loop {
-                    let r = client
-                        .get(format!("{base}/v1/jobs/{id}?wait=30"))
-                        .send()
-                        .await
-                        .expect("get");
-                    let v = body_json(r).await;
-                    match v["state"].as_str() {
-                        Some("succeeded") => break,
-                        Some("queued" | "running") => {}
-                        other => panic!("job {id} ended {other:?}"),
-                    }
-                }
+                wait_succeeded(&client, &format!("{base}/v1/jobs/{id}")).await;
             }
         }));
     }
@@ -195,25 +183,30 @@ async fn batch_jobs_per_s(
                 .expect("submit");
             assert_eq!(r.status().as_u16(), 202, "batch submit status");
             let id = body_json(r).await["id"].as_str().expect("id").to_string();
-            loop {
-                let r = client
-                    .get(format!("{base}/v1/batches/{id}?wait=30"))
-                    .send()
-                    .await
-                    .expect("get");
-                let v = body_json(r).await;
-                match v["state"].as_str() {
-                    Some("succeeded") => break,
-                    Some("queued" | "running") => {}
-                    other => panic!("batch {id} ended {other:?}"),
-                }
-            }
+            wait_succeeded(&client, &format!("{base}/v1/batches/{id}")).await;
         }));
     }
     for t in tasks {
         t.await.expect("task");
     }
     jobs as f64 / t0.elapsed().as_secs_f64()
+}
+
+/// Long-polls `url?wait=30` until its state is `succeeded` (panics on any other end).
+async fn wait_succeeded(client: &reqwest::Client, url: &str) {
+    loop {
+        let r = client
+            .get(format!("{url}?wait=30"))
+            .send()
+            .await
+            .expect("get");
+        let v = body_json(r).await;
+        match v["state"].as_str() {
+            Some("succeeded") => return,
+            Some("queued" | "running") => {}
+            other => panic!("{url} ended {other:?}"),
+        }
+    }
 }
 
 async fn body_json(r: reqwest::Response) -> Value {
