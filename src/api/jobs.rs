@@ -364,7 +364,14 @@ pub(super) async fn submitted(
     };
     let record = record.ok_or_else(|| ApiError::not_found("job"))?;
     let body = view(state, &record).await?;
-    if !finished {
+    // Without `Prefer: wait` the answer is 202 whatever the state; a short job may have
+    // ended before it was read back (or a replay finds it ended), and then there is
+    // nothing to retry after.
+    let ended = body["state"]
+        .as_str()
+        .and_then(JobState::parse)
+        .is_some_and(JobState::is_terminal);
+    if !ended {
         extra.push(("retry-after", "1".to_string()));
     }
     Ok(with_headers(

@@ -27,11 +27,13 @@ async fn a_job_runs_and_its_result_comes_as_json_or_parquet(backend: Backend) {
     assert_eq!(r.status, 202);
     let location = r.header("location").unwrap().to_string();
     assert!(location.starts_with("/v1/jobs/"));
-    assert_eq!(r.header("retry-after"), Some("1"));
-    assert!(matches!(
-        r.json()["state"].as_str(),
-        Some("queued" | "running")
-    ));
+    // A 1 s job may end before the answer is built (found in CI): then it says so, and
+    // has no Retry-After.
+    match r.json()["state"].as_str() {
+        Some("queued" | "running") => assert_eq!(r.header("retry-after"), Some("1")),
+        Some("succeeded") => assert_eq!(r.header("retry-after"), None),
+        other => panic!("a new job in state {other:?}"),
+    }
     let job = app.wait(&location).await;
     assert_eq!(job["state"], "succeeded");
     assert_eq!(job["outcome"], "completed");
