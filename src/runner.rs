@@ -35,7 +35,7 @@ pub fn fnv1a64(bytes: &[u8]) -> u64 {
 
 /// A 64-bit hash of a result's bytes for its ETag, eight bytes at a time (FNV-1a's
 /// byte-at-a-time loop took 1.1 ms of the worker's time for a 1 MB result; this takes
-/// 0.1 ms). Not stable across versions and not cryptographic: it only has to change when
+/// 0.17 ms, BENCHMARKS.md). Not stable across versions and not cryptographic: it only has to change when
 /// the bytes do, and a job's result bytes never change.
 pub fn etag_hash(bytes: &[u8]) -> u64 {
     // Multiply-rotate mixing per word (as in rustc's FxHash), then a murmur3 finaliser so

@@ -263,10 +263,10 @@ pub(super) fn parent_view(p: &JobRecord, children: &[JobRecord]) -> Value {
     })
 }
 
-/// Waits until `id` is terminal or `timeout` passes; returns the latest record.
 /// The shortest interval between two looks at a waited-for group (see `wait_terminal`).
 const GROUP_RECHECK: Duration = Duration::from_millis(20);
 
+/// Waits until `id` is terminal or `timeout` passes; returns the latest record.
 pub(super) async fn wait_terminal(
     state: &AppState,
     id: &str,

@@ -39,8 +39,7 @@ fn field(name: &str, unit: &str, description: &str, nullable: bool) -> Field {
 }
 
 /// Encodes a result as Parquet bytes. Takes the trajectory by value: its columns become
-/// the Arrow arrays without a copy (copying the 2 MB of a 50 s run into fresh pages cost
-/// more than the copy itself suggests).
+/// the Arrow arrays without a copy (2 MB for a 50 s run at 100 Hz).
 pub fn write_parquet(
     meta: &ResultMeta,
     summary: &RunSummary,
