@@ -181,6 +181,13 @@ pub enum Inserted {
     Replayed(String),
     /// The key was used before with another request.
     KeyReused,
+    /// Nothing was written: the queue already holds `depth` runs and these would take it
+    /// past the limit. Counted and inserted in one transaction, so the limit is exact
+    /// under concurrent submissions.
+    QueueFull {
+        /// Runs waiting when the insert was refused.
+        depth: i64,
+    },
 }
 
 /// Filter and page of a listing.
@@ -212,6 +219,118 @@ pub enum StoreError {
         "data directory {0} is in use by another quadsim process (the embedded store has one owner; share a queue through PostgreSQL with --database-url)"
     )]
     Locked(String),
+}
+
+/// What a store failure means for whoever asked: a passing outage, a full disk, or
+/// something that retrying will not mend.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Fault {
+    /// The database is unreachable or busy: retrying later may succeed (503).
+    Unavailable,
+    /// The disk (or the database's quota) is full: writes fail until space is freed (507).
+    Full,
+    /// A bug, a corrupt row or a refused value: retrying gives the same answer (500).
+    Permanent,
+}
+
+impl StoreError {
+    /// Classifies the failure by the driver's error and, for database errors, by SQLite's
+    /// primary result code or PostgreSQL's SQLSTATE.
+    pub fn fault(&self) -> Fault {
+        let StoreError::Database(e) = self else {
+            // Stored JSON that does not parse is a corrupt row; a locked directory is a
+            // start-up refusal.
+            return Fault::Permanent;
+        };
+        match e {
+            sqlx::Error::Io(io) if io.raw_os_error() == Some(28) => Fault::Full,
+            sqlx::Error::Io(_)
+            | sqlx::Error::PoolTimedOut
+            | sqlx::Error::PoolClosed
+            | sqlx::Error::WorkerCrashed
+            | sqlx::Error::Tls(_)
+            | sqlx::Error::Protocol(_) => Fault::Unavailable,
+            sqlx::Error::Database(db) => database_fault(
+                db.code().as_deref().unwrap_or(""),
+                db.try_downcast_ref::<sqlx::postgres::PgDatabaseError>()
+                    .is_some(),
+            ),
+            _ => Fault::Permanent,
+        }
+    }
+}
+
+/// SQLite reports its (extended) result code as a number, PostgreSQL its SQLSTATE (five
+/// characters, often all digits too: which database spoke decides how to read it).
+fn database_fault(code: &str, postgres: bool) -> Fault {
+    if !postgres {
+        // SQLite: the primary code is the low byte of an extended one.
+        return match code.parse::<i64>().unwrap_or(0) & 0xff {
+            13 => Fault::Full,                     // SQLITE_FULL
+            5 | 6 | 10 | 14 => Fault::Unavailable, // BUSY, LOCKED, IOERR, CANTOPEN
+            _ => Fault::Permanent,
+        };
+    }
+    match code {
+        // disk_full, out_of_memory, too_many_connections... class 53 is resources.
+        "53100" => Fault::Full,
+        c if c.starts_with("53") => Fault::Unavailable,
+        // Connection exceptions, operator intervention (shutdown, cannot connect now),
+        // serialization failures and deadlocks, lock not available: all pass.
+        c if c.starts_with("08") || c.starts_with("57P") || c.starts_with("40") => {
+            Fault::Unavailable
+        }
+        "55P03" => Fault::Unavailable,
+        _ => Fault::Permanent,
+    }
+}
+
+/// The store's condition as its callers have seen it: reachable or not, writable or full.
+/// Each change is logged once (WARN when it goes bad, INFO when it clears), never once per
+/// failed call; readiness reports it.
+#[derive(Debug, Default)]
+pub struct StoreHealth {
+    unreachable: std::sync::atomic::AtomicBool,
+    full: std::sync::atomic::AtomicBool,
+}
+
+impl StoreHealth {
+    fn record<T>(&self, r: &Result<T, StoreError>, wrote: bool) {
+        use std::sync::atomic::Ordering::SeqCst;
+        match r {
+            Ok(_) => {
+                if self.unreachable.swap(false, SeqCst) {
+                    tracing::info!("the job store answers again");
+                }
+                if wrote && self.full.swap(false, SeqCst) {
+                    tracing::info!("the job store accepts writes again");
+                }
+            }
+            Err(e) => match e.fault() {
+                Fault::Unavailable => {
+                    if !self.unreachable.swap(true, SeqCst) {
+                        tracing::warn!(error = %e, "the job store does not answer; requests get 503 until it does");
+                    }
+                }
+                Fault::Full => {
+                    if !self.full.swap(true, SeqCst) {
+                        tracing::warn!(error = %e, "the job store is full; writes get 507 until space is freed");
+                    }
+                }
+                Fault::Permanent => {}
+            },
+        }
+    }
+
+    /// False after a failed call until a call succeeds again.
+    pub fn reachable(&self) -> bool {
+        !self.unreachable.load(std::sync::atomic::Ordering::SeqCst)
+    }
+
+    /// False after a write failed for want of space until a write succeeds again.
+    pub fn writable(&self) -> bool {
+        !self.full.load(std::sync::atomic::Ordering::SeqCst)
+    }
 }
 
 /// A claimed job handed to a worker.
@@ -338,27 +457,48 @@ pub enum Store {
     Postgres(PgStore),
 }
 
+/// Calls the backend; every result also updates the store's [`StoreHealth`]. A failure of
+/// any call can mark the store full or unreachable; `write` marks the calls whose success
+/// proves that writes work again (a call that found nothing to change writes nothing, so
+/// its success proves nothing on a full disk).
 macro_rules! dispatch {
     ($self:ident, $s:ident => $e:expr) => {
-        match $self {
+        dispatch!($self, read, $s => $e)
+    };
+    ($self:ident, $rw:ident, $s:ident => $e:expr) => {{
+        let r = match $self {
             Store::Sqlite($s) => $e,
             Store::Postgres($s) => $e,
-        }
-    };
+        };
+        $self.health().record(&r, dispatch!(@write $rw));
+        r
+    }};
+    (@write read) => { false };
+    (@write write) => { true };
 }
 
 impl Store {
-    /// Reachable?
-    pub async fn ping(&self) -> Result<(), StoreError> {
-        dispatch!(self, s => s.ping().await)
+    /// What callers have seen of the store (reachable, writable).
+    pub fn health(&self) -> &StoreHealth {
+        match self {
+            Store::Sqlite(s) => &s.health,
+            Store::Postgres(s) => &s.health,
+        }
     }
-    /// Inserts a top job and its children in one transaction, honouring `idempotency`.
+    /// Reachable and writable? A one-row write, so a full disk is seen (a `SELECT 1`
+    /// answers on a full disk while every write fails).
+    pub async fn probe(&self) -> Result<(), StoreError> {
+        dispatch!(self, write, s => s.probe().await)
+    }
+    /// Inserts a top job and its children in one transaction, honouring `idempotency`,
+    /// unless the queue would then hold more than `max_queued` runs.
     pub async fn insert(
         &self,
         jobs: &[NewJob],
         idempotency: Option<&Idempotency>,
+        max_queued: i64,
     ) -> Result<Inserted, StoreError> {
-        dispatch!(self, s => s.insert(jobs, idempotency).await)
+        dispatch!(self, write, s => s.insert(jobs, idempotency, max_queued).await)
     }
     /// One job.
     pub async fn get(&self, id: &str) -> Result<Option<JobRecord>, StoreError> {
@@ -400,7 +540,7 @@ impl Store {
     }
     /// Fenced completion; false if the lease was lost.
     pub async fn complete(&self, id: &str, lease: &str, c: Completion) -> Result<bool, StoreError> {
-        dispatch!(self, s => s.complete(id, lease, c).await)
+        dispatch!(self, write, s => s.complete(id, lease, c).await)
     }
     /// Fenced terminal failure or cancellation.
     pub async fn finish(
@@ -410,7 +550,7 @@ impl Store {
         state: JobState,
         error: Option<&Value>,
     ) -> Result<bool, StoreError> {
-        dispatch!(self, s => s.finish(id, lease, state, error).await)
+        dispatch!(self, write, s => s.finish(id, lease, state, error).await)
     }
     /// Fenced release back to the queue (graceful shutdown), without an attempt penalty.
     pub async fn release(&self, id: &str, lease: &str) -> Result<bool, StoreError> {
@@ -448,5 +588,60 @@ impl Store {
     /// Deletes terminal top-level jobs finished before `cutoff_ms`; returns how many.
     pub async fn purge_finished_before(&self, cutoff_ms: i64) -> Result<u64, StoreError> {
         dispatch!(self, s => s.purge_finished_before(cutoff_ms).await)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn faults_follow_the_databases_codes() {
+        // SQLite: primary codes, and extended ones by their low byte.
+        assert_eq!(database_fault("13", false), Fault::Full); // SQLITE_FULL
+        assert_eq!(database_fault("5", false), Fault::Unavailable); // SQLITE_BUSY
+        assert_eq!(database_fault("517", false), Fault::Unavailable); // SQLITE_BUSY_SNAPSHOT
+        assert_eq!(database_fault("2067", false), Fault::Permanent); // SQLITE_CONSTRAINT_UNIQUE
+        assert_eq!(database_fault("11", false), Fault::Permanent); // SQLITE_CORRUPT
+        // PostgreSQL SQLSTATEs.
+        assert_eq!(database_fault("53100", true), Fault::Full); // disk_full
+        assert_eq!(database_fault("53300", true), Fault::Unavailable); // too_many_connections
+        assert_eq!(database_fault("08006", true), Fault::Unavailable); // connection_failure
+        assert_eq!(database_fault("57P01", true), Fault::Unavailable); // admin_shutdown
+        assert_eq!(database_fault("40001", true), Fault::Unavailable); // serialization_failure
+        // A NUL the database refuses is not a passing outage: retrying cannot help.
+        assert_eq!(database_fault("22021", true), Fault::Permanent);
+        assert_eq!(database_fault("23505", true), Fault::Permanent); // unique_violation
+        let io =
+            |code| StoreError::Database(sqlx::Error::Io(std::io::Error::from_raw_os_error(code)));
+        assert_eq!(io(28).fault(), Fault::Full); // ENOSPC
+        assert_eq!(io(111).fault(), Fault::Unavailable); // ECONNREFUSED
+        assert_eq!(
+            StoreError::Database(sqlx::Error::PoolTimedOut).fault(),
+            Fault::Unavailable
+        );
+        let corrupt = serde_json::from_str::<Value>("{").unwrap_err();
+        assert_eq!(StoreError::Json(corrupt).fault(), Fault::Permanent);
+    }
+
+    #[test]
+    fn health_changes_once_per_state_and_only_a_write_clears_full() {
+        let h = StoreHealth::default();
+        let full: Result<(), StoreError> = Err(StoreError::Database(sqlx::Error::Io(
+            std::io::Error::from_raw_os_error(28),
+        )));
+        h.record(&full, false);
+        assert!(!h.writable() && h.reachable());
+        h.record(&Ok(()), false);
+        assert!(!h.writable(), "a read that works says nothing of writes");
+        h.record(&Ok(()), true);
+        assert!(h.writable());
+        h.record(
+            &Err::<(), _>(StoreError::Database(sqlx::Error::PoolTimedOut)),
+            false,
+        );
+        assert!(!h.reachable());
+        h.record(&Ok(()), false);
+        assert!(h.reachable());
     }
 }

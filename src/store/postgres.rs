@@ -28,7 +28,7 @@ use sqlx::postgres::{PgConnectOptions, PgListener, PgPool, PgPoolOptions, PgRow}
 
 use super::{
     Claimed, Completion, Idempotency, Inserted, JobKind, JobRecord, JobState, ListQuery, NewJob,
-    Reaped, StoreError, StoreOptions,
+    Reaped, StoreError, StoreHealth, StoreOptions,
 };
 
 /// The channel new runnable jobs are announced on.
@@ -44,11 +44,16 @@ const DONE_NOTIFY: &str =
 /// locks ("qsim" in ASCII).
 const MIGRATION_LOCK: i64 = 0x7173_696d;
 
+/// The advisory lock that serialises enqueues, so the queue is counted and filled in one
+/// step and `--max-queued-jobs` is exact across replicas ("qsiq").
+const QUEUE_LOCK: i64 = 0x7173_6971;
+
 /// The embedded migrations, in order; each runs once, in one transaction with its record.
-const MIGRATIONS: &[(i64, &str, &str)] = &[(
-    1,
-    "jobs and results",
-    r#"
+const MIGRATIONS: &[(i64, &str, &str)] = &[
+    (
+        1,
+        "jobs and results",
+        r#"
 CREATE FUNCTION quadsim_now_ms() RETURNS bigint
     LANGUAGE sql VOLATILE AS $$ SELECT (extract(epoch FROM clock_timestamp()) * 1000)::bigint $$;
 CREATE TABLE jobs (
@@ -89,7 +94,13 @@ CREATE TABLE results (
     etag TEXT NOT NULL
 );
 "#,
-)];
+    ),
+    (
+        2,
+        "readiness probe row",
+        "CREATE TABLE quadsim_probe (id INT PRIMARY KEY, at BIGINT NOT NULL);",
+    ),
+];
 
 /// The columns of a [`JobRecord`] (a macro so queries stay `&'static str`).
 macro_rules! columns {
@@ -104,6 +115,7 @@ macro_rules! columns {
 pub struct PgStore {
     pool: PgPool,
     options: StoreOptions,
+    pub(super) health: std::sync::Arc<StoreHealth>,
 }
 
 fn record(row: &PgRow) -> Result<JobRecord, StoreError> {
@@ -155,11 +167,17 @@ impl PgStore {
         let connect = PgConnectOptions::from_str(url)?.application_name("quadsim");
         let pool = PgPoolOptions::new()
             .max_connections(u32::try_from(workers).unwrap_or(64).saturating_add(4))
-            .acquire_timeout(Duration::from_secs(10))
+            // During an outage a request fails within 2 s with 503 rather than holding its
+            // client for the driver's default (every request waited 10 s).
+            .acquire_timeout(Duration::from_secs(2))
             .connect_with(connect)
             .await?;
         migrate(&pool).await?;
-        Ok(PgStore { pool, options })
+        Ok(PgStore {
+            pool,
+            options,
+            health: std::sync::Arc::default(),
+        })
     }
 
     /// Versions applied, ascending (for tests and operators).
@@ -178,8 +196,10 @@ impl PgStore {
         Ok(l)
     }
 
-    pub(super) async fn ping(&self) -> Result<(), StoreError> {
-        sqlx::query("SELECT 1").execute(&self.pool).await?;
+    pub(super) async fn probe(&self) -> Result<(), StoreError> {
+        sqlx::query("INSERT INTO quadsim_probe (id, at) VALUES (1, quadsim_now_ms()) ON CONFLICT (id) DO UPDATE SET at = excluded.at")
+            .execute(&self.pool)
+            .await?;
         Ok(())
     }
 
@@ -187,6 +207,7 @@ impl PgStore {
         &self,
         jobs: &[NewJob],
         idem: Option<&Idempotency>,
+        max_queued: i64,
     ) -> Result<Inserted, StoreError> {
         let Some(top) = jobs.first() else {
             return Ok(Inserted::KeyReused);
@@ -218,6 +239,23 @@ impl PgStore {
                 } else {
                     Inserted::KeyReused
                 });
+            }
+        }
+        let runs = jobs.iter().filter(|j| j.kind == JobKind::Run).count() as i64;
+        if runs > 0 {
+            // Taken after the idempotency lock, always in that order: no deadlock.
+            sqlx::query("SELECT pg_advisory_xact_lock($1)")
+                .bind(QUEUE_LOCK)
+                .execute(&mut *tx)
+                .await?;
+            let depth: i64 = sqlx::query_scalar(
+                "SELECT count(*) FROM jobs WHERE state = 'queued' AND kind = 'run'",
+            )
+            .fetch_one(&mut *tx)
+            .await?;
+            if depth + runs > max_queued {
+                tx.rollback().await?;
+                return Ok(Inserted::QueueFull { depth });
             }
         }
         let now: i64 = sqlx::query_scalar("SELECT quadsim_now_ms()")
@@ -331,6 +369,8 @@ impl PgStore {
 
     pub(super) async fn claim(&self, worker: &str) -> Result<Option<Claimed>, StoreError> {
         let lease = uuid::Uuid::now_v7().to_string();
+        // A claim counts once committed (see the SQLite store's `claim`).
+        let mut tx = self.pool.begin().await?;
         let row = sqlx::query(concat!(
             "WITH next AS MATERIALIZED (\
                  SELECT id FROM jobs WHERE state = 'queued' AND kind = 'run' \
@@ -344,15 +384,15 @@ impl PgStore {
         .bind(&lease)
         .bind(worker)
         .bind(lease_ms(&self.options))
-        .fetch_optional(&self.pool)
+        .fetch_optional(&mut *tx)
         .await?;
-        Ok(match row {
-            Some(r) => Some(Claimed {
-                job: record(&r)?,
-                lease,
-            }),
-            None => None,
-        })
+        let Some(row) = row else {
+            tx.rollback().await?;
+            return Ok(None);
+        };
+        let job = record(&row)?;
+        tx.commit().await?;
+        Ok(Some(Claimed { job, lease }))
     }
 
     pub(super) async fn heartbeat(

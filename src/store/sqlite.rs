@@ -18,8 +18,8 @@ use sqlx::sqlite::{
 };
 
 use super::{
-    Claimed, Completion, Expired, Idempotency, Inserted, JobKind, JobRecord, JobState, ListQuery,
-    NewJob, Reaped, StoreError, StoreOptions,
+    Claimed, Completion, Expired, Fault, Idempotency, Inserted, JobKind, JobRecord, JobState,
+    ListQuery, NewJob, Reaped, StoreError, StoreHealth, StoreOptions,
 };
 use crate::timefmt::now_ms;
 
@@ -59,6 +59,7 @@ CREATE TABLE IF NOT EXISTS results (
     parquet BLOB NOT NULL,
     etag TEXT NOT NULL
 );
+CREATE TABLE IF NOT EXISTS probe (id INTEGER PRIMARY KEY, at INTEGER NOT NULL);
 "#;
 
 /// Later schema versions, applied in order when `PRAGMA user_version` is below theirs.
@@ -81,6 +82,7 @@ macro_rules! columns {
 pub struct SqliteStore {
     pool: SqlitePool,
     options: StoreOptions,
+    pub(super) health: std::sync::Arc<StoreHealth>,
     /// Held open for the store's life: the lock is released when the last clone drops.
     _lock: std::sync::Arc<std::fs::File>,
 }
@@ -119,10 +121,23 @@ fn record(row: &SqliteRow) -> Result<JobRecord, StoreError> {
     })
 }
 
+/// A WAL past this size is truncated once every frame in it has been checkpointed: a
+/// PASSIVE checkpoint copies frames but leaves the file at its largest (333 MB after a
+/// run of 7 000 batch jobs), and on a full disk that file is the space to win back.
+const WAL_TRUNCATE_BYTES: u64 = 64 << 20;
+
 /// Every 500 ms, a PASSIVE checkpoint on a connection of its own: it copies committed WAL
 /// frames into the database and fsyncs without taking the write lock, so writers never
-/// wait for the disk. Ends when the store is dropped (`alive` no longer upgrades).
-fn spawn_checkpointer(connect: SqliteConnectOptions, alive: std::sync::Weak<std::fs::File>) {
+/// wait for the disk. When it has copied every frame and the WAL file is over
+/// [`WAL_TRUNCATE_BYTES`] (or the store is full), a TRUNCATE checkpoint empties the file;
+/// with nothing left to copy it only waits for readers to move on, which takes
+/// milliseconds. Ends when the store is dropped (`alive` no longer upgrades).
+fn spawn_checkpointer(
+    connect: SqliteConnectOptions,
+    wal: std::path::PathBuf,
+    health: std::sync::Arc<StoreHealth>,
+    alive: std::sync::Weak<std::fs::File>,
+) {
     use sqlx::ConnectOptions;
     tokio::spawn(async move {
         let mut conn = match connect.connect().await {
@@ -132,16 +147,42 @@ fn spawn_checkpointer(connect: SqliteConnectOptions, alive: std::sync::Weak<std:
                 return;
             }
         };
+        let mut failing = false;
         while alive.strong_count() > 0 {
-            if let Err(e) = sqlx::query("PRAGMA wal_checkpoint(PASSIVE)")
-                .execute(&mut conn)
-                .await
-            {
-                tracing::warn!(error = %e, "WAL checkpoint failed; retrying");
+            match checkpoint(&mut conn, &wal, !health.writable()).await {
+                Ok(()) if failing => {
+                    failing = false;
+                    tracing::info!("WAL checkpoints succeed again");
+                }
+                Ok(()) => {}
+                Err(e) if !failing => {
+                    failing = true;
+                    tracing::warn!(error = %e, "WAL checkpoint failed; retrying every 500 ms");
+                }
+                Err(_) => {}
             }
             tokio::time::sleep(Duration::from_millis(500)).await;
         }
     });
+}
+
+/// One checkpoint pass (see [`spawn_checkpointer`]); `full`: truncate whatever the size.
+async fn checkpoint(
+    conn: &mut sqlx::SqliteConnection,
+    wal: &Path,
+    full: bool,
+) -> Result<(), StoreError> {
+    // (busy, frames in the WAL, frames checkpointed); -1 when not in WAL mode.
+    let (_, log, done): (i64, i64, i64) = sqlx::query_as("PRAGMA wal_checkpoint(PASSIVE)")
+        .fetch_one(&mut *conn)
+        .await?;
+    let size = std::fs::metadata(wal).map_or(0, |m| m.len());
+    if log >= 0 && log == done && size > 0 && (full || size > WAL_TRUNCATE_BYTES) {
+        sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
+            .execute(&mut *conn)
+            .await?;
+    }
+    Ok(())
 }
 
 impl SqliteStore {
@@ -173,13 +214,27 @@ impl SqliteStore {
             // No checkpoint inside a commit: a checkpoint's fsync took up to 1.3 s on this
             // machine's disk and held up the submission that triggered it (BENCHMARKS.md).
             // The checkpointer below does them in the background instead.
-            .pragma("wal_autocheckpoint", "0");
+            .pragma("wal_autocheckpoint", "0")
+            // When a writer restarts the WAL from its beginning, it cuts the file to this.
+            .pragma("journal_size_limit", "67108864");
         // Four connections: WAL lets readers proceed beside the one writer.
         let pool = SqlitePoolOptions::new()
             .max_connections(4)
             .connect_with(connect.clone())
             .await?;
-        sqlx::raw_sql(SCHEMA).execute(&pool).await?;
+        // On a full disk the schema (already there) and the migrations (already applied)
+        // write nothing, or fail with SQLITE_FULL: then the store still opens, for reads,
+        // and writes answer 507 until space is freed.
+        if let Err(e) = sqlx::raw_sql(SCHEMA)
+            .execute(&pool)
+            .await
+            .map_err(StoreError::from)
+        {
+            if e.fault() != Fault::Full {
+                return Err(e);
+            }
+            tracing::warn!(error = %e, "the disk is full: the store opens for reads only until space is freed");
+        }
         let version: i64 = sqlx::query_scalar("PRAGMA user_version")
             .fetch_one(&pool)
             .await?;
@@ -197,10 +252,17 @@ impl SqliteStore {
             }
         }
         let lock = std::sync::Arc::new(lock);
-        spawn_checkpointer(connect, std::sync::Arc::downgrade(&lock));
+        let health = std::sync::Arc::new(StoreHealth::default());
+        spawn_checkpointer(
+            connect,
+            dir.join("quadsim.sqlite3-wal"),
+            std::sync::Arc::clone(&health),
+            std::sync::Arc::downgrade(&lock),
+        );
         Ok(SqliteStore {
             pool,
             options,
+            health,
             _lock: lock,
         })
     }
@@ -209,8 +271,19 @@ impl SqliteStore {
         i64::try_from(self.options.lease.as_millis()).unwrap_or(i64::MAX)
     }
 
-    pub(super) async fn ping(&self) -> Result<(), StoreError> {
-        sqlx::query("SELECT 1").execute(&self.pool).await?;
+    pub(super) async fn probe(&self) -> Result<(), StoreError> {
+        sqlx::query("INSERT INTO probe (id, at) VALUES (1, ?) ON CONFLICT (id) DO UPDATE SET at = excluded.at")
+            .bind(now_ms())
+            .execute(&self.pool)
+            .await?;
+        Ok(())
+    }
+
+    /// Truncates the WAL now (tests: a full disk is then full for the WAL too).
+    pub async fn truncate_wal(&self) -> Result<(), StoreError> {
+        sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
+            .execute(&self.pool)
+            .await?;
         Ok(())
     }
 
@@ -218,6 +291,7 @@ impl SqliteStore {
         &self,
         jobs: &[NewJob],
         idem: Option<&Idempotency>,
+        max_queued: i64,
     ) -> Result<Inserted, StoreError> {
         let Some(top) = jobs.first() else {
             return Ok(Inserted::KeyReused);
@@ -243,6 +317,13 @@ impl SqliteStore {
                     Inserted::KeyReused
                 });
             }
+        }
+        // Counted inside the write transaction: no other insert can come between.
+        let depth = self.queue_depth_in(&mut tx).await?;
+        let runs = jobs.iter().filter(|j| j.kind == JobKind::Run).count() as i64;
+        if depth + runs > max_queued {
+            tx.rollback().await?;
+            return Ok(Inserted::QueueFull { depth });
         }
         let now = now_ms();
         for (i, j) in jobs.iter().enumerate() {
@@ -330,9 +411,14 @@ impl SqliteStore {
     }
 
     pub(super) async fn queue_depth(&self) -> Result<i64, StoreError> {
+        let mut conn = self.pool.acquire().await?;
+        self.queue_depth_in(&mut conn).await
+    }
+
+    async fn queue_depth_in(&self, conn: &mut sqlx::SqliteConnection) -> Result<i64, StoreError> {
         let n: i64 =
             sqlx::query_scalar("SELECT count(*) FROM jobs WHERE state = 'queued' AND kind = 'run'")
-                .fetch_one(&self.pool)
+                .fetch_one(&mut *conn)
                 .await?;
         Ok(n)
     }
@@ -351,6 +437,10 @@ impl SqliteStore {
 
     pub(super) async fn claim(&self, worker: &str) -> Result<Option<Claimed>, StoreError> {
         let lease = uuid::Uuid::now_v7().to_string();
+        // In an explicit transaction: a claim exists only once its commit succeeded. In
+        // autocommit, `RETURNING` handed back the row before the commit, and a commit that
+        // failed (a full disk) left a worker running a job nobody had given it.
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let row = sqlx::query(concat!(
             "UPDATE jobs SET state = 'running', attempts = attempts + 1, lease = ?, lease_owner = ?, \
              lease_expires_at = ?, started_at = coalesce(started_at, ?), progress = 0 \
@@ -362,15 +452,15 @@ impl SqliteStore {
         .bind(worker)
         .bind(now_ms().saturating_add(self.lease_ms()))
         .bind(now_ms())
-        .fetch_optional(&self.pool)
+        .fetch_optional(&mut *tx)
         .await?;
-        Ok(match row {
-            Some(r) => Some(Claimed {
-                job: record(&r)?,
-                lease,
-            }),
-            None => None,
-        })
+        let Some(row) = row else {
+            tx.rollback().await?;
+            return Ok(None);
+        };
+        let job = record(&row)?;
+        tx.commit().await?;
+        Ok(Some(Claimed { job, lease }))
     }
 
     pub(super) async fn heartbeat(
@@ -379,17 +469,21 @@ impl SqliteStore {
         lease: &str,
         progress: f64,
     ) -> Result<Option<bool>, StoreError> {
+        // A transaction for the same reason as `claim`: the answer counts once committed.
+        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
         let row = sqlx::query("UPDATE jobs SET progress = ?, lease_expires_at = ? WHERE id = ? AND lease = ? AND state = 'running' RETURNING cancel_requested")
             .bind(progress)
             .bind(now_ms().saturating_add(self.lease_ms()))
             .bind(id)
             .bind(lease)
-            .fetch_optional(&self.pool)
+            .fetch_optional(&mut *tx)
             .await?;
-        Ok(match row {
+        let cancel = match row {
             Some(r) => Some(r.try_get::<i64, _>("cancel_requested")? != 0),
             None => None,
-        })
+        };
+        tx.commit().await?;
+        Ok(cancel)
     }
 
     pub(super) async fn complete(
@@ -585,5 +679,44 @@ impl SqliteStore {
         .await?
         .rows_affected();
         Ok(n)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn wal_len(dir: &Path) -> u64 {
+        std::fs::metadata(dir.join("quadsim.sqlite3-wal")).map_or(0, |m| m.len())
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_checkpointed_wal_is_truncated_when_large_or_when_the_store_is_full() {
+        let dir = std::env::temp_dir().join(format!("quadsim-wal-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let store = SqliteStore::open(&dir, StoreOptions::default())
+            .await
+            .unwrap();
+        for _ in 0..20 {
+            store.probe().await.unwrap();
+        }
+        let mut conn = store.pool.acquire().await.unwrap();
+        checkpoint(&mut conn, &dir.join("quadsim.sqlite3-wal"), false)
+            .await
+            .unwrap();
+        let before = wal_len(&dir);
+        assert!(before > 0, "a small WAL is left as it is");
+        assert!(before < WAL_TRUNCATE_BYTES);
+        checkpoint(&mut conn, &dir.join("quadsim.sqlite3-wal"), true)
+            .await
+            .unwrap();
+        assert_eq!(
+            wal_len(&dir),
+            0,
+            "on a full store the WAL's space is given back"
+        );
+        drop(conn);
+        drop(store);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -268,15 +268,21 @@ async fn replicas_started_together_migrate_once() {
         let b = s.spawn(|| api(&url));
         (a.join().unwrap(), b.join().unwrap())
     });
-    let applied = a.logged("database migration applied") + b.logged("database migration applied");
-    assert_eq!(applied, 1, "exactly one replica applied the migration");
+    let applied = (
+        a.logged("database migration applied"),
+        b.logged("database migration applied"),
+    );
+    assert!(
+        applied == (2, 0) || applied == (0, 2),
+        "one replica applied both migrations, the other none: {applied:?}"
+    );
     let pool = db(&url).await;
     let versions: Vec<i64> =
         sqlx::query_scalar("SELECT version FROM quadsim_migrations ORDER BY version")
             .fetch_all(&pool)
             .await
             .unwrap();
-    assert_eq!(versions, vec![1]);
+    assert_eq!(versions, vec![1, 2]);
     let client = reqwest::Client::new();
     for p in [&a, &b] {
         let r = client

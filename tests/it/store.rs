@@ -62,7 +62,9 @@ async fn concurrent_claimers_take_each_job_exactly_once(backend: Backend) {
     // One insert per job, as 200 separate submissions would be.
     for j in &jobs {
         assert!(matches!(
-            s.insert(std::slice::from_ref(j), None).await.unwrap(),
+            s.insert(std::slice::from_ref(j), None, i64::MAX)
+                .await
+                .unwrap(),
             Inserted::Created(_)
         ));
     }
@@ -92,7 +94,9 @@ async fn concurrent_claimers_take_each_job_exactly_once(backend: Backend) {
 async fn an_expired_lease_is_requeued_and_its_stale_holder_fenced(backend: Backend) {
     let s = store(backend, "conf-lease").await;
     let id = new_id();
-    s.insert(&[run_job(&id, "lease")], None).await.unwrap();
+    s.insert(&[run_job(&id, "lease")], None, i64::MAX)
+        .await
+        .unwrap();
     let first = s.claim("lost-worker").await.unwrap().unwrap();
     assert_eq!(first.job.attempts, 1);
     // A heartbeat renews the lease: nothing is reaped while it keeps coming.
@@ -140,7 +144,9 @@ async fn an_expired_lease_is_requeued_and_its_stale_holder_fenced(backend: Backe
 async fn attempts_are_bounded_and_the_failure_lists_each(backend: Backend) {
     let s = store(backend, "conf-attempts").await;
     let id = new_id();
-    s.insert(&[run_job(&id, "doomed")], None).await.unwrap();
+    s.insert(&[run_job(&id, "doomed")], None, i64::MAX)
+        .await
+        .unwrap();
     for attempt in 1..=2 {
         let c = s.claim(&format!("w{attempt}")).await.unwrap().unwrap();
         assert_eq!(c.job.attempts, attempt);
@@ -171,8 +177,12 @@ async fn cancel_release_and_delete(backend: Backend) {
     // Ids are time-ordered: the one made first sorts first among jobs of the same ms.
     let running = new_id();
     let queued = new_id();
-    s.insert(&[run_job(&running, "r")], None).await.unwrap();
-    s.insert(&[run_job(&queued, "q")], None).await.unwrap();
+    s.insert(&[run_job(&running, "r")], None, i64::MAX)
+        .await
+        .unwrap();
+    s.insert(&[run_job(&queued, "q")], None, i64::MAX)
+        .await
+        .unwrap();
     let c = s.claim("w").await.unwrap().unwrap();
     assert_eq!(c.job.id, running, "oldest first");
     assert_eq!(
@@ -201,7 +211,9 @@ async fn cancel_release_and_delete(backend: Backend) {
 
     // Release: back to the queue with the attempt given back.
     let r = new_id();
-    s.insert(&[run_job(&r, "release")], None).await.unwrap();
+    s.insert(&[run_job(&r, "release")], None, i64::MAX)
+        .await
+        .unwrap();
     let c = s.claim("w").await.unwrap().unwrap();
     assert!(s.release(&r, &c.lease).await.unwrap());
     let j = s.get(&r).await.unwrap().unwrap();
@@ -226,13 +238,13 @@ async fn idempotent_inserts_replay_refuse_and_race_to_one_job(backend: Backend) 
     };
     let first = new_id();
     assert_eq!(
-        s.insert(&[run_job(&first, "a")], Some(&idem))
+        s.insert(&[run_job(&first, "a")], Some(&idem), i64::MAX)
             .await
             .unwrap(),
         Inserted::Created(first.clone())
     );
     assert_eq!(
-        s.insert(&[run_job(&new_id(), "a")], Some(&idem))
+        s.insert(&[run_job(&new_id(), "a")], Some(&idem), i64::MAX)
             .await
             .unwrap(),
         Inserted::Replayed(first.clone())
@@ -242,7 +254,7 @@ async fn idempotent_inserts_replay_refuse_and_race_to_one_job(backend: Backend) 
         fingerprint: "fp-b".to_string(),
     };
     assert_eq!(
-        s.insert(&[run_job(&new_id(), "b")], Some(&other))
+        s.insert(&[run_job(&new_id(), "b")], Some(&other), i64::MAX)
             .await
             .unwrap(),
         Inserted::KeyReused
@@ -256,7 +268,7 @@ async fn idempotent_inserts_replay_refuse_and_race_to_one_job(backend: Backend) 
     for _ in 0..8 {
         let (s, race) = (s.clone(), race.clone());
         tasks.push(tokio::spawn(async move {
-            s.insert(&[run_job(&new_id(), "race")], Some(&race))
+            s.insert(&[run_job(&new_id(), "race")], Some(&race), i64::MAX)
                 .await
                 .unwrap()
         }));
@@ -272,7 +284,7 @@ async fn idempotent_inserts_replay_refuse_and_race_to_one_job(backend: Backend) 
             Inserted::Replayed(id) => {
                 ids.insert(id);
             }
-            Inserted::KeyReused => panic!("same fingerprint"),
+            other => panic!("same fingerprint, no limit: {other:?}"),
         }
     }
     assert_eq!((created, ids.len()), (1, 1));
@@ -283,7 +295,7 @@ async fn pages_are_stable_while_jobs_arrive(backend: Backend) {
     let mut made = Vec::new();
     for i in 0..25 {
         let id = new_id();
-        s.insert(&[run_job(&id, &format!("p{i}"))], None)
+        s.insert(&[run_job(&id, &format!("p{i}"))], None, i64::MAX)
             .await
             .unwrap();
         made.push(id);
@@ -302,7 +314,9 @@ async fn pages_are_stable_while_jobs_arrive(backend: Backend) {
             .await
             .unwrap();
         // A job arriving mid-listing must not shift later pages.
-        s.insert(&[run_job(&new_id(), "late")], None).await.unwrap();
+        s.insert(&[run_job(&new_id(), "late")], None, i64::MAX)
+            .await
+            .unwrap();
         let Some(last) = page.last() else { break };
         before = Some((last.created_at, last.id.clone()));
         seen.extend(page.iter().map(|j| j.id.clone()));
@@ -314,10 +328,12 @@ async fn pages_are_stable_while_jobs_arrive(backend: Backend) {
 async fn retention_purges_finished_jobs_only(backend: Backend) {
     let s = store(backend, "conf-purge").await;
     let (done, waiting) = (new_id(), new_id());
-    s.insert(&[run_job(&done, "done")], None).await.unwrap();
+    s.insert(&[run_job(&done, "done")], None, i64::MAX)
+        .await
+        .unwrap();
     let c = s.claim("w").await.unwrap().unwrap();
     assert!(s.complete(&done, &c.lease, completion(b"x")).await.unwrap());
-    s.insert(&[run_job(&waiting, "waiting")], None)
+    s.insert(&[run_job(&waiting, "waiting")], None, i64::MAX)
         .await
         .unwrap();
     let future = quadsim::timefmt::now_ms() + 60_000;
@@ -341,9 +357,11 @@ async fn a_group_counts_its_unfinished_children(backend: Backend) {
             ..run_job(k, &format!("kid{i}"))
         });
     }
-    s.insert(&rows, None).await.unwrap();
+    s.insert(&rows, None, i64::MAX).await.unwrap();
     // Another group's and a lone job's states do not count.
-    s.insert(&[run_job(&new_id(), "lone")], None).await.unwrap();
+    s.insert(&[run_job(&new_id(), "lone")], None, i64::MAX)
+        .await
+        .unwrap();
     assert_eq!(s.unfinished_children(&parent).await.unwrap(), 3);
     let c = s.claim("w").await.unwrap().unwrap();
     assert_eq!(c.job.id, kids[0]);
