@@ -24,7 +24,7 @@ use std::ops::ControlFlow;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use quadsim::output::{run_result_json, write_parquet};
+use quadsim::output::{write_parquet, write_run_json};
 use quadsim::plot::report::run_report;
 use quadsim::plot::{FIGURES, RunData, figure};
 use quadsim::runner::run_collect;
@@ -619,8 +619,8 @@ fn encode() {
     let mut json = Vec::new();
     for _ in 0..REPS {
         let t = Instant::now();
-        let doc = run_result_json(parquet.clone()).expect("json");
-        json = serde_json::to_vec(&doc).expect("bytes");
+        json.clear();
+        write_run_json(bytes::Bytes::from(parquet.clone()), &mut json).expect("json");
         json_times.push(t.elapsed());
     }
     println!(

@@ -14,8 +14,11 @@ use clap::{Args, Parser, Subcommand};
 use quadsim_core::ResourceLimits;
 use serde_json::Value;
 
-use crate::output::{result_json, summary_json, write_parquet};
-use crate::runner::{RunResult, comparison_files, comparison_table, run_collect, run_comparison};
+use crate::output::{ParquetSource, ResultMeta, summary_json, write_parquet, write_run_json};
+use crate::runner::{
+    RunResult, comparison_files, comparison_table, run_collect, run_comparison, run_parquet,
+    run_summary,
+};
 use crate::scenario::{ScenarioFile, ScenarioProblems, parse};
 
 /// quadsim: quadrotor simulation for control and planning research (NED, SI units).
@@ -171,19 +174,88 @@ fn output_format(path: &Path) -> Result<Format, CliError> {
     }
 }
 
-/// Writes a full result to `path` in the format its extension names.
+/// A file written beside its final path and renamed into place when complete, so a run
+/// that fails leaves no half-written result behind.
+struct Staged {
+    tmp: PathBuf,
+    path: PathBuf,
+}
+
+impl Staged {
+    fn new(path: &Path, suffix: &str) -> Staged {
+        let mut name = path.file_name().unwrap_or_default().to_os_string();
+        name.push(format!(".{}{suffix}.tmp", std::process::id()));
+        Staged {
+            tmp: path.with_file_name(name),
+            path: path.to_path_buf(),
+        }
+    }
+
+    fn create(&self) -> Result<std::fs::File, CliError> {
+        std::fs::File::create(&self.tmp).map_err(|e| self.failed(e))
+    }
+
+    fn failed(&self, e: impl std::fmt::Display) -> CliError {
+        CliError::Failed(format!("{}: {e}", self.path.display()))
+    }
+
+    fn commit(self) -> Result<(), CliError> {
+        std::fs::rename(&self.tmp, &self.path).map_err(|e| self.failed(e))
+    }
+}
+
+impl Drop for Staged {
+    fn drop(&mut self) {
+        // After a commit the temporary name is gone; otherwise it is removed.
+        let _ = std::fs::remove_file(&self.tmp);
+    }
+}
+
+/// Writes the columnar JSON of the Parquet result in `parquet` to `path`, streamed.
+fn json_from_parquet(parquet: impl ParquetSource, path: &Path) -> Result<(), CliError> {
+    let staged = Staged::new(path, "");
+    let mut w = std::io::BufWriter::new(staged.create()?);
+    write_run_json(parquet, &mut w).map_err(|e| staged.failed(e))?;
+    w.flush().map_err(|e| staged.failed(e))?;
+    drop(w);
+    staged.commit()
+}
+
+/// Runs `file` writing the full result to `path` (`.parquet` or `.json`) as it goes:
+/// Parquet row groups straight to the file; JSON through a temporary Parquet file beside
+/// it, then streamed column by column. Memory stays flat in the run's length.
+fn run_to_file(
+    file: &ScenarioFile,
+    scenario: &quadsim_core::Scenario,
+    path: &Path,
+) -> Result<(ResultMeta, quadsim_core::RunSummary), CliError> {
+    let format = output_format(path)?;
+    let json = matches!(format, Format::Json);
+    let staged = Staged::new(path, if json { ".parquet" } else { "" });
+    let out = std::io::BufWriter::new(staged.create()?);
+    let (meta, summary, out) = run_parquet(file, scenario, out, progress(file.name.clone()))
+        .map_err(|e| staged.failed(e))?;
+    let written = out.into_inner().map_err(|e| staged.failed(e.error()))?;
+    drop(written);
+    if json {
+        let parquet = std::fs::File::open(&staged.tmp).map_err(|e| staged.failed(e))?;
+        json_from_parquet(parquet, path)?;
+    } else {
+        staged.commit()?;
+    }
+    Ok((meta, summary))
+}
+
+/// Writes a collected result to `path` in the format its extension names.
 pub fn write_result(path: &Path, result: &RunResult) -> Result<(), CliError> {
-    let bytes = match output_format(path)? {
-        Format::Json => serde_json::to_vec(&result_json(
-            &result.meta,
-            &result.summary,
-            &result.trajectory,
-        ))
-        .map_err(|e| CliError::Failed(e.to_string()))?,
-        Format::Parquet => write_parquet(&result.meta, &result.summary, result.trajectory.clone())
-            .map_err(|e| CliError::Failed(e.to_string()))?,
-    };
-    std::fs::write(path, bytes).map_err(|e| CliError::Failed(format!("{}: {e}", path.display())))
+    let format = output_format(path)?;
+    let parquet = write_parquet(&result.meta, &result.summary, result.trajectory.clone())
+        .map_err(|e| CliError::Failed(e.to_string()))?;
+    match format {
+        Format::Parquet => std::fs::write(path, parquet)
+            .map_err(|e| CliError::Failed(format!("{}: {e}", path.display()))),
+        Format::Json => json_from_parquet(bytes::Bytes::from(parquet), path),
+    }
 }
 
 fn write_file(path: &Path, text: &str) -> Result<(), CliError> {
@@ -204,21 +276,26 @@ pub fn write_plots(dir: &Path, result: &RunResult) -> Result<(), CliError> {
     write_file(&dir.join("report.html"), &run_report(&run))
 }
 
-/// `quadsim run`.
+/// `quadsim run`: keeps samples only for what asked for them (`--plots` draws every
+/// sample; `--output` streams them to the file; the summary alone keeps none).
 pub fn cmd_run(args: &RunArgs) -> Result<(), CliError> {
     if let Some(path) = &args.output {
         output_format(path)?;
     }
     let (file, scenario) = load(&args.file)?;
-    let result = run_collect(&file, &scenario, progress(file.name.clone()));
-    if let Some(path) = &args.output {
-        write_result(path, &result)?;
-    }
-    if let Some(dir) = &args.plots {
-        write_plots(dir, &result)?;
-    }
-    let summary = summary_json(&result.meta, &result.summary);
-    out(&serde_json::to_string_pretty(&summary).unwrap_or_default())
+    let (meta, summary) = match (&args.plots, &args.output) {
+        (Some(dir), output) => {
+            let result = run_collect(&file, &scenario, progress(file.name.clone()));
+            if let Some(path) = output {
+                write_result(path, &result)?;
+            }
+            write_plots(dir, &result)?;
+            (result.meta, result.summary)
+        }
+        (None, Some(path)) => run_to_file(&file, &scenario, path)?,
+        (None, None) => run_summary(&file, &scenario, progress(file.name.clone())),
+    };
+    out(&serde_json::to_string_pretty(&summary_json(&meta, &summary)).unwrap_or_default())
 }
 
 fn fmt_value(v: &Value) -> String {

@@ -8,7 +8,7 @@ use serde_json::{Value, json};
 
 use quadsim_core::{ENGINE_VERSION, ResourceLimits, RunSummary, Scenario, run};
 
-use crate::output::{ResultMeta, Trajectory, TrajectoryCollector};
+use crate::output::{ParquetError, ParquetSink, ResultMeta, Trajectory, TrajectoryCollector};
 use crate::scenario::{ControllerFile, ScenarioFile, ScenarioProblems};
 
 /// A finished run.
@@ -91,6 +91,79 @@ pub fn run_collect(
         summary,
         trajectory: collector.trajectory,
     }
+}
+
+/// Calls `on_progress(fraction)` at each sample and poll; keeps nothing.
+struct Progress<F: FnMut(f64) -> ControlFlow<()>> {
+    end_s: f64,
+    on_progress: F,
+}
+
+impl<F: FnMut(f64) -> ControlFlow<()>> quadsim_core::Observer for Progress<F> {
+    fn on_sample(&mut self, sample: &quadsim_core::Sample) -> ControlFlow<()> {
+        (self.on_progress)(sample.t_s / self.end_s)
+    }
+    fn poll(&mut self, t_s: f64) -> ControlFlow<()> {
+        (self.on_progress)(t_s / self.end_s)
+    }
+}
+
+/// Runs `scenario` for its summary only: no sample is kept (memory does not grow with
+/// the run's length).
+pub fn run_summary(
+    file: &ScenarioFile,
+    scenario: &Scenario,
+    on_progress: impl FnMut(f64) -> ControlFlow<()>,
+) -> (ResultMeta, RunSummary) {
+    let end_s = scenario.settings().end_time_s().max(f64::MIN_POSITIVE);
+    let summary = run(scenario, &mut Progress { end_s, on_progress });
+    (meta_for(file, scenario), summary)
+}
+
+/// Feeds each sample to a [`ParquetSink`]; a write error stops the run and is kept.
+struct ToParquet<W: std::io::Write + Send, F: FnMut(f64) -> ControlFlow<()>> {
+    sink: ParquetSink<W>,
+    error: Option<ParquetError>,
+    progress: Progress<F>,
+}
+
+impl<W: std::io::Write + Send, F: FnMut(f64) -> ControlFlow<()>> quadsim_core::Observer
+    for ToParquet<W, F>
+{
+    fn on_sample(&mut self, sample: &quadsim_core::Sample) -> ControlFlow<()> {
+        if let Err(e) = self.sink.push(sample) {
+            self.error = Some(e);
+            return ControlFlow::Break(());
+        }
+        self.progress.on_sample(sample)
+    }
+    fn poll(&mut self, t_s: f64) -> ControlFlow<()> {
+        self.progress.poll(t_s)
+    }
+}
+
+/// Runs `scenario`, writing its result as Parquet to `out` while it runs (memory flat in
+/// the run's length); returns the provenance, the summary and the output.
+pub fn run_parquet<W: std::io::Write + Send>(
+    file: &ScenarioFile,
+    scenario: &Scenario,
+    out: W,
+    on_progress: impl FnMut(f64) -> ControlFlow<()>,
+) -> Result<(ResultMeta, RunSummary, W), ParquetError> {
+    let meta = meta_for(file, scenario);
+    let rows = usize::try_from(scenario.settings().output_rows()).unwrap_or(0);
+    let end_s = scenario.settings().end_time_s().max(f64::MIN_POSITIVE);
+    let mut observer = ToParquet {
+        sink: ParquetSink::new(out, &meta, rows)?,
+        error: None,
+        progress: Progress { end_s, on_progress },
+    };
+    let summary = run(scenario, &mut observer);
+    if let Some(e) = observer.error {
+        return Err(e);
+    }
+    let out = observer.sink.finish(&meta, &summary)?;
+    Ok((meta, summary, out))
 }
 
 /// How a comparison ranks a metric.

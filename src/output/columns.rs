@@ -194,6 +194,22 @@ pub struct Trajectory {
 }
 
 impl Trajectory {
+    /// An empty trajectory with room for `rows`.
+    pub fn with_capacity(rows: usize) -> Trajectory {
+        Trajectory {
+            columns: COLUMNS.iter().map(|_| Vec::with_capacity(rows)).collect(),
+            clearance: Vec::with_capacity(rows),
+        }
+    }
+
+    /// Appends one sample's row.
+    pub fn push(&mut self, sample: &Sample) {
+        for (col, def) in self.columns.iter_mut().zip(COLUMNS) {
+            col.push((def.get)(sample));
+        }
+        self.clearance.push(sample.min_clearance_m);
+    }
+
     /// Number of rows.
     pub fn len(&self) -> usize {
         self.clearance.len()
@@ -232,10 +248,7 @@ impl<F: FnMut(f64) -> ControlFlow<()>> TrajectoryCollector<F> {
     /// A collector calling `on_progress(t_s)` at each sample and poll.
     pub fn with_progress(rows: usize, on_progress: F) -> TrajectoryCollector<F> {
         TrajectoryCollector {
-            trajectory: Trajectory {
-                columns: COLUMNS.iter().map(|_| Vec::with_capacity(rows)).collect(),
-                clearance: Vec::with_capacity(rows),
-            },
+            trajectory: Trajectory::with_capacity(rows),
             on_progress,
         }
     }
@@ -243,10 +256,7 @@ impl<F: FnMut(f64) -> ControlFlow<()>> TrajectoryCollector<F> {
 
 impl<F: FnMut(f64) -> ControlFlow<()>> Observer for TrajectoryCollector<F> {
     fn on_sample(&mut self, sample: &Sample) -> ControlFlow<()> {
-        for (col, def) in self.trajectory.columns.iter_mut().zip(COLUMNS) {
-            col.push((def.get)(sample));
-        }
-        self.trajectory.clearance.push(sample.min_clearance_m);
+        self.trajectory.push(sample);
         (self.on_progress)(sample.t_s)
     }
 

@@ -5,6 +5,7 @@
 //! built in, to keep C out of the build).
 
 use std::collections::HashMap;
+use std::io::Write;
 use std::sync::Arc;
 
 use arrow_array::{Array, ArrayRef, Float64Array, RecordBatch};
@@ -15,7 +16,7 @@ use parquet::basic::{Compression, Encoding};
 use parquet::file::metadata::KeyValue;
 use parquet::file::properties::WriterProperties;
 
-use quadsim_core::RunSummary;
+use quadsim_core::{RunSummary, Sample};
 
 use super::columns::{CLEARANCE_COLUMN, COLUMNS, Trajectory};
 use super::summary::{ResultMeta, summary_json};
@@ -38,64 +39,136 @@ fn field(name: &str, unit: &str, description: &str, nullable: bool) -> Field {
     ]))
 }
 
-/// Encodes a result as Parquet bytes. Takes the trajectory by value: its columns become
-/// the Arrow arrays without a copy (2 MB for a 50 s run at 100 Hz).
-pub fn write_parquet(
-    meta: &ResultMeta,
-    summary: &RunSummary,
-    t: Trajectory,
-) -> Result<Vec<u8>, ParquetError> {
-    let mut fields: Vec<Field> = COLUMNS
-        .iter()
-        .map(|c| field(c.name, c.unit, c.description, false))
-        .collect();
-    fields.push(field(
-        CLEARANCE_COLUMN.0,
-        CLEARANCE_COLUMN.1,
-        CLEARANCE_COLUMN.2,
-        true,
-    ));
-    let kv = vec![
+/// Rows buffered before they are encoded: 8 192 rows × 48 columns × 8 bytes ≈ 3 MiB.
+const CHUNK_ROWS: usize = 8192;
+
+/// Rows per row group: 65 536 rows (≈ 13 MB of samples, ≈ 1.3 MB encoded) bound what the
+/// writer holds while a long run streams to a file, and let readers decode a group at a
+/// time.
+const ROW_GROUP_ROWS: usize = 65_536;
+
+/// The key-value metadata known before a run ends (the summary is added at the end).
+fn provenance(meta: &ResultMeta) -> Vec<(&'static str, String)> {
+    vec![
         ("quadsim.scenario", meta.scenario_json.clone()),
-        ("quadsim.summary", summary_json(meta, summary).to_string()),
         ("quadsim.engine_version", meta.engine_version.clone()),
         ("quadsim.seed", meta.seed.to_string()),
         ("quadsim.scenario_hash", meta.scenario_hash.clone()),
         ("quadsim.controller", meta.controller.clone()),
         ("quadsim.frame", "NED".to_string()),
         ("quadsim.euler_order", "ZYX".to_string()),
-    ];
-    let schema = Arc::new(
-        Schema::new(fields).with_metadata(
-            kv.iter()
-                .map(|(k, v)| (k.to_string(), v.clone()))
-                .collect::<HashMap<String, String>>(),
-        ),
-    );
-    let mut arrays: Vec<ArrayRef> = t
-        .columns
-        .into_iter()
-        .map(|c| Arc::new(Float64Array::from(c)) as ArrayRef)
-        .collect();
-    arrays.push(Arc::new(Float64Array::from(t.clearance)));
-    let batch = RecordBatch::try_new(Arc::clone(&schema), arrays)?;
-    // Simulated floats barely repeat: dictionaries cost time and then fall back, and
-    // snappy finds little in raw IEEE bytes. BYTE_STREAM_SPLIT groups each byte position
-    // (exponents together), which snappy does compress. Measured on the 50 s report result
-    // (BENCHMARKS.md): 1.45 MB in 4.9 ms before, 1.00 MB in 2.7 ms with this.
-    let props = WriterProperties::builder()
-        .set_dictionary_enabled(false)
-        .set_encoding(Encoding::BYTE_STREAM_SPLIT)
-        .set_compression(Compression::SNAPPY)
-        .set_key_value_metadata(Some(
-            kv.into_iter()
-                .map(|(k, v)| KeyValue::new(k.to_string(), v))
-                .collect(),
-        ))
-        .build();
-    let mut writer = ArrowWriter::try_new(Vec::new(), schema, Some(props))?;
-    writer.write(&batch)?;
-    Ok(writer.into_inner()?)
+    ]
+}
+
+/// A result's Parquet, written as the run goes: samples are buffered [`CHUNK_ROWS`] at a
+/// time and encoded into row groups of [`ROW_GROUP_ROWS`], so memory is flat in the run's
+/// length whatever `W` is (a file for the CLI, a `Vec` for the worker, which must hold the
+/// bytes anyway). [`ParquetSink::finish`] adds the summary and writes the footer.
+pub struct ParquetSink<W: Write + Send> {
+    writer: ArrowWriter<W>,
+    schema: Arc<Schema>,
+    buffer: Trajectory,
+}
+
+impl<W: Write + Send> ParquetSink<W> {
+    /// A sink writing to `out`; `rows`: the run's expected rows (sizes the buffer).
+    pub fn new(out: W, meta: &ResultMeta, rows: usize) -> Result<ParquetSink<W>, ParquetError> {
+        let mut fields: Vec<Field> = COLUMNS
+            .iter()
+            .map(|c| field(c.name, c.unit, c.description, false))
+            .collect();
+        fields.push(field(
+            CLEARANCE_COLUMN.0,
+            CLEARANCE_COLUMN.1,
+            CLEARANCE_COLUMN.2,
+            true,
+        ));
+        let kv = provenance(meta);
+        let schema = Arc::new(
+            Schema::new(fields).with_metadata(
+                kv.iter()
+                    .map(|(k, v)| (k.to_string(), v.clone()))
+                    .collect::<HashMap<String, String>>(),
+            ),
+        );
+        // Simulated floats barely repeat: dictionaries cost time and then fall back, and
+        // snappy finds little in raw IEEE bytes. BYTE_STREAM_SPLIT groups each byte
+        // position (exponents together), which snappy does compress. Measured on the 50 s
+        // report result (BENCHMARKS.md): 1.45 MB in 4.9 ms before, 1.00 MB in 2.7 ms.
+        let props = WriterProperties::builder()
+            .set_dictionary_enabled(false)
+            .set_encoding(Encoding::BYTE_STREAM_SPLIT)
+            .set_compression(Compression::SNAPPY)
+            .set_max_row_group_row_count(Some(ROW_GROUP_ROWS))
+            .set_key_value_metadata(Some(
+                kv.into_iter()
+                    .map(|(k, v)| KeyValue::new(k.to_string(), v))
+                    .collect(),
+            ))
+            .build();
+        let writer = ArrowWriter::try_new(out, Arc::clone(&schema), Some(props))?;
+        Ok(ParquetSink {
+            writer,
+            schema,
+            buffer: Trajectory::with_capacity(rows.min(CHUNK_ROWS)),
+        })
+    }
+
+    /// Adds one sample (encoding a chunk when the buffer is full).
+    pub fn push(&mut self, sample: &Sample) -> Result<(), ParquetError> {
+        self.buffer.push(sample);
+        if self.buffer.len() >= CHUNK_ROWS {
+            let full = std::mem::replace(&mut self.buffer, Trajectory::with_capacity(CHUNK_ROWS));
+            self.write(full)?;
+        }
+        Ok(())
+    }
+
+    /// Encodes `t` (its columns become the Arrow arrays without a copy).
+    pub fn write(&mut self, t: Trajectory) -> Result<(), ParquetError> {
+        if t.is_empty() {
+            return Ok(());
+        }
+        let mut arrays: Vec<ArrayRef> = t
+            .columns
+            .into_iter()
+            .map(|c| Arc::new(Float64Array::from(c)) as ArrayRef)
+            .collect();
+        arrays.push(Arc::new(Float64Array::from(t.clearance)));
+        let batch = RecordBatch::try_new(Arc::clone(&self.schema), arrays)?;
+        // In chunks of the streamed size (zero-copy slices): the writer then sees the same
+        // sequence of batches however the rows arrived, and writes the same bytes.
+        let mut at = 0;
+        while at < batch.num_rows() {
+            let n = CHUNK_ROWS.min(batch.num_rows() - at);
+            self.writer.write(&batch.slice(at, n))?;
+            at += n;
+        }
+        Ok(())
+    }
+
+    /// Writes what is buffered, the summary and the footer; returns the output.
+    pub fn finish(mut self, meta: &ResultMeta, summary: &RunSummary) -> Result<W, ParquetError> {
+        let rest = std::mem::take(&mut self.buffer);
+        self.write(rest)?;
+        self.writer.append_key_value_metadata(KeyValue::new(
+            "quadsim.summary".to_string(),
+            summary_json(meta, summary).to_string(),
+        ));
+        Ok(self.writer.into_inner()?)
+    }
+}
+
+/// Encodes a collected result as Parquet bytes (the same bytes as a [`ParquetSink`] fed
+/// sample by sample). Takes the trajectory by value: its columns become the arrays.
+pub fn write_parquet(
+    meta: &ResultMeta,
+    summary: &RunSummary,
+    t: Trajectory,
+) -> Result<Vec<u8>, ParquetError> {
+    let mut sink = ParquetSink::new(Vec::new(), meta, 0)?;
+    sink.write(t)?;
+    sink.finish(meta, summary)
 }
 
 /// Columns by name, in file order.

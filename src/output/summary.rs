@@ -1,11 +1,9 @@
-//! The run summary (outcome, metrics, events) and the full result as JSON. Metric names
-//! are a contract: users' scripts read them.
+//! The run summary (outcome, metrics, events) as JSON. Metric names are a contract: users'
+//! scripts read them.
 
 use serde_json::{Map, Value, json};
 
 use quadsim_core::{EventKind, RunSummary, Vec3};
-
-use super::columns::{CLEARANCE_COLUMN, COLUMNS, Trajectory};
 
 /// Provenance written beside every result.
 #[derive(Clone, Debug, PartialEq)]
@@ -106,45 +104,5 @@ pub fn summary_json(meta: &ResultMeta, s: &RunSummary) -> Value {
         "engine_version": meta.engine_version,
         "seed": meta.seed,
         "scenario_hash": meta.scenario_hash,
-    })
-}
-
-/// The full result: `{meta, summary, units, columns}`, columnar (one array per column),
-/// loadable with `pandas.DataFrame(doc["columns"])`.
-pub fn result_json(meta: &ResultMeta, s: &RunSummary, t: &Trajectory) -> Value {
-    let mut columns = Map::new();
-    let mut units = Map::new();
-    for (def, col) in COLUMNS.iter().zip(&t.columns) {
-        columns.insert(
-            def.name.into(),
-            Value::Array(col.iter().map(|&x| num(x)).collect()),
-        );
-        units.insert(def.name.into(), json!(def.unit));
-    }
-    columns.insert(
-        CLEARANCE_COLUMN.0.into(),
-        Value::Array(
-            t.clearance
-                .iter()
-                .map(|c| c.map_or(Value::Null, num))
-                .collect(),
-        ),
-    );
-    units.insert(CLEARANCE_COLUMN.0.into(), json!(CLEARANCE_COLUMN.1));
-    json!({
-        "meta": {
-            "scenario": meta.scenario_name,
-            "controller": meta.controller,
-            "engine_version": meta.engine_version,
-            "seed": meta.seed,
-            "scenario_hash": meta.scenario_hash,
-            "frame": "NED",
-            "euler_order": "ZYX",
-            "rows": t.len(),
-            "vehicle": { "mass_kg": meta.mass_kg, "inertia_kg_m2": meta.inertia_kg_m2 },
-        },
-        "summary": summary_json(meta, s),
-        "units": units,
-        "columns": columns,
     })
 }

@@ -139,7 +139,8 @@ impl Table {
     }
 }
 
-fn unit_of(name: &str) -> Option<String> {
+/// The unit of a result column, from the column table.
+pub(super) fn unit_of(name: &str) -> Option<String> {
     COLUMNS
         .iter()
         .find(|c| c.name == name)
@@ -168,39 +169,6 @@ pub fn run_table(parquet: Vec<u8>) -> Result<Table, ParquetError> {
             .collect(),
         metadata,
     })
-}
-
-/// The columnar JSON of a stored run result, the same document as `quadsim run --output
-/// r.json`: `{meta, summary, units, columns}`.
-pub fn run_result_json(parquet: Vec<u8>) -> Result<Value, ParquetError> {
-    let table = run_table(parquet)?;
-    let kv: HashMap<&str, &str> = table
-        .metadata
-        .iter()
-        .map(|(k, v)| (k.as_str(), v.as_str()))
-        .collect();
-    let summary: Value = kv
-        .get("quadsim.summary")
-        .and_then(|s| serde_json::from_str(s).ok())
-        .unwrap_or(Value::Null);
-    let scenario: Value = kv
-        .get("quadsim.scenario")
-        .and_then(|s| serde_json::from_str(s).ok())
-        .unwrap_or(Value::Null);
-    let mut doc = table.to_json();
-    doc["meta"] = json!({
-        "scenario": summary["scenario"],
-        "controller": kv.get("quadsim.controller"),
-        "engine_version": kv.get("quadsim.engine_version"),
-        "seed": summary["seed"],
-        "scenario_hash": kv.get("quadsim.scenario_hash"),
-        "frame": "NED",
-        "euler_order": "ZYX",
-        "rows": table.rows(),
-        "vehicle": { "mass_kg": scenario["vehicle"]["mass_kg"], "inertia_kg_m2": scenario["vehicle"]["inertia_kg_m2"] },
-    });
-    doc["summary"] = summary;
-    Ok(doc)
 }
 
 /// Several runs' tables stacked in long format with a leading `controller` column.
