@@ -7,6 +7,7 @@
 pub mod api;
 pub mod cli;
 pub mod demo;
+pub mod listener;
 pub mod output;
 pub mod plot;
 pub mod runner;

@@ -9,7 +9,6 @@ use std::collections::HashMap;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::sync::atomic::Ordering;
 use std::time::Duration;
 
 use clap::{Args, ValueEnum};
@@ -148,22 +147,101 @@ pub struct ServeArgs {
     /// Finished jobs and results are deleted after this many days (0 keeps them).
     #[arg(long, env = "QUADSIM_RETENTION_DAYS", default_value_t = 30)]
     pub retention_days: u64,
+    /// Connections and shutdown.
+    #[command(flatten)]
+    pub http: HttpArgs,
+}
+
+/// Connection limits, heavy renders, and the shutdown sequence of `serve`.
+#[derive(Clone, Debug, Args)]
+pub struct HttpArgs {
+    /// A request's head must arrive within this, s, of its connection waiting for one
+    /// (cuts slow-header clients; also bounds an idle keep-alive connection).
+    #[arg(long, env = "QUADSIM_HEADER_TIMEOUT_S", default_value_t = 10.0)]
+    pub header_timeout_s: f64,
+    /// A request's body must arrive within this, s, once its handler reads it (408 after).
+    #[arg(long, env = "QUADSIM_BODY_TIMEOUT_S", default_value_t = 30.0)]
+    pub body_timeout_s: f64,
+    /// A connection with no request in flight and no traffic for this long, s, is closed
+    /// (at most --header-timeout-s).
+    #[arg(long, env = "QUADSIM_IDLE_TIMEOUT_S", default_value_t = 5.0)]
+    pub idle_timeout_s: f64,
+    /// Open connections at most; further clients wait in the listen backlog.
+    #[arg(long, env = "QUADSIM_MAX_CONNECTIONS", default_value_t = 4096)]
+    pub max_connections: usize,
+    /// JSON results, figures and reports rendered at once (default: the number of
+    /// cores); more wait up to --render-wait-s, then get 503 with Retry-After.
+    #[arg(long, env = "QUADSIM_MAX_RENDERS")]
+    pub max_renders: Option<usize>,
+    /// How long a render waits for a free slot, s.
+    #[arg(long, env = "QUADSIM_RENDER_WAIT_S", default_value_t = 10.0)]
+    pub render_wait_s: f64,
+    /// On SIGTERM, how long, s, the listener keeps answering (readiness 503 `draining`,
+    /// submissions 503) before it closes, so a load balancer sees the drain.
+    #[arg(long, env = "QUADSIM_SHUTDOWN_GRACE_S", default_value_t = 5.0)]
+    pub shutdown_grace_s: f64,
+    /// With API keys, `/metrics` needs a key too.
+    #[arg(long, env = "QUADSIM_METRICS_AUTH")]
+    pub metrics_auth: bool,
+}
+
+impl HttpArgs {
+    fn secs(name: &str, v: f64, min: f64) -> Result<Duration, ServeError> {
+        if v.is_finite() && (min..=86_400.0).contains(&v) {
+            Ok(Duration::from_secs_f64(v))
+        } else {
+            Err(ServeError::Config(format!(
+                "--{name} must be between {min} and 86400, got {v}"
+            )))
+        }
+    }
+
+    /// The listener's limits, checked.
+    pub fn connection_limits(&self) -> Result<crate::listener::ConnectionLimits, ServeError> {
+        let header_timeout = HttpArgs::secs("header-timeout-s", self.header_timeout_s, 0.1)?;
+        let idle_timeout = HttpArgs::secs("idle-timeout-s", self.idle_timeout_s, 0.1)?;
+        if idle_timeout > header_timeout {
+            return Err(ServeError::Config(format!(
+                "--idle-timeout-s ({}) must not exceed --header-timeout-s ({}): a kept-alive connection waits for its next request under the header timer",
+                self.idle_timeout_s, self.header_timeout_s
+            )));
+        }
+        if self.max_connections == 0 {
+            return Err(ServeError::Config(
+                "--max-connections must be at least 1".to_string(),
+            ));
+        }
+        Ok(crate::listener::ConnectionLimits {
+            header_timeout,
+            idle_timeout,
+            max_connections: self.max_connections,
+        })
+    }
+}
+
+/// `serve`'s flags alone, for their defaults.
+#[derive(clap::Parser)]
+struct ServeDefaults {
+    #[command(flatten)]
+    args: ServeArgs,
 }
 
 impl ServeArgs {
-    /// Defaults on `127.0.0.1:0` with the embedded store (tests, benches).
+    /// The flags' defaults (one definition: the clap attributes), on `127.0.0.1:0` with the
+    /// embedded store in `data_dir` and `workers` workers, no shutdown grace (tests,
+    /// benches). `QUADSIM_*` variables in the environment apply, as they do to `serve`.
     pub fn embedded(data_dir: &std::path::Path, workers: usize) -> ServeArgs {
-        ServeArgs {
-            addr: SocketAddr::from(([127, 0, 0, 1], 0)),
-            backend: BackendArgs::embedded(data_dir, workers),
-            api_keys_file: None,
-            api_keys: None,
-            max_queued_jobs: 10_000,
-            max_batch_jobs: 1_000,
-            max_body_bytes: 1 << 20,
-            max_batch_body_bytes: 16 << 20,
-            retention_days: 30,
-        }
+        use clap::Parser;
+        let mut a = match ServeDefaults::try_parse_from(["quadsim"]) {
+            Ok(d) => d.args,
+            Err(e) => panic!("serve's defaults do not parse: {e}"),
+        };
+        a.addr = SocketAddr::from(([127, 0, 0, 1], 0));
+        a.backend.data_dir = data_dir.to_path_buf();
+        a.backend.database_url = None;
+        a.backend.workers = Some(workers);
+        a.http.shutdown_grace_s = 0.0;
+        a
     }
 }
 
@@ -251,7 +329,7 @@ impl WorkerPool {
 
     /// Graceful stop: running jobs get the drain timeout, the rest go back to the queue.
     pub async fn stop(self) {
-        self.shared.draining.store(true, Ordering::SeqCst);
+        self.shared.begin_drain();
         let _ = self.shutdown.send(true);
         self.shared.work_available.notify_waiters();
         for w in self.workers {
@@ -345,16 +423,27 @@ pub struct Running {
     /// The shared state (for tests: the store, the metrics).
     pub shared: Arc<Shared>,
     pool: WorkerPool,
-    server: tokio::task::JoinHandle<std::io::Result<()>>,
+    grace: Duration,
+    close: watch::Sender<bool>,
+    server: tokio::task::JoinHandle<()>,
 }
 
 impl Running {
-    /// Graceful stop: stop accepting, let running jobs finish within the drain timeout,
-    /// release the rest to the queue, then return.
+    /// Graceful stop, in order: readiness turns 503 `draining`, submissions get 503, open
+    /// long polls answer with the job's current state, and workers claim nothing more; the
+    /// listener keeps answering for the shutdown grace (a load balancer sees the drain);
+    /// then it closes (idle connections at once, busy ones after their response); running
+    /// jobs get the drain timeout to finish and the rest go back to the queue.
     pub async fn stop(self) {
+        self.shared.begin_drain();
+        tracing::info!(
+            grace_s = self.grace.as_secs_f64(),
+            "draining: not ready, refusing new jobs; the listener closes after the grace"
+        );
+        tokio::time::sleep(self.grace).await;
+        self.close.send_replace(true);
+        let _ = self.server.await;
         self.pool.stop().await;
-        // In-flight requests (long polls wait at most 30 s) get a bounded grace too.
-        let _ = tokio::time::timeout(Duration::from_secs(5), self.server).await;
         drop(self.shared);
     }
 }
@@ -375,13 +464,22 @@ fn api_keys(args: &ServeArgs) -> Result<HashMap<String, String>, ServeError> {
 /// Opens the store, starts the workers and the HTTP server.
 pub async fn start(args: &ServeArgs) -> Result<Running, ServeError> {
     let keys = api_keys(args)?;
+    let connection_limits = args.http.connection_limits()?;
+    let body_timeout = HttpArgs::secs("body-timeout-s", args.http.body_timeout_s, 0.1)?;
+    let render_wait = HttpArgs::secs("render-wait-s", args.http.render_wait_s, 0.0)?;
+    let grace = HttpArgs::secs("shutdown-grace-s", args.http.shutdown_grace_s, 0.0)?;
+    let fds = crate::listener::raise_fd_limit();
     let store = args.backend.open_store().await?;
-    let orphans = store.requeue_orphans().await?;
-    if orphans > 0 {
-        tracing::info!(
+    match store.requeue_orphans().await {
+        Ok(0) => {}
+        Ok(orphans) => tracing::info!(
             orphans,
             "jobs left running by the previous process are queued again"
-        );
+        ),
+        // On a full disk the store still serves reads: the orphans are queued again by
+        // the lease reaper once writes work.
+        Err(e) if e.fault() == crate::store::Fault::Full => {}
+        Err(e) => return Err(e.into()),
     }
     let workers = args.backend.workers();
     let config = ApiConfig {
@@ -392,6 +490,13 @@ pub async fn start(args: &ServeArgs) -> Result<Running, ServeError> {
         api_keys: (!keys.is_empty()).then_some(keys),
         limits: quadsim_core::ResourceLimits::default(),
         workers,
+        body_timeout,
+        max_renders: args
+            .http
+            .max_renders
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, usize::from)),
+        render_wait,
+        metrics_auth: args.http.metrics_auth,
     };
     let shared = Arc::new(Shared::new(store));
     let mut pool = WorkerPool::start(Arc::clone(&shared), &args.backend, config.limits)?;
@@ -418,25 +523,24 @@ pub async fn start(args: &ServeArgs) -> Result<Running, ServeError> {
             }
         }));
     }
-    let app = build_app(AppState {
-        shared: Arc::clone(&shared),
-        config: Arc::new(config),
-    });
+    let app = build_app(AppState::new(Arc::clone(&shared), config));
     let listener = tokio::net::TcpListener::bind(args.addr).await?;
     let addr = listener.local_addr()?;
-    tracing::info!(%addr, workers, store = shared.store.backend(), data_dir = %args.backend.data_dir.display(), "quadsim listening");
-    let mut rx = pool.stopping();
-    let server = tokio::spawn(async move {
-        axum::serve(listener, app)
-            .with_graceful_shutdown(async move {
-                let _ = rx.wait_for(|v| *v).await;
-            })
-            .await
-    });
+    tracing::info!(%addr, workers, store = shared.store.backend(), data_dir = %args.backend.data_dir.display(), open_files = fds, max_connections = connection_limits.max_connections, "quadsim listening");
+    let (close, closed) = watch::channel(false);
+    let server = tokio::spawn(crate::listener::serve(
+        listener,
+        app,
+        connection_limits,
+        Arc::clone(&shared),
+        closed,
+    ));
     Ok(Running {
         addr,
         shared,
         pool,
+        grace,
+        close,
         server,
     })
 }

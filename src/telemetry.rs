@@ -13,10 +13,27 @@ const DURATION_BUCKETS_S: [f64; 12] = [
     0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0,
 ];
 
+/// Upper bounds of the HTTP request-duration histogram, s (long polls end near 30 s).
+const HTTP_BUCKETS_S: [f64; 14] = [
+    0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0,
+];
+
+/// Requests of one (method, route, status): count, duration sum and buckets.
+#[derive(Debug, Default)]
+struct HttpSeries {
+    count: u64,
+    sum_s: f64,
+    buckets: [u64; HTTP_BUCKETS_S.len()],
+}
+
 /// The service's metrics.
 #[derive(Debug, Default)]
 pub struct Metrics {
-    http: Mutex<BTreeMap<(String, String, u16), u64>>,
+    http: Mutex<BTreeMap<(String, String, u16), HttpSeries>>,
+    /// Open HTTP connections.
+    pub connections_open: std::sync::atomic::AtomicI64,
+    /// Times the connection cap was reached.
+    pub connection_cap_reached: Counter,
     finished: Mutex<BTreeMap<String, u64>>,
     duration_buckets: Mutex<[u64; DURATION_BUCKETS_S.len()]>,
     duration_count: AtomicU64,
@@ -44,11 +61,19 @@ impl Counter {
 }
 
 impl Metrics {
-    /// Counts one HTTP response.
-    pub fn http(&self, method: &str, route: &str, status: u16) {
+    /// Counts one HTTP response and its duration.
+    pub fn http(&self, method: &str, route: &str, status: u16, seconds: f64) {
         if let Ok(mut m) = self.http.lock() {
-            *m.entry((method.to_string(), route.to_string(), status))
-                .or_default() += 1;
+            let series = m
+                .entry((method.to_string(), route.to_string(), status))
+                .or_default();
+            series.count += 1;
+            series.sum_s += seconds;
+            for (b, ub) in series.buckets.iter_mut().zip(HTTP_BUCKETS_S) {
+                if seconds <= ub {
+                    *b += 1;
+                }
+            }
         }
     }
 
@@ -77,8 +102,9 @@ impl Metrics {
             .fetch_add((wall_s * 1e6) as u64, Ordering::Relaxed);
     }
 
-    /// The exposition text; `jobs` are the current counts by state, `queue` the depth.
-    pub fn render(&self, jobs: &[(&str, i64)], queue: i64, workers_busy: usize) -> String {
+    /// The exposition text; `jobs` are the current counts by state, `queue` the depth
+    /// (`None`: the store did not answer).
+    pub fn render(&self, jobs: &[(&str, i64)], queue: Option<i64>, workers_busy: usize) -> String {
         let mut s = String::new();
         let _ = writeln!(
             s,
@@ -87,10 +113,12 @@ impl Metrics {
         for (state, n) in jobs {
             let _ = writeln!(s, "quadsim_jobs{{state=\"{state}\"}} {n}");
         }
-        let _ = writeln!(
-            s,
-            "# HELP quadsim_queue_depth Run jobs waiting for a worker.\n# TYPE quadsim_queue_depth gauge\nquadsim_queue_depth {queue}"
-        );
+        if let Some(queue) = queue {
+            let _ = writeln!(
+                s,
+                "# HELP quadsim_queue_depth Run jobs waiting for a worker.\n# TYPE quadsim_queue_depth gauge\nquadsim_queue_depth {queue}"
+            );
+        }
         let _ = writeln!(
             s,
             "# HELP quadsim_workers_busy Workers running a job.\n# TYPE quadsim_workers_busy gauge\nquadsim_workers_busy {workers_busy}"
@@ -157,11 +185,119 @@ impl Metrics {
             for ((method, route, status), v) in m.iter() {
                 let _ = writeln!(
                     s,
-                    "http_server_requests_total{{method=\"{method}\",route=\"{route}\",status=\"{status}\"}} {v}"
+                    "http_server_requests_total{{method=\"{method}\",route=\"{route}\",status=\"{status}\"}} {}",
+                    v.count
+                );
+            }
+            let _ = writeln!(
+                s,
+                "# HELP http_server_request_duration_seconds HTTP request duration by route and status (to the response head; a streamed body may go on).\n# TYPE http_server_request_duration_seconds histogram"
+            );
+            for ((method, route, status), v) in m.iter() {
+                let labels = format!("method=\"{method}\",route=\"{route}\",status=\"{status}\"");
+                for (ub, n) in HTTP_BUCKETS_S.iter().zip(v.buckets) {
+                    let _ = writeln!(
+                        s,
+                        "http_server_request_duration_seconds_bucket{{{labels},le=\"{ub}\"}} {n}"
+                    );
+                }
+                let _ = writeln!(
+                    s,
+                    "http_server_request_duration_seconds_bucket{{{labels},le=\"+Inf\"}} {}\nhttp_server_request_duration_seconds_sum{{{labels}}} {}\nhttp_server_request_duration_seconds_count{{{labels}}} {}",
+                    v.count, v.sum_s, v.count
                 );
             }
         }
+        let _ = writeln!(
+            s,
+            "# HELP quadsim_http_connections_open Open HTTP connections.\n# TYPE quadsim_http_connections_open gauge\nquadsim_http_connections_open {}",
+            self.connections_open.load(Ordering::Relaxed)
+        );
+        let _ = writeln!(
+            s,
+            "# HELP quadsim_http_connection_cap_reached_total Times the connection cap was reached.\n# TYPE quadsim_http_connection_cap_reached_total counter\nquadsim_http_connection_cap_reached_total {}",
+            self.connection_cap_reached.get()
+        );
+        let _ = writeln!(
+            s,
+            "# HELP quadsim_build_info The running build.\n# TYPE quadsim_build_info gauge\nquadsim_build_info{{version=\"{}\",engine_version=\"{}\"}} 1",
+            env!("CARGO_PKG_VERSION"),
+            quadsim_core::ENGINE_VERSION
+        );
+        process_metrics(&mut s);
         s
+    }
+
+    /// Store health for the exposition: 1 when reachable / writable.
+    pub fn render_store(s: &mut String, reachable: bool, writable: bool) {
+        let _ = writeln!(
+            s,
+            "# HELP quadsim_store_up The job store answers (1) or not (0).\n# TYPE quadsim_store_up gauge\nquadsim_store_up {}\n# HELP quadsim_store_writable The job store accepts writes (1) or is full (0).\n# TYPE quadsim_store_writable gauge\nquadsim_store_writable {}",
+            u8::from(reachable),
+            u8::from(writable)
+        );
+    }
+}
+
+/// Clock ticks per second of `/proc/self/stat`'s CPU times: 100 on every Linux since 2.6
+/// (USER_HZ is fixed for user space; reading it would need libc's sysconf, unsafe).
+const USER_HZ: f64 = 100.0;
+
+/// The Prometheus client libraries' standard `process_*` metrics, from `/proc/self`
+/// (Linux; elsewhere none are written).
+fn process_metrics(s: &mut String) {
+    let Ok(stat) = std::fs::read_to_string("/proc/self/stat") else {
+        return;
+    };
+    // Fields after the command name, which may hold spaces: utime is field 14, stime 15,
+    // starttime 22, counted from 1.
+    let Some(rest) = stat.rfind(')').map(|i| &stat[i + 2..]) else {
+        return;
+    };
+    let f: Vec<&str> = rest.split(' ').collect();
+    let num = |i: usize| {
+        f.get(i - 3)
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or(0.0)
+    };
+    let cpu = (num(14) + num(15)) / USER_HZ;
+    // Memory from /proc/self/status, in kB there: no page size to assume.
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    let kb = |key: &str| {
+        status
+            .lines()
+            .find_map(|l| l.strip_prefix(key))
+            .and_then(|v| v.split_whitespace().next())
+            .and_then(|v| v.parse::<f64>().ok())
+            .map_or(0.0, |v| v * 1024.0)
+    };
+    let open_fds = std::fs::read_dir("/proc/self/fd").map_or(0, |d| d.count());
+    let max_fds = std::fs::read_to_string("/proc/self/limits")
+        .ok()
+        .and_then(|l| {
+            l.lines()
+                .find(|l| l.starts_with("Max open files"))
+                .and_then(|l| l.split_whitespace().nth(3).map(str::to_string))
+        })
+        .and_then(|v| v.parse::<f64>().ok())
+        .unwrap_or(0.0);
+    let boot = std::fs::read_to_string("/proc/stat").ok().and_then(|t| {
+        t.lines()
+            .find_map(|l| l.strip_prefix("btime "))
+            .and_then(|v| v.trim().parse::<f64>().ok())
+    });
+    let _ = writeln!(
+        s,
+        "# HELP process_cpu_seconds_total Total user and system CPU time spent in seconds.\n# TYPE process_cpu_seconds_total counter\nprocess_cpu_seconds_total {cpu}\n# HELP process_resident_memory_bytes Resident memory size in bytes.\n# TYPE process_resident_memory_bytes gauge\nprocess_resident_memory_bytes {}\n# HELP process_virtual_memory_bytes Virtual memory size in bytes.\n# TYPE process_virtual_memory_bytes gauge\nprocess_virtual_memory_bytes {}\n# HELP process_open_fds Number of open file descriptors.\n# TYPE process_open_fds gauge\nprocess_open_fds {open_fds}\n# HELP process_max_fds Maximum number of open file descriptors.\n# TYPE process_max_fds gauge\nprocess_max_fds {max_fds}",
+        kb("VmRSS:"),
+        kb("VmSize:")
+    );
+    if let Some(boot) = boot {
+        let _ = writeln!(
+            s,
+            "# HELP process_start_time_seconds Start time of the process since unix epoch in seconds.\n# TYPE process_start_time_seconds gauge\nprocess_start_time_seconds {}",
+            boot + num(22) / USER_HZ
+        );
     }
 }
 

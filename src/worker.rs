@@ -18,8 +18,8 @@ use serde_json::{Value, json};
 use tokio::sync::{Notify, broadcast, watch};
 use tracing::Instrument;
 
-use crate::output::{summary_json, write_parquet};
-use crate::runner::{etag_hash, run_collect};
+use crate::output::summary_json;
+use crate::runner::{etag_hash, run_parquet};
 use crate::scenario::parse;
 use crate::store::{Claimed, Completion, JobState, Store};
 use crate::telemetry::Metrics;
@@ -59,8 +59,9 @@ pub struct Shared {
     pub busy: AtomicUsize,
     /// Metrics.
     pub metrics: Metrics,
-    /// True from the start of a shutdown.
-    pub draining: AtomicBool,
+    /// True from the start of a shutdown: readiness fails, submissions get 503, long
+    /// polls answer at once, workers claim nothing more.
+    pub draining: watch::Sender<bool>,
 }
 
 impl Shared {
@@ -74,8 +75,19 @@ impl Shared {
             alive: AtomicUsize::new(0),
             busy: AtomicUsize::new(0),
             metrics: Metrics::default(),
-            draining: AtomicBool::new(false),
+            draining: watch::channel(false).0,
         }
+    }
+
+    /// Whether a shutdown has begun.
+    pub fn is_draining(&self) -> bool {
+        *self.draining.borrow()
+    }
+
+    /// Begins a shutdown (idempotent): see [`Shared::draining`].
+    pub fn begin_drain(&self) {
+        self.draining.send_replace(true);
+        self.work_available.notify_waiters();
     }
 
     /// Tells waiters that `id` (a child of `parent_id`, if any) may have finished.
@@ -227,8 +239,9 @@ async fn worker_loop(
             return;
         }
     };
+    let mut failures = 0u32;
     loop {
-        if *shutdown.borrow() || shared.draining.load(Ordering::SeqCst) {
+        if *shutdown.borrow() || shared.is_draining() {
             return;
         }
         // Register for the wake-up before looking at the queue: a job queued between the
@@ -257,11 +270,30 @@ async fn worker_loop(
                 }
             }
             Err(e) => {
-                tracing::error!(error = %e, "claim failed; retrying in 1 s");
-                tokio::time::sleep(Duration::from_secs(1)).await;
+                // The store's health logs the outage or the full disk once; this worker
+                // backs off (so N workers do not hammer a sick store N times a second).
+                failures = failures.saturating_add(1);
+                let pause = backoff(failures, index);
+                tracing::debug!(error = %e, pause_ms = pause.as_millis() as u64, "claim failed; backing off");
+                tokio::select! {
+                    _ = tokio::time::sleep(pause) => {}
+                    _ = shutdown.changed() => {}
+                }
+                continue;
             }
         }
+        failures = 0;
     }
+}
+
+/// The pause after `failures` failed claims in a row: 100 ms doubling to 5 s, each
+/// ±25 % (jitter from the clock and the worker's index, so workers spread out).
+fn backoff(failures: u32, worker: usize) -> Duration {
+    let base_ms = (100u64 << failures.saturating_sub(1).min(6)).min(5_000);
+    let noise =
+        crate::runner::fnv1a64(format!("{worker} {:?}", std::time::SystemTime::now()).as_bytes());
+    let jitter = (noise % 501) as f64 / 1000.0 - 0.25; // -0.25 ..= 0.25
+    Duration::from_millis((base_ms as f64 * (1.0 + jitter)) as u64)
 }
 
 async fn run_job(
@@ -307,7 +339,7 @@ async fn run_job(
         // 160 steps (≈ 50 µs of CPU), far inside the timeout's resolution, and reading it
         // at every sample cost 0.5 ms of a 50 s job on this VM.
         let mut calls = 0u32;
-        let result = run_collect(&file, &scenario, |fraction| {
+        let ran = run_parquet(&file, &scenario, Vec::new(), |fraction| {
             p2.store(fraction.clamp(0.0, 1.0).to_bits(), Ordering::Relaxed);
             if c2.load(Ordering::Relaxed) {
                 return ControlFlow::Break(());
@@ -321,7 +353,17 @@ async fn run_job(
             }
             ControlFlow::Continue(())
         });
-        if result.summary.outcome == Outcome::Stopped {
+        let (meta, summary, parquet) = match ran {
+            Ok(x) => x,
+            Err(e) => {
+                return JobEnd::Invalid(problem(
+                    "internal",
+                    "Result encoding failed",
+                    e.to_string(),
+                ));
+            }
+        };
+        if summary.outcome == Outcome::Stopped {
             let why = r2
                 .lock()
                 .ok()
@@ -329,23 +371,16 @@ async fn run_job(
                 .unwrap_or(StopReason::Cancelled);
             return JobEnd::Stopped(why);
         }
-        let summary = summary_json(&result.meta, &result.summary);
-        let (outcome, steps) = (result.summary.outcome.name(), result.summary.metrics.steps);
-        match write_parquet(&result.meta, &result.summary, result.trajectory) {
-            Ok(parquet) => {
-                let etag = format!("{:016x}", etag_hash(&parquet));
-                JobEnd::Done(
-                    Box::new(Completion {
-                        outcome: outcome.to_string(),
-                        summary,
-                        parquet,
-                        etag,
-                    }),
-                    steps,
-                )
-            }
-            Err(e) => JobEnd::Invalid(problem("internal", "Result encoding failed", e.to_string())),
-        }
+        let etag = format!("{:016x}", etag_hash(&parquet));
+        JobEnd::Done(
+            Box::new(Completion {
+                outcome: summary.outcome.name().to_string(),
+                summary: summary_json(&meta, &summary),
+                parquet,
+                etag,
+            }),
+            summary.metrics.steps,
+        )
     });
 
     // The first heartbeat after 200 ms, not at once: the claim has just written the row,
@@ -367,7 +402,7 @@ async fn run_job(
                         if let Ok(mut r) = reason.lock() { r.get_or_insert(StopReason::Cancelled); }
                         cancel.store(true, Ordering::SeqCst);
                     }
-                    Err(e) => tracing::warn!(error = %e, "heartbeat failed"),
+                    Err(e) => tracing::debug!(error = %e, "heartbeat failed"),
                 }
                 if let Some(d) = drain_deadline && tokio::time::Instant::now() >= d {
                     if let Ok(mut r) = reason.lock() { r.get_or_insert(StopReason::Draining); }
@@ -384,50 +419,66 @@ async fn run_job(
     }
     let wall = started.elapsed().as_secs_f64();
     let store = &shared.store;
-    let write = match joined {
+    // (metric label, steps, the write): a job's end is counted once its write is
+    // committed, never for a write that failed or found its lease gone.
+    let (label, steps, write) = match joined {
         Ok(JobEnd::Done(c, steps)) => {
-            shared.metrics.job_finished(&c.outcome, wall, steps);
             tracing::info!(outcome = %c.outcome, wall_s = wall, steps, "job succeeded");
-            store.complete(&id, &lease, *c).await
+            let label = c.outcome.clone();
+            (Some(label), steps, store.complete(&id, &lease, *c).await)
         }
         Ok(JobEnd::Stopped(StopReason::Draining)) => {
             tracing::info!("job released for the next start");
-            store.release(&id, &lease).await
+            (None, 0, store.release(&id, &lease).await)
         }
-        Ok(JobEnd::Stopped(StopReason::Cancelled)) => {
-            shared.metrics.job_finished("cancelled", wall, 0);
-            store.finish(&id, &lease, JobState::Cancelled, None).await
-        }
+        Ok(JobEnd::Stopped(StopReason::Cancelled)) => (
+            Some("cancelled".to_string()),
+            0,
+            store.finish(&id, &lease, JobState::Cancelled, None).await,
+        ),
         Ok(JobEnd::Stopped(StopReason::TimedOut)) => {
-            shared.metrics.job_finished("timed_out", wall, 0);
             let p = json!({
                 "type": "tag:quadsim,2026:problem/job-timeout", "title": "Job exceeded its time budget", "status": 500,
                 "detail": format!("stopped after {:.1} s of wall-clock time", config.job_timeout.as_secs_f64()),
             });
-            store.finish(&id, &lease, JobState::Failed, Some(&p)).await
+            (
+                Some("timed_out".to_string()),
+                0,
+                store.finish(&id, &lease, JobState::Failed, Some(&p)).await,
+            )
         }
-        Ok(JobEnd::Invalid(p)) => {
-            shared.metrics.job_finished("failed", wall, 0);
-            store.finish(&id, &lease, JobState::Failed, Some(&p)).await
-        }
+        Ok(JobEnd::Invalid(p)) => (
+            Some("failed".to_string()),
+            0,
+            store.finish(&id, &lease, JobState::Failed, Some(&p)).await,
+        ),
         Err(panic) => {
             // A panic inside the simulation: fail this job, keep the worker.
-            shared.metrics.job_finished("failed", wall, 0);
             tracing::error!(error = %panic, "job panicked");
             let p = problem(
                 "internal",
                 "The simulation failed",
                 "the simulation stopped unexpectedly; this is a bug".into(),
             );
-            store.finish(&id, &lease, JobState::Failed, Some(&p)).await
+            (
+                Some("failed".to_string()),
+                0,
+                store.finish(&id, &lease, JobState::Failed, Some(&p)).await,
+            )
         }
     };
     match write {
-        Ok(true) => {}
+        Ok(true) => {
+            if let Some(label) = label {
+                shared.metrics.job_finished(&label, wall, steps);
+            }
+        }
         Ok(false) => {
             tracing::warn!("lease lost before the result was written; nothing overwritten")
         }
-        Err(e) => tracing::error!(error = %e, "could not record the job's end"),
+        // The store's health logs an outage or a full disk once; the lease expires and
+        // the job runs again elsewhere (or after the restart).
+        Err(e) => tracing::debug!(error = %e, "could not record the job's end"),
     }
 }
 

@@ -314,6 +314,15 @@ impl Checker {
     fn positive(&mut self, path: &str, x: f64) {
         if self.finite(path, x) && x <= 0.0 {
             self.push(path, "must be > 0");
+        } else if x.is_finite() && x < f64::MIN_POSITIVE {
+            // Subnormal: no physical quantity in SI is this small, and the arithmetic on
+            // it is slow and inexact.
+            self.push(path, "must be > 0 and at least 2.2e-308");
+        }
+    }
+    fn within(&mut self, path: &str, x: f64, (lo, hi): (f64, f64), unit: &str) {
+        if self.finite(path, x) && !(lo..=hi).contains(&x) {
+            self.push(path, format!("must be between {lo:e} and {hi:e} {unit}"));
         }
     }
     fn non_negative(&mut self, path: &str, x: f64) {
@@ -343,6 +352,11 @@ impl Scenario {
         let mut c = Checker {
             problems: Vec::new(),
         };
+        if spec.name.chars().any(char::is_control) {
+            // NUL and other control characters: PostgreSQL refuses NUL in text, and in a
+            // log line, a header or a file name any of them is trouble.
+            c.push("name", "must not contain control characters");
+        }
         if spec.name.chars().count() > 200 {
             c.push("name", "must be at most 200 characters");
         }
@@ -482,9 +496,23 @@ impl Scenario {
     }
 }
 
+/// Physical bounds of a vehicle: from a 10 mg flapping-wing robot to a 100 t airframe,
+/// with gravity from a small asteroid's to ten times Jupiter's. Outside them a value is a
+/// typo or an attack (`mass_kg: 1e-320` "completed" with subnormal arithmetic), never a
+/// vehicle.
+const MASS_KG: (f64, f64) = (1e-5, 1e5);
+const GRAVITY_M_S2: (f64, f64) = (1e-3, 300.0);
+/// Principal moments of inertia, kg·m²: a 10 mg body of 1 mm (1e-11) to a large airframe.
+const INERTIA_KG_M2: (f64, f64) = (1e-12, 1e7);
+
 fn check_vehicle(c: &mut Checker, v: &VehicleSpec) {
-    c.positive("vehicle.mass_kg", v.mass_kg);
-    c.positive("vehicle.gravity_m_s2", v.gravity_m_s2);
+    c.within("vehicle.mass_kg", v.mass_kg, MASS_KG, "kg");
+    c.within(
+        "vehicle.gravity_m_s2",
+        v.gravity_m_s2,
+        GRAVITY_M_S2,
+        "m/s^2",
+    );
     c.non_negative("vehicle.collision_radius_m", v.collision_radius_m);
     let i = &v.inertia_kg_m2;
     if i.iter().all(|x| x.is_finite()) {
@@ -493,6 +521,15 @@ fn check_vehicle(c: &mut Checker, v: &VehicleSpec) {
             c.push("vehicle.inertia_kg_m2", "must be symmetric");
         } else if i.cholesky().is_none() {
             c.push("vehicle.inertia_kg_m2", "must be positive definite");
+        } else {
+            let moments = i.symmetric_eigenvalues();
+            let (lo, hi) = INERTIA_KG_M2;
+            if moments.iter().any(|m| !(lo..=hi).contains(m)) {
+                c.push(
+                    "vehicle.inertia_kg_m2",
+                    format!("principal moments must be between {lo:e} and {hi:e} kg m^2"),
+                );
+            }
         }
     } else {
         c.push("vehicle.inertia_kg_m2", "must contain finite numbers");

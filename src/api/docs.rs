@@ -28,7 +28,18 @@ const COMMON: &[(&str, &str)] = &[
         "401",
         "Missing or invalid API key (when keys are configured)",
     ),
-    ("503", "Storage unavailable"),
+    (
+        "500",
+        "Server failure; its log has the cause under the response's x-request-id",
+    ),
+    (
+        "503",
+        "Storage unavailable, or every render slot busy; see Retry-After",
+    ),
+    (
+        "507",
+        "The store is full: writes fail until space is freed (reads still work)",
+    ),
 ];
 
 fn id_param() -> Value {
@@ -176,7 +187,11 @@ pub fn openapi_document() -> Value {
 
     let submit_errors: &[(&str, &str)] = &[
         ("400", "Malformed JSON or header"),
-        ("413", "Body too large"),
+        ("408", "The body did not arrive within the body timeout"),
+        (
+            "413",
+            "Body too large (a declared length is refused before the body is read)",
+        ),
         ("415", "Not application/json"),
         (
             "422",
@@ -525,6 +540,7 @@ pub fn openapi_document() -> Value {
                 json!({ "200": json_response("The verdict", "Validation") }),
                 &[
                     ("400", "Malformed JSON"),
+                    ("408", "The body did not arrive within the body timeout"),
                     ("413", "Body too large"),
                     ("415", "Not application/json"),
                     (
@@ -580,7 +596,7 @@ pub fn openapi_document() -> Value {
         ),
     );
 
-    // Every /v1 operation may also answer 401 and 503.
+    // Every /v1 operation may also answer 401, 500, 503 and 507.
     for (path, item) in paths.iter_mut() {
         if !path.starts_with("/v1/") {
             continue;

@@ -13,7 +13,7 @@ use super::jobs::{
     new_id, owned, parent_view, run_row, submitted,
 };
 use super::{ApiError, ApiQuery, AppState, Caller, Format, JsonBody, json_value, negotiate};
-use crate::output::{ColumnData, Table, TableColumn, run_table, stack_runs};
+use crate::output::{ColumnData, Table, TableColumn, write_stacked_json, write_stacked_parquet};
 use crate::runner::{COMPARED_METRICS, comparison_table, fnv1a64};
 use crate::scenario::{ControllerFile, ScenarioFile, ScenarioProblems, json_pointer};
 use crate::store::{JobKind, JobRecord, JobState, NewJob};
@@ -26,6 +26,7 @@ fn problem_at(pointer: String, detail: String) -> ApiError {
         detail: detail.clone(),
         errors: vec![json!({ "pointer": pointer, "detail": detail })],
         retry_after: None,
+        close: false,
     }
 }
 
@@ -168,7 +169,7 @@ pub(super) async fn submit_comparison(
         ));
     }
     let idem = idempotency(&headers, "/v1/comparisons", &spec.to_string())?;
-    admit(&state, files.len() as i64).await?;
+    admit(&state)?;
     let (id, replayed) = insert(&state, &rows, idem.as_ref()).await?;
     submitted(&state, &headers, id, replayed, JobKind::Comparison).await
 }
@@ -262,12 +263,7 @@ async fn all_results(
 }
 
 pub(super) fn internal(e: impl std::fmt::Display) -> ApiError {
-    ApiError::new(
-        StatusCode::INTERNAL_SERVER_ERROR,
-        "internal",
-        "Internal error",
-        e.to_string(),
-    )
+    ApiError::internal(e)
 }
 
 /// `GET /v1/comparisons/{id}/result`: every controller's samples, long format with a
@@ -301,26 +297,40 @@ pub(super) async fn comparison_result(
                 .as_bytes()
         )
     );
-    let labels: Vec<String> = children.iter().map(label_text).collect();
+    let runs: Vec<(String, bytes::Bytes)> = children
+        .iter()
+        .map(label_text)
+        .zip(results)
+        .map(|(label, (parquet, _))| (label, bytes::Bytes::from(parquet)))
+        .collect();
     let name = parent.name.clone();
-    let body = tokio::task::spawn_blocking(move || -> Result<Vec<u8>, ApiError> {
-        let mut runs = Vec::new();
-        for (label, (bytes, _)) in labels.into_iter().zip(results) {
-            runs.push((label, run_table(bytes).map_err(internal)?));
-        }
-        let meta = vec![
-            ("quadsim.comparison".to_string(), name),
-            ("quadsim.frame".to_string(), "NED".to_string()),
-        ];
-        let table = stack_runs(runs, meta);
-        match format {
-            Format::Parquet => table.to_parquet().map_err(internal),
-            Format::Json => Ok(serde_json::to_vec(&table.to_json()).unwrap_or_default()),
-        }
-    })
-    .await
-    .map_err(internal)??;
-    Ok(immutable(&headers, &etag, format, body, &parent.name))
+    let slot = if super::jobs::is_fresh(&headers, &etag, format) {
+        None
+    } else {
+        Some(state.render_slot().await?)
+    };
+    let body = move || -> Result<axum::body::Body, ApiError> {
+        let Some(slot) = slot else {
+            return Ok(axum::body::Body::empty());
+        };
+        Ok(match format {
+            Format::Json => {
+                super::render::streamed(slot, move |w| write_stacked_json(runs, &mut &mut *w))
+            }
+            // Stacked in one pass of record batches; the output is what was asked for.
+            Format::Parquet => {
+                let _slot = slot;
+                let meta = vec![
+                    ("quadsim.comparison".to_string(), name),
+                    ("quadsim.frame".to_string(), "NED".to_string()),
+                ];
+                let bytes = tokio::task::block_in_place(|| write_stacked_parquet(runs, meta))
+                    .map_err(internal)?;
+                axum::body::Body::from(bytes)
+            }
+        })
+    };
+    immutable(&headers, &etag, format, body, &parent.name)
 }
 
 /// `POST /v1/{comparisons,batches}/{id}/cancel`: cancels every unfinished child.
@@ -407,6 +417,12 @@ pub(super) async fn submit_batch(
     reject_unknown(map, &["name", "scenarios", "base", "sweep"])?;
     let given_name = match map.get("name") {
         None => None,
+        Some(Value::String(n)) if n.chars().any(char::is_control) => {
+            return Err(problem_at(
+                "/name".into(),
+                "must not contain control characters".into(),
+            ));
+        }
         Some(Value::String(n)) => Some(n.clone()),
         // Found by schemathesis: `"name": {}` was accepted and ignored.
         Some(_) => return Err(problem_at("/name".into(), "must be a string".into())),
@@ -502,7 +518,7 @@ pub(super) async fn submit_batch(
         ));
     }
     let idem = idempotency(&headers, "/v1/batches", &body.to_string())?;
-    admit(&state, files.len() as i64).await?;
+    admit(&state)?;
     let (id, replayed) = insert(&state, &rows, idem.as_ref()).await?;
     submitted(&state, &headers, id, replayed, JobKind::Batch).await
 }

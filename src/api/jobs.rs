@@ -4,6 +4,7 @@
 use std::time::Duration;
 
 use axum::Json;
+use axum::body::Body;
 use axum::extract::{Extension, Path, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
@@ -15,7 +16,7 @@ use super::{
     ApiError, ApiQuery, AppState, Caller, Format, JsonBody, PARQUET_MEDIA_TYPE, json_value,
     negotiate, prefer_wait,
 };
-use crate::output::run_result_json;
+use crate::output::write_run_json;
 use crate::runner::fnv1a64;
 use crate::scenario::ScenarioFile;
 use crate::store::{Idempotency, Inserted, JobKind, JobRecord, JobState, ListQuery, NewJob};
@@ -79,45 +80,34 @@ pub(super) fn idempotency(
     }))
 }
 
-/// 503 while draining or when the queue is full.
-pub(super) async fn admit(state: &AppState, new_runs: i64) -> Result<(), ApiError> {
-    if state
-        .shared
-        .draining
-        .load(std::sync::atomic::Ordering::SeqCst)
-    {
-        return Err(ApiError::new(
-            StatusCode::SERVICE_UNAVAILABLE,
-            "draining",
-            "Shutting down",
-            "this server is draining; submit again shortly",
-        )
-        .retry_after(5));
-    }
-    let depth = state.shared.store.queue_depth().await?;
-    if depth + new_runs > state.config.max_queued_jobs {
-        let retry = (depth / (state.config.workers.max(1) as i64 * 20)).clamp(1, 60) as u64;
-        return Err(ApiError::new(
-            StatusCode::SERVICE_UNAVAILABLE,
-            "queue-full",
-            "Queue full",
-            format!(
-                "{depth} jobs are waiting (limit {}); retry later",
-                state.config.max_queued_jobs
-            ),
-        )
-        .retry_after(retry));
+/// 503 while draining. (A full queue is found by the insert itself, which counts and
+/// inserts in one transaction.)
+pub(super) fn admit(state: &AppState) -> Result<(), ApiError> {
+    if state.shared.is_draining() {
+        return Err(draining());
     }
     Ok(())
 }
 
-/// Inserts and reports (status, job id, replayed).
+fn draining() -> ApiError {
+    ApiError::new(
+        StatusCode::SERVICE_UNAVAILABLE,
+        "draining",
+        "Shutting down",
+        "this server is draining; submit again shortly",
+    )
+    .retry_after(5)
+}
+
+/// Inserts and reports (job id, replayed); 503 `queue-full` when the rows would take the
+/// queue past its limit.
 pub(super) async fn insert(
     state: &AppState,
     rows: &[NewJob],
     idem: Option<&Idempotency>,
 ) -> Result<(String, bool), ApiError> {
-    match state.shared.store.insert(rows, idem).await? {
+    let limit = state.config.max_queued_jobs;
+    match state.shared.store.insert(rows, idem, limit).await? {
         Inserted::Created(id) => {
             state
                 .shared
@@ -136,6 +126,17 @@ pub(super) async fn insert(
             "Idempotency key reused",
             "this Idempotency-Key was used with a different request",
         )),
+        Inserted::QueueFull { depth } => {
+            // About the time the workers need for the queue at 20 jobs/s each, 1-60 s.
+            let retry = (depth / (state.config.workers.max(1) as i64 * 20)).clamp(1, 60) as u64;
+            Err(ApiError::new(
+                StatusCode::SERVICE_UNAVAILABLE,
+                "queue-full",
+                "Queue full",
+                format!("{depth} jobs are waiting (limit {limit}); retry later"),
+            )
+            .retry_after(retry))
+        }
     }
 }
 
@@ -273,6 +274,7 @@ pub(super) async fn wait_terminal(
     timeout: Duration,
 ) -> Result<Option<JobRecord>, ApiError> {
     let deadline = tokio::time::Instant::now() + timeout;
+    let mut draining = state.shared.draining.subscribe();
     loop {
         // Subscribe before reading: a finish between the read and the wait is still seen.
         let mut finished = state.shared.finished.subscribe();
@@ -286,7 +288,9 @@ pub(super) async fn wait_terminal(
             // child's end.
             Some(j) => state.shared.store.unfinished_children(&j.id).await? == 0,
         };
-        if done || tokio::time::Instant::now() >= deadline {
+        // A shutdown answers every long poll with the state it has now: the listener is
+        // about to close, and a cut connection would tell the client nothing.
+        if done || *draining.borrow_and_update() || tokio::time::Instant::now() >= deadline {
             return Ok(job);
         }
         if group {
@@ -305,11 +309,11 @@ pub(super) async fn wait_terminal(
                 }
             }
         };
-        let _ = tokio::time::timeout_at(
-            deadline.min(tokio::time::Instant::now() + Duration::from_secs(1)),
-            news,
-        )
-        .await;
+        let until = deadline.min(tokio::time::Instant::now() + Duration::from_secs(1));
+        tokio::select! {
+            _ = tokio::time::timeout_at(until, news) => {}
+            _ = draining.changed() => {}
+        }
     }
 }
 
@@ -409,7 +413,7 @@ pub(super) async fn submit(
         .map_err(|p| ApiError::invalid(&p, ""))?;
     let row = run_row(&file, &caller.0, None, None, 0);
     let idem = idempotency(&headers, "/v1/jobs", &row.spec)?;
-    admit(&state, 1).await?;
+    admit(&state)?;
     let (id, replayed) = insert(&state, &[row], idem.as_ref()).await?;
     submitted(&state, &headers, id, replayed, JobKind::Run).await
 }
@@ -561,14 +565,14 @@ pub(super) fn immutable_as(
     headers: &HeaderMap,
     tag: &str,
     content_type: &'static str,
-    body: Vec<u8>,
+    body: impl Into<Body>,
 ) -> Response {
     let tag = format!("\"{tag}\"");
     let matches = if_none_match(headers, &tag);
     let mut res = if matches {
         StatusCode::NOT_MODIFIED.into_response()
     } else {
-        (StatusCode::OK, body).into_response()
+        (StatusCode::OK, body.into()).into_response()
     };
     let h = res.headers_mut();
     if let Ok(v) = HeaderValue::from_str(&tag) {
@@ -584,31 +588,74 @@ pub(super) fn immutable_as(
     res
 }
 
-/// A result in `format` ([`immutable_as`], varying by Accept; Parquet as an attachment).
+/// The entity tag of a result in `format` (without quotes).
+fn format_tag(etag: &str, format: Format) -> String {
+    let suffix = if format == Format::Json {
+        "json"
+    } else {
+        "parquet"
+    };
+    format!("{etag}-{suffix}")
+}
+
+/// Whether the client's `If-None-Match` already names the result in `format` (a 304).
+pub(super) fn is_fresh(headers: &HeaderMap, etag: &str, format: Format) -> bool {
+    if_none_match(headers, &format!("\"{}\"", format_tag(etag, format)))
+}
+
+/// A result in `format` ([`immutable_as`], varying by Accept; Parquet as an attachment);
+/// `body` is called only when the client does not have it already.
 pub(super) fn immutable(
     headers: &HeaderMap,
     etag: &str,
     format: Format,
-    body: Vec<u8>,
+    body: impl FnOnce() -> Result<Body, ApiError>,
     filename: &str,
-) -> Response {
-    let (suffix, ct) = if format == Format::Json {
-        ("json", "application/json")
+) -> Result<Response, ApiError> {
+    let ct = if format == Format::Json {
+        "application/json"
     } else {
-        ("parquet", PARQUET_MEDIA_TYPE)
+        PARQUET_MEDIA_TYPE
     };
-    let mut res = immutable_as(headers, &format!("{etag}-{suffix}"), ct, body);
+    let tag = format_tag(etag, format);
+    // A client that has it gets 304 without a render.
+    let body = if is_fresh(headers, etag, format) {
+        Body::empty()
+    } else {
+        body()?
+    };
+    let mut res = immutable_as(headers, &tag, ct, body);
     let not_modified = res.status() == StatusCode::NOT_MODIFIED;
     let h = res.headers_mut();
     h.insert(header::VARY, HeaderValue::from_static("Accept"));
     if !not_modified
         && format == Format::Parquet
-        && let Ok(v) =
-            HeaderValue::from_str(&format!("attachment; filename=\"{filename}.parquet\""))
+        && let Ok(v) = HeaderValue::from_str(&attachment(&format!("{filename}.parquet")))
     {
         h.insert(header::CONTENT_DISPOSITION, v);
     }
-    res
+    Ok(res)
+}
+
+/// `attachment` with `filename` as RFC 6266 has it: an ASCII fallback in a quoted string
+/// (anything but letters, digits and `._-` replaced by `_`, so no quote, backslash,
+/// semicolon or control character can end it early), and the exact name in
+/// `filename*=UTF-8''…`, percent-encoded (RFC 8187).
+pub(super) fn attachment(filename: &str) -> String {
+    let safe = |c: char| c.is_ascii_alphanumeric() || matches!(c, '.' | '_' | '-');
+    let fallback: String = filename
+        .chars()
+        .map(|c| if safe(c) { c } else { '_' })
+        .collect();
+    let mut encoded = String::new();
+    for b in filename.bytes() {
+        if safe(char::from(b)) {
+            encoded.push(char::from(b));
+        } else {
+            encoded.push_str(&format!("%{b:02X}"));
+        }
+    }
+    format!("attachment; filename=\"{fallback}\"; filename*=UTF-8''{encoded}")
 }
 
 /// `GET /v1/jobs/{id}/result`.
@@ -630,31 +677,26 @@ pub(super) async fn result(
         .result(&id)
         .await?
         .ok_or_else(|| not_ready(&job))?;
-    let body = match format {
-        Format::Parquet => parquet,
-        Format::Json => {
-            let doc = tokio::task::spawn_blocking(move || run_result_json(parquet))
-                .await
-                .map_err(|_| {
-                    ApiError::new(
-                        StatusCode::INTERNAL_SERVER_ERROR,
-                        "internal",
-                        "Internal error",
-                        "result rendering failed",
-                    )
-                })?
-                .map_err(|e| {
-                    ApiError::new(
-                        StatusCode::INTERNAL_SERVER_ERROR,
-                        "internal",
-                        "Internal error",
-                        e.to_string(),
-                    )
-                })?;
-            serde_json::to_vec(&doc).unwrap_or_default()
-        }
+    // A JSON render takes a slot, unless the client already has it (a 304 renders nothing).
+    let slot = if format == Format::Json && !is_fresh(&headers, &etag, format) {
+        Some(state.render_slot().await?)
+    } else {
+        None
     };
-    Ok(immutable(&headers, &etag, format, body, &job.name))
+    immutable(
+        &headers,
+        &etag,
+        format,
+        move || {
+            Ok(match (format, slot) {
+                (Format::Json, Some(slot)) => super::render::streamed(slot, move |w| {
+                    write_run_json(bytes::Bytes::from(parquet), &mut &mut *w)
+                }),
+                _ => Body::from(parquet),
+            })
+        },
+        &job.name,
+    )
 }
 
 /// Query of `GET /v1/jobs`.

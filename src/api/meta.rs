@@ -10,6 +10,8 @@ use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde_json::{Value, json};
 
+use crate::store::Fault;
+
 use super::{ApiError, AppState, JsonBody, json_value};
 
 /// The files of `scenarios/`, compiled in (a test checks none is missing).
@@ -65,18 +67,27 @@ pub(super) async fn healthz() -> Response {
     (StatusCode::OK, Json(json!({ "status": "pass" }))).into_response()
 }
 
-/// `GET /readyz`: 503 + Retry-After unless the store answers, the workers live and the
+/// `GET /readyz`: 503 + Retry-After unless the store takes a write (a one-row update: a
+/// `SELECT 1` answers on a full disk while every write fails), the workers live and the
 /// server is not draining.
 pub(super) async fn readyz(State(state): State<AppState>) -> Response {
-    let store_ok = state.shared.store.ping().await.is_ok();
+    let store = match state.shared.store.probe().await {
+        Ok(()) => "pass",
+        Err(e) => match e.fault() {
+            Fault::Full => "full",
+            Fault::Unavailable => "unreachable",
+            Fault::Permanent => "fail",
+        },
+    };
+    let store_ok = store == "pass";
     let alive = state.shared.alive.load(Ordering::SeqCst);
     let workers_ok = alive >= state.config.workers;
-    let draining = state.shared.draining.load(Ordering::SeqCst);
+    let draining = state.shared.is_draining();
     let ready = store_ok && workers_ok && !draining;
     let body = json!({
-        "status": if ready { "pass" } else { "fail" },
+        "status": if ready { "pass" } else if draining { "draining" } else { "fail" },
         "checks": {
-            "store": if store_ok { "pass" } else { "fail" },
+            "store": store,
             "workers": { "status": if workers_ok { "pass" } else { "fail" }, "alive": alive, "configured": state.config.workers },
             "draining": draining,
         },
@@ -100,20 +111,25 @@ pub(super) async fn readyz(State(state): State<AppState>) -> Response {
 }
 
 /// `GET /metrics`.
-pub(super) async fn metrics(State(state): State<AppState>) -> Result<Response, ApiError> {
-    let counts = state.shared.store.counts().await?;
-    let depth = state.shared.store.queue_depth().await?;
+pub(super) async fn metrics(State(state): State<AppState>) -> Response {
+    // During a store outage the process metrics still render (that is when they are
+    // wanted); the job counts, which come from the store, are left out.
+    let counts = state.shared.store.counts().await.unwrap_or_default();
+    let depth = state.shared.store.queue_depth().await.ok();
     let named: Vec<(&str, i64)> = counts.iter().map(|(s, n)| (s.as_str(), *n)).collect();
-    let text = state
-        .shared
-        .metrics
-        .render(&named, depth, state.shared.busy.load(Ordering::SeqCst));
+    let mut text =
+        state
+            .shared
+            .metrics
+            .render(&named, depth, state.shared.busy.load(Ordering::SeqCst));
+    let health = state.shared.store.health();
+    crate::telemetry::Metrics::render_store(&mut text, health.reachable(), health.writable());
     let mut res = (StatusCode::OK, text).into_response();
     res.headers_mut().insert(
         header::CONTENT_TYPE,
         HeaderValue::from_static("text/plain; version=0.0.4; charset=utf-8"),
     );
-    Ok(res)
+    res
 }
 
 /// `GET /openapi.json`.

@@ -9,6 +9,7 @@ mod jobs;
 mod meta;
 mod plots;
 mod problem;
+mod render;
 
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -46,20 +47,33 @@ pub struct ApiConfig {
     pub limits: ResourceLimits,
     /// Workers this process runs (readiness wants them alive).
     pub workers: usize,
+    /// A request body must arrive within this once its handler reads it (then 408).
+    pub body_timeout: Duration,
+    /// JSON results, figures and reports rendered at once.
+    pub max_renders: usize,
+    /// How long a render waits for a slot before 503.
+    pub render_wait: Duration,
+    /// With API keys, `/metrics` needs one too.
+    pub metrics_auth: bool,
 }
 
 impl ApiConfig {
-    /// Defaults for tests and the embedded server: 1 MiB bodies, 16 MiB batches, 10 000
-    /// queued jobs, 1 000 jobs per batch, no keys, the core's default limits.
+    /// Defaults for in-process tests: `serve`'s defaults (from its flags), no keys, the
+    /// core's default limits, two render slots.
     pub fn defaults(workers: usize) -> ApiConfig {
+        let args = crate::server::ServeArgs::embedded(std::path::Path::new("."), workers);
         ApiConfig {
-            max_body_bytes: 1 << 20,
-            max_batch_body_bytes: 16 << 20,
-            max_queued_jobs: 10_000,
-            max_batch_jobs: 1_000,
+            max_body_bytes: args.max_body_bytes,
+            max_batch_body_bytes: args.max_batch_body_bytes,
+            max_queued_jobs: args.max_queued_jobs,
+            max_batch_jobs: args.max_batch_jobs,
             api_keys: None,
             limits: ResourceLimits::default(),
             workers,
+            body_timeout: Duration::from_secs_f64(args.http.body_timeout_s),
+            max_renders: args.http.max_renders.unwrap_or(2),
+            render_wait: Duration::from_secs_f64(args.http.render_wait_s),
+            metrics_auth: args.http.metrics_auth,
         }
     }
 }
@@ -71,6 +85,50 @@ pub struct AppState {
     pub shared: Arc<Shared>,
     /// Settings.
     pub config: Arc<ApiConfig>,
+    /// Slots for heavy renders (JSON results, figures, reports): a burst waits for one,
+    /// or gets 503, instead of taking the machine's memory.
+    pub renders: Arc<tokio::sync::Semaphore>,
+}
+
+impl AppState {
+    /// The state for `config`.
+    pub fn new(shared: Arc<Shared>, config: ApiConfig) -> AppState {
+        AppState {
+            renders: Arc::new(tokio::sync::Semaphore::new(config.max_renders.max(1))),
+            shared,
+            config: Arc::new(config),
+        }
+    }
+
+    /// A render slot, waited for at most `render_wait`; 503 `busy` with Retry-After after.
+    pub async fn render_slot(&self) -> Result<tokio::sync::OwnedSemaphorePermit, ApiError> {
+        let slot = Arc::clone(&self.renders).acquire_owned();
+        match tokio::time::timeout(self.config.render_wait, slot).await {
+            Ok(Ok(permit)) => Ok(permit),
+            _ => Err(ApiError::new(
+                StatusCode::SERVICE_UNAVAILABLE,
+                "busy",
+                "Busy rendering",
+                "every render slot is taken (JSON results, figures, reports); retry shortly",
+            )
+            .retry_after(1)),
+        }
+    }
+}
+
+/// The body limit of a route, read by [`JsonBody`].
+#[derive(Clone, Copy, Debug)]
+struct BodyLimit(usize);
+
+/// `route` with a body limit of `bytes`: a declared `Content-Length` above it is 413
+/// before a byte of the body is read, and reading stops at it otherwise.
+fn limited(
+    route: axum::routing::MethodRouter<AppState>,
+    bytes: usize,
+) -> axum::routing::MethodRouter<AppState> {
+    route
+        .layer::<_, std::convert::Infallible>(DefaultBodyLimit::max(bytes))
+        .layer::<_, std::convert::Infallible>(axum::Extension(BodyLimit(bytes)))
 }
 
 /// Who is asking: the owner id of the API key, or `None` when keys are off.
@@ -115,9 +173,7 @@ pub fn build_app(state: AppState) -> Router {
     let v1 = Router::new()
         .route(
             "/v1/jobs",
-            post(jobs::submit)
-                .get(jobs::list)
-                .layer(DefaultBodyLimit::max(body)),
+            limited(post(jobs::submit).get(jobs::list), body),
         )
         .route("/v1/jobs/{id}", get(jobs::get_job).delete(jobs::delete_job))
         .route("/v1/jobs/{id}/result", get(jobs::result))
@@ -126,7 +182,7 @@ pub fn build_app(state: AppState) -> Router {
         .route("/v1/jobs/{id}/cancel", post(jobs::cancel))
         .route(
             "/v1/comparisons",
-            post(groups::submit_comparison).layer(DefaultBodyLimit::max(body)),
+            limited(post(groups::submit_comparison), body),
         )
         .route("/v1/comparisons/{id}", get(groups::get_comparison))
         .route(
@@ -141,7 +197,7 @@ pub fn build_app(state: AppState) -> Router {
         .route("/v1/comparisons/{id}/report", get(plots::comparison_page))
         .route(
             "/v1/batches",
-            post(groups::submit_batch).layer(DefaultBodyLimit::max(batch_body)),
+            limited(post(groups::submit_batch), batch_body),
         )
         .route("/v1/batches/{id}", get(groups::get_batch))
         .route("/v1/batches/{id}/metrics", get(groups::batch_metrics))
@@ -150,7 +206,7 @@ pub fn build_app(state: AppState) -> Router {
         .route("/v1/scenarios", get(meta::list_scenarios))
         .route(
             "/v1/scenarios/validate",
-            post(meta::validate).layer(DefaultBodyLimit::max(body)),
+            limited(post(meta::validate), body),
         )
         .route("/v1/scenarios/{name}", get(meta::get_scenario))
         .route_layer(middleware::from_fn_with_state(state.clone(), authenticate));
@@ -158,7 +214,13 @@ pub fn build_app(state: AppState) -> Router {
         .merge(v1)
         .route("/healthz", get(meta::healthz))
         .route("/readyz", get(meta::readyz))
-        .route("/metrics", get(meta::metrics))
+        .route(
+            "/metrics",
+            get(meta::metrics).route_layer(middleware::from_fn_with_state(
+                state.clone(),
+                authenticate_metrics,
+            )),
+        )
         .route("/openapi.json", get(meta::openapi))
         .fallback(|| async {
             ApiError::new(
@@ -210,22 +272,68 @@ async fn observe(
         .to_string();
     let method = req.method().as_str().to_string();
     let started = Instant::now();
-    let mut res = next.run(req).await;
+    let span = tracing::info_span!("request", %request_id);
+    let mut res = tracing::Instrument::instrument(next.run(req), span).await;
     let status = res.status().as_u16();
-    state.shared.metrics.http(&method, &route, status);
-    let ms = started.elapsed().as_secs_f64() * 1e3;
-    if status == 503 {
-        // Backpressure (queue full, draining) is the service working as designed.
-        tracing::warn!(%request_id, %method, %route, status, duration_ms = ms, "request");
-    } else if status >= 500 {
+    let elapsed = started.elapsed();
+    state
+        .shared
+        .metrics
+        .http(&method, &route, status, elapsed.as_secs_f64());
+    let ms = elapsed.as_secs_f64() * 1e3;
+    if matches!(route.as_str(), "/healthz" | "/readyz" | "/metrics") {
+        // Probes and scrapes come every few seconds from machines: at INFO they were most
+        // of the log (and a fifth of /healthz's throughput went to writing it).
+        tracing::debug!(%request_id, %method, %route, status, duration_ms = ms, "request");
+    } else if status >= 500 && !matches!(status, 503 | 507) {
         tracing::error!(%request_id, %method, %route, status, duration_ms = ms, "request");
     } else {
+        // 503 and 507 are a state of the service (queue full, draining, store down or
+        // full), logged once per change where the state is kept, not once per request.
         tracing::info!(%request_id, %method, %route, status, duration_ms = ms, "request");
     }
+    let h = res.headers_mut();
     if let Ok(v) = HeaderValue::from_str(&request_id) {
-        res.headers_mut().insert("x-request-id", v);
+        h.insert("x-request-id", v);
     }
+    h.insert(
+        header::X_CONTENT_TYPE_OPTIONS,
+        HeaderValue::from_static("nosniff"),
+    );
     res
+}
+
+/// The bearer token of `Authorization` (the scheme is case-insensitive, RFC 9110 §11.1).
+fn bearer_token(headers: &HeaderMap) -> Option<&str> {
+    let value = headers.get(header::AUTHORIZATION)?.to_str().ok()?.trim();
+    let (scheme, token) = value.split_once([' ', '\t'])?;
+    scheme
+        .eq_ignore_ascii_case("bearer")
+        .then(|| token.trim())
+        .filter(|t| !t.is_empty())
+}
+
+/// The caller of a request: open (`Caller(None)`) without keys, else the key's owner, or
+/// the 401 to answer.
+fn caller_of(state: &AppState, headers: &HeaderMap) -> Result<Caller, Response> {
+    let Some(keys) = &state.config.api_keys else {
+        return Ok(Caller(None));
+    };
+    match bearer_token(headers).and_then(|t| keys.get(t)) {
+        Some(owner) => Ok(Caller(Some(owner.clone()))),
+        None => {
+            let mut res = ApiError::new(
+                StatusCode::UNAUTHORIZED,
+                "unauthorized",
+                "Unauthorized",
+                "send `Authorization: Bearer <key>` with a valid key",
+            )
+            .into_response();
+            res.headers_mut()
+                .insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
+            Err(res)
+        }
+    }
 }
 
 /// With API keys configured, every /v1 request needs `Authorization: Bearer KEY`.
@@ -234,43 +342,42 @@ async fn authenticate(
     mut req: Request,
     next: Next,
 ) -> Response {
-    let caller = match &state.config.api_keys {
-        None => Caller(None),
-        Some(keys) => {
-            let token = req
-                .headers()
-                .get(header::AUTHORIZATION)
-                .and_then(|v| v.to_str().ok())
-                .and_then(|v| v.strip_prefix("Bearer "))
-                .map(str::trim);
-            match token.and_then(|t| keys.get(t)) {
-                Some(owner) => Caller(Some(owner.clone())),
-                None => {
-                    let mut res = ApiError::new(
-                        StatusCode::UNAUTHORIZED,
-                        "unauthorized",
-                        "Unauthorized",
-                        "send `Authorization: Bearer <key>` with a valid key",
-                    )
-                    .into_response();
-                    res.headers_mut()
-                        .insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
-                    return res;
-                }
-            }
+    match caller_of(&state, req.headers()) {
+        Ok(caller) => {
+            req.extensions_mut().insert(caller);
+            next.run(req).await
         }
-    };
-    req.extensions_mut().insert(caller);
+        Err(res) => res,
+    }
+}
+
+/// `/metrics` behind the keys too, with `--metrics-auth`.
+async fn authenticate_metrics(
+    axum::extract::State(state): axum::extract::State<AppState>,
+    req: Request,
+    next: Next,
+) -> Response {
+    if state.config.metrics_auth
+        && let Err(res) = caller_of(&state, req.headers())
+    {
+        return res;
+    }
     next.run(req).await
 }
 
-/// A JSON request body: content type checked (415), size limited (413), read whole.
+/// A JSON request body: content type checked (415); a declared length over the route's
+/// limit refused before reading (413); read whole within the limit and the body timeout
+/// (408). After a 408 or 413 the connection is closed: the rest of the body is not read.
 pub struct JsonBody(pub Bytes);
 
-impl<S: Send + Sync> FromRequest<S> for JsonBody {
+fn closing(e: ApiError) -> ApiError {
+    ApiError { close: true, ..e }
+}
+
+impl FromRequest<AppState> for JsonBody {
     type Rejection = ApiError;
 
-    async fn from_request(req: Request, state: &S) -> Result<JsonBody, ApiError> {
+    async fn from_request(req: Request, state: &AppState) -> Result<JsonBody, ApiError> {
         let is_json = req
             .headers()
             .get(header::CONTENT_TYPE)
@@ -289,17 +396,41 @@ impl<S: Send + Sync> FromRequest<S> for JsonBody {
                 "send the body as application/json",
             ));
         }
-        match Bytes::from_request(req, state).await {
-            Ok(b) => Ok(JsonBody(b)),
-            Err(rejection) if rejection.status() == StatusCode::PAYLOAD_TOO_LARGE => {
-                Err(ApiError::new(
-                    StatusCode::PAYLOAD_TOO_LARGE,
-                    "payload-too-large",
-                    "Payload too large",
-                    "the body exceeds this route's limit",
-                ))
+        let too_large = |limit: usize| {
+            closing(ApiError::new(
+                StatusCode::PAYLOAD_TOO_LARGE,
+                "payload-too-large",
+                "Payload too large",
+                format!("the body exceeds this route's limit of {limit} bytes"),
+            ))
+        };
+        let limit = req.extensions().get::<BodyLimit>().map(|l| l.0);
+        let declared = req
+            .headers()
+            .get(header::CONTENT_LENGTH)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.trim().parse::<u64>().ok());
+        if let (Some(limit), Some(n)) = (limit, declared)
+            && n > limit as u64
+        {
+            return Err(too_large(limit));
+        }
+        match tokio::time::timeout(state.config.body_timeout, Bytes::from_request(req, state)).await
+        {
+            Ok(Ok(b)) => Ok(JsonBody(b)),
+            Ok(Err(rejection)) if rejection.status() == StatusCode::PAYLOAD_TOO_LARGE => {
+                Err(too_large(limit.unwrap_or(0)))
             }
-            Err(rejection) => Err(ApiError::bad_request(rejection.body_text())),
+            Ok(Err(rejection)) => Err(ApiError::bad_request(rejection.body_text())),
+            Err(_) => Err(closing(ApiError::new(
+                StatusCode::REQUEST_TIMEOUT,
+                "request-timeout",
+                "Request timeout",
+                format!(
+                    "the body did not arrive within {} s",
+                    state.config.body_timeout.as_secs_f64()
+                ),
+            ))),
         }
     }
 }

@@ -91,9 +91,12 @@ async fn runs_of(
 }
 
 async fn render(
+    state: &AppState,
     runs: Vec<(String, Vec<u8>)>,
     draw: impl FnOnce(&[RunData]) -> Option<String> + Send + 'static,
 ) -> Result<Option<String>, ApiError> {
+    // A figure decodes every sample of its runs: one render slot, like a JSON result.
+    let _slot = state.render_slot().await?;
     tokio::task::spawn_blocking(move || -> Result<Option<String>, ApiError> {
         let data = runs
             .into_iter()
@@ -117,7 +120,7 @@ async fn plot(
     let name = figure_name(&file)?.to_string();
     let (runs, etags) = runs_of(&state, &caller, &id, kind).await?;
     let n = name.clone();
-    let svg = render(runs, move |data| figure(&n, data))
+    let svg = render(&state, runs, move |data| figure(&n, data))
         .await?
         .ok_or_else(|| internal("figure missing"))?;
     let tag = format!("{:016x}-{name}", fnv1a64(etags.as_bytes()));
@@ -152,7 +155,7 @@ async fn report(
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let (runs, etags) = runs_of(&state, &caller, &id, kind).await?;
-    let html = render(runs, move |data| {
+    let html = render(&state, runs, move |data| {
         Some(if kind == JobKind::Run {
             run_report(&data[0])
         } else {
@@ -162,8 +165,18 @@ async fn report(
     .await?
     .unwrap_or_default();
     let tag = format!("{:016x}-report", fnv1a64(etags.as_bytes()));
-    Ok(immutable_as(&headers, &tag, HTML, html.into_bytes()))
+    let mut res = immutable_as(&headers, &tag, HTML, html.into_bytes());
+    // The page is self-contained: inline styles and data: images, nothing else, so a
+    // scenario name that smuggled markup past the escaping still could not run or load.
+    res.headers_mut().insert(
+        header::CONTENT_SECURITY_POLICY,
+        HeaderValue::from_static(REPORT_CSP),
+    );
+    Ok(res)
 }
+
+/// The reports' Content-Security-Policy.
+pub(super) const REPORT_CSP: &str = "default-src 'none'; style-src 'unsafe-inline'; img-src data:";
 
 /// `GET /v1/jobs/{id}/report`: one self-contained HTML page.
 pub(super) async fn job_report(
@@ -258,6 +271,7 @@ pub(super) async fn batch_plot(
         })?,
     };
     let name = parent.name.clone();
+    let _slot = state.render_slot().await?;
     let svg = tokio::task::spawn_blocking(move || batch_figure(&name, &metric, &x, &rows))
         .await
         .map_err(internal)?;

@@ -9,7 +9,7 @@ use axum::response::{IntoResponse, Response};
 use serde_json::{Value, json};
 
 use crate::scenario::{ScenarioProblems, json_pointer};
-use crate::store::StoreError;
+use crate::store::{Fault, StoreError};
 
 /// An HTTP error.
 #[derive(Debug)]
@@ -26,6 +26,8 @@ pub struct ApiError {
     pub errors: Vec<Value>,
     /// Seconds for `Retry-After`.
     pub retry_after: Option<u64>,
+    /// Close the connection after this answer (`Connection: close`): a body left unread.
+    pub close: bool,
 }
 
 impl ApiError {
@@ -43,6 +45,7 @@ impl ApiError {
             detail: detail.into(),
             errors: Vec::new(),
             retry_after: None,
+            close: false,
         }
     }
     /// 404.
@@ -82,7 +85,19 @@ impl ApiError {
             detail,
             errors,
             retry_after: None,
+            close: false,
         }
+    }
+    /// 500 for a failure of the server: the cause goes to the log, the client gets a fixed
+    /// message (a server's internals are not the client's business, and may be secret).
+    pub fn internal(cause: impl std::fmt::Display) -> ApiError {
+        tracing::error!(cause = %cause, "internal error");
+        ApiError::new(
+            StatusCode::INTERNAL_SERVER_ERROR,
+            "internal",
+            "Internal error",
+            "the server failed; its log has the cause under this response's x-request-id",
+        )
     }
     /// Adds `Retry-After`.
     pub fn retry_after(mut self, seconds: u64) -> ApiError {
@@ -91,24 +106,32 @@ impl ApiError {
     }
 }
 
+/// A store failure as the client sees it: an outage is 503 with Retry-After (the store's
+/// health logs it once, not per request), a full disk 507, anything else (a corrupt row,
+/// a refused value) 500 with its cause logged: retrying those would give the same answer.
 impl From<StoreError> for ApiError {
     fn from(e: StoreError) -> ApiError {
-        tracing::error!(error = %e, "store failure");
-        ApiError::new(
-            StatusCode::SERVICE_UNAVAILABLE,
-            "store-unavailable",
-            "Storage unavailable",
-            "the job store did not answer; try again",
-        )
-        .retry_after(2)
+        match e.fault() {
+            Fault::Unavailable => ApiError::new(
+                StatusCode::SERVICE_UNAVAILABLE,
+                "store-unavailable",
+                "Storage unavailable",
+                "the job store did not answer; try again",
+            )
+            .retry_after(2),
+            Fault::Full => ApiError::new(
+                StatusCode::INSUFFICIENT_STORAGE,
+                "insufficient-storage",
+                "Insufficient storage",
+                "the job store is full: nothing can be written until space is freed; stored results can still be read",
+            ),
+            Fault::Permanent => ApiError::internal(format!("store: {e}")),
+        }
     }
 }
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
-        if self.status.is_server_error() && self.kind == "internal" {
-            tracing::error!(detail = %self.detail, "internal error");
-        }
         let mut body = json!({
             "type": format!("tag:quadsim,2026:problem/{}", self.kind),
             "title": self.title,
@@ -129,6 +152,10 @@ impl IntoResponse for ApiError {
             && let Ok(v) = HeaderValue::from_str(&s.to_string())
         {
             res.headers_mut().insert(header::RETRY_AFTER, v);
+        }
+        if self.close {
+            res.headers_mut()
+                .insert(header::CONNECTION, HeaderValue::from_static("close"));
         }
         res
     }

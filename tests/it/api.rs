@@ -753,9 +753,7 @@ async fn health_readiness_and_metrics(backend: Backend) {
         ),
         "{m}"
     );
-    app.shared
-        .draining
-        .store(true, std::sync::atomic::Ordering::SeqCst);
+    app.shared.begin_drain();
     assert_eq!(app.get("/readyz").await.status, 503);
     let r = app
         .post_json("/v1/jobs", &short_scenario("late"), &[])

@@ -6,7 +6,9 @@ mod support;
 
 mod api;
 mod cli;
+mod full_disk;
 mod golden;
+mod hardening;
 mod outputs;
 mod plots;
 mod replicas;

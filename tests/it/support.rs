@@ -153,6 +153,16 @@ pub(crate) async fn test_app(
     let store = open_store(backend, name, StoreOptions::default())
         .await
         .expect("the caller checked the backend is configured");
+    test_app_on(store, workers, tweak, before_run)
+}
+
+/// An app on `store` (see [`test_app`]).
+pub(crate) fn test_app_on(
+    store: Store,
+    workers: usize,
+    tweak: impl FnOnce(&mut ApiConfig),
+    before_run: Option<fn(&str)>,
+) -> TestApp {
     let shared = Arc::new(Shared::new(store));
     let mut config = ApiConfig::defaults(workers);
     tweak(&mut config);
@@ -168,10 +178,7 @@ pub(crate) async fn test_app(
         },
         rx,
     );
-    let router = build_app(AppState {
-        shared: Arc::clone(&shared),
-        config: Arc::new(config),
-    });
+    let router = build_app(AppState::new(Arc::clone(&shared), config));
     TestApp {
         router,
         shared,
