@@ -76,6 +76,50 @@ fn run_writes_json_or_parquet_by_extension() {
     assert!(kv["quadsim.summary"].contains("report-2-hierarchical-high-gains"));
 }
 
+/// The three ways `run` can go (summary only: no sample kept; `--output`: streamed to
+/// the file as the run goes; `--plots`: collected for the figures) print the same summary
+/// and write the same bytes, and leave no temporary file behind.
+#[test]
+fn streamed_and_collected_runs_print_and_write_the_same() {
+    let dir = crate::support::scratch("cli-streamed");
+    let scenario = "scenarios/report-5-apf-hierarchical.json";
+    let summary_only = quadsim(&["run", scenario]);
+    assert!(summary_only.status.success());
+    let mut written = Vec::new();
+    for (tag, plots) in [("streamed", false), ("collected", true)] {
+        for ext in ["json", "parquet"] {
+            let path = dir.join(format!("{tag}.{ext}"));
+            let mut args = vec!["run", scenario, "--output", path.to_str().unwrap()];
+            let plot_dir = dir.join(format!("plots-{tag}-{ext}"));
+            if plots {
+                args.extend(["--plots", plot_dir.to_str().unwrap()]);
+            }
+            let out = quadsim(&args);
+            assert!(
+                out.status.success(),
+                "{}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+            assert_eq!(out.stdout, summary_only.stdout, "{tag} {ext}: the summary");
+            written.push(std::fs::read(&path).unwrap());
+        }
+    }
+    assert!(
+        written[0] == written[2],
+        "JSON: streamed and collected differ"
+    );
+    assert!(
+        written[1] == written[3],
+        "Parquet: streamed and collected differ"
+    );
+    let leftovers: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}
+
 #[test]
 fn a_bad_file_names_the_path_and_rule_exits_2_and_writes_nothing() {
     let dir = crate::support::scratch("cli-bad");

@@ -523,3 +523,89 @@ async fn json_results_stream_and_renders_beyond_the_slots_get_503() {
     assert_eq!(again.status, 304);
     drop(hold);
 }
+
+/// A TCP proxy to PostgreSQL that can cut the database off: while `outage` is true, open
+/// connections are dropped and new ones are accepted but never answered (a database host
+/// that went away: only a timeout ends a connection attempt).
+async fn pg_proxy(upstream: String) -> (std::net::SocketAddr, tokio::sync::watch::Sender<bool>) {
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let (outage, watch) = tokio::sync::watch::channel(false);
+    tokio::spawn(async move {
+        let mut unanswered = Vec::new();
+        loop {
+            let Ok((mut client, _)) = listener.accept().await else {
+                return;
+            };
+            if *watch.borrow() {
+                unanswered.push(client);
+                continue;
+            }
+            unanswered.clear();
+            let mut cut = watch.clone();
+            let upstream = upstream.clone();
+            tokio::spawn(async move {
+                let Ok(mut server) = TcpStream::connect(upstream).await else {
+                    return;
+                };
+                tokio::select! {
+                    _ = tokio::io::copy_bidirectional(&mut client, &mut server) => {}
+                    _ = cut.wait_for(|o| *o) => {}
+                }
+            });
+        }
+    });
+    (addr, outage)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn during_a_database_outage_requests_fail_within_seconds_and_recover() {
+    let Some(url) = crate::support::pg_schema_url("hard_outage").await else {
+        return;
+    };
+    let (proxy, outage) = pg_proxy("127.0.0.1:5432".to_string()).await;
+    let url = url.replacen("127.0.0.1:5432", &proxy.to_string(), 1);
+    assert!(
+        url.contains(&proxy.to_string()),
+        "the test database is at 127.0.0.1:5432"
+    );
+    let store = quadsim::store::PgStore::connect(&url, 1, Default::default())
+        .await
+        .unwrap();
+    let app = crate::support::test_app_on(quadsim::store::Store::Postgres(store), 0, |_| {}, None);
+    let r = app.post_json("/v1/jobs", &short_scenario("db"), &[]).await;
+    assert_eq!(r.status, 202);
+    let job = format!("/v1/jobs/{}", r.json()["id"].as_str().unwrap());
+
+    outage.send_replace(true);
+    for path in [job.as_str(), "/readyz"] {
+        let t0 = Instant::now();
+        let r = app.get(path).await;
+        let took = t0.elapsed();
+        assert_eq!(
+            r.status,
+            503,
+            "{path}: {}",
+            String::from_utf8_lossy(&r.body)
+        );
+        assert_eq!(r.header("retry-after").is_some(), true, "{path}");
+        assert!(took < Duration::from_secs(4), "{path} took {took:?}");
+    }
+    let r = app.get(&job).await;
+    assert_eq!(
+        r.json()["type"],
+        "tag:quadsim,2026:problem/store-unavailable"
+    );
+    assert_eq!(
+        app.get("/readyz").await.json()["checks"]["store"],
+        "unreachable"
+    );
+
+    outage.send_replace(false);
+    let t0 = Instant::now();
+    while app.get(&job).await.status != 200 {
+        assert!(t0.elapsed() < Duration::from_secs(10), "no recovery");
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    assert_eq!(app.get("/readyz").await.status, 200);
+}
