@@ -91,8 +91,12 @@ fn collect_encode_jobs_per_s(scenario: &Value, jobs: usize) -> f64 {
             let parsed = Arc::clone(&parsed);
             std::thread::spawn(move || {
                 for _ in (k..jobs).step_by(2) {
-                    let r = run_collect(&parsed.0, &parsed.1, |_| ControlFlow::Continue(()));
-                    let p = write_parquet(&r.meta, &r.summary, r.trajectory).expect("parquet");
+                    // As the worker does it: Parquet written while the run goes.
+                    let (_, _, p) =
+                        quadsim::runner::run_parquet(&parsed.0, &parsed.1, Vec::new(), |_| {
+                            ControlFlow::Continue(())
+                        })
+                        .expect("parquet");
                     std::hint::black_box(p);
                 }
             })
@@ -228,9 +232,9 @@ fn ms(d: Duration) -> f64 {
 fn throughput(server_rt: &tokio::runtime::Runtime, client_rt: &tokio::runtime::Runtime) {
     println!("## throughput: 2 workers, report-4 (poly7 + geometric), 100 Hz samples");
     println!(
-        "| scenario | jobs | core jobs/s (2 threads) | collect + Parquet jobs/s | service jobs/s | service / core | worker ms per job |"
+        "| scenario | jobs | core jobs/s (2 threads) | collect + Parquet jobs/s | service jobs/s | service / core | worker ms per job | largest WAL |"
     );
-    println!("| --- | --- | --- | --- | --- | --- | --- |");
+    println!("| --- | --- | --- | --- | --- | --- | --- | --- |");
     // QUADSIM_BENCH_ONLY=1s, "1s,batches" or 50s runs one row (to profile it alone).
     let only = std::env::var("QUADSIM_BENCH_ONLY").ok();
     for (label, duration_s, jobs, batched) in [
@@ -253,11 +257,26 @@ fn throughput(server_rt: &tokio::runtime::Runtime, client_rt: &tokio::runtime::R
             .expect("server");
         let base = format!("http://{}", running.addr);
         let client = reqwest::Client::new();
+        // The WAL's largest size while the jobs run (it is truncated past 64 MiB).
+        let sampling = Arc::new(std::sync::atomic::AtomicBool::new(true));
+        let sampler = {
+            let (wal, sampling) = (dir.join("quadsim.sqlite3-wal"), Arc::clone(&sampling));
+            std::thread::spawn(move || {
+                let mut largest = 0u64;
+                while sampling.load(std::sync::atomic::Ordering::Relaxed) {
+                    largest = largest.max(std::fs::metadata(&wal).map_or(0, |m| m.len()));
+                    std::thread::sleep(Duration::from_millis(50));
+                }
+                largest
+            })
+        };
         let service = if batched {
             client_rt.block_on(batch_jobs_per_s(&client, &base, &scenario, jobs))
         } else {
             client_rt.block_on(service_jobs_per_s(&client, &base, &scenario, jobs))
         };
+        sampling.store(false, std::sync::atomic::Ordering::Relaxed);
+        let largest_wal = sampler.join().expect("sampler");
         let metrics = client_rt.block_on(async {
             let r = client
                 .get(format!("{base}/metrics"))
@@ -277,8 +296,9 @@ fn throughput(server_rt: &tokio::runtime::Runtime, client_rt: &tokio::runtime::R
         server_rt.block_on(running.stop());
         let _ = std::fs::remove_dir_all(&dir);
         println!(
-            "| {label} | {jobs} | {core:.1} | {collect:.1} | {service:.1} | {:.3} | {per_job_ms:.2} |",
-            service / core
+            "| {label} | {jobs} | {core:.1} | {collect:.1} | {service:.1} | {:.3} | {per_job_ms:.2} | {:.1} MB |",
+            service / core,
+            largest_wal as f64 / 1e6
         );
     }
 }
@@ -674,6 +694,166 @@ fn encode() {
     );
 }
 
+/// `VmHWM` (peak resident set) of a process, KiB.
+fn peak_rss_kib(pid: &str) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+}
+
+/// Current resident set of this process, KiB.
+fn rss_kib() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find_map(|l| l.strip_prefix("VmRSS:"))
+                .and_then(|v| v.split_whitespace().next())
+                .and_then(|v| v.parse().ok())
+        })
+        .unwrap_or(0)
+}
+
+/// Resets this process's peak RSS to the current one (Linux `clear_refs` 5).
+fn reset_peak_rss() -> bool {
+    std::fs::write("/proc/self/clear_refs", "5").is_ok()
+}
+
+/// A report-4 scenario of `rows` output rows at 1 kHz (dt 1 ms).
+fn rows_scenario(rows: u64) -> Value {
+    let mut v = with_duration(REPORT_4, (rows - 1) as f64 / 1000.0);
+    v["simulation"]["output_rate_hz"] = 1000.0.into();
+    v
+}
+
+/// Peak memory of what streams: the JSON of a 999 901-row result through the service
+/// (one request, then three at once), and `quadsim run` at 50, 500 and 5 000 s with the
+/// summary only, `--output x.parquet` and `--output x.json`.
+fn memory(server_rt: &tokio::runtime::Runtime, client_rt: &tokio::runtime::Runtime) {
+    let dir = scratch("memory");
+    let running = server_rt
+        .block_on(start(&serve_args(&dir, 1)))
+        .expect("server");
+    let base = format!("http://{}", running.addr);
+    let client = reqwest::Client::builder()
+        .timeout(Duration::from_secs(600))
+        .build()
+        .expect("client");
+    let id = client_rt.block_on(async {
+        let r = client
+            .post(format!("{base}/v1/jobs"))
+            .header("content-type", "application/json")
+            .header("prefer", "wait=30")
+            .body(rows_scenario(999_901).to_string())
+            .send()
+            .await
+            .expect("submit");
+        let job = body_json(r).await;
+        let id = job["id"].as_str().expect("id").to_string();
+        wait_succeeded(&client, &format!("{base}/v1/jobs/{id}")).await;
+        id
+    });
+    let url = format!("{base}/v1/jobs/{id}/result");
+    let parquet_bytes = client_rt.block_on(async {
+        client
+            .get(format!("{url}?format=parquet"))
+            .send()
+            .await
+            .expect("parquet")
+            .bytes()
+            .await
+            .expect("bytes")
+            .len()
+    });
+    println!(
+        "## memory: streamed JSON of a 999 901-row result (Parquet {:.1} MB)",
+        parquet_bytes as f64 / 1e6
+    );
+    for concurrent in [1usize, 3] {
+        let before = rss_kib();
+        let reset = reset_peak_rss();
+        let t0 = Instant::now();
+        let sizes: Vec<usize> = client_rt.block_on(async {
+            let gets: Vec<_> = (0..concurrent)
+                .map(|_| {
+                    let (client, url) = (client.clone(), url.clone());
+                    tokio::spawn(async move {
+                        let mut r = client.get(&url).send().await.expect("json");
+                        let mut n = 0;
+                        while let Some(chunk) = r.chunk().await.expect("chunk") {
+                            n += chunk.len();
+                        }
+                        n
+                    })
+                })
+                .collect();
+            let mut sizes = Vec::new();
+            for g in gets {
+                sizes.push(g.await.expect("task"));
+            }
+            sizes
+        });
+        let took = t0.elapsed();
+        let peak = peak_rss_kib("self").unwrap_or(0);
+        println!(
+            "{concurrent} request(s) at once: {:.1} MB of JSON each in {:.2} s; peak RSS growth {} (RSS before {:.0} MiB)",
+            sizes[0] as f64 / 1e6,
+            took.as_secs_f64(),
+            if reset {
+                format!("{:.1} MiB", peak.saturating_sub(before) as f64 / 1024.0)
+            } else {
+                "unknown (clear_refs refused)".to_string()
+            },
+            before as f64 / 1024.0
+        );
+    }
+    server_rt.block_on(running.stop());
+
+    println!("## memory: quadsim run (release), peak RSS of the process, 1 kHz output");
+    let exe = env!("CARGO_BIN_EXE_quadsim");
+    for seconds in [50.0f64, 500.0, 5000.0] {
+        let rows = (seconds * 1000.0) as u64 + 1;
+        let file = dir.join(format!("s{seconds}.json"));
+        std::fs::write(&file, rows_scenario(rows).to_string()).expect("scenario");
+        for output in [None, Some("out.parquet"), Some("out.json")] {
+            let mut cmd = std::process::Command::new(exe);
+            cmd.arg("run")
+                .arg(&file)
+                .stdout(std::process::Stdio::null());
+            if let Some(o) = output {
+                cmd.arg("--output").arg(dir.join(o));
+            }
+            let t0 = Instant::now();
+            let mut child = cmd.spawn().expect("quadsim run");
+            let pid = child.id().to_string();
+            let mut peak = 0;
+            loop {
+                if let Some(p) = peak_rss_kib(&pid) {
+                    peak = peak.max(p);
+                }
+                if child.try_wait().expect("wait").is_some() {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            let size = output
+                .and_then(|o| std::fs::metadata(dir.join(o)).ok())
+                .map_or(String::new(), |m| {
+                    format!(", file {:.1} MB", m.len() as f64 / 1e6)
+                });
+            println!(
+                "{seconds:>6} s ({rows} rows), {:<22} peak RSS {:>6.1} MiB, {:.2} s{size}",
+                output.map_or("summary only".to_string(), |o| format!("--output {o}")),
+                peak as f64 / 1024.0,
+                t0.elapsed().as_secs_f64()
+            );
+        }
+    }
+}
+
 fn main() {
     // `cargo bench` passes `--bench`; any other argument picks parts.
     let parts: Vec<String> = std::env::args()
@@ -704,6 +884,9 @@ fn main() {
     }
     if want("queue") {
         queue(&server_rt, &client_rt);
+    }
+    if want("memory") {
+        memory(&server_rt, &client_rt);
     }
     if want("latency") {
         // 100 clients × 5 pairs/s = 1 000 requests/s, far above a lab's scripts.

@@ -171,6 +171,18 @@ pub fn write_parquet(
     sink.finish(meta, summary)
 }
 
+/// A Parquet file's key-value metadata as a map (a key without a value maps to "").
+pub(super) fn key_values(m: &parquet::file::metadata::ParquetMetaData) -> HashMap<String, String> {
+    m.file_metadata()
+        .key_value_metadata()
+        .map(|v| {
+            v.iter()
+                .map(|k| (k.key.clone(), k.value.clone().unwrap_or_default()))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
 /// Columns by name, in file order.
 pub type NamedColumns = Vec<(String, Vec<f64>)>;
 
@@ -180,16 +192,7 @@ pub fn read_parquet_columns(
     bytes: Vec<u8>,
 ) -> Result<(NamedColumns, HashMap<String, String>), ParquetError> {
     let builder = ParquetRecordBatchReaderBuilder::try_new(bytes::Bytes::from(bytes))?;
-    let kv: HashMap<String, String> = builder
-        .metadata()
-        .file_metadata()
-        .key_value_metadata()
-        .map(|v| {
-            v.iter()
-                .map(|k| (k.key.clone(), k.value.clone().unwrap_or_default()))
-                .collect()
-        })
-        .unwrap_or_default();
+    let kv = key_values(builder.metadata());
     let schema = builder.schema().clone();
     let mut out: Vec<(String, Vec<f64>)> = schema
         .fields()

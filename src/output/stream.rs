@@ -26,7 +26,7 @@ use parquet::file::properties::WriterProperties;
 use parquet::file::reader::ChunkReader;
 use serde_json::{Map, Value, json};
 
-use super::parquet::ParquetError;
+use super::parquet::{ParquetError, key_values};
 use super::tables::unit_of;
 
 /// Rows decoded at a time: 8 192 rows of one Float64 column are 64 KiB.
@@ -93,16 +93,7 @@ impl<R: ParquetSource> Part<R> {
     }
 
     fn kv(&self) -> HashMap<String, String> {
-        self.meta
-            .metadata()
-            .file_metadata()
-            .key_value_metadata()
-            .map(|v| {
-                v.iter()
-                    .map(|k| (k.key.clone(), k.value.clone().unwrap_or_default()))
-                    .collect()
-            })
-            .unwrap_or_default()
+        key_values(self.meta.metadata())
     }
 
     /// Record batches of the columns at `indices` (all columns when `None`).

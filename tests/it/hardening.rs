@@ -609,3 +609,40 @@ async fn during_a_database_outage_requests_fail_within_seconds_and_recover() {
     }
     assert_eq!(app.get("/readyz").await.status, 200);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_corrupt_stored_row_is_500_with_a_fixed_message_not_503() {
+    let dir = scratch("hard-corrupt");
+    let store = quadsim::store::SqliteStore::open(&dir, Default::default())
+        .await
+        .unwrap();
+    let app = crate::support::test_app_on(quadsim::store::Store::Sqlite(store), 0, |_| {}, None);
+    let r = app
+        .post_json("/v1/jobs", &short_scenario("bent"), &[])
+        .await;
+    let id = r.json()["id"].as_str().unwrap().to_string();
+    // Another connection bends the row behind the store's back.
+    let url = format!("sqlite://{}", dir.join("quadsim.sqlite3").display());
+    let other = sqlx::SqlitePool::connect(&url).await.unwrap();
+    sqlx::query("UPDATE jobs SET summary = '{not json' WHERE id = ?")
+        .bind(&id)
+        .execute(&other)
+        .await
+        .unwrap();
+    other.close().await;
+    let r = app.get(&format!("/v1/jobs/{id}")).await;
+    assert_eq!(r.status, 500);
+    assert_eq!(
+        r.header("retry-after"),
+        None,
+        "retrying cannot mend a corrupt row"
+    );
+    let p = r.json();
+    assert_eq!(p["type"], "tag:quadsim,2026:problem/internal");
+    let detail = p["detail"].as_str().unwrap();
+    assert!(
+        !detail.contains("json") && !detail.contains("column"),
+        "{detail}"
+    );
+    assert!(r.header("x-request-id").is_some());
+}
