@@ -812,12 +812,12 @@ fn memory(server_rt: &tokio::runtime::Runtime, client_rt: &tokio::runtime::Runti
     }
     server_rt.block_on(running.stop());
 
-    println!("## memory: quadsim run (release), peak RSS of the process, 1 kHz output");
+    println!("## memory: quadsim run (release), peak RSS of the process, report-4 at 100 Hz");
     let exe = env!("CARGO_BIN_EXE_quadsim");
     for seconds in [50.0f64, 500.0, 5000.0] {
-        let rows = (seconds * 1000.0) as u64 + 1;
+        let rows = (seconds * 100.0) as u64 + 1;
         let file = dir.join(format!("s{seconds}.json"));
-        std::fs::write(&file, rows_scenario(rows).to_string()).expect("scenario");
+        std::fs::write(&file, with_duration(REPORT_4, seconds).to_string()).expect("scenario");
         for output in [None, Some("out.parquet"), Some("out.json")] {
             let mut cmd = std::process::Command::new(exe);
             cmd.arg("run")
