@@ -588,7 +588,7 @@ async fn during_a_database_outage_requests_fail_within_seconds_and_recover() {
             "{path}: {}",
             String::from_utf8_lossy(&r.body)
         );
-        assert_eq!(r.header("retry-after").is_some(), true, "{path}");
+        assert!(r.header("retry-after").is_some(), "{path}");
         assert!(took < Duration::from_secs(4), "{path} took {took:?}");
     }
     let r = app.get(&job).await;
