@@ -369,9 +369,9 @@ impl PgStore {
 
     pub(super) async fn claim(&self, worker: &str) -> Result<Option<Claimed>, StoreError> {
         let lease = uuid::Uuid::now_v7().to_string();
-        // A claim counts once committed (see the SQLite store's `claim`).
-        let mut tx = self.pool.begin().await?;
-        let row = sqlx::query(concat!(
+        // One autocommit statement read to its end (see the SQLite store's `claim`): a
+        // failed commit is an error, not a claim.
+        let rows = sqlx::query(concat!(
             "WITH next AS MATERIALIZED (\
                  SELECT id FROM jobs WHERE state = 'queued' AND kind = 'run' \
                  ORDER BY created_at, id LIMIT 1 FOR UPDATE SKIP LOCKED) \
@@ -384,15 +384,15 @@ impl PgStore {
         .bind(&lease)
         .bind(worker)
         .bind(lease_ms(&self.options))
-        .fetch_optional(&mut *tx)
+        .fetch_all(&self.pool)
         .await?;
-        let Some(row) = row else {
-            tx.rollback().await?;
-            return Ok(None);
-        };
-        let job = record(&row)?;
-        tx.commit().await?;
-        Ok(Some(Claimed { job, lease }))
+        match rows.first() {
+            Some(row) => Ok(Some(Claimed {
+                job: record(row)?,
+                lease,
+            })),
+            None => Ok(None),
+        }
     }
 
     pub(super) async fn heartbeat(
@@ -401,7 +401,8 @@ impl PgStore {
         lease: &str,
         progress: f64,
     ) -> Result<Option<bool>, StoreError> {
-        let row = sqlx::query(
+        // Read to its end, like `claim`.
+        let rows = sqlx::query(
             "UPDATE jobs SET progress = $1, lease_expires_at = quadsim_now_ms() + $2 \
              WHERE id = $3 AND lease = $4 AND state = 'running' RETURNING cancel_requested",
         )
@@ -409,12 +410,12 @@ impl PgStore {
         .bind(lease_ms(&self.options))
         .bind(id)
         .bind(lease)
-        .fetch_optional(&self.pool)
+        .fetch_all(&self.pool)
         .await?;
-        Ok(match row {
-            Some(r) => Some(r.try_get::<bool, _>("cancel_requested")?),
-            None => None,
-        })
+        match rows.first() {
+            Some(r) => Ok(Some(r.try_get::<bool, _>("cancel_requested")?)),
+            None => Ok(None),
+        }
     }
 
     pub(super) async fn complete(

@@ -318,37 +318,47 @@ impl SqliteStore {
                 });
             }
         }
-        // Counted inside the write transaction: no other insert can come between.
-        let depth = self.queue_depth_in(&mut tx).await?;
         let runs = jobs.iter().filter(|j| j.kind == JobKind::Run).count() as i64;
-        if depth + runs > max_queued {
-            tx.rollback().await?;
-            return Ok(Inserted::QueueFull { depth });
-        }
         let now = now_ms();
         for (i, j) in jobs.iter().enumerate() {
             let (key, fp) = match (i, idem) {
                 (0, Some(idem)) => (Some(idem.key.as_str()), Some(idem.fingerprint.as_str())),
                 _ => (None, None),
             };
-            sqlx::query(
+            // The first row carries the queue check in its own statement: counted under
+            // the write lock (no insert can come between), without one more round trip
+            // while the lock is held (each one measured on the POST tail).
+            let sql = if i == 0 {
                 "INSERT INTO jobs (id, kind, parent_id, owner, state, name, spec, spec_hash, label, position, \
-                 idempotency_key, request_fingerprint, created_at) VALUES (?, ?, ?, ?, 'queued', ?, ?, ?, ?, ?, ?, ?, ?)",
-            )
-            .bind(&j.id)
-            .bind(j.kind.as_str())
-            .bind(&j.parent_id)
-            .bind(&j.owner)
-            .bind(&j.name)
-            .bind(&j.spec)
-            .bind(&j.spec_hash)
-            .bind(&j.label)
-            .bind(j.position)
-            .bind(key)
-            .bind(fp)
-            .bind(now)
-            .execute(&mut *tx)
-            .await?;
+                 idempotency_key, request_fingerprint, created_at) SELECT ?, ?, ?, ?, 'queued', ?, ?, ?, ?, ?, ?, ?, ? \
+                 WHERE (SELECT count(*) FROM jobs WHERE state = 'queued' AND kind = 'run') + ? <= ?"
+            } else {
+                "INSERT INTO jobs (id, kind, parent_id, owner, state, name, spec, spec_hash, label, position, \
+                 idempotency_key, request_fingerprint, created_at) VALUES (?, ?, ?, ?, 'queued', ?, ?, ?, ?, ?, ?, ?, ?)"
+            };
+            let mut insert = sqlx::query(sql)
+                .bind(&j.id)
+                .bind(j.kind.as_str())
+                .bind(&j.parent_id)
+                .bind(&j.owner)
+                .bind(&j.name)
+                .bind(&j.spec)
+                .bind(&j.spec_hash)
+                .bind(&j.label)
+                .bind(j.position)
+                .bind(key)
+                .bind(fp)
+                .bind(now);
+            if i == 0 {
+                insert = insert.bind(runs).bind(max_queued);
+            }
+            let inserted = insert.execute(&mut *tx).await?.rows_affected();
+            if inserted == 0 {
+                tx.rollback().await?;
+                return Ok(Inserted::QueueFull {
+                    depth: self.queue_depth().await?,
+                });
+            }
         }
         tx.commit().await?;
         Ok(Inserted::Created(top.id.clone()))
@@ -411,14 +421,9 @@ impl SqliteStore {
     }
 
     pub(super) async fn queue_depth(&self) -> Result<i64, StoreError> {
-        let mut conn = self.pool.acquire().await?;
-        self.queue_depth_in(&mut conn).await
-    }
-
-    async fn queue_depth_in(&self, conn: &mut sqlx::SqliteConnection) -> Result<i64, StoreError> {
         let n: i64 =
             sqlx::query_scalar("SELECT count(*) FROM jobs WHERE state = 'queued' AND kind = 'run'")
-                .fetch_one(&mut *conn)
+                .fetch_one(&self.pool)
                 .await?;
         Ok(n)
     }
@@ -437,11 +442,12 @@ impl SqliteStore {
 
     pub(super) async fn claim(&self, worker: &str) -> Result<Option<Claimed>, StoreError> {
         let lease = uuid::Uuid::now_v7().to_string();
-        // In an explicit transaction: a claim exists only once its commit succeeded. In
-        // autocommit, `RETURNING` handed back the row before the commit, and a commit that
-        // failed (a full disk) left a worker running a job nobody had given it.
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let row = sqlx::query(concat!(
+        // One autocommit statement, stepped to its end (`fetch_all`): the commit happens
+        // in the last step, so a commit that fails (a full disk) is an error here. With
+        // `fetch_optional` the first row came back before the commit, whose failure was
+        // then lost, and a worker ran a job nobody had given it. (An explicit transaction
+        // would hold the write lock across three round trips: POST p99 36 ms, measured.)
+        let rows = sqlx::query(concat!(
             "UPDATE jobs SET state = 'running', attempts = attempts + 1, lease = ?, lease_owner = ?, \
              lease_expires_at = ?, started_at = coalesce(started_at, ?), progress = 0 \
              WHERE id = (SELECT id FROM jobs WHERE state = 'queued' AND kind = 'run' ORDER BY created_at, id LIMIT 1) \
@@ -452,15 +458,15 @@ impl SqliteStore {
         .bind(worker)
         .bind(now_ms().saturating_add(self.lease_ms()))
         .bind(now_ms())
-        .fetch_optional(&mut *tx)
+        .fetch_all(&self.pool)
         .await?;
-        let Some(row) = row else {
-            tx.rollback().await?;
-            return Ok(None);
-        };
-        let job = record(&row)?;
-        tx.commit().await?;
-        Ok(Some(Claimed { job, lease }))
+        match rows.first() {
+            Some(row) => Ok(Some(Claimed {
+                job: record(row)?,
+                lease,
+            })),
+            None => Ok(None),
+        }
     }
 
     pub(super) async fn heartbeat(
@@ -469,21 +475,18 @@ impl SqliteStore {
         lease: &str,
         progress: f64,
     ) -> Result<Option<bool>, StoreError> {
-        // A transaction for the same reason as `claim`: the answer counts once committed.
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let row = sqlx::query("UPDATE jobs SET progress = ?, lease_expires_at = ? WHERE id = ? AND lease = ? AND state = 'running' RETURNING cancel_requested")
+        // Stepped to its end for the same reason as `claim`: the answer counts once committed.
+        let rows = sqlx::query("UPDATE jobs SET progress = ?, lease_expires_at = ? WHERE id = ? AND lease = ? AND state = 'running' RETURNING cancel_requested")
             .bind(progress)
             .bind(now_ms().saturating_add(self.lease_ms()))
             .bind(id)
             .bind(lease)
-            .fetch_optional(&mut *tx)
+            .fetch_all(&self.pool)
             .await?;
-        let cancel = match row {
-            Some(r) => Some(r.try_get::<i64, _>("cancel_requested")? != 0),
-            None => None,
-        };
-        tx.commit().await?;
-        Ok(cancel)
+        match rows.first() {
+            Some(r) => Ok(Some(r.try_get::<i64, _>("cancel_requested")? != 0)),
+            None => Ok(None),
+        }
     }
 
     pub(super) async fn complete(

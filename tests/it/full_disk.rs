@@ -185,6 +185,16 @@ async fn a_claim_that_cannot_commit_hands_out_nothing_and_counts_nothing() {
     sqlite.truncate_wal().await.unwrap();
     fs.fill();
 
+    // The claim's commit fails: the claim is an error, not a job handed out while the
+    // row stays queued (the phantom claim).
+    let claim = api.shared.store.claim("probe").await;
+    assert!(
+        claim
+            .as_ref()
+            .is_err_and(|e| e.fault() == quadsim::store::Fault::Full),
+        "a claim that was never stored: {:?}",
+        claim.map(|c| c.map(|c| c.job.id))
+    );
     // Workers on the same store, now that nothing can be written.
     let workers: TestApp = test_app_on(api.shared.store.clone(), 1, |_| {}, None);
     tokio::time::sleep(Duration::from_millis(1500)).await;
