@@ -298,11 +298,13 @@ impl StoreHealth {
     fn record<T>(&self, r: &Result<T, StoreError>, wrote: bool) {
         use std::sync::atomic::Ordering::SeqCst;
         match r {
+            // Loads first: the flags are read on every call from every thread, and a
+            // swap on each would bounce their cache line between cores.
             Ok(_) => {
-                if self.unreachable.swap(false, SeqCst) {
+                if self.unreachable.load(SeqCst) && self.unreachable.swap(false, SeqCst) {
                     tracing::info!("the job store answers again");
                 }
-                if wrote && self.full.swap(false, SeqCst) {
+                if wrote && self.full.load(SeqCst) && self.full.swap(false, SeqCst) {
                     tracing::info!("the job store accepts writes again");
                 }
             }

@@ -62,6 +62,27 @@ CREATE TABLE IF NOT EXISTS results (
 CREATE TABLE IF NOT EXISTS probe (id INTEGER PRIMARY KEY, at INTEGER NOT NULL);
 "#;
 
+/// The number of queued runs, kept by triggers in the same transaction as every change: the
+/// queue limit is checked under the write lock in O(1). Counting the queue there instead
+/// (O(depth), 5 000 rows in the latency bench) held the lock long enough to put POST p99
+/// at 10–11 ms and GET p99 at 2.7 ms (GETs wait for a pooled connection), against 6 and
+/// 0.8 ms before (BENCHMARKS.md). Created with the table that the count initialises, so a
+/// store from before this schema starts with the right number.
+const QUEUE_COUNTER: &str = r#"
+CREATE TABLE IF NOT EXISTS queue_counter (id INTEGER PRIMARY KEY CHECK (id = 1), queued INTEGER NOT NULL);
+INSERT OR IGNORE INTO queue_counter (id, queued)
+    SELECT 1, count(*) FROM jobs WHERE state = 'queued' AND kind = 'run';
+CREATE TRIGGER IF NOT EXISTS queue_counter_insert AFTER INSERT ON jobs
+    WHEN NEW.kind = 'run' AND NEW.state = 'queued'
+    BEGIN UPDATE queue_counter SET queued = queued + 1 WHERE id = 1; END;
+CREATE TRIGGER IF NOT EXISTS queue_counter_update AFTER UPDATE OF state ON jobs
+    WHEN NEW.kind = 'run' AND (OLD.state = 'queued') != (NEW.state = 'queued')
+    BEGIN UPDATE queue_counter SET queued = queued + (CASE WHEN NEW.state = 'queued' THEN 1 ELSE -1 END) WHERE id = 1; END;
+CREATE TRIGGER IF NOT EXISTS queue_counter_delete AFTER DELETE ON jobs
+    WHEN OLD.kind = 'run' AND OLD.state = 'queued'
+    BEGIN UPDATE queue_counter SET queued = queued - 1 WHERE id = 1; END;
+"#;
+
 /// Later schema versions, applied in order when `PRAGMA user_version` is below theirs.
 const MIGRATIONS: &[(i64, &str)] = &[(
     2,
@@ -225,11 +246,13 @@ impl SqliteStore {
         // On a full disk the schema (already there) and the migrations (already applied)
         // write nothing, or fail with SQLITE_FULL: then the store still opens, for reads,
         // and writes answer 507 until space is freed.
-        if let Err(e) = sqlx::raw_sql(SCHEMA)
-            .execute(&pool)
-            .await
-            .map_err(StoreError::from)
-        {
+        let schema = async {
+            let mut tx = pool.begin_with("BEGIN IMMEDIATE").await?;
+            sqlx::raw_sql(SCHEMA).execute(&mut *tx).await?;
+            sqlx::raw_sql(QUEUE_COUNTER).execute(&mut *tx).await?;
+            tx.commit().await
+        };
+        if let Err(e) = schema.await.map_err(StoreError::from) {
             if e.fault() != Fault::Full {
                 return Err(e);
             }
@@ -325,13 +348,13 @@ impl SqliteStore {
                 (0, Some(idem)) => (Some(idem.key.as_str()), Some(idem.fingerprint.as_str())),
                 _ => (None, None),
             };
-            // The first row carries the queue check in its own statement: counted under
-            // the write lock (no insert can come between), without one more round trip
-            // while the lock is held (each one measured on the POST tail).
+            // The first row carries the queue check in its own statement: read under the
+            // write lock (no insert can come between), from the trigger-kept counter, with
+            // no extra round trip while the lock is held.
             let sql = if i == 0 {
                 "INSERT INTO jobs (id, kind, parent_id, owner, state, name, spec, spec_hash, label, position, \
                  idempotency_key, request_fingerprint, created_at) SELECT ?, ?, ?, ?, 'queued', ?, ?, ?, ?, ?, ?, ?, ? \
-                 WHERE (SELECT count(*) FROM jobs WHERE state = 'queued' AND kind = 'run') + ? <= ?"
+                 WHERE (SELECT queued FROM queue_counter WHERE id = 1) + ? <= ?"
             } else {
                 "INSERT INTO jobs (id, kind, parent_id, owner, state, name, spec, spec_hash, label, position, \
                  idempotency_key, request_fingerprint, created_at) VALUES (?, ?, ?, ?, 'queued', ?, ?, ?, ?, ?, ?, ?, ?)"
@@ -421,10 +444,9 @@ impl SqliteStore {
     }
 
     pub(super) async fn queue_depth(&self) -> Result<i64, StoreError> {
-        let n: i64 =
-            sqlx::query_scalar("SELECT count(*) FROM jobs WHERE state = 'queued' AND kind = 'run'")
-                .fetch_one(&self.pool)
-                .await?;
+        let n: i64 = sqlx::query_scalar("SELECT queued FROM queue_counter WHERE id = 1")
+            .fetch_one(&self.pool)
+            .await?;
         Ok(n)
     }
 

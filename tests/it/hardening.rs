@@ -646,3 +646,38 @@ async fn a_corrupt_stored_row_is_500_with_a_fixed_message_not_503() {
     );
     assert!(r.header("x-request-id").is_some());
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_long_poll_outlives_the_idle_and_header_timeouts() {
+    let running = server("hard-long-poll", 1, |a| {
+        a.http.header_timeout_s = 1.0;
+        a.http.idle_timeout_s = 0.5;
+    })
+    .await;
+    let base = format!("http://{}", running.addr);
+    let client = reqwest::Client::new();
+    let (status, job) = post(
+        &client,
+        format!("{base}/v1/jobs"),
+        &long_scenario("poll"),
+        None,
+    )
+    .await;
+    assert_eq!(status, 202);
+    let t0 = Instant::now();
+    let r = client
+        .get(format!(
+            "{base}/v1/jobs/{}?wait=3",
+            job["id"].as_str().unwrap()
+        ))
+        .send()
+        .await
+        .expect("a request in flight is never idle");
+    assert_eq!(r.status(), 200);
+    let took = t0.elapsed();
+    assert!(
+        took >= Duration::from_millis(2900) && took < Duration::from_secs(5),
+        "{took:?}"
+    );
+    running.stop().await;
+}

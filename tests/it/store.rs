@@ -398,7 +398,57 @@ async fn a_group_counts_its_unfinished_children(backend: Backend) {
     );
 }
 
+/// The queue depth follows every transition into and out of `queued` (claims, cancels,
+/// releases, expired leases, deletes), and an insert that would pass the limit writes
+/// nothing, also when eight submitters race for the last places.
+async fn the_queue_depth_follows_every_transition_and_bounds_inserts(backend: Backend) {
+    let s = store(backend, "conf-depth").await;
+    let depth = || async { s.queue_depth().await.unwrap() };
+    let ids: Vec<String> = (0..5).map(|_| new_id()).collect();
+    for id in &ids {
+        s.insert(&[run_job(id, "d")], None, 5).await.unwrap();
+    }
+    assert_eq!(depth().await, 5);
+    assert_eq!(
+        s.insert(&[run_job(&new_id(), "over")], None, 5)
+            .await
+            .unwrap(),
+        Inserted::QueueFull { depth: 5 }
+    );
+    let a = s.claim("w").await.unwrap().unwrap();
+    let b = s.claim("w").await.unwrap().unwrap();
+    assert_eq!(depth().await, 3);
+    s.request_cancel(std::slice::from_ref(&ids[4]))
+        .await
+        .unwrap();
+    assert_eq!(depth().await, 2, "a cancelled queued job leaves the queue");
+    assert!(s.release(&a.job.id, &a.lease).await.unwrap());
+    assert_eq!(depth().await, 3, "a released job is queued again");
+    tokio::time::sleep(Duration::from_millis(400)).await;
+    assert_eq!(s.reap_expired().await.unwrap().requeued, 1);
+    assert_eq!(depth().await, 4, "an expired lease puts its job back");
+    let _ = b;
+    // Eight submitters, one place left: exactly one gets it.
+    let mut tasks = Vec::new();
+    for _ in 0..8 {
+        let s = s.clone();
+        tasks.push(tokio::spawn(async move {
+            s.insert(&[run_job(&new_id(), "race")], None, 5)
+                .await
+                .unwrap()
+        }));
+    }
+    let mut created = 0;
+    for t in tasks {
+        if matches!(t.await.unwrap(), Inserted::Created(_)) {
+            created += 1;
+        }
+    }
+    assert_eq!((created, depth().await), (1, 5));
+}
+
 on_both_stores!(
+    the_queue_depth_follows_every_transition_and_bounds_inserts,
     concurrent_claimers_take_each_job_exactly_once,
     an_expired_lease_is_requeued_and_its_stale_holder_fenced,
     attempts_are_bounded_and_the_failure_lists_each,
