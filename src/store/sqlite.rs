@@ -144,15 +144,26 @@ fn record(row: &SqliteRow) -> Result<JobRecord, StoreError> {
 
 /// A WAL past this size is truncated once every frame in it has been checkpointed: a
 /// PASSIVE checkpoint copies frames but leaves the file at its largest (333 MB after a
-/// run of 7 000 batch jobs), and on a full disk that file is the space to win back.
-const WAL_TRUNCATE_BYTES: u64 = 64 << 20;
+/// run of 7 000 batch jobs), and on a full disk that file is the space to win back. Each
+/// truncation holds the write lock for a moment (the file's blocks are freed): at 64 MiB,
+/// every ≈ 5 s under 500 submissions/s, it put POST p99 at 10.8–11.6 ms; at 256 MiB it
+/// comes four times less often (BENCHMARKS.md).
+const WAL_TRUNCATE_BYTES: u64 = 256 << 20;
+
+/// How long a TRUNCATE checkpoint may wait for readers. It holds the write lock while it
+/// waits: with the connection's 5 s busy timeout, truncating every 64 MiB put POST p99 at
+/// 36–72 ms under load (BENCHMARKS.md); given 10 ms it gives up instead and tries again on
+/// the next pass.
+const TRUNCATE_WAIT: Duration = Duration::from_millis(10);
 
 /// Every 500 ms, a PASSIVE checkpoint on a connection of its own: it copies committed WAL
 /// frames into the database and fsyncs without taking the write lock, so writers never
 /// wait for the disk. When it has copied every frame and the WAL file is over
-/// [`WAL_TRUNCATE_BYTES`] (or the store is full), a TRUNCATE checkpoint empties the file;
-/// with nothing left to copy it only waits for readers to move on, which takes
-/// milliseconds. Ends when the store is dropped (`alive` no longer upgrades).
+/// [`WAL_TRUNCATE_BYTES`] (or the store is full), a TRUNCATE checkpoint empties the file,
+/// waiting at most [`TRUNCATE_WAIT`] for readers. (The WAL restarts from its beginning on
+/// its own only when a checkpoint finds no reader in it, which under steady traffic never
+/// happens: it grew to 333 MB in a run of 7 000 jobs.) Ends when the store is dropped
+/// (`alive` no longer upgrades).
 fn spawn_checkpointer(
     connect: SqliteConnectOptions,
     wal: std::path::PathBuf,
@@ -160,6 +171,7 @@ fn spawn_checkpointer(
     alive: std::sync::Weak<std::fs::File>,
 ) {
     use sqlx::ConnectOptions;
+    let connect = connect.busy_timeout(TRUNCATE_WAIT);
     tokio::spawn(async move {
         let mut conn = match connect.connect().await {
             Ok(c) => c,
