@@ -62,27 +62,6 @@ CREATE TABLE IF NOT EXISTS results (
 CREATE TABLE IF NOT EXISTS probe (id INTEGER PRIMARY KEY, at INTEGER NOT NULL);
 "#;
 
-/// The number of queued runs, kept by triggers in the same transaction as every change: the
-/// queue limit is checked under the write lock in O(1). Counting the queue there instead
-/// (O(depth), 5 000 rows in the latency bench) held the lock long enough to put POST p99
-/// at 10–11 ms and GET p99 at 2.7 ms (GETs wait for a pooled connection), against 6 and
-/// 0.8 ms before (BENCHMARKS.md). Created with the table that the count initialises, so a
-/// store from before this schema starts with the right number.
-const QUEUE_COUNTER: &str = r#"
-CREATE TABLE IF NOT EXISTS queue_counter (id INTEGER PRIMARY KEY CHECK (id = 1), queued INTEGER NOT NULL);
-INSERT OR IGNORE INTO queue_counter (id, queued)
-    SELECT 1, count(*) FROM jobs WHERE state = 'queued' AND kind = 'run';
-CREATE TRIGGER IF NOT EXISTS queue_counter_insert AFTER INSERT ON jobs
-    WHEN NEW.kind = 'run' AND NEW.state = 'queued'
-    BEGIN UPDATE queue_counter SET queued = queued + 1 WHERE id = 1; END;
-CREATE TRIGGER IF NOT EXISTS queue_counter_update AFTER UPDATE OF state ON jobs
-    WHEN NEW.kind = 'run' AND (OLD.state = 'queued') != (NEW.state = 'queued')
-    BEGIN UPDATE queue_counter SET queued = queued + (CASE WHEN NEW.state = 'queued' THEN 1 ELSE -1 END) WHERE id = 1; END;
-CREATE TRIGGER IF NOT EXISTS queue_counter_delete AFTER DELETE ON jobs
-    WHEN OLD.kind = 'run' AND OLD.state = 'queued'
-    BEGIN UPDATE queue_counter SET queued = queued - 1 WHERE id = 1; END;
-"#;
-
 /// Later schema versions, applied in order when `PRAGMA user_version` is below theirs.
 const MIGRATIONS: &[(i64, &str)] = &[(
     2,
@@ -103,6 +82,9 @@ macro_rules! columns {
 pub struct SqliteStore {
     pool: SqlitePool,
     options: StoreOptions,
+    /// Runs being inserted right now on the fast and the exact path (this process owns
+    /// the file, so these are all of them): see `insert`.
+    inserting: std::sync::Arc<[std::sync::atomic::AtomicI64; 2]>,
     pub(super) health: std::sync::Arc<StoreHealth>,
     /// Held open for the store's life: the lock is released when the last clone drops.
     _lock: std::sync::Arc<std::fs::File>,
@@ -155,6 +137,26 @@ const WAL_TRUNCATE_BYTES: u64 = 256 << 20;
 /// 36–72 ms under load (BENCHMARKS.md); given 10 ms it gives up instead and tries again on
 /// the next pass.
 const TRUNCATE_WAIT: Duration = Duration::from_millis(10);
+
+/// Runs an insert has registered as in flight on one path, until released or dropped.
+struct InFlight<'a> {
+    counter: &'a std::sync::atomic::AtomicI64,
+    runs: i64,
+}
+
+impl<'a> InFlight<'a> {
+    fn register(counter: &'a std::sync::atomic::AtomicI64, runs: i64) -> InFlight<'a> {
+        counter.fetch_add(runs, std::sync::atomic::Ordering::SeqCst);
+        InFlight { counter, runs }
+    }
+}
+
+impl Drop for InFlight<'_> {
+    fn drop(&mut self) {
+        self.counter
+            .fetch_sub(self.runs, std::sync::atomic::Ordering::SeqCst);
+    }
+}
 
 /// Every 500 ms, a PASSIVE checkpoint on a connection of its own: it copies committed WAL
 /// frames into the database and fsyncs without taking the write lock, so writers never
@@ -261,7 +263,6 @@ impl SqliteStore {
         let schema = async {
             let mut tx = pool.begin_with("BEGIN IMMEDIATE").await?;
             sqlx::raw_sql(SCHEMA).execute(&mut *tx).await?;
-            sqlx::raw_sql(QUEUE_COUNTER).execute(&mut *tx).await?;
             tx.commit().await
         };
         if let Err(e) = schema.await.map_err(StoreError::from) {
@@ -297,6 +298,10 @@ impl SqliteStore {
         Ok(SqliteStore {
             pool,
             options,
+            inserting: std::sync::Arc::new([
+                std::sync::atomic::AtomicI64::new(0),
+                std::sync::atomic::AtomicI64::new(0),
+            ]),
             health,
             _lock: lock,
         })
@@ -331,6 +336,23 @@ impl SqliteStore {
         let Some(top) = jobs.first() else {
             return Ok(Inserted::KeyReused);
         };
+        // The queue limit, exactly, without counting the queue under the write lock on
+        // every insert (O(depth) there doubled POST p99). Fast path: register these runs
+        // as in flight, then count what is committed outside the lock; if that and every
+        // run in flight fit, insert. Of two concurrent inserts the later to register sees
+        // the earlier (in flight, or counted), so together they cannot pass the limit.
+        // Near the limit: the exact path counts under the write lock, plus the fast-path
+        // runs in flight (each will commit), and only it ever refuses.
+        let runs = jobs.iter().filter(|j| j.kind == JobKind::Run).count() as i64;
+        let load = |i: usize| self.inserting[i].load(std::sync::atomic::Ordering::SeqCst);
+        let fast = InFlight::register(&self.inserting[0], runs);
+        let mut in_flight = if self.queue_depth().await? + load(0) + load(1) <= max_queued {
+            fast
+        } else {
+            drop(fast);
+            InFlight::register(&self.inserting[1], runs)
+        };
+        let exact = std::ptr::eq(in_flight.counter, &self.inserting[1]);
         // BEGIN IMMEDIATE takes the write lock first, so the key check and the insert are
         // one atomic step and a lock upgrade can never fail with SQLITE_BUSY.
         let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
@@ -353,48 +375,48 @@ impl SqliteStore {
                 });
             }
         }
-        let runs = jobs.iter().filter(|j| j.kind == JobKind::Run).count() as i64;
+        if exact {
+            let depth: i64 = sqlx::query_scalar(
+                "SELECT count(*) FROM jobs WHERE state = 'queued' AND kind = 'run'",
+            )
+            .fetch_one(&mut *tx)
+            .await?;
+            if depth + load(0) + runs > max_queued {
+                tx.rollback().await?;
+                return Ok(Inserted::QueueFull { depth });
+            }
+        }
         let now = now_ms();
         for (i, j) in jobs.iter().enumerate() {
             let (key, fp) = match (i, idem) {
                 (0, Some(idem)) => (Some(idem.key.as_str()), Some(idem.fingerprint.as_str())),
                 _ => (None, None),
             };
-            // The first row carries the queue check in its own statement: read under the
-            // write lock (no insert can come between), from the trigger-kept counter, with
-            // no extra round trip while the lock is held.
-            let sql = if i == 0 {
+            sqlx::query(
                 "INSERT INTO jobs (id, kind, parent_id, owner, state, name, spec, spec_hash, label, position, \
-                 idempotency_key, request_fingerprint, created_at) SELECT ?, ?, ?, ?, 'queued', ?, ?, ?, ?, ?, ?, ?, ? \
-                 WHERE (SELECT queued FROM queue_counter WHERE id = 1) + ? <= ?"
-            } else {
-                "INSERT INTO jobs (id, kind, parent_id, owner, state, name, spec, spec_hash, label, position, \
-                 idempotency_key, request_fingerprint, created_at) VALUES (?, ?, ?, ?, 'queued', ?, ?, ?, ?, ?, ?, ?, ?)"
-            };
-            let mut insert = sqlx::query(sql)
-                .bind(&j.id)
-                .bind(j.kind.as_str())
-                .bind(&j.parent_id)
-                .bind(&j.owner)
-                .bind(&j.name)
-                .bind(&j.spec)
-                .bind(&j.spec_hash)
-                .bind(&j.label)
-                .bind(j.position)
-                .bind(key)
-                .bind(fp)
-                .bind(now);
-            if i == 0 {
-                insert = insert.bind(runs).bind(max_queued);
-            }
-            let inserted = insert.execute(&mut *tx).await?.rows_affected();
-            if inserted == 0 {
-                tx.rollback().await?;
-                return Ok(Inserted::QueueFull {
-                    depth: self.queue_depth().await?,
-                });
-            }
+                 idempotency_key, request_fingerprint, created_at) VALUES (?, ?, ?, ?, 'queued', ?, ?, ?, ?, ?, ?, ?, ?)",
+            )
+            .bind(&j.id)
+            .bind(j.kind.as_str())
+            .bind(&j.parent_id)
+            .bind(&j.owner)
+            .bind(&j.name)
+            .bind(&j.spec)
+            .bind(&j.spec_hash)
+            .bind(&j.label)
+            .bind(j.position)
+            .bind(key)
+            .bind(fp)
+            .bind(now)
+            .execute(&mut *tx)
+            .await?;
         }
+        // Released while the lock is still held: an exact check after this commit counts
+        // these runs as committed, never also as in flight.
+        in_flight.runs = 0;
+        in_flight
+            .counter
+            .fetch_sub(runs, std::sync::atomic::Ordering::SeqCst);
         tx.commit().await?;
         Ok(Inserted::Created(top.id.clone()))
     }
@@ -456,9 +478,10 @@ impl SqliteStore {
     }
 
     pub(super) async fn queue_depth(&self) -> Result<i64, StoreError> {
-        let n: i64 = sqlx::query_scalar("SELECT queued FROM queue_counter WHERE id = 1")
-            .fetch_one(&self.pool)
-            .await?;
+        let n: i64 =
+            sqlx::query_scalar("SELECT count(*) FROM jobs WHERE state = 'queued' AND kind = 'run'")
+                .fetch_one(&self.pool)
+                .await?;
         Ok(n)
     }
 
