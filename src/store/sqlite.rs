@@ -133,9 +133,10 @@ fn record(row: &SqliteRow) -> Result<JobRecord, StoreError> {
 const WAL_TRUNCATE_BYTES: u64 = 256 << 20;
 
 /// How long a TRUNCATE checkpoint may wait for readers. It holds the write lock while it
-/// waits: with the connection's 5 s busy timeout, truncating every 64 MiB put POST p99 at
-/// 36–72 ms under load (BENCHMARKS.md); given 10 ms it gives up instead and tries again on
-/// the next pass.
+/// waits: with the connection's 5 s busy timeout and truncations every 64 MiB, POST p99
+/// was 18.7–72 ms under load; with 10 ms it was 10.8–11.6 ms, and past 256 MiB 5.3–6.4 ms
+/// (BENCHMARKS.md). When readers do not leave in time it gives up and tries on the next
+/// pass.
 const TRUNCATE_WAIT: Duration = Duration::from_millis(10);
 
 /// Runs an insert has registered as in flight on one path, until released or dropped.
