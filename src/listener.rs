@@ -115,7 +115,7 @@ impl AsyncWrite for Tracked {
 const CLOSE_GRACE: Duration = Duration::from_secs(5);
 
 /// Serves `app` on `listener` until `stop` turns true, then closes every connection
-/// (bounded by [`CLOSE_GRACE`]).
+/// (bounded by a 5 s grace).
 pub async fn serve(
     listener: TcpListener,
     app: Router,

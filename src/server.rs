@@ -464,11 +464,26 @@ fn api_keys(args: &ServeArgs) -> Result<HashMap<String, String>, ServeError> {
 /// Opens the store, starts the workers and the HTTP server.
 pub async fn start(args: &ServeArgs) -> Result<Running, ServeError> {
     let keys = api_keys(args)?;
-    let connection_limits = args.http.connection_limits()?;
+    let mut connection_limits = args.http.connection_limits()?;
     let body_timeout = HttpArgs::secs("body-timeout-s", args.http.body_timeout_s, 0.1)?;
     let render_wait = HttpArgs::secs("render-wait-s", args.http.render_wait_s, 0.0)?;
     let grace = HttpArgs::secs("shutdown-grace-s", args.http.shutdown_grace_s, 0.0)?;
     let fds = crate::listener::raise_fd_limit();
+    // The cap must bind before the descriptors run out (then accept fails and nobody gets
+    // in): leave room for the store's connections, the data files and the workers.
+    if let Some(limit) = fds {
+        let reserve = 64 + 2 * args.backend.workers() as u64;
+        let room = usize::try_from(limit.saturating_sub(reserve).max(1)).unwrap_or(usize::MAX);
+        if connection_limits.max_connections > room {
+            tracing::warn!(
+                configured = connection_limits.max_connections,
+                open_file_limit = limit,
+                max_connections = room,
+                "--max-connections lowered to fit the open-file limit"
+            );
+            connection_limits.max_connections = room;
+        }
+    }
     let store = args.backend.open_store().await?;
     match store.requeue_orphans().await {
         Ok(0) => {}

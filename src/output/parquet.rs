@@ -60,8 +60,8 @@ fn provenance(meta: &ResultMeta) -> Vec<(&'static str, String)> {
     ]
 }
 
-/// A result's Parquet, written as the run goes: samples are buffered [`CHUNK_ROWS`] at a
-/// time and encoded into row groups of [`ROW_GROUP_ROWS`], so memory is flat in the run's
+/// A result's Parquet, written as the run goes: samples are buffered 8 192 at a
+/// time and encoded into row groups of 65 536 rows, so memory is flat in the run's
 /// length whatever `W` is (a file for the CLI, a `Vec` for the worker, which must hold the
 /// bytes anyway). [`ParquetSink::finish`] adds the summary and writes the footer.
 pub struct ParquetSink<W: Write + Send> {

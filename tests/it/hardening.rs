@@ -681,3 +681,49 @@ async fn a_long_poll_outlives_the_idle_and_header_timeouts() {
     );
     running.stop().await;
 }
+
+#[test]
+fn the_connection_cap_is_lowered_to_fit_the_open_file_limit() {
+    use std::io::{BufRead, BufReader};
+    let dir = scratch("hard-fd-limit");
+    // A hard limit of 200 descriptors: the cap must stay under it.
+    let mut child = std::process::Command::new("prlimit")
+        .arg("--nofile=200:200")
+        .arg(env!("CARGO_BIN_EXE_quadsim"))
+        .args([
+            "serve",
+            "--addr",
+            "127.0.0.1:0",
+            "--workers",
+            "1",
+            "--log-format",
+            "json",
+        ])
+        .arg("--data-dir")
+        .arg(&dir)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("prlimit (util-linux)");
+    let mut lowered = None;
+    for line in BufReader::new(child.stderr.take().unwrap()).lines() {
+        let v: Value = match serde_json::from_str(&line.unwrap()) {
+            Ok(v) => v,
+            Err(_) => continue,
+        };
+        if v["fields"]["message"] == "--max-connections lowered to fit the open-file limit" {
+            lowered = v["fields"]["max_connections"].as_u64();
+        }
+        if v["fields"]["message"] == "quadsim listening" {
+            assert_eq!(v["fields"]["max_connections"].as_u64(), lowered);
+            break;
+        }
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    assert_eq!(
+        lowered,
+        Some(200 - 64 - 2),
+        "the cap leaves 64 + 2 per worker for the rest"
+    );
+}
