@@ -80,8 +80,8 @@ pub(super) fn idempotency(
     }))
 }
 
-/// 503 while draining. (A full queue is found by the insert itself, which counts and
-/// inserts in one transaction.)
+/// 503 while draining. (A full queue is found by the store's insert, exactly under
+/// concurrent submissions: see `insert`.)
 pub(super) fn admit(state: &AppState) -> Result<(), ApiError> {
     if state.shared.is_draining() {
         return Err(draining());

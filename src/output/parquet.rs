@@ -106,7 +106,16 @@ impl<W: Write + Send> ParquetSink<W> {
                     .collect(),
             ))
             .build();
-        let writer = ArrowWriter::try_new(out, Arc::clone(&schema), Some(props))?;
+        // The Arrow schema (field units, and the summary in its metadata, where pyarrow's
+        // `table.schema.metadata` finds it) is embedded at `finish`, once the summary is
+        // known: the writer would otherwise embed it now, without.
+        let writer = ArrowWriter::try_new_with_options(
+            out,
+            Arc::clone(&schema),
+            parquet::arrow::arrow_writer::ArrowWriterOptions::new()
+                .with_properties(props)
+                .with_skip_arrow_metadata(true),
+        )?;
         Ok(ParquetSink {
             writer,
             schema,
@@ -151,10 +160,16 @@ impl<W: Write + Send> ParquetSink<W> {
     pub fn finish(mut self, meta: &ResultMeta, summary: &RunSummary) -> Result<W, ParquetError> {
         let rest = std::mem::take(&mut self.buffer);
         self.write(rest)?;
+        let summary = summary_json(meta, summary).to_string();
+        let mut metadata = self.schema.metadata().clone();
+        metadata.insert("quadsim.summary".to_string(), summary.clone());
+        let complete = Schema::new(self.schema.fields().clone()).with_metadata(metadata);
         self.writer.append_key_value_metadata(KeyValue::new(
-            "quadsim.summary".to_string(),
-            summary_json(meta, summary).to_string(),
+            parquet::arrow::ARROW_SCHEMA_META_KEY.to_string(),
+            parquet::arrow::encode_arrow_schema(&complete),
         ));
+        self.writer
+            .append_key_value_metadata(KeyValue::new("quadsim.summary".to_string(), summary));
         Ok(self.writer.into_inner()?)
     }
 }

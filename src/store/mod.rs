@@ -182,8 +182,9 @@ pub enum Inserted {
     /// The key was used before with another request.
     KeyReused,
     /// Nothing was written: the queue already holds `depth` runs and these would take it
-    /// past the limit. Counted and inserted in one transaction, so the limit is exact
-    /// under concurrent submissions.
+    /// past the limit. Exact under concurrent submissions (SQLite: inserts in flight are
+    /// counted, and near the limit the queue is counted under the write lock;
+    /// PostgreSQL: an advisory lock around the count and the insert).
     QueueFull {
         /// Runs waiting when the insert was refused.
         depth: i64,
