@@ -114,24 +114,34 @@ impl Metrics {
             let _ = writeln!(s, "quadsim_jobs{{state=\"{state}\"}} {n}");
         }
         if let Some(queue) = queue {
-            let _ = writeln!(
-                s,
-                "# HELP quadsim_queue_depth Run jobs waiting for a worker.\n# TYPE quadsim_queue_depth gauge\nquadsim_queue_depth {queue}"
+            scalar(
+                &mut s,
+                "quadsim_queue_depth",
+                "gauge",
+                "Run jobs waiting for a worker.",
+                queue,
             );
         }
-        let _ = writeln!(
-            s,
-            "# HELP quadsim_workers_busy Workers running a job.\n# TYPE quadsim_workers_busy gauge\nquadsim_workers_busy {workers_busy}"
+        scalar(
+            &mut s,
+            "quadsim_workers_busy",
+            "gauge",
+            "Workers running a job.",
+            workers_busy,
         );
-        let _ = writeln!(
-            s,
-            "# HELP quadsim_jobs_submitted_total Run jobs accepted.\n# TYPE quadsim_jobs_submitted_total counter\nquadsim_jobs_submitted_total {}",
-            self.submitted_total.load(Ordering::Relaxed)
+        scalar(
+            &mut s,
+            "quadsim_jobs_submitted_total",
+            "counter",
+            "Run jobs accepted.",
+            self.submitted_total.load(Ordering::Relaxed),
         );
-        let _ = writeln!(
-            s,
-            "# HELP quadsim_lease_expired_total Leases of lost workers reaped by this process.\n# TYPE quadsim_lease_expired_total counter\nquadsim_lease_expired_total {}",
-            self.lease_expired.get()
+        scalar(
+            &mut s,
+            "quadsim_lease_expired_total",
+            "counter",
+            "Leases of lost workers reaped by this process.",
+            self.lease_expired.get(),
         );
         let _ = writeln!(
             s,
@@ -168,14 +178,20 @@ impl Metrics {
         let _ = writeln!(s, "quadsim_job_run_duration_seconds_count {count}");
         let steps = self.steps_total.load(Ordering::Relaxed);
         let busy = self.busy_s_us.load(Ordering::Relaxed) as f64 / 1e6;
-        let _ = writeln!(
-            s,
-            "# HELP quadsim_sim_steps_total Integration steps simulated.\n# TYPE quadsim_sim_steps_total counter\nquadsim_sim_steps_total {steps}"
+        scalar(
+            &mut s,
+            "quadsim_sim_steps_total",
+            "counter",
+            "Integration steps simulated.",
+            steps,
         );
         let rate = if busy > 0.0 { steps as f64 / busy } else { 0.0 };
-        let _ = writeln!(
-            s,
-            "# HELP quadsim_sim_steps_per_second Simulated steps per second of worker time, since start.\n# TYPE quadsim_sim_steps_per_second gauge\nquadsim_sim_steps_per_second {rate:.0}"
+        scalar(
+            &mut s,
+            "quadsim_sim_steps_per_second",
+            "gauge",
+            "Simulated steps per second of worker time, since start.",
+            format!("{rate:.0}"),
         );
         let _ = writeln!(
             s,
@@ -208,15 +224,19 @@ impl Metrics {
                 );
             }
         }
-        let _ = writeln!(
-            s,
-            "# HELP quadsim_http_connections_open Open HTTP connections.\n# TYPE quadsim_http_connections_open gauge\nquadsim_http_connections_open {}",
-            self.connections_open.load(Ordering::Relaxed)
+        scalar(
+            &mut s,
+            "quadsim_http_connections_open",
+            "gauge",
+            "Open HTTP connections.",
+            self.connections_open.load(Ordering::Relaxed),
         );
-        let _ = writeln!(
-            s,
-            "# HELP quadsim_http_connection_cap_reached_total Times the connection cap was reached.\n# TYPE quadsim_http_connection_cap_reached_total counter\nquadsim_http_connection_cap_reached_total {}",
-            self.connection_cap_reached.get()
+        scalar(
+            &mut s,
+            "quadsim_http_connection_cap_reached_total",
+            "counter",
+            "Times the connection cap was reached.",
+            self.connection_cap_reached.get(),
         );
         let _ = writeln!(
             s,
@@ -230,13 +250,29 @@ impl Metrics {
 
     /// Store health for the exposition: 1 when reachable / writable.
     pub fn render_store(s: &mut String, reachable: bool, writable: bool) {
-        let _ = writeln!(
+        scalar(
             s,
-            "# HELP quadsim_store_up The job store answers (1) or not (0).\n# TYPE quadsim_store_up gauge\nquadsim_store_up {}\n# HELP quadsim_store_writable The job store accepts writes (1) or is full (0).\n# TYPE quadsim_store_writable gauge\nquadsim_store_writable {}",
+            "quadsim_store_up",
+            "gauge",
+            "The job store answers (1) or not (0).",
             u8::from(reachable),
-            u8::from(writable)
+        );
+        scalar(
+            s,
+            "quadsim_store_writable",
+            "gauge",
+            "The job store accepts writes (1) or is full (0).",
+            u8::from(writable),
         );
     }
+}
+
+/// One metric without labels: its HELP and TYPE lines, then its value.
+fn scalar(s: &mut String, name: &str, kind: &str, help: &str, value: impl std::fmt::Display) {
+    let _ = writeln!(
+        s,
+        "# HELP {name} {help}\n# TYPE {name} {kind}\n{name} {value}"
+    );
 }
 
 /// Clock ticks per second of `/proc/self/stat`'s CPU times: 100 on every Linux since 2.6
@@ -286,17 +322,48 @@ fn process_metrics(s: &mut String) {
             .find_map(|l| l.strip_prefix("btime "))
             .and_then(|v| v.trim().parse::<f64>().ok())
     });
-    let _ = writeln!(
+    scalar(
         s,
-        "# HELP process_cpu_seconds_total Total user and system CPU time spent in seconds.\n# TYPE process_cpu_seconds_total counter\nprocess_cpu_seconds_total {cpu}\n# HELP process_resident_memory_bytes Resident memory size in bytes.\n# TYPE process_resident_memory_bytes gauge\nprocess_resident_memory_bytes {}\n# HELP process_virtual_memory_bytes Virtual memory size in bytes.\n# TYPE process_virtual_memory_bytes gauge\nprocess_virtual_memory_bytes {}\n# HELP process_open_fds Number of open file descriptors.\n# TYPE process_open_fds gauge\nprocess_open_fds {open_fds}\n# HELP process_max_fds Maximum number of open file descriptors.\n# TYPE process_max_fds gauge\nprocess_max_fds {max_fds}",
+        "process_cpu_seconds_total",
+        "counter",
+        "Total user and system CPU time spent in seconds.",
+        cpu,
+    );
+    scalar(
+        s,
+        "process_resident_memory_bytes",
+        "gauge",
+        "Resident memory size in bytes.",
         kb("VmRSS:"),
-        kb("VmSize:")
+    );
+    scalar(
+        s,
+        "process_virtual_memory_bytes",
+        "gauge",
+        "Virtual memory size in bytes.",
+        kb("VmSize:"),
+    );
+    scalar(
+        s,
+        "process_open_fds",
+        "gauge",
+        "Number of open file descriptors.",
+        open_fds,
+    );
+    scalar(
+        s,
+        "process_max_fds",
+        "gauge",
+        "Maximum number of open file descriptors.",
+        max_fds,
     );
     if let Some(boot) = boot {
-        let _ = writeln!(
+        scalar(
             s,
-            "# HELP process_start_time_seconds Start time of the process since unix epoch in seconds.\n# TYPE process_start_time_seconds gauge\nprocess_start_time_seconds {}",
-            boot + num(22) / USER_HZ
+            "process_start_time_seconds",
+            "gauge",
+            "Start time of the process since unix epoch in seconds.",
+            boot + num(22) / USER_HZ,
         );
     }
 }
