@@ -629,10 +629,10 @@ fn encode() {
     let (mut fnv_times, mut etag_times) = (Vec::new(), Vec::new());
     for _ in 0..REPS {
         let t = Instant::now();
-        std::hint::black_box(quadsim::runner::fnv1a64(&parquet));
+        std::hint::black_box(quadsim::hash::fnv1a64(&parquet));
         fnv_times.push(t.elapsed());
         let t = Instant::now();
-        std::hint::black_box(quadsim::runner::etag_hash(&parquet));
+        std::hint::black_box(quadsim::hash::etag_hash(&parquet));
         etag_times.push(t.elapsed());
     }
     let mut json_times = Vec::new();

@@ -7,9 +7,12 @@
 pub mod api;
 pub mod cli;
 pub mod demo;
+pub mod hash;
 pub mod listener;
 pub mod output;
 pub mod plot;
+pub mod problem;
+pub mod queue;
 pub mod runner;
 pub mod scenario;
 pub mod server;

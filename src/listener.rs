@@ -35,7 +35,7 @@ use tokio::net::{TcpListener, TcpStream};
 use tokio::sync::{Semaphore, watch};
 use tower::ServiceExt;
 
-use crate::worker::Shared;
+use crate::queue::Shared;
 
 /// Connection-level limits.
 #[derive(Clone, Copy, Debug, PartialEq)]

@@ -8,6 +8,7 @@ use serde_json::{Value, json};
 
 use quadsim_core::{ENGINE_VERSION, ResourceLimits, RunSummary, Scenario, run};
 
+use crate::hash::scenario_hash;
 use crate::output::{ParquetError, ParquetSink, ResultMeta, Trajectory, TrajectoryCollector};
 use crate::scenario::{ControllerFile, ScenarioFile, ScenarioProblems};
 
@@ -22,46 +23,10 @@ pub struct RunResult {
     pub trajectory: Trajectory,
 }
 
-/// FNV-1a 64-bit: a stable content hash with no dependency (not cryptographic; it names
-/// a scenario, it does not authenticate one).
-pub fn fnv1a64(bytes: &[u8]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in bytes {
-        h ^= u64::from(*b);
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    h
-}
-
-/// A 64-bit hash of a result's bytes for its ETag, eight bytes at a time (FNV-1a's
-/// byte-at-a-time loop took 1.1 ms of the worker's time for a 1 MB result; this takes
-/// 0.17 ms, BENCHMARKS.md). Not stable across versions and not cryptographic: it only has to change when
-/// the bytes do, and a job's result bytes never change.
-pub fn etag_hash(bytes: &[u8]) -> u64 {
-    // Multiply-rotate mixing per word (as in rustc's FxHash), then a murmur3 finaliser so
-    // that every input bit reaches every output bit.
-    const K: u64 = 0x517c_c1b7_2722_0a95;
-    let mut h = bytes.len() as u64;
-    let mut words = bytes.chunks_exact(8);
-    for w in &mut words {
-        let mut word = [0u8; 8];
-        word.copy_from_slice(w);
-        h = (h.rotate_left(5) ^ u64::from_le_bytes(word)).wrapping_mul(K);
-    }
-    let mut tail = [0u8; 8];
-    tail[..words.remainder().len()].copy_from_slice(words.remainder());
-    h = (h.rotate_left(5) ^ u64::from_le_bytes(tail)).wrapping_mul(K);
-    h ^= h >> 33;
-    h = h.wrapping_mul(0xff51_afd7_ed55_8ccd);
-    h ^= h >> 33;
-    h = h.wrapping_mul(0xc4ce_b9fe_1a85_ec53);
-    h ^ (h >> 33)
-}
-
 /// Provenance for `file` as validated into `scenario`.
 pub fn meta_for(file: &ScenarioFile, scenario: &Scenario) -> ResultMeta {
     let canonical = file.canonical_json();
-    let hash = fnv1a64(format!("{canonical}\n{ENGINE_VERSION}").as_bytes());
+    let hash = scenario_hash(&canonical);
     let v = scenario.vehicle();
     ResultMeta {
         scenario_name: file.name.clone(),
@@ -69,7 +34,7 @@ pub fn meta_for(file: &ScenarioFile, scenario: &Scenario) -> ResultMeta {
         engine_version: ENGINE_VERSION.to_string(),
         seed: file.simulation.seed,
         scenario_json: canonical,
-        scenario_hash: format!("{hash:016x}"),
+        scenario_hash: hash,
         mass_kg: v.mass_kg,
         inertia_kg_m2: std::array::from_fn(|i| std::array::from_fn(|j| v.inertia_kg_m2[(i, j)])),
     }
@@ -284,29 +249,4 @@ pub fn comparison_table(labels: &[String], summaries: &[Value]) -> Value {
         "outcomes": labels.iter().zip(summaries).map(|(l, s)| (l.clone(), s["outcome"].clone())).collect::<serde_json::Map<_, _>>(),
         "rows": rows,
     })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn etag_hash_changes_with_any_byte_and_with_length() {
-        let base: Vec<u8> = (0..1000u32).map(|i| (i * 7 % 251) as u8).collect();
-        let h = etag_hash(&base);
-        assert_eq!(h, etag_hash(&base.clone()), "deterministic");
-        // Every single-bit flip, in whole words and in the tail, changes the hash.
-        for i in (0..base.len()).step_by(37).chain([base.len() - 1]) {
-            for bit in 0..8 {
-                let mut b = base.clone();
-                b[i] ^= 1 << bit;
-                assert_ne!(etag_hash(&b), h, "byte {i} bit {bit}");
-            }
-        }
-        // Trailing zeros are not lost in the padded tail.
-        let mut longer = base.clone();
-        longer.push(0);
-        assert_ne!(etag_hash(&longer), h);
-        assert_ne!(etag_hash(&[]), etag_hash(&[0]));
-    }
 }

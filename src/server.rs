@@ -15,9 +15,10 @@ use clap::{Args, ValueEnum};
 use tokio::sync::watch;
 
 use crate::api::{ApiConfig, AppState, build_app};
-use crate::runner::fnv1a64;
+use crate::hash::content_hash;
+use crate::queue::Shared;
 use crate::store::{PgStore, SqliteStore, Store, StoreError, StoreOptions};
-use crate::worker::{Shared, WorkerConfig, spawn};
+use crate::worker::{WorkerConfig, spawn};
 
 /// Log line format.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -267,7 +268,7 @@ pub fn parse_keys(text: &str) -> HashMap<String, String> {
         .filter(|l| !l.is_empty() && !l.starts_with('#'))
         .map(|l| match l.split_once(':') {
             Some((owner, key)) => (key.trim().to_string(), owner.trim().to_string()),
-            None => (l.to_string(), format!("key-{:016x}", fnv1a64(l.as_bytes()))),
+            None => (l.to_string(), format!("key-{}", content_hash(l.as_bytes()))),
         })
         .collect()
 }

@@ -7,22 +7,23 @@
 //! failed with a problem and the worker lives on; a job over its wall-clock budget fails
 //! as timed out; at shutdown running jobs get a grace period, then go back to the queue.
 
-use std::collections::HashMap;
 use std::ops::ControlFlow;
-use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use quadsim_core::{Outcome, ResourceLimits};
-use serde_json::{Value, json};
-use tokio::sync::{Notify, broadcast, watch};
+use serde_json::Value;
+use tokio::sync::watch;
 use tracing::Instrument;
 
+use crate::hash::{etag_hash, fnv1a64, hex};
 use crate::output::summary_json;
-use crate::runner::{etag_hash, run_parquet};
+use crate::problem::ProblemKind;
+use crate::queue::Shared;
+use crate::runner::run_parquet;
 use crate::scenario::parse;
-use crate::store::{Claimed, Completion, JobState, Store};
-use crate::telemetry::Metrics;
+use crate::store::{Claimed, Completion, JobState};
 
 /// Worker settings.
 #[derive(Clone, Debug)]
@@ -39,91 +40,6 @@ pub struct WorkerConfig {
     /// (tests make it panic to check that a failing job leaves its worker alive). `None`
     /// in production.
     pub before_run: Option<fn(&str)>,
-}
-
-/// State shared by the API and the workers of one process.
-#[derive(Debug)]
-pub struct Shared {
-    /// The store.
-    pub store: Store,
-    /// Wakes idle workers when a job is queued.
-    pub work_available: Notify,
-    /// Announces finished jobs to waiters (`Prefer: wait`, `?wait=`), who re-read only
-    /// the job they wait for: no herd of reads on every completion.
-    pub finished: broadcast::Sender<Finished>,
-    /// Cancel flags of the jobs running in this process.
-    pub running: Mutex<HashMap<String, Arc<AtomicBool>>>,
-    /// Workers alive.
-    pub alive: AtomicUsize,
-    /// Workers running a job.
-    pub busy: AtomicUsize,
-    /// Metrics.
-    pub metrics: Metrics,
-    /// True from the start of a shutdown: readiness fails, submissions get 503, long
-    /// polls answer at once, workers claim nothing more.
-    pub draining: watch::Sender<bool>,
-}
-
-impl Shared {
-    /// Shared state around a store.
-    pub fn new(store: Store) -> Shared {
-        Shared {
-            store,
-            work_available: Notify::new(),
-            finished: broadcast::channel(1024).0,
-            running: Mutex::new(HashMap::new()),
-            alive: AtomicUsize::new(0),
-            busy: AtomicUsize::new(0),
-            metrics: Metrics::default(),
-            draining: watch::channel(false).0,
-        }
-    }
-
-    /// Whether a shutdown has begun.
-    pub fn is_draining(&self) -> bool {
-        *self.draining.borrow()
-    }
-
-    /// Begins a shutdown (idempotent): see [`Shared::draining`].
-    pub fn begin_drain(&self) {
-        self.draining.send_replace(true);
-        self.work_available.notify_waiters();
-    }
-
-    /// Tells waiters that `id` (a child of `parent_id`, if any) may have finished.
-    pub fn announce_finished(&self, id: &str, parent_id: Option<&str>) {
-        // No receiver is not an error: nobody is waiting.
-        let _ = self.finished.send(Finished {
-            id: id.to_string(),
-            parent_id: parent_id.map(str::to_string),
-        });
-    }
-
-    /// Sets the in-process cancel flag of a running job (a cancel request for a job on
-    /// another process reaches it through its heartbeat).
-    pub fn cancel_local(&self, id: &str) {
-        if let Ok(map) = self.running.lock()
-            && let Some(flag) = map.get(id)
-        {
-            flag.store(true, Ordering::SeqCst);
-        }
-    }
-}
-
-/// A job that reached a terminal state (or may have: waiters re-read it).
-#[derive(Clone, Debug)]
-pub struct Finished {
-    /// The job.
-    pub id: String,
-    /// Its comparison or batch.
-    pub parent_id: Option<String>,
-}
-
-impl Finished {
-    /// Whether a waiter on `id` should look again.
-    pub fn concerns(&self, id: &str) -> bool {
-        self.id == id || self.parent_id.as_deref() == Some(id)
-    }
 }
 
 /// A worker's own simulation thread. Jobs run there one at a time; a panic fails that job
@@ -199,10 +115,6 @@ enum JobEnd {
     Done(Box<Completion>, u64),
     Stopped(StopReason),
     Invalid(Value),
-}
-
-fn problem(kind: &str, title: &str, detail: String) -> Value {
-    json!({ "type": format!("tag:quadsim,2026:problem/{kind}"), "title": title, "status": 500, "detail": detail })
 }
 
 /// Spawns the worker tasks; they stop when `shutdown` turns true (after draining).
@@ -290,8 +202,7 @@ async fn worker_loop(
 /// ±25 % (jitter from the clock and the worker's index, so workers spread out).
 fn backoff(failures: u32, worker: usize) -> Duration {
     let base_ms = (100u64 << failures.saturating_sub(1).min(6)).min(5_000);
-    let noise =
-        crate::runner::fnv1a64(format!("{worker} {:?}", std::time::SystemTime::now()).as_bytes());
+    let noise = fnv1a64(format!("{worker} {:?}", std::time::SystemTime::now()).as_bytes());
     let jitter = (noise % 501) as f64 / 1000.0 - 0.25; // -0.25 ..= 0.25
     Duration::from_millis((base_ms as f64 * (1.0 + jitter)) as u64)
 }
@@ -325,11 +236,9 @@ async fn run_job(
         let (file, scenario) = match parse(spec.as_bytes(), &limits) {
             Ok(x) => x,
             Err(p) => {
-                return JobEnd::Invalid(problem(
-                    "invalid-scenario",
-                    "Stored scenario is invalid",
-                    p.to_string(),
-                ));
+                return JobEnd::Invalid(
+                    ProblemKind::InvalidScenario.body(format!("the stored scenario: {p}")),
+                );
             }
         };
         if let Some(hook) = before_run {
@@ -356,11 +265,11 @@ async fn run_job(
         let (meta, summary, parquet) = match ran {
             Ok(x) => x,
             Err(e) => {
-                return JobEnd::Invalid(problem(
-                    "internal",
-                    "Result encoding failed",
-                    e.to_string(),
-                ));
+                tracing::error!(error = %e, "result encoding failed");
+                return JobEnd::Invalid(
+                    ProblemKind::Internal
+                        .body("the result could not be encoded; the log has the cause"),
+                );
             }
         };
         if summary.outcome == Outcome::Stopped {
@@ -371,7 +280,7 @@ async fn run_job(
                 .unwrap_or(StopReason::Cancelled);
             return JobEnd::Stopped(why);
         }
-        let etag = format!("{:016x}", etag_hash(&parquet));
+        let etag = hex(etag_hash(&parquet));
         JobEnd::Done(
             Box::new(Completion {
                 outcome: summary.outcome.name().to_string(),
@@ -437,10 +346,10 @@ async fn run_job(
             store.finish(&id, &lease, JobState::Cancelled, None).await,
         ),
         Ok(JobEnd::Stopped(StopReason::TimedOut)) => {
-            let p = json!({
-                "type": "tag:quadsim,2026:problem/job-timeout", "title": "Job exceeded its time budget", "status": 500,
-                "detail": format!("stopped after {:.1} s of wall-clock time", config.job_timeout.as_secs_f64()),
-            });
+            let p = ProblemKind::JobTimeout.body(format!(
+                "stopped after {:.1} s of wall-clock time",
+                config.job_timeout.as_secs_f64()
+            ));
             (
                 Some("timed_out".to_string()),
                 0,
@@ -455,11 +364,8 @@ async fn run_job(
         Err(panic) => {
             // A panic inside the simulation: fail this job, keep the worker.
             tracing::error!(error = %panic, "job panicked");
-            let p = problem(
-                "internal",
-                "The simulation failed",
-                "the simulation stopped unexpectedly; this is a bug".into(),
-            );
+            let p =
+                ProblemKind::Internal.body("the simulation stopped unexpectedly; this is a bug");
             (
                 Some("failed".to_string()),
                 0,

@@ -8,64 +8,23 @@ use axum::http::{HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
 use serde_json::{Value, json};
 
-use super::jobs::{
-    FormatQuery, WaitQuery, admit, cancel_ids, derived_state, idempotency, immutable, insert,
-    new_id, owned, parent_view, run_row, submitted,
+use super::caching::{FormatQuery, immutable, is_fresh};
+use super::lookup::{all_results, cancel_ids, owned};
+use super::submit::{
+    admit, idempotency, insert, object, parent_row, parse_scenario, problem_at, reject_unknown,
+    run_row, submitted,
 };
-use super::{ApiError, ApiQuery, AppState, Caller, Format, JsonBody, json_value, negotiate};
+use super::views::{derived_state, group_view, label_text, parent_view};
+use super::waiting::WaitQuery;
+use super::{
+    ApiError, ApiQuery, AppState, Caller, Format, JsonBody, PARQUET_MEDIA_TYPE, json_value,
+    negotiate,
+};
+use crate::hash::content_hash;
 use crate::output::{ColumnData, Table, TableColumn, write_stacked_json, write_stacked_parquet};
-use crate::runner::{COMPARED_METRICS, comparison_table, fnv1a64};
+use crate::runner::COMPARED_METRICS;
 use crate::scenario::{ControllerFile, ScenarioFile, ScenarioProblems, json_pointer};
-use crate::store::{JobKind, JobRecord, JobState, NewJob};
-
-fn problem_at(pointer: String, detail: String) -> ApiError {
-    ApiError {
-        status: StatusCode::UNPROCESSABLE_ENTITY,
-        kind: "invalid-request",
-        title: "Invalid request",
-        detail: detail.clone(),
-        errors: vec![json!({ "pointer": pointer, "detail": detail })],
-        retry_after: None,
-        close: false,
-    }
-}
-
-fn object(body: &Value) -> Result<&serde_json::Map<String, Value>, ApiError> {
-    body.as_object()
-        .ok_or_else(|| problem_at(String::new(), "the body must be a JSON object".into()))
-}
-
-fn reject_unknown(map: &serde_json::Map<String, Value>, allowed: &[&str]) -> Result<(), ApiError> {
-    match map.keys().find(|k| !allowed.contains(&k.as_str())) {
-        Some(k) => Err(problem_at(
-            format!("/{k}"),
-            format!("unknown field `{k}`, expected one of {allowed:?}"),
-        )),
-        None => Ok(()),
-    }
-}
-
-fn parse_scenario(v: &Value, state: &AppState, pointer: &str) -> Result<ScenarioFile, ApiError> {
-    let bytes = serde_json::to_vec(v).unwrap_or_default();
-    super::parse_off_runtime(&bytes, &state.config.limits)
-        .map(|(f, _)| f)
-        .map_err(|p| ApiError::invalid(&p, pointer))
-}
-
-fn parent_row(kind: JobKind, owner: &Option<String>, name: String, spec: &Value) -> NewJob {
-    let text = spec.to_string();
-    NewJob {
-        id: new_id(),
-        kind,
-        parent_id: None,
-        owner: owner.clone(),
-        name,
-        spec_hash: format!("{:016x}", fnv1a64(text.as_bytes())),
-        spec: text,
-        label: None,
-        position: 0,
-    }
-}
+use crate::store::{JobKind, JobRecord};
 
 /// `POST /v1/comparisons`: `{"scenario": {...}, "controllers": [{"type": "geometric"}, ...]}`.
 /// A controller given by its type alone takes the scenario's gains when the scenario's
@@ -174,52 +133,6 @@ pub(super) async fn submit_comparison(
     submitted(&state, &headers, id, replayed, JobKind::Comparison).await
 }
 
-fn child_brief(c: &JobRecord) -> Value {
-    let mut v = json!({
-        "id": c.id,
-        "state": c.state.as_str(),
-        "progress": if c.state == JobState::Succeeded { 1.0 } else { c.progress },
-        "label": c.label.as_deref().and_then(|l| serde_json::from_str::<Value>(l).ok()),
-        "links": { "self": format!("/v1/jobs/{}", c.id), "result": format!("/v1/jobs/{}/result", c.id) },
-    });
-    if let Some(o) = &c.outcome {
-        v["outcome"] = json!(o);
-    }
-    if let Some(e) = &c.error {
-        v["error"] = e.clone();
-    }
-    v
-}
-
-/// The full view of a comparison (with its table) or a batch (with its jobs): the body of
-/// both the submission answer and `GET`.
-pub(super) fn group_view(parent: &JobRecord, children: &[JobRecord]) -> Value {
-    let mut body = parent_view(parent, children);
-    body["jobs"] = Value::Array(children.iter().map(child_brief).collect());
-    let id = &parent.id;
-    if parent.kind == JobKind::Comparison {
-        let labels: Vec<String> = children.iter().map(label_text).collect();
-        let summaries: Vec<Value> = children
-            .iter()
-            .map(|c| c.summary.clone().unwrap_or(Value::Null))
-            .collect();
-        body["controllers"] = json!(labels);
-        body["table"] = comparison_table(&labels, &summaries);
-        body["links"]["result"] = json!(format!("/v1/comparisons/{id}/result"));
-    } else {
-        body["links"]["metrics"] = json!(format!("/v1/batches/{id}/metrics"));
-    }
-    body
-}
-
-pub(super) fn label_text(c: &JobRecord) -> String {
-    c.label
-        .as_deref()
-        .and_then(|l| serde_json::from_str::<Value>(l).ok())
-        .and_then(|v| v.as_str().map(str::to_string))
-        .unwrap_or_else(|| c.id.clone())
-}
-
 /// `GET /v1/comparisons/{id}`: state, the jobs, and the side-by-side table (one row per
 /// metric, one column per controller, the better value named in `best`).
 pub(super) async fn get_comparison(
@@ -239,31 +152,6 @@ pub(super) async fn get_comparison(
     .await?;
     let children = state.shared.store.children(&id).await?;
     Ok((StatusCode::OK, axum::Json(group_view(&parent, &children))).into_response())
-}
-
-async fn all_results(
-    state: &AppState,
-    children: &[JobRecord],
-) -> Result<Vec<(Vec<u8>, String)>, ApiError> {
-    if let Some(c) = children.iter().find(|c| c.state != JobState::Succeeded) {
-        return Err(super::jobs::not_ready(c));
-    }
-    let mut out = Vec::new();
-    for c in children {
-        out.push(
-            state
-                .shared
-                .store
-                .result(&c.id)
-                .await?
-                .ok_or_else(|| super::jobs::not_ready(c))?,
-        );
-    }
-    Ok(out)
-}
-
-pub(super) fn internal(e: impl std::fmt::Display) -> ApiError {
-    ApiError::internal(e)
 }
 
 /// `GET /v1/comparisons/{id}/result`: every controller's samples, long format with a
@@ -286,16 +174,13 @@ pub(super) async fn comparison_result(
     .await?;
     let children = state.shared.store.children(&id).await?;
     let results = all_results(&state, &children).await?;
-    let etag = format!(
-        "{:016x}",
-        fnv1a64(
-            results
-                .iter()
-                .map(|(_, e)| e.as_str())
-                .collect::<Vec<_>>()
-                .join(",")
-                .as_bytes()
-        )
+    let etag = content_hash(
+        results
+            .iter()
+            .map(|(_, e)| e.as_str())
+            .collect::<Vec<_>>()
+            .join(",")
+            .as_bytes(),
     );
     let runs: Vec<(String, bytes::Bytes)> = children
         .iter()
@@ -304,7 +189,7 @@ pub(super) async fn comparison_result(
         .map(|(label, (parquet, _))| (label, bytes::Bytes::from(parquet)))
         .collect();
     let name = parent.name.clone();
-    let slot = if super::jobs::is_fresh(&headers, &etag, format) {
+    let slot = if is_fresh(&headers, &etag, format) {
         None
     } else {
         Some(state.render_slot().await?)
@@ -315,7 +200,7 @@ pub(super) async fn comparison_result(
         };
         Ok(match format {
             Format::Json => {
-                super::render::streamed(slot, move |w| write_stacked_json(runs, &mut &mut *w))
+                crate::api::render::streamed(slot, move |w| write_stacked_json(runs, &mut &mut *w))
             }
             // Stacked in one pass of record batches; the output is what was asked for.
             Format::Parquet => {
@@ -325,7 +210,7 @@ pub(super) async fn comparison_result(
                     ("quadsim.frame".to_string(), "NED".to_string()),
                 ];
                 let bytes = tokio::task::block_in_place(|| write_stacked_parquet(runs, meta))
-                    .map_err(internal)?;
+                    .map_err(ApiError::internal)?;
                 axum::body::Body::from(bytes)
             }
         })
@@ -505,7 +390,7 @@ pub(super) async fn submit_batch(
         }
     }
     let name = given_name.unwrap_or_else(|| files[0].0.name.clone());
-    let spec = json!({ "name": name, "jobs": files.len(), "sweep": map.get("sweep"), "request_hash": format!("{:016x}", fnv1a64(body.to_string().as_bytes())) });
+    let spec = json!({ "name": name, "jobs": files.len(), "sweep": map.get("sweep"), "request_hash": content_hash(body.to_string().as_bytes()) });
     let mut rows = vec![parent_row(JobKind::Batch, &caller.0, name, &spec)];
     let parent = rows[0].id.clone();
     for (i, (f, label)) in files.iter().enumerate() {
@@ -629,8 +514,8 @@ pub(super) async fn batch_metrics(
             "application/json",
         ),
         Format::Parquet => (
-            table.to_parquet().map_err(internal)?,
-            super::PARQUET_MEDIA_TYPE,
+            table.to_parquet().map_err(ApiError::internal)?,
+            PARQUET_MEDIA_TYPE,
         ),
     };
     let mut res = (StatusCode::OK, body).into_response();

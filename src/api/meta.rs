@@ -12,7 +12,7 @@ use serde_json::{Value, json};
 
 use crate::store::Fault;
 
-use super::{ApiError, AppState, JsonBody, json_value};
+use super::{ApiError, AppState, JsonBody, json_value, parse_off_runtime};
 
 /// The files of `scenarios/`, compiled in (a test checks none is missing).
 pub const EMBEDDED_SCENARIOS: &[(&str, &str)] = &[
@@ -170,8 +170,8 @@ pub(super) async fn validate(
     JsonBody(body): JsonBody,
 ) -> Result<Response, ApiError> {
     json_value(&body)?;
-    let (file, scenario) = super::parse_off_runtime(&body, &state.config.limits)
-        .map_err(|p| ApiError::invalid(&p, ""))?;
+    let (file, scenario) =
+        parse_off_runtime(&body, &state.config.limits).map_err(|p| ApiError::invalid(&p, ""))?;
     let s = scenario.settings();
     let doc = json!({ "valid": true, "errors": [], "name": file.name, "steps": s.steps, "output_rows": s.output_rows() });
     Ok((StatusCode::OK, Json(doc)).into_response())

@@ -9,13 +9,15 @@ use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 use serde_json::Value;
 
-use super::groups::{internal, label_text};
-use super::jobs::{immutable_as, not_ready, owned};
-use super::problem::ApiError;
-use super::{ApiQuery, AppState, Caller};
+use super::caching::immutable_as;
+use super::lookup::{not_ready, owned};
+use super::views::label_text;
+use super::{ApiError, ApiQuery, AppState, Caller};
+use crate::hash::content_hash;
 use crate::plot::report::{comparison_report, run_report};
 use crate::plot::{FIGURES, RunData, batch_figure, figure};
-use crate::runner::{COMPARED_METRICS, fnv1a64};
+use crate::problem::ProblemKind;
+use crate::runner::COMPARED_METRICS;
 use crate::store::{JobKind, JobRecord, JobState};
 
 const SVG: &str = "image/svg+xml";
@@ -28,9 +30,7 @@ fn figure_name(file: &str) -> Result<&str, ApiError> {
         .ok_or_else(|| {
             let names: Vec<String> = FIGURES.iter().map(|(n, _)| format!("{n}.svg")).collect();
             ApiError::new(
-                StatusCode::NOT_FOUND,
-                "not-found",
-                "No such figure",
+                ProblemKind::NotFound,
                 format!("figures are {}", names.join(", ")),
             )
         })
@@ -57,9 +57,7 @@ async fn runs_of(
     if members.is_empty() {
         // Every run of the comparison was deleted one by one.
         return Err(ApiError::new(
-            StatusCode::CONFLICT,
-            "no-result",
-            "No result",
+            ProblemKind::NoResult,
             "the comparison has no runs left to draw",
         ));
     }
@@ -102,11 +100,11 @@ async fn render(
             .into_iter()
             .map(|(label, bytes)| RunData::from_parquet(&label, bytes))
             .collect::<Result<Vec<_>, _>>()
-            .map_err(internal)?;
+            .map_err(ApiError::internal)?;
         Ok(draw(&data))
     })
     .await
-    .map_err(internal)?
+    .map_err(ApiError::internal)?
 }
 
 async fn plot(
@@ -122,8 +120,8 @@ async fn plot(
     let n = name.clone();
     let svg = render(&state, runs, move |data| figure(&n, data))
         .await?
-        .ok_or_else(|| internal("figure missing"))?;
-    let tag = format!("{:016x}-{name}", fnv1a64(etags.as_bytes()));
+        .ok_or_else(|| ApiError::internal("figure missing"))?;
+    let tag = format!("{}-{name}", content_hash(etags.as_bytes()));
     Ok(immutable_as(&headers, &tag, SVG, svg.into_bytes()))
 }
 
@@ -164,7 +162,7 @@ async fn report(
     })
     .await?
     .unwrap_or_default();
-    let tag = format!("{:016x}-report", fnv1a64(etags.as_bytes()));
+    let tag = format!("{}-report", content_hash(etags.as_bytes()));
     let mut res = immutable_as(&headers, &tag, HTML, html.into_bytes());
     // The page is self-contained: inline styles and data: images, nothing else, so a
     // scenario name that smuggled markup past the escaping still could not run or load.
@@ -221,9 +219,7 @@ pub(super) async fn batch_plot(
                 .map(|(n, _)| format!("{n}.svg"))
                 .collect();
             ApiError::new(
-                StatusCode::NOT_FOUND,
-                "not-found",
-                "No such metric",
+                ProblemKind::NotFound,
                 format!("batch figures are {}", names.join(", ")),
             )
         })?
@@ -274,7 +270,7 @@ pub(super) async fn batch_plot(
     let _slot = state.render_slot().await?;
     let svg = tokio::task::spawn_blocking(move || batch_figure(&name, &metric, &x, &rows))
         .await
-        .map_err(internal)?;
+        .map_err(ApiError::internal)?;
     let mut res = (StatusCode::OK, svg).into_response();
     // Not immutable: it grows as the batch's jobs finish.
     res.headers_mut()

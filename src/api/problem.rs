@@ -1,5 +1,6 @@
 //! The one error envelope of the HTTP boundary: RFC 9457 `application/problem+json` with
-//! `type` (a tag URI, listed in the README), `title`, `status`, `detail`, `instance`, and
+//! `type` (a tag URI; the kinds are [`ProblemKind`]), `title`, `status`, `detail`, `instance`
+//! (the request's path), and
 //! for invalid scenarios `errors: [{detail, pointer}]` (RFC 6901 pointers). Client errors
 //! are not logged as server errors; a server error is logged once, here, without its
 //! detail reaching the client.
@@ -8,18 +9,15 @@ use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde_json::{Value, json};
 
+use crate::problem::ProblemKind;
 use crate::scenario::{ScenarioProblems, json_pointer};
 use crate::store::{Fault, StoreError};
 
-/// An HTTP error.
+/// An HTTP error: a [`ProblemKind`] (which fixes the status and title) and what happened.
 #[derive(Debug)]
 pub struct ApiError {
-    /// Status.
-    pub status: StatusCode,
-    /// Short slug: `invalid-scenario`, `not-found`, ...
-    pub kind: &'static str,
-    /// Human title.
-    pub title: &'static str,
+    /// The kind: slug, status and title.
+    pub kind: ProblemKind,
     /// What happened, for this request.
     pub detail: String,
     /// Validation problems.
@@ -30,41 +28,43 @@ pub struct ApiError {
     pub close: bool,
 }
 
+/// The problem body of a response, kept as an extension until [`finish`] adds the
+/// request's `instance` (and the request id of a server error) and writes it.
+#[derive(Clone, Debug)]
+struct PendingProblem {
+    kind: ProblemKind,
+    body: Value,
+}
+
 impl ApiError {
     /// A problem without per-field errors.
-    pub fn new(
-        status: StatusCode,
-        kind: &'static str,
-        title: &'static str,
-        detail: impl Into<String>,
-    ) -> ApiError {
+    pub fn new(kind: ProblemKind, detail: impl Into<String>) -> ApiError {
         ApiError {
-            status,
             kind,
-            title,
             detail: detail.into(),
             errors: Vec::new(),
             retry_after: None,
             close: false,
         }
     }
+    /// Its HTTP status.
+    pub fn status(&self) -> StatusCode {
+        StatusCode::from_u16(self.kind.status()).unwrap_or(StatusCode::INTERNAL_SERVER_ERROR)
+    }
     /// 404.
     pub fn not_found(what: &str) -> ApiError {
-        ApiError::new(
-            StatusCode::NOT_FOUND,
-            "not-found",
-            "Not found",
-            format!("no {what} with that id"),
-        )
+        ApiError::new(ProblemKind::NotFound, format!("no {what} with that id"))
     }
     /// 400 for a malformed request (not the scenario).
     pub fn bad_request(detail: impl Into<String>) -> ApiError {
-        ApiError::new(
-            StatusCode::BAD_REQUEST,
-            "bad-request",
-            "Bad request",
-            detail,
-        )
+        ApiError::new(ProblemKind::BadRequest, detail)
+    }
+    /// 422 `kind` with one problem at `pointer`.
+    pub fn at(kind: ProblemKind, pointer: String, detail: String) -> ApiError {
+        ApiError {
+            errors: vec![json!({ "pointer": pointer, "detail": detail })],
+            ..ApiError::new(kind, detail)
+        }
     }
     /// 422 for problems found in a scenario, each with its pointer under `prefix`.
     pub fn invalid(problems: &ScenarioProblems, prefix: &str) -> ApiError {
@@ -79,25 +79,16 @@ impl ApiError {
             format!("{} problems, listed in `errors`", errors.len())
         };
         ApiError {
-            status: StatusCode::UNPROCESSABLE_ENTITY,
-            kind: "invalid-scenario",
-            title: "Invalid scenario",
-            detail,
             errors,
-            retry_after: None,
-            close: false,
+            ..ApiError::new(ProblemKind::InvalidScenario, detail)
         }
     }
     /// 500 for a failure of the server: the cause goes to the log, the client gets a fixed
-    /// message (a server's internals are not the client's business, and may be secret).
+    /// message with the request id (a server's internals are not the client's business,
+    /// and may be secret).
     pub fn internal(cause: impl std::fmt::Display) -> ApiError {
         tracing::error!(cause = %cause, "internal error");
-        ApiError::new(
-            StatusCode::INTERNAL_SERVER_ERROR,
-            "internal",
-            "Internal error",
-            "the server failed; its log has the cause under this response's x-request-id",
-        )
+        ApiError::new(ProblemKind::Internal, INTERNAL_DETAIL)
     }
     /// Adds `Retry-After`.
     pub fn retry_after(mut self, seconds: u64) -> ApiError {
@@ -106,6 +97,9 @@ impl ApiError {
     }
 }
 
+/// The one detail a server error sends; [`finish`] appends the request id.
+const INTERNAL_DETAIL: &str = "the server failed; its log has the cause under request id";
+
 /// A store failure as the client sees it: an outage is 503 with Retry-After (the store's
 /// health logs it once, not per request), a full disk 507, anything else (a corrupt row,
 /// a refused value) 500 with its cause logged: retrying those would give the same answer.
@@ -113,16 +107,12 @@ impl From<StoreError> for ApiError {
     fn from(e: StoreError) -> ApiError {
         match e.fault() {
             Fault::Unavailable => ApiError::new(
-                StatusCode::SERVICE_UNAVAILABLE,
-                "store-unavailable",
-                "Storage unavailable",
+                ProblemKind::StoreUnavailable,
                 "the job store did not answer; try again",
             )
             .retry_after(2),
             Fault::Full => ApiError::new(
-                StatusCode::INSUFFICIENT_STORAGE,
-                "insufficient-storage",
-                "Insufficient storage",
+                ProblemKind::InsufficientStorage,
                 "the job store is full: nothing can be written until space is freed; stored results can still be read",
             ),
             Fault::Permanent => ApiError::internal(format!("store: {e}")),
@@ -132,16 +122,12 @@ impl From<StoreError> for ApiError {
 
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
-        let mut body = json!({
-            "type": format!("tag:quadsim,2026:problem/{}", self.kind),
-            "title": self.title,
-            "status": self.status.as_u16(),
-            "detail": self.detail,
-        });
+        let status = self.status();
+        let mut body = self.kind.body(self.detail);
         if !self.errors.is_empty() {
             body["errors"] = Value::Array(self.errors);
         }
-        let mut res = (self.status, body.to_string()).into_response();
+        let mut res = (status, body.to_string()).into_response();
         res.headers_mut().insert(
             header::CONTENT_TYPE,
             HeaderValue::from_static("application/problem+json"),
@@ -157,6 +143,25 @@ impl IntoResponse for ApiError {
             res.headers_mut()
                 .insert(header::CONNECTION, HeaderValue::from_static("close"));
         }
+        res.extensions_mut().insert(PendingProblem {
+            kind: self.kind,
+            body,
+        });
         res
     }
+}
+
+/// Completes a problem response on its way out (called by the router's outermost
+/// middleware, which knows the request): `instance` is the request's path, and a server
+/// error's fixed detail names the request id the log has the cause under.
+pub(super) fn finish(res: &mut Response, path: &str, request_id: &str) {
+    let Some(PendingProblem { kind, mut body }) = res.extensions_mut().remove() else {
+        return;
+    };
+    body["instance"] = Value::String(path.to_string());
+    if kind == ProblemKind::Internal {
+        body["detail"] = Value::String(format!("{INTERNAL_DETAIL} {request_id}"));
+    }
+    *res.body_mut() = axum::body::Body::from(body.to_string());
+    res.headers_mut().remove(header::CONTENT_LENGTH);
 }

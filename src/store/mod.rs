@@ -18,6 +18,8 @@ use std::time::Duration;
 
 use serde_json::{Value, json};
 
+use crate::problem::ProblemKind;
+
 /// Kind of a job row.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum JobKind {
@@ -420,16 +422,12 @@ impl Expired {
             "at": crate::timefmt::rfc3339(self.now_ms),
         }));
         let error = (self.attempts >= max_attempts).then(|| {
-            json!({
-                "type": "tag:quadsim,2026:problem/attempts-exhausted",
-                "title": "Every attempt was lost",
-                "status": 500,
-                "detail": format!(
-                    "the job's worker was lost {} times (killed, or cut off from the store); it is not retried again",
-                    self.attempts
-                ),
-                "errors": history,
-            })
+            let mut p = ProblemKind::AttemptsExhausted.body(format!(
+                "the job's worker was lost {} times (killed, or cut off from the store); it is not retried again",
+                self.attempts
+            ));
+            p["errors"] = Value::Array(history.clone());
+            p
         });
         Verdict {
             errors: Value::Array(history).to_string(),

@@ -17,6 +17,11 @@ fn assert_problem(r: &crate::support::Reply, status: u16, kind: &str) {
     assert_eq!(p["status"], status);
     assert_eq!(p["type"], format!("tag:quadsim,2026:problem/{kind}"));
     assert!(p["title"].is_string() && p["detail"].is_string());
+    // Every problem names its occurrence: the path of the request it answers.
+    assert!(
+        p["instance"].as_str().is_some_and(|i| i.starts_with('/')),
+        "{p}"
+    );
 }
 
 async fn a_job_runs_and_its_result_comes_as_json_or_parquet(backend: Backend) {

@@ -644,7 +644,11 @@ async fn a_corrupt_stored_row_is_500_with_a_fixed_message_not_503() {
         !detail.contains("json") && !detail.contains("column"),
         "{detail}"
     );
-    assert!(r.header("x-request-id").is_some());
+    // The fixed message names the request id the log has the cause under, and `instance`
+    // is the request's path.
+    let request_id = r.header("x-request-id").unwrap();
+    assert!(detail.ends_with(request_id), "{detail} / {request_id}");
+    assert_eq!(p["instance"], format!("/v1/jobs/{id}"));
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -15,3 +15,4 @@ mod replicas;
 mod scenario_format;
 mod service;
 mod store;
+mod tidy;

@@ -34,8 +34,9 @@ use axum::body::Body;
 use axum::http::{Request, Response};
 use http_body_util::BodyExt;
 use quadsim::api::{ApiConfig, AppState, build_app};
+use quadsim::queue::Shared;
 use quadsim::store::{PgStore, SqliteStore, Store, StoreOptions};
-use quadsim::worker::{Shared, WorkerConfig, spawn};
+use quadsim::worker::{WorkerConfig, spawn};
 use serde_json::Value;
 use tower::ServiceExt;
 

@@ -1,0 +1,101 @@
+//! The handlers' shared state: the queue, the settings, the render slots, and who is asking.
+
+use std::time::Duration;
+
+use quadsim_core::ResourceLimits;
+
+use super::problem::ApiError;
+
+use crate::queue::Shared;
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use crate::problem::ProblemKind;
+
+/// API settings.
+#[derive(Clone, Debug)]
+pub struct ApiConfig {
+    /// Largest body for a job, comparison or validation, bytes.
+    pub max_body_bytes: usize,
+    /// Largest body for a batch, bytes.
+    pub max_batch_body_bytes: usize,
+    /// Queue depth at which submissions get 503.
+    pub max_queued_jobs: i64,
+    /// Largest number of jobs one batch may expand to.
+    pub max_batch_jobs: usize,
+    /// Bearer tokens → owner id; `None` leaves the API open.
+    pub api_keys: Option<HashMap<String, String>>,
+    /// Limits every scenario is validated against.
+    pub limits: ResourceLimits,
+    /// Workers this process runs (readiness wants them alive).
+    pub workers: usize,
+    /// A request body must arrive within this once its handler reads it (then 408).
+    pub body_timeout: Duration,
+    /// JSON results, figures and reports rendered at once.
+    pub max_renders: usize,
+    /// How long a render waits for a slot before 503.
+    pub render_wait: Duration,
+    /// With API keys, `/metrics` needs one too.
+    pub metrics_auth: bool,
+}
+
+impl ApiConfig {
+    /// Defaults for in-process tests: `serve`'s defaults (from its flags), no keys, the
+    /// core's default limits, two render slots.
+    pub fn defaults(workers: usize) -> ApiConfig {
+        let args = crate::server::ServeArgs::embedded(std::path::Path::new("."), workers);
+        ApiConfig {
+            max_body_bytes: args.max_body_bytes,
+            max_batch_body_bytes: args.max_batch_body_bytes,
+            max_queued_jobs: args.max_queued_jobs,
+            max_batch_jobs: args.max_batch_jobs,
+            api_keys: None,
+            limits: ResourceLimits::default(),
+            workers,
+            body_timeout: Duration::from_secs_f64(args.http.body_timeout_s),
+            max_renders: args.http.max_renders.unwrap_or(2),
+            render_wait: Duration::from_secs_f64(args.http.render_wait_s),
+            metrics_auth: args.http.metrics_auth,
+        }
+    }
+}
+
+/// Shared state of the handlers.
+#[derive(Clone, Debug)]
+pub struct AppState {
+    /// Store, wake-ups, metrics, cancel flags.
+    pub shared: Arc<Shared>,
+    /// Settings.
+    pub config: Arc<ApiConfig>,
+    /// Slots for heavy renders (JSON results, figures, reports): a burst waits for one,
+    /// or gets 503, instead of taking the machine's memory.
+    pub renders: Arc<tokio::sync::Semaphore>,
+}
+
+impl AppState {
+    /// The state for `config`.
+    pub fn new(shared: Arc<Shared>, config: ApiConfig) -> AppState {
+        AppState {
+            renders: Arc::new(tokio::sync::Semaphore::new(config.max_renders.max(1))),
+            shared,
+            config: Arc::new(config),
+        }
+    }
+
+    /// A render slot, waited for at most `render_wait`; 503 `busy` with Retry-After after.
+    pub async fn render_slot(&self) -> Result<tokio::sync::OwnedSemaphorePermit, ApiError> {
+        let slot = Arc::clone(&self.renders).acquire_owned();
+        match tokio::time::timeout(self.config.render_wait, slot).await {
+            Ok(Ok(permit)) => Ok(permit),
+            _ => Err(ApiError::new(
+                ProblemKind::Busy,
+                "every render slot is taken (JSON results, figures, reports); retry shortly",
+            )
+            .retry_after(1)),
+        }
+    }
+}
+
+/// Who is asking: the owner id of the API key, or `None` when keys are off.
+#[derive(Clone, Debug)]
+pub struct Caller(pub Option<String>);

@@ -1,0 +1,78 @@
+//! Architecture rules of the package as a test (as `core/tests/physics/tidy.rs` is for the
+//! core): the API's helper modules import no handler module and handler modules import no
+//! other handler, so `api/` is acyclic; every source file says what it is for; problem
+//! kinds are spelled only in their table.
+
+use std::path::{Path, PathBuf};
+
+const HANDLERS: &[&str] = &["jobs", "groups", "plots", "meta"];
+
+fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.is_dir() {
+            rust_files(&path, out);
+        } else if path.extension().is_some_and(|e| e == "rs") {
+            out.push(path);
+        }
+    }
+}
+
+/// The `api` modules a file names, through `super::x` or `crate::api::x`.
+fn api_modules_named(text: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    for prefix in ["super::", "crate::api::"] {
+        for piece in text.split(prefix).skip(1) {
+            let name: String = piece
+                .chars()
+                .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+                .collect();
+            if !name.is_empty() {
+                out.push(name);
+            }
+        }
+    }
+    out
+}
+
+#[test]
+fn the_api_is_acyclic_helpers_import_no_handler_and_handlers_no_other_handler() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("src/api");
+    let mut files = Vec::new();
+    rust_files(&dir, &mut files);
+    let mut checked = 0;
+    for f in &files {
+        let module = f.file_stem().unwrap().to_str().unwrap();
+        if module == "mod" {
+            continue; // the router: it names every handler, and nothing names it back
+        }
+        let text = std::fs::read_to_string(f).unwrap();
+        for named in api_modules_named(&text) {
+            assert!(
+                !HANDLERS.contains(&named.as_str()) || named == module,
+                "src/api/{module}.rs imports the handler module `{named}`: move what it needs into a helper"
+            );
+        }
+        checked += 1;
+    }
+    assert!(checked >= 10, "only {checked} modules found");
+}
+
+#[test]
+fn package_sources_carry_a_module_doc_and_problem_types_come_from_the_table() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut files = Vec::new();
+    rust_files(&root.join("src"), &mut files);
+    assert!(files.len() > 30);
+    for f in &files {
+        let text = std::fs::read_to_string(f).unwrap();
+        assert!(text.starts_with("//!"), "{} must start with a //! doc", f.display());
+        if !f.ends_with("src/problem.rs") {
+            assert!(
+                !text.contains("tag:quadsim,2026:problem"),
+                "{} spells a problem type: use ProblemKind",
+                f.display()
+            );
+        }
+    }
+}
