@@ -92,11 +92,13 @@ fn collect_encode_jobs_per_s(scenario: &Value, jobs: usize) -> f64 {
             std::thread::spawn(move || {
                 for _ in (k..jobs).step_by(2) {
                     // As the worker does it: Parquet written while the run goes.
-                    let (_, _, p) =
-                        quadsim::runner::run_parquet(&parsed.0, &parsed.1, Vec::new(), |_| {
-                            ControlFlow::Continue(())
-                        })
-                        .expect("parquet");
+                    let (_, _, p) = quadsim::runner::run_parquet(
+                        quadsim::runner::meta_for(&parsed.0, &parsed.1, parsed.0.canonical_json()),
+                        &parsed.1,
+                        Vec::new(),
+                        |_| ControlFlow::Continue(()),
+                    )
+                    .expect("parquet");
                     std::hint::black_box(p);
                 }
             })

@@ -16,8 +16,8 @@ use serde_json::Value;
 
 use crate::output::{ParquetSource, ResultMeta, summary_json, write_parquet, write_run_json};
 use crate::runner::{
-    RunResult, comparison_files, comparison_table, run_collect, run_comparison, run_parquet,
-    run_summary,
+    RunResult, comparison_files, comparison_table, meta_for, run_collect, run_comparison,
+    run_parquet, run_summary,
 };
 use crate::scenario::{ScenarioFile, ScenarioProblems, parse};
 
@@ -233,7 +233,8 @@ fn run_to_file(
     let json = matches!(format, Format::Json);
     let staged = Staged::new(path, if json { ".parquet" } else { "" });
     let out = std::io::BufWriter::new(staged.create()?);
-    let (meta, summary, out) = run_parquet(file, scenario, out, progress(file.name.clone()))
+    let meta = meta_for(file, scenario, file.canonical_json());
+    let (meta, summary, out) = run_parquet(meta, scenario, out, progress(file.name.clone()))
         .map_err(|e| staged.failed(e))?;
     let written = out.into_inner().map_err(|e| staged.failed(e.error()))?;
     drop(written);

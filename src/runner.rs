@@ -10,7 +10,7 @@ use quadsim_core::{ENGINE_VERSION, ResourceLimits, RunSummary, Scenario, run};
 
 use crate::hash::scenario_hash;
 use crate::output::{ParquetError, ParquetSink, ResultMeta, Trajectory, TrajectoryCollector};
-use crate::scenario::{ControllerFile, ScenarioFile, ScenarioProblems};
+use crate::scenario::{ScenarioFile, ScenarioProblems};
 
 /// A finished run.
 #[derive(Clone, Debug)]
@@ -23,9 +23,10 @@ pub struct RunResult {
     pub trajectory: Trajectory,
 }
 
-/// Provenance for `file` as validated into `scenario`.
-pub fn meta_for(file: &ScenarioFile, scenario: &Scenario) -> ResultMeta {
-    let canonical = file.canonical_json();
+/// Provenance for `file` as validated into `scenario`, whose canonical JSON is
+/// `canonical` (given by the caller, who often has it already: a stored job's spec is its
+/// canonical form).
+pub fn meta_for(file: &ScenarioFile, scenario: &Scenario, canonical: String) -> ResultMeta {
     let hash = scenario_hash(&canonical);
     let v = scenario.vehicle();
     ResultMeta {
@@ -52,7 +53,7 @@ pub fn run_collect(
     let mut collector = TrajectoryCollector::with_progress(rows, |t| on_progress(t / end));
     let summary = run(scenario, &mut collector);
     RunResult {
-        meta: meta_for(file, scenario),
+        meta: meta_for(file, scenario, file.canonical_json()),
         summary,
         trajectory: collector.trajectory,
     }
@@ -82,7 +83,7 @@ pub fn run_summary(
 ) -> (ResultMeta, RunSummary) {
     let end_s = scenario.settings().end_time_s().max(f64::MIN_POSITIVE);
     let summary = run(scenario, &mut Progress { end_s, on_progress });
-    (meta_for(file, scenario), summary)
+    (meta_for(file, scenario, file.canonical_json()), summary)
 }
 
 /// Feeds each sample to a [`ParquetSink`]; a write error stops the run and is kept.
@@ -107,15 +108,15 @@ impl<W: std::io::Write + Send, F: FnMut(f64) -> ControlFlow<()>> quadsim_core::O
     }
 }
 
-/// Runs `scenario`, writing its result as Parquet to `out` while it runs (memory flat in
-/// the run's length); returns the provenance, the summary and the output.
+/// Runs `scenario` with provenance `meta` ([`meta_for`]), writing its result as Parquet
+/// to `out` while it runs (memory flat in the run's length); returns the provenance, the
+/// summary and the output.
 pub fn run_parquet<W: std::io::Write + Send>(
-    file: &ScenarioFile,
+    meta: ResultMeta,
     scenario: &Scenario,
     out: W,
     on_progress: impl FnMut(f64) -> ControlFlow<()>,
 ) -> Result<(ResultMeta, RunSummary, W), ParquetError> {
-    let meta = meta_for(file, scenario);
     let rows = usize::try_from(scenario.settings().output_rows()).unwrap_or(0);
     let end_s = scenario.settings().end_time_s().max(f64::MIN_POSITIVE);
     let mut observer = ToParquet {
@@ -161,30 +162,26 @@ pub const COMPARED_METRICS: &[(&str, Better)] = &[
     ("steps", Better::Neither),
 ];
 
-/// The scenario files of a comparison: one per controller kind, same everything else.
-/// Gains come from the file when its controller is of that kind, else the documented
-/// defaults (the report's: hierarchical 60/8/60/10, geometric 100/8/(20,20,3.5)/(5,6.5,2.5)).
+/// The scenario files of a comparison: one per controller kind, same everything else;
+/// see [`ScenarioFile::controller_of_kind`] for the gains.
 pub fn comparison_files(
     file: &ScenarioFile,
     kinds: &[String],
 ) -> Result<Vec<ScenarioFile>, ScenarioProblems> {
-    let mut out = Vec::new();
-    for (i, kind) in kinds.iter().enumerate() {
-        let controller = if file.controller.kind() == kind {
-            file.controller.clone()
-        } else {
-            ControllerFile::default_for(kind).ok_or_else(|| ScenarioProblems {
-                problems: vec![quadsim_core::Problem {
-                    path: format!("controllers[{i}]"),
-                    message: format!(
-                        "unknown controller `{kind}`; expected hierarchical or geometric"
-                    ),
-                }],
-            })?
-        };
-        out.push(file.with_controller(controller));
-    }
-    Ok(out)
+    kinds
+        .iter()
+        .enumerate()
+        .map(|(i, kind)| {
+            file.controller_of_kind(kind)
+                .map(|c| file.with_controller(c))
+                .ok_or_else(|| {
+                    ScenarioProblems::one(
+                        format!("controllers[{i}]"),
+                        format!("unknown controller `{kind}`; expected hierarchical or geometric"),
+                    )
+                })
+        })
+        .collect()
 }
 
 /// Validates and runs each file on its own thread (the runs are independent and

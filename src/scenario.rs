@@ -1,26 +1,229 @@
-//! The scenario file format (JSON): serde types that mirror the core's `ScenarioSpec`,
-//! with a documented default for every field a scenario need not say, converted into a
-//! validated [`quadsim_core::Scenario`] by [`parse`]. Unknown fields are rejected.
-//! Structural errors (bad JSON, wrong types, unknown fields) are reported at their JSON
-//! path; the core's checks then report every remaining problem at once.
+//! The scenario file format (JSON): serde types with a documented default for every field
+//! a scenario need not say, converted straight into the core's parts
+//! ([`quadsim_core::Parts`]) and validated into a [`quadsim_core::Scenario`] by
+//! [`parse`]. This file is the one place that knows the format: every field name, every
+//! default (or the core value it takes), every JSON path. The core reports a problem with
+//! a typed field; [`ScenarioFile::to_parts`] maps it to its path here. Unknown fields are
+//! rejected. Structural errors (bad JSON, wrong types, unknown fields) are reported at
+//! their JSON path, inside tagged sections too; then the core's checks report every
+//! remaining problem at once.
 //!
 //! Frames and units: world NED (z down, so altitude is −z), SI units, angles in rad, Euler
 //! angles ZYX (R = Rz(ψ) Ry(θ) Rx(φ)).
 
 use std::borrow::Cow;
+use std::fmt;
 
 use schemars::{JsonSchema, Schema, SchemaGenerator, json_schema};
-use serde::{Deserialize, Serialize};
+use serde::de::{DeserializeOwned, Error as _};
+use serde::{Deserialize, Deserializer, Serialize};
 use serde_json::{Value, json};
 
-use quadsim_core::control::{GeometricGains, HierarchicalGains};
+use quadsim_core::control::{
+    Controller, GeometricController, GeometricGains, HierarchicalController, HierarchicalGains,
+};
 use quadsim_core::plan::{EscapeStrategy, ForceUse, PotentialFieldParams, StuckDetection, YawMode};
 use quadsim_core::vehicle::ActuatorLimits;
+use quadsim_core::world::{Obstacle, Shape};
 use quadsim_core::{
-    ControllerSpec, InitialSpec, Integrator, Mat3, ObstacleSpec, PlannerSpec, Problem,
-    ResourceLimits, RestToRestSpec, Scenario, ScenarioSpec, ShapeSpec, SimulationSpec, Vec3,
-    VehicleSpec,
+    CloudBudget, Field, InitialField, InitialState, Integrator, Invalid, Mat3, ObstacleField,
+    Parts, PlannerField, PlannerParams, Positive3, ResourceLimits, RestToRestParams, Scenario,
+    SimulationField, SimulationParams, SolidField, Vec3, Vehicle, VehicleField, presets,
 };
+
+// ---- Sections with exact paths ------------------------------------------------------
+//
+// serde buffers a section it cannot deserialise in one pass (an internally tagged enum),
+// and an error inside a buffered section reports only the section's path. So every
+// section that must be an object, and every tagged one, goes through the two helpers
+// below: the section is read as a JSON value, its variant (if any) chosen by the tag,
+// and the body deserialised with its own path tracker; the path inside travels in the
+// error's message between two `PATH_MARK`s and [`parse_file`] joins it to the outer one.
+
+/// Delimits a path carried inside an error message (a control character: no field name
+/// of the format contains it, and the paths carried are of known fields only).
+const PATH_MARK: char = '\u{1}';
+
+/// `(path inside, message)` of a message that may carry a path.
+fn unmark(message: &str) -> (&str, &str) {
+    message
+        .strip_prefix(PATH_MARK)
+        .and_then(|rest| rest.split_once(PATH_MARK))
+        .unwrap_or(("", message))
+}
+
+/// `outer` then `inner`, as serde_path_to_error spells paths (`a.b[2].c`).
+fn join_path(outer: &str, inner: &str) -> String {
+    let outer = if outer == "." { "" } else { outer };
+    match (outer.is_empty(), inner.is_empty()) {
+        (_, true) => outer.to_string(),
+        (true, false) => inner.to_string(),
+        (false, false) if inner.starts_with('[') => format!("{outer}{inner}"),
+        (false, false) => format!("{outer}.{inner}"),
+    }
+}
+
+/// serde_json appends " at line L column C"; the JSON path says more.
+fn strip_position(message: &str) -> String {
+    message
+        .split(" at line ")
+        .next()
+        .unwrap_or(message)
+        .to_string()
+}
+
+/// Deserialises a section's body with its own path; an error carries that path.
+fn body<T: DeserializeOwned, E: serde::de::Error>(value: Value) -> Result<T, E> {
+    serde_path_to_error::deserialize::<_, T>(value).map_err(|e| {
+        let at = e.path().to_string();
+        let message = e.into_inner().to_string();
+        let (deeper, message) = unmark(&message);
+        let path = join_path(&at, deeper);
+        E::custom(format!(
+            "{PATH_MARK}{path}{PATH_MARK}{}",
+            strip_position(message)
+        ))
+    })
+}
+
+/// A section that must be a JSON object (serde's derived structs also take an array,
+/// fields by position, which the format does not allow). Read in place, not buffered, so
+/// the path tracker follows it as any other field.
+fn object<'de, D: Deserializer<'de>, T: Deserialize<'de>>(d: D) -> Result<T, D::Error> {
+    d.deserialize_any(ObjectOnly(std::marker::PhantomData))
+}
+
+struct ObjectOnly<T>(std::marker::PhantomData<T>);
+
+macro_rules! not_an_object {
+    ($($visit:ident($ty:ty)),*) => {
+        $(fn $visit<E: serde::de::Error>(self, _: $ty) -> Result<T, E> {
+            Err(E::custom("expected an object"))
+        })*
+    };
+}
+
+impl<'de, T: Deserialize<'de>> serde::de::Visitor<'de> for ObjectOnly<T> {
+    type Value = T;
+    fn expecting(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("an object")
+    }
+    fn visit_map<A: serde::de::MapAccess<'de>>(self, map: A) -> Result<T, A::Error> {
+        T::deserialize(serde::de::value::MapAccessDeserializer::new(map))
+    }
+    fn visit_seq<A: serde::de::SeqAccess<'de>>(self, _: A) -> Result<T, A::Error> {
+        Err(A::Error::custom("expected an object"))
+    }
+    fn visit_unit<E: serde::de::Error>(self) -> Result<T, E> {
+        Err(E::custom("expected an object"))
+    }
+    not_an_object!(
+        visit_bool(bool),
+        visit_i64(i64),
+        visit_u64(u64),
+        visit_f64(f64),
+        visit_str(&str)
+    );
+}
+
+/// The whole document: an object.
+struct Root(ScenarioFile);
+
+impl<'de> Deserialize<'de> for Root {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Root, D::Error> {
+        object(d).map(Root)
+    }
+}
+
+/// The kind named by a tagged section's `tag` and the rest of its body.
+fn tagged_body<E: serde::de::Error>(value: Value, tag: &'static str) -> Result<(String, Value), E> {
+    let Value::Object(mut map) = value else {
+        return Err(E::custom("expected an object"));
+    };
+    match map.remove(tag) {
+        Some(Value::String(kind)) => Ok((kind, Value::Object(map))),
+        // serde's tagged enums also take a variant's index as its tag (`"type": 0`).
+        Some(_) => Err(E::custom(format!(
+            "{PATH_MARK}{tag}{PATH_MARK}expected a string naming the kind"
+        ))),
+        None => Err(E::missing_field(tag)),
+    }
+}
+
+/// `Deserialize` for an internally tagged enum of the format, through [`tagged_body`]:
+/// one arm per variant, named as its `Serialize` (derived, `rename_all = "snake_case"`)
+/// names it; `tests/it/scenario_format.rs` round-trips every variant.
+macro_rules! tagged {
+    ($enum:ident by $tag:literal { $($variant:ident($ty:ty) = $name:literal),* $(,)? }) => {
+        impl<'de> Deserialize<'de> for $enum {
+            fn deserialize<D: Deserializer<'de>>(d: D) -> Result<$enum, D::Error> {
+                const KINDS: &[&str] = &[$($name),*];
+                let (kind, rest) = tagged_body::<D::Error>(Value::deserialize(d)?, $tag)?;
+                match kind.as_str() {
+                    $($name => body::<$ty, D::Error>(rest).map($enum::$variant),)*
+                    other => Err(D::Error::custom(format!(
+                        "{PATH_MARK}{}{PATH_MARK}{}",
+                        $tag,
+                        D::Error::unknown_variant(other, KINDS)
+                    ))),
+                }
+            }
+        }
+    };
+}
+
+// ---- Conversion to the core ---------------------------------------------------------
+
+/// Problems found while converting (gains, clouds); the core's own come after.
+#[derive(Debug, Default)]
+struct Cx {
+    problems: Vec<Problem>,
+}
+
+impl Cx {
+    /// A gain: three numbers > 0 (paths `name[i]` for each bad axis).
+    fn gain(&mut self, name: &str, g: &Gain3) -> Option<Positive3> {
+        match Positive3::new(Vec3::from(g.0)) {
+            Ok(p) => Some(p),
+            Err(rules) => {
+                for (i, rule) in rules.into_iter().enumerate() {
+                    if let Some(rule) = rule {
+                        self.problems
+                            .push(Problem::new(format!("{name}[{i}]"), &rule));
+                    }
+                }
+                None
+            }
+        }
+    }
+}
+
+/// The wire struct of a controller's gains, its conversion to the core's gains with a
+/// path per gain, and back: one line per gain. Adding a gain is its line here, its field
+/// in the core's gains struct, and its use in the control law.
+macro_rules! gains {
+    ($(#[$doc:meta])* $file:ident => $core:ident { $($(#[$fdoc:meta])* $field:ident),* $(,)? }) => {
+        $(#[$doc])*
+        #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+        #[serde(deny_unknown_fields)]
+        pub struct $file {
+            $($(#[$fdoc])* pub $field: Gain3,)*
+        }
+
+        impl $file {
+            /// The core's gains (every problem in `cx`, at the gain's name).
+            fn to_core(&self, cx: &mut Cx) -> Option<$core> {
+                $(let $field = cx.gain(stringify!($field), &self.$field);)*
+                Some($core { $($field: $field?,)* })
+            }
+
+            /// The file form of the core's gains.
+            pub fn from_core(g: &$core) -> $file {
+                $file { $($field: Gain3([g.$field.x, g.$field.y, g.$field.z]),)* }
+            }
+        }
+    };
+}
 
 /// A whole scenario file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -33,9 +236,10 @@ pub struct ScenarioFile {
     #[serde(default, skip_serializing_if = "String::is_empty")]
     pub description: String,
     /// The vehicle. Default: the report's course model.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "object")]
     pub vehicle: VehicleFile,
     /// The initial state (its `position_m` is required).
+    #[serde(deserialize_with = "object")]
     pub initial: InitialFile,
     /// The planner (required).
     pub planner: PlannerFile,
@@ -49,7 +253,7 @@ pub struct ScenarioFile {
     #[serde(default = "default_controller")]
     pub controller: ControllerFile,
     /// Simulation settings. Defaults: dt 0.001 s, 50 s, RK4, 100 Hz, seed 0, tolerance 0.05 m.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "object")]
     pub simulation: SimulationFile,
 }
 
@@ -180,7 +384,7 @@ pub struct VehicleFile {
     #[serde(default = "default_gravity")]
     pub gravity_m_s2: f64,
     /// Actuator limits. Default none.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "object")]
     pub limits: LimitsFile,
     /// Constant external force, world frame, N. Default zero.
     #[serde(default)]
@@ -193,14 +397,16 @@ pub struct VehicleFile {
     pub collision_radius_m: f64,
 }
 
+// The vehicle's defaults are the report's course model, defined once in the core.
 fn default_mass() -> f64 {
-    1.2
+    Vehicle::report_course_model().mass_kg
 }
 fn default_inertia() -> Inertia {
-    Inertia([[1.2416, 0.0, 0.0], [0.0, 1.2416, 0.0], [0.0, 0.0, 2.4832]])
+    let i = Vehicle::report_course_model().inertia_kg_m2;
+    Inertia(std::array::from_fn(|r| std::array::from_fn(|c| i[(r, c)])))
 }
 fn default_gravity() -> f64 {
-    9.81
+    Vehicle::report_course_model().gravity_m_s2
 }
 
 impl Default for VehicleFile {
@@ -250,7 +456,7 @@ pub struct InitialFile {
 }
 
 /// `planner`: `{"type": "poly7", ...}` or `{"type": "apf", ...}`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[derive(Clone, Debug, PartialEq, Serialize, JsonSchema)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum PlannerFile {
     /// Rest-to-rest 7th-order polynomial.
@@ -313,7 +519,7 @@ pub struct ApfFile {
     #[serde(default)]
     pub yaw: YawFile,
     /// Local-minimum detection.
-    #[serde(default)]
+    #[serde(default, deserialize_with = "object")]
     pub stuck: StuckFile,
     /// Escape from a local minimum. Default `none` (the run ends `stuck`).
     #[serde(default)]
@@ -351,7 +557,7 @@ pub enum ForceUseFile {
 }
 
 /// `planner.yaw`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[derive(Clone, Debug, PartialEq, Serialize, JsonSchema)]
 #[serde(tag = "mode", rename_all = "snake_case")]
 pub enum YawFile {
     /// A constant heading.
@@ -406,17 +612,18 @@ pub struct StuckFile {
     pub min_goal_distance_m: f64,
 }
 
+// The detector's defaults are the core's (`presets::default_stuck_detection`).
 fn d_dwell() -> f64 {
-    2.0
+    presets::default_stuck_detection().dwell_s
 }
 fn d_force_thr() -> f64 {
-    0.02
+    presets::default_stuck_detection().force_threshold
 }
 fn d_progress() -> f64 {
-    0.05
+    presets::default_stuck_detection().progress_threshold_m
 }
 fn d_goal_dist() -> f64 {
-    0.5
+    presets::default_stuck_detection().min_goal_distance_m
 }
 
 impl Default for StuckFile {
@@ -431,7 +638,7 @@ impl Default for StuckFile {
 }
 
 /// `planner.escape`.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, JsonSchema)]
 #[serde(tag = "strategy", rename_all = "snake_case")]
 pub enum EscapeFile {
     /// End the run `stuck`.
@@ -486,7 +693,7 @@ fn d_gain() -> f64 {
 /// One obstacle, tagged by `type`. Every kind may also carry `k_repulsive` and
 /// `influence_m` (per-obstacle APF parameters, report §4's k_r,i and η0,i; default the
 /// planner's).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[derive(Clone, Debug, PartialEq, Serialize, JsonSchema)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum ObstacleFile {
     /// Vertical cylinder standing on the ground (occupies −height ≤ z ≤ 0).
@@ -566,7 +773,7 @@ obstacle_struct!(
 );
 
 /// A shape that can be sampled into points.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[derive(Clone, Debug, PartialEq, Serialize, JsonSchema)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum BasicShapeFile {
     /// Vertical cylinder on the ground.
@@ -610,7 +817,7 @@ pub struct BoxShape {
 }
 
 /// `controller`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[derive(Clone, Debug, PartialEq, Serialize, JsonSchema)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum ControllerFile {
     /// Report §2 (RPY, feedback-linearised inner loop).
@@ -619,59 +826,42 @@ pub enum ControllerFile {
     Geometric(GeometricFile),
 }
 
-/// Hierarchical gains (all required; a number means the same on every axis).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct HierarchicalFile {
-    /// K_p, 1/s².
-    pub kp: Gain3,
-    /// K_v, 1/s.
-    pub kv: Gain3,
-    /// K_ηp, 1/s².
-    pub k_eta_p: Gain3,
-    /// K_ηv, 1/s.
-    pub k_eta_v: Gain3,
+gains! {
+    /// Hierarchical gains (all required; a number means the same on every axis).
+    HierarchicalFile => HierarchicalGains {
+        /// K_p, 1/s².
+        kp,
+        /// K_v, 1/s.
+        kv,
+        /// K_ηp, 1/s².
+        k_eta_p,
+        /// K_ηv, 1/s.
+        k_eta_v,
+    }
 }
 
-/// Geometric gains (all required).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
-#[serde(deny_unknown_fields)]
-pub struct GeometricFile {
-    /// k_x, N/m.
-    pub kp: Gain3,
-    /// k_v, N·s/m.
-    pub kv: Gain3,
-    /// k_R, N·m/rad.
-    pub kr: Gain3,
-    /// k_Ω, N·m·s/rad.
-    pub kw: Gain3,
+gains! {
+    /// Geometric gains (all required).
+    GeometricFile => GeometricGains {
+        /// k_x, N/m.
+        kp,
+        /// k_v, N·s/m.
+        kv,
+        /// k_R, N·m/rad.
+        kr,
+        /// k_Ω, N·m·s/rad.
+        kw,
+    }
 }
 
-/// The documented default controller.
+/// The documented default controller: hierarchical with the report's high gains.
 pub fn default_controller() -> ControllerFile {
-    ControllerFile::from_core(&ControllerSpec::default_hierarchical())
+    ControllerFile::Hierarchical(HierarchicalFile::from_core(
+        &presets::report_hierarchical_gains(),
+    ))
 }
 
 impl ControllerFile {
-    /// The file form of a core controller spec.
-    pub fn from_core(c: &ControllerSpec) -> ControllerFile {
-        let g = |v: &Vec3| Gain3([v.x, v.y, v.z]);
-        match c {
-            ControllerSpec::Hierarchical(h) => ControllerFile::Hierarchical(HierarchicalFile {
-                kp: g(&h.kp),
-                kv: g(&h.kv),
-                k_eta_p: g(&h.k_eta_p),
-                k_eta_v: g(&h.k_eta_v),
-            }),
-            ControllerSpec::Geometric(h) => ControllerFile::Geometric(GeometricFile {
-                kp: g(&h.kp),
-                kv: g(&h.kv),
-                kr: g(&h.kr),
-                kw: g(&h.kw),
-            }),
-        }
-    }
-
     /// `hierarchical` or `geometric`.
     pub fn kind(&self) -> &'static str {
         match self {
@@ -680,16 +870,33 @@ impl ControllerFile {
         }
     }
 
-    /// The documented default gains of a controller kind, by name.
+    /// The documented default gains of a controller kind, by name (the report's:
+    /// hierarchical 60/8/60/10, geometric 100/8/(20,20,3.5)/(5,6.5,2.5)).
     pub fn default_for(kind: &str) -> Option<ControllerFile> {
         match kind {
-            "hierarchical" => Some(ControllerFile::from_core(
-                &ControllerSpec::default_hierarchical(),
-            )),
-            "geometric" => Some(ControllerFile::from_core(
-                &ControllerSpec::default_geometric(),
-            )),
+            "hierarchical" => Some(default_controller()),
+            "geometric" => Some(ControllerFile::Geometric(GeometricFile::from_core(
+                &presets::report_geometric_gains(),
+            ))),
             _ => None,
+        }
+    }
+
+    /// The core controller, or every problem with its path inside the section
+    /// (`kp[1]`).
+    pub fn to_core(&self) -> Result<Controller, Vec<Problem>> {
+        let mut cx = Cx::default();
+        let controller = match self {
+            ControllerFile::Hierarchical(h) => h
+                .to_core(&mut cx)
+                .map(|g| Controller::Hierarchical(HierarchicalController::new(g))),
+            ControllerFile::Geometric(g) => g
+                .to_core(&mut cx)
+                .map(|g| Controller::Geometric(GeometricController::new(g))),
+        };
+        match controller {
+            Some(c) if cx.problems.is_empty() => Ok(c),
+            _ => Err(cx.problems),
         }
     }
 }
@@ -755,22 +962,101 @@ pub enum IntegratorFile {
     SemiImplicitEuler,
 }
 
+tagged!(PlannerFile by "type" { Poly7(Poly7File) = "poly7", Apf(Box<ApfFile>) = "apf" });
+tagged!(YawFile by "mode" {
+    Constant(ConstantYawFile) = "constant",
+    AlongVelocity(AlongVelocityYawFile) = "along_velocity",
+});
+// `none` has no fields, which the macro's arms cannot say.
+impl<'de> Deserialize<'de> for EscapeFile {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<EscapeFile, D::Error> {
+        const KINDS: &[&str] = &["none", "random_walk", "tangential"];
+        let (kind, rest) = tagged_body::<D::Error>(Value::deserialize(d)?, "strategy")?;
+        match kind.as_str() {
+            "none" => body::<NoFields, D::Error>(rest).map(|_| EscapeFile::None),
+            "random_walk" => body::<RandomWalkFile, D::Error>(rest).map(EscapeFile::RandomWalk),
+            "tangential" => body::<TangentialFile, D::Error>(rest).map(EscapeFile::Tangential),
+            other => Err(D::Error::custom(format!(
+                "{PATH_MARK}strategy{PATH_MARK}{}",
+                D::Error::unknown_variant(other, KINDS)
+            ))),
+        }
+    }
+}
+tagged!(ObstacleFile by "type" {
+    Cylinder(CylinderObstacle) = "cylinder",
+    Sphere(SphereObstacle) = "sphere",
+    Box(BoxObstacle) = "box",
+    Points(PointsObstacle) = "points",
+    Sampled(SampledObstacle) = "sampled",
+});
+tagged!(BasicShapeFile by "type" {
+    Cylinder(CylinderShape) = "cylinder",
+    Sphere(SphereShape) = "sphere",
+    Box(BoxShape) = "box",
+});
+tagged!(ControllerFile by "type" {
+    Hierarchical(HierarchicalFile) = "hierarchical",
+    Geometric(GeometricFile) = "geometric",
+});
+
+/// A variant without fields (`{"strategy": "none"}`).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct NoFields {}
+
+/// One problem: the path of the field (`controller.kp[1]`) and the rule it breaks.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Problem {
+    /// Dotted path with indices, in the scenario file's field names.
+    pub path: String,
+    /// The rule, e.g. `must be > 0`.
+    pub message: String,
+}
+
+impl Problem {
+    fn new(path: impl Into<String>, message: &impl fmt::Display) -> Problem {
+        Problem {
+            path: path.into(),
+            message: message.to_string(),
+        }
+    }
+}
+
+impl fmt::Display for Problem {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}: {}", self.path, self.message)
+    }
+}
+
 /// Why a scenario file was rejected: every problem, each at a path like `controller.kp[1]`.
 #[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
 #[error("{}", .problems.iter().map(|p| p.to_string()).collect::<Vec<_>>().join("\n"))]
 pub struct ScenarioProblems {
     /// At least one.
     pub problems: Vec<Problem>,
+    /// The document is not JSON at all (a syntax error, or it ended early).
+    pub syntax: bool,
 }
 
 impl ScenarioProblems {
-    fn one(path: impl Into<String>, message: impl Into<String>) -> ScenarioProblems {
+    /// One problem at `path`.
+    pub fn one(path: impl Into<String>, message: impl Into<String>) -> ScenarioProblems {
         ScenarioProblems {
             problems: vec![Problem {
                 path: path.into(),
                 message: message.into(),
             }],
+            syntax: false,
         }
+    }
+
+    /// These problems as seen from an enclosing document, under `prefix` (`controller`).
+    pub fn under(mut self, prefix: &str) -> ScenarioProblems {
+        for p in &mut self.problems {
+            p.path = join_path(prefix, &p.path);
+        }
+        self
     }
 }
 
@@ -807,171 +1093,40 @@ pub fn json_pointer(path: &str) -> String {
     out
 }
 
-/// Parses JSON bytes into a [`ScenarioFile`], reporting the first structural problem at
-/// its path.
-pub fn parse_file(bytes: &[u8]) -> Result<ScenarioFile, ScenarioProblems> {
-    if let Ok(root) = serde_json::from_slice::<Value>(bytes) {
-        if let Some(path) = array_for_object(&root) {
-            return Err(ScenarioProblems::one(path, "expected an object"));
-        }
-        if let Some(path) = non_string_tag(&root) {
-            return Err(ScenarioProblems::one(
-                path,
-                "expected a string naming the kind",
-            ));
-        }
-    }
-    let de = &mut serde_json::Deserializer::from_slice(bytes);
-    let result: Result<ScenarioFile, _> = serde_path_to_error::deserialize(de);
-    let e = match result {
-        Ok(file) => return Ok(file),
-        Err(e) => e,
-    };
-    let path = e.path().to_string();
+/// The first structural problem of a deserialisation (of bytes or of a parsed value), at
+/// its exact path.
+pub fn structural(e: serde_path_to_error::Error<serde_json::Error>) -> ScenarioProblems {
+    let outer = e.path().to_string();
     let inner = e.into_inner();
     if inner.is_syntax() || inner.is_eof() || inner.is_io() {
-        return Err(ScenarioProblems::one("", inner.to_string()));
+        let mut p = ScenarioProblems::one("", inner.to_string());
+        p.syntax = true;
+        return p;
     }
-    let message = strip_position(&inner.to_string());
-    let path = if path == "." { String::new() } else { path };
-    // The document is valid JSON: find the exact field inside tagged sections.
-    let (path, message) = match serde_json::from_slice::<Value>(bytes) {
-        Ok(root) => refine(&root, path, message),
-        Err(_) => (path, message),
-    };
-    Err(ScenarioProblems::one(path, message))
+    let message = inner.to_string();
+    let (deeper, message) = unmark(&message);
+    ScenarioProblems::one(join_path(&outer, deeper), strip_position(message))
 }
 
-/// serde's derived structs also accept a JSON array (fields by position), which the file
-/// format does not allow: the first section that should be an object and is not.
-fn array_for_object(root: &Value) -> Option<String> {
-    const SECTIONS: &[&str] = &[
-        "vehicle",
-        "vehicle.limits",
-        "initial",
-        "planner",
-        "planner.yaw",
-        "planner.stuck",
-        "planner.escape",
-        "controller",
-        "simulation",
-    ];
-    if !root.is_object() {
-        return Some(String::new());
-    }
-    for path in SECTIONS {
-        if lookup(root, path).is_some_and(|v| !v.is_object()) {
-            return Some((*path).to_string());
-        }
-    }
-    if let Some(Value::Array(obstacles)) = root.get("obstacles") {
-        for (i, o) in obstacles.iter().enumerate() {
-            if !o.is_object() {
-                return Some(format!("obstacles[{i}]"));
-            }
-            if o.get("shape").is_some_and(|v| !v.is_object()) {
-                return Some(format!("obstacles[{i}].shape"));
-            }
-        }
-    }
-    None
+/// Parses JSON bytes into a [`ScenarioFile`] in one pass, reporting the first structural
+/// problem at its path.
+pub fn parse_file(bytes: &[u8]) -> Result<ScenarioFile, ScenarioProblems> {
+    let de = &mut serde_json::Deserializer::from_slice(bytes);
+    let Root(file) = serde_path_to_error::deserialize(&mut *de).map_err(structural)?;
+    de.end().map_err(|e| {
+        let mut p = ScenarioProblems::one("", e.to_string());
+        p.syntax = true;
+        p
+    })?;
+    Ok(file)
 }
 
-/// serde's tagged enums also accept a variant's index as its tag (`"type": 0`): the first
-/// tag that is present and not a string.
-fn non_string_tag(root: &Value) -> Option<String> {
-    let mut tags = vec![
-        "planner.type".to_string(),
-        "planner.yaw.mode".into(),
-        "planner.escape.strategy".into(),
-        "controller.type".into(),
-    ];
-    if let Some(Value::Array(obstacles)) = root.get("obstacles") {
-        for i in 0..obstacles.len() {
-            tags.push(format!("obstacles[{i}].type"));
-            tags.push(format!("obstacles[{i}].shape.type"));
-        }
-    }
-    tags.into_iter()
-        .find(|path| lookup(root, path).is_some_and(|v| !v.is_string()))
-}
-
-/// serde_json appends " at line L column C"; the JSON path says more.
-fn strip_position(message: &str) -> String {
-    message
-        .split(" at line ")
-        .next()
-        .unwrap_or(message)
-        .to_string()
-}
-
-fn lookup<'a>(root: &'a Value, path: &str) -> Option<&'a Value> {
-    let pointer = json_pointer(path);
-    root.pointer(&pointer)
-}
-
-/// Deserializes `v` as `T`; on failure, the path inside `v` and the message.
-fn inner_error<T: serde::de::DeserializeOwned>(v: Value) -> Option<(String, String)> {
-    match serde_path_to_error::deserialize::<_, T>(v) {
-        Ok(_) => None,
-        Err(e) => {
-            let p = e.path().to_string();
-            Some((
-                if p == "." { String::new() } else { p },
-                strip_position(&e.into_inner().to_string()),
-            ))
-        }
-    }
-}
-
-/// serde buffers internally tagged enums, so an error inside one reports only the enum's
-/// path. Re-deserialize that node as the variant its tag names to find the field, and
-/// repeat for tagged sections nested inside.
-fn refine(root: &Value, path: String, message: String) -> (String, String) {
-    let Some(Value::Object(node)) = lookup(root, &path) else {
-        return (path, message);
-    };
-    let last = path.rsplit('.').next().unwrap_or("");
-    let is_obstacle = last.starts_with("obstacles[") && last.ends_with(']');
-    let tag_key = match last {
-        "planner" | "controller" | "shape" => "type",
-        "yaw" => "mode",
-        "escape" => "strategy",
-        _ if is_obstacle => "type",
-        _ => return (path, message),
-    };
-    let Some(tag) = node.get(tag_key).and_then(Value::as_str) else {
-        return (path, message);
-    };
-    let mut body = node.clone();
-    body.remove(tag_key);
-    let body = Value::Object(body);
-    let found = match (last, tag) {
-        ("planner", "poly7") => inner_error::<Poly7File>(body),
-        ("planner", "apf") => inner_error::<ApfFile>(body),
-        ("controller", "hierarchical") => inner_error::<HierarchicalFile>(body),
-        ("controller", "geometric") => inner_error::<GeometricFile>(body),
-        ("yaw", "constant") => inner_error::<ConstantYawFile>(body),
-        ("yaw", "along_velocity") => inner_error::<AlongVelocityYawFile>(body),
-        ("escape", "random_walk") => inner_error::<RandomWalkFile>(body),
-        ("escape", "tangential") => inner_error::<TangentialFile>(body),
-        ("shape", "cylinder") => inner_error::<CylinderShape>(body),
-        ("shape", "sphere") => inner_error::<SphereShape>(body),
-        ("shape", "box") => inner_error::<BoxShape>(body),
-        (_, "cylinder") if is_obstacle => inner_error::<CylinderObstacle>(body),
-        (_, "sphere") if is_obstacle => inner_error::<SphereObstacle>(body),
-        (_, "box") if is_obstacle => inner_error::<BoxObstacle>(body),
-        (_, "points") if is_obstacle => inner_error::<PointsObstacle>(body),
-        (_, "sampled") if is_obstacle => inner_error::<SampledObstacle>(body),
-        _ => None,
-    };
-    match found {
-        Some((inner_path, inner_message)) if !inner_path.is_empty() => {
-            refine(root, format!("{path}.{inner_path}"), inner_message)
-        }
-        Some((_, inner_message)) => (path, inner_message),
-        None => (path, message),
-    }
+/// Reads a [`ScenarioFile`] from a JSON value already parsed (a section of a comparison
+/// or a batch), reporting the first structural problem at its path.
+pub fn file_from_value(value: Value) -> Result<ScenarioFile, ScenarioProblems> {
+    serde_path_to_error::deserialize(value)
+        .map(|Root(file)| file)
+        .map_err(structural)
 }
 
 /// Parses and validates: JSON bytes to a runnable [`Scenario`].
@@ -988,31 +1143,174 @@ fn v3(a: &[f64; 3]) -> Vec3 {
     Vec3::new(a[0], a[1], a[2])
 }
 
-impl BasicShapeFile {
-    fn to_core(&self) -> ShapeSpec {
-        match self {
-            BasicShapeFile::Cylinder(c) => ShapeSpec::Cylinder {
-                center_xy_m: c.center_xy_m,
-                radius_m: c.radius_m,
-                height_m: c.height_m,
-            },
-            BasicShapeFile::Sphere(c) => ShapeSpec::Sphere {
-                center_m: v3(&c.center_m),
-                radius_m: c.radius_m,
-            },
-            BasicShapeFile::Box(c) => ShapeSpec::Box {
-                min_m: v3(&c.min_m),
-                max_m: v3(&c.max_m),
-            },
+// ---- Paths of the core's typed fields ------------------------------------------------
+
+fn axis(name: &str, i: usize) -> String {
+    format!("{name}[{i}]")
+}
+
+fn vehicle_path(f: VehicleField) -> String {
+    use VehicleField as F;
+    let rest = match f {
+        F::Mass => "mass_kg".into(),
+        F::Inertia => "inertia_kg_m2".into(),
+        F::Gravity => "gravity_m_s2".into(),
+        F::CollisionRadius => "collision_radius_m".into(),
+        F::ExternalForce(i) => axis("external_force_n", i),
+        F::ExternalTorque(i) => axis("external_torque_nm", i),
+        F::ThrustMin => "limits.thrust_min_n".into(),
+        F::ThrustMax => "limits.thrust_max_n".into(),
+        F::TorqueMax(i) => axis("limits.torque_max_nm", i),
+    };
+    format!("vehicle.{rest}")
+}
+
+fn initial_path(f: InitialField) -> String {
+    use InitialField as F;
+    let rest = match f {
+        F::Position(i) => axis("position_m", i),
+        F::Velocity(i) => axis("velocity_m_s", i),
+        F::Euler(i) => axis("euler_rad", i),
+        F::Omega(i) => axis("omega_rad_s", i),
+        F::StartPoint => "position_m".into(),
+    };
+    format!("initial.{rest}")
+}
+
+fn planner_path(f: PlannerField) -> String {
+    use PlannerField as F;
+    let rest: Cow<'static, str> = match f {
+        F::Goal(i) => axis("goal_m", i).into(),
+        F::GoalPoint => "goal_m".into(),
+        F::GoalYaw => "goal_yaw_rad".into(),
+        F::ArrivalTime => "arrival_time_s".into(),
+        F::StartTime => "start_time_s".into(),
+        F::KAttractive => "k_attractive".into(),
+        F::KRepulsive => "k_repulsive".into(),
+        F::Influence => "influence_m".into(),
+        F::Gamma => "gamma".into(),
+        F::FilterTimeConstant => "filter_time_constant_s".into(),
+        F::Damping => "damping_1_s".into(),
+        F::YawConstant => "yaw.yaw_rad".into(),
+        F::YawMinSpeed => "yaw.min_speed_m_s".into(),
+        F::StuckDwell => "stuck.dwell_s".into(),
+        F::StuckForce => "stuck.force_threshold".into(),
+        F::StuckProgress => "stuck.progress_threshold_m".into(),
+        F::StuckGoalDistance => "stuck.min_goal_distance_m".into(),
+        F::EscapeDuration => "escape.duration_s".into(),
+        F::EscapeSpeed => "escape.speed_m_s".into(),
+        F::EscapeAttempts => "escape.max_attempts".into(),
+        F::EscapeGain => "escape.gain".into(),
+    };
+    format!("planner.{rest}")
+}
+
+fn solid_path(f: SolidField) -> String {
+    use SolidField as F;
+    match f {
+        F::CenterXy(i) => axis("center_xy_m", i),
+        F::Center(i) => axis("center_m", i),
+        F::Radius => "radius_m".into(),
+        F::Height => "height_m".into(),
+        F::Min(i) => axis("min_m", i),
+        F::Max(i) => axis("max_m", i),
+    }
+}
+
+fn obstacle_path(index: usize, f: ObstacleField) -> String {
+    use ObstacleField as F;
+    let rest = match f {
+        F::Solid(s) => solid_path(s),
+        F::SampledSolid(s) => format!("shape.{}", solid_path(s)),
+        F::SampledShape => "shape".into(),
+        F::Spacing => "spacing_m".into(),
+        F::Points => "points_m".into(),
+        F::Point(i, a) => format!("points_m[{i}][{a}]"),
+        F::KRepulsive => "k_repulsive".into(),
+        F::Influence => "influence_m".into(),
+    };
+    format!("obstacles[{index}].{rest}")
+}
+
+fn simulation_path(f: SimulationField) -> String {
+    use SimulationField as F;
+    let rest = match f {
+        F::Dt => "dt_s",
+        F::Duration => "duration_s",
+        F::OutputRate => "output_rate_hz",
+        F::GoalTolerance => "goal_tolerance_m",
+    };
+    format!("simulation.{rest}")
+}
+
+/// The JSON path of a core field.
+fn path_of(f: Field) -> String {
+    match f {
+        Field::Name => "name".into(),
+        Field::Vehicle(v) => vehicle_path(v),
+        Field::Initial(i) => initial_path(i),
+        Field::Planner(p) => planner_path(p),
+        Field::Obstacles => "obstacles".into(),
+        Field::Obstacle(i, o) => obstacle_path(i, o),
+        Field::Simulation(s) => simulation_path(s),
+    }
+}
+
+/// Where a problem sorts: sections in the file's order, then obstacles by index with
+/// their gains before their geometry (the order every problem was always reported in).
+fn rank(f: &Field) -> Rank {
+    match f {
+        Field::Name => (0, 0, 0),
+        Field::Vehicle(_) => (1, 0, 0),
+        Field::Initial(InitialField::StartPoint) | Field::Planner(PlannerField::GoalPoint) => {
+            (9, 0, 0)
         }
+        Field::Initial(_) => (2, 0, 0),
+        Field::Planner(_) => (3, 0, 0),
+        Field::Simulation(_) => (5, 0, 0),
+        Field::Obstacles => (6, 0, 0),
+        Field::Obstacle(i, ObstacleField::KRepulsive | ObstacleField::Influence) => (7, *i, 0),
+        Field::Obstacle(i, _) => (7, *i, 1),
+    }
+}
+
+/// Where a problem sorts ([`rank`]).
+type Rank = (u8, usize, u8);
+
+/// The controller's rank in [`rank`]'s order.
+const CONTROLLER_RANK: Rank = (4, 0, 0);
+
+/// An obstacle that stands in for one that could not be built (its problems are
+/// reported): the ground has no fields to check.
+fn placeholder() -> Obstacle {
+    Obstacle {
+        shape: Shape::Ground,
+        k_repulsive: None,
+        influence_m: None,
     }
 }
 
 impl ObstacleFile {
-    fn to_core(&self) -> ObstacleSpec {
+    /// The core obstacle; clouds are built here, charged to `budget`.
+    fn to_core(&self, budget: &mut CloudBudget) -> Result<Obstacle, Vec<Invalid<ObstacleField>>> {
+        let solid = |s: &BasicShapeFile| match s {
+            BasicShapeFile::Cylinder(c) => Shape::Cylinder {
+                center_xy_m: c.center_xy_m,
+                radius_m: c.radius_m,
+                height_m: c.height_m,
+            },
+            BasicShapeFile::Sphere(c) => Shape::Sphere {
+                center_m: v3(&c.center_m),
+                radius_m: c.radius_m,
+            },
+            BasicShapeFile::Box(c) => Shape::Box {
+                min_m: v3(&c.min_m),
+                max_m: v3(&c.max_m),
+            },
+        };
         let (shape, k_repulsive, influence_m) = match self {
             ObstacleFile::Cylinder(o) => (
-                ShapeSpec::Cylinder {
+                Shape::Cylinder {
                     center_xy_m: o.center_xy_m,
                     radius_m: o.radius_m,
                     height_m: o.height_m,
@@ -1021,7 +1319,7 @@ impl ObstacleFile {
                 o.influence_m,
             ),
             ObstacleFile::Sphere(o) => (
-                ShapeSpec::Sphere {
+                Shape::Sphere {
                     center_m: v3(&o.center_m),
                     radius_m: o.radius_m,
                 },
@@ -1029,7 +1327,7 @@ impl ObstacleFile {
                 o.influence_m,
             ),
             ObstacleFile::Box(o) => (
-                ShapeSpec::Box {
+                Shape::Box {
                     min_m: v3(&o.min_m),
                     max_m: v3(&o.max_m),
                 },
@@ -1037,61 +1335,41 @@ impl ObstacleFile {
                 o.influence_m,
             ),
             ObstacleFile::Points(o) => (
-                ShapeSpec::Points(o.points_m.iter().map(v3).collect()),
+                Shape::cloud(o.points_m.iter().map(v3).collect(), budget)?,
                 o.k_repulsive,
                 o.influence_m,
             ),
             ObstacleFile::Sampled(o) => (
-                ShapeSpec::Sampled {
-                    shape: Box::new(o.shape.to_core()),
-                    spacing_m: o.spacing_m,
-                },
+                Shape::sampled(&solid(&o.shape), o.spacing_m, budget)?,
                 o.k_repulsive,
                 o.influence_m,
             ),
         };
-        ObstacleSpec {
+        Ok(Obstacle {
             shape,
             k_repulsive,
             influence_m,
-        }
-    }
-}
-
-impl ControllerFile {
-    /// The core form.
-    pub fn to_core(&self) -> ControllerSpec {
-        match self {
-            ControllerFile::Hierarchical(h) => ControllerSpec::Hierarchical(HierarchicalGains {
-                kp: v3(&h.kp.0),
-                kv: v3(&h.kv.0),
-                k_eta_p: v3(&h.k_eta_p.0),
-                k_eta_v: v3(&h.k_eta_v.0),
-            }),
-            ControllerFile::Geometric(g) => ControllerSpec::Geometric(GeometricGains {
-                kp: v3(&g.kp.0),
-                kv: v3(&g.kv.0),
-                kr: v3(&g.kr.0),
-                kw: v3(&g.kw.0),
-            }),
-        }
+        })
     }
 }
 
 impl ScenarioFile {
-    /// The core spec: a field-by-field mapping, with defaults that depend on other fields
-    /// (the initial yaw) filled in.
-    pub fn to_spec(&self) -> ScenarioSpec {
+    /// The core's parts: a field-by-field mapping, with the defaults that depend on
+    /// other fields (the initial yaw) filled in, gains checked and clouds built. The
+    /// problems found on the way are returned with the parts (whose failed pieces are
+    /// stand-ins, so the core can still check the rest).
+    fn to_parts(&self, limits: &ResourceLimits) -> (Parts, Vec<(Rank, Problem)>) {
         let v = &self.vehicle;
         let initial_yaw = self.initial.euler_rad[2];
+        let mut found = Vec::new();
         let planner = match &self.planner {
-            PlannerFile::Poly7(p) => PlannerSpec::RestToRest(RestToRestSpec {
+            PlannerFile::Poly7(p) => PlannerParams::RestToRest(RestToRestParams {
                 goal_m: v3(&p.goal_m),
                 goal_yaw_rad: p.goal_yaw_rad.unwrap_or(initial_yaw),
                 arrival_time_s: p.arrival_time_s,
                 start_time_s: p.start_time_s,
             }),
-            PlannerFile::Apf(a) => PlannerSpec::PotentialField(PotentialFieldParams {
+            PlannerFile::Apf(a) => PlannerParams::PotentialField(PotentialFieldParams {
                 goal_m: v3(&a.goal_m),
                 k_attractive: a.k_attractive,
                 k_repulsive: a.k_repulsive,
@@ -1122,7 +1400,6 @@ impl ScenarioFile {
                         duration_s: w.duration_s,
                         speed_m_s: w.speed_m_s,
                         max_attempts: w.max_attempts,
-                        seed: self.simulation.seed,
                     },
                     EscapeFile::Tangential(t) => EscapeStrategy::Tangential {
                         gain: t.gain,
@@ -1131,11 +1408,48 @@ impl ScenarioFile {
                 },
             }),
         };
-        ScenarioSpec {
+        let controller = match self.controller.to_core() {
+            Ok(c) => c,
+            Err(problems) => {
+                found.extend(problems.into_iter().map(|p| {
+                    (
+                        CONTROLLER_RANK,
+                        Problem {
+                            path: join_path("controller", &p.path),
+                            message: p.message,
+                        },
+                    )
+                }));
+                // A stand-in, so the core checks the rest; the problems above stand.
+                presets::hierarchical(1.0, 1.0, 1.0, 1.0)
+            }
+        };
+        let mut budget = CloudBudget::new(limits);
+        let obstacles = if limits.admits_obstacles(self.obstacles.len()) {
+            self.obstacles
+                .iter()
+                .enumerate()
+                .map(|(i, o)| match o.to_core(&mut budget) {
+                    Ok(o) => o,
+                    Err(problems) => {
+                        found.extend(problems.into_iter().map(|p| {
+                            let field = Field::Obstacle(i, p.field);
+                            (rank(&field), Problem::new(path_of(field), &p.rule))
+                        }));
+                        placeholder()
+                    }
+                })
+                .collect()
+        } else {
+            // Over the limit: the core says so once; nothing is built.
+            vec![placeholder(); self.obstacles.len()]
+        };
+        let parts = Parts {
             name: self.name.clone(),
-            vehicle: VehicleSpec {
+            vehicle: Vehicle {
                 mass_kg: v.mass_kg,
                 inertia_kg_m2: Mat3::from_fn(|i, j| v.inertia_kg_m2.0[i][j]),
+                inertia_inv_kg_m2: Mat3::identity(),
                 gravity_m_s2: v.gravity_m_s2,
                 limits: ActuatorLimits {
                     thrust_min_n: v.limits.thrust_min_n,
@@ -1146,17 +1460,17 @@ impl ScenarioFile {
                 external_torque_nm: v3(&v.external_torque_nm),
                 collision_radius_m: v.collision_radius_m,
             },
-            initial: InitialSpec {
+            initial: InitialState {
                 position_m: v3(&self.initial.position_m),
                 velocity_m_s: v3(&self.initial.velocity_m_s),
                 euler_rad: v3(&self.initial.euler_rad),
                 omega_rad_s: v3(&self.initial.omega_rad_s),
             },
             planner,
-            obstacles: self.obstacles.iter().map(ObstacleFile::to_core).collect(),
+            obstacles,
             ground: self.ground,
-            controller: self.controller.to_core(),
-            simulation: SimulationSpec {
+            controller,
+            simulation: SimulationParams {
                 dt_s: self.simulation.dt_s,
                 duration_s: self.simulation.duration_s,
                 integrator: match self.simulation.integrator {
@@ -1167,13 +1481,31 @@ impl ScenarioFile {
                 seed: self.simulation.seed,
                 goal_tolerance_m: self.simulation.goal_tolerance_m,
             },
-        }
+        };
+        (parts, found)
     }
 
-    /// Validates into a runnable scenario.
+    /// Validates into a runnable scenario, reporting every problem at its path.
     pub fn to_scenario(&self, limits: &ResourceLimits) -> Result<Scenario, ScenarioProblems> {
-        Scenario::new(self.to_spec(), limits).map_err(|e| ScenarioProblems {
-            problems: e.problems,
+        let (parts, found) = self.to_parts(limits);
+        let core = if found.is_empty() {
+            match Scenario::new(parts, limits) {
+                Ok(s) => return Ok(s),
+                Err(e) => e.problems,
+            }
+        } else {
+            // Some parts are stand-ins: the rules that need the whole world are left out.
+            parts.problems(limits)
+        };
+        let mut all: Vec<(Rank, Problem)> = found;
+        all.extend(
+            core.into_iter()
+                .map(|p| (rank(&p.field), Problem::new(path_of(p.field), &p.rule))),
+        );
+        all.sort_by_key(|(rank, _)| *rank);
+        Err(ScenarioProblems {
+            problems: all.into_iter().map(|(_, p)| p).collect(),
+            syntax: false,
         })
     }
 
@@ -1182,6 +1514,16 @@ impl ScenarioFile {
         let mut f = self.clone();
         f.controller = controller;
         f
+    }
+
+    /// The controller of `kind` a comparison runs: this file's own when it is of that
+    /// kind, else the kind's documented defaults; `None` for an unknown kind.
+    pub fn controller_of_kind(&self, kind: &str) -> Option<ControllerFile> {
+        if self.controller.kind() == kind {
+            Some(self.controller.clone())
+        } else {
+            ControllerFile::default_for(kind)
+        }
     }
 
     /// Canonical JSON (every default written out, keys sorted): the form that is hashed

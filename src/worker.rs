@@ -21,7 +21,7 @@ use crate::hash::{etag_hash, fnv1a64, hex};
 use crate::output::summary_json;
 use crate::problem::ProblemKind;
 use crate::queue::Shared;
-use crate::runner::run_parquet;
+use crate::runner::{meta_for, run_parquet};
 use crate::scenario::parse;
 use crate::store::{Claimed, Completion, JobState};
 
@@ -248,7 +248,9 @@ async fn run_job(
         // 160 steps (≈ 50 µs of CPU), far inside the timeout's resolution, and reading it
         // at every sample cost 0.5 ms of a 50 s job on this VM.
         let mut calls = 0u32;
-        let ran = run_parquet(&file, &scenario, Vec::new(), |fraction| {
+        // The stored spec is the canonical form of the file (it was written as such).
+        let meta = meta_for(&file, &scenario, spec);
+        let ran = run_parquet(meta, &scenario, Vec::new(), |fraction| {
             p2.store(fraction.clamp(0.0, 1.0).to_bits(), Ordering::Relaxed);
             if c2.load(Ordering::Relaxed) {
                 return ControlFlow::Break(());

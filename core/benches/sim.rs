@@ -7,30 +7,28 @@ use std::ops::ControlFlow;
 use std::sync::Arc;
 
 use divan::{Bencher, black_box};
-use quadsim_core::control::{Controller, GeometricController, HierarchicalController};
+use quadsim_core::control::Controller;
 use quadsim_core::integrate::{Integrator, step};
 use quadsim_core::plan::{EscapeStrategy, PotentialField};
 use quadsim_core::world::{KdTree, Shape, sample_surface};
 use quadsim_core::{
-    ControllerSpec, PlannerSpec, Reference, ResourceLimits, Sample, Scenario, ScenarioSpec, State,
-    Vec3, Vehicle, presets, run,
+    Parts, PlannerParams, Reference, ResourceLimits, Sample, Scenario, State, Vec3, Vehicle,
+    presets, run,
 };
 
 fn main() {
     divan::main();
 }
 
-fn report(name: &str) -> ScenarioSpec {
+fn report(name: &str) -> Parts {
     let mut s = match name {
-        "1-hierarchical-low" => presets::report_tracking_spec(),
+        "1-hierarchical-low" => presets::report_tracking(),
         "2-hierarchical-high" | "4-geometric" | "3-hierarchical-damped" => {
-            presets::report_tracking_spec()
+            presets::report_tracking()
         }
-        "5-apf-hierarchical" | "6-apf-geometric" => {
-            presets::report_apf_spec(0.0, EscapeStrategy::None)
-        }
-        "7-local-minimum" => presets::report_apf_spec(-1.0, EscapeStrategy::None),
-        _ => presets::report_apf_spec(
+        "5-apf-hierarchical" | "6-apf-geometric" => presets::report_apf(0.0, EscapeStrategy::None),
+        "7-local-minimum" => presets::report_apf(-1.0, EscapeStrategy::None),
+        _ => presets::report_apf(
             -1.0,
             EscapeStrategy::Tangential {
                 gain: 1.0,
@@ -80,8 +78,8 @@ fn moving_reference() -> (Vehicle, State, Reference) {
     let mut s = State::at_rest(Vec3::new(1.0, -1.0, -5.0), Vec3::new(0.02, -0.01, 0.3));
     s.velocity_m_s = Vec3::new(0.3, -0.2, 0.1);
     s.omega_body_rad_s = Vec3::new(0.01, 0.02, -0.01);
-    let spec = presets::report_tracking_spec();
-    let PlannerSpec::RestToRest(p) = spec.planner else {
+    let spec = presets::report_tracking();
+    let PlannerParams::RestToRest(p) = spec.planner else {
         unreachable!()
     };
     let plan = quadsim_core::plan::RestToRest {
@@ -96,16 +94,9 @@ fn moving_reference() -> (Vehicle, State, Reference) {
 }
 
 fn controller(kind: &str) -> Controller {
-    match (
-        kind,
-        presets::hierarchical(60.0, 8.0, 60.0, 10.0),
-        presets::geometric_report(),
-    ) {
-        ("hierarchical", ControllerSpec::Hierarchical(g), _) => {
-            Controller::Hierarchical(HierarchicalController::new(g))
-        }
-        (_, _, ControllerSpec::Geometric(g)) => Controller::Geometric(GeometricController::new(g)),
-        _ => unreachable!(),
+    match kind {
+        "hierarchical" => presets::hierarchical(60.0, 8.0, 60.0, 10.0),
+        _ => presets::geometric_report(),
     }
 }
 
@@ -127,19 +118,19 @@ fn control_and_rk4_step(bencher: Bencher, kind: &str) {
 /// One APF planner step (RK4 on the filter, jets for jerk and snap) near the report's cylinder.
 #[divan::bench]
 fn apf_planner_step(bencher: Bencher) {
-    let spec = presets::report_apf_spec(0.0, EscapeStrategy::None);
-    let PlannerSpec::PotentialField(params) = spec.planner else {
+    let spec = presets::report_apf(0.0, EscapeStrategy::None);
+    let PlannerParams::PotentialField(params) = spec.planner else {
         unreachable!()
     };
     // The world exactly as a scenario builds it from the preset (cylinder and ground).
     let world = quadsim_core::Scenario::new(
-        presets::report_apf_spec(0.0, EscapeStrategy::None),
+        presets::report_apf(0.0, EscapeStrategy::None),
         &quadsim_core::ResourceLimits::default(),
     )
     .unwrap()
     .world()
     .clone();
-    let mut p = PotentialField::new(params, Arc::new(world), Vec3::new(1.0, -1.0, -5.0), 0.0);
+    let mut p = PotentialField::new(params, Arc::new(world), Vec3::new(1.0, -1.0, -5.0), 0.0, 0);
     for k in 0..5000 {
         let _ = p.advance(f64::from(k) * 1e-3, 1e-3);
     }

@@ -3,9 +3,11 @@
 //! controller, a 7th-order rest-to-rest planner and an artificial potential field planner
 //! with obstacles, local-minimum detection and escapes.
 //!
-//! Data flow: a [`ScenarioSpec`] (plain data) becomes a [`Scenario`] only through
-//! [`Scenario::new`], which checks everything; [`run`] then steps planner → controller →
-//! saturation → plant and hands each output [`Sample`] to an [`Observer`].
+//! Data flow: [`Parts`] (the vehicle, the initial state, the planner's parameters, the
+//! obstacles, the controller, the simulation settings) become a [`Scenario`] only through
+//! [`Scenario::new`], which checks everything and reports each problem as an [`Invalid`]
+//! of a typed [`Field`]; [`run`] then steps planner → controller → saturation → plant and
+//! hands each output [`Sample`] to an [`Observer`].
 //!
 //! Conventions: world frame NED (z down, gravity +z), body frame FRD, SI units,
 //! `r_body_to_world` maps body vectors to the world, Euler angles ZYX
@@ -18,7 +20,7 @@
 //! use std::ops::ControlFlow;
 //! use quadsim_core::{Outcome, ResourceLimits, Scenario, run, presets};
 //!
-//! let scenario = Scenario::new(presets::report_tracking_spec(), &ResourceLimits::default()).unwrap();
+//! let scenario = Scenario::new(presets::report_tracking(), &ResourceLimits::default()).unwrap();
 //! let mut rows = 0;
 //! let summary = run(&scenario, &mut |_: &quadsim_core::Sample| { rows += 1; ControlFlow::Continue(()) });
 //! assert_eq!(summary.outcome, Outcome::Completed);
@@ -26,6 +28,7 @@
 //! assert_eq!(rows, 5001);
 //! ```
 
+pub mod check;
 pub mod control;
 pub mod dynamics;
 pub mod integrate;
@@ -42,15 +45,16 @@ pub mod state;
 pub mod vehicle;
 pub mod world;
 
+pub use check::{Invalid, Positive, Positive3, Rule};
 pub use control::{AttitudeFeedforward, ControlOutput, Controller, SingularityKind};
 pub use integrate::Integrator;
 pub use math::{Mat3, Vec3, Vec4};
 pub use metrics::Metrics;
 pub use reference::Reference;
 pub use scenario::{
-    ControllerSpec, InitialSpec, ObstacleSpec, PlannerSpec, Problem, ResourceLimits,
-    RestToRestSpec, RunSettings, Scenario, ScenarioError, ScenarioSpec, ShapeSpec, SimulationSpec,
-    VehicleSpec,
+    CloudBudget, Field, InitialField, InitialState, ObstacleField, Parts, PlannerField,
+    PlannerParams, ResourceLimits, RestToRestParams, RunSettings, Scenario, ScenarioError,
+    SimulationField, SimulationParams, SolidField, VehicleField,
 };
 pub use sim::{Event, EventKind, MAX_EVENTS, Observer, Outcome, RunSummary, Sample, run};
 pub use state::{Command, State};

@@ -1,62 +1,77 @@
-//! Ready-made specs of the report's experiments, for doc examples, tests and benchmarks
-//! (the service reads the same experiments from `scenarios/*.json`).
+//! The report's experiments and gains as ready-made parts, for doc examples, tests and
+//! benchmarks (the service reads the same experiments from `scenarios/*.json`), and the
+//! report's values that the scenario file format takes as its defaults (the course
+//! vehicle is [`Vehicle::report_course_model`]).
 
-use crate::control::{GeometricGains, HierarchicalGains};
-use crate::integrate::Integrator;
-use crate::math::{Mat3, Vec3};
-use crate::plan::{EscapeStrategy, ForceUse, PotentialFieldParams, StuckDetection, YawMode};
-use crate::scenario::{
-    ControllerSpec, InitialSpec, ObstacleSpec, PlannerSpec, RestToRestSpec, ScenarioSpec,
-    ShapeSpec, SimulationSpec, VehicleSpec,
+use crate::check::Positive3;
+use crate::control::{
+    Controller, GeometricController, GeometricGains, HierarchicalController, HierarchicalGains,
 };
-use crate::vehicle::ActuatorLimits;
+use crate::integrate::Integrator;
+use crate::math::Vec3;
+use crate::plan::{EscapeStrategy, ForceUse, PotentialFieldParams, StuckDetection, YawMode};
+use crate::scenario::{InitialState, Parts, PlannerParams, RestToRestParams, SimulationParams};
+use crate::vehicle::Vehicle;
+use crate::world::{Obstacle, Shape};
 
-/// The course model (report §3): 1.2 kg, diag(1.2416, 1.2416, 2.4832) kg·m², 9.81 m/s².
-pub fn course_vehicle() -> VehicleSpec {
-    VehicleSpec {
-        mass_kg: 1.2,
-        inertia_kg_m2: Mat3::from_diagonal(&Vec3::new(1.2416, 1.2416, 2.4832)),
-        gravity_m_s2: 9.81,
-        limits: ActuatorLimits::default(),
-        external_force_n: Vec3::zeros(),
-        external_torque_nm: Vec3::zeros(),
-        collision_radius_m: 0.0,
+/// Gains with the same entry on every axis.
+///
+/// # Panics
+/// If a gain is not a finite number > 0: for literals in examples and tests.
+pub fn diagonal(x: f64) -> Positive3 {
+    Positive3::new(Vec3::repeat(x)).expect("a preset gain is a finite number > 0")
+}
+
+/// Gains per axis; panics as [`diagonal`] does.
+pub fn per_axis(x: f64, y: f64, z: f64) -> Positive3 {
+    Positive3::new(Vec3::new(x, y, z)).expect("a preset gain is a finite number > 0")
+}
+
+/// The hierarchical controller with (K_p, K_v, K_ηp, K_ηv), each diagonal with equal
+/// entries; panics as [`diagonal`] does.
+pub fn hierarchical(kp: f64, kv: f64, k_eta_p: f64, k_eta_v: f64) -> Controller {
+    Controller::Hierarchical(HierarchicalController::new(HierarchicalGains {
+        kp: diagonal(kp),
+        kv: diagonal(kv),
+        k_eta_p: diagonal(k_eta_p),
+        k_eta_v: diagonal(k_eta_v),
+    }))
+}
+
+/// The report's high gains for the hierarchical controller (§3: 60, 8, 60, 10): the
+/// scenario file's default controller.
+pub fn report_hierarchical_gains() -> HierarchicalGains {
+    HierarchicalGains {
+        kp: diagonal(60.0),
+        kv: diagonal(8.0),
+        k_eta_p: diagonal(60.0),
+        k_eta_v: diagonal(10.0),
     }
 }
 
-/// Hierarchical gains (K_p, K_v, K_ηp, K_ηv), each diagonal with equal entries.
-pub fn hierarchical(kp: f64, kv: f64, k_eta_p: f64, k_eta_v: f64) -> ControllerSpec {
-    ControllerSpec::Hierarchical(HierarchicalGains {
-        kp: Vec3::repeat(kp),
-        kv: Vec3::repeat(kv),
-        k_eta_p: Vec3::repeat(k_eta_p),
-        k_eta_v: Vec3::repeat(k_eta_v),
-    })
+/// The report's geometric gains (k_x 100, k_v 8, k_R (20, 20, 3.5), k_Ω (5, 6.5, 2.5)).
+pub fn report_geometric_gains() -> GeometricGains {
+    GeometricGains {
+        kp: diagonal(100.0),
+        kv: diagonal(8.0),
+        kr: per_axis(20.0, 20.0, 3.5),
+        kw: per_axis(5.0, 6.5, 2.5),
+    }
 }
 
-/// The report's geometric gains.
-pub fn geometric_report() -> ControllerSpec {
-    ControllerSpec::Geometric(GeometricGains {
-        kp: Vec3::repeat(100.0),
-        kv: Vec3::repeat(8.0),
-        kr: Vec3::new(20.0, 20.0, 3.5),
-        kw: Vec3::new(5.0, 6.5, 2.5),
-    })
+/// The geometric controller with the report's gains.
+pub fn geometric_report() -> Controller {
+    Controller::Geometric(GeometricController::new(report_geometric_gains()))
 }
 
 /// Report §3, first simulation: (1, −1, −5) → (6, −4, −7), ψ → π/4 in 20 s, run 50 s at
 /// dt = 1 ms, hierarchical low gains (1, 0.5, 1, 0.7).
-pub fn report_tracking_spec() -> ScenarioSpec {
-    ScenarioSpec {
+pub fn report_tracking() -> Parts {
+    Parts {
         name: "report-1-hierarchical-low-gains".into(),
-        vehicle: course_vehicle(),
-        initial: InitialSpec {
-            position_m: Vec3::new(1.0, -1.0, -5.0),
-            velocity_m_s: Vec3::zeros(),
-            euler_rad: Vec3::zeros(),
-            omega_rad_s: Vec3::zeros(),
-        },
-        planner: PlannerSpec::RestToRest(RestToRestSpec {
+        vehicle: Vehicle::report_course_model(),
+        initial: InitialState::at_rest(Vec3::new(1.0, -1.0, -5.0)),
+        planner: PlannerParams::RestToRest(RestToRestParams {
             goal_m: Vec3::new(6.0, -4.0, -7.0),
             goal_yaw_rad: std::f64::consts::FRAC_PI_4,
             arrival_time_s: 20.0,
@@ -65,7 +80,7 @@ pub fn report_tracking_spec() -> ScenarioSpec {
         obstacles: Vec::new(),
         ground: false,
         controller: hierarchical(1.0, 0.5, 1.0, 0.7),
-        simulation: SimulationSpec {
+        simulation: SimulationParams {
             dt_s: 0.001,
             duration_s: 50.0,
             integrator: Integrator::Rk4,
@@ -90,10 +105,10 @@ pub fn default_stuck_detection() -> StuckDetection {
 
 /// Report §4: cylinder at (8, 0), r = 2.5, h = 10; (1, −1, −5) → (19, −1, −5);
 /// k_a 0.8, k_r 0.6, η0 3.5, γ 2; the ground as an obstacle; hierarchical 30, 5, 30, 7.
-pub fn report_apf_spec(cylinder_y_m: f64, escape: EscapeStrategy) -> ScenarioSpec {
-    let mut spec = report_tracking_spec();
-    spec.name = "report-5-apf-hierarchical".into();
-    spec.planner = PlannerSpec::PotentialField(PotentialFieldParams {
+pub fn report_apf(cylinder_y_m: f64, escape: EscapeStrategy) -> Parts {
+    let mut parts = report_tracking();
+    parts.name = "report-5-apf-hierarchical".into();
+    parts.planner = PlannerParams::PotentialField(PotentialFieldParams {
         goal_m: Vec3::new(19.0, -1.0, -5.0),
         k_attractive: 0.8,
         k_repulsive: 0.6,
@@ -105,8 +120,8 @@ pub fn report_apf_spec(cylinder_y_m: f64, escape: EscapeStrategy) -> ScenarioSpe
         stuck: default_stuck_detection(),
         escape,
     });
-    spec.obstacles = vec![ObstacleSpec {
-        shape: ShapeSpec::Cylinder {
+    parts.obstacles = vec![Obstacle {
+        shape: Shape::Cylinder {
             center_xy_m: [8.0, cylinder_y_m],
             radius_m: 2.5,
             height_m: 10.0,
@@ -114,7 +129,7 @@ pub fn report_apf_spec(cylinder_y_m: f64, escape: EscapeStrategy) -> ScenarioSpe
         k_repulsive: None,
         influence_m: None,
     }];
-    spec.ground = true;
-    spec.controller = hierarchical(30.0, 5.0, 30.0, 7.0);
-    spec
+    parts.ground = true;
+    parts.controller = hierarchical(30.0, 5.0, 30.0, 7.0);
+    parts
 }

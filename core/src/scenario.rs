@@ -1,46 +1,28 @@
-//! The validated, runnable scenario. A [`ScenarioSpec`] is plain data in the layout of the
-//! scenario file; [`Scenario::new`] checks all of it, reports every problem with the path
-//! of the offending field (`controller.kp[1]: must be > 0`), and builds the run-time
-//! objects (vehicle, world with its k-d trees, planner, controller). Past that point the
-//! code trusts its inputs: a `Scenario` that exists can be run.
+//! The runnable scenario. [`Parts`] are the core's own objects (a [`Vehicle`], the
+//! [`InitialState`], [`PlannerParams`], [`Obstacle`]s, a [`Controller`],
+//! [`SimulationParams`]); [`Scenario::new`] checks every part and the rules that span
+//! parts (obstacle and cloud budgets, the start and the goal clear of every obstacle),
+//! then builds the run-time objects (the world with its k-d trees, the planner). Every
+//! problem is reported at once as an [`Invalid`] of a typed [`Field`]: the core knows no
+//! file format, so mapping a field to a JSON path is the caller's business. Past this
+//! point the code trusts its inputs: a `Scenario` that exists can be run.
 
-use std::fmt;
 use std::sync::Arc;
 
-use crate::control::{
-    Controller, GeometricController, GeometricGains, HierarchicalController, HierarchicalGains,
-};
+use crate::check::{Blocker, Checker, Invalid, Other, Rule};
+use crate::control::Controller;
 use crate::integrate::Integrator;
 use crate::math::{Mat3, Vec3};
 use crate::plan::{
     EscapeStrategy, ForceUse, Planner, PotentialField, PotentialFieldParams, RestToRest, YawMode,
 };
 use crate::state::State;
-use crate::vehicle::{ActuatorLimits, Vehicle};
-use crate::world::{KdTree, Obstacle, Shape, World, sample_count, sample_surface};
+use crate::vehicle::Vehicle;
+use crate::world::{Obstacle, Shape, World, sample_count, sample_surface};
 
-/// Vehicle section.
+/// The initial state as a scenario gives it.
 #[derive(Clone, Debug, PartialEq)]
-pub struct VehicleSpec {
-    /// kg.
-    pub mass_kg: f64,
-    /// kg·m², body axes.
-    pub inertia_kg_m2: Mat3,
-    /// m/s².
-    pub gravity_m_s2: f64,
-    /// Actuator limits.
-    pub limits: ActuatorLimits,
-    /// World frame, N.
-    pub external_force_n: Vec3,
-    /// Body frame, N·m.
-    pub external_torque_nm: Vec3,
-    /// m.
-    pub collision_radius_m: f64,
-}
-
-/// Initial state section.
-#[derive(Clone, Debug, PartialEq)]
-pub struct InitialSpec {
+pub struct InitialState {
     /// m, NED.
     pub position_m: Vec3,
     /// m/s, NED.
@@ -51,9 +33,21 @@ pub struct InitialSpec {
     pub omega_rad_s: Vec3,
 }
 
-/// Rest-to-rest polynomial section.
+impl InitialState {
+    /// At rest at `position_m`, level, heading north.
+    pub fn at_rest(position_m: Vec3) -> InitialState {
+        InitialState {
+            position_m,
+            velocity_m_s: Vec3::zeros(),
+            euler_rad: Vec3::zeros(),
+            omega_rad_s: Vec3::zeros(),
+        }
+    }
+}
+
+/// Parameters of the rest-to-rest polynomial (its start is the initial state).
 #[derive(Clone, Debug, PartialEq)]
-pub struct RestToRestSpec {
+pub struct RestToRestParams {
     /// m.
     pub goal_m: Vec3,
     /// rad.
@@ -64,106 +58,18 @@ pub struct RestToRestSpec {
     pub start_time_s: f64,
 }
 
-/// Planner section.
+/// Which planner, with its parameters.
 #[derive(Clone, Debug, PartialEq)]
-pub enum PlannerSpec {
-    /// `poly7`.
-    RestToRest(RestToRestSpec),
-    /// `apf`.
+pub enum PlannerParams {
+    /// The 7th-order rest-to-rest polynomial.
+    RestToRest(RestToRestParams),
+    /// The artificial potential field.
     PotentialField(PotentialFieldParams),
 }
 
-/// Obstacle geometry as written in a file.
+/// Simulation settings as a scenario gives them; [`RunSettings`] are derived from them.
 #[derive(Clone, Debug, PartialEq)]
-pub enum ShapeSpec {
-    /// See [`Shape::Cylinder`].
-    Cylinder {
-        /// m.
-        center_xy_m: [f64; 2],
-        /// m.
-        radius_m: f64,
-        /// m.
-        height_m: f64,
-    },
-    /// See [`Shape::Sphere`].
-    Sphere {
-        /// m.
-        center_m: Vec3,
-        /// m.
-        radius_m: f64,
-    },
-    /// See [`Shape::Box`].
-    Box {
-        /// m.
-        min_m: Vec3,
-        /// m.
-        max_m: Vec3,
-    },
-    /// Explicit points, m.
-    Points(Vec<Vec3>),
-    /// A shape's surface sampled into points (the report's "points generation").
-    Sampled {
-        /// The shape sampled (not itself a cloud).
-        shape: Box<ShapeSpec>,
-        /// Spacing of the points, m.
-        spacing_m: f64,
-    },
-}
-
-/// One obstacle.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ObstacleSpec {
-    /// Geometry.
-    pub shape: ShapeSpec,
-    /// Per-obstacle k_r.
-    pub k_repulsive: Option<f64>,
-    /// Per-obstacle η0, m.
-    pub influence_m: Option<f64>,
-}
-
-/// Controller section.
-#[derive(Clone, Debug, PartialEq)]
-pub enum ControllerSpec {
-    /// `hierarchical`.
-    Hierarchical(HierarchicalGains),
-    /// `geometric`.
-    Geometric(GeometricGains),
-}
-
-impl ControllerSpec {
-    /// Wire name.
-    pub fn name(&self) -> &'static str {
-        match self {
-            ControllerSpec::Hierarchical(_) => "hierarchical",
-            ControllerSpec::Geometric(_) => "geometric",
-        }
-    }
-
-    /// The report's high gains for the hierarchical controller (§3: 60, 8, 60, 10), the
-    /// documented default when a comparison asks for it without gains.
-    pub fn default_hierarchical() -> ControllerSpec {
-        ControllerSpec::Hierarchical(HierarchicalGains {
-            kp: Vec3::repeat(60.0),
-            kv: Vec3::repeat(8.0),
-            k_eta_p: Vec3::repeat(60.0),
-            k_eta_v: Vec3::repeat(10.0),
-        })
-    }
-
-    /// The report's geometric gains (k_x 100, k_v 8, k_R (20, 20, 3.5), k_Ω (5, 6.5, 2.5)).
-    pub fn default_geometric() -> ControllerSpec {
-        ControllerSpec::Geometric(GeometricGains {
-            kp: Vec3::repeat(100.0),
-            kv: Vec3::repeat(8.0),
-            kr: Vec3::new(20.0, 20.0, 3.5),
-            kw: Vec3::new(5.0, 6.5, 2.5),
-        })
-    }
-}
-
-/// Simulation section.
-#[derive(Clone, Debug, PartialEq)]
-pub struct SimulationSpec {
+pub struct SimulationParams {
     /// Step, s.
     pub dt_s: f64,
     /// Simulated time, s.
@@ -178,25 +84,25 @@ pub struct SimulationSpec {
     pub goal_tolerance_m: f64,
 }
 
-/// A whole scenario as data.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ScenarioSpec {
+/// Everything a scenario is made of.
+#[derive(Clone, Debug)]
+pub struct Parts {
     /// Name.
     pub name: String,
-    /// Vehicle.
-    pub vehicle: VehicleSpec,
-    /// Initial state.
-    pub initial: InitialSpec,
-    /// Planner.
-    pub planner: PlannerSpec,
-    /// Obstacles.
-    pub obstacles: Vec<ObstacleSpec>,
+    /// The vehicle.
+    pub vehicle: Vehicle,
+    /// The initial state.
+    pub initial: InitialState,
+    /// The planner.
+    pub planner: PlannerParams,
+    /// The obstacles (clouds already built, see [`Shape::cloud`]).
+    pub obstacles: Vec<Obstacle>,
     /// Whether the ground z = 0 is an obstacle (repulsion and collision).
     pub ground: bool,
-    /// Controller.
-    pub controller: ControllerSpec,
+    /// The controller prototype (each run starts from a copy).
+    pub controller: Controller,
     /// Simulation settings.
-    pub simulation: SimulationSpec,
+    pub simulation: SimulationParams,
 }
 
 /// Resource limits: set by whoever runs scenarios (CLI, service), never by the scenario.
@@ -212,6 +118,13 @@ pub struct ResourceLimits {
     pub max_cloud_points: u64,
 }
 
+impl ResourceLimits {
+    /// Whether a scenario may have `n` obstacles.
+    pub fn admits_obstacles(&self, n: usize) -> bool {
+        n <= self.max_obstacles
+    }
+}
+
 impl Default for ResourceLimits {
     /// 10⁷ steps (5 s of CPU at 2 M steps/s), 10⁶ rows (≈ 400 MB as JSON), 10⁴ obstacles,
     /// 10⁶ cloud points (24 MB of k-d tree).
@@ -225,27 +138,192 @@ impl Default for ResourceLimits {
     }
 }
 
-/// One problem: the path of the field (`controller.kp[1]`) and the rule it breaks.
-#[derive(Clone, Debug, PartialEq, Eq)]
-pub struct Problem {
-    /// Dotted path with indices, in the scenario file's field names.
-    pub path: String,
-    /// The rule, e.g. `must be > 0`.
-    pub message: String,
+/// The points every cloud of one scenario may still take, charged as clouds are built
+/// (before their points are made, so a huge sampling is refused, not computed).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CloudBudget {
+    /// Points over all clouds.
+    pub max: u64,
+    /// Points charged so far.
+    pub used: u64,
 }
 
-impl fmt::Display for Problem {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}: {}", self.path, self.message)
+impl CloudBudget {
+    /// A fresh budget of `limits.max_cloud_points`.
+    pub fn new(limits: &ResourceLimits) -> CloudBudget {
+        CloudBudget {
+            max: limits.max_cloud_points,
+            used: 0,
+        }
+    }
+
+    fn charge(&mut self, points: u64) -> bool {
+        self.used = self.used.saturating_add(points);
+        self.used <= self.max
     }
 }
 
+/// A field of the vehicle.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum VehicleField {
+    /// Mass.
+    Mass,
+    /// Inertia matrix.
+    Inertia,
+    /// Gravity.
+    Gravity,
+    /// Collision radius.
+    CollisionRadius,
+    /// External force, one axis.
+    ExternalForce(usize),
+    /// External torque, one axis.
+    ExternalTorque(usize),
+    /// Lowest thrust.
+    ThrustMin,
+    /// Highest thrust.
+    ThrustMax,
+    /// Torque limit, one axis.
+    TorqueMax(usize),
+}
+
+/// A field of the initial state (with the axis).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum InitialField {
+    /// Position.
+    Position(usize),
+    /// Velocity.
+    Velocity(usize),
+    /// Euler angles.
+    Euler(usize),
+    /// Body rates.
+    Omega(usize),
+    /// The start point as a whole (a cross-part rule: inside an obstacle).
+    StartPoint,
+}
+
+/// A field of either planner.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PlannerField {
+    /// Goal position, one axis.
+    Goal(usize),
+    /// Whole goal position (a cross-field rule: inside an obstacle).
+    GoalPoint,
+    /// Final heading (polynomial).
+    GoalYaw,
+    /// Duration of the motion (polynomial).
+    ArrivalTime,
+    /// Start of the motion (polynomial).
+    StartTime,
+    /// k_a.
+    KAttractive,
+    /// k_r.
+    KRepulsive,
+    /// η0.
+    Influence,
+    /// γ.
+    Gamma,
+    /// τ_f.
+    FilterTimeConstant,
+    /// k_d (acceleration use).
+    Damping,
+    /// Constant heading.
+    YawConstant,
+    /// Speed below which the heading is held.
+    YawMinSpeed,
+    /// Stuck detector: dwell.
+    StuckDwell,
+    /// Stuck detector: force threshold.
+    StuckForce,
+    /// Stuck detector: progress threshold.
+    StuckProgress,
+    /// Stuck detector: distance to the goal.
+    StuckGoalDistance,
+    /// Escape: walk duration.
+    EscapeDuration,
+    /// Escape: walk speed.
+    EscapeSpeed,
+    /// Escape: attempts.
+    EscapeAttempts,
+    /// Escape: tangential gain.
+    EscapeGain,
+}
+
+/// A field of a solid shape (cylinder, sphere, box).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SolidField {
+    /// Cylinder axis, one of x and y.
+    CenterXy(usize),
+    /// Sphere centre, one axis.
+    Center(usize),
+    /// Radius.
+    Radius,
+    /// Cylinder height.
+    Height,
+    /// Box's smallest corner, one axis.
+    Min(usize),
+    /// Box's largest corner, one axis.
+    Max(usize),
+}
+
+/// A field of an obstacle.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ObstacleField {
+    /// The solid itself.
+    Solid(SolidField),
+    /// The solid a sampled cloud was sampled from.
+    SampledSolid(SolidField),
+    /// The shape a cloud was sampled from, as a whole (it must be a solid).
+    SampledShape,
+    /// The sampling's spacing.
+    Spacing,
+    /// The explicit points, as a list.
+    Points,
+    /// One explicit point, one axis.
+    Point(usize, usize),
+    /// Per-obstacle k_r.
+    KRepulsive,
+    /// Per-obstacle η0.
+    Influence,
+}
+
+/// A field of the simulation settings.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SimulationField {
+    /// Step.
+    Dt,
+    /// Simulated time.
+    Duration,
+    /// Output rate.
+    OutputRate,
+    /// Goal tolerance.
+    GoalTolerance,
+}
+
+/// The field a problem is about, anywhere in a scenario.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Field {
+    /// The name.
+    Name,
+    /// The vehicle.
+    Vehicle(VehicleField),
+    /// The initial state.
+    Initial(InitialField),
+    /// The planner.
+    Planner(PlannerField),
+    /// The list of obstacles.
+    Obstacles,
+    /// One obstacle, by index.
+    Obstacle(usize, ObstacleField),
+    /// The simulation settings.
+    Simulation(SimulationField),
+}
+
 /// Every problem found in a scenario.
-#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
-#[error("invalid scenario: {}", .problems.iter().map(|p| p.to_string()).collect::<Vec<_>>().join("; "))]
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("invalid scenario: {} problem(s)", .problems.len())]
 pub struct ScenarioError {
     /// At least one.
-    pub problems: Vec<Problem>,
+    pub problems: Vec<Invalid<Field>>,
 }
 
 /// Settings of a run derived from the simulation section.
@@ -283,7 +361,7 @@ impl RunSettings {
 /// A validated scenario, ready to run any number of times.
 #[derive(Clone, Debug)]
 pub struct Scenario {
-    spec: ScenarioSpec,
+    name: String,
     pub(crate) vehicle: Vehicle,
     pub(crate) initial: State,
     pub(crate) world: Arc<World>,
@@ -292,166 +370,101 @@ pub struct Scenario {
     pub(crate) settings: RunSettings,
 }
 
-struct Checker {
-    problems: Vec<Problem>,
-}
-
-impl Checker {
-    fn push(&mut self, path: impl Into<String>, message: impl Into<String>) {
-        self.problems.push(Problem {
-            path: path.into(),
-            message: message.into(),
-        });
-    }
-    fn finite(&mut self, path: &str, x: f64) -> bool {
-        if x.is_finite() {
-            true
-        } else {
-            self.push(path, "must be a finite number");
-            false
-        }
-    }
-    fn positive(&mut self, path: &str, x: f64) {
-        if self.finite(path, x) && x <= 0.0 {
-            self.push(path, "must be > 0");
-        } else if x.is_finite() && x < f64::MIN_POSITIVE {
-            // Subnormal: no physical quantity in SI is this small, and the arithmetic on
-            // it is slow and inexact.
-            self.push(path, "must be > 0 and at least 2.2e-308");
-        }
-    }
-    fn within(&mut self, path: &str, x: f64, (lo, hi): (f64, f64), unit: &str) {
-        if self.finite(path, x) && !(lo..=hi).contains(&x) {
-            self.push(path, format!("must be between {lo:e} and {hi:e} {unit}"));
-        }
-    }
-    fn non_negative(&mut self, path: &str, x: f64) {
-        if self.finite(path, x) && x < 0.0 {
-            self.push(path, "must be >= 0");
-        }
-    }
-    fn vec_finite(&mut self, path: &str, v: &Vec3) {
-        for i in 0..3 {
-            self.finite(&format!("{path}[{i}]"), v[i]);
-        }
-    }
-    fn vec_positive(&mut self, path: &str, v: &Vec3) {
-        for i in 0..3 {
-            self.positive(&format!("{path}[{i}]"), v[i]);
-        }
-    }
-}
-
-/// Largest |coordinate| accepted anywhere, m: beyond it f64 spacing (≈ 1e-9 m at 1e7 m)
-/// would swamp the controllers' 1e-5 m settling thresholds.
-const MAX_COORDINATE_M: f64 = 1e6;
-
 impl Scenario {
-    /// Validates `spec` against itself and `limits` and builds the scenario.
-    pub fn new(spec: ScenarioSpec, limits: &ResourceLimits) -> Result<Scenario, ScenarioError> {
-        let mut c = Checker {
-            problems: Vec::new(),
+    /// Checks every part against itself, the others and `limits`, and builds the scenario.
+    pub fn new(parts: Parts, limits: &ResourceLimits) -> Result<Scenario, ScenarioError> {
+        let (mut problems, settings) = parts.check(limits);
+        let (Some(settings), true) = (settings, problems.is_empty()) else {
+            return Err(ScenarioError { problems });
         };
-        if spec.name.chars().any(char::is_control) {
-            // NUL and other control characters: PostgreSQL refuses NUL in text, and in a
-            // log line, a header or a file name any of them is trouble.
-            c.push("name", "must not contain control characters");
-        }
-        if spec.name.chars().count() > 200 {
-            c.push("name", "must be at most 200 characters");
-        }
-        check_vehicle(&mut c, &spec.vehicle);
-        check_initial(&mut c, &spec.initial);
-        check_planner(&mut c, &spec.planner);
-        check_controller(&mut c, &spec.controller);
-        let settings = check_simulation(&mut c, &spec.simulation, limits);
-        let world = build_world(&mut c, &spec.obstacles, spec.ground, limits);
 
-        // Start and goal must be clear of every obstacle (only once the world is valid).
-        if let Some(world) = &world
-            && c.problems.is_empty()
-        {
-            let radius = spec.vehicle.collision_radius_m;
-            let name = |i: usize| {
-                if spec.ground && i == world.obstacles.len() - 1 {
-                    "the ground".to_string()
-                } else {
-                    format!("obstacles[{i}]")
-                }
-            };
-            if let Some((d, i)) = world.clearance(&spec.initial.position_m)
-                && d < radius
-            {
-                c.push(
-                    "initial.position_m",
-                    format!("starts inside {} (clearance {:.3} m)", name(i), d - radius),
-                );
-            }
-            if let PlannerSpec::PotentialField(p) = &spec.planner
-                && let Some((d, i)) = world.clearance(&p.goal_m)
-                && d < radius
-            {
-                c.push(
-                    "planner.goal_m",
-                    format!("lies inside {} (clearance {:.3} m)", name(i), d - radius),
-                );
-            }
-        }
-
-        let (Some(world), Some(settings), true) = (world, settings, c.problems.is_empty()) else {
-            return Err(ScenarioError {
-                problems: c.problems,
+        let Parts {
+            name,
+            mut vehicle,
+            initial,
+            planner,
+            obstacles,
+            ground,
+            controller,
+            simulation,
+        } = parts;
+        let mut world = World { obstacles };
+        if ground {
+            world.obstacles.push(Obstacle {
+                shape: Shape::Ground,
+                k_repulsive: None,
+                influence_m: None,
             });
+        }
+        // Start and goal must be clear of every obstacle (only once the parts are valid).
+        let radius = vehicle.collision_radius_m;
+        let blocker = |i: usize| {
+            if ground && i == world.obstacles.len() - 1 {
+                Blocker::Ground
+            } else {
+                Blocker::Obstacle(i)
+            }
         };
+        if let Some((d, i)) = world.clearance(&initial.position_m)
+            && d < radius
+        {
+            problems.push(Invalid {
+                field: Field::Initial(InitialField::StartPoint),
+                rule: Rule::Inside {
+                    verb: "starts",
+                    obstacle: blocker(i),
+                    clearance_m: d - radius,
+                },
+            });
+        }
+        if let PlannerParams::PotentialField(p) = &planner
+            && let Some((d, i)) = world.clearance(&p.goal_m)
+            && d < radius
+        {
+            problems.push(Invalid {
+                field: Field::Planner(PlannerField::GoalPoint),
+                rule: Rule::Inside {
+                    verb: "lies",
+                    obstacle: blocker(i),
+                    clearance_m: d - radius,
+                },
+            });
+        }
+        if !problems.is_empty() {
+            return Err(ScenarioError { problems });
+        }
 
-        let v = &spec.vehicle;
-        let inertia_inv = v.inertia_kg_m2.try_inverse().unwrap_or_else(Mat3::identity);
-        let vehicle = Vehicle {
-            mass_kg: v.mass_kg,
-            inertia_kg_m2: v.inertia_kg_m2,
-            inertia_inv_kg_m2: inertia_inv,
-            gravity_m_s2: v.gravity_m_s2,
-            limits: v.limits.clone(),
-            external_force_n: v.external_force_n,
-            external_torque_nm: v.external_torque_nm,
-            collision_radius_m: v.collision_radius_m,
-        };
-        let mut initial = State::at_rest(spec.initial.position_m, spec.initial.euler_rad);
-        initial.velocity_m_s = spec.initial.velocity_m_s;
-        initial.omega_body_rad_s = spec.initial.omega_rad_s;
+        vehicle.inertia_inv_kg_m2 = vehicle
+            .inertia_kg_m2
+            .try_inverse()
+            .unwrap_or_else(Mat3::identity);
+        let mut state = State::at_rest(initial.position_m, initial.euler_rad);
+        state.velocity_m_s = initial.velocity_m_s;
+        state.omega_body_rad_s = initial.omega_rad_s;
         let world = Arc::new(world);
-        let planner = match &spec.planner {
-            PlannerSpec::RestToRest(p) => Planner::RestToRest(RestToRest {
-                start_m: spec.initial.position_m,
+        let planner = match planner {
+            PlannerParams::RestToRest(p) => Planner::RestToRest(RestToRest {
+                start_m: initial.position_m,
                 goal_m: p.goal_m,
-                start_yaw_rad: spec.initial.euler_rad.z,
+                start_yaw_rad: initial.euler_rad.z,
                 goal_yaw_rad: p.goal_yaw_rad,
                 start_time_s: p.start_time_s,
                 arrival_time_s: p.arrival_time_s,
             }),
-            PlannerSpec::PotentialField(p) => {
-                let mut params = p.clone();
-                if let EscapeStrategy::RandomWalk { seed, .. } = &mut params.escape {
-                    *seed = spec.simulation.seed;
-                }
+            PlannerParams::PotentialField(p) => {
                 Planner::PotentialField(Box::new(PotentialField::new(
-                    params,
+                    p,
                     Arc::clone(&world),
-                    spec.initial.position_m,
-                    spec.initial.euler_rad.z,
+                    initial.position_m,
+                    initial.euler_rad.z,
+                    simulation.seed,
                 )))
             }
         };
-        let controller = match &spec.controller {
-            ControllerSpec::Hierarchical(g) => {
-                Controller::Hierarchical(HierarchicalController::new(*g))
-            }
-            ControllerSpec::Geometric(g) => Controller::Geometric(GeometricController::new(*g)),
-        };
         Ok(Scenario {
-            spec,
+            name,
             vehicle,
-            initial,
+            initial: state,
             world,
             planner,
             controller,
@@ -459,9 +472,9 @@ impl Scenario {
         })
     }
 
-    /// The spec it was built from.
-    pub fn spec(&self) -> &ScenarioSpec {
-        &self.spec
+    /// The name.
+    pub fn name(&self) -> &str {
+        &self.name
     }
 
     /// The vehicle, exactly as the scenario gave it.
@@ -483,17 +496,44 @@ impl Scenario {
     pub fn controller(&self) -> &Controller {
         &self.controller
     }
+}
 
-    /// Replaces the controller prototype (for a comparison; same everything else).
-    pub fn with_controller(&self, controller: Controller) -> Scenario {
-        let mut s = self.clone();
-        s.spec.controller = match &controller {
-            Controller::Hierarchical(h) => ControllerSpec::Hierarchical(h.gains),
-            Controller::Geometric(g) => ControllerSpec::Geometric(g.gains),
-        };
-        s.controller = controller;
-        s
+impl Parts {
+    /// Every problem of every part, without the rules that need the built world (the
+    /// start and the goal clear of the obstacles): what a caller reports when some parts
+    /// could not even be built.
+    pub fn problems(&self, limits: &ResourceLimits) -> Vec<Invalid<Field>> {
+        self.check(limits).0
     }
+
+    fn check(&self, limits: &ResourceLimits) -> (Vec<Invalid<Field>>, Option<RunSettings>) {
+        let mut c = Checker::<Field>::new();
+        if self.name.chars().any(char::is_control) {
+            // NUL and other control characters: PostgreSQL refuses NUL in text, and in a
+            // log line, a header or a file name any of them is trouble.
+            c.push(Field::Name, Rule::ControlCharacters);
+        }
+        if self.name.chars().count() > 200 {
+            c.push(Field::Name, Rule::TooLong);
+        }
+        let mut problems = c.problems;
+        problems.extend(lift(self.vehicle.problems(), Field::Vehicle));
+        problems.extend(lift(self.initial.problems(), Field::Initial));
+        problems.extend(lift(self.planner.problems(), Field::Planner));
+        let settings = match RunSettings::new(&self.simulation, limits) {
+            Ok(s) => Some(s),
+            Err(found) => {
+                problems.extend(lift(found, Field::Simulation));
+                None
+            }
+        };
+        problems.extend(world_problems(&self.obstacles, limits));
+        (problems, settings)
+    }
+}
+
+fn lift<F, G>(found: Vec<Invalid<F>>, wrap: impl Fn(F) -> G) -> Vec<Invalid<G>> {
+    found.into_iter().map(|p| p.map(&wrap)).collect()
 }
 
 /// Physical bounds of a vehicle: from a 10 mg flapping-wing robot to a 100 t airframe,
@@ -505,358 +545,314 @@ const GRAVITY_M_S2: (f64, f64) = (1e-3, 300.0);
 /// Principal moments of inertia, kg·m²: a 10 mg body of 1 mm (1e-11) to a large airframe.
 const INERTIA_KG_M2: (f64, f64) = (1e-12, 1e7);
 
-fn check_vehicle(c: &mut Checker, v: &VehicleSpec) {
-    c.within("vehicle.mass_kg", v.mass_kg, MASS_KG, "kg");
-    c.within(
-        "vehicle.gravity_m_s2",
-        v.gravity_m_s2,
-        GRAVITY_M_S2,
-        "m/s^2",
-    );
-    c.non_negative("vehicle.collision_radius_m", v.collision_radius_m);
-    let i = &v.inertia_kg_m2;
-    if i.iter().all(|x| x.is_finite()) {
-        let asym = (i - i.transpose()).norm();
-        if asym > 1e-9 * i.norm() {
-            c.push("vehicle.inertia_kg_m2", "must be symmetric");
-        } else if i.cholesky().is_none() {
-            c.push("vehicle.inertia_kg_m2", "must be positive definite");
+impl Vehicle {
+    /// Every rule the vehicle breaks.
+    pub fn problems(&self) -> Vec<Invalid<VehicleField>> {
+        use VehicleField as F;
+        let mut c = Checker::new();
+        c.within(F::Mass, self.mass_kg, MASS_KG, "kg");
+        c.within(F::Gravity, self.gravity_m_s2, GRAVITY_M_S2, "m/s^2");
+        c.non_negative(F::CollisionRadius, self.collision_radius_m);
+        let i = &self.inertia_kg_m2;
+        if i.iter().all(|x| x.is_finite()) {
+            let asym = (i - i.transpose()).norm();
+            if asym > 1e-9 * i.norm() {
+                c.push(F::Inertia, Rule::NotSymmetric);
+            } else if i.cholesky().is_none() {
+                c.push(F::Inertia, Rule::NotPositiveDefinite);
+            } else {
+                let moments = i.symmetric_eigenvalues();
+                let (lo, hi) = INERTIA_KG_M2;
+                if moments.iter().any(|m| !(lo..=hi).contains(m)) {
+                    c.push(F::Inertia, Rule::PrincipalMoments { lo, hi });
+                }
+            }
         } else {
-            let moments = i.symmetric_eigenvalues();
-            let (lo, hi) = INERTIA_KG_M2;
-            if moments.iter().any(|m| !(lo..=hi).contains(m)) {
-                c.push(
-                    "vehicle.inertia_kg_m2",
-                    format!("principal moments must be between {lo:e} and {hi:e} kg m^2"),
-                );
+            c.push(F::Inertia, Rule::NotAllFinite);
+        }
+        c.vec_finite(F::ExternalForce, &self.external_force_n);
+        c.vec_finite(F::ExternalTorque, &self.external_torque_nm);
+        let l = &self.limits;
+        if let Some(lo) = l.thrust_min_n {
+            c.non_negative(F::ThrustMin, lo);
+        }
+        if let Some(hi) = l.thrust_max_n {
+            c.positive(F::ThrustMax, hi);
+            if let Some(lo) = l.thrust_min_n
+                && hi.is_finite()
+                && lo.is_finite()
+                && hi <= lo
+            {
+                c.push(F::ThrustMax, Rule::NotAbove(Other::MinimumThrust));
             }
         }
-    } else {
-        c.push("vehicle.inertia_kg_m2", "must contain finite numbers");
-    }
-    c.vec_finite("vehicle.external_force_n", &v.external_force_n);
-    c.vec_finite("vehicle.external_torque_nm", &v.external_torque_nm);
-    let l = &v.limits;
-    if let Some(lo) = l.thrust_min_n {
-        c.non_negative("vehicle.limits.thrust_min_n", lo);
-    }
-    if let Some(hi) = l.thrust_max_n {
-        c.positive("vehicle.limits.thrust_max_n", hi);
-        if let Some(lo) = l.thrust_min_n
-            && hi.is_finite()
-            && lo.is_finite()
-            && hi <= lo
-        {
-            c.push("vehicle.limits.thrust_max_n", "must be > thrust_min_n");
+        if let Some(t) = &l.torque_max_nm {
+            for i in 0..3 {
+                c.positive(F::TorqueMax(i), t[i]);
+            }
         }
-    }
-    if let Some(t) = &l.torque_max_nm {
-        c.vec_positive("vehicle.limits.torque_max_nm", t);
+        c.problems
     }
 }
 
-fn check_initial(c: &mut Checker, s: &InitialSpec) {
-    for (path, v) in [
-        ("initial.position_m", &s.position_m),
-        ("initial.velocity_m_s", &s.velocity_m_s),
-        ("initial.euler_rad", &s.euler_rad),
-        ("initial.omega_rad_s", &s.omega_rad_s),
-    ] {
-        c.vec_finite(path, v);
-    }
-    for i in 0..3 {
-        if s.position_m[i].abs() > MAX_COORDINATE_M {
-            c.push(format!("initial.position_m[{i}]"), "must be within ±1e6 m");
-        }
+impl InitialState {
+    /// Every rule the initial state breaks.
+    pub fn problems(&self) -> Vec<Invalid<InitialField>> {
+        use InitialField as F;
+        let mut c = Checker::new();
+        c.coordinates(F::Position, &self.position_m);
+        c.vec_finite(F::Velocity, &self.velocity_m_s);
+        c.vec_finite(F::Euler, &self.euler_rad);
+        c.vec_finite(F::Omega, &self.omega_rad_s);
+        c.problems
     }
 }
 
-fn check_planner(c: &mut Checker, p: &PlannerSpec) {
-    match p {
-        PlannerSpec::RestToRest(r) => {
-            c.vec_finite("planner.goal_m", &r.goal_m);
-            for i in 0..3 {
-                if r.goal_m[i].abs() > MAX_COORDINATE_M {
-                    c.push(format!("planner.goal_m[{i}]"), "must be within ±1e6 m");
+impl PlannerParams {
+    /// Every rule the planner's parameters break.
+    pub fn problems(&self) -> Vec<Invalid<PlannerField>> {
+        use PlannerField as F;
+        let mut c = Checker::new();
+        match self {
+            PlannerParams::RestToRest(r) => {
+                c.coordinates(F::Goal, &r.goal_m);
+                c.finite(F::GoalYaw, r.goal_yaw_rad);
+                c.positive(F::ArrivalTime, r.arrival_time_s);
+                c.non_negative(F::StartTime, r.start_time_s);
+            }
+            PlannerParams::PotentialField(a) => {
+                c.coordinates(F::Goal, &a.goal_m);
+                c.positive(F::KAttractive, a.k_attractive);
+                c.positive(F::KRepulsive, a.k_repulsive);
+                c.positive(F::Influence, a.influence_m);
+                if a.gamma != 2 && a.gamma != 3 {
+                    c.push(F::Gamma, Rule::NotTwoOrThree);
                 }
-            }
-            c.finite("planner.goal_yaw_rad", r.goal_yaw_rad);
-            c.positive("planner.arrival_time_s", r.arrival_time_s);
-            c.non_negative("planner.start_time_s", r.start_time_s);
-        }
-        PlannerSpec::PotentialField(a) => {
-            c.vec_finite("planner.goal_m", &a.goal_m);
-            for i in 0..3 {
-                if a.goal_m[i].abs() > MAX_COORDINATE_M {
-                    c.push(format!("planner.goal_m[{i}]"), "must be within ±1e6 m");
+                c.positive(F::FilterTimeConstant, a.filter_time_constant_s);
+                if let ForceUse::Acceleration { damping_1_s } = a.force_use {
+                    c.positive(F::Damping, damping_1_s);
                 }
-            }
-            c.positive("planner.k_attractive", a.k_attractive);
-            c.positive("planner.k_repulsive", a.k_repulsive);
-            c.positive("planner.influence_m", a.influence_m);
-            if a.gamma != 2 && a.gamma != 3 {
-                c.push("planner.gamma", "must be 2 or 3");
-            }
-            c.positive("planner.filter_time_constant_s", a.filter_time_constant_s);
-            if let ForceUse::Acceleration { damping_1_s } = a.force_use {
-                c.positive("planner.damping_1_s", damping_1_s);
-            }
-            match a.yaw {
-                YawMode::Constant(y) => {
-                    c.finite("planner.yaw.yaw_rad", y);
-                }
-                YawMode::AlongVelocity { min_speed_m_s } => {
-                    c.positive("planner.yaw.min_speed_m_s", min_speed_m_s);
-                }
-            }
-            c.positive("planner.stuck.dwell_s", a.stuck.dwell_s);
-            c.positive("planner.stuck.force_threshold", a.stuck.force_threshold);
-            c.positive(
-                "planner.stuck.progress_threshold_m",
-                a.stuck.progress_threshold_m,
-            );
-            c.positive(
-                "planner.stuck.min_goal_distance_m",
-                a.stuck.min_goal_distance_m,
-            );
-            match a.escape {
-                EscapeStrategy::None => {}
-                EscapeStrategy::RandomWalk {
-                    duration_s,
-                    speed_m_s,
-                    max_attempts,
-                    ..
-                } => {
-                    c.positive("planner.escape.duration_s", duration_s);
-                    c.positive("planner.escape.speed_m_s", speed_m_s);
-                    if max_attempts == 0 || max_attempts > 1000 {
-                        c.push("planner.escape.max_attempts", "must be between 1 and 1000");
+                match a.yaw {
+                    YawMode::Constant(y) => {
+                        c.finite(F::YawConstant, y);
+                    }
+                    YawMode::AlongVelocity { min_speed_m_s } => {
+                        c.positive(F::YawMinSpeed, min_speed_m_s);
                     }
                 }
-                EscapeStrategy::Tangential { gain, max_attempts } => {
-                    c.positive("planner.escape.gain", gain);
-                    if max_attempts == 0 || max_attempts > 1000 {
-                        c.push("planner.escape.max_attempts", "must be between 1 and 1000");
+                c.positive(F::StuckDwell, a.stuck.dwell_s);
+                c.positive(F::StuckForce, a.stuck.force_threshold);
+                c.positive(F::StuckProgress, a.stuck.progress_threshold_m);
+                c.positive(F::StuckGoalDistance, a.stuck.min_goal_distance_m);
+                let attempts = match a.escape {
+                    EscapeStrategy::None => None,
+                    EscapeStrategy::RandomWalk {
+                        duration_s,
+                        speed_m_s,
+                        max_attempts,
+                    } => {
+                        c.positive(F::EscapeDuration, duration_s);
+                        c.positive(F::EscapeSpeed, speed_m_s);
+                        Some(max_attempts)
                     }
+                    EscapeStrategy::Tangential { gain, max_attempts } => {
+                        c.positive(F::EscapeGain, gain);
+                        Some(max_attempts)
+                    }
+                };
+                if attempts.is_some_and(|n| n == 0 || n > 1000) {
+                    c.push(F::EscapeAttempts, Rule::AttemptsOutOfRange);
                 }
             }
         }
+        c.problems
     }
 }
 
-fn check_controller(c: &mut Checker, s: &ControllerSpec) {
-    match s {
-        ControllerSpec::Hierarchical(g) => {
-            c.vec_positive("controller.kp", &g.kp);
-            c.vec_positive("controller.kv", &g.kv);
-            c.vec_positive("controller.k_eta_p", &g.k_eta_p);
-            c.vec_positive("controller.k_eta_v", &g.k_eta_v);
+impl RunSettings {
+    /// The settings of `s`, within `limits`.
+    pub fn new(
+        s: &SimulationParams,
+        limits: &ResourceLimits,
+    ) -> Result<RunSettings, Vec<Invalid<SimulationField>>> {
+        use SimulationField as F;
+        let mut c = Checker::new();
+        if c.finite(F::Dt, s.dt_s) && !(1e-6..=0.1).contains(&s.dt_s) {
+            c.push(F::Dt, Rule::StepOutOfRange);
         }
-        ControllerSpec::Geometric(g) => {
-            c.vec_positive("controller.kp", &g.kp);
-            c.vec_positive("controller.kv", &g.kv);
-            c.vec_positive("controller.kr", &g.kr);
-            c.vec_positive("controller.kw", &g.kw);
+        c.positive(F::Duration, s.duration_s);
+        c.positive(F::OutputRate, s.output_rate_hz);
+        c.positive(F::GoalTolerance, s.goal_tolerance_m);
+        if !c.is_clean() {
+            return Err(c.problems);
         }
+        // Tolerate rounding in durations such as 50 / 0.001.
+        let steps_f = (s.duration_s / s.dt_s * (1.0 - 1e-12)).ceil();
+        if steps_f > limits.max_steps as f64 {
+            c.push(
+                F::Duration,
+                Rule::TooManySteps {
+                    steps: steps_f,
+                    max: limits.max_steps,
+                },
+            );
+            return Err(c.problems);
+        }
+        let steps = steps_f as u64;
+        if s.output_rate_hz * s.dt_s > 1.0 + 1e-9 {
+            c.push(F::OutputRate, Rule::RateAboveStep);
+            return Err(c.problems);
+        }
+        let output_every = ((1.0 / (s.output_rate_hz * s.dt_s)).round() as u64).max(1);
+        let settings = RunSettings {
+            dt_s: s.dt_s,
+            steps,
+            output_every,
+            integrator: s.integrator,
+            goal_tolerance_m: s.goal_tolerance_m,
+        };
+        if settings.output_rows() > limits.max_output_rows {
+            c.push(
+                F::OutputRate,
+                Rule::TooManyRows {
+                    rows: settings.output_rows(),
+                    max: limits.max_output_rows,
+                },
+            );
+        }
+        c.finish(settings)
     }
 }
 
-fn check_simulation(
-    c: &mut Checker,
-    s: &SimulationSpec,
-    limits: &ResourceLimits,
-) -> Option<RunSettings> {
-    let before = c.problems.len();
-    if c.finite("simulation.dt_s", s.dt_s) && !(1e-6..=0.1).contains(&s.dt_s) {
-        c.push("simulation.dt_s", "must be between 1e-6 and 0.1 s");
-    }
-    c.positive("simulation.duration_s", s.duration_s);
-    c.positive("simulation.output_rate_hz", s.output_rate_hz);
-    c.positive("simulation.goal_tolerance_m", s.goal_tolerance_m);
-    if c.problems.len() > before {
-        return None;
-    }
-    // Tolerate rounding in durations such as 50 / 0.001.
-    let steps_f = (s.duration_s / s.dt_s * (1.0 - 1e-12)).ceil();
-    if steps_f > limits.max_steps as f64 {
-        c.push(
-            "simulation.duration_s",
-            format!(
-                "needs {steps_f:.0} steps of dt_s; at most {} are allowed",
-                limits.max_steps
-            ),
-        );
-        return None;
-    }
-    let steps = steps_f as u64;
-    if s.output_rate_hz * s.dt_s > 1.0 + 1e-9 {
-        c.push("simulation.output_rate_hz", "must be at most 1/dt_s");
-        return None;
-    }
-    let output_every = ((1.0 / (s.output_rate_hz * s.dt_s)).round() as u64).max(1);
-    let settings = RunSettings {
-        dt_s: s.dt_s,
-        steps,
-        output_every,
-        integrator: s.integrator,
-        goal_tolerance_m: s.goal_tolerance_m,
-    };
-    if settings.output_rows() > limits.max_output_rows {
-        c.push(
-            "simulation.output_rate_hz",
-            format!(
-                "gives {} output rows; at most {} are allowed",
-                settings.output_rows(),
-                limits.max_output_rows
-            ),
-        );
-        return None;
-    }
-    Some(settings)
-}
-
-fn check_shape(
-    c: &mut Checker,
-    path: &str,
-    s: &ShapeSpec,
-    points: &mut u64,
-    limits: &ResourceLimits,
-) -> Option<Shape> {
-    let before = c.problems.len();
-    let shape = match s {
-        ShapeSpec::Cylinder {
+/// The rules of one solid's fields; `None` for the ground and clouds.
+fn solid_problems(shape: &Shape) -> Option<Vec<Invalid<SolidField>>> {
+    use SolidField as F;
+    let mut c = Checker::new();
+    match shape {
+        Shape::Cylinder {
             center_xy_m,
             radius_m,
             height_m,
         } => {
-            c.finite(&format!("{path}.center_xy_m[0]"), center_xy_m[0]);
-            c.finite(&format!("{path}.center_xy_m[1]"), center_xy_m[1]);
-            c.positive(&format!("{path}.radius_m"), *radius_m);
-            c.positive(&format!("{path}.height_m"), *height_m);
-            Shape::Cylinder {
-                center_xy_m: *center_xy_m,
-                radius_m: *radius_m,
-                height_m: *height_m,
-            }
+            c.finite(F::CenterXy(0), center_xy_m[0]);
+            c.finite(F::CenterXy(1), center_xy_m[1]);
+            c.positive(F::Radius, *radius_m);
+            c.positive(F::Height, *height_m);
         }
-        ShapeSpec::Sphere { center_m, radius_m } => {
-            c.vec_finite(&format!("{path}.center_m"), center_m);
-            c.positive(&format!("{path}.radius_m"), *radius_m);
-            Shape::Sphere {
-                center_m: *center_m,
-                radius_m: *radius_m,
-            }
+        Shape::Sphere { center_m, radius_m } => {
+            c.vec_finite(F::Center, center_m);
+            c.positive(F::Radius, *radius_m);
         }
-        ShapeSpec::Box { min_m, max_m } => {
-            c.vec_finite(&format!("{path}.min_m"), min_m);
-            c.vec_finite(&format!("{path}.max_m"), max_m);
+        Shape::Box { min_m, max_m } => {
+            c.vec_finite(F::Min, min_m);
+            c.vec_finite(F::Max, max_m);
             for i in 0..3 {
                 if min_m[i].is_finite() && max_m[i].is_finite() && max_m[i] <= min_m[i] {
-                    c.push(format!("{path}.max_m[{i}]"), "must be > min_m");
+                    c.push(F::Max(i), Rule::NotAbove(Other::MinimumCorner));
                 }
             }
-            Shape::Box {
-                min_m: *min_m,
-                max_m: *max_m,
-            }
         }
-        ShapeSpec::Points(pts) => {
-            if pts.is_empty() {
-                c.push(format!("{path}.points_m"), "must not be empty");
-            }
-            *points = points.saturating_add(pts.len() as u64);
-            if *points > limits.max_cloud_points {
-                c.push(
-                    format!("{path}.points_m"),
-                    format!(
-                        "too many cloud points: at most {} in all",
-                        limits.max_cloud_points
-                    ),
-                );
-                return None;
-            }
-            for (i, p) in pts.iter().enumerate() {
-                c.vec_finite(&format!("{path}.points_m[{i}]"), p);
-            }
-            if c.problems.len() > before {
-                return None;
-            }
-            Shape::PointCloud(KdTree::build(pts.clone()))
+        Shape::Ground | Shape::PointCloud(_) => return None,
+    }
+    Some(c.problems)
+}
+
+impl Shape {
+    /// A cloud of explicit points, charged to `budget`: every point finite, at least one.
+    pub fn cloud(
+        points: Vec<Vec3>,
+        budget: &mut CloudBudget,
+    ) -> Result<Shape, Vec<Invalid<ObstacleField>>> {
+        use ObstacleField as F;
+        let mut c = Checker::new();
+        if points.is_empty() {
+            c.push(F::Points, Rule::Empty);
         }
-        ShapeSpec::Sampled { shape, spacing_m } => {
-            c.positive(&format!("{path}.spacing_m"), *spacing_m);
-            if matches!(**shape, ShapeSpec::Points(_) | ShapeSpec::Sampled { .. }) {
-                c.push(format!("{path}.shape"), "must be a cylinder, sphere or box");
-                return None;
-            }
-            let mut none = 0;
-            let inner = check_shape(c, &format!("{path}.shape"), shape, &mut none, limits)?;
-            if c.problems.len() > before {
-                return None;
-            }
-            let n = sample_count(&inner, *spacing_m).unwrap_or(0);
-            *points = points.saturating_add(n);
-            if *points > limits.max_cloud_points {
-                c.push(
-                    format!("{path}.spacing_m"),
-                    format!(
-                        "samples {n} points; at most {} cloud points are allowed in all",
-                        limits.max_cloud_points
-                    ),
-                );
-                return None;
-            }
-            Shape::PointCloud(KdTree::build(
-                sample_surface(&inner, *spacing_m).unwrap_or_default(),
-            ))
+        if !budget.charge(points.len() as u64) {
+            c.push(F::Points, Rule::TooManyPoints(budget.max));
+            return Err(c.problems);
         }
-    };
-    if c.problems.len() > before {
-        None
-    } else {
-        Some(shape)
+        for (i, p) in points.iter().enumerate() {
+            c.vec_finite(|axis| F::Point(i, axis), p);
+        }
+        c.finish(())?;
+        Ok(Shape::PointCloud(crate::world::KdTree::build(points)))
+    }
+
+    /// The surface of `solid` sampled into points about `spacing_m` apart (the report's
+    /// "points generation"), charged to `budget` before a point is made.
+    pub fn sampled(
+        solid: &Shape,
+        spacing_m: f64,
+        budget: &mut CloudBudget,
+    ) -> Result<Shape, Vec<Invalid<ObstacleField>>> {
+        use ObstacleField as F;
+        let mut c = Checker::new();
+        c.positive(F::Spacing, spacing_m);
+        match solid_problems(solid) {
+            Some(found) => c.problems.extend(lift(found, ObstacleField::SampledSolid)),
+            None => c.push(F::SampledShape, Rule::NotSolid),
+        }
+        c.finish(())?;
+        let n = sample_count(solid, spacing_m).unwrap_or(0);
+        if !budget.charge(n) {
+            return Err(vec![Invalid {
+                field: F::Spacing,
+                rule: Rule::TooManySamples {
+                    count: n,
+                    max: budget.max,
+                },
+            }]);
+        }
+        Ok(Shape::PointCloud(crate::world::KdTree::build(
+            sample_surface(solid, spacing_m).unwrap_or_default(),
+        )))
     }
 }
 
-fn build_world(
-    c: &mut Checker,
-    obstacles: &[ObstacleSpec],
-    ground: bool,
-    limits: &ResourceLimits,
-) -> Option<World> {
-    if obstacles.len() > limits.max_obstacles {
-        c.push(
-            "obstacles",
-            format!("at most {} obstacles are allowed", limits.max_obstacles),
-        );
-        return None;
+impl Obstacle {
+    /// Every rule the obstacle breaks (a cloud's points were checked when it was built).
+    pub fn problems(&self) -> Vec<Invalid<ObstacleField>> {
+        use ObstacleField as F;
+        let mut c = Checker::new();
+        if let Some(k) = self.k_repulsive {
+            c.positive(F::KRepulsive, k);
+        }
+        if let Some(e) = self.influence_m {
+            c.positive(F::Influence, e);
+        }
+        if let Some(found) = solid_problems(&self.shape) {
+            c.problems.extend(lift(found, F::Solid));
+        }
+        if let Shape::PointCloud(t) = &self.shape
+            && t.is_empty()
+        {
+            c.push(F::Points, Rule::Empty);
+        }
+        c.problems
     }
+}
+
+fn world_problems(obstacles: &[Obstacle], limits: &ResourceLimits) -> Vec<Invalid<Field>> {
+    if !limits.admits_obstacles(obstacles.len()) {
+        return vec![Invalid {
+            field: Field::Obstacles,
+            rule: Rule::TooManyObstacles(limits.max_obstacles),
+        }];
+    }
+    let mut out = Vec::new();
     let mut points = 0u64;
-    let mut world = World::default();
-    let mut ok = true;
     for (i, o) in obstacles.iter().enumerate() {
-        let path = format!("obstacles[{i}]");
-        if let Some(k) = o.k_repulsive {
-            c.positive(&format!("{path}.k_repulsive"), k);
-        }
-        if let Some(e) = o.influence_m {
-            c.positive(&format!("{path}.influence_m"), e);
-        }
-        match check_shape(c, &path, &o.shape, &mut points, limits) {
-            Some(shape) => world.obstacles.push(Obstacle {
-                shape,
-                k_repulsive: o.k_repulsive,
-                influence_m: o.influence_m,
-            }),
-            None => ok = false,
+        out.extend(lift(o.problems(), |f| Field::Obstacle(i, f)));
+        if let Shape::PointCloud(t) = &o.shape {
+            points += t.len() as u64;
         }
     }
-    if ground {
-        world.obstacles.push(Obstacle {
-            shape: Shape::Ground,
-            k_repulsive: None,
-            influence_m: None,
+    if points > limits.max_cloud_points {
+        out.push(Invalid {
+            field: Field::Obstacles,
+            rule: Rule::TooManyPoints(limits.max_cloud_points),
         });
     }
-    ok.then_some(world)
+    out
 }

@@ -4,15 +4,17 @@
 
 use crate::math::{Mat3, Vec3};
 
-/// Mass properties and limits of one quadrotor. Built only through a validated
-/// [`crate::Scenario`], so every field here is finite and physically meaningful.
+/// Mass properties and limits of one quadrotor. [`crate::Scenario::new`] checks every
+/// field ([`Vehicle::problems`]) and computes `inertia_inv_kg_m2`, so inside a scenario
+/// every field is finite and physically meaningful.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Vehicle {
     /// Mass, kg (> 0).
     pub mass_kg: f64,
     /// Inertia about the centre of mass in body axes, kg·m² (symmetric positive definite).
     pub inertia_kg_m2: Mat3,
-    /// Inverse of `inertia_kg_m2`, precomputed so the step never inverts a matrix.
+    /// Inverse of `inertia_kg_m2`, precomputed so the step never inverts a matrix (set by
+    /// [`crate::Scenario::new`] from `inertia_kg_m2`, whatever it was given).
     pub inertia_inv_kg_m2: Mat3,
     /// Gravitational acceleration, m/s², acting along +z (down) in NED.
     pub gravity_m_s2: f64,

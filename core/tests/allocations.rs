@@ -7,13 +7,13 @@ use std::alloc::System;
 use std::ops::ControlFlow;
 
 use quadsim_core::plan::EscapeStrategy;
-use quadsim_core::{ResourceLimits, Sample, Scenario, ScenarioSpec, presets, run};
+use quadsim_core::{Parts, ResourceLimits, Sample, Scenario, presets, run};
 use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
 
 #[global_allocator]
 static GLOBAL: &StatsAlloc<System> = &INSTRUMENTED_SYSTEM;
 
-fn allocations_for(mut spec: ScenarioSpec, duration_s: f64) -> usize {
+fn allocations_for(mut spec: Parts, duration_s: f64) -> usize {
     spec.simulation.duration_s = duration_s;
     let scenario = Scenario::new(spec, &ResourceLimits::default()).unwrap();
     let mut samples = 0u64;
@@ -29,19 +29,19 @@ fn allocations_for(mut spec: ScenarioSpec, duration_s: f64) -> usize {
 
 fn main() {
     let cases = [
-        ("poly7 + hierarchical", presets::report_tracking_spec()),
+        ("poly7 + hierarchical", presets::report_tracking()),
         ("poly7 + geometric", {
-            let mut s = presets::report_tracking_spec();
+            let mut s = presets::report_tracking();
             s.controller = presets::geometric_report();
             s
         }),
         (
             "apf + hierarchical",
-            presets::report_apf_spec(0.0, EscapeStrategy::None),
+            presets::report_apf(0.0, EscapeStrategy::None),
         ),
         (
             "apf + tangential escape",
-            presets::report_apf_spec(
+            presets::report_apf(
                 -1.0,
                 EscapeStrategy::Tangential {
                     gain: 1.0,

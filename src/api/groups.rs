@@ -23,7 +23,7 @@ use super::{
 use crate::hash::content_hash;
 use crate::output::{ColumnData, Table, TableColumn, write_stacked_json, write_stacked_parquet};
 use crate::runner::COMPARED_METRICS;
-use crate::scenario::{ControllerFile, ScenarioFile, ScenarioProblems, json_pointer};
+use crate::scenario::{ControllerFile, ScenarioFile, ScenarioProblems, json_pointer, structural};
 use crate::store::{JobKind, JobRecord};
 
 /// `POST /v1/comparisons`: `{"scenario": {...}, "controllers": [{"type": "geometric"}, ...]}`.
@@ -64,44 +64,29 @@ pub(super) async fn submit_comparison(
             )
         })?;
         let controller = if e.as_object().is_some_and(|o| o.len() == 1) {
-            if file.controller.kind() == kind {
-                file.controller.clone()
-            } else {
-                ControllerFile::default_for(kind).ok_or_else(|| {
-                    problem_at(
-                        format!("{pointer}/type"),
-                        format!("unknown controller `{kind}`; expected hierarchical or geometric"),
-                    )
-                })?
-            }
+            file.controller_of_kind(kind).ok_or_else(|| {
+                problem_at(
+                    format!("{pointer}/type"),
+                    format!("unknown controller `{kind}`; expected hierarchical or geometric"),
+                )
+            })?
         } else {
             serde_path_to_error::deserialize::<_, ControllerFile>(e.clone()).map_err(|err| {
-                let at = err.path().to_string();
-                let at = if at == "." {
-                    String::new()
-                } else {
-                    json_pointer(&at)
-                };
-                problem_at(format!("{pointer}{at}"), err.into_inner().to_string())
+                let p = structural(err).problems.remove(0);
+                problem_at(format!("{pointer}{}", json_pointer(&p.path)), p.message)
             })?
         };
+        // Only the gains differ from the validated scenario: check the controller alone.
+        controller.to_core().map_err(|problems| {
+            ApiError::invalid(
+                &ScenarioProblems {
+                    problems,
+                    syntax: false,
+                },
+                &pointer,
+            )
+        })?;
         let candidate = file.with_controller(controller);
-        tokio::task::block_in_place(|| candidate.to_scenario(&state.config.limits)).map_err(
-            |p| {
-                // Only the gains can differ from the validated scenario.
-                let p = ScenarioProblems {
-                    problems: p
-                        .problems
-                        .into_iter()
-                        .map(|mut x| {
-                            x.path = x.path.trim_start_matches("controller.").to_string();
-                            x
-                        })
-                        .collect(),
-                };
-                ApiError::invalid(&p, &pointer)
-            },
-        )?;
         let label = if labels.iter().any(|l| l == kind) {
             format!("{kind}#{}", i + 1)
         } else {

@@ -15,10 +15,7 @@ use super::lookup::{cancel_ids, not_ready, owned};
 use super::submit::{admit, idempotency, insert, run_row, submitted, with_headers};
 use super::views::{derived_state, run_view, view};
 use super::waiting::{WaitQuery, wait_terminal};
-use super::{
-    ApiError, ApiQuery, AppState, Caller, Format, JsonBody, json_value, negotiate,
-    parse_off_runtime,
-};
+use super::{ApiError, ApiQuery, AppState, Caller, Format, JsonBody, negotiate, parse_off_runtime};
 use crate::output::write_run_json;
 use crate::problem::ProblemKind;
 use crate::store::{JobKind, JobRecord, JobState, ListQuery};
@@ -30,7 +27,6 @@ pub(super) async fn submit(
     headers: HeaderMap,
     JsonBody(body): JsonBody,
 ) -> Result<Response, ApiError> {
-    json_value(&body)?;
     let (file, _) =
         parse_off_runtime(&body, &state.config.limits).map_err(|p| ApiError::invalid(&p, ""))?;
     let row = run_row(&file, &caller.0, None, None, 0);

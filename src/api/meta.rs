@@ -12,7 +12,7 @@ use serde_json::{Value, json};
 
 use crate::store::Fault;
 
-use super::{ApiError, AppState, JsonBody, json_value, parse_off_runtime};
+use super::{ApiError, AppState, JsonBody, parse_off_runtime};
 
 /// The files of `scenarios/`, compiled in (a test checks none is missing).
 pub const EMBEDDED_SCENARIOS: &[(&str, &str)] = &[
@@ -169,7 +169,6 @@ pub(super) async fn validate(
     State(state): State<AppState>,
     JsonBody(body): JsonBody,
 ) -> Result<Response, ApiError> {
-    json_value(&body)?;
     let (file, scenario) =
         parse_off_runtime(&body, &state.config.limits).map_err(|p| ApiError::invalid(&p, ""))?;
     let s = scenario.settings();

@@ -66,8 +66,13 @@ impl ApiError {
             ..ApiError::new(kind, detail)
         }
     }
-    /// 422 for problems found in a scenario, each with its pointer under `prefix`.
+    /// 422 for problems found in a scenario, each with its pointer under `prefix`; 400
+    /// `invalid-json` when the document is not JSON at all.
     pub fn invalid(problems: &ScenarioProblems, prefix: &str) -> ApiError {
+        if problems.syntax {
+            let detail = problems.problems.first().map(|p| p.message.clone());
+            return ApiError::new(ProblemKind::InvalidJson, detail.unwrap_or_default());
+        }
         let errors: Vec<Value> = problems
             .problems
             .iter()

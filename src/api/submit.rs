@@ -7,7 +7,7 @@ use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde_json::Value;
 
-use super::extract::{parse_off_runtime, prefer_wait};
+use super::extract::prefer_wait;
 use super::problem::ApiError;
 use super::state::AppState;
 use super::views::{derived_state, path_for, view};
@@ -15,7 +15,7 @@ use super::waiting::wait_terminal;
 
 use crate::hash::{content_hash, scenario_hash};
 use crate::problem::ProblemKind;
-use crate::scenario::ScenarioFile;
+use crate::scenario::{ScenarioFile, ScenarioProblems, file_from_value};
 use crate::store::{Idempotency, Inserted, JobKind, JobState, NewJob};
 
 /// A new UUIDv7 (time-ordered) id.
@@ -224,10 +224,12 @@ pub(super) fn parse_scenario(
     state: &AppState,
     pointer: &str,
 ) -> Result<ScenarioFile, ApiError> {
-    let bytes = serde_json::to_vec(v).unwrap_or_default();
-    parse_off_runtime(&bytes, &state.config.limits)
-        .map(|(f, _)| f)
-        .map_err(|p| ApiError::invalid(&p, pointer))
+    tokio::task::block_in_place(|| {
+        let file = file_from_value(v.clone())?;
+        file.to_scenario(&state.config.limits)?;
+        Ok(file)
+    })
+    .map_err(|p: ScenarioProblems| ApiError::invalid(&p, pointer))
 }
 
 pub(super) fn parent_row(

@@ -129,7 +129,8 @@ fn parquet_streamed_during_the_run_equals_the_collected_encoding() {
         collected.trajectory.clone(),
     )
     .unwrap();
-    let (_, _, streamed) = run_parquet(&file, &scenario, Vec::new(), |_| {
+    let meta = quadsim::runner::meta_for(&file, &scenario, file.canonical_json());
+    let (_, _, streamed) = run_parquet(meta, &scenario, Vec::new(), |_| {
         std::ops::ControlFlow::Continue(())
     })
     .unwrap();

@@ -96,7 +96,7 @@ fn semantic_problems_are_all_reported_at_once() {
         ]
     );
     assert!(p.iter().any(|(_, m)| m == "must be symmetric"));
-    assert!(p.iter().any(|(_, m)| m == "must be at most 1/dt_s"));
+    assert!(p.iter().any(|(_, m)| m == "must be at most 1/dt"));
 }
 
 #[test]
@@ -238,4 +238,63 @@ proptest! {
         let p = json_pointer(&path);
         prop_assert!(p.is_empty() || p.starts_with('/'));
     }
+}
+
+/// Every variant of every tagged section, as serialised, parses back to itself: the
+/// `Deserialize` arms (one helper, written by hand to keep exact paths) name each kind as
+/// the derived `Serialize` does.
+#[test]
+fn every_tagged_variant_round_trips() {
+    let shape = json!({ "type": "cylinder", "center_xy_m": [30, 0], "radius_m": 1, "height_m": 2 });
+    let obstacles = json!([
+        shape,
+        { "type": "sphere", "center_m": [30, 5, -3], "radius_m": 1, "k_repulsive": 0.5 },
+        { "type": "box", "min_m": [40, 0, -3], "max_m": [41, 1, -2], "influence_m": 2 },
+        { "type": "points", "points_m": [[50, 0, -2], [50, 1, -2]] },
+        { "type": "sampled", "spacing_m": 0.5,
+          "shape": { "type": "sphere", "center_m": [60, 0, -3], "radius_m": 1 } },
+        { "type": "sampled", "spacing_m": 0.5,
+          "shape": { "type": "box", "min_m": [70, 0, -3], "max_m": [71, 1, -2] } },
+        { "type": "sampled", "spacing_m": 0.5, "shape": shape.clone() },
+    ]);
+    let mut docs = Vec::new();
+    for (yaw, escape) in [
+        (
+            json!({ "mode": "constant", "yaw_rad": 0.3 }),
+            json!({ "strategy": "none" }),
+        ),
+        (
+            json!({ "mode": "along_velocity" }),
+            json!({ "strategy": "random_walk" }),
+        ),
+        (
+            json!({ "mode": "constant" }),
+            json!({ "strategy": "tangential", "gain": 2 }),
+        ),
+    ] {
+        let mut doc = minimal();
+        doc["planner"] =
+            json!({ "type": "apf", "goal_m": [5, 0, -2], "yaw": yaw, "escape": escape });
+        doc["obstacles"] = obstacles.clone();
+        docs.push(doc);
+    }
+    for controller in ["hierarchical", "geometric"] {
+        let mut doc = minimal();
+        doc["controller"] = json!({ "type": controller });
+        doc["controller"] = serde_json::to_value(
+            quadsim::scenario::ControllerFile::default_for(controller).unwrap(),
+        )
+        .unwrap();
+        docs.push(doc);
+    }
+    for doc in docs {
+        let (file, _) = parse(doc.to_string().as_bytes(), &ResourceLimits::default())
+            .unwrap_or_else(|p| panic!("{doc}: {p}"));
+        assert_eq!(parse_file(file.canonical_json().as_bytes()).unwrap(), file);
+    }
+    // A kind without fields takes none (serde's unit variant ignored them).
+    let mut doc = minimal();
+    doc["planner"] =
+        json!({ "type": "apf", "goal_m": [5, 0, -2], "escape": { "strategy": "none", "gain": 1 } });
+    assert_eq!(problems(&doc)[0].0, "planner.escape.gain");
 }

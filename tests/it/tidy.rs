@@ -66,7 +66,11 @@ fn package_sources_carry_a_module_doc_and_problem_types_come_from_the_table() {
     assert!(files.len() > 30);
     for f in &files {
         let text = std::fs::read_to_string(f).unwrap();
-        assert!(text.starts_with("//!"), "{} must start with a //! doc", f.display());
+        assert!(
+            text.starts_with("//!"),
+            "{} must start with a //! doc",
+            f.display()
+        );
         if !f.ends_with("src/problem.rs") {
             assert!(
                 !text.contains("tag:quadsim,2026:problem"),

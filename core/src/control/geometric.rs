@@ -10,6 +10,7 @@
 //! the chain rule through the feedback (the model's acceleration and jerk, the reference's
 //! jerk and snap): the paper's assumption that they are known, met exactly.
 
+use crate::check::Positive3;
 use crate::control::{AttitudeFeedforward, ControlOutput, SingularityKind};
 use crate::math::{E3, Mat3, Vec3, hat, unit_vector_derivatives, vee};
 use crate::reference::Reference;
@@ -20,13 +21,13 @@ use crate::vehicle::Vehicle;
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct GeometricGains {
     /// k_x, N/m.
-    pub kp: Vec3,
+    pub kp: Positive3,
     /// k_v, N·s/m.
-    pub kv: Vec3,
+    pub kv: Positive3,
     /// k_R, N·m/rad.
-    pub kr: Vec3,
+    pub kr: Positive3,
     /// k_Ω, N·m·s/rad.
-    pub kw: Vec3,
+    pub kw: Positive3,
 }
 
 /// Output of the position loop.

@@ -15,6 +15,7 @@
 //! ṅ and n̈ (closed loop: μ̇ uses the measured acceleration, i.e. thrust plus external force
 //! over mass as an accelerometer reports it, and μ̈ its jerk).
 
+use crate::check::Positive3;
 use crate::control::{AttitudeFeedforward, ControlOutput, SingularityKind};
 use crate::dynamics::{q_matrix, q_matrix_dot, q_matrix_inverse};
 use crate::math::{
@@ -29,14 +30,14 @@ use crate::vehicle::Vehicle;
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct HierarchicalGains {
     /// K_p, 1/s².
-    pub kp: Vec3,
+    pub kp: Positive3,
     /// K_v, 1/s.
-    pub kv: Vec3,
+    pub kv: Positive3,
     /// K_ηp, 1/s².
-    pub k_eta_p: Vec3,
+    pub k_eta_p: Positive3,
     /// K_ηv, 1/s. Raising it alone damps the attitude ringing at the end of the manoeuvre
     /// (report §3, third simulation).
-    pub k_eta_v: Vec3,
+    pub k_eta_v: Positive3,
 }
 
 /// Largest desired tilt of the thrust axis from the vertical, rad (80°). Keeps φ_d, θ_d

@@ -81,8 +81,6 @@ pub enum EscapeStrategy {
         speed_m_s: f64,
         /// Walks allowed before giving up.
         max_attempts: u32,
-        /// Seed of the heading draws.
-        seed: u64,
     },
     /// Add `gain` × the repulsion turned 90° about the vertical until out of range.
     Tangential {
@@ -222,17 +220,15 @@ struct Forces<T> {
 }
 
 impl PotentialField {
-    /// A planner at rest at `start_m` with heading `start_yaw_rad`.
+    /// A planner at rest at `start_m` with heading `start_yaw_rad`; the random-walk
+    /// escape draws its headings from `seed` (the scenario's).
     pub fn new(
         params: PotentialFieldParams,
         world: Arc<World>,
         start_m: Vec3,
         start_yaw_rad: f64,
+        seed: u64,
     ) -> PotentialField {
-        let seed = match params.escape {
-            EscapeStrategy::RandomWalk { seed, .. } => seed,
-            _ => 0,
-        };
         let yaw_rad = match params.yaw {
             YawMode::Constant(y) => y,
             YawMode::AlongVelocity { .. } => start_yaw_rad,

@@ -10,20 +10,17 @@ use quadsim_core::dynamics::{derivative, q_matrix, q_matrix_dot};
 use quadsim_core::math::*;
 use quadsim_core::plan::RestToRest;
 use quadsim_core::presets;
-use quadsim_core::{Command, ControllerSpec, Reference, State, Vehicle};
+use quadsim_core::{Command, Reference, State, Vehicle};
 
 fn gains_h(kp: f64, kv: f64, kep: f64, kev: f64) -> HierarchicalGains {
     match presets::hierarchical(kp, kv, kep, kev) {
-        ControllerSpec::Hierarchical(g) => g,
-        ControllerSpec::Geometric(_) => unreachable!(),
+        Controller::Hierarchical(c) => c.gains,
+        Controller::Geometric(_) => unreachable!(),
     }
 }
 
 fn gains_g() -> GeometricGains {
-    match presets::geometric_report() {
-        ControllerSpec::Geometric(g) => g,
-        ControllerSpec::Hierarchical(_) => unreachable!(),
-    }
+    presets::report_geometric_gains()
 }
 
 #[test]

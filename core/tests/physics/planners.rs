@@ -144,20 +144,20 @@ proptest! {
 }
 
 fn report_field(force_use: ForceUse) -> PotentialField {
-    let spec = presets::report_apf_spec(0.0, EscapeStrategy::None);
-    let quadsim_core::PlannerSpec::PotentialField(mut params) = spec.planner else {
+    let spec = presets::report_apf(0.0, EscapeStrategy::None);
+    let quadsim_core::PlannerParams::PotentialField(mut params) = spec.planner else {
         unreachable!()
     };
     params.force_use = force_use;
     // The world exactly as a scenario builds it from the preset (cylinder and ground).
     let world = quadsim_core::Scenario::new(
-        presets::report_apf_spec(0.0, EscapeStrategy::None),
+        presets::report_apf(0.0, EscapeStrategy::None),
         &quadsim_core::ResourceLimits::default(),
     )
     .unwrap()
     .world()
     .clone();
-    PotentialField::new(params, Arc::new(world), Vec3::new(1.0, -1.0, -5.0), 0.0)
+    PotentialField::new(params, Arc::new(world), Vec3::new(1.0, -1.0, -5.0), 0.0, 0)
 }
 
 /// The reference's velocity, acceleration, jerk and snap against finite differences of

@@ -17,7 +17,7 @@ fn error_at(samples: &[quadsim_core::Sample], t: f64) -> f64 {
 /// (1) Low gains converge: the error falls by orders of magnitude between 20 s and 50 s.
 #[test]
 fn low_gains_converge_by_orders_of_magnitude() {
-    let (summary, samples) = run_collect(&scenario(presets::report_tracking_spec()));
+    let (summary, samples) = run_collect(&scenario(presets::report_tracking()));
     assert_eq!(summary.outcome, Outcome::Completed);
     let (e20, e50) = (error_at(&samples, 20.0), error_at(&samples, 50.0));
     assert!(e20 < 1e-4, "e(20 s) = {e20:e}");
@@ -28,9 +28,9 @@ fn low_gains_converge_by_orders_of_magnitude() {
 /// (2) With the high gains the hierarchical and geometric controllers track alike.
 #[test]
 fn high_gain_hierarchical_tracks_like_geometric() {
-    let mut h = presets::report_tracking_spec();
+    let mut h = presets::report_tracking();
     h.controller = presets::hierarchical(60.0, 8.0, 60.0, 10.0);
-    let mut g = presets::report_tracking_spec();
+    let mut g = presets::report_tracking();
     g.controller = presets::geometric_report();
     let (sh, xh) = run_collect(&scenario(h));
     let (sg, xg) = run_collect(&scenario(g));
@@ -57,7 +57,7 @@ fn apf_reaches_the_goal_round_the_cylinder() {
         presets::hierarchical(30.0, 5.0, 30.0, 7.0),
         presets::geometric_report(),
     ] {
-        let mut spec = presets::report_apf_spec(0.0, EscapeStrategy::None);
+        let mut spec = presets::report_apf(0.0, EscapeStrategy::None);
         spec.controller = controller;
         let (summary, samples) = run_collect(&scenario(spec));
         assert_eq!(summary.outcome, Outcome::GoalReached);
@@ -86,10 +86,8 @@ fn apf_reaches_the_goal_round_the_cylinder() {
 /// goal; the run ends `stuck` instead of hanging (prior-art bug 12).
 #[test]
 fn the_trap_stalls_in_front_of_the_cylinder() {
-    let (summary, samples) = run_collect(&scenario(presets::report_apf_spec(
-        -1.0,
-        EscapeStrategy::None,
-    )));
+    let (summary, samples) =
+        run_collect(&scenario(presets::report_apf(-1.0, EscapeStrategy::None)));
     assert_eq!(summary.outcome, Outcome::Stuck);
     let at = summary.events.iter().find_map(|e| match e.kind {
         EventKind::LocalMinimum(p) => Some((e.t_s, p)),
@@ -118,10 +116,9 @@ fn escapes_reach_the_goal_without_touching_the_cylinder() {
             duration_s: 3.0,
             speed_m_s: 1.0,
             max_attempts: 5,
-            seed: 0,
         },
     ] {
-        let mut spec = presets::report_apf_spec(-1.0, escape);
+        let mut spec = presets::report_apf(-1.0, escape);
         spec.simulation.duration_s = 60.0;
         let (summary, _) = run_collect(&scenario(spec));
         assert_eq!(summary.outcome, Outcome::GoalReached, "{escape:?}");

@@ -5,7 +5,9 @@
 
 use std::ops::ControlFlow;
 
+use quadsim_core::check::Blocker;
 use quadsim_core::plan::EscapeStrategy;
+use quadsim_core::world::{Obstacle, Shape};
 use quadsim_core::*;
 
 use crate::support::{run_collect, scenario};
@@ -54,9 +56,9 @@ fn downward_acceleration_beyond_gravity_falls_back_without_nan() {
         presets::hierarchical(60.0, 8.0, 60.0, 10.0),
         presets::geometric_report(),
     ] {
-        let mut spec = presets::report_tracking_spec();
+        let mut spec = presets::report_tracking();
         spec.initial.position_m = Vec3::new(0.0, 0.0, -60.0);
-        spec.planner = PlannerSpec::RestToRest(RestToRestSpec {
+        spec.planner = PlannerParams::RestToRest(RestToRestParams {
             goal_m: Vec3::new(0.0, 0.0, -10.0),
             goal_yaw_rad: 0.0,
             arrival_time_s: 2.5,
@@ -67,7 +69,7 @@ fn downward_acceleration_beyond_gravity_falls_back_without_nan() {
         let (summary, samples) = run_collect(&scenario(spec));
         assert!(all_finite(&samples));
         assert_ne!(summary.outcome, Outcome::Diverged);
-        if let ControllerSpec::Hierarchical(_) = controller {
+        if let Controller::Hierarchical(_) = controller {
             assert!(
                 singularities(&summary).contains(&SingularityKind::ThrustNotUp),
                 "{:?}",
@@ -87,7 +89,7 @@ fn downward_acceleration_beyond_gravity_falls_back_without_nan() {
 /// A start at θ ≈ π/2 (Q singular) is handled on SO(3) and recorded.
 #[test]
 fn pitch_near_ninety_degrees_is_recorded_and_recovered() {
-    let mut spec = presets::report_tracking_spec();
+    let mut spec = presets::report_tracking();
     spec.initial.euler_rad = Vec3::new(0.0, 1.56, 0.0);
     spec.controller = presets::hierarchical(60.0, 8.0, 60.0, 10.0);
     spec.simulation.duration_s = 30.0;
@@ -105,7 +107,7 @@ fn pitch_near_ninety_degrees_is_recorded_and_recovered() {
 /// every emitted number is finite.
 #[test]
 fn divergence_ends_the_run_at_the_last_finite_state() {
-    let mut spec = presets::report_tracking_spec();
+    let mut spec = presets::report_tracking();
     spec.controller = presets::hierarchical(1e5, 1e4, 1e5, 1e4);
     spec.simulation.dt_s = 0.01;
     let (summary, samples) = run_collect(&scenario(spec));
@@ -132,7 +134,7 @@ fn divergence_ends_the_run_at_the_last_finite_state() {
 
 #[test]
 fn thrust_limits_saturate_and_are_timed() {
-    let mut spec = presets::report_tracking_spec();
+    let mut spec = presets::report_tracking();
     spec.vehicle.limits.thrust_max_n = Some(11.0); // below the 11.77 N hover thrust
     spec.simulation.duration_s = 5.0;
     let (summary, samples) = run_collect(&scenario(spec));
@@ -147,9 +149,9 @@ fn thrust_limits_saturate_and_are_timed() {
 
 #[test]
 fn flying_into_a_cylinder_ends_collided() {
-    let mut spec = presets::report_tracking_spec();
-    spec.obstacles.push(ObstacleSpec {
-        shape: ShapeSpec::Cylinder {
+    let mut spec = presets::report_tracking();
+    spec.obstacles.push(Obstacle {
+        shape: Shape::Cylinder {
             center_xy_m: [3.5, -2.5],
             radius_m: 0.5,
             height_m: 20.0,
@@ -169,7 +171,7 @@ fn flying_into_a_cylinder_ends_collided() {
 
 #[test]
 fn an_observer_can_stop_the_run() {
-    let sc = scenario(presets::report_tracking_spec());
+    let sc = scenario(presets::report_tracking());
     let mut seen = 0;
     let summary = run(&sc, &mut |_: &Sample| {
         seen += 1;
@@ -186,7 +188,7 @@ fn an_observer_can_stop_the_run() {
 
 #[test]
 fn output_rate_decimates_and_includes_both_ends() {
-    let mut spec = presets::report_tracking_spec();
+    let mut spec = presets::report_tracking();
     spec.simulation.duration_s = 1.0;
     spec.simulation.output_rate_hz = 30.0; // not a divisor of 1 kHz: every 33 steps
     let sc = scenario(spec);
@@ -196,73 +198,85 @@ fn output_rate_decimates_and_includes_both_ends() {
 }
 
 #[test]
-fn invalid_specs_report_every_problem_with_its_path() {
-    let mut spec = presets::report_apf_spec(0.0, EscapeStrategy::None);
+fn invalid_parts_report_every_problem_with_its_field() {
+    let mut spec = presets::report_apf(0.0, EscapeStrategy::None);
     spec.vehicle.mass_kg = -1.0;
-    spec.controller = presets::hierarchical(1.0, 1.0, 1.0, 1.0);
-    if let ControllerSpec::Hierarchical(g) = &mut spec.controller {
-        g.kp[1] = 0.0;
-        g.k_eta_v[2] = f64::NAN;
-    }
     spec.simulation.dt_s = 1.0;
-    spec.obstacles[0].shape = ShapeSpec::Cylinder {
+    spec.obstacles[0].shape = Shape::Cylinder {
         center_xy_m: [8.0, 0.0],
         radius_m: -2.0,
         height_m: 10.0,
     };
     let err = Scenario::new(spec, &ResourceLimits::default()).unwrap_err();
-    let paths: Vec<&str> = err.problems.iter().map(|p| p.path.as_str()).collect();
-    for expected in [
-        "vehicle.mass_kg",
-        "controller.kp[1]",
-        "controller.k_eta_v[2]",
-        "simulation.dt_s",
-        "obstacles[0].radius_m",
-    ] {
-        assert!(
-            paths.contains(&expected),
-            "{expected} missing from {paths:?}"
-        );
-    }
-    assert!(err.to_string().contains("controller.kp[1]: must be > 0"));
+    let fields: Vec<Field> = err.problems.iter().map(|p| p.field).collect();
+    assert_eq!(
+        fields,
+        [
+            Field::Vehicle(VehicleField::Mass),
+            Field::Simulation(SimulationField::Dt),
+            Field::Obstacle(0, ObstacleField::Solid(SolidField::Radius)),
+        ]
+    );
+    assert_eq!(err.problems[2].rule, Rule::NotPositive);
+    // A gain carries its check in its type: no controller with a zero or NaN gain exists.
+    let rules = Positive3::new(Vec3::new(1.0, 0.0, f64::NAN)).unwrap_err();
+    assert_eq!(
+        rules,
+        [None, Some(Rule::NotPositive), Some(Rule::NotFinite)]
+    );
+    assert_eq!(
+        Positive3::new(Vec3::new(1.0, 1e-310, 2.0)).unwrap_err()[1],
+        Some(Rule::Subnormal)
+    );
 }
 
 #[test]
 fn starts_inside_obstacles_and_oversized_runs_are_rejected() {
-    let mut spec = presets::report_apf_spec(0.0, EscapeStrategy::None);
+    let mut spec = presets::report_apf(0.0, EscapeStrategy::None);
     spec.initial.position_m = Vec3::new(8.0, 0.5, -5.0);
     let err = Scenario::new(spec, &ResourceLimits::default()).unwrap_err();
-    assert_eq!(err.problems[0].path, "initial.position_m");
-    assert!(err.problems[0].message.contains("obstacles[0]"));
+    assert_eq!(
+        err.problems[0].field,
+        Field::Initial(InitialField::StartPoint)
+    );
+    assert!(matches!(
+        err.problems[0].rule,
+        Rule::Inside { obstacle: Blocker::Obstacle(0), clearance_m, .. } if clearance_m < 0.0
+    ));
 
-    let mut spec = presets::report_tracking_spec();
+    let mut spec = presets::report_tracking();
     spec.initial.position_m.z = 1.0;
     spec.ground = true;
     let err = Scenario::new(spec, &ResourceLimits::default()).unwrap_err();
-    assert!(err.problems[0].message.contains("the ground"));
+    assert!(matches!(
+        err.problems[0].rule,
+        Rule::Inside {
+            obstacle: Blocker::Ground,
+            ..
+        }
+    ));
+    assert!(err.problems[0].rule.to_string().contains("the ground"));
 
     let limits = ResourceLimits {
         max_steps: 1000,
         ..ResourceLimits::default()
     };
-    let err = Scenario::new(presets::report_tracking_spec(), &limits).unwrap_err();
-    assert_eq!(err.problems[0].path, "simulation.duration_s");
+    let err = Scenario::new(presets::report_tracking(), &limits).unwrap_err();
+    assert_eq!(
+        err.problems[0].field,
+        Field::Simulation(SimulationField::Duration)
+    );
 
-    let mut spec = presets::report_tracking_spec();
-    spec.obstacles.push(ObstacleSpec {
-        shape: ShapeSpec::Sampled {
-            shape: Box::new(ShapeSpec::Cylinder {
-                center_xy_m: [30.0, 0.0],
-                radius_m: 2.5,
-                height_m: 10.0,
-            }),
-            spacing_m: 0.001,
-        },
-        k_repulsive: None,
-        influence_m: None,
-    });
-    let err = Scenario::new(spec, &ResourceLimits::default()).unwrap_err();
-    assert_eq!(err.problems[0].path, "obstacles[0].spacing_m");
+    // A sampling over the cloud budget is refused before a point is made.
+    let cylinder = Shape::Cylinder {
+        center_xy_m: [30.0, 0.0],
+        radius_m: 2.5,
+        height_m: 10.0,
+    };
+    let mut budget = CloudBudget::new(&ResourceLimits::default());
+    let err = Shape::sampled(&cylinder, 0.001, &mut budget).unwrap_err();
+    assert_eq!(err[0].field, ObstacleField::Spacing);
+    assert!(matches!(err[0].rule, Rule::TooManySamples { .. }));
 }
 
 fn bits(samples: &[Sample]) -> Vec<u64> {
@@ -283,13 +297,12 @@ fn bits(samples: &[Sample]) -> Vec<u64> {
 /// is seeded from the scenario, so it is included).
 #[test]
 fn runs_are_bit_identical_sequentially_and_across_threads() {
-    let spec = presets::report_apf_spec(
+    let spec = presets::report_apf(
         -1.0,
         EscapeStrategy::RandomWalk {
             duration_s: 3.0,
             speed_m_s: 1.0,
             max_attempts: 5,
-            seed: 0,
         },
     );
     let sc = scenario(spec);
@@ -307,7 +320,14 @@ fn runs_are_bit_identical_sequentially_and_across_threads() {
         }
     });
     // A different seed walks elsewhere.
-    let mut other = sc.spec().clone();
+    let mut other = presets::report_apf(
+        -1.0,
+        EscapeStrategy::RandomWalk {
+            duration_s: 3.0,
+            speed_m_s: 1.0,
+            max_attempts: 5,
+        },
+    );
     other.simulation.seed = 7;
     assert_ne!(bits(&run_collect(&scenario(other)).1), expected);
 }
@@ -325,7 +345,7 @@ fn a_steady_crosswind_leaves_only_the_proportional_offset() {
         ),
         (presets::geometric_report(), 1.5 / 100.0),
     ] {
-        let mut spec = presets::report_tracking_spec();
+        let mut spec = presets::report_tracking();
         spec.vehicle.external_force_n = Vec3::new(0.0, 1.5, 0.0);
         spec.controller = controller;
         let (summary, samples) = run_collect(&scenario(spec));
@@ -345,30 +365,22 @@ fn a_steady_crosswind_leaves_only_the_proportional_offset() {
 #[test]
 fn absurd_sampled_shapes_are_rejected_not_overflowed() {
     for shape in [
-        ShapeSpec::Box {
+        Shape::Box {
             min_m: Vec3::new(-4.5e16, 0.0, 1e-7),
             max_m: Vec3::new(3.9e99, 1e-4, 4.8e16),
         },
-        ShapeSpec::Cylinder {
+        Shape::Cylinder {
             center_xy_m: [0.0, 0.0],
             radius_m: 1e300,
             height_m: 1e300,
         },
-        ShapeSpec::Sphere {
+        Shape::Sphere {
             center_m: Vec3::zeros(),
             radius_m: 1e200,
         },
     ] {
-        let mut spec = presets::report_tracking_spec();
-        spec.obstacles.push(ObstacleSpec {
-            shape: ShapeSpec::Sampled {
-                shape: Box::new(shape),
-                spacing_m: 1e-6,
-            },
-            k_repulsive: None,
-            influence_m: None,
-        });
-        let err = Scenario::new(spec, &ResourceLimits::default()).unwrap_err();
-        assert_eq!(err.problems[0].path, "obstacles[0].spacing_m", "{err}");
+        let mut budget = CloudBudget::new(&ResourceLimits::default());
+        let err = Shape::sampled(&shape, 1e-6, &mut budget).unwrap_err();
+        assert_eq!(err[0].field, ObstacleField::Spacing, "{err:?}");
     }
 }

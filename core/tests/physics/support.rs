@@ -2,10 +2,10 @@
 
 use std::ops::ControlFlow;
 
-use quadsim_core::{ResourceLimits, RunSummary, Sample, Scenario, ScenarioSpec, run};
+use quadsim_core::{Parts, ResourceLimits, RunSummary, Sample, Scenario, run};
 
 /// Builds a scenario from a spec that must be valid.
-pub(crate) fn scenario(spec: ScenarioSpec) -> Scenario {
+pub(crate) fn scenario(spec: Parts) -> Scenario {
     match Scenario::new(spec, &ResourceLimits::default()) {
         Ok(s) => s,
         Err(e) => panic!("test spec rejected: {e}"),

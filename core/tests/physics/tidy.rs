@@ -1,6 +1,6 @@
 //! Architecture rules as a test (rust-analyzer's `tidy.rs`, rapier's grep deny-list):
 //! `quadsim-core` does no I/O, reads no clock or environment, spawns no thread and knows
-//! no wire format; every source file says what it is for; no test hides behind
+//! no wire format (not even its field paths); every source file says what it is for; no test hides behind
 //! `should_panic` or `ignore`.
 
 use std::path::{Path, PathBuf};
@@ -47,6 +47,26 @@ fn core_sources_do_no_io_and_carry_a_module_doc() {
         );
         for word in forbidden {
             assert!(!text.contains(word), "{} mentions `{word}`", f.display());
+        }
+        // The core names no field of any file format: a problem names its field with a
+        // typed enum, and the wire layer maps it to a JSON path.
+        for section in [
+            "name",
+            "vehicle",
+            "initial",
+            "planner",
+            "obstacles",
+            "controller",
+            "simulation",
+        ] {
+            for after in ['.', '['] {
+                let path = format!("\"{section}{after}");
+                assert!(
+                    !text.contains(&path),
+                    "{} spells the path {path}…: name fields with an enum",
+                    f.display()
+                );
+            }
         }
     }
     let manifest = std::fs::read_to_string(root.join("Cargo.toml")).unwrap();
