@@ -59,11 +59,13 @@ fn the_api_is_acyclic_helpers_import_no_handler_and_handlers_no_other_handler() 
 }
 
 #[test]
-fn package_sources_carry_a_module_doc_and_problem_types_come_from_the_table() {
+fn package_sources_carry_a_module_doc_hide_no_test_and_spell_no_problem_type() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let mut files = Vec::new();
     rust_files(&root.join("src"), &mut files);
-    assert!(files.len() > 30);
+    rust_files(&root.join("tests"), &mut files);
+    rust_files(&root.join("benches"), &mut files);
+    assert!(files.len() > 40);
     for f in &files {
         let text = std::fs::read_to_string(f).unwrap();
         assert!(
@@ -71,7 +73,8 @@ fn package_sources_carry_a_module_doc_and_problem_types_come_from_the_table() {
             "{} must start with a //! doc",
             f.display()
         );
-        if !f.ends_with("src/problem.rs") {
+        // Tests spell the wire's values on purpose: they are the contract.
+        if f.starts_with(root.join("src")) && !f.ends_with("src/problem.rs") {
             assert!(
                 !text.contains("tag:quadsim,2026:problem"),
                 "{} spells a problem type: use ProblemKind",

@@ -3,6 +3,7 @@
 //! of the report's gain sets, the report's experiments, robustness and determinism.
 //! Several modules carry the bug from `prior-art.md` §2 they would catch.
 
+mod source_files;
 mod support;
 
 mod controllers;

@@ -1,20 +1,11 @@
 //! Architecture rules as a test (rust-analyzer's `tidy.rs`, rapier's grep deny-list):
 //! `quadsim-core` does no I/O, reads no clock or environment, spawns no thread and knows
-//! no wire format (not even its field paths); every source file says what it is for; no test hides behind
-//! `should_panic` or `ignore`.
+//! no wire format (not even its field paths); every source file says what it is for; no
+//! test hides behind `should_panic` or `ignore`.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
-    for entry in std::fs::read_dir(dir).unwrap() {
-        let path = entry.unwrap().path();
-        if path.is_dir() {
-            rust_files(&path, out);
-        } else if path.extension().is_some_and(|e| e == "rs") {
-            out.push(path);
-        }
-    }
-}
+use crate::source_files::rust_files;
 
 #[test]
 fn core_sources_do_no_io_and_carry_a_module_doc() {
