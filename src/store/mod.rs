@@ -8,6 +8,8 @@
 //! `queued` again when a worker is lost (restart, lease expiry). Comparisons and batches are
 //! parent rows whose state is derived on read from their children.
 
+#[macro_use]
+mod machine;
 mod postgres;
 mod sqlite;
 

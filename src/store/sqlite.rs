@@ -10,21 +10,24 @@ use std::path::Path;
 use std::str::FromStr;
 use std::time::Duration;
 
-use serde_json::Value;
-use sqlx::Row;
 use sqlx::sqlite::{
-    SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteRow,
-    SqliteSynchronous,
+    SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous,
 };
 
+use super::machine::{Migration, Statements};
 use super::{
-    Claimed, Completion, Expired, Fault, Idempotency, Inserted, JobKind, JobRecord, JobState,
-    ListQuery, NewJob, Reaped, StoreError, StoreHealth, StoreOptions,
+    Claimed, Completion, Fault, Idempotency, Inserted, JobKind, JobRecord, JobState, ListQuery,
+    NewJob, Reaped, StoreError, StoreHealth, StoreOptions,
 };
-use crate::timefmt::now_ms;
 
-/// The schema, applied idempotently at open.
-const SCHEMA: &str = r#"
+/// The migrations, in order (see `machine::state_machine!`'s `migrate`). The first two
+/// were applied through `PRAGMA user_version` before this table existed: a database from
+/// then is adopted at the version it records (`adopt_legacy`).
+const MIGRATIONS: &[Migration] = &[
+    (
+        1,
+        "jobs and results",
+        r#"
 CREATE TABLE IF NOT EXISTS jobs (
     id TEXT PRIMARY KEY,
     kind TEXT NOT NULL,
@@ -59,21 +62,25 @@ CREATE TABLE IF NOT EXISTS results (
     parquet BLOB NOT NULL,
     etag TEXT NOT NULL
 );
-CREATE TABLE IF NOT EXISTS probe (id INTEGER PRIMARY KEY, at INTEGER NOT NULL);
-"#;
+"#,
+    ),
+    (
+        2,
+        "leases and attempt history",
+        "ALTER TABLE jobs ADD COLUMN lease_expires_at INTEGER; ALTER TABLE jobs ADD COLUMN errors TEXT;",
+    ),
+    (
+        3,
+        "readiness probe row",
+        "CREATE TABLE IF NOT EXISTS probe (id INTEGER PRIMARY KEY, at INTEGER NOT NULL);",
+    ),
+];
 
-/// Later schema versions, applied in order when `PRAGMA user_version` is below theirs.
-const MIGRATIONS: &[(i64, &str)] = &[(
-    2,
-    "ALTER TABLE jobs ADD COLUMN lease_expires_at INTEGER; ALTER TABLE jobs ADD COLUMN errors TEXT;",
-)];
-
-/// The columns of a [`JobRecord`], as a macro so queries stay `&'static str` (sqlx 0.9
-/// rejects dynamic SQL unless audited).
-macro_rules! columns {
+/// SQLite's clock: the system's, in unix ms (one process owns the file, so it is the only
+/// clock there is).
+macro_rules! now {
     () => {
-        "id, kind, parent_id, owner, state, name, spec, spec_hash, label, position, attempts, \
-         progress, cancel_requested, created_at, started_at, finished_at, outcome, summary, error"
+        "CAST(unixepoch('subsec') * 1000 AS INTEGER)"
     };
 }
 
@@ -88,40 +95,6 @@ pub struct SqliteStore {
     pub(super) health: std::sync::Arc<StoreHealth>,
     /// Held open for the store's life: the lock is released when the last clone drops.
     _lock: std::sync::Arc<std::fs::File>,
-}
-
-fn record(row: &SqliteRow) -> Result<JobRecord, StoreError> {
-    let json = |name: &str| -> Result<Option<Value>, StoreError> {
-        let text: Option<String> = row.try_get(name)?;
-        Ok(match text {
-            Some(t) => Some(serde_json::from_str(&t)?),
-            None => None,
-        })
-    };
-    let state: String = row.try_get("state")?;
-    let kind: String = row.try_get("kind")?;
-    let cancel: i64 = row.try_get("cancel_requested")?;
-    Ok(JobRecord {
-        id: row.try_get("id")?,
-        kind: JobKind::parse(&kind),
-        parent_id: row.try_get("parent_id")?,
-        owner: row.try_get("owner")?,
-        state: JobState::parse(&state).unwrap_or(JobState::Failed),
-        name: row.try_get("name")?,
-        spec: row.try_get("spec")?,
-        spec_hash: row.try_get("spec_hash")?,
-        label: row.try_get("label")?,
-        position: row.try_get("position")?,
-        attempts: row.try_get("attempts")?,
-        progress: row.try_get("progress")?,
-        cancel_requested: cancel != 0,
-        created_at: row.try_get("created_at")?,
-        started_at: row.try_get("started_at")?,
-        finished_at: row.try_get("finished_at")?,
-        outcome: row.try_get("outcome")?,
-        summary: json("summary")?,
-        error: json("error")?,
-    })
 }
 
 /// A WAL past this size is truncated once every frame in it has been checkpointed: a
@@ -258,45 +231,9 @@ impl SqliteStore {
             .max_connections(4)
             .connect_with(connect.clone())
             .await?;
-        // On a full disk the schema (already there) and the migrations (already applied)
-        // write nothing, or fail with SQLITE_FULL: then the store still opens, for reads,
-        // and writes answer 507 until space is freed.
-        let schema = async {
-            let mut tx = pool.begin_with("BEGIN IMMEDIATE").await?;
-            sqlx::raw_sql(SCHEMA).execute(&mut *tx).await?;
-            tx.commit().await
-        };
-        if let Err(e) = schema.await.map_err(StoreError::from) {
-            if e.fault() != Fault::Full {
-                return Err(e);
-            }
-            tracing::warn!(error = %e, "the disk is full: the store opens for reads only until space is freed");
-        }
-        let version: i64 = sqlx::query_scalar("PRAGMA user_version")
-            .fetch_one(&pool)
-            .await?;
-        for (v, sql) in MIGRATIONS {
-            if *v > version {
-                let mut tx = pool.begin_with("BEGIN IMMEDIATE").await?;
-                sqlx::raw_sql(*sql).execute(&mut *tx).await?;
-                // PRAGMA takes no bind parameters; the versions are this file's constants.
-                let set: &'static str = match v {
-                    2 => "PRAGMA user_version = 2",
-                    _ => unreachable!("a migration without its PRAGMA"),
-                };
-                sqlx::raw_sql(set).execute(&mut *tx).await?;
-                tx.commit().await?;
-            }
-        }
         let lock = std::sync::Arc::new(lock);
         let health = std::sync::Arc::new(StoreHealth::default());
-        spawn_checkpointer(
-            connect,
-            dir.join("quadsim.sqlite3-wal"),
-            std::sync::Arc::clone(&health),
-            std::sync::Arc::downgrade(&lock),
-        );
-        Ok(SqliteStore {
+        let store = SqliteStore {
             pool,
             options,
             inserting: std::sync::Arc::new([
@@ -305,19 +242,23 @@ impl SqliteStore {
             ]),
             health,
             _lock: lock,
-        })
-    }
-
-    fn lease_ms(&self) -> i64 {
-        i64::try_from(self.options.lease.as_millis()).unwrap_or(i64::MAX)
-    }
-
-    pub(super) async fn probe(&self) -> Result<(), StoreError> {
-        sqlx::query("INSERT INTO probe (id, at) VALUES (1, ?) ON CONFLICT (id) DO UPDATE SET at = excluded.at")
-            .bind(now_ms())
-            .execute(&self.pool)
-            .await?;
-        Ok(())
+        };
+        // On a full disk the migrations (already applied) write nothing, or fail with
+        // SQLITE_FULL: then the store still opens, for reads, and writes answer 507 until
+        // space is freed.
+        if let Err(e) = migrate(&store).await {
+            if e.fault() != Fault::Full {
+                return Err(e);
+            }
+            tracing::warn!(error = %e, "the disk is full: the store opens for reads only until space is freed");
+        }
+        spawn_checkpointer(
+            connect,
+            dir.join("quadsim.sqlite3-wal"),
+            std::sync::Arc::clone(&store.health),
+            std::sync::Arc::downgrade(&store._lock),
+        );
+        Ok(store)
     }
 
     /// Truncates the WAL now (tests: a full disk is then full for the WAL too).
@@ -356,62 +297,21 @@ impl SqliteStore {
         let exact = std::ptr::eq(in_flight.counter, &self.inserting[1]);
         // BEGIN IMMEDIATE takes the write lock first, so the key check and the insert are
         // one atomic step and a lock upgrade can never fail with SQLITE_BUSY.
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        if let Some(idem) = idem {
-            let existing = sqlx::query(
-                "SELECT id, request_fingerprint FROM jobs WHERE coalesce(owner, '') = coalesce(?, '') AND idempotency_key = ?",
-            )
-            .bind(&top.owner)
-            .bind(&idem.key)
-            .fetch_optional(&mut *tx)
-            .await?;
-            if let Some(row) = existing {
-                let id: String = row.try_get("id")?;
-                let fp: Option<String> = row.try_get("request_fingerprint")?;
-                tx.rollback().await?;
-                return Ok(if fp.as_deref() == Some(idem.fingerprint.as_str()) {
-                    Inserted::Replayed(id)
-                } else {
-                    Inserted::KeyReused
-                });
-            }
+        let mut tx = self.begin_write().await?;
+        if let Some(answer) = Self::replay(&mut tx, &top.owner, idem).await? {
+            tx.rollback().await?;
+            return Ok(answer);
         }
         if exact {
-            let depth: i64 = sqlx::query_scalar(
-                "SELECT count(*) FROM jobs WHERE state = 'queued' AND kind = 'run'",
-            )
-            .fetch_one(&mut *tx)
-            .await?;
+            let depth: i64 = sqlx::query_scalar(Self::SQL.queue_depth)
+                .fetch_one(&mut *tx)
+                .await?;
             if depth + load(0) + runs > max_queued {
                 tx.rollback().await?;
                 return Ok(Inserted::QueueFull { depth });
             }
         }
-        let now = now_ms();
-        for (i, j) in jobs.iter().enumerate() {
-            let (key, fp) = match (i, idem) {
-                (0, Some(idem)) => (Some(idem.key.as_str()), Some(idem.fingerprint.as_str())),
-                _ => (None, None),
-            };
-            sqlx::query(
-                "INSERT INTO jobs (id, kind, parent_id, owner, state, name, spec, spec_hash, label, position, \
-                 idempotency_key, request_fingerprint, created_at) VALUES (?, ?, ?, ?, 'queued', ?, ?, ?, ?, ?, ?, ?, ?)",
-            )
-            .bind(&j.id)
-            .bind(j.kind.as_str())
-            .bind(&j.parent_id)
-            .bind(&j.owner)
-            .bind(&j.name)
-            .bind(&j.spec)
-            .bind(&j.spec_hash)
-            .bind(&j.label)
-            .bind(j.position)
-            .bind(key)
-            .bind(fp)
-            .bind(now)
-            .execute(&mut *tx)
-            .await?;
-        }
+        Self::insert_rows(&mut tx, jobs, idem).await?;
         // Released while the lock is still held: an exact check after this commit counts
         // these runs as committed, never also as in flight.
         in_flight.runs = 0;
@@ -420,243 +320,6 @@ impl SqliteStore {
             .fetch_sub(runs, std::sync::atomic::Ordering::SeqCst);
         tx.commit().await?;
         Ok(Inserted::Created(top.id.clone()))
-    }
-
-    pub(super) async fn get(&self, id: &str) -> Result<Option<JobRecord>, StoreError> {
-        let row = sqlx::query(concat!("SELECT ", columns!(), " FROM jobs WHERE id = ?"))
-            .bind(id)
-            .fetch_optional(&self.pool)
-            .await?;
-        row.as_ref().map(record).transpose()
-    }
-
-    pub(super) async fn children(&self, parent_id: &str) -> Result<Vec<JobRecord>, StoreError> {
-        let rows = sqlx::query(concat!(
-            "SELECT ",
-            columns!(),
-            " FROM jobs WHERE parent_id = ? ORDER BY position, id"
-        ))
-        .bind(parent_id)
-        .fetch_all(&self.pool)
-        .await?;
-        rows.iter().map(record).collect()
-    }
-
-    pub(super) async fn unfinished_children(&self, parent_id: &str) -> Result<i64, StoreError> {
-        let n: i64 = sqlx::query_scalar(
-            "SELECT count(*) FROM jobs WHERE parent_id = ? AND state IN ('queued', 'running')",
-        )
-        .bind(parent_id)
-        .fetch_one(&self.pool)
-        .await?;
-        Ok(n)
-    }
-
-    pub(super) async fn list(&self, q: &ListQuery) -> Result<Vec<JobRecord>, StoreError> {
-        let (before_t, before_id) = q.before.clone().unwrap_or((i64::MAX, String::new()));
-        let rows = sqlx::query(concat!(
-            "SELECT ",
-            columns!(),
-            " FROM jobs WHERE parent_id IS NULL \
-             AND (? IS NULL OR owner = ?) AND (? IS NULL OR state = ?) AND (? IS NULL OR kind = ?) \
-             AND (created_at < ? OR (created_at = ? AND (? = '' OR id < ?))) \
-             ORDER BY created_at DESC, id DESC LIMIT ?"
-        ))
-        .bind(&q.owner)
-        .bind(&q.owner)
-        .bind(q.state.map(JobState::as_str))
-        .bind(q.state.map(JobState::as_str))
-        .bind(q.kind.map(JobKind::as_str))
-        .bind(q.kind.map(JobKind::as_str))
-        .bind(before_t)
-        .bind(before_t)
-        .bind(&before_id)
-        .bind(&before_id)
-        .bind(q.limit)
-        .fetch_all(&self.pool)
-        .await?;
-        rows.iter().map(record).collect()
-    }
-
-    pub(super) async fn queue_depth(&self) -> Result<i64, StoreError> {
-        let n: i64 =
-            sqlx::query_scalar("SELECT count(*) FROM jobs WHERE state = 'queued' AND kind = 'run'")
-                .fetch_one(&self.pool)
-                .await?;
-        Ok(n)
-    }
-
-    pub(super) async fn counts(&self) -> Result<Vec<(JobState, i64)>, StoreError> {
-        let rows =
-            sqlx::query("SELECT state, count(*) AS n FROM jobs WHERE kind = 'run' GROUP BY state")
-                .fetch_all(&self.pool)
-                .await?;
-        let mut pairs = Vec::new();
-        for row in rows {
-            pairs.push((row.try_get::<String, _>("state")?, row.try_get("n")?));
-        }
-        Ok(super::state_counts(pairs))
-    }
-
-    pub(super) async fn claim(&self, worker: &str) -> Result<Option<Claimed>, StoreError> {
-        let lease = uuid::Uuid::now_v7().to_string();
-        // One autocommit statement, stepped to its end (`fetch_all`): the commit happens
-        // in the last step, so a commit that fails (a full disk) is an error here. With
-        // `fetch_optional` the first row came back before the commit, whose failure was
-        // then lost, and a worker ran a job nobody had given it. (An explicit transaction
-        // would hold the write lock across three round trips: POST p99 36 ms, measured.)
-        let rows = sqlx::query(concat!(
-            "UPDATE jobs SET state = 'running', attempts = attempts + 1, lease = ?, lease_owner = ?, \
-             lease_expires_at = ?, started_at = coalesce(started_at, ?), progress = 0 \
-             WHERE id = (SELECT id FROM jobs WHERE state = 'queued' AND kind = 'run' ORDER BY created_at, id LIMIT 1) \
-             RETURNING ",
-            columns!()
-        ))
-        .bind(&lease)
-        .bind(worker)
-        .bind(now_ms().saturating_add(self.lease_ms()))
-        .bind(now_ms())
-        .fetch_all(&self.pool)
-        .await?;
-        match rows.first() {
-            Some(row) => Ok(Some(Claimed {
-                job: record(row)?,
-                lease,
-            })),
-            None => Ok(None),
-        }
-    }
-
-    pub(super) async fn heartbeat(
-        &self,
-        id: &str,
-        lease: &str,
-        progress: f64,
-    ) -> Result<Option<bool>, StoreError> {
-        // Stepped to its end for the same reason as `claim`: the answer counts once committed.
-        let rows = sqlx::query("UPDATE jobs SET progress = ?, lease_expires_at = ? WHERE id = ? AND lease = ? AND state = 'running' RETURNING cancel_requested")
-            .bind(progress)
-            .bind(now_ms().saturating_add(self.lease_ms()))
-            .bind(id)
-            .bind(lease)
-            .fetch_all(&self.pool)
-            .await?;
-        match rows.first() {
-            Some(r) => Ok(Some(r.try_get::<i64, _>("cancel_requested")? != 0)),
-            None => Ok(None),
-        }
-    }
-
-    pub(super) async fn complete(
-        &self,
-        id: &str,
-        lease: &str,
-        c: Completion,
-    ) -> Result<bool, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let done = sqlx::query(
-            "UPDATE jobs SET state = 'succeeded', progress = 1, finished_at = ?, outcome = ?, summary = ?, lease = NULL, lease_expires_at = NULL \
-             WHERE id = ? AND lease = ? AND state = 'running'",
-        )
-        .bind(now_ms())
-        .bind(&c.outcome)
-        .bind(c.summary.to_string())
-        .bind(id)
-        .bind(lease)
-        .execute(&mut *tx)
-        .await?
-        .rows_affected();
-        if done == 0 {
-            tx.rollback().await?;
-            return Ok(false);
-        }
-        sqlx::query("INSERT OR REPLACE INTO results (job_id, parquet, etag) VALUES (?, ?, ?)")
-            .bind(id)
-            .bind(c.parquet)
-            .bind(&c.etag)
-            .execute(&mut *tx)
-            .await?;
-        tx.commit().await?;
-        Ok(true)
-    }
-
-    pub(super) async fn finish(
-        &self,
-        id: &str,
-        lease: &str,
-        state: JobState,
-        error: Option<&Value>,
-    ) -> Result<bool, StoreError> {
-        let n = sqlx::query(
-            "UPDATE jobs SET state = ?, finished_at = ?, error = ?, lease = NULL, lease_expires_at = NULL \
-             WHERE id = ? AND lease = ? AND state = 'running'",
-        )
-        .bind(state.as_str())
-        .bind(now_ms())
-        .bind(error.map(Value::to_string))
-        .bind(id)
-        .bind(lease)
-        .execute(&self.pool)
-        .await?
-        .rows_affected();
-        Ok(n > 0)
-    }
-
-    pub(super) async fn release(&self, id: &str, lease: &str) -> Result<bool, StoreError> {
-        let n = sqlx::query(
-            "UPDATE jobs SET state = 'queued', lease = NULL, lease_owner = NULL, lease_expires_at = NULL, progress = 0, \
-             attempts = max(attempts - 1, 0) \
-             WHERE id = ? AND lease = ? AND state = 'running'",
-        )
-        .bind(id)
-        .bind(lease)
-        .execute(&self.pool)
-        .await?
-        .rows_affected();
-        Ok(n > 0)
-    }
-
-    pub(super) async fn request_cancel(&self, ids: &[String]) -> Result<u64, StoreError> {
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let now = now_ms();
-        let mut touched = 0;
-        for id in ids {
-            touched += sqlx::query("UPDATE jobs SET state = 'cancelled', finished_at = ?, cancel_requested = 1 WHERE id = ? AND state = 'queued'")
-                .bind(now)
-                .bind(id)
-                .execute(&mut *tx)
-                .await?
-                .rows_affected();
-            touched += sqlx::query(
-                "UPDATE jobs SET cancel_requested = 1 WHERE id = ? AND state = 'running'",
-            )
-            .bind(id)
-            .execute(&mut *tx)
-            .await?
-            .rows_affected();
-        }
-        tx.commit().await?;
-        Ok(touched)
-    }
-
-    pub(super) async fn delete(&self, id: &str) -> Result<bool, StoreError> {
-        let n = sqlx::query("DELETE FROM jobs WHERE id = ?")
-            .bind(id)
-            .execute(&self.pool)
-            .await?
-            .rows_affected();
-        Ok(n > 0)
-    }
-
-    pub(super) async fn result(&self, id: &str) -> Result<Option<(Vec<u8>, String)>, StoreError> {
-        let row = sqlx::query("SELECT parquet, etag FROM results WHERE job_id = ?")
-            .bind(id)
-            .fetch_optional(&self.pool)
-            .await?;
-        Ok(match row {
-            Some(r) => Some((r.try_get("parquet")?, r.try_get("etag")?)),
-            None => None,
-        })
     }
 
     pub(super) async fn requeue_orphans(&self) -> Result<u64, StoreError> {
@@ -669,79 +332,109 @@ impl SqliteStore {
         Ok(n)
     }
 
-    pub(super) async fn reap_expired(&self) -> Result<Reaped, StoreError> {
-        // Within one process this only matters for a worker task that hung; the same rules
-        // as PostgreSQL keep the two backends' state machines identical.
-        let mut tx = self.pool.begin_with("BEGIN IMMEDIATE").await?;
-        let now = now_ms();
-        let rows = sqlx::query(
-            "SELECT id, lease, lease_owner, attempts, errors FROM jobs \
-             WHERE state = 'running' AND lease_expires_at < ? ORDER BY lease_expires_at LIMIT 100",
-        )
-        .bind(now)
-        .fetch_all(&mut *tx)
-        .await?;
-        let mut reaped = Reaped::default();
-        for row in rows {
-            let expired = Expired {
-                id: row.try_get("id")?,
-                lease_owner: row.try_get("lease_owner")?,
-                attempts: row.try_get("attempts")?,
-                errors: row.try_get("errors")?,
-                now_ms: now,
-            };
-            let lease: Option<String> = row.try_get("lease")?;
-            let verdict = expired.verdict(self.options.max_attempts);
-            match &verdict.error {
-                None => {
-                    sqlx::query(
-                        "UPDATE jobs SET state = 'queued', lease = NULL, lease_owner = NULL, \
-                         lease_expires_at = NULL, progress = 0, errors = ? WHERE id = ? AND lease = ?",
-                    )
-                    .bind(&verdict.errors)
-                    .bind(&expired.id)
-                    .bind(&lease)
-                    .execute(&mut *tx)
-                    .await?;
-                    reaped.requeued += 1;
-                }
-                Some(problem) => {
-                    sqlx::query(
-                        "UPDATE jobs SET state = 'failed', finished_at = ?, lease = NULL, \
-                         lease_expires_at = NULL, errors = ?, error = ? WHERE id = ? AND lease = ?",
-                    )
-                    .bind(now)
-                    .bind(&verdict.errors)
-                    .bind(problem.to_string())
-                    .bind(&expired.id)
-                    .bind(&lease)
-                    .execute(&mut *tx)
-                    .await?;
-                    reaped.failed += 1;
-                }
-            }
-        }
-        tx.commit().await?;
-        Ok(reaped)
+    /// A write transaction: `BEGIN IMMEDIATE` takes the write lock at once, so the
+    /// transaction never has to upgrade a read lock (which fails with SQLITE_BUSY).
+    async fn begin_write(&self) -> Result<sqlx::Transaction<'_, sqlx::Sqlite>, StoreError> {
+        Ok(self.pool.begin_with("BEGIN IMMEDIATE").await?)
     }
 
-    pub(super) async fn purge_finished_before(&self, cutoff_ms: i64) -> Result<u64, StoreError> {
-        // A parent is purged with its children (ON DELETE CASCADE) once every child is final.
-        let n = sqlx::query(
-            "DELETE FROM jobs WHERE parent_id IS NULL AND created_at < ? AND \
-             ((kind = 'run' AND state IN ('succeeded', 'failed', 'cancelled') AND finished_at < ?) OR \
-              (kind != 'run' AND NOT EXISTS (SELECT 1 FROM jobs c WHERE c.parent_id = jobs.id AND \
-                 (c.state IN ('queued', 'running') OR c.finished_at >= ?))))",
-        )
-        .bind(cutoff_ms)
-        .bind(cutoff_ms)
-        .bind(cutoff_ms)
-        .execute(&self.pool)
-        .await?
-        .rows_affected();
-        Ok(n)
+    async fn begin_migration(&self) -> Result<sqlx::Transaction<'_, sqlx::Sqlite>, StoreError> {
+        self.begin_write().await
     }
+
+    /// A database from before the migrations table records its version in
+    /// `PRAGMA user_version` (2 after the second migration; 0 with the first only).
+    async fn adopt_legacy(
+        &self,
+        tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
+        applied: Vec<i64>,
+    ) -> Result<Vec<i64>, StoreError> {
+        if !applied.is_empty() {
+            return Ok(applied);
+        }
+        let has_jobs: i64 = sqlx::query_scalar(
+            "SELECT count(*) FROM sqlite_master WHERE type = 'table' AND name = 'jobs'",
+        )
+        .fetch_one(&mut **tx)
+        .await?;
+        if has_jobs == 0 {
+            return Ok(applied);
+        }
+        let version: i64 = sqlx::query_scalar("PRAGMA user_version")
+            .fetch_one(&mut **tx)
+            .await?;
+        let adopted: Vec<i64> = if version >= 2 { vec![1, 2] } else { vec![1] };
+        for v in &adopted {
+            let description = MIGRATIONS
+                .iter()
+                .find(|(n, _, _)| n == v)
+                .map_or("", |m| m.1);
+            sqlx::query(Self::SQL.migration_record)
+                .bind(v)
+                .bind(description)
+                .execute(&mut **tx)
+                .await?;
+        }
+        Ok(adopted)
+    }
+
+    /// In process, the queue's `Notify` wakes the workers: nothing to announce here.
+    async fn announce_work(
+        _tx: Option<&mut sqlx::Transaction<'_, sqlx::Sqlite>>,
+    ) -> Result<(), StoreError> {
+        Ok(())
+    }
+
+    async fn announce_work_now(&self) -> Result<(), StoreError> {
+        Ok(())
+    }
+
+    /// In process, the queue's broadcast announces finished jobs.
+    async fn announce_done(
+        &self,
+        _tx: Option<&mut sqlx::Transaction<'_, sqlx::Sqlite>>,
+        _id: &str,
+    ) -> Result<(), StoreError> {
+        Ok(())
+    }
+
+    /// The statements of SQLite.
+    const SQL: Statements = statements! {
+        now: (now!()),
+        probe: concat!(
+            "INSERT INTO probe (id, at) VALUES (1, ",
+            now!(),
+            ") ON CONFLICT (id) DO UPDATE SET at = excluded.at"
+        ),
+        // One process owns the file and SQLite serialises writers: the subquery and the
+        // update are one atomic step without row locks.
+        claim: concat!(
+            "UPDATE jobs SET state = 'running', attempts = attempts + 1, lease = $1, \
+             lease_owner = $2, lease_expires_at = ", now!(), " + $3, \
+             started_at = coalesce(started_at, ", now!(), "), progress = 0 \
+             WHERE id = (SELECT id FROM jobs WHERE state = 'queued' AND kind = 'run' \
+             ORDER BY created_at, id LIMIT 1) RETURNING ",
+            columns!()
+        ),
+        // Within one process this only matters for a worker task that hung.
+        reap_select: concat!(
+            "SELECT id, lease, lease_owner, attempts, errors, ", now!(), " AS now FROM jobs \
+             WHERE state = 'running' AND lease_expires_at < ", now!(), " \
+             ORDER BY lease_expires_at LIMIT 100"
+        ),
+        cancel_queued: concat!(
+            "UPDATE jobs SET state = 'cancelled', finished_at = ", now!(), ", \
+             cancel_requested = true \
+             WHERE id IN (SELECT value FROM json_each($1)) AND state = 'queued'"
+        ),
+        cancel_running: "UPDATE jobs SET cancel_requested = true \
+                         WHERE id IN (SELECT value FROM json_each($1)) AND state = 'running'",
+    };
+
+    const MIGRATIONS: &'static [Migration] = MIGRATIONS;
 }
+
+state_machine!(SqliteStore, sqlx::Sqlite);
 
 #[cfg(test)]
 mod tests {
@@ -749,6 +442,31 @@ mod tests {
 
     fn wal_len(dir: &Path) -> u64 {
         std::fs::metadata(dir.join("quadsim.sqlite3-wal")).map_or(0, |m| m.len())
+    }
+
+    /// A database written before the migrations table (its version in `user_version`)
+    /// is adopted at that version: nothing is applied twice, the rest is applied.
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_database_from_before_the_migrations_table_is_adopted() {
+        let dir = std::env::temp_dir().join(format!("quadsim-legacy-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let store = SqliteStore::open(&dir, StoreOptions::default())
+            .await
+            .unwrap();
+        assert_eq!(store.migrations().await.unwrap(), [1, 2, 3]);
+        // As the earlier mechanism left it: no table of migrations, version 2, no probe.
+        sqlx::raw_sql("DROP TABLE quadsim_migrations; DROP TABLE probe; PRAGMA user_version = 2;")
+            .execute(&store.pool)
+            .await
+            .unwrap();
+        drop(store);
+        let store = SqliteStore::open(&dir, StoreOptions::default())
+            .await
+            .unwrap();
+        assert_eq!(store.migrations().await.unwrap(), [1, 2, 3]);
+        store.probe().await.unwrap();
+        drop(store);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -1,0 +1,573 @@
+//! The queue's state machine, written once for both backends: one small function per
+//! transition (claim, heartbeat, complete, finish, release, cancel, reap) and per read,
+//! and one migration mechanism. A backend supplies only what differs: its statements
+//! where the SQL dialects differ ([`statements!`] takes them, and its clock expression,
+//! and spells every other statement once for both), how a write transaction begins
+//! (SQLite takes the write lock first), and what it announces after a commit
+//! (PostgreSQL's `NOTIFY`; nothing in-process). The conformance suite in
+//! `tests/it/store.rs` runs on both and is the judge.
+//!
+//! Placeholders are `$N` in every statement: PostgreSQL's, and SQLite's numbered named
+//! parameters (bound by number, however often and in whatever order they appear).
+
+/// The statements of one backend: the shared ones spelled here once with the backend's
+/// clock (`now`: an SQL expression of the current unix time in ms), the dialect's own
+/// passed in.
+macro_rules! statements {
+    (
+        now: ($($now:tt)*),
+        probe: $probe:expr,
+        claim: $claim:expr,
+        reap_select: $reap_select:expr,
+        cancel_queued: $cancel_queued:expr,
+        cancel_running: $cancel_running:expr $(,)?
+    ) => {
+        $crate::store::machine::Statements {
+            now: concat!("SELECT ", $($now)*),
+            probe: $probe,
+            claim: $claim,
+            reap_select: $reap_select,
+            cancel_queued: $cancel_queued,
+            cancel_running: $cancel_running,
+            get: concat!("SELECT ", columns!(), " FROM jobs WHERE id = $1"),
+            children: concat!(
+                "SELECT ",
+                columns!(),
+                " FROM jobs WHERE parent_id = $1 ORDER BY position, id"
+            ),
+            unfinished_children: "SELECT count(*) FROM jobs WHERE parent_id = $1 \
+                                  AND state IN ('queued', 'running')",
+            list: concat!(
+                "SELECT ",
+                columns!(),
+                " FROM jobs WHERE parent_id IS NULL \
+                 AND (CAST($1 AS TEXT) IS NULL OR owner = $1) \
+                 AND (CAST($2 AS TEXT) IS NULL OR state = $2) \
+                 AND (CAST($3 AS TEXT) IS NULL OR kind = $3) \
+                 AND (created_at < $4 OR (created_at = $4 AND ($5 = '' OR id < $5))) \
+                 ORDER BY created_at DESC, id DESC LIMIT $6"
+            ),
+            queue_depth: "SELECT count(*) FROM jobs WHERE state = 'queued' AND kind = 'run'",
+            counts: "SELECT state, count(*) AS n FROM jobs WHERE kind = 'run' GROUP BY state",
+            find_key: "SELECT id, request_fingerprint FROM jobs \
+                       WHERE coalesce(owner, '') = coalesce($1, '') AND idempotency_key = $2",
+            insert: "INSERT INTO jobs (id, kind, parent_id, owner, state, name, spec, spec_hash, \
+                     label, position, idempotency_key, request_fingerprint, created_at) \
+                     VALUES ($1, $2, $3, $4, 'queued', $5, $6, $7, $8, $9, $10, $11, $12)",
+            heartbeat: concat!(
+                "UPDATE jobs SET progress = $1, lease_expires_at = ",
+                $($now)*,
+                " + $2 WHERE id = $3 AND lease = $4 AND state = 'running' \
+                 RETURNING cancel_requested"
+            ),
+            complete: concat!(
+                "UPDATE jobs SET state = 'succeeded', progress = 1, finished_at = ",
+                $($now)*,
+                ", outcome = $1, summary = $2, lease = NULL, lease_expires_at = NULL \
+                 WHERE id = $3 AND lease = $4 AND state = 'running'"
+            ),
+            store_result: "INSERT INTO results (job_id, parquet, etag) VALUES ($1, $2, $3) \
+                           ON CONFLICT (job_id) DO UPDATE SET parquet = excluded.parquet, \
+                           etag = excluded.etag",
+            finish: concat!(
+                "UPDATE jobs SET state = $1, finished_at = ",
+                $($now)*,
+                ", error = $2, lease = NULL, lease_expires_at = NULL \
+                 WHERE id = $3 AND lease = $4 AND state = 'running'"
+            ),
+            // A release is not an attempt: the worker gave the job back unrun.
+            release: "UPDATE jobs SET state = 'queued', lease = NULL, lease_owner = NULL, \
+                      lease_expires_at = NULL, progress = 0, \
+                      attempts = CASE WHEN attempts > 0 THEN attempts - 1 ELSE 0 END \
+                      WHERE id = $1 AND lease = $2 AND state = 'running'",
+            delete: "DELETE FROM jobs WHERE id = $1",
+            result: "SELECT parquet, etag FROM results WHERE job_id = $1",
+            reap_requeue: "UPDATE jobs SET state = 'queued', lease = NULL, lease_owner = NULL, \
+                           lease_expires_at = NULL, progress = 0, errors = $1 \
+                           WHERE id = $2 AND lease = $3",
+            reap_fail: concat!(
+                "UPDATE jobs SET state = 'failed', finished_at = ",
+                $($now)*,
+                ", lease = NULL, lease_expires_at = NULL, errors = $1, error = $2 \
+                 WHERE id = $3 AND lease = $4"
+            ),
+            // A parent is purged with its children (ON DELETE CASCADE) once every child
+            // is final.
+            purge: "DELETE FROM jobs WHERE parent_id IS NULL AND created_at < $1 AND \
+                    ((kind = 'run' AND state IN ('succeeded', 'failed', 'cancelled') \
+                      AND finished_at < $1) OR \
+                     (kind != 'run' AND NOT EXISTS (SELECT 1 FROM jobs c \
+                      WHERE c.parent_id = jobs.id AND \
+                      (c.state IN ('queued', 'running') OR c.finished_at >= $1))))",
+            migrations_table: "CREATE TABLE IF NOT EXISTS quadsim_migrations (\
+                               version BIGINT PRIMARY KEY, description TEXT NOT NULL)",
+            migrations_applied: "SELECT version FROM quadsim_migrations ORDER BY version",
+            migration_record: "INSERT INTO quadsim_migrations (version, description) \
+                               VALUES ($1, $2)",
+        }
+    };
+}
+
+/// The columns of a [`super::JobRecord`], as a macro so statements stay `&'static str`
+/// (sqlx 0.9 refuses dynamic SQL unless audited).
+macro_rules! columns {
+    () => {
+        "id, kind, parent_id, owner, state, name, spec, spec_hash, label, position, attempts, \
+         progress, cancel_requested, created_at, started_at, finished_at, outcome, summary, error"
+    };
+}
+
+/// Every statement the state machine runs (see [`statements!`]).
+#[derive(Debug)]
+pub(super) struct Statements {
+    pub(super) now: &'static str,
+    pub(super) probe: &'static str,
+    pub(super) claim: &'static str,
+    pub(super) reap_select: &'static str,
+    pub(super) cancel_queued: &'static str,
+    pub(super) cancel_running: &'static str,
+    pub(super) get: &'static str,
+    pub(super) children: &'static str,
+    pub(super) unfinished_children: &'static str,
+    pub(super) list: &'static str,
+    pub(super) queue_depth: &'static str,
+    pub(super) counts: &'static str,
+    pub(super) find_key: &'static str,
+    pub(super) insert: &'static str,
+    pub(super) heartbeat: &'static str,
+    pub(super) complete: &'static str,
+    pub(super) store_result: &'static str,
+    pub(super) finish: &'static str,
+    pub(super) release: &'static str,
+    pub(super) delete: &'static str,
+    pub(super) result: &'static str,
+    pub(super) reap_requeue: &'static str,
+    pub(super) reap_fail: &'static str,
+    pub(super) purge: &'static str,
+    pub(super) migrations_table: &'static str,
+    pub(super) migrations_applied: &'static str,
+    pub(super) migration_record: &'static str,
+}
+
+/// One schema migration: applied once, in order, in one transaction with its record.
+pub(super) type Migration = (i64, &'static str, &'static str);
+
+/// The transitions and reads of the queue for one backend type: `$store` has `pool`,
+/// `options`, `const SQL: Statements`, `const MIGRATIONS`, and the hooks `begin_write`,
+/// `announce_work` and `announce_done` (in a transaction, or after it with `None`).
+macro_rules! state_machine {
+    ($store:ty, $db:ty) => {
+        fn record(row: &<$db as sqlx::Database>::Row) -> Result<JobRecord, StoreError> {
+            use sqlx::Row;
+            let json = |name: &str| -> Result<Option<serde_json::Value>, StoreError> {
+                let text: Option<String> = row.try_get(name)?;
+                Ok(match text {
+                    Some(t) => Some(serde_json::from_str(&t)?),
+                    None => None,
+                })
+            };
+            let state: String = row.try_get("state")?;
+            let kind: String = row.try_get("kind")?;
+            Ok(JobRecord {
+                id: row.try_get("id")?,
+                kind: JobKind::parse(&kind),
+                parent_id: row.try_get("parent_id")?,
+                owner: row.try_get("owner")?,
+                state: JobState::parse(&state).unwrap_or(JobState::Failed),
+                name: row.try_get("name")?,
+                spec: row.try_get("spec")?,
+                spec_hash: row.try_get("spec_hash")?,
+                label: row.try_get("label")?,
+                position: row.try_get("position")?,
+                attempts: row.try_get("attempts")?,
+                progress: row.try_get("progress")?,
+                cancel_requested: row.try_get("cancel_requested")?,
+                created_at: row.try_get("created_at")?,
+                started_at: row.try_get("started_at")?,
+                finished_at: row.try_get("finished_at")?,
+                outcome: row.try_get("outcome")?,
+                summary: json("summary")?,
+                error: json("error")?,
+            })
+        }
+
+        /// Applies every migration not yet applied, each in one transaction with its
+        /// record, the first under the backend's write lock (replicas starting together
+        /// apply each one exactly once).
+        async fn migrate(store: &$store) -> Result<(), StoreError> {
+            let mut tx = store.begin_migration().await?;
+            sqlx::query(<$store>::SQL.migrations_table)
+                .execute(&mut *tx)
+                .await?;
+            let applied: Vec<i64> = sqlx::query_scalar(<$store>::SQL.migrations_applied)
+                .fetch_all(&mut *tx)
+                .await?;
+            let applied = store.adopt_legacy(&mut tx, applied).await?;
+            for (version, description, sql) in <$store>::MIGRATIONS {
+                if applied.contains(version) {
+                    continue;
+                }
+                sqlx::raw_sql(*sql).execute(&mut *tx).await?;
+                sqlx::query(<$store>::SQL.migration_record)
+                    .bind(version)
+                    .bind(description)
+                    .execute(&mut *tx)
+                    .await?;
+                tracing::info!(version, description, "database migration applied");
+            }
+            tx.commit().await?;
+            Ok(())
+        }
+
+        impl $store {
+            fn lease_ms(&self) -> i64 {
+                i64::try_from(self.options.lease.as_millis()).unwrap_or(i64::MAX)
+            }
+
+            /// Versions applied, ascending (for tests and operators).
+            pub async fn migrations(&self) -> Result<Vec<i64>, StoreError> {
+                Ok(sqlx::query_scalar(Self::SQL.migrations_applied)
+                    .fetch_all(&self.pool)
+                    .await?)
+            }
+
+            pub(super) async fn probe(&self) -> Result<(), StoreError> {
+                sqlx::query(Self::SQL.probe).execute(&self.pool).await?;
+                Ok(())
+            }
+
+            /// The idempotency check inside an insert's transaction: `Some` answer when
+            /// the key was used before.
+            async fn replay(
+                tx: &mut sqlx::Transaction<'_, $db>,
+                owner: &Option<String>,
+                idem: Option<&Idempotency>,
+            ) -> Result<Option<Inserted>, StoreError> {
+                use sqlx::Row;
+                let Some(idem) = idem else {
+                    return Ok(None);
+                };
+                let existing = sqlx::query(Self::SQL.find_key)
+                    .bind(owner)
+                    .bind(&idem.key)
+                    .fetch_optional(&mut **tx)
+                    .await?;
+                let Some(row) = existing else {
+                    return Ok(None);
+                };
+                let id: String = row.try_get("id")?;
+                let fp: Option<String> = row.try_get("request_fingerprint")?;
+                Ok(Some(if fp.as_deref() == Some(idem.fingerprint.as_str()) {
+                    Inserted::Replayed(id)
+                } else {
+                    Inserted::KeyReused
+                }))
+            }
+
+            /// Writes the rows of one insert (the key on the first), all at one time.
+            async fn insert_rows(
+                tx: &mut sqlx::Transaction<'_, $db>,
+                jobs: &[NewJob],
+                idem: Option<&Idempotency>,
+            ) -> Result<(), StoreError> {
+                let now: i64 = sqlx::query_scalar(Self::SQL.now)
+                    .fetch_one(&mut **tx)
+                    .await?;
+                for (i, j) in jobs.iter().enumerate() {
+                    let (key, fp) = match (i, idem) {
+                        (0, Some(idem)) => {
+                            (Some(idem.key.as_str()), Some(idem.fingerprint.as_str()))
+                        }
+                        _ => (None, None),
+                    };
+                    sqlx::query(Self::SQL.insert)
+                        .bind(&j.id)
+                        .bind(j.kind.as_str())
+                        .bind(&j.parent_id)
+                        .bind(&j.owner)
+                        .bind(&j.name)
+                        .bind(&j.spec)
+                        .bind(&j.spec_hash)
+                        .bind(&j.label)
+                        .bind(j.position)
+                        .bind(key)
+                        .bind(fp)
+                        .bind(now)
+                        .execute(&mut **tx)
+                        .await?;
+                }
+                if jobs.iter().any(|j| j.kind == JobKind::Run) {
+                    Self::announce_work(Some(tx)).await?;
+                }
+                Ok(())
+            }
+
+            pub(super) async fn get(&self, id: &str) -> Result<Option<JobRecord>, StoreError> {
+                let row = sqlx::query(Self::SQL.get)
+                    .bind(id)
+                    .fetch_optional(&self.pool)
+                    .await?;
+                row.as_ref().map(record).transpose()
+            }
+
+            pub(super) async fn children(
+                &self,
+                parent_id: &str,
+            ) -> Result<Vec<JobRecord>, StoreError> {
+                let rows = sqlx::query(Self::SQL.children)
+                    .bind(parent_id)
+                    .fetch_all(&self.pool)
+                    .await?;
+                rows.iter().map(record).collect()
+            }
+
+            pub(super) async fn unfinished_children(
+                &self,
+                parent_id: &str,
+            ) -> Result<i64, StoreError> {
+                Ok(sqlx::query_scalar(Self::SQL.unfinished_children)
+                    .bind(parent_id)
+                    .fetch_one(&self.pool)
+                    .await?)
+            }
+
+            pub(super) async fn list(&self, q: &ListQuery) -> Result<Vec<JobRecord>, StoreError> {
+                let (before_t, before_id) = q.before.clone().unwrap_or((i64::MAX, String::new()));
+                let rows = sqlx::query(Self::SQL.list)
+                    .bind(&q.owner)
+                    .bind(q.state.map(JobState::as_str))
+                    .bind(q.kind.map(JobKind::as_str))
+                    .bind(before_t)
+                    .bind(&before_id)
+                    .bind(q.limit)
+                    .fetch_all(&self.pool)
+                    .await?;
+                rows.iter().map(record).collect()
+            }
+
+            pub(super) async fn queue_depth(&self) -> Result<i64, StoreError> {
+                Ok(sqlx::query_scalar(Self::SQL.queue_depth)
+                    .fetch_one(&self.pool)
+                    .await?)
+            }
+
+            pub(super) async fn counts(&self) -> Result<Vec<(JobState, i64)>, StoreError> {
+                let rows: Vec<(String, i64)> = sqlx::query_as(Self::SQL.counts)
+                    .fetch_all(&self.pool)
+                    .await?;
+                Ok(super::state_counts(rows))
+            }
+
+            /// queued → running: the oldest queued run, leased to `worker`. One
+            /// autocommit statement read to its end (`fetch_all`): the commit happens in
+            /// the last step, so a commit that fails (a full disk) is an error here.
+            /// With `fetch_optional` the first row came back before the commit, whose
+            /// failure was then lost, and a worker ran a job nobody had given it.
+            pub(super) async fn claim(&self, worker: &str) -> Result<Option<Claimed>, StoreError> {
+                let lease = uuid::Uuid::now_v7().to_string();
+                let rows = sqlx::query(Self::SQL.claim)
+                    .bind(&lease)
+                    .bind(worker)
+                    .bind(self.lease_ms())
+                    .fetch_all(&self.pool)
+                    .await?;
+                match rows.first() {
+                    Some(row) => Ok(Some(Claimed {
+                        job: record(row)?,
+                        lease,
+                    })),
+                    None => Ok(None),
+                }
+            }
+
+            /// running → running: progress and a renewed lease; whether a cancel was
+            /// asked (`None`: the lease is lost). Read to its end, as `claim`.
+            pub(super) async fn heartbeat(
+                &self,
+                id: &str,
+                lease: &str,
+                progress: f64,
+            ) -> Result<Option<bool>, StoreError> {
+                use sqlx::Row;
+                let rows = sqlx::query(Self::SQL.heartbeat)
+                    .bind(progress)
+                    .bind(self.lease_ms())
+                    .bind(id)
+                    .bind(lease)
+                    .fetch_all(&self.pool)
+                    .await?;
+                match rows.first() {
+                    Some(r) => Ok(Some(r.try_get::<bool, _>("cancel_requested")?)),
+                    None => Ok(None),
+                }
+            }
+
+            /// running → succeeded, with the result in the same transaction; fenced by
+            /// the lease.
+            pub(super) async fn complete(
+                &self,
+                id: &str,
+                lease: &str,
+                c: Completion,
+            ) -> Result<bool, StoreError> {
+                let mut tx = self.begin_write().await?;
+                let done = sqlx::query(Self::SQL.complete)
+                    .bind(&c.outcome)
+                    .bind(c.summary.to_string())
+                    .bind(id)
+                    .bind(lease)
+                    .execute(&mut *tx)
+                    .await?
+                    .rows_affected();
+                if done == 0 {
+                    tx.rollback().await?;
+                    return Ok(false);
+                }
+                sqlx::query(Self::SQL.store_result)
+                    .bind(id)
+                    .bind(c.parquet)
+                    .bind(&c.etag)
+                    .execute(&mut *tx)
+                    .await?;
+                self.announce_done(Some(&mut tx), id).await?;
+                tx.commit().await?;
+                Ok(true)
+            }
+
+            /// running → failed or cancelled; fenced by the lease.
+            pub(super) async fn finish(
+                &self,
+                id: &str,
+                lease: &str,
+                state: JobState,
+                error: Option<&serde_json::Value>,
+            ) -> Result<bool, StoreError> {
+                let n = sqlx::query(Self::SQL.finish)
+                    .bind(state.as_str())
+                    .bind(error.map(serde_json::Value::to_string))
+                    .bind(id)
+                    .bind(lease)
+                    .execute(&self.pool)
+                    .await?
+                    .rows_affected();
+                if n > 0 {
+                    self.announce_done(None, id).await?;
+                }
+                Ok(n > 0)
+            }
+
+            /// running → queued at a graceful shutdown, without an attempt; fenced.
+            pub(super) async fn release(&self, id: &str, lease: &str) -> Result<bool, StoreError> {
+                let n = sqlx::query(Self::SQL.release)
+                    .bind(id)
+                    .bind(lease)
+                    .execute(&self.pool)
+                    .await?
+                    .rows_affected();
+                if n > 0 {
+                    // Another process's idle worker can take it now, not at its next poll.
+                    self.announce_work_now().await?;
+                }
+                Ok(n > 0)
+            }
+
+            /// queued → cancelled at once; running ones flagged (their heartbeat reads it).
+            pub(super) async fn request_cancel(&self, ids: &[String]) -> Result<u64, StoreError> {
+                let ids = serde_json::Value::from(ids.to_vec()).to_string();
+                let mut tx = self.begin_write().await?;
+                let queued = sqlx::query(Self::SQL.cancel_queued)
+                    .bind(&ids)
+                    .execute(&mut *tx)
+                    .await?
+                    .rows_affected();
+                let running = sqlx::query(Self::SQL.cancel_running)
+                    .bind(&ids)
+                    .execute(&mut *tx)
+                    .await?
+                    .rows_affected();
+                tx.commit().await?;
+                Ok(queued + running)
+            }
+
+            pub(super) async fn delete(&self, id: &str) -> Result<bool, StoreError> {
+                let n = sqlx::query(Self::SQL.delete)
+                    .bind(id)
+                    .execute(&self.pool)
+                    .await?
+                    .rows_affected();
+                Ok(n > 0)
+            }
+
+            pub(super) async fn result(
+                &self,
+                id: &str,
+            ) -> Result<Option<(Vec<u8>, String)>, StoreError> {
+                Ok(sqlx::query_as(Self::SQL.result)
+                    .bind(id)
+                    .fetch_optional(&self.pool)
+                    .await?)
+            }
+
+            /// running (lease expired) → queued while attempts are left, else failed
+            /// with each attempt's reason. Every process runs this (no leader).
+            pub(super) async fn reap_expired(&self) -> Result<Reaped, StoreError> {
+                use sqlx::Row;
+                let mut tx = self.begin_write().await?;
+                let rows = sqlx::query(Self::SQL.reap_select)
+                    .fetch_all(&mut *tx)
+                    .await?;
+                let mut reaped = Reaped::default();
+                for row in rows {
+                    let expired = super::Expired {
+                        id: row.try_get("id")?,
+                        lease_owner: row.try_get("lease_owner")?,
+                        attempts: row.try_get("attempts")?,
+                        errors: row.try_get("errors")?,
+                        now_ms: row.try_get("now")?,
+                    };
+                    let lease: Option<String> = row.try_get("lease")?;
+                    let verdict = expired.verdict(self.options.max_attempts);
+                    match &verdict.error {
+                        None => {
+                            sqlx::query(Self::SQL.reap_requeue)
+                                .bind(&verdict.errors)
+                                .bind(&expired.id)
+                                .bind(&lease)
+                                .execute(&mut *tx)
+                                .await?;
+                            reaped.requeued += 1;
+                        }
+                        Some(problem) => {
+                            sqlx::query(Self::SQL.reap_fail)
+                                .bind(&verdict.errors)
+                                .bind(problem.to_string())
+                                .bind(&expired.id)
+                                .bind(&lease)
+                                .execute(&mut *tx)
+                                .await?;
+                            reaped.failed += 1;
+                        }
+                    }
+                }
+                if reaped.requeued > 0 {
+                    Self::announce_work(Some(&mut tx)).await?;
+                }
+                tx.commit().await?;
+                Ok(reaped)
+            }
+
+            /// Retention: deletes terminal top-level jobs finished before `cutoff_ms`.
+            pub(super) async fn purge_finished_before(
+                &self,
+                cutoff_ms: i64,
+            ) -> Result<u64, StoreError> {
+                let n = sqlx::query(Self::SQL.purge)
+                    .bind(cutoff_ms)
+                    .execute(&self.pool)
+                    .await?
+                    .rows_affected();
+                Ok(n)
+            }
+        }
+    };
+}
