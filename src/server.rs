@@ -61,23 +61,8 @@ pub struct BackendArgs {
 }
 
 impl BackendArgs {
-    /// Defaults with the embedded store in `data_dir` and `workers` workers (tests, benches).
-    pub fn embedded(data_dir: &std::path::Path, workers: usize) -> BackendArgs {
-        BackendArgs {
-            data_dir: data_dir.to_path_buf(),
-            database_url: None,
-            workers: Some(workers),
-            job_timeout_s: 600,
-            drain_timeout_s: 20,
-            lease_s: 30.0,
-            max_attempts: 3,
-            log_format: LogFormat::Text,
-        }
-    }
-
     fn workers(&self) -> usize {
-        self.workers
-            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, usize::from))
+        self.workers.unwrap_or_else(cores)
     }
 
     fn store_options(&self) -> Result<StoreOptions, ServeError> {
@@ -462,12 +447,35 @@ fn api_keys(args: &ServeArgs) -> Result<HashMap<String, String>, ServeError> {
     Ok(keys)
 }
 
+impl ServeArgs {
+    /// The API's settings from these flags (the one place flags become settings): keys
+    /// read, durations checked, "the number of cores" resolved.
+    pub fn api_config(&self) -> Result<ApiConfig, ServeError> {
+        let keys = api_keys(self)?;
+        Ok(ApiConfig {
+            max_body_bytes: self.max_body_bytes,
+            max_batch_body_bytes: self.max_batch_body_bytes,
+            max_queued_jobs: self.max_queued_jobs,
+            max_batch_jobs: self.max_batch_jobs,
+            api_keys: (!keys.is_empty()).then_some(keys),
+            limits: quadsim_core::ResourceLimits::default(),
+            workers: self.backend.workers(),
+            body_timeout: HttpArgs::secs("body-timeout-s", self.http.body_timeout_s, 0.1)?,
+            max_renders: self.http.max_renders.unwrap_or_else(cores),
+            render_wait: HttpArgs::secs("render-wait-s", self.http.render_wait_s, 0.0)?,
+            metrics_auth: self.http.metrics_auth,
+        })
+    }
+}
+
+/// The number of cores, the default of `--workers` and `--max-renders`.
+fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, usize::from)
+}
+
 /// Opens the store, starts the workers and the HTTP server.
 pub async fn start(args: &ServeArgs) -> Result<Running, ServeError> {
-    let keys = api_keys(args)?;
     let mut connection_limits = args.http.connection_limits()?;
-    let body_timeout = HttpArgs::secs("body-timeout-s", args.http.body_timeout_s, 0.1)?;
-    let render_wait = HttpArgs::secs("render-wait-s", args.http.render_wait_s, 0.0)?;
     let grace = HttpArgs::secs("shutdown-grace-s", args.http.shutdown_grace_s, 0.0)?;
     let fds = crate::listener::raise_fd_limit();
     // The cap must bind before the descriptors run out (then accept fails and nobody gets
@@ -497,23 +505,8 @@ pub async fn start(args: &ServeArgs) -> Result<Running, ServeError> {
         Err(e) if e.fault() == crate::store::Fault::Full => {}
         Err(e) => return Err(e.into()),
     }
-    let workers = args.backend.workers();
-    let config = ApiConfig {
-        max_body_bytes: args.max_body_bytes,
-        max_batch_body_bytes: args.max_batch_body_bytes,
-        max_queued_jobs: args.max_queued_jobs,
-        max_batch_jobs: args.max_batch_jobs,
-        api_keys: (!keys.is_empty()).then_some(keys),
-        limits: quadsim_core::ResourceLimits::default(),
-        workers,
-        body_timeout,
-        max_renders: args
-            .http
-            .max_renders
-            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, usize::from)),
-        render_wait,
-        metrics_auth: args.http.metrics_auth,
-    };
+    let config = args.api_config()?;
+    let workers = config.workers;
     let shared = Arc::new(Shared::new(store));
     let mut pool = WorkerPool::start(Arc::clone(&shared), &args.backend, config.limits)?;
     if args.retention_days > 0 {

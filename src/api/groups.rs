@@ -9,7 +9,7 @@ use axum::response::{IntoResponse, Response};
 use serde_json::{Value, json};
 
 use super::caching::{FormatQuery, immutable, is_fresh};
-use super::lookup::{all_results, cancel_ids, owned};
+use super::lookup::{all_results, cancel_ids, group, owned};
 use super::submit::{
     admit, idempotency, insert, object, parent_row, parse_scenario, problem_at, reject_unknown,
     run_row, submitted,
@@ -127,7 +127,7 @@ pub(super) async fn get_comparison(
     ApiQuery(q): ApiQuery<WaitQuery>,
 ) -> Result<Response, ApiError> {
     q.wait_for(&state, &id).await?;
-    let parent = owned(
+    let (parent, children) = group(
         &state,
         &caller,
         &id,
@@ -135,7 +135,6 @@ pub(super) async fn get_comparison(
         "comparison",
     )
     .await?;
-    let children = state.shared.store.children(&id).await?;
     Ok((StatusCode::OK, axum::Json(group_view(&parent, &children))).into_response())
 }
 
@@ -149,7 +148,7 @@ pub(super) async fn comparison_result(
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let format = negotiate(q.format_str(), &headers)?;
-    let parent = owned(
+    let (parent, children) = group(
         &state,
         &caller,
         &id,
@@ -157,7 +156,6 @@ pub(super) async fn comparison_result(
         "comparison",
     )
     .await?;
-    let children = state.shared.store.children(&id).await?;
     let results = all_results(&state, &children).await?;
     let etag = content_hash(
         results
@@ -401,8 +399,7 @@ pub(super) async fn get_batch(
     ApiQuery(q): ApiQuery<WaitQuery>,
 ) -> Result<Response, ApiError> {
     q.wait_for(&state, &id).await?;
-    let parent = owned(&state, &caller, &id, Some(JobKind::Batch), "batch").await?;
-    let children = state.shared.store.children(&id).await?;
+    let (parent, children) = group(&state, &caller, &id, Some(JobKind::Batch), "batch").await?;
     Ok((StatusCode::OK, axum::Json(group_view(&parent, &children))).into_response())
 }
 
@@ -416,8 +413,7 @@ pub(super) async fn batch_metrics(
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let format = negotiate(q.format_str(), &headers)?;
-    owned(&state, &caller, &id, Some(JobKind::Batch), "batch").await?;
-    let children = state.shared.store.children(&id).await?;
+    let (_, children) = group(&state, &caller, &id, Some(JobKind::Batch), "batch").await?;
     let labels: Vec<serde_json::Map<String, Value>> = children
         .iter()
         .map(|c| {

@@ -76,3 +76,17 @@ pub(super) async fn all_results(
     }
     Ok(out)
 }
+
+/// A comparison or batch the caller may see, with its children in order: the prologue of
+/// every group handler.
+pub(super) async fn group(
+    state: &AppState,
+    caller: &Caller,
+    id: &str,
+    kind: Option<JobKind>,
+    what: &str,
+) -> Result<(JobRecord, Vec<JobRecord>), ApiError> {
+    let parent = owned(state, caller, id, kind, what).await?;
+    let children = state.shared.store.children(id).await?;
+    Ok((parent, children))
+}

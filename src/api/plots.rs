@@ -10,7 +10,7 @@ use serde::Deserialize;
 use serde_json::Value;
 
 use super::caching::immutable_as;
-use super::lookup::{not_ready, owned};
+use super::lookup::{group, not_ready, owned};
 use super::views::label_text;
 use super::{ApiError, ApiQuery, AppState, Caller};
 use crate::hash::content_hash;
@@ -224,8 +224,7 @@ pub(super) async fn batch_plot(
             )
         })?
         .to_string();
-    let parent = owned(&state, &caller, &id, Some(JobKind::Batch), "batch").await?;
-    let children = state.shared.store.children(&id).await?;
+    let (parent, children) = group(&state, &caller, &id, Some(JobKind::Batch), "batch").await?;
     let rows: Vec<(serde_json::Map<String, Value>, Value)> = children
         .iter()
         .filter(|c| c.state == JobState::Succeeded)

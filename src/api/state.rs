@@ -39,27 +39,6 @@ pub struct ApiConfig {
     pub metrics_auth: bool,
 }
 
-impl ApiConfig {
-    /// Defaults for in-process tests: `serve`'s defaults (from its flags), no keys, the
-    /// core's default limits, two render slots.
-    pub fn defaults(workers: usize) -> ApiConfig {
-        let args = crate::server::ServeArgs::embedded(std::path::Path::new("."), workers);
-        ApiConfig {
-            max_body_bytes: args.max_body_bytes,
-            max_batch_body_bytes: args.max_batch_body_bytes,
-            max_queued_jobs: args.max_queued_jobs,
-            max_batch_jobs: args.max_batch_jobs,
-            api_keys: None,
-            limits: ResourceLimits::default(),
-            workers,
-            body_timeout: Duration::from_secs_f64(args.http.body_timeout_s),
-            max_renders: args.http.max_renders.unwrap_or(2),
-            render_wait: Duration::from_secs_f64(args.http.render_wait_s),
-            metrics_auth: args.http.metrics_auth,
-        }
-    }
-}
-
 /// Shared state of the handlers.
 #[derive(Clone, Debug)]
 pub struct AppState {

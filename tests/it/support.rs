@@ -165,7 +165,10 @@ pub(crate) fn test_app_on(
     before_run: Option<fn(&str)>,
 ) -> TestApp {
     let shared = Arc::new(Shared::new(store));
-    let mut config = ApiConfig::defaults(workers);
+    // serve's own defaults, through the same conversion serve uses.
+    let mut config = quadsim::server::ServeArgs::embedded(std::path::Path::new("."), workers)
+        .api_config()
+        .unwrap();
     tweak(&mut config);
     let (tx, rx) = tokio::sync::watch::channel(false);
     spawn(
