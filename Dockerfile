@@ -1,7 +1,7 @@
 # quadsim: multi-stage build. The build stage runs the same cargo commands as .ci/run
 # (locked dependencies, the workspace's own profiles); the runtime image holds only the
 # binary: bundled SQLite and no TLS mean no system libraries beyond libc.
-FROM rust:1-bookworm AS build
+FROM rust:1.95-bookworm AS build
 WORKDIR /src
 COPY . .
 RUN --mount=type=cache,target=/usr/local/cargo/registry \

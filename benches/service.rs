@@ -17,7 +17,10 @@
 //! The server runs in this process on its own runtime (2 threads, as `quadsim serve` on
 //! this machine); clients run on another runtime. Everything shares the machine's 2 cores,
 //! which is the point of the latency part: the simulation must not starve the API.
-
+#![allow(
+    clippy::disallowed_methods,
+    reason = "the load generators and pollers are plain threads that pace themselves"
+)]
 #![allow(clippy::print_stdout, missing_docs)]
 
 use std::ops::ControlFlow;

@@ -4,16 +4,16 @@
 use clap::Parser;
 use quadsim::cli::{Cli, CliError, Command, cmd_compare, cmd_openapi, cmd_run, cmd_validate};
 
-fn main() -> anyhow::Result<()> {
+fn main() -> anyhow::Result<std::process::ExitCode> {
     let cli = Cli::parse();
     let result: Result<(), CliError> = match &cli.command {
         Command::Run(a) => cmd_run(a),
         Command::Compare(a) => cmd_compare(a),
         Command::Validate(a) => cmd_validate(a),
         Command::Openapi => cmd_openapi(),
-        Command::Serve(a) => return serve_blocking(quadsim::server::serve(a.clone())),
-        Command::Demo(a) => return serve_blocking(quadsim::demo::demo(a.clone())),
-        Command::Worker(a) => return serve_blocking(quadsim::server::worker(a.clone())),
+        Command::Serve(a) => Ok(serve_blocking(quadsim::server::serve(a.clone()))?),
+        Command::Demo(a) => Ok(serve_blocking(quadsim::demo::demo(a.clone()))?),
+        Command::Worker(a) => Ok(serve_blocking(quadsim::server::worker(a.clone()))?),
     };
     if let Err(e) = result {
         #[allow(
@@ -23,9 +23,10 @@ fn main() -> anyhow::Result<()> {
         {
             eprintln!("quadsim: {e}");
         }
-        std::process::exit(e.exit_code());
+        // Returned, not `process::exit`: destructors run and buffered output is flushed.
+        return Ok(std::process::ExitCode::from(e.exit_code()));
     }
-    Ok(())
+    Ok(std::process::ExitCode::SUCCESS)
 }
 
 /// Runs a long-lived command on a multi-threaded runtime. Its threads serve HTTP and talk

@@ -3,7 +3,9 @@
 
 use std::time::{SystemTime, UNIX_EPOCH};
 
-/// Milliseconds since the Unix epoch.
+/// Milliseconds since the Unix epoch: the service's one wall clock (clippy.toml bans
+/// `SystemTime::now` everywhere else).
+#[allow(clippy::disallowed_methods, reason = "this is the one wall clock")]
 pub fn now_ms() -> i64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)

@@ -202,7 +202,7 @@ async fn worker_loop(
 /// ±25 % (jitter from the clock and the worker's index, so workers spread out).
 fn backoff(failures: u32, worker: usize) -> Duration {
     let base_ms = (100u64 << failures.saturating_sub(1).min(6)).min(5_000);
-    let noise = fnv1a64(format!("{worker} {:?}", std::time::SystemTime::now()).as_bytes());
+    let noise = fnv1a64(format!("{worker} {}", crate::timefmt::now_ms()).as_bytes());
     let jitter = (noise % 501) as f64 / 1000.0 - 0.25; // -0.25 ..= 0.25
     Duration::from_millis((base_ms as f64 * (1.0 + jitter)) as u64)
 }

@@ -1,6 +1,9 @@
-//! Golden summaries: every file in `scenarios/` is run and its outcome, events and metrics
-//! compared with `tests/golden/<name>.json` under explicit tolerances. Regenerate after an
-//! intended change of the numerics with
+//! Golden summaries: every file in `scenarios/` is run (once per test binary: the tests
+//! below share the runs) and its outcome, events and metrics compared with
+//! `tests/golden/<name>.json` under explicit tolerances; and a determinism digest of every
+//! sample's bits compared with `tests/golden/digests.json` (rapier's snapshot test: any
+//! change of any bit of any sample shows). Regenerate both after an intended change of the
+//! numerics with
 //!
 //! ```sh
 //! QUADSIM_BLESS=1 cargo test --test it golden
@@ -10,10 +13,15 @@
 //! deterministic, so on one machine they agree to the bit; the slack absorbs floating-point
 //! differences between CPUs and compilers (FMA contraction, libm), and is far below any
 //! physically meaningful change: relative 1e-6 with an absolute floor of 1e-9 in the metric's
-//! unit, and 0.01 s for times that are read off discrete steps.
+//! unit, and 0.01 s for times that are read off discrete steps. The digest has no slack: it
+//! holds on this platform (CI's), and a mismatch elsewhere with the summaries still
+//! matching points at the platform's libm, not at the physics.
 
+use std::collections::BTreeMap;
 use std::path::Path;
+use std::sync::OnceLock;
 
+use quadsim::hash::content_hash;
 use quadsim::output::summary_json;
 use quadsim::runner::run_collect;
 use quadsim::scenario::parse;
@@ -91,30 +99,96 @@ fn compare(path: &str, key: &str, actual: &Value, expected: &Value, diffs: &mut 
     }
 }
 
-/// Runs a scenario file the way `quadsim run` does and returns its golden form.
-pub(crate) fn golden_for(file: &Path) -> Value {
+/// A shipped scenario's run: its golden form and the digest of its samples.
+struct Run {
+    golden: Value,
+    digest: String,
+}
+
+/// Runs a scenario file the way `quadsim run` does.
+fn run_file(file: &Path) -> Run {
     let bytes = std::fs::read(file).unwrap();
     let (f, s) = parse(&bytes, &ResourceLimits::default())
         .unwrap_or_else(|e| panic!("{}: {e}", file.display()));
     let r = run_collect(&f, &s, |_| std::ops::ControlFlow::Continue(()));
-    golden_of(&summary_json(&r.meta, &r.summary))
+    // FNV-1a over every sample's bits, column after column, clearances included.
+    let mut bytes = Vec::new();
+    for column in &r.trajectory.columns {
+        for x in column {
+            bytes.extend_from_slice(&x.to_bits().to_le_bytes());
+        }
+    }
+    for c in &r.trajectory.clearance {
+        bytes.extend_from_slice(&c.map_or(u64::MAX, f64::to_bits).to_le_bytes());
+    }
+    Run {
+        golden: golden_of(&summary_json(&r.meta, &r.summary)),
+        digest: format!("{}-{}", r.trajectory.clearance.len(), content_hash(&bytes)),
+    }
+}
+
+/// Every shipped scenario, run once for all the tests of this file (they share a binary).
+fn runs() -> &'static BTreeMap<String, Run> {
+    static RUNS: OnceLock<BTreeMap<String, Run>> = OnceLock::new();
+    RUNS.get_or_init(|| {
+        let files = crate::support::scenario_files();
+        assert!(files.len() >= 8, "the report's eight scenarios at least");
+        // Independent and deterministic: one thread each (2 cores; the longest bounds it).
+        std::thread::scope(|scope| {
+            let handles: Vec<_> = files
+                .iter()
+                .map(|f| {
+                    let name = f.file_stem().unwrap().to_string_lossy().to_string();
+                    (name, scope.spawn(move || run_file(f)))
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|(name, h)| (name, h.join().unwrap()))
+                .collect()
+        })
+    })
+}
+
+fn bless() -> bool {
+    std::env::var_os("QUADSIM_BLESS").is_some()
+}
+
+#[test]
+fn every_scenario_gives_its_committed_bits() {
+    let path = crate::support::root().join("tests/golden/digests.json");
+    let actual: BTreeMap<&str, &str> = runs()
+        .iter()
+        .map(|(n, r)| (n.as_str(), r.digest.as_str()))
+        .collect();
+    if bless() {
+        std::fs::write(&path, serde_json::to_string_pretty(&actual).unwrap() + "\n").unwrap();
+        return;
+    }
+    let text = std::fs::read_to_string(&path)
+        .expect("tests/golden/digests.json; run QUADSIM_BLESS=1 cargo test --test it golden");
+    let expected: BTreeMap<String, String> = serde_json::from_str(&text).unwrap();
+    let expected: BTreeMap<&str, &str> = expected
+        .iter()
+        .map(|(n, d)| (n.as_str(), d.as_str()))
+        .collect();
+    assert_eq!(
+        actual, expected,
+        "a sample changed (rows-digest per scenario); if intended, bless and review the golden summaries"
+    );
 }
 
 #[test]
 fn every_scenario_matches_its_golden_summary() {
-    let bless = std::env::var_os("QUADSIM_BLESS").is_some();
     let dir = crate::support::root().join("tests/golden");
-    let files = crate::support::scenario_files();
-    assert!(files.len() >= 8, "the report's eight scenarios at least");
     let mut failures = Vec::new();
-    for file in &files {
-        let name = file.file_stem().unwrap().to_string_lossy().to_string();
-        let actual = golden_for(file);
+    for (name, run) in runs() {
+        let actual = &run.golden;
         let golden_path = dir.join(format!("{name}.json"));
-        if bless {
+        if bless() {
             std::fs::write(
                 &golden_path,
-                serde_json::to_string_pretty(&actual).unwrap() + "\n",
+                serde_json::to_string_pretty(actual).unwrap() + "\n",
             )
             .unwrap();
             continue;
@@ -127,7 +201,7 @@ fn every_scenario_matches_its_golden_summary() {
         };
         let expected: Value = serde_json::from_str(&text).unwrap();
         let mut diffs = Vec::new();
-        compare(&name, "", &actual, &expected, &mut diffs);
+        compare(name, "", actual, &expected, &mut diffs);
         failures.extend(diffs);
     }
     assert!(
@@ -137,12 +211,11 @@ fn every_scenario_matches_its_golden_summary() {
     );
 }
 
-/// The report's results, read off the shipped files (the core tests check the same runs
-/// built in Rust; these guard the files themselves).
+/// The report's results, read off the shipped files' runs (the core tests check the same
+/// runs built in Rust; these guard the files themselves).
 #[test]
 fn the_shipped_report_scenarios_show_the_report_results() {
-    let root = crate::support::root().join("scenarios");
-    let g = |n: &str| golden_for(&root.join(format!("{n}.json")));
+    let g = |n: &str| runs()[n].golden.clone();
     let r1 = g("report-1-hierarchical-low-gains");
     assert_eq!(r1["outcome"], "completed");
     assert!(r1["metrics"]["position_error_final_m"].as_f64().unwrap() < 1e-7);
