@@ -181,16 +181,18 @@ struct Cx {
 }
 
 impl Cx {
-    /// A gain: three numbers > 0 (paths `name[i]` for each bad axis).
-    fn gain(&mut self, name: &str, g: &Gain3) -> Option<Positive3> {
-        match Positive3::new(Vec3::from(g.0)) {
-            Ok(p) => Some(p),
-            Err(rules) => {
-                for (i, rule) in rules.into_iter().enumerate() {
-                    if let Some(rule) = rule {
-                        self.problems
-                            .push(Problem::new(format!("{name}[{i}]"), &rule));
-                    }
+    /// The core value of a controller parameter named `name`, or `None` with its problems
+    /// recorded (at `name`, or `name[i]` per bad axis).
+    fn param<W: Param<C>, C>(&mut self, name: &str, wire: &W) -> Option<C> {
+        match wire.to_core() {
+            Ok(c) => Some(c),
+            Err(found) => {
+                for (axis, rule) in found {
+                    let path = match axis {
+                        Some(i) => format!("{name}[{i}]"),
+                        None => name.to_string(),
+                    };
+                    self.problems.push(Problem::new(path, &rule));
                 }
                 None
             }
@@ -198,28 +200,74 @@ impl Cx {
     }
 }
 
-/// The wire struct of a controller's gains, its conversion to the core's gains with a
-/// path per gain, and back: one line per gain. Adding a gain is its line here, its field
-/// in the core's gains struct, and its use in the control law.
+/// A controller parameter as the file spells it (`W`) and as the core holds it (`C`):
+/// the check is the core type's; the axis of each problem, if any, comes back with it.
+trait Param<C>: Sized {
+    fn to_core(&self) -> Result<C, Vec<(Option<usize>, quadsim_core::Rule)>>;
+    fn from_core(c: &C) -> Self;
+}
+
+/// A diagonal gain: three numbers > 0.
+impl Param<Positive3> for Gain3 {
+    fn to_core(&self) -> Result<Positive3, Vec<(Option<usize>, quadsim_core::Rule)>> {
+        Positive3::new(Vec3::from(self.0)).map_err(|rules| {
+            rules
+                .into_iter()
+                .enumerate()
+                .filter_map(|(i, r)| r.map(|r| (Some(i), r)))
+                .collect()
+        })
+    }
+    fn from_core(c: &Positive3) -> Gain3 {
+        Gain3([c.x, c.y, c.z])
+    }
+}
+
+/// A scalar > 0.
+impl Param<quadsim_core::Positive> for f64 {
+    fn to_core(&self) -> Result<quadsim_core::Positive, Vec<(Option<usize>, quadsim_core::Rule)>> {
+        quadsim_core::Positive::new(*self).map_err(|r| vec![(None, r)])
+    }
+    fn from_core(c: &quadsim_core::Positive) -> f64 {
+        c.get()
+    }
+}
+
+/// A switch.
+impl Param<bool> for bool {
+    fn to_core(&self) -> Result<bool, Vec<(Option<usize>, quadsim_core::Rule)>> {
+        Ok(*self)
+    }
+    fn from_core(c: &bool) -> bool {
+        *c
+    }
+}
+
+/// The wire struct of a controller's parameters, its conversion to the core's with a path
+/// per parameter, and back: one line per parameter (its doc, its serde attributes, its
+/// name and its wire type; the core type and its check come from the core's struct). Adding
+/// a parameter is its line here, its field in the core's struct, and its use in the law.
 macro_rules! gains {
-    ($(#[$doc:meta])* $file:ident => $core:ident { $($(#[$fdoc:meta])* $field:ident),* $(,)? }) => {
+    ($(#[$doc:meta])* $file:ident => $core:ident {
+        $($(#[$fdoc:meta])* $field:ident: $wire:ty),* $(,)?
+    }) => {
         $(#[$doc])*
         #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
         #[serde(deny_unknown_fields)]
         pub struct $file {
-            $($(#[$fdoc])* pub $field: Gain3,)*
+            $($(#[$fdoc])* pub $field: $wire,)*
         }
 
         impl $file {
-            /// The core's gains (every problem in `cx`, at the gain's name).
+            /// The core's parameters (every problem in `cx`, at the parameter's name).
             fn to_core(&self, cx: &mut Cx) -> Option<$core> {
-                $(let $field = cx.gain(stringify!($field), &self.$field);)*
+                $(let $field = cx.param(stringify!($field), &self.$field);)*
                 Some($core { $($field: $field?,)* })
             }
 
-            /// The file form of the core's gains.
+            /// The file form of the core's parameters.
             pub fn from_core(g: &$core) -> $file {
-                $file { $($field: Gain3([g.$field.x, g.$field.y, g.$field.z]),)* }
+                $file { $($field: Param::from_core(&g.$field),)* }
             }
         }
     };
@@ -830,13 +878,13 @@ gains! {
     /// Hierarchical gains (all required; a number means the same on every axis).
     HierarchicalFile => HierarchicalGains {
         /// K_p, 1/s².
-        kp,
+        kp: Gain3,
         /// K_v, 1/s.
-        kv,
+        kv: Gain3,
         /// K_ηp, 1/s².
-        k_eta_p,
+        k_eta_p: Gain3,
         /// K_ηv, 1/s.
-        k_eta_v,
+        k_eta_v: Gain3,
     }
 }
 
@@ -844,13 +892,13 @@ gains! {
     /// Geometric gains (all required).
     GeometricFile => GeometricGains {
         /// k_x, N/m.
-        kp,
+        kp: Gain3,
         /// k_v, N·s/m.
-        kv,
+        kv: Gain3,
         /// k_R, N·m/rad.
-        kr,
+        kr: Gain3,
         /// k_Ω, N·m·s/rad.
-        kw,
+        kw: Gain3,
     }
 }
 
