@@ -29,34 +29,30 @@ pub fn per_axis(x: f64, y: f64, z: f64) -> Positive3 {
 
 /// The hierarchical controller with (K_p, K_v, K_ηp, K_ηv), each diagonal with equal
 /// entries; panics as [`diagonal`] does.
+#[allow(
+    clippy::needless_update,
+    reason = "a parameter added to the gains takes the report's value here, with no edit"
+)]
 pub fn hierarchical(kp: f64, kv: f64, k_eta_p: f64, k_eta_v: f64) -> Controller {
     Controller::Hierarchical(HierarchicalController::new(HierarchicalGains {
         kp: diagonal(kp),
         kv: diagonal(kv),
         k_eta_p: diagonal(k_eta_p),
         k_eta_v: diagonal(k_eta_v),
+        // Any parameter a gain set of the report does not name keeps the report's value.
+        ..HierarchicalGains::report()
     }))
 }
 
 /// The report's high gains for the hierarchical controller (§3: 60, 8, 60, 10): the
 /// scenario file's default controller.
 pub fn report_hierarchical_gains() -> HierarchicalGains {
-    HierarchicalGains {
-        kp: diagonal(60.0),
-        kv: diagonal(8.0),
-        k_eta_p: diagonal(60.0),
-        k_eta_v: diagonal(10.0),
-    }
+    HierarchicalGains::report()
 }
 
 /// The report's geometric gains (k_x 100, k_v 8, k_R (20, 20, 3.5), k_Ω (5, 6.5, 2.5)).
 pub fn report_geometric_gains() -> GeometricGains {
-    GeometricGains {
-        kp: diagonal(100.0),
-        kv: diagonal(8.0),
-        kr: per_axis(20.0, 20.0, 3.5),
-        kw: per_axis(5.0, 6.5, 2.5),
-    }
+    GeometricGains::report()
 }
 
 /// The geometric controller with the report's gains.

@@ -11,6 +11,7 @@
 //! jerk and snap): the paper's assumption that they are known, met exactly.
 
 use crate::check::Positive3;
+use crate::presets::{diagonal, per_axis};
 use crate::control::{AttitudeFeedforward, ControlOutput, SingularityKind};
 use crate::math::{E3, Mat3, Vec3, hat, unit_vector_derivatives, vee};
 use crate::reference::Reference;
@@ -28,6 +29,18 @@ pub struct GeometricGains {
     pub kr: Positive3,
     /// k_Ω, N·m·s/rad.
     pub kw: Positive3,
+}
+
+impl GeometricGains {
+    /// The report's geometric gains (k_x 100, k_v 8, k_R (20, 20, 3.5), k_Ω (5, 6.5, 2.5)).
+    pub fn report() -> GeometricGains {
+        GeometricGains {
+            kp: diagonal(100.0),
+            kv: diagonal(8.0),
+            kr: per_axis(20.0, 20.0, 3.5),
+            kw: per_axis(5.0, 6.5, 2.5),
+        }
+    }
 }
 
 /// Output of the position loop.

@@ -16,6 +16,7 @@
 //! over mass as an accelerometer reports it, and μ̈ its jerk).
 
 use crate::check::Positive3;
+use crate::presets::diagonal;
 use crate::control::{AttitudeFeedforward, ControlOutput, SingularityKind};
 use crate::dynamics::{q_matrix, q_matrix_dot, q_matrix_inverse};
 use crate::math::{
@@ -38,6 +39,19 @@ pub struct HierarchicalGains {
     /// K_ηv, 1/s. Raising it alone damps the attitude ringing at the end of the manoeuvre
     /// (report §3, third simulation).
     pub k_eta_v: Positive3,
+}
+
+impl HierarchicalGains {
+    /// The report's high gains (§3: K_p 60, K_v 8, K_ηp 60, K_ηv 10): the scenario file's
+    /// default controller, and the values of any gain a preset does not set.
+    pub fn report() -> HierarchicalGains {
+        HierarchicalGains {
+            kp: diagonal(60.0),
+            kv: diagonal(8.0),
+            k_eta_p: diagonal(60.0),
+            k_eta_v: diagonal(10.0),
+        }
+    }
 }
 
 /// Largest desired tilt of the thrust axis from the vertical, rad (80°). Keeps φ_d, θ_d
