@@ -11,9 +11,9 @@
 //! jerk and snap): the paper's assumption that they are known, met exactly.
 
 use crate::check::Positive3;
-use crate::presets::{diagonal, per_axis};
 use crate::control::{AttitudeFeedforward, ControlOutput, SingularityKind};
 use crate::math::{E3, Mat3, Vec3, hat, unit_vector_derivatives, vee};
+use crate::presets::{diagonal, per_axis};
 use crate::reference::Reference;
 use crate::state::State;
 use crate::vehicle::Vehicle;

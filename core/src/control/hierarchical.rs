@@ -16,13 +16,13 @@
 //! over mass as an accelerometer reports it, and μ̈ its jerk).
 
 use crate::check::Positive3;
-use crate::presets::diagonal;
 use crate::control::{AttitudeFeedforward, ControlOutput, SingularityKind};
 use crate::dynamics::{q_matrix, q_matrix_dot, q_matrix_inverse};
 use crate::math::{
     E3, Mat3, Vec3, euler_zyx_from_rotation, rotation_from_euler_zyx, unit_vector_derivatives,
     unwrap_angle, vee, wrap_angle,
 };
+use crate::presets::diagonal;
 use crate::reference::Reference;
 use crate::state::State;
 use crate::vehicle::Vehicle;
