@@ -3,7 +3,7 @@
 //! ([`quadsim_core::Parts`]) and validated into a [`quadsim_core::Scenario`] by
 //! [`parse`]. This file is the one place that knows the format: every field name, every
 //! default (or the core value it takes), every JSON path. The core reports a problem with
-//! a typed field; [`ScenarioFile::to_parts`] maps it to its path here. Unknown fields are
+//! a typed field; `ScenarioFile::to_parts` maps it to its path here. Unknown fields are
 //! rejected. Structural errors (bad JSON, wrong types, unknown fields) are reported at
 //! their JSON path, inside tagged sections too; then the core's checks report every
 //! remaining problem at once.
@@ -574,23 +574,24 @@ pub struct ApfFile {
     pub escape: EscapeFile,
 }
 
+// The field's defaults are the report's (§4), defined once in the core.
 fn d_k_a() -> f64 {
-    0.8
+    PotentialFieldParams::report(Vec3::zeros()).k_attractive
 }
 fn d_k_r() -> f64 {
-    0.6
+    PotentialFieldParams::report(Vec3::zeros()).k_repulsive
 }
 fn d_eta0() -> f64 {
-    3.5
+    PotentialFieldParams::report(Vec3::zeros()).influence_m
 }
 fn d_gamma() -> u8 {
-    2
+    PotentialFieldParams::report(Vec3::zeros()).gamma
 }
 fn d_damping() -> f64 {
     1.0
 }
 fn d_tau() -> f64 {
-    0.5
+    PotentialFieldParams::report(Vec3::zeros()).filter_time_constant_s
 }
 
 /// How the APF force is used.
@@ -973,17 +974,18 @@ pub struct SimulationFile {
     pub goal_tolerance_m: f64,
 }
 
+// The simulation's defaults are the report's settings, defined once in the core.
 fn d_dt() -> f64 {
-    0.001
+    SimulationParams::report().dt_s
 }
 fn d_duration() -> f64 {
-    50.0
+    SimulationParams::report().duration_s
 }
 fn d_rate() -> f64 {
-    100.0
+    SimulationParams::report().output_rate_hz
 }
 fn d_tol() -> f64 {
-    0.05
+    SimulationParams::report().goal_tolerance_m
 }
 
 impl Default for SimulationFile {

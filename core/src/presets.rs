@@ -7,9 +7,8 @@ use crate::check::Positive3;
 use crate::control::{
     Controller, GeometricController, GeometricGains, HierarchicalController, HierarchicalGains,
 };
-use crate::integrate::Integrator;
 use crate::math::Vec3;
-use crate::plan::{EscapeStrategy, ForceUse, PotentialFieldParams, StuckDetection, YawMode};
+use crate::plan::{EscapeStrategy, PotentialFieldParams, StuckDetection};
 use crate::scenario::{InitialState, Parts, PlannerParams, RestToRestParams, SimulationParams};
 use crate::vehicle::Vehicle;
 use crate::world::{Obstacle, Shape};
@@ -76,14 +75,7 @@ pub fn report_tracking() -> Parts {
         obstacles: Vec::new(),
         ground: false,
         controller: hierarchical(1.0, 0.5, 1.0, 0.7),
-        simulation: SimulationParams {
-            dt_s: 0.001,
-            duration_s: 50.0,
-            integrator: Integrator::Rk4,
-            output_rate_hz: 100.0,
-            seed: 0,
-            goal_tolerance_m: 0.05,
-        },
+        simulation: SimulationParams::report(),
     }
 }
 
@@ -105,16 +97,8 @@ pub fn report_apf(cylinder_y_m: f64, escape: EscapeStrategy) -> Parts {
     let mut parts = report_tracking();
     parts.name = "report-5-apf-hierarchical".into();
     parts.planner = PlannerParams::PotentialField(PotentialFieldParams {
-        goal_m: Vec3::new(19.0, -1.0, -5.0),
-        k_attractive: 0.8,
-        k_repulsive: 0.6,
-        influence_m: 3.5,
-        gamma: 2,
-        force_use: ForceUse::Velocity,
-        filter_time_constant_s: 0.5,
-        yaw: YawMode::Constant(0.0),
-        stuck: default_stuck_detection(),
         escape,
+        ..PotentialFieldParams::report(Vec3::new(19.0, -1.0, -5.0))
     });
     parts.obstacles = vec![Obstacle {
         shape: Shape::Cylinder {

@@ -84,6 +84,21 @@ pub struct SimulationParams {
     pub goal_tolerance_m: f64,
 }
 
+impl SimulationParams {
+    /// The report's settings: dt = 1 ms (its sampling time), 50 s (its T_end), RK4, samples
+    /// at 100 Hz, seed 0, the goal reached within 5 cm.
+    pub fn report() -> SimulationParams {
+        SimulationParams {
+            dt_s: 0.001,
+            duration_s: 50.0,
+            integrator: Integrator::Rk4,
+            output_rate_hz: 100.0,
+            seed: 0,
+            goal_tolerance_m: 0.05,
+        }
+    }
+}
+
 /// Everything a scenario is made of.
 #[derive(Clone, Debug)]
 pub struct Parts {

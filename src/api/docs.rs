@@ -1,6 +1,6 @@
 //! The OpenAPI 3.1 document, generated from the code: the scenario schemas are derived
 //! from the serde types (schemars, JSON Schema 2020-12, which OpenAPI 3.1 uses), the paths
-//! follow [`super::ROUTES`]. Committed as `openapi/openapi.json`; a test fails when the
+//! follow the route table (`ROUTES`, beside the router). Committed as `openapi/openapi.json`; a test fails when the
 //! two drift (`quadsim openapi > openapi/openapi.json` regenerates it).
 
 use schemars::generate::SchemaSettings;

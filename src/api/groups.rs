@@ -9,17 +9,16 @@ use axum::response::{IntoResponse, Response};
 use serde_json::{Value, json};
 
 use super::caching::{FormatQuery, immutable, is_fresh};
+use super::extract::{ApiQuery, Format, JsonBody, PARQUET_MEDIA_TYPE, json_value, negotiate};
 use super::lookup::{all_results, cancel_ids, group, owned};
+use super::problem::ApiError;
+use super::state::{AppState, Caller};
 use super::submit::{
     admit, idempotency, insert, object, parent_row, parse_scenario, problem_at, reject_unknown,
     run_row, submitted,
 };
 use super::views::{derived_state, group_view, label_text, parent_view};
 use super::waiting::WaitQuery;
-use super::{
-    ApiError, ApiQuery, AppState, Caller, Format, JsonBody, PARQUET_MEDIA_TYPE, json_value,
-    negotiate,
-};
 use crate::hash::content_hash;
 use crate::output::{ColumnData, Table, TableColumn, write_stacked_json, write_stacked_parquet};
 use crate::runner::COMPARED_METRICS;

@@ -11,11 +11,13 @@ use serde::Deserialize;
 use serde_json::json;
 
 use super::caching::{FormatQuery, immutable, is_fresh};
+use super::extract::{ApiQuery, Format, JsonBody, negotiate, parse_off_runtime};
 use super::lookup::{cancel_ids, not_ready, owned};
+use super::problem::ApiError;
+use super::state::{AppState, Caller};
 use super::submit::{admit, idempotency, insert, run_row, submitted, with_headers};
 use super::views::{derived_state, run_view, view};
 use super::waiting::{WaitQuery, wait_terminal};
-use super::{ApiError, ApiQuery, AppState, Caller, Format, JsonBody, negotiate, parse_off_runtime};
 use crate::output::write_run_json;
 use crate::problem::ProblemKind;
 use crate::store::{JobKind, JobRecord, JobState, ListQuery};

@@ -12,7 +12,9 @@ use serde_json::{Value, json};
 
 use crate::store::Fault;
 
-use super::{ApiError, AppState, JsonBody, parse_off_runtime};
+use super::extract::{JsonBody, parse_off_runtime};
+use super::problem::ApiError;
+use super::state::AppState;
 
 /// The files of `scenarios/`, compiled in (a test checks none is missing).
 pub const EMBEDDED_SCENARIOS: &[(&str, &str)] = &[
@@ -134,7 +136,7 @@ pub(super) async fn metrics(State(state): State<AppState>) -> Response {
 
 /// `GET /openapi.json`.
 pub(super) async fn openapi() -> Response {
-    (StatusCode::OK, Json(super::openapi_document())).into_response()
+    (StatusCode::OK, Json(super::docs::openapi_document())).into_response()
 }
 
 /// `GET /v1/scenarios`.

@@ -10,9 +10,11 @@ use serde::Deserialize;
 use serde_json::Value;
 
 use super::caching::immutable_as;
+use super::extract::ApiQuery;
 use super::lookup::{group, not_ready, owned};
+use super::problem::ApiError;
+use super::state::{AppState, Caller};
 use super::views::label_text;
-use super::{ApiError, ApiQuery, AppState, Caller};
 use crate::hash::content_hash;
 use crate::plot::report::{comparison_report, run_report};
 use crate::plot::{FIGURES, RunData, batch_figure, figure};

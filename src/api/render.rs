@@ -2,7 +2,7 @@
 //! bounded channel of 64 KiB chunks between the renderer and the connection, so a result
 //! of any length costs a few chunks of memory, and a client that stops reading stops the
 //! renderer (its writes fail once the receiver is gone). The render slot taken by the
-//! handler ([`super::AppState::render_slot`]) is held until the last byte is written.
+//! handler ([`super::state::AppState::render_slot`]) is held until the last byte is written.
 
 use std::io::Write;
 use std::pin::Pin;

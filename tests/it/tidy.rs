@@ -47,6 +47,12 @@ fn the_api_is_acyclic_helpers_import_no_handler_and_handlers_no_other_handler() 
             continue; // the router: it names every handler, and nothing names it back
         }
         let text = std::fs::read_to_string(f).unwrap();
+        // Nor through the router's re-exports: `mod.rs` names every handler, so reaching
+        // back into it would close a loop.
+        assert!(
+            !text.contains("use super::{") && !text.contains("crate::api::{"),
+            "src/api/{module}.rs imports through the router's re-exports: import the helper module"
+        );
         for named in api_modules_named(&text) {
             assert!(
                 !HANDLERS.contains(&named.as_str()) || named == module,

@@ -116,6 +116,26 @@ pub struct PotentialFieldParams {
     pub escape: EscapeStrategy,
 }
 
+impl PotentialFieldParams {
+    /// The report's field (§4) towards `goal_m`: k_a 0.8, k_r 0.6, η0 3.5 m, γ 2, the force
+    /// as the desired velocity through τ_f = 0.5 s (a start at k_a/τ_f = 1.6 m/s², about 9°
+    /// of tilt, not a step), a constant heading 0, the default detector ([`crate::presets::default_stuck_detection`]) and no escape.
+    pub fn report(goal_m: Vec3) -> PotentialFieldParams {
+        PotentialFieldParams {
+            goal_m,
+            k_attractive: 0.8,
+            k_repulsive: 0.6,
+            influence_m: 3.5,
+            gamma: 2,
+            force_use: ForceUse::Velocity,
+            filter_time_constant_s: 0.5,
+            yaw: YawMode::Constant(0.0),
+            stuck: crate::presets::default_stuck_detection(),
+            escape: EscapeStrategy::None,
+        }
+    }
+}
+
 /// The forces at the planned point.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ApfForces {
