@@ -153,7 +153,8 @@ pub(super) struct Statements {
 pub(super) type Migration = (i64, &'static str, &'static str);
 
 /// The transitions and reads of the queue for one backend type: `$store` has `pool`,
-/// `options`, `const SQL: Statements`, `const MIGRATIONS`, and the hooks `begin_write`,
+/// `options`, `const SQL: Statements`, `const MIGRATIONS`, and the hooks `clock` (the time
+/// an insert stamps its rows with), `begin_write`, `begin_migration`, `adopt_legacy`,
 /// `announce_work` and `announce_done` (in a transaction, or after it with `None`).
 macro_rules! state_machine {
     ($store:ty, $db:ty) => {
@@ -270,9 +271,7 @@ macro_rules! state_machine {
                 jobs: &[NewJob],
                 idem: Option<&Idempotency>,
             ) -> Result<(), StoreError> {
-                let now: i64 = sqlx::query_scalar(Self::SQL.now)
-                    .fetch_one(&mut **tx)
-                    .await?;
+                let now = Self::clock(tx).await?;
                 for (i, j) in jobs.iter().enumerate() {
                     let (key, fp) = match (i, idem) {
                         (0, Some(idem)) => {

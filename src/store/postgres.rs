@@ -193,6 +193,13 @@ impl PgStore {
         Ok(0)
     }
 
+    /// The database's clock, which every replica agrees on.
+    async fn clock(tx: &mut sqlx::Transaction<'_, sqlx::Postgres>) -> Result<i64, StoreError> {
+        Ok(sqlx::query_scalar(Self::SQL.now)
+            .fetch_one(&mut **tx)
+            .await?)
+    }
+
     async fn begin_write(&self) -> Result<sqlx::Transaction<'_, sqlx::Postgres>, StoreError> {
         Ok(self.pool.begin().await?)
     }

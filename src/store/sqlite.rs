@@ -332,6 +332,12 @@ impl SqliteStore {
         Ok(n)
     }
 
+    /// The process's clock, read here rather than by a statement: an insert holds the
+    /// write lock, and every statement under it delays the next writer.
+    async fn clock(_tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>) -> Result<i64, StoreError> {
+        Ok(crate::timefmt::now_ms())
+    }
+
     /// A write transaction: `BEGIN IMMEDIATE` takes the write lock at once, so the
     /// transaction never has to upgrade a read lock (which fails with SQLITE_BUSY).
     async fn begin_write(&self) -> Result<sqlx::Transaction<'_, sqlx::Sqlite>, StoreError> {
