@@ -3,20 +3,13 @@
 //! other handler, so `api/` is acyclic; every source file says what it is for; problem
 //! kinds are spelled only in their table.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
+
+#[path = "../../core/tests/physics/source_files.rs"]
+mod source_files;
+use source_files::{assert_documented_and_nothing_hidden, rust_files};
 
 const HANDLERS: &[&str] = &["jobs", "groups", "plots", "meta"];
-
-fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
-    for entry in std::fs::read_dir(dir).unwrap() {
-        let path = entry.unwrap().path();
-        if path.is_dir() {
-            rust_files(&path, out);
-        } else if path.extension().is_some_and(|e| e == "rs") {
-            out.push(path);
-        }
-    }
-}
 
 /// The `api` modules a file names, through `super::x` or `crate::api::x`.
 fn api_modules_named(text: &str) -> Vec<String> {
@@ -72,13 +65,9 @@ fn package_sources_carry_a_module_doc_hide_no_test_and_spell_no_problem_type() {
     rust_files(&root.join("tests"), &mut files);
     rust_files(&root.join("benches"), &mut files);
     assert!(files.len() > 40);
+    assert_documented_and_nothing_hidden(&files);
     for f in &files {
         let text = std::fs::read_to_string(f).unwrap();
-        assert!(
-            text.starts_with("//!"),
-            "{} must start with a //! doc",
-            f.display()
-        );
         // Tests spell the wire's values on purpose: they are the contract.
         if f.starts_with(root.join("src")) && !f.ends_with("src/problem.rs") {
             assert!(

@@ -5,10 +5,10 @@
 
 use std::path::Path;
 
-use crate::source_files::rust_files;
+use crate::source_files::{assert_documented_and_nothing_hidden, rust_files};
 
 #[test]
-fn core_sources_do_no_io_and_carry_a_module_doc() {
+fn core_sources_do_no_io() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let mut files = Vec::new();
     rust_files(&root.join("src"), &mut files);
@@ -31,11 +31,6 @@ fn core_sources_do_no_io_and_carry_a_module_doc() {
     ];
     for f in &files {
         let text = std::fs::read_to_string(f).unwrap();
-        assert!(
-            text.starts_with("//!"),
-            "{} must start with a //! doc",
-            f.display()
-        );
         for word in forbidden {
             assert!(!text.contains(word), "{} mentions `{word}`", f.display());
         }
@@ -78,16 +73,11 @@ fn core_sources_do_no_io_and_carry_a_module_doc() {
 }
 
 #[test]
-fn tests_neither_expect_panics_nor_hide() {
+fn sources_and_tests_say_what_they_are_for_and_hide_no_test() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let mut files = Vec::new();
     rust_files(&root.join("tests"), &mut files);
     rust_files(&root.join("src"), &mut files);
-    for f in &files {
-        let text = std::fs::read_to_string(f).unwrap();
-        // Spelled in two halves so this file does not match itself.
-        for word in [concat!("#[should", "_panic"), concat!("#[ig", "nore")] {
-            assert!(!text.contains(word), "{} uses {word}", f.display());
-        }
-    }
+    rust_files(&root.join("benches"), &mut files);
+    assert_documented_and_nothing_hidden(&files);
 }
