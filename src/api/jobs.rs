@@ -265,9 +265,17 @@ pub(super) async fn list(
     };
     let mut extra = Vec::new();
     if !next.is_empty() {
+        // The next page keeps this page's filters (the token is bound to them, so a link
+        // without them would be refused). Both are checked names: nothing to escape.
+        let mut query = String::new();
+        for (key, value) in [("state", &p.state), ("kind", &p.kind)] {
+            if let Some(v) = value {
+                query.push_str(&format!("{key}={v}&"));
+            }
+        }
         extra.push((
             "link",
-            format!("</v1/jobs?page_token={next}&page_size={size}>; rel=\"next\""),
+            format!("</v1/jobs?{query}page_token={next}&page_size={size}>; rel=\"next\""),
         ));
     }
     Ok(with_headers(

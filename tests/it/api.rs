@@ -390,6 +390,30 @@ async fn listing_is_newest_first_with_cursor_pages(backend: Backend) {
             .len(),
         0
     );
+    // Following `Link: rel="next"` as a generic paginator does (requests' `r.links`) keeps
+    // the filters. Regression: the link dropped `state=` and page 2 was a 400 (issue 13).
+    let mut next = Some("/v1/jobs?state=queued&kind=run&page_size=2".to_string());
+    let mut followed = Vec::new();
+    while let Some(uri) = next.take() {
+        let r = app.get(&uri).await;
+        assert_eq!(r.status, 200, "{uri}: {}", String::from_utf8_lossy(&r.body));
+        followed.extend(
+            r.json()["jobs"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|j| j["id"].as_str().unwrap().to_string()),
+        );
+        next = r.header("link").map(|l| {
+            let target = l.trim_start_matches('<').split('>').next().unwrap();
+            assert!(
+                target.contains("state=queued") && target.contains("kind=run"),
+                "{l}"
+            );
+            target.to_string()
+        });
+    }
+    assert_eq!(followed, ids);
     let first = app.get("/v1/jobs?page_size=2").await.json()["next_page_token"]
         .as_str()
         .unwrap()
