@@ -47,6 +47,11 @@ pub enum Command {
     Worker(crate::server::WorkerArgs),
     /// Print the OpenAPI document (the committed `openapi/openapi.json`).
     Openapi,
+    /// Print a shell completion script (`quadsim completions bash > /etc/bash_completion.d/quadsim`).
+    Completions {
+        /// bash, zsh, fish, elvish or powershell.
+        shell: clap_complete::Shell,
+    },
 }
 
 /// `quadsim run`.
@@ -433,6 +438,15 @@ pub fn cmd_validate(args: &ValidateArgs) -> Result<(), CliError> {
         s.dt_s,
         s.output_rows()
     ))
+}
+
+/// `quadsim completions SHELL`: generated from the command line's own definition, so
+/// every subcommand and flag is in it.
+pub fn cmd_completions(shell: clap_complete::Shell) -> Result<(), CliError> {
+    use clap::CommandFactory;
+    let mut script = Vec::new();
+    clap_complete::generate(shell, &mut Cli::command(), "quadsim", &mut script);
+    out(String::from_utf8_lossy(&script).trim_end())
 }
 
 /// `quadsim openapi`.

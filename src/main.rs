@@ -2,7 +2,9 @@
 //! `anyhow` lives only here.
 
 use clap::Parser;
-use quadsim::cli::{Cli, CliError, Command, cmd_compare, cmd_openapi, cmd_run, cmd_validate};
+use quadsim::cli::{
+    Cli, CliError, Command, cmd_compare, cmd_completions, cmd_openapi, cmd_run, cmd_validate,
+};
 
 fn main() -> anyhow::Result<std::process::ExitCode> {
     let cli = Cli::parse();
@@ -11,6 +13,7 @@ fn main() -> anyhow::Result<std::process::ExitCode> {
         Command::Compare(a) => cmd_compare(a),
         Command::Validate(a) => cmd_validate(a),
         Command::Openapi => cmd_openapi(),
+        Command::Completions { shell } => cmd_completions(*shell),
         Command::Serve(a) => Ok(serve_blocking(quadsim::server::serve(a.clone()))?),
         Command::Demo(a) => Ok(serve_blocking(quadsim::demo::demo(a.clone()))?),
         Command::Worker(a) => Ok(serve_blocking(quadsim::server::worker(a.clone()))?),

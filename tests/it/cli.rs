@@ -250,3 +250,30 @@ fn demo_serves_and_walks_through_a_client_session() {
         .collect();
     assert_eq!(statuses, vec!["200"; 3], "{text}");
 }
+
+/// Completion scripts come from the command line's own definition: every subcommand and
+/// a flag of `serve` are in them, for each shell (issue 13).
+#[test]
+fn completion_scripts_name_every_subcommand() {
+    for shell in ["bash", "zsh", "fish"] {
+        let o = quadsim(&["completions", shell]);
+        assert!(
+            o.status.success(),
+            "{shell}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let script = String::from_utf8(o.stdout).unwrap();
+        for word in [
+            "run",
+            "compare",
+            "validate",
+            "serve",
+            "worker",
+            "completions",
+            "max-connections",
+        ] {
+            assert!(script.contains(word), "{shell} script lacks {word}");
+        }
+    }
+    assert!(!quadsim(&["completions", "tcsh"]).status.success());
+}
