@@ -299,7 +299,11 @@ pub fn cmd_run(args: &RunArgs) -> Result<(), CliError> {
             (result.meta, result.summary)
         }
         (None, Some(path)) => run_to_file(&file, &scenario, path)?,
-        (None, None) => run_summary(&file, &scenario, progress(file.name.clone())),
+        (None, None) => run_summary(
+            meta_for(&file, &scenario, file.canonical_json()),
+            &scenario,
+            progress(file.name.clone()),
+        ),
     };
     out(&serde_json::to_string_pretty(&summary_json(&meta, &summary)).unwrap_or_default())
 }

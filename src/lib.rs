@@ -17,6 +17,7 @@ pub mod runner;
 pub mod scenario;
 pub mod server;
 pub mod store;
+pub mod study;
 pub mod telemetry;
 pub mod timefmt;
 pub mod worker;

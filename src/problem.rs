@@ -64,6 +64,9 @@ problems! {
     ResultNotReady = ("result-not-ready", 409, "Result not ready");
     /// The job finished without a result.
     NoResult = ("no-result", 409, "No result");
+    /// A summary-only job's samples were asked for, and the engine that ran it is not this
+    /// one: simulating again could give other bytes.
+    EngineChanged = ("engine-changed", 410, "Result no longer reproducible");
     /// The resource is in the wrong state for the request (deleting a running job).
     ConflictState = ("conflict-state", 409, "Conflicting state");
     /// API keys are on and the request has no valid one.

@@ -74,16 +74,59 @@ impl<F: FnMut(f64) -> ControlFlow<()>> quadsim_core::Observer for Progress<F> {
     }
 }
 
-/// Runs `scenario` for its summary only: no sample is kept (memory does not grow with
-/// the run's length).
+/// Runs `scenario` (provenance `meta`, [`meta_for`]) for its summary only: no sample is
+/// kept (memory does not grow with the run's length).
 pub fn run_summary(
-    file: &ScenarioFile,
+    meta: ResultMeta,
     scenario: &Scenario,
     on_progress: impl FnMut(f64) -> ControlFlow<()>,
 ) -> (ResultMeta, RunSummary) {
     let end_s = scenario.settings().end_time_s().max(f64::MIN_POSITIVE);
     let summary = run(scenario, &mut Progress { end_s, on_progress });
-    (meta_for(file, scenario, file.canonical_json()), summary)
+    (meta, summary)
+}
+
+/// Why a stored job could not be run.
+#[derive(Debug, thiserror::Error)]
+pub enum StoredRunError {
+    /// Its scenario no longer validates (limits changed since it was stored).
+    #[error("the stored scenario: {0}")]
+    Invalid(ScenarioProblems),
+    /// The Parquet result could not be written.
+    #[error(transparent)]
+    Encoding(#[from] ParquetError),
+}
+
+/// A stored job's run: its provenance, summary and (when it keeps samples) its Parquet.
+pub type StoredRun = (ResultMeta, RunSummary, Option<Vec<u8>>);
+
+/// Runs a stored job's scenario (`spec`, its canonical text, which is also the result's
+/// provenance), keeping what `keep` says: the worker's run and a summary-only job's
+/// replay are this one function, so a replay gives the bytes a stored result has.
+/// `before_run` sees the file first (a test seam of the worker).
+pub fn run_stored(
+    spec: &str,
+    limits: &ResourceLimits,
+    keep: crate::store::Keep,
+    before_run: Option<fn(&str)>,
+    on_progress: impl FnMut(f64) -> ControlFlow<()>,
+) -> Result<StoredRun, StoredRunError> {
+    let (file, scenario) =
+        crate::scenario::parse(spec.as_bytes(), limits).map_err(StoredRunError::Invalid)?;
+    if let Some(hook) = before_run {
+        hook(&file.name);
+    }
+    let meta = meta_for(&file, &scenario, spec.to_string());
+    Ok(match keep {
+        crate::store::Keep::Samples => {
+            let (meta, summary, parquet) = run_parquet(meta, &scenario, Vec::new(), on_progress)?;
+            (meta, summary, Some(parquet))
+        }
+        crate::store::Keep::Summary => {
+            let (meta, summary) = run_summary(meta, &scenario, on_progress);
+            (meta, summary, None)
+        }
+    })
 }
 
 /// Feeds each sample to a [`ParquetSink`]; a write error stops the run and is kept.

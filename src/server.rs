@@ -118,11 +118,12 @@ pub struct ServeArgs {
     /// API keys, comma separated, same syntax as the file.
     #[arg(long, env = "QUADSIM_API_KEYS", hide_env_values = true)]
     pub api_keys: Option<String>,
-    /// Queue depth at which submissions get 503.
-    #[arg(long, env = "QUADSIM_MAX_QUEUED_JOBS", default_value_t = 10_000)]
+    /// Queue depth at which submissions get 503: two of the largest batches.
+    #[arg(long, env = "QUADSIM_MAX_QUEUED_JOBS", default_value_t = 2 * crate::study::DEFAULT_MAX_BATCH_JOBS as i64)]
     pub max_queued_jobs: i64,
-    /// Largest batch (or sweep grid), jobs.
-    #[arg(long, env = "QUADSIM_MAX_BATCH_JOBS", default_value_t = 1_000)]
+    /// Largest batch (list, grid × draws), jobs. Submission holds each child's row (its
+    /// canonical scenario, about 1 KB) in memory until the insert commits.
+    #[arg(long, env = "QUADSIM_MAX_BATCH_JOBS", default_value_t = crate::study::DEFAULT_MAX_BATCH_JOBS)]
     pub max_batch_jobs: usize,
     /// Largest job, comparison or validation body, bytes.
     #[arg(long, env = "QUADSIM_MAX_BODY_BYTES", default_value_t = 1 << 20)]
@@ -469,7 +470,7 @@ impl ServeArgs {
 }
 
 /// The number of cores, the default of `--workers` and `--max-renders`.
-fn cores() -> usize {
+pub fn cores() -> usize {
     std::thread::available_parallelism().map_or(1, usize::from)
 }
 

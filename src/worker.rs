@@ -21,8 +21,7 @@ use crate::hash::{etag_hash, fnv1a64, hex};
 use crate::output::summary_json;
 use crate::problem::ProblemKind;
 use crate::queue::Shared;
-use crate::runner::{meta_for, run_parquet};
-use crate::scenario::parse;
+use crate::runner::{StoredRunError, run_stored};
 use crate::store::{Claimed, Completion, JobState};
 
 /// Worker settings.
@@ -73,13 +72,7 @@ impl SimThread {
     ) -> Result<T, String> {
         let (done, result) = tokio::sync::oneshot::channel();
         let job = Box::new(move || {
-            let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).map_err(|p| {
-                p.downcast_ref::<&str>()
-                    .map(|s| (*s).to_string())
-                    .or_else(|| p.downcast_ref::<String>().cloned())
-                    .unwrap_or_else(|| "a panic".to_string())
-            });
-            let _ = done.send(r);
+            let _ = done.send(catch(f));
         });
         if self.jobs.send(job).is_err() {
             return Err("the simulation thread is gone".to_string());
@@ -88,6 +81,77 @@ impl SimThread {
             .await
             .unwrap_or_else(|_| Err("the simulation thread is gone".to_string()))
     }
+}
+
+/// Simulation threads shared by on-demand runs outside the queue (a summary-only job's
+/// samples, simulated again when asked for): the same priority as the workers', a panic
+/// fails only its run, and the caller bounds how many wait (the API's render slots).
+#[derive(Debug)]
+pub struct SimPool {
+    jobs: Mutex<std::sync::mpsc::Sender<Box<dyn FnOnce() + Send>>>,
+}
+
+impl SimPool {
+    /// `threads` threads (at least one) reading one queue of runs. A thread the system
+    /// refuses is logged; with none, every run answers `Err`.
+    pub fn spawn(threads: usize) -> SimPool {
+        let (jobs, queue) = std::sync::mpsc::channel::<Box<dyn FnOnce() + Send>>();
+        let queue = Arc::new(Mutex::new(queue));
+        for index in 0..threads.max(1) {
+            let queue = Arc::clone(&queue);
+            let started = std::thread::Builder::new()
+                .name(format!("quadsim-replay-{index}"))
+                .spawn(move || {
+                    lower_priority();
+                    loop {
+                        // The lock is held only to take the next run, not while it runs.
+                        let next = queue.lock().ok().and_then(|q| q.recv().ok());
+                        match next {
+                            Some(job) => job(),
+                            None => return,
+                        }
+                    }
+                });
+            if let Err(e) = started {
+                tracing::error!(error = %e, "could not start a replay thread");
+            }
+        }
+        SimPool {
+            jobs: Mutex::new(jobs),
+        }
+    }
+
+    /// Runs `f` on a pool thread; `Err` with the panic's message if it panicked.
+    pub async fn run<T: Send + 'static>(
+        &self,
+        f: impl FnOnce() -> T + Send + 'static,
+    ) -> Result<T, String> {
+        let (done, result) = tokio::sync::oneshot::channel();
+        let job: Box<dyn FnOnce() + Send> = Box::new(move || {
+            let _ = done.send(catch(f));
+        });
+        let sent = self
+            .jobs
+            .lock()
+            .map(|s| s.send(job).is_ok())
+            .unwrap_or(false);
+        if !sent {
+            return Err("the simulation threads are gone".to_string());
+        }
+        result
+            .await
+            .unwrap_or_else(|_| Err("the simulation threads are gone".to_string()))
+    }
+}
+
+/// Runs `f`, turning a panic into its message.
+fn catch<T>(f: impl FnOnce() -> T) -> Result<T, String> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).map_err(|p| {
+        p.downcast_ref::<&str>()
+            .map(|s| (*s).to_string())
+            .or_else(|| p.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "a panic".to_string())
+    })
 }
 
 /// Lowers the calling thread's priority to [`SIM_NICENESS`]; where the system refuses, the
@@ -227,30 +291,18 @@ async fn run_job(
     let limits = config.limits;
     let before_run = config.before_run;
     let spec = job.spec.clone();
+    let keep = job.keep;
     let (c2, r2, p2) = (
         Arc::clone(&cancel),
         Arc::clone(&reason),
         Arc::clone(&progress),
     );
     let handle = sim.run(move || -> JobEnd {
-        let (file, scenario) = match parse(spec.as_bytes(), &limits) {
-            Ok(x) => x,
-            Err(p) => {
-                return JobEnd::Invalid(
-                    ProblemKind::InvalidScenario.body(format!("the stored scenario: {p}")),
-                );
-            }
-        };
-        if let Some(hook) = before_run {
-            hook(&file.name);
-        }
         // The clock is read on every 16th call only: at 100 Hz samples that is every
         // 160 steps (≈ 50 µs of CPU), far inside the timeout's resolution, and reading it
         // at every sample cost 0.5 ms of a 50 s job on this VM.
         let mut calls = 0u32;
-        // The stored spec is the canonical form of the file (it was written as such).
-        let meta = meta_for(&file, &scenario, spec);
-        let ran = run_parquet(meta, &scenario, Vec::new(), |fraction| {
+        let ran = run_stored(&spec, &limits, keep, before_run, |fraction| {
             p2.store(fraction.clamp(0.0, 1.0).to_bits(), Ordering::Relaxed);
             if c2.load(Ordering::Relaxed) {
                 return ControlFlow::Break(());
@@ -266,7 +318,12 @@ async fn run_job(
         });
         let (meta, summary, parquet) = match ran {
             Ok(x) => x,
-            Err(e) => {
+            Err(StoredRunError::Invalid(p)) => {
+                return JobEnd::Invalid(
+                    ProblemKind::InvalidScenario.body(format!("the stored scenario: {p}")),
+                );
+            }
+            Err(StoredRunError::Encoding(e)) => {
                 tracing::error!(error = %e, "result encoding failed");
                 return JobEnd::Invalid(
                     ProblemKind::Internal
@@ -282,13 +339,14 @@ async fn run_job(
                 .unwrap_or(StopReason::Cancelled);
             return JobEnd::Stopped(why);
         }
-        let etag = hex(etag_hash(&parquet));
         JobEnd::Done(
             Box::new(Completion {
                 outcome: summary.outcome.name().to_string(),
                 summary: summary_json(&meta, &summary),
-                parquet,
-                etag,
+                result: parquet.map(|p| {
+                    let etag = hex(etag_hash(&p));
+                    (p, etag)
+                }),
             }),
             summary.metrics.steps,
         )

@@ -96,6 +96,16 @@ pub enum Outcome {
 }
 
 impl Outcome {
+    /// Every outcome, in declaration order.
+    pub const ALL: [Outcome; 6] = [
+        Outcome::Completed,
+        Outcome::GoalReached,
+        Outcome::Stuck,
+        Outcome::Collided,
+        Outcome::Diverged,
+        Outcome::Stopped,
+    ];
+
     /// snake_case name for outputs.
     pub fn name(self) -> &'static str {
         match self {

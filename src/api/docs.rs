@@ -165,16 +165,53 @@ pub fn openapi_document() -> Value {
             ] } }
         }
     }));
+    let cap = crate::study::DEFAULT_MAX_BATCH_JOBS;
+    let keep = json!({ "type": "string", "enum": ["samples", "summary"], "default": "samples",
+        "description": "What each job keeps: every sample (a Parquet result), or its summary, metrics and events only (about 1 KB); a summary-only job's samples, figures and report are simulated again when asked for (same bytes), or 410 after an engine upgrade." });
+    let number = json!({ "type": "number" });
+    let positive = json!({ "type": "number", "exclusiveMinimum": 0 });
+    let law = |name: &str, required: &[&str], props: Value| {
+        let mut p = props;
+        p["type"] = json!({ "const": name });
+        let mut req = vec!["type"];
+        req.extend_from_slice(required);
+        json!({ "type": "object", "required": req, "additionalProperties": false, "properties": p })
+    };
+    schemas.insert("Distribution".into(), json!({
+        "description": "The law of one drawn scalar (a vector path is drawn component by component), sampled by its inverse CDF.",
+        "oneOf": [
+            law("uniform", &["low", "high"], json!({ "low": number, "high": number })),
+            law("normal", &["mean", "std"], json!({ "mean": number, "std": positive, "low": number, "high": number })),
+            law("lognormal", &["mu", "sigma"], json!({ "mu": number, "sigma": positive })),
+            law("choice", &["values"], json!({ "values": { "type": "array", "minItems": 1 } })),
+        ]
+    }));
+    schemas.insert("Draws".into(), json!({
+        "type": "object", "required": ["count", "parameters"], "additionalProperties": false,
+        "description": "Monte Carlo draws: draw i of a path depends only on (seed, i, path) (latin_hypercube also on count), so a study gives the same draws on any machine and any number of workers. Every grid cell gets the same draws.",
+        "properties": {
+            "count": { "type": "integer", "minimum": 1, "maximum": cap },
+            "seed": { "type": "integer", "minimum": 0, "maximum": u64::MAX, "default": 0 },
+            "method": { "type": "string", "enum": ["random", "latin_hypercube"], "default": "random" },
+            "parameters": { "type": "object", "minProperties": 1, "additionalProperties": { "$ref": "#/components/schemas/Distribution" },
+                            "description": "Dotted JSON paths (`vehicle.mass_kg`, `initial.position_m.0`, `controller.kp`) to distributions." }
+        }
+    }));
     schemas.insert("BatchRequest".into(), json!({
         "oneOf": [
             { "type": "object", "required": ["scenarios"], "additionalProperties": false, "properties": {
                 "name": { "type": "string" },
-                "scenarios": { "type": "array", "minItems": 1, "maxItems": 1000, "items": { "$ref": "#/components/schemas/ScenarioFile" } } } },
-            { "type": "object", "required": ["base", "sweep"], "additionalProperties": false, "properties": {
+                "keep": keep,
+                "scenarios": { "type": "array", "minItems": 1, "maxItems": cap, "items": { "$ref": "#/components/schemas/ScenarioFile" } } } },
+            { "type": "object", "required": ["base"], "additionalProperties": false,
+              "anyOf": [{ "required": ["sweep"] }, { "required": ["draws"] }],
+              "properties": {
                 "name": { "type": "string" },
+                "keep": keep,
                 "base": { "$ref": "#/components/schemas/ScenarioFile" },
                 "sweep": { "type": "object", "minProperties": 1, "additionalProperties": { "type": "array", "minItems": 1 },
-                           "description": "Dotted JSON paths (`controller.kv`, `obstacles[0].radius_m`) to lists of values, expanded as a grid (paths sorted, the last fastest), at most 1000 jobs." } } }
+                           "description": format!("Dotted JSON paths (`controller.kv`, `obstacles[0].radius_m`) to lists of values, expanded as a grid (paths sorted, the last fastest); grid × draws at most {cap} jobs (`--max-batch-jobs`).") },
+                "draws": { "$ref": "#/components/schemas/Draws" } } }
         ]
     }));
     schemas.insert("Validation".into(), json!({
@@ -205,6 +242,10 @@ pub fn openapi_document() -> Value {
         ("404", "No such job"),
         ("406", "Neither JSON nor Parquet acceptable"),
         ("409", "No result (yet): see Retry-After"),
+        (
+            "410",
+            "A summary-only job that an earlier engine ran: its samples cannot be reproduced",
+        ),
     ];
     let mut paths = Map::new();
     let mut add = |path: &str, method: &str, operation: Value| {
@@ -310,6 +351,7 @@ pub fn openapi_document() -> Value {
                     &[
                         ("404", "No such job (or not yours), or no such figure"),
                         ("409", "No result (yet): see Retry-After"),
+                        ("410", "A summary-only run that an earlier engine ran"),
                     ],
                 ),
             ),
@@ -329,6 +371,7 @@ pub fn openapi_document() -> Value {
                     &[
                         ("404", "No such job (or not yours)"),
                         ("409", "No result (yet): see Retry-After"),
+                        ("410", "A summary-only run that an earlier engine ran"),
                     ],
                 ),
             ),
@@ -472,6 +515,24 @@ pub fn openapi_document() -> Value {
         op(
             "get_batch_metrics",
             "One row per job: swept values and summary metrics",
+            vec![id(), format_param()],
+            None,
+            with_errors(
+                json!({ "200": result_response("The table") }),
+                &[
+                    ("400", "Bad format parameter"),
+                    ("404", "No such batch"),
+                    ("406", "Not acceptable"),
+                ],
+            ),
+        ),
+    );
+    add(
+        "/v1/batches/{id}/summary",
+        "get",
+        op(
+            "get_batch_summary",
+            "One row per grid cell (the whole batch without a grid): counts by state and outcome, the success rate (completed or goal_reached, over the runs that ended) with its 95 % Wilson interval, and each metric's count, mean, std, min, p5, p50, p95 and max over the successful runs; readable while the batch runs (Retry-After until it ends)",
             vec![id(), format_param()],
             None,
             with_errors(

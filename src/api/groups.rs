@@ -4,7 +4,7 @@
 //! run children.
 
 use axum::extract::{Extension, Path, State};
-use axum::http::{HeaderMap, StatusCode};
+use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde_json::{Value, json};
 
@@ -14,16 +14,19 @@ use super::lookup::{all_results, cancel_ids, group, owned};
 use super::problem::ApiError;
 use super::state::{AppState, Caller};
 use super::submit::{
-    admit, idempotency, insert, object, parent_row, parse_scenario, problem_at, reject_unknown,
-    run_row, submitted,
+    admit, failed_row, idempotency, insert, object, parent_row, parse_scenario, problem_at,
+    reject_unknown, run_row, submitted,
 };
 use super::views::{derived_state, group_view, label_text, parent_view};
 use super::waiting::WaitQuery;
 use crate::hash::content_hash;
-use crate::output::{ColumnData, Table, TableColumn, write_stacked_json, write_stacked_parquet};
-use crate::runner::COMPARED_METRICS;
-use crate::scenario::{ControllerFile, ScenarioFile, ScenarioProblems, json_pointer, structural};
+use crate::output::{
+    Aggregates, MetricsTable, StudyRow, StudyTable, Table, write_stacked_json,
+    write_stacked_parquet,
+};
+use crate::scenario::{ControllerFile, ScenarioProblems, json_pointer, structural};
 use crate::store::{JobKind, JobRecord};
+use crate::study::Study;
 
 /// `POST /v1/comparisons`: `{"scenario": {...}, "controllers": [{"type": "geometric"}, ...]}`.
 /// A controller given by its type alone takes the scenario's gains when the scenario's
@@ -226,53 +229,11 @@ pub(super) async fn cancel_group(
     Ok((status, axum::Json(parent_view(&parent, &children))).into_response())
 }
 
-/// Sets `value` at the dotted `path` (`controller.kv`, `obstacles[0].radius_m`) of `doc`,
-/// creating objects for missing keys.
-fn set_path(doc: &mut Value, path: &str, value: Value) -> Result<(), String> {
-    let pointer = json_pointer(path);
-    if pointer.is_empty() {
-        return Err("the path is empty".into());
-    }
-    let mut cur = doc;
-    let parts: Vec<&str> = pointer[1..].split('/').collect();
-    for (i, raw) in parts.iter().enumerate() {
-        let key = raw.replace("~1", "/").replace("~0", "~");
-        let last = i + 1 == parts.len();
-        cur = match cur {
-            Value::Object(m) => {
-                if last {
-                    m.insert(key, value);
-                    return Ok(());
-                }
-                m.entry(key).or_insert_with(|| json!({}))
-            }
-            Value::Array(a) => {
-                let idx: usize = key
-                    .parse()
-                    .map_err(|_| format!("`{key}` is not an array index"))?;
-                let len = a.len();
-                let slot = a
-                    .get_mut(idx)
-                    .ok_or_else(|| format!("index {idx} is past the end (length {len})"))?;
-                if last {
-                    *slot = value;
-                    return Ok(());
-                }
-                slot
-            }
-            _ => {
-                return Err(format!(
-                    "`{key}` is inside a value that is neither an object nor an array"
-                ));
-            }
-        };
-    }
-    Ok(())
-}
-
-/// `POST /v1/batches`: `{"scenarios": [...]}` or `{"base": {...}, "sweep": {"path": [values]}}`.
-/// A sweep is expanded as a grid over its paths in sorted order, the last path varying
-/// fastest; at most `max_batch_jobs` jobs (default 1 000) in either form.
+/// `POST /v1/batches`: `{"scenarios": [...]}`, or `{"base": {...}}` with a grid
+/// (`"sweep": {"path": [values]}`, the paths in sorted order, the last varying fastest),
+/// Monte Carlo `draws`, or both (every cell gets the same draws); `keep` says what each
+/// child keeps. At most `max_batch_jobs` jobs (default 100 000). A listed or swept
+/// scenario that is invalid refuses the batch; a drawn one fails alone, with its problem.
 pub(super) async fn submit_batch(
     State(state): State<AppState>,
     Extension(caller): Extension<Caller>,
@@ -280,110 +241,58 @@ pub(super) async fn submit_batch(
     JsonBody(body): JsonBody,
 ) -> Result<Response, ApiError> {
     let body = json_value(&body)?;
-    let map = object(&body)?;
-    reject_unknown(map, &["name", "scenarios", "base", "sweep"])?;
-    let given_name = match map.get("name") {
-        None => None,
-        Some(Value::String(n)) if n.chars().any(char::is_control) => {
-            return Err(problem_at(
-                "/name".into(),
-                "must not contain control characters".into(),
-            ));
+    let study = Study::parse(&body, state.config.max_batch_jobs)
+        .map_err(|p| problem_at(p.pointer, p.detail))?;
+    let limits = state.config.limits;
+    let owner = caller.0.clone();
+    // Expanding and checking 10⁵ scenarios takes seconds of CPU: off the async threads.
+    let (name, rows) = tokio::task::block_in_place(|| -> Result<_, ApiError> {
+        let mut children = Vec::with_capacity(study.len());
+        for k in 0..study.len() {
+            let child = study
+                .child(k)
+                .map_err(|p| problem_at(p.pointer, p.detail))?;
+            let checked = Study::scenario(&child, &limits);
+            children.push((child, checked));
         }
-        Some(Value::String(n)) => Some(n.clone()),
-        // Found by schemathesis: `"name": {}` was accepted and ignored.
-        Some(_) => return Err(problem_at("/name".into(), "must be a string".into())),
-    };
-    let cap = state.config.max_batch_jobs;
-    let mut files: Vec<(ScenarioFile, Value)> = Vec::new();
-    match (map.get("scenarios"), map.get("base"), map.get("sweep")) {
-        (Some(list), None, None) => {
-            let list = list
-                .as_array()
-                .ok_or_else(|| problem_at("/scenarios".into(), "must be an array".into()))?;
-            if list.is_empty() || list.len() > cap {
-                return Err(problem_at(
-                    "/scenarios".into(),
-                    format!("give 1 to {cap} scenarios, not {}", list.len()),
-                ));
-            }
-            for (i, s) in list.iter().enumerate() {
-                files.push((
-                    parse_scenario(s, &state, &format!("/scenarios/{i}"))?,
-                    json!({ "index": i }),
-                ));
-            }
-        }
-        (None, Some(base), Some(sweep)) => {
-            let sweep = sweep.as_object().ok_or_else(|| {
-                problem_at(
-                    "/sweep".into(),
-                    "must be an object of path → list of values".into(),
-                )
-            })?;
-            if sweep.is_empty() {
-                return Err(problem_at("/sweep".into(), "give at least one path".into()));
-            }
-            let mut axes: Vec<(&String, &Vec<Value>)> = Vec::new();
-            let mut total: usize = 1;
-            for (path, values) in sweep {
-                let values = values.as_array().filter(|v| !v.is_empty()).ok_or_else(|| {
-                    problem_at(
-                        format!("/sweep/{}", path.replace('~', "~0").replace('/', "~1")),
-                        "must be a non-empty array of values".into(),
-                    )
-                })?;
-                total = total.saturating_mul(values.len());
-                axes.push((path, values));
-            }
-            if total > cap {
-                return Err(problem_at(
-                    "/sweep".into(),
-                    format!("the grid has {total} jobs; at most {cap} are allowed"),
-                ));
-            }
-            for k in 0..total {
-                let mut doc = base.clone();
-                let mut swept = serde_json::Map::new();
-                let mut rest = k;
-                for (path, values) in axes.iter().rev() {
-                    let v = values[rest % values.len()].clone();
-                    rest /= values.len();
-                    set_path(&mut doc, path, v.clone()).map_err(|e| {
-                        problem_at(
-                            format!("/sweep/{}", path.replace('~', "~0").replace('/', "~1")),
-                            format!("{path}: {e}"),
-                        )
-                    })?;
-                    swept.insert((*path).clone(), v);
+        let mut files = Vec::with_capacity(children.len());
+        for (child, checked) in children {
+            match checked {
+                Ok(file) => files.push((child.label, Ok(file))),
+                Err(p) if study.has_draws() => {
+                    let body = ApiError::invalid(&p, "").body();
+                    files.push((child.label, Err((child.doc, body))));
                 }
-                let file = parse_scenario(&doc, &state, "/base").map_err(|mut e| {
-                    e.detail = format!("with {}: {}", Value::Object(swept.clone()), e.detail);
-                    e
-                })?;
-                files.push((file, Value::Object(swept)));
+                Err(p) => {
+                    let mut e = ApiError::invalid(&p, &study.pointer(files.len()));
+                    if !matches!(study.grid_paths().as_slice(), []) {
+                        e.detail = format!("with {}: {}", Value::Object(child.label), e.detail);
+                    }
+                    return Err(e);
+                }
             }
         }
-        _ => {
-            return Err(problem_at(
-                String::new(),
-                "give either `scenarios`, or `base` and `sweep`".into(),
-            ));
+        let name = study.name.clone().unwrap_or_else(|| {
+            files
+                .iter()
+                .find_map(|(_, f)| f.as_ref().ok().map(|f| f.name.clone()))
+                .unwrap_or_else(|| "batch".to_string())
+        });
+        let spec = study.spec(&name, content_hash(body.to_string().as_bytes()));
+        let mut rows = vec![parent_row(JobKind::Batch, &owner, name.clone(), &spec)];
+        let parent = rows[0].id.clone();
+        for (i, (label, file)) in files.into_iter().enumerate() {
+            let label = Some(Value::Object(label).to_string());
+            let mut row = match file {
+                Ok(f) => run_row(&f, &owner, Some(&parent), label, i as i64),
+                Err((doc, problem)) => failed_row(&doc, &name, &owner, &parent, label, i, problem),
+            };
+            row.keep = study.keep;
+            rows.push(row);
         }
-    }
-    let name = given_name.unwrap_or_else(|| files[0].0.name.clone());
-    let spec = json!({ "name": name, "jobs": files.len(), "sweep": map.get("sweep"), "request_hash": content_hash(body.to_string().as_bytes()) });
-    let mut rows = vec![parent_row(JobKind::Batch, &caller.0, name, &spec)];
-    let parent = rows[0].id.clone();
-    for (i, (f, label)) in files.iter().enumerate() {
-        rows.push(run_row(
-            f,
-            &caller.0,
-            Some(&parent),
-            Some(label.to_string()),
-            i as i64,
-        ));
-    }
+        Ok((name, rows))
+    })?;
+    tracing::debug!(batch = %name, jobs = rows.len() - 1, "batch expanded");
     let idem = idempotency(&headers, "/v1/batches", &body.to_string())?;
     admit(&state)?;
     let (id, replayed) = insert(&state, &rows, idem.as_ref()).await?;
@@ -402,95 +311,52 @@ pub(super) async fn get_batch(
     Ok((StatusCode::OK, axum::Json(group_view(&parent, &children))).into_response())
 }
 
-/// `GET /v1/batches/{id}/metrics`: one row per job, the swept values and the summary
-/// metrics (null for jobs without a result yet): the table a gain study plots.
-pub(super) async fn batch_metrics(
-    State(state): State<AppState>,
-    Extension(caller): Extension<Caller>,
-    Path(id): Path<String>,
-    ApiQuery(q): ApiQuery<FormatQuery>,
-    headers: HeaderMap,
-) -> Result<Response, ApiError> {
-    let format = negotiate(q.format_str(), &headers)?;
-    let (_, children) = group(&state, &caller, &id, Some(JobKind::Batch), "batch").await?;
-    let labels: Vec<serde_json::Map<String, Value>> = children
-        .iter()
-        .map(|c| {
-            c.label
+/// Jobs read per page when a batch's tables are built: about 3 MB of rows at once.
+const PAGE: i64 = 1000;
+
+/// Feeds every child of batch `id` to `each`, a page at a time (memory flat in the
+/// batch's size); returns whether every child has finished.
+async fn each_child(
+    state: &AppState,
+    id: &str,
+    mut each: impl FnMut(StudyRow<'_>),
+) -> Result<bool, ApiError> {
+    let mut after = -1;
+    let mut finished = true;
+    loop {
+        let page = state.shared.store.children_page(id, after, PAGE).await?;
+        for c in &page {
+            let label = c
+                .label
                 .as_deref()
                 .and_then(|l| serde_json::from_str::<Value>(l).ok())
-                .and_then(|v| v.as_object().cloned())
-                .unwrap_or_default()
-        })
-        .collect();
-    let mut swept_keys: Vec<String> = labels.iter().flat_map(|l| l.keys().cloned()).collect();
-    swept_keys.sort();
-    swept_keys.dedup();
-    let text =
-        |f: fn(&JobRecord) -> Option<String>| ColumnData::Text(children.iter().map(f).collect());
-    let mut columns = vec![
-        TableColumn {
-            name: "job_id".into(),
-            unit: None,
-            data: text(|c| Some(c.id.clone())),
-        },
-        TableColumn {
-            name: "state".into(),
-            unit: None,
-            data: text(|c| Some(c.state.as_str().to_string())),
-        },
-        TableColumn {
-            name: "outcome".into(),
-            unit: None,
-            data: text(|c| c.outcome.clone()),
-        },
-    ];
-    for key in &swept_keys {
-        let values: Vec<Option<&Value>> = labels.iter().map(|l| l.get(key)).collect();
-        let data = if values.iter().all(|v| v.is_none_or(Value::is_number)) {
-            ColumnData::Number(values.iter().map(|v| v.and_then(Value::as_f64)).collect())
-        } else {
-            ColumnData::Text(values.iter().map(|v| v.map(Value::to_string)).collect())
-        };
-        columns.push(TableColumn {
-            name: key.clone(),
-            unit: None,
-            data,
-        });
+                .and_then(|v| match v {
+                    Value::Object(m) => Some(m),
+                    _ => None,
+                })
+                .unwrap_or_default();
+            finished &= c.state.is_terminal();
+            each(StudyRow {
+                job_id: Some(&c.id),
+                state: c.state.as_str(),
+                outcome: c.outcome.as_deref(),
+                label: &label,
+                summary: c.summary.as_ref(),
+            });
+        }
+        match page.last() {
+            Some(last) if page.len() as i64 == PAGE => after = last.position,
+            _ => return Ok(finished),
+        }
     }
-    let metric =
-        |name: &str, c: &JobRecord| c.summary.as_ref().and_then(|s| s["metrics"][name].as_f64());
-    for (name, _) in COMPARED_METRICS {
-        columns.push(TableColumn {
-            name: (*name).to_string(),
-            unit: unit_of_metric(name),
-            data: ColumnData::Number(children.iter().map(|c| metric(name, c)).collect()),
-        });
-    }
-    for (axis, suffix) in ["x", "y", "z"].iter().enumerate() {
-        columns.push(TableColumn {
-            name: format!("torque_max_{suffix}_nm"),
-            unit: Some("N m".into()),
-            data: ColumnData::Number(
-                children
-                    .iter()
-                    .map(|c| {
-                        c.summary
-                            .as_ref()
-                            .and_then(|s| s["metrics"]["torque_max_nm"][axis].as_f64())
-                    })
-                    .collect(),
-            ),
-        });
-    }
-    let table = Table {
-        columns,
-        metadata: vec![("quadsim.batch".into(), id.clone())],
-    };
-    let finished = derived_state(&children).is_terminal();
+}
+
+/// A batch's table as JSON or Parquet; `Retry-After` while jobs are unfinished (the
+/// table is readable at any time, unfinished jobs counted as such).
+fn table_response(table: Table, format: Format, finished: bool) -> Result<Response, ApiError> {
     let (body, ct) = match format {
         Format::Json => (
-            serde_json::to_vec(&table.to_json()).unwrap_or_default(),
+            serde_json::to_vec(&table.to_json()).map_err(ApiError::internal)?,
             "application/json",
         ),
         Format::Parquet => (
@@ -499,38 +365,69 @@ pub(super) async fn batch_metrics(
         ),
     };
     let mut res = (StatusCode::OK, body).into_response();
-    res.headers_mut().insert(
-        axum::http::header::CONTENT_TYPE,
-        axum::http::HeaderValue::from_static(ct),
-    );
-    res.headers_mut().insert(
-        axum::http::header::CACHE_CONTROL,
-        axum::http::HeaderValue::from_static("no-store"),
-    );
+    let h = res.headers_mut();
+    h.insert(header::CONTENT_TYPE, HeaderValue::from_static(ct));
+    h.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
     if !finished {
-        res.headers_mut().insert(
-            axum::http::header::RETRY_AFTER,
-            axum::http::HeaderValue::from_static("1"),
-        );
+        h.insert(header::RETRY_AFTER, HeaderValue::from_static("1"));
     }
     Ok(res)
 }
 
-fn unit_of_metric(name: &str) -> Option<String> {
-    let u = if name.ends_with("_m_s") {
-        "m/s"
-    } else if name.ends_with("_m") {
-        "m"
-    } else if name.ends_with("_s") {
-        "s"
-    } else if name.ends_with("_rad") {
-        "rad"
-    } else if name.ends_with("_n") {
-        "N"
-    } else if name == "control_effort" {
-        "N^2 m^2 s"
-    } else {
-        return None;
-    };
-    Some(u.to_string())
+/// A batch's table, built from its jobs a page at a time by the builder `make` gives for
+/// the batch.
+async fn batch_table<T: StudyTable>(
+    state: &AppState,
+    caller: &Caller,
+    id: &str,
+    q: &FormatQuery,
+    headers: &HeaderMap,
+    make: impl FnOnce(&JobRecord) -> T,
+) -> Result<Response, ApiError> {
+    let format = negotiate(q.format_str(), headers)?;
+    let parent = owned(state, caller, id, Some(JobKind::Batch), "batch").await?;
+    let mut table = make(&parent);
+    let finished = each_child(state, id, |row| table.push(row)).await?;
+    let table = table.into_table(vec![("quadsim.batch".into(), id.to_string())]);
+    table_response(table, format, finished)
+}
+
+/// `GET /v1/batches/{id}/metrics`: one row per job, the swept and drawn values and the
+/// summary metrics (null for jobs without a result yet): the table a gain study plots.
+pub(super) async fn batch_metrics(
+    State(state): State<AppState>,
+    Extension(caller): Extension<Caller>,
+    Path(id): Path<String>,
+    ApiQuery(q): ApiQuery<FormatQuery>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    batch_table(&state, &caller, &id, &q, &headers, |_| {
+        MetricsTable::default()
+    })
+    .await
+}
+
+/// `GET /v1/batches/{id}/summary`: one row per grid cell (the whole batch without a
+/// grid): counts by state and outcome, the success rate with its 95 % Wilson interval,
+/// and each metric's count, mean, std, min, p5, p50, p95 and max over the successful runs
+/// (see `output::study`).
+pub(super) async fn batch_summary(
+    State(state): State<AppState>,
+    Extension(caller): Extension<Caller>,
+    Path(id): Path<String>,
+    ApiQuery(q): ApiQuery<FormatQuery>,
+    headers: HeaderMap,
+) -> Result<Response, ApiError> {
+    batch_table(&state, &caller, &id, &q, &headers, |parent| {
+        Aggregates::new(grid_paths(parent))
+    })
+    .await
+}
+
+/// The swept paths of a batch, from its stored spec (sorted: the grid's order).
+pub(super) fn grid_paths(parent: &JobRecord) -> Vec<String> {
+    serde_json::from_str::<Value>(&parent.spec)
+        .ok()
+        .and_then(|s| s["sweep"].as_object().map(|m| m.keys().cloned().collect()))
+        .unwrap_or_default()
 }

@@ -12,7 +12,7 @@ use serde_json::json;
 
 use super::caching::{FormatQuery, immutable, is_fresh};
 use super::extract::{ApiQuery, Format, JsonBody, negotiate, parse_off_runtime};
-use super::lookup::{cancel_ids, not_ready, owned};
+use super::lookup::{cancel_ids, owned, result_of};
 use super::problem::ApiError;
 use super::state::{AppState, Caller};
 use super::submit::{admit, idempotency, insert, run_row, submitted, with_headers};
@@ -117,15 +117,7 @@ pub(super) async fn result(
 ) -> Result<Response, ApiError> {
     let format = negotiate(q.format_str(), &headers)?;
     let job = owned(&state, &caller, &id, Some(JobKind::Run), "job").await?;
-    if job.state != JobState::Succeeded {
-        return Err(not_ready(&job));
-    }
-    let (parquet, etag) = state
-        .shared
-        .store
-        .result(&id)
-        .await?
-        .ok_or_else(|| not_ready(&job))?;
+    let (parquet, etag) = result_of(&state, &job).await?;
     // A JSON render takes a slot, unless the client already has it (a 304 renders nothing).
     let slot = if format == Format::Json && !is_fresh(&headers, &etag, format) {
         Some(state.render_slot().await?)

@@ -4,8 +4,16 @@
 use super::problem::ApiError;
 use super::state::{AppState, Caller};
 
+use std::ops::ControlFlow;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use quadsim_core::ENGINE_VERSION;
+
+use crate::hash::{etag_hash, hex};
 use crate::problem::ProblemKind;
-use crate::store::{JobKind, JobRecord, JobState};
+use crate::runner::run_stored;
+use crate::store::{JobKind, JobRecord, JobState, Keep};
 
 /// Looks a job up for `caller`; another owner's job is 404, like a missing one.
 pub(super) async fn owned(
@@ -56,6 +64,72 @@ pub(super) fn not_ready(job: &JobRecord) -> ApiError {
     }
 }
 
+/// A succeeded run's Parquet and its ETag: stored, or (a summary-only job) simulated
+/// again from its stored scenario on the replay threads, holding a render slot, stopped
+/// if the request goes away. The same function runs it as the worker did, so the bytes
+/// (and the ETag) are those a stored result would have. 410 when the engine that ran the
+/// job is not this one.
+pub(super) async fn result_of(
+    state: &AppState,
+    job: &JobRecord,
+) -> Result<(Vec<u8>, String), ApiError> {
+    if job.state != JobState::Succeeded {
+        return Err(not_ready(job));
+    }
+    if let Some(stored) = state.shared.store.result(&job.id).await? {
+        return Ok(stored);
+    }
+    if job.keep != Keep::Summary {
+        return Err(not_ready(job));
+    }
+    let ran_with = job
+        .summary
+        .as_ref()
+        .and_then(|s| s["engine_version"].as_str())
+        .unwrap_or("unknown");
+    if ran_with != ENGINE_VERSION {
+        return Err(ApiError::new(
+            ProblemKind::EngineChanged,
+            format!(
+                "the job kept only its summary and ran on engine {ran_with}; this server runs {ENGINE_VERSION}, which may not reproduce its samples: submit the scenario again"
+            ),
+        ));
+    }
+    let _slot = state.render_slot().await?;
+    // Set when this future is dropped (the client went away): the run stops.
+    let stop = Arc::new(AtomicBool::new(false));
+    let _guard = StopOnDrop(Arc::clone(&stop));
+    let (spec, limits) = (job.spec.clone(), state.config.limits);
+    let ran = state
+        .replays
+        .run(move || {
+            run_stored(&spec, &limits, Keep::Samples, None, |_| {
+                if stop.load(Ordering::Relaxed) {
+                    ControlFlow::Break(())
+                } else {
+                    ControlFlow::Continue(())
+                }
+            })
+        })
+        .await
+        .map_err(ApiError::internal)?
+        .map_err(ApiError::internal)?;
+    let parquet = ran
+        .2
+        .ok_or_else(|| ApiError::internal("a replay kept no samples"))?;
+    let etag = hex(etag_hash(&parquet));
+    Ok((parquet, etag))
+}
+
+/// Sets its flag when dropped.
+struct StopOnDrop(Arc<AtomicBool>);
+
+impl Drop for StopOnDrop {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
+}
+
 pub(super) async fn all_results(
     state: &AppState,
     children: &[JobRecord],
@@ -65,14 +139,7 @@ pub(super) async fn all_results(
     }
     let mut out = Vec::new();
     for c in children {
-        out.push(
-            state
-                .shared
-                .store
-                .result(&c.id)
-                .await?
-                .ok_or_else(|| not_ready(c))?,
-        );
+        out.push(result_of(state, c).await?);
     }
     Ok(out)
 }

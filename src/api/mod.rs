@@ -66,6 +66,7 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("post", "/v1/batches"),
     ("get", "/v1/batches/{id}"),
     ("get", "/v1/batches/{id}/metrics"),
+    ("get", "/v1/batches/{id}/summary"),
     ("get", "/v1/batches/{id}/plots/{file}"),
     ("post", "/v1/batches/{id}/cancel"),
     ("get", "/v1/scenarios"),
@@ -112,6 +113,7 @@ pub fn build_app(state: AppState) -> Router {
         )
         .route("/v1/batches/{id}", get(groups::get_batch))
         .route("/v1/batches/{id}/metrics", get(groups::batch_metrics))
+        .route("/v1/batches/{id}/summary", get(groups::batch_summary))
         .route("/v1/batches/{id}/plots/{file}", get(plots::batch_plot))
         .route("/v1/batches/{id}/cancel", post(groups::cancel_group))
         .route("/v1/scenarios", get(meta::list_scenarios))

@@ -11,7 +11,7 @@ use serde_json::Value;
 
 use super::caching::immutable_as;
 use super::extract::ApiQuery;
-use super::lookup::{group, not_ready, owned};
+use super::lookup::{group, owned, result_of};
 use super::problem::ApiError;
 use super::state::{AppState, Caller};
 use super::views::label_text;
@@ -66,15 +66,7 @@ async fn runs_of(
     let mut runs = Vec::new();
     let mut etags = Vec::new();
     for m in &members {
-        if m.state != JobState::Succeeded {
-            return Err(not_ready(m));
-        }
-        let (bytes, etag) = state
-            .shared
-            .store
-            .result(&m.id)
-            .await?
-            .ok_or_else(|| not_ready(m))?;
+        let (bytes, etag) = result_of(state, m).await?;
         let label = if kind == JobKind::Run {
             m.summary
                 .as_ref()

@@ -95,6 +95,14 @@ impl ApiError {
         tracing::error!(cause = %cause, "internal error");
         ApiError::new(ProblemKind::Internal, INTERNAL_DETAIL)
     }
+    /// The problem body without `instance` (for a problem stored with a job).
+    pub fn body(&self) -> Value {
+        let mut body = self.kind.body(self.detail.clone());
+        if !self.errors.is_empty() {
+            body["errors"] = Value::Array(self.errors.clone());
+        }
+        body
+    }
     /// Adds `Retry-After`.
     pub fn retry_after(mut self, seconds: u64) -> ApiError {
         self.retry_after = Some(seconds);

@@ -49,6 +49,9 @@ pub struct AppState {
     /// Slots for heavy renders (JSON results, figures, reports): a burst waits for one,
     /// or gets 503, instead of taking the machine's memory.
     pub renders: Arc<tokio::sync::Semaphore>,
+    /// Simulation threads for summary-only jobs' samples, one per render slot (a replay
+    /// holds a slot while it runs).
+    pub replays: Arc<crate::worker::SimPool>,
 }
 
 impl AppState {
@@ -56,6 +59,7 @@ impl AppState {
     pub fn new(shared: Arc<Shared>, config: ApiConfig) -> AppState {
         AppState {
             renders: Arc::new(tokio::sync::Semaphore::new(config.max_renders.max(1))),
+            replays: Arc::new(crate::worker::SimPool::spawn(config.max_renders.max(1))),
             shared,
             config: Arc::new(config),
         }

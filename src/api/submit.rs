@@ -16,7 +16,7 @@ use super::waiting::wait_terminal;
 use crate::hash::{content_hash, scenario_hash};
 use crate::problem::ProblemKind;
 use crate::scenario::{ScenarioFile, ScenarioProblems, file_from_value};
-use crate::store::{Idempotency, Inserted, JobKind, JobState, NewJob};
+use crate::store::{Idempotency, Inserted, JobKind, JobState, Keep, NewJob};
 
 /// A new UUIDv7 (time-ordered) id.
 pub(super) fn new_id() -> String {
@@ -42,6 +42,39 @@ pub(super) fn run_row(
         spec,
         label,
         position,
+        keep: Keep::Samples,
+        failed: None,
+    }
+}
+
+/// A child born failed: a drawn scenario that does not validate. Its spec is the document
+/// as drawn (it has no canonical form), its error the problem with its pointers.
+pub(super) fn failed_row(
+    doc: &Value,
+    batch_name: &str,
+    owner: &Option<String>,
+    parent: &str,
+    label: Option<String>,
+    position: usize,
+    problem: Value,
+) -> NewJob {
+    let spec = doc.to_string();
+    NewJob {
+        id: new_id(),
+        kind: JobKind::Run,
+        parent_id: Some(parent.to_string()),
+        owner: owner.clone(),
+        name: doc["name"]
+            .as_str()
+            .filter(|n| !n.chars().any(char::is_control))
+            .unwrap_or(batch_name)
+            .to_string(),
+        spec_hash: content_hash(spec.as_bytes()),
+        spec,
+        label,
+        position: position as i64,
+        keep: Keep::Samples,
+        failed: Some(problem),
     }
 }
 
@@ -249,5 +282,7 @@ pub(super) fn parent_row(
         spec: text,
         label: None,
         position: 0,
+        keep: Keep::Samples,
+        failed: None,
     }
 }

@@ -155,6 +155,7 @@ pub(super) fn group_view(parent: &JobRecord, children: &[JobRecord]) -> Value {
         body["links"]["result"] = json!(format!("/v1/comparisons/{id}/result"));
     } else {
         body["links"]["metrics"] = json!(format!("/v1/batches/{id}/metrics"));
+        body["links"]["summary"] = json!(format!("/v1/batches/{id}/summary"));
     }
     body
 }

@@ -5,6 +5,7 @@
 mod columns;
 mod parquet;
 mod stream;
+mod study;
 mod summary;
 mod tables;
 
@@ -14,6 +15,9 @@ pub use self::parquet::{
 };
 pub use self::stream::{
     ParquetSource, StreamError, write_run_json, write_stacked_json, write_stacked_parquet,
+};
+pub use self::study::{
+    Aggregates, MetricsTable, StudyRow, StudyTable, quantile, unit_of_metric, wilson_95,
 };
 pub use self::summary::{ResultMeta, summary_json};
 pub use self::tables::{

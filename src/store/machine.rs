@@ -35,6 +35,11 @@ macro_rules! statements {
                 columns!(),
                 " FROM jobs WHERE parent_id = $1 ORDER BY position, id"
             ),
+            children_page: concat!(
+                "SELECT ",
+                columns!(),
+                " FROM jobs WHERE parent_id = $1 AND position > $2 ORDER BY position, id LIMIT $3"
+            ),
             unfinished_children: "SELECT count(*) FROM jobs WHERE parent_id = $1 \
                                   AND state IN ('queued', 'running')",
             list: concat!(
@@ -52,8 +57,9 @@ macro_rules! statements {
             find_key: "SELECT id, request_fingerprint FROM jobs \
                        WHERE coalesce(owner, '') = coalesce($1, '') AND idempotency_key = $2",
             insert: "INSERT INTO jobs (id, kind, parent_id, owner, state, name, spec, spec_hash, \
-                     label, position, idempotency_key, request_fingerprint, created_at) \
-                     VALUES ($1, $2, $3, $4, 'queued', $5, $6, $7, $8, $9, $10, $11, $12)",
+                     label, position, idempotency_key, request_fingerprint, created_at, keep, \
+                     error, finished_at) \
+                     VALUES ($1, $2, $3, $4, $13, $5, $6, $7, $8, $9, $10, $11, $12, $14, $15, $16)",
             heartbeat: concat!(
                 "UPDATE jobs SET progress = $1, lease_expires_at = ",
                 $($now)*,
@@ -113,7 +119,8 @@ macro_rules! statements {
 macro_rules! columns {
     () => {
         "id, kind, parent_id, owner, state, name, spec, spec_hash, label, position, attempts, \
-         progress, cancel_requested, created_at, started_at, finished_at, outcome, summary, error"
+         progress, cancel_requested, created_at, started_at, finished_at, outcome, summary, error, \
+         keep"
     };
 }
 
@@ -128,6 +135,7 @@ pub(super) struct Statements {
     pub(super) cancel_running: &'static str,
     pub(super) get: &'static str,
     pub(super) children: &'static str,
+    pub(super) children_page: &'static str,
     pub(super) unfinished_children: &'static str,
     pub(super) list: &'static str,
     pub(super) queue_depth: &'static str,
@@ -189,6 +197,10 @@ macro_rules! state_machine {
                 outcome: row.try_get("outcome")?,
                 summary: json("summary")?,
                 error: json("error")?,
+                keep: {
+                    let keep: String = row.try_get("keep")?;
+                    Keep::parse(&keep).unwrap_or(Keep::Samples)
+                },
             })
         }
 
@@ -292,10 +304,18 @@ macro_rules! state_machine {
                         .bind(key)
                         .bind(fp)
                         .bind(now)
+                        .bind(if j.failed.is_some() {
+                            "failed"
+                        } else {
+                            "queued"
+                        })
+                        .bind(j.keep.as_str())
+                        .bind(j.failed.as_ref().map(serde_json::Value::to_string))
+                        .bind(j.failed.as_ref().map(|_| now))
                         .execute(&mut **tx)
                         .await?;
                 }
-                if jobs.iter().any(|j| j.kind == JobKind::Run) {
+                if jobs.iter().any(NewJob::queued) {
                     Self::announce_work(Some(tx)).await?;
                 }
                 Ok(())
@@ -315,6 +335,21 @@ macro_rules! state_machine {
             ) -> Result<Vec<JobRecord>, StoreError> {
                 let rows = sqlx::query(Self::SQL.children)
                     .bind(parent_id)
+                    .fetch_all(&self.pool)
+                    .await?;
+                rows.iter().map(record).collect()
+            }
+
+            pub(super) async fn children_page(
+                &self,
+                parent_id: &str,
+                after_position: i64,
+                limit: i64,
+            ) -> Result<Vec<JobRecord>, StoreError> {
+                let rows = sqlx::query(Self::SQL.children_page)
+                    .bind(parent_id)
+                    .bind(after_position)
+                    .bind(limit)
                     .fetch_all(&self.pool)
                     .await?;
                 rows.iter().map(record).collect()
@@ -422,12 +457,14 @@ macro_rules! state_machine {
                     tx.rollback().await?;
                     return Ok(false);
                 }
-                sqlx::query(Self::SQL.store_result)
-                    .bind(id)
-                    .bind(c.parquet)
-                    .bind(&c.etag)
-                    .execute(&mut *tx)
-                    .await?;
+                if let Some((parquet, etag)) = c.result {
+                    sqlx::query(Self::SQL.store_result)
+                        .bind(id)
+                        .bind(parquet)
+                        .bind(etag)
+                        .execute(&mut *tx)
+                        .await?;
+                }
                 self.announce_done(Some(&mut tx), id).await?;
                 tx.commit().await?;
                 Ok(true)

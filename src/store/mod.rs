@@ -141,6 +141,8 @@ pub struct JobRecord {
     pub summary: Option<Value>,
     /// Problem JSON when failed.
     pub error: Option<Value>,
+    /// What the run keeps: its samples, or only its summary.
+    pub keep: Keep,
 }
 
 /// A new job to insert.
@@ -164,6 +166,43 @@ pub struct NewJob {
     pub label: Option<String>,
     /// Order within the parent.
     pub position: i64,
+    /// What the run keeps.
+    pub keep: Keep,
+    /// Born failed with this problem (a drawn scenario that is invalid): never queued.
+    pub failed: Option<Value>,
+}
+
+impl NewJob {
+    /// A run that enters the queue (not a parent, not born failed).
+    pub fn queued(&self) -> bool {
+        self.kind == JobKind::Run && self.failed.is_none()
+    }
+}
+
+/// What a job keeps of its run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Keep {
+    /// Every sample (a Parquet result), the summary and the events.
+    Samples,
+    /// The summary, metrics and events only; the samples are simulated again when asked
+    /// for (runs are deterministic).
+    Summary,
+}
+
+impl Keep {
+    /// The stored and documented spelling.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Keep::Samples => "samples",
+            Keep::Summary => "summary",
+        }
+    }
+    /// From that spelling.
+    pub fn parse(s: &str) -> Option<Keep> {
+        [Keep::Samples, Keep::Summary]
+            .into_iter()
+            .find(|k| k.as_str() == s)
+    }
 }
 
 /// An idempotency key on an insert: the same owner and key give the same job back when the
@@ -356,10 +395,8 @@ pub struct Completion {
     pub outcome: String,
     /// Summary JSON.
     pub summary: Value,
-    /// Parquet bytes.
-    pub parquet: Vec<u8>,
-    /// Strong ETag of the bytes.
-    pub etag: String,
+    /// The Parquet bytes and their strong ETag; `None` for a summary-only job.
+    pub result: Option<(Vec<u8>, String)>,
 }
 
 /// Lease and retry policy, the same for both backends.
@@ -510,6 +547,17 @@ impl Store {
     /// The children of a parent, in order.
     pub async fn children(&self, parent_id: &str) -> Result<Vec<JobRecord>, StoreError> {
         dispatch!(self, s => s.children(parent_id).await)
+    }
+    /// A page of a parent's children: those after `after_position` (−1: from the first),
+    /// in order, at most `limit`. Positions are unique within a parent, so pages follow
+    /// on without overlap; a batch of 10⁵ is read without holding it whole.
+    pub async fn children_page(
+        &self,
+        parent_id: &str,
+        after_position: i64,
+        limit: i64,
+    ) -> Result<Vec<JobRecord>, StoreError> {
+        dispatch!(self, s => s.children_page(parent_id, after_position, limit).await)
     }
     /// How many children of a parent are queued or running (0: the group is terminal).
     /// A count, not the rows: a batch's waiters ask it on every child's end.

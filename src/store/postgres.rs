@@ -26,8 +26,8 @@ use sqlx::postgres::{PgConnectOptions, PgListener, PgPool, PgPoolOptions};
 
 use super::machine::{Migration, Statements};
 use super::{
-    Claimed, Completion, Idempotency, Inserted, JobKind, JobRecord, JobState, ListQuery, NewJob,
-    Reaped, StoreError, StoreHealth, StoreOptions,
+    Claimed, Completion, Idempotency, Inserted, JobKind, JobRecord, JobState, Keep, ListQuery,
+    NewJob, Reaped, StoreError, StoreHealth, StoreOptions,
 };
 
 /// The channel new runnable jobs are announced on.
@@ -99,6 +99,11 @@ CREATE TABLE results (
         "readiness probe row",
         "CREATE TABLE quadsim_probe (id INT PRIMARY KEY, at BIGINT NOT NULL);",
     ),
+    (
+        3,
+        "what a job keeps of its run",
+        "ALTER TABLE jobs ADD COLUMN keep TEXT NOT NULL DEFAULT 'samples';",
+    ),
 ];
 
 /// The PostgreSQL store.
@@ -167,7 +172,7 @@ impl PgStore {
                 return Ok(answer);
             }
         }
-        let runs = jobs.iter().filter(|j| j.kind == JobKind::Run).count() as i64;
+        let runs = jobs.iter().filter(|j| j.queued()).count() as i64;
         if runs > 0 {
             // Taken after the idempotency lock, always in that order: no deadlock.
             sqlx::query("SELECT pg_advisory_xact_lock($1)")

@@ -16,8 +16,8 @@ use sqlx::sqlite::{
 
 use super::machine::{Migration, Statements};
 use super::{
-    Claimed, Completion, Fault, Idempotency, Inserted, JobKind, JobRecord, JobState, ListQuery,
-    NewJob, Reaped, StoreError, StoreHealth, StoreOptions,
+    Claimed, Completion, Fault, Idempotency, Inserted, JobKind, JobRecord, JobState, Keep,
+    ListQuery, NewJob, Reaped, StoreError, StoreHealth, StoreOptions,
 };
 
 /// The migrations, in order (see `machine::state_machine!`'s `migrate`). The first two
@@ -73,6 +73,11 @@ CREATE TABLE IF NOT EXISTS results (
         3,
         "readiness probe row",
         "CREATE TABLE IF NOT EXISTS probe (id INTEGER PRIMARY KEY, at INTEGER NOT NULL);",
+    ),
+    (
+        4,
+        "what a job keeps of its run",
+        "ALTER TABLE jobs ADD COLUMN keep TEXT NOT NULL DEFAULT 'samples';",
     ),
 ];
 
@@ -285,7 +290,7 @@ impl SqliteStore {
         // the earlier (in flight, or counted), so together they cannot pass the limit.
         // Near the limit: the exact path counts under the write lock, plus the fast-path
         // runs in flight (each will commit), and only it ever refuses.
-        let runs = jobs.iter().filter(|j| j.kind == JobKind::Run).count() as i64;
+        let runs = jobs.iter().filter(|j| j.queued()).count() as i64;
         let load = |i: usize| self.inserting[i].load(std::sync::atomic::Ordering::SeqCst);
         let fast = InFlight::register(&self.inserting[0], runs);
         let mut in_flight = if self.queue_depth().await? + load(0) + load(1) <= max_queued {
@@ -459,17 +464,20 @@ mod tests {
         let store = SqliteStore::open(&dir, StoreOptions::default())
             .await
             .unwrap();
-        assert_eq!(store.migrations().await.unwrap(), [1, 2, 3]);
+        assert_eq!(store.migrations().await.unwrap(), [1, 2, 3, 4]);
         // As the earlier mechanism left it: no table of migrations, version 2, no probe.
-        sqlx::raw_sql("DROP TABLE quadsim_migrations; DROP TABLE probe; PRAGMA user_version = 2;")
-            .execute(&store.pool)
-            .await
-            .unwrap();
+        sqlx::raw_sql(
+            "DROP TABLE quadsim_migrations; DROP TABLE probe; ALTER TABLE jobs DROP COLUMN keep; \
+             PRAGMA user_version = 2;",
+        )
+        .execute(&store.pool)
+        .await
+        .unwrap();
         drop(store);
         let store = SqliteStore::open(&dir, StoreOptions::default())
             .await
             .unwrap();
-        assert_eq!(store.migrations().await.unwrap(), [1, 2, 3]);
+        assert_eq!(store.migrations().await.unwrap(), [1, 2, 3, 4]);
         store.probe().await.unwrap();
         drop(store);
         let _ = std::fs::remove_dir_all(&dir);

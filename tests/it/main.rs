@@ -15,4 +15,5 @@ mod replicas;
 mod scenario_format;
 mod service;
 mod store;
+mod studies;
 mod tidy;

@@ -273,8 +273,8 @@ async fn replicas_started_together_migrate_once() {
         b.logged("database migration applied"),
     );
     assert!(
-        applied == (2, 0) || applied == (0, 2),
-        "one replica applied both migrations, the other none: {applied:?}"
+        applied == (3, 0) || applied == (0, 3),
+        "one replica applied every migration, the other none: {applied:?}"
     );
     let pool = db(&url).await;
     let versions: Vec<i64> =
@@ -282,7 +282,7 @@ async fn replicas_started_together_migrate_once() {
             .fetch_all(&pool)
             .await
             .unwrap();
-    assert_eq!(versions, vec![1, 2]);
+    assert_eq!(versions, vec![1, 2, 3]);
     let client = reqwest::Client::new();
     for p in [&a, &b] {
         let r = client

@@ -7,7 +7,8 @@ use std::collections::HashSet;
 use std::time::Duration;
 
 use quadsim::store::{
-    Completion, Idempotency, Inserted, JobKind, JobState, ListQuery, NewJob, Store, StoreOptions,
+    Completion, Idempotency, Inserted, JobKind, JobState, Keep, ListQuery, NewJob, Store,
+    StoreOptions,
 };
 use serde_json::json;
 
@@ -24,6 +25,8 @@ fn run_job(id: &str, name: &str) -> NewJob {
         spec_hash: "0".to_string(),
         label: None,
         position: 0,
+        keep: Keep::Samples,
+        failed: None,
     }
 }
 
@@ -49,8 +52,7 @@ fn completion(bytes: &[u8]) -> Completion {
     Completion {
         outcome: "completed".to_string(),
         summary: json!({"outcome": "completed"}),
-        parquet: bytes.to_vec(),
-        etag: "e".to_string(),
+        result: Some((bytes.to_vec(), "e".to_string())),
     }
 }
 

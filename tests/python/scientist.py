@@ -57,4 +57,46 @@ doc = requests.get(f"{job_url}/result", params={"format": "json"}, timeout=30).j
 assert doc["units"]["thrust_n"] == "N"
 assert len(doc["columns"]["t_s"]) == 5001
 
-print("scientist: 1 passed, 0 failed")
+# A Monte Carlo study: a grid of two gains, each cell with the same 40 draws of mass
+# and start; only summaries kept. Read the aggregates and check them with pandas.
+import pandas as pd
+
+base_url = base
+scenario = requests.get(f"{base_url}/v1/scenarios/report-2-hierarchical-high-gains", timeout=30).json()
+scenario["simulation"]["duration_s"] = 2.0
+study = {
+    "name": "mass and start",
+    "base": scenario,
+    "keep": "summary",
+    "sweep": {"controller.kv": [2.0, 8.0]},
+    "draws": {"count": 40, "seed": 7, "method": "latin_hypercube", "parameters": {
+        "vehicle.mass_kg": {"type": "normal", "mean": 1.2, "std": 0.2, "low": 0.6, "high": 1.8},
+        "initial.position_m": {"type": "uniform", "low": -0.5, "high": 0.5},
+    }},
+}
+r = requests.post(f"{base_url}/v1/batches", json=study, timeout=60)
+assert r.status_code == 202, r.text
+batch_url = base_url + r.headers["Location"]
+deadline = time.time() + 300
+while True:
+    b = requests.get(batch_url, params={"wait": 10}, timeout=30).json()
+    if b["state"] in ("succeeded", "failed", "cancelled"):
+        break
+    assert time.time() < deadline, b["counts"]
+assert b["counts"]["succeeded"] == 80, b["counts"]
+metrics = pd.read_parquet(io.BytesIO(requests.get(f"{batch_url}/metrics", params={"format": "parquet"}, timeout=30).content))
+assert len(metrics) == 80 and "vehicle.mass_kg" in metrics and "initial.position_m.1" in metrics
+assert metrics["vehicle.mass_kg"].between(0.6, 1.8).all()
+summary = pd.read_parquet(io.BytesIO(requests.get(f"{batch_url}/summary", params={"format": "parquet"}, timeout=30).content))
+assert list(summary["controller.kv"]) == [2.0, 8.0], summary
+ok = metrics[metrics["outcome"].isin(["completed", "goal_reached"])]
+for _, cell in summary.iterrows():
+    runs = ok[ok["controller.kv"] == cell["controller.kv"]]["position_error_max_m"]
+    assert cell["jobs"] == 40 and cell["successes"] == len(runs), cell
+    for stat, value in [("mean", runs.mean()), ("std", runs.std()), ("min", runs.min()), ("max", runs.max()),
+                        ("p5", runs.quantile(0.05)), ("p50", runs.quantile(0.5)), ("p95", runs.quantile(0.95))]:
+        got = cell[f"position_error_max_m_{stat}"]
+        assert abs(got - value) <= 1e-12 * max(1.0, abs(value)), (stat, got, value)
+    assert cell["success_rate_ci95_low"] <= cell["success_rate"] <= cell["success_rate_ci95_high"]
+
+print("scientist: 2 passed, 0 failed")

@@ -1,0 +1,414 @@
+//! The tables of a study, built row by row from any source (the store's pages of a
+//! batch's jobs, or `quadsim batch`'s own runs), so the service and the CLI write the same
+//! table: the metrics (one row per job: its drawn and swept values, state, outcome and
+//! summary metrics) and the aggregates (one row per grid cell).
+//!
+//! Aggregates, per cell (one combination of swept values; the whole study without a
+//! grid): job counts by state and by outcome; the success rate, a success being a run
+//! that ended `completed` or `goal_reached`, over the runs that ended (a job that failed
+//! before running, or was cancelled, is counted but is not a trial), with its 95 % Wilson
+//! score interval (Wilson 1927; Brown, Cai & DasGupta 2001 recommend it over the Wald
+//! interval at small n or extreme rates); and for every summary metric the count, mean,
+//! standard deviation (n − 1), min, p5, p50, p95 and max over the cell's successful runs
+//! (a diverged run's 10⁵ m error would swamp every mean; its count is in the outcome
+//! columns). Quantiles interpolate linearly between order statistics (Hyndman & Fan's
+//! type 7, the default of pandas and NumPy).
+//!
+//! Memory: the metrics table holds its values (not the jobs' scenarios); the aggregates
+//! hold one f64 per successful run and metric, for the quantiles.
+
+use std::collections::BTreeMap;
+
+use serde_json::{Map, Value};
+
+use quadsim_core::Outcome;
+
+use super::tables::{ColumnData, Table, TableColumn};
+use crate::runner::COMPARED_METRICS;
+
+/// One job of a study as the tables see it.
+#[derive(Clone, Copy, Debug)]
+pub struct StudyRow<'a> {
+    /// The job's id (none for `quadsim batch`, which has no store).
+    pub job_id: Option<&'a str>,
+    /// Its state: `queued`, `running`, `succeeded`, `failed`, `cancelled`.
+    pub state: &'a str,
+    /// Its run's outcome, once succeeded.
+    pub outcome: Option<&'a str>,
+    /// The values that made it, by path (and `draw`, `index`).
+    pub label: &'a Map<String, Value>,
+    /// Its summary JSON, once succeeded.
+    pub summary: Option<&'a Value>,
+}
+
+/// A table built one job at a time, in the study's order.
+pub trait StudyTable {
+    /// Adds a job.
+    fn push(&mut self, row: StudyRow<'_>);
+    /// The table, with file-level `metadata`.
+    fn into_table(self, metadata: Vec<(String, String)>) -> Table;
+}
+
+/// Names of the per-axis torque columns, from the summary's `torque_max_nm`.
+const TORQUE_COLUMNS: [&str; 3] = ["torque_max_x_nm", "torque_max_y_nm", "torque_max_z_nm"];
+
+/// The metrics of a row: every compared metric, then the three torque maxima.
+fn metric_values(summary: Option<&Value>) -> Vec<Option<f64>> {
+    let m = summary.map(|s| &s["metrics"]);
+    COMPARED_METRICS
+        .iter()
+        .map(|(name, _)| m.and_then(|m| m[*name].as_f64()))
+        .chain((0..3).map(|axis| m.and_then(|m| m["torque_max_nm"][axis].as_f64())))
+        .collect()
+}
+
+/// The metric column names, in [`metric_values`]' order.
+fn metric_names() -> impl Iterator<Item = &'static str> {
+    COMPARED_METRICS
+        .iter()
+        .map(|(n, _)| *n)
+        .chain(TORQUE_COLUMNS)
+}
+
+/// The unit of a metric, from its name's suffix.
+pub fn unit_of_metric(name: &str) -> Option<String> {
+    let u = if name.ends_with("_m_s") {
+        "m/s"
+    } else if name.ends_with("_nm") {
+        "N m"
+    } else if name.ends_with("_m") {
+        "m"
+    } else if name.ends_with("_s") {
+        "s"
+    } else if name.ends_with("_rad") {
+        "rad"
+    } else if name.ends_with("_n") {
+        "N"
+    } else if name == "control_effort" {
+        "N^2 m^2 s"
+    } else {
+        return None;
+    };
+    Some(u.to_string())
+}
+
+/// A label's values as one column: numbers when every value is a number (or missing),
+/// else the values' JSON text.
+fn value_column(name: &str, values: Vec<Option<Value>>) -> TableColumn {
+    let data = if values
+        .iter()
+        .all(|v| v.as_ref().is_none_or(Value::is_number))
+    {
+        ColumnData::Number(
+            values
+                .iter()
+                .map(|v| v.as_ref().and_then(Value::as_f64))
+                .collect(),
+        )
+    } else {
+        ColumnData::Text(
+            values
+                .iter()
+                .map(|v| v.as_ref().map(Value::to_string))
+                .collect(),
+        )
+    };
+    TableColumn {
+        name: name.to_string(),
+        unit: None,
+        data,
+    }
+}
+
+/// The metrics table, a row at a time.
+#[derive(Debug, Default)]
+pub struct MetricsTable {
+    job_id: Vec<Option<String>>,
+    state: Vec<Option<String>>,
+    outcome: Vec<Option<String>>,
+    labels: Vec<Map<String, Value>>,
+    metrics: Vec<Vec<Option<f64>>>,
+}
+
+impl StudyTable for MetricsTable {
+    fn push(&mut self, row: StudyRow<'_>) {
+        self.job_id.push(row.job_id.map(str::to_string));
+        self.state.push(Some(row.state.to_string()));
+        self.outcome.push(row.outcome.map(str::to_string));
+        self.labels.push(row.label.clone());
+        self.metrics.push(metric_values(row.summary));
+    }
+
+    /// `job_id`, `state`, `outcome`, the labels' paths (sorted), the metrics.
+    fn into_table(self, metadata: Vec<(String, String)>) -> Table {
+        let mut keys: Vec<String> = self.labels.iter().flat_map(|l| l.keys().cloned()).collect();
+        keys.sort();
+        keys.dedup();
+        let text = |name: &str, v: Vec<Option<String>>| TableColumn {
+            name: name.to_string(),
+            unit: None,
+            data: ColumnData::Text(v),
+        };
+        let mut columns = vec![
+            text("job_id", self.job_id),
+            text("state", self.state),
+            text("outcome", self.outcome),
+        ];
+        for key in &keys {
+            columns.push(value_column(
+                key,
+                self.labels.iter().map(|l| l.get(key).cloned()).collect(),
+            ));
+        }
+        for (i, name) in metric_names().enumerate() {
+            columns.push(TableColumn {
+                name: name.to_string(),
+                unit: unit_of_metric(name),
+                data: ColumnData::Number(self.metrics.iter().map(|m| m[i]).collect()),
+            });
+        }
+        Table { columns, metadata }
+    }
+}
+
+/// One grid cell's counts and successful runs' metrics.
+#[derive(Debug)]
+struct Cell {
+    values: Vec<Option<Value>>,
+    jobs: u64,
+    unfinished: u64,
+    failed: u64,
+    cancelled: u64,
+    outcomes: [u64; Outcome::ALL.len()],
+    metrics: Vec<Vec<f64>>,
+}
+
+/// The aggregates, a row at a time.
+#[derive(Debug)]
+pub struct Aggregates {
+    grid: Vec<String>,
+    cells: Vec<Cell>,
+    index: BTreeMap<String, usize>,
+}
+
+/// Whether an outcome counts as a success.
+fn success(outcome: &str) -> bool {
+    outcome == Outcome::Completed.name() || outcome == Outcome::GoalReached.name()
+}
+
+/// The 95 % Wilson score interval of `s` successes in `n` trials.
+pub fn wilson_95(s: u64, n: u64) -> Option<(f64, f64)> {
+    if n == 0 {
+        return None;
+    }
+    // Φ⁻¹(0.975).
+    let z = 1.959_963_984_540_054_f64;
+    let (n, p) = (n as f64, s as f64 / n as f64);
+    let denom = 1.0 + z * z / n;
+    let centre = (p + z * z / (2.0 * n)) / denom;
+    let half = z * (p * (1.0 - p) / n + z * z / (4.0 * n * n)).sqrt() / denom;
+    Some(((centre - half).max(0.0), (centre + half).min(1.0)))
+}
+
+/// The `q` quantile of sorted `xs` (type 7: linear between order statistics).
+pub fn quantile(xs: &[f64], q: f64) -> Option<f64> {
+    let last = xs.len().checked_sub(1)?;
+    let h = last as f64 * q;
+    let lo = h.floor() as usize;
+    let hi = (lo + 1).min(last);
+    Some(xs[lo] + (h - lo as f64) * (xs[hi] - xs[lo]))
+}
+
+/// The statistics of each metric, in column order.
+const STATS: [&str; 8] = ["count", "mean", "std", "min", "p5", "p50", "p95", "max"];
+
+fn stats(xs: &mut [f64]) -> [Option<f64>; 8] {
+    xs.sort_by(f64::total_cmp);
+    let n = xs.len();
+    if n == 0 {
+        return [Some(0.0), None, None, None, None, None, None, None];
+    }
+    let mean = xs.iter().sum::<f64>() / n as f64;
+    let std = (n > 1)
+        .then(|| (xs.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (n - 1) as f64).sqrt());
+    [
+        Some(n as f64),
+        Some(mean),
+        std,
+        Some(xs[0]),
+        quantile(xs, 0.05),
+        quantile(xs, 0.5),
+        quantile(xs, 0.95),
+        Some(xs[n - 1]),
+    ]
+}
+
+impl Aggregates {
+    /// Cells keyed by the values of `grid` (the swept paths; none: one cell).
+    pub fn new(grid: Vec<String>) -> Aggregates {
+        Aggregates {
+            grid,
+            cells: Vec::new(),
+            index: BTreeMap::new(),
+        }
+    }
+}
+
+impl StudyTable for Aggregates {
+    /// Adds a job to its cell.
+    fn push(&mut self, row: StudyRow<'_>) {
+        let values: Vec<Option<Value>> = self
+            .grid
+            .iter()
+            .map(|p| row.label.get(p).cloned())
+            .collect();
+        let key = Value::Array(
+            values
+                .iter()
+                .map(|v| v.clone().unwrap_or(Value::Null))
+                .collect(),
+        )
+        .to_string();
+        let at = *self.index.entry(key).or_insert_with(|| {
+            self.cells.push(Cell {
+                values,
+                jobs: 0,
+                unfinished: 0,
+                failed: 0,
+                cancelled: 0,
+                outcomes: [0; Outcome::ALL.len()],
+                metrics: vec![Vec::new(); metric_names().count()],
+            });
+            self.cells.len() - 1
+        });
+        let cell = &mut self.cells[at];
+        cell.jobs += 1;
+        match row.state {
+            "succeeded" => {
+                let outcome = row.outcome.unwrap_or("");
+                if let Some(i) = Outcome::ALL.iter().position(|o| o.name() == outcome) {
+                    cell.outcomes[i] += 1;
+                }
+                if success(outcome) {
+                    for (slot, v) in cell.metrics.iter_mut().zip(metric_values(row.summary)) {
+                        if let Some(x) = v.filter(|x| x.is_finite()) {
+                            slot.push(x);
+                        }
+                    }
+                }
+            }
+            "failed" => cell.failed += 1,
+            "cancelled" => cell.cancelled += 1,
+            _ => cell.unfinished += 1,
+        }
+    }
+
+    /// One row per cell, in the order cells were first seen (the grid's order).
+    fn into_table(self, metadata: Vec<(String, String)>) -> Table {
+        let cells = self.cells;
+        let mut columns = Vec::new();
+        for (i, path) in self.grid.iter().enumerate() {
+            columns.push(value_column(
+                path,
+                cells.iter().map(|c| c.values[i].clone()).collect(),
+            ));
+        }
+        let count = |name: String, f: &dyn Fn(&Cell) -> u64| TableColumn {
+            name,
+            unit: None,
+            data: ColumnData::Number(cells.iter().map(|c| Some(f(c) as f64)).collect()),
+        };
+        columns.push(count("jobs".into(), &|c| c.jobs));
+        columns.push(count("unfinished".into(), &|c| c.unfinished));
+        columns.push(count("failed".into(), &|c| c.failed));
+        columns.push(count("cancelled".into(), &|c| c.cancelled));
+        for (i, o) in Outcome::ALL.iter().enumerate() {
+            columns.push(count(format!("outcome_{}", o.name()), &|c| c.outcomes[i]));
+        }
+        let ran = |c: &Cell| c.outcomes.iter().sum::<u64>();
+        let successes = |c: &Cell| {
+            Outcome::ALL
+                .iter()
+                .zip(c.outcomes)
+                .filter(|(o, _)| success(o.name()))
+                .map(|(_, n)| n)
+                .sum::<u64>()
+        };
+        columns.push(count("ran".into(), &ran));
+        columns.push(count("successes".into(), &successes));
+        let number = |name: &str, v: Vec<Option<f64>>| TableColumn {
+            name: name.to_string(),
+            unit: None,
+            data: ColumnData::Number(v),
+        };
+        let rates: Vec<Option<f64>> = cells
+            .iter()
+            .map(|c| (ran(c) > 0).then(|| successes(c) as f64 / ran(c) as f64))
+            .collect();
+        let intervals: Vec<Option<(f64, f64)>> = cells
+            .iter()
+            .map(|c| wilson_95(successes(c), ran(c)))
+            .collect();
+        columns.push(number("success_rate", rates));
+        columns.push(number(
+            "success_rate_ci95_low",
+            intervals.iter().map(|i| i.map(|x| x.0)).collect(),
+        ));
+        columns.push(number(
+            "success_rate_ci95_high",
+            intervals.iter().map(|i| i.map(|x| x.1)).collect(),
+        ));
+        let mut per_cell: Vec<Vec<[Option<f64>; 8]>> = cells
+            .into_iter()
+            .map(|c| c.metrics.into_iter().map(|mut xs| stats(&mut xs)).collect())
+            .collect();
+        for (m, name) in metric_names().enumerate() {
+            for (s, stat) in STATS.iter().enumerate() {
+                columns.push(TableColumn {
+                    name: format!("{name}_{stat}"),
+                    unit: if *stat == "count" {
+                        None
+                    } else {
+                        unit_of_metric(name)
+                    },
+                    data: ColumnData::Number(per_cell.iter_mut().map(|c| c[m][s]).collect()),
+                });
+            }
+        }
+        Table { columns, metadata }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_wilson_interval_matches_its_published_values() {
+        // Brown, Cai & DasGupta (2001), and the closed form at the extremes.
+        let (lo, hi) = wilson_95(0, 10).unwrap();
+        assert!(
+            lo.abs() < 1e-15 && (hi - 0.277_532_799_862_889_7).abs() < 1e-12,
+            "{hi}"
+        );
+        let (lo, hi) = wilson_95(5, 10).unwrap();
+        assert!(
+            (lo - 0.236_593_090_512_564_3).abs() < 1e-12
+                && (hi - 0.763_406_909_487_435_8).abs() < 1e-12
+        );
+        assert!(wilson_95(0, 0).is_none());
+    }
+
+    #[test]
+    fn quantiles_interpolate_like_numpy() {
+        let xs = [1.0, 2.0, 3.0, 4.0];
+        assert_eq!(quantile(&xs, 0.5).map(f64::to_bits), Some(2.5f64.to_bits()));
+        // numpy.quantile([1, 2, 3, 4], 0.05) = 1.15.
+        assert!((quantile(&xs, 0.05).unwrap() - 1.15).abs() < 1e-12);
+        assert_eq!(
+            quantile(&[7.0], 0.95).map(f64::to_bits),
+            Some(7f64.to_bits())
+        );
+        assert!(quantile(&[], 0.5).is_none());
+    }
+}

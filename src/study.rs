@@ -1,0 +1,971 @@
+//! Studies: the batch document (a list of scenarios, or a base scenario with a grid
+//! `sweep` and Monte Carlo `draws`), read once and expanded child by child, the same way
+//! for the service (`POST /v1/batches`) and for `quadsim batch`.
+//!
+//! A grid is the product of its swept paths in sorted order, the last varying fastest.
+//! Draws compose with it: every grid cell gets the same `count` draws (common random
+//! numbers, so cells differ only by their swept values), and child `k` is cell
+//! `k / count`, draw `k % count`.
+//!
+//! Draw `i` of path `p` depends only on (`seed`, `i`, `p`): its uniform number is a hash
+//! of the three (SplitMix64's finaliser over FNV-1a), never a stream position, so the
+//! same batch gives the same draws on any machine, in any order, on any number of
+//! workers. `latin_hypercube` (McKay, Beckman & Conover 1979) also uses the count: each
+//! path's `count` equal strata of [0, 1) are hit once each, in an order given by a
+//! permutation seeded by (`seed`, `p`), at a point within the stratum from (`seed`, `i`,
+//! `p`). Every distribution is sampled by its inverse CDF, so both methods serve all of
+//! them: `normal` by Acklam's rational approximation polished by one Halley step on
+//! `erfc` (full double precision), truncated by mapping the uniform into
+//! [Φ(low), Φ(high)].
+
+use std::collections::BTreeMap;
+
+use serde_json::{Map, Value, json};
+
+use crate::hash::fnv1a64;
+use crate::scenario::{ScenarioFile, ScenarioProblems, file_from_value, json_pointer};
+use quadsim_core::ResourceLimits;
+
+/// Largest batch by default: a 10⁵-draw study is one request. Submission holds every
+/// child's row (its canonical scenario, about 1 KB) in memory until the insert commits.
+pub const DEFAULT_MAX_BATCH_JOBS: usize = 100_000;
+
+pub use crate::store::Keep;
+
+/// How draws are placed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Method {
+    /// Independent uniforms.
+    Random,
+    /// One draw per stratum of each path.
+    LatinHypercube,
+}
+
+/// A distribution of one scalar.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Distribution {
+    /// Uniform on [low, high).
+    Uniform {
+        /// Lower end.
+        low: f64,
+        /// Upper end.
+        high: f64,
+    },
+    /// Normal, optionally truncated to [low, high].
+    Normal {
+        /// Mean.
+        mean: f64,
+        /// Standard deviation (> 0).
+        std: f64,
+        /// Lower truncation.
+        low: Option<f64>,
+        /// Upper truncation.
+        high: Option<f64>,
+    },
+    /// exp(N(mu, sigma²)): `mu` and `sigma` of the logarithm.
+    Lognormal {
+        /// Mean of ln x.
+        mu: f64,
+        /// Standard deviation of ln x (> 0).
+        sigma: f64,
+    },
+    /// One of the values, equally likely.
+    Choice(Vec<Value>),
+}
+
+impl Distribution {
+    /// The value at uniform `u` ∈ (0, 1) (the inverse CDF).
+    pub fn at(&self, u: f64) -> Value {
+        match self {
+            Distribution::Uniform { low, high } => json!(low + (high - low) * u),
+            Distribution::Normal {
+                mean,
+                std,
+                low,
+                high,
+            } => {
+                let a = low.map_or(0.0, |l| normal_cdf((l - mean) / std));
+                let b = high.map_or(1.0, |h| normal_cdf((h - mean) / std));
+                let x = mean + std * normal_quantile(a + (b - a) * u);
+                // Rounding at the truncation points must not leave the interval.
+                json!(x.clamp(low.unwrap_or(f64::MIN), high.unwrap_or(f64::MAX)))
+            }
+            Distribution::Lognormal { mu, sigma } => json!((mu + sigma * normal_quantile(u)).exp()),
+            Distribution::Choice(values) => {
+                let i = ((u * values.len() as f64) as usize).min(values.len() - 1);
+                values[i].clone()
+            }
+        }
+    }
+}
+
+/// Φ(x), the standard normal CDF.
+pub fn normal_cdf(x: f64) -> f64 {
+    0.5 * libm::erfc(-x / std::f64::consts::SQRT_2)
+}
+
+/// Φ⁻¹(p) for p ∈ (0, 1): Acklam's approximation (relative error 1.15·10⁻⁹), then one
+/// Halley step on erfc, which brings it to rounding level.
+pub fn normal_quantile(p: f64) -> f64 {
+    const A: [f64; 6] = [
+        -3.969_683_028_665_376e1,
+        2.209_460_984_245_205e2,
+        -2.759_285_104_469_687e2,
+        1.383_577_518_672_69e2,
+        -3.066_479_806_614_716e1,
+        2.506_628_277_459_239,
+    ];
+    const B: [f64; 5] = [
+        -5.447_609_879_822_406e1,
+        1.615_858_368_580_409e2,
+        -1.556_989_798_598_866e2,
+        6.680_131_188_771_972e1,
+        -1.328_068_155_288_572e1,
+    ];
+    const C: [f64; 6] = [
+        -7.784_894_002_430_293e-3,
+        -3.223_964_580_411_365e-1,
+        -2.400_758_277_161_838,
+        -2.549_732_539_343_734,
+        4.374_664_141_464_968,
+        2.938_163_982_698_783,
+    ];
+    const D: [f64; 4] = [
+        7.784_695_709_041_462e-3,
+        3.224_671_290_700_398e-1,
+        2.445_134_137_142_996,
+        3.754_408_661_907_416,
+    ];
+    const LOW: f64 = 0.024_25;
+    if p <= 0.0 {
+        return f64::NEG_INFINITY;
+    }
+    if p >= 1.0 {
+        return f64::INFINITY;
+    }
+    let tail = |q: f64| {
+        (((((C[0] * q + C[1]) * q + C[2]) * q + C[3]) * q + C[4]) * q + C[5])
+            / ((((D[0] * q + D[1]) * q + D[2]) * q + D[3]) * q + 1.0)
+    };
+    let x = if p < LOW {
+        tail((-2.0 * p.ln()).sqrt())
+    } else if p <= 1.0 - LOW {
+        let q = p - 0.5;
+        let r = q * q;
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+    } else {
+        -tail((-2.0 * (1.0 - p).ln()).sqrt())
+    };
+    let e = normal_cdf(x) - p;
+    let u = e * (2.0 * std::f64::consts::PI).sqrt() * (x * x / 2.0).exp();
+    x - u / (1.0 + x * u / 2.0)
+}
+
+/// SplitMix64's finaliser: a bijection of u64 that mixes every bit.
+fn mix(mut z: u64) -> u64 {
+    z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The uniform number of draw `i` of `path` under `seed`, in (0, 1): a function of the
+/// three alone.
+pub fn unit(seed: u64, i: u64, path: &str) -> f64 {
+    let h = mix(mix(seed ^ fnv1a64(path.as_bytes())) ^ i);
+    ((h >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+}
+
+/// One drawn scalar: a path (a vector's component has its index appended) and its law.
+#[derive(Clone, Debug)]
+struct Parameter {
+    path: String,
+    law: Distribution,
+    /// Latin hypercube: the stratum of each draw.
+    strata: Vec<u32>,
+}
+
+/// The `draws` section.
+#[derive(Clone, Debug)]
+pub struct Draws {
+    /// Draws per grid cell.
+    pub count: usize,
+    /// The study's seed.
+    pub seed: u64,
+    /// How draws are placed.
+    pub method: Method,
+    parameters: Vec<Parameter>,
+}
+
+impl Draws {
+    /// Draw `i`'s value of each parameter, by path.
+    fn values(&self, i: usize) -> Vec<(&str, Value)> {
+        self.parameters
+            .iter()
+            .map(|p| {
+                let v = unit(self.seed, i as u64, &p.path);
+                let u = match self.method {
+                    Method::Random => v,
+                    Method::LatinHypercube => (f64::from(p.strata[i]) + v) / self.count as f64,
+                };
+                (p.path.as_str(), p.law.at(u))
+            })
+            .collect()
+    }
+}
+
+/// A problem with the batch document itself (not with a scenario in it).
+#[derive(Clone, Debug, PartialEq)]
+pub struct StudyProblem {
+    /// JSON pointer into the document.
+    pub pointer: String,
+    /// What is wrong.
+    pub detail: String,
+}
+
+fn problem(pointer: impl Into<String>, detail: impl Into<String>) -> StudyProblem {
+    StudyProblem {
+        pointer: pointer.into(),
+        detail: detail.into(),
+    }
+}
+
+/// A JSON pointer's escaping of one key.
+fn escape(key: &str) -> String {
+    key.replace('~', "~0").replace('/', "~1")
+}
+
+#[derive(Clone, Debug)]
+enum Source {
+    List(Vec<Value>),
+    Design {
+        base: Value,
+        axes: Vec<(String, Vec<Value>)>,
+        draws: Option<Draws>,
+    },
+}
+
+/// A batch document, read and checked (but for its scenarios, which each child checks).
+#[derive(Clone, Debug)]
+pub struct Study {
+    /// The given name.
+    pub name: Option<String>,
+    /// What each child keeps.
+    pub keep: Keep,
+    source: Source,
+    len: usize,
+}
+
+/// One child of a study: its scenario document, and the values that made it (swept and
+/// drawn, by path, and `draw`, the draw's index), which label it and become columns of
+/// the metrics table.
+#[derive(Clone, Debug)]
+pub struct Child {
+    /// The scenario document.
+    pub doc: Value,
+    /// Values by path.
+    pub label: Map<String, Value>,
+}
+
+/// The keys of a batch document.
+pub const BATCH_KEYS: &[&str] = &["name", "scenarios", "base", "sweep", "draws", "keep"];
+
+impl Study {
+    /// Reads a batch document; at most `cap` children. Scenario problems are not found
+    /// here but by [`Study::scenario`], child by child.
+    pub fn parse(body: &Value, cap: usize) -> Result<Study, StudyProblem> {
+        let map = body
+            .as_object()
+            .ok_or_else(|| problem("", "the body must be a JSON object"))?;
+        if let Some(k) = map.keys().find(|k| !BATCH_KEYS.contains(&k.as_str())) {
+            return Err(problem(
+                format!("/{}", escape(k)),
+                format!("unknown field `{k}`, expected one of {BATCH_KEYS:?}"),
+            ));
+        }
+        let name = match map.get("name") {
+            None => None,
+            Some(Value::String(n)) if n.chars().any(char::is_control) => {
+                return Err(problem("/name", "must not contain control characters"));
+            }
+            Some(Value::String(n)) => Some(n.clone()),
+            // Found by schemathesis: `"name": {}` was accepted and ignored.
+            Some(_) => return Err(problem("/name", "must be a string")),
+        };
+        let keep = match map.get("keep") {
+            None => Keep::Samples,
+            Some(v) => v
+                .as_str()
+                .and_then(Keep::parse)
+                .ok_or_else(|| problem("/keep", "must be \"samples\" or \"summary\""))?,
+        };
+        let (source, len) = match (
+            map.get("scenarios"),
+            map.get("base"),
+            map.get("sweep"),
+            map.get("draws"),
+        ) {
+            (Some(list), None, None, None) => {
+                let list = list
+                    .as_array()
+                    .ok_or_else(|| problem("/scenarios", "must be an array"))?;
+                if list.is_empty() || list.len() > cap {
+                    return Err(problem(
+                        "/scenarios",
+                        format!("give 1 to {cap} scenarios, not {}", list.len()),
+                    ));
+                }
+                (Source::List(list.clone()), list.len())
+            }
+            (None, Some(base), sweep, draws) if sweep.is_some() || draws.is_some() => {
+                let axes = match sweep {
+                    Some(s) => axes(s)?,
+                    None => Vec::new(),
+                };
+                let cells = axes
+                    .iter()
+                    .fold(1usize, |n, (_, v)| n.saturating_mul(v.len()));
+                let draws = draws.map(|d| read_draws(d, base, cap)).transpose()?;
+                let total = cells.saturating_mul(draws.as_ref().map_or(1, |d| d.count));
+                if total > cap {
+                    return Err(problem(
+                        if draws.is_some() {
+                            "/draws/count"
+                        } else {
+                            "/sweep"
+                        },
+                        format!("the study has {total} jobs; at most {cap} are allowed"),
+                    ));
+                }
+                let source = Source::Design {
+                    base: base.clone(),
+                    axes,
+                    draws,
+                };
+                (source, total)
+            }
+            _ => {
+                return Err(problem(
+                    "",
+                    "give either `scenarios`, or `base` with `sweep`, `draws` or both",
+                ));
+            }
+        };
+        let study = Study {
+            name,
+            keep,
+            source,
+            len,
+        };
+        // Every child sets the same paths: the first finds a path that cannot be set.
+        study.child(0)?;
+        Ok(study)
+    }
+
+    /// Children.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// True if there are no children (never, once parsed).
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// True when children are random draws: an invalid child then fails alone, where a
+    /// listed or swept scenario that is invalid refuses the whole batch.
+    pub fn has_draws(&self) -> bool {
+        matches!(&self.source, Source::Design { draws: Some(_), .. })
+    }
+
+    /// The swept paths, in grid order (a cell of the aggregates is one value of each).
+    pub fn grid_paths(&self) -> Vec<String> {
+        match &self.source {
+            Source::Design { axes, .. } => axes.iter().map(|(p, _)| p.clone()).collect(),
+            Source::List(_) => Vec::new(),
+        }
+    }
+
+    /// The drawn paths (vector components with their index).
+    pub fn drawn_paths(&self) -> Vec<String> {
+        match &self.source {
+            Source::Design { draws: Some(d), .. } => {
+                d.parameters.iter().map(|p| p.path.clone()).collect()
+            }
+            _ => Vec::new(),
+        }
+    }
+
+    /// The document's pointer to the scenario of child `k`.
+    pub fn pointer(&self, k: usize) -> String {
+        match &self.source {
+            Source::List(_) => format!("/scenarios/{k}"),
+            Source::Design { .. } => "/base".to_string(),
+        }
+    }
+
+    /// Child `k` (< `len`).
+    pub fn child(&self, k: usize) -> Result<Child, StudyProblem> {
+        match &self.source {
+            Source::List(list) => Ok(Child {
+                doc: list[k].clone(),
+                label: Map::from_iter([("index".to_string(), json!(k))]),
+            }),
+            Source::Design { base, axes, draws } => {
+                let count = draws.as_ref().map_or(1, |d| d.count);
+                let (mut rest, draw) = (k / count, k % count);
+                let mut doc = base.clone();
+                let mut label = Map::new();
+                for (path, values) in axes.iter().rev() {
+                    let v = values[rest % values.len()].clone();
+                    rest /= values.len();
+                    set_path(&mut doc, path, v.clone()).map_err(|e| {
+                        problem(format!("/sweep/{}", escape(path)), format!("{path}: {e}"))
+                    })?;
+                    label.insert(path.clone(), v);
+                }
+                if let Some(d) = draws {
+                    for (path, v) in d.values(draw) {
+                        set_path(&mut doc, path, v.clone()).map_err(|e| {
+                            problem(
+                                format!("/draws/parameters/{}", escape(path)),
+                                format!("{path}: {e}"),
+                            )
+                        })?;
+                        label.insert(path.to_string(), v);
+                    }
+                    label.insert("draw".to_string(), json!(draw));
+                }
+                Ok(Child { doc, label })
+            }
+        }
+    }
+
+    /// The scenario of a child, checked as a submitted job's is.
+    pub fn scenario(
+        child: &Child,
+        limits: &ResourceLimits,
+    ) -> Result<ScenarioFile, ScenarioProblems> {
+        let file = file_from_value(child.doc.clone())?;
+        file.to_scenario(limits)?;
+        Ok(file)
+    }
+
+    /// What the parent job stores of the study: enough to group, label and re-read it.
+    pub fn spec(&self, name: &str, request_hash: String) -> Value {
+        let (sweep, draws) = match &self.source {
+            Source::Design { axes, draws, .. } => (
+                Some(Value::Object(
+                    axes.iter()
+                        .map(|(p, v)| (p.clone(), Value::Array(v.clone())))
+                        .collect(),
+                )),
+                draws.as_ref().map(|d| {
+                    json!({
+                        "count": d.count,
+                        "seed": d.seed,
+                        "method": match d.method { Method::Random => "random", Method::LatinHypercube => "latin_hypercube" },
+                        "paths": d.parameters.iter().map(|p| p.path.clone()).collect::<Vec<_>>(),
+                    })
+                }),
+            ),
+            Source::List(_) => (None, None),
+        };
+        json!({ "name": name, "jobs": self.len, "sweep": sweep, "draws": draws, "keep": self.keep.as_str(), "request_hash": request_hash })
+    }
+}
+
+fn axes(sweep: &Value) -> Result<Vec<(String, Vec<Value>)>, StudyProblem> {
+    let sweep = sweep
+        .as_object()
+        .ok_or_else(|| problem("/sweep", "must be an object of path → list of values"))?;
+    if sweep.is_empty() {
+        return Err(problem("/sweep", "give at least one path"));
+    }
+    // serde_json's map is sorted by key: the grid order is the paths' sorted order.
+    sweep
+        .iter()
+        .map(|(path, values)| {
+            let values = values.as_array().filter(|v| !v.is_empty()).ok_or_else(|| {
+                problem(
+                    format!("/sweep/{}", escape(path)),
+                    "must be a non-empty array of values",
+                )
+            })?;
+            Ok((path.clone(), values.clone()))
+        })
+        .collect()
+}
+
+fn number(obj: &Map<String, Value>, key: &str, at: &str) -> Result<Option<f64>, StudyProblem> {
+    match obj.get(key) {
+        None => Ok(None),
+        Some(v) => v
+            .as_f64()
+            .filter(|x| x.is_finite())
+            .map(Some)
+            .ok_or_else(|| problem(format!("{at}/{key}"), "must be a finite number")),
+    }
+}
+
+fn required(obj: &Map<String, Value>, key: &str, at: &str) -> Result<f64, StudyProblem> {
+    number(obj, key, at)?
+        .ok_or_else(|| problem(format!("{at}/{key}"), format!("missing field `{key}`")))
+}
+
+fn only(obj: &Map<String, Value>, keys: &[&str], at: &str) -> Result<(), StudyProblem> {
+    match obj.keys().find(|k| !keys.contains(&k.as_str())) {
+        Some(k) => Err(problem(
+            format!("{at}/{}", escape(k)),
+            format!("unknown field `{k}`, expected one of {keys:?}"),
+        )),
+        None => Ok(()),
+    }
+}
+
+/// The distribution at pointer `at`.
+fn distribution(v: &Value, at: &str) -> Result<Distribution, StudyProblem> {
+    let obj = v.as_object().ok_or_else(|| {
+        problem(
+            at,
+            "must be a distribution: {\"type\": \"uniform\" | \"normal\" | \"lognormal\" | \"choice\", ...}",
+        )
+    })?;
+    let kind = obj.get("type").and_then(Value::as_str).ok_or_else(|| {
+        problem(
+            format!("{at}/type"),
+            "missing `type`: uniform, normal, lognormal or choice",
+        )
+    })?;
+    let positive = |key: &str| -> Result<f64, StudyProblem> {
+        let x = required(obj, key, at)?;
+        if x > 0.0 {
+            Ok(x)
+        } else {
+            Err(problem(format!("{at}/{key}"), "must be > 0"))
+        }
+    };
+    match kind {
+        "uniform" => {
+            only(obj, &["type", "low", "high"], at)?;
+            let (low, high) = (required(obj, "low", at)?, required(obj, "high", at)?);
+            if low >= high || !(high - low).is_finite() {
+                return Err(problem(format!("{at}/high"), "must be > low"));
+            }
+            Ok(Distribution::Uniform { low, high })
+        }
+        "normal" => {
+            only(obj, &["type", "mean", "std", "low", "high"], at)?;
+            let mean = required(obj, "mean", at)?;
+            let std = positive("std")?;
+            let (low, high) = (number(obj, "low", at)?, number(obj, "high", at)?);
+            if let (Some(l), Some(h)) = (low, high)
+                && l >= h
+            {
+                return Err(problem(format!("{at}/high"), "must be > low"));
+            }
+            // A window of less than 10⁻¹² probability: the inverse CDF has nothing left
+            // to resolve there.
+            let a = low.map_or(0.0, |l| normal_cdf((l - mean) / std));
+            let b = high.map_or(1.0, |h| normal_cdf((h - mean) / std));
+            if b - a < 1e-12 {
+                return Err(problem(
+                    at,
+                    "the truncation window holds (almost) none of the distribution",
+                ));
+            }
+            Ok(Distribution::Normal {
+                mean,
+                std,
+                low,
+                high,
+            })
+        }
+        "lognormal" => {
+            only(obj, &["type", "mu", "sigma"], at)?;
+            Ok(Distribution::Lognormal {
+                mu: required(obj, "mu", at)?,
+                sigma: positive("sigma")?,
+            })
+        }
+        "choice" => {
+            only(obj, &["type", "values"], at)?;
+            let values = obj
+                .get("values")
+                .and_then(Value::as_array)
+                .filter(|v| !v.is_empty())
+                .ok_or_else(|| problem(format!("{at}/values"), "must be a non-empty array"))?;
+            Ok(Distribution::Choice(values.clone()))
+        }
+        other => Err(problem(
+            format!("{at}/type"),
+            format!(
+                "unknown distribution `{other}`; expected uniform, normal, lognormal or choice"
+            ),
+        )),
+    }
+}
+
+/// The length of the numeric vector at `path` in `doc` (or in the base's canonical form,
+/// where defaults are written out), if it is one.
+fn vector_len(base: &Value, path: &str) -> Option<usize> {
+    let pointer = json_pointer(path);
+    let len = |v: &Value| {
+        v.as_array()
+            .filter(|a| a.iter().all(Value::is_number))
+            .map(Vec::len)
+    };
+    if let Some(v) = base.pointer(&pointer) {
+        return len(v);
+    }
+    let canonical: Value = file_from_value(base.clone())
+        .ok()
+        .and_then(|f| serde_json::from_str(&f.canonical_json()).ok())?;
+    canonical.pointer(&pointer).and_then(len)
+}
+
+/// Largest draw count per study is the batch cap; a stratum index is a u32.
+fn read_draws(v: &Value, base: &Value, cap: usize) -> Result<Draws, StudyProblem> {
+    let at = "/draws";
+    let obj = v
+        .as_object()
+        .ok_or_else(|| problem(at, "must be an object: {count, seed, method, parameters}"))?;
+    only(obj, &["count", "seed", "method", "parameters"], at)?;
+    let count = obj
+        .get("count")
+        .and_then(Value::as_u64)
+        .filter(|n| (1..=cap as u64).contains(n))
+        .ok_or_else(|| {
+            problem(
+                "/draws/count",
+                format!("must be an integer from 1 to {cap}"),
+            )
+        })? as usize;
+    let seed = match obj.get("seed") {
+        None => 0,
+        Some(s) => s
+            .as_u64()
+            .ok_or_else(|| problem("/draws/seed", "must be an integer ≥ 0"))?,
+    };
+    let method = match obj.get("method").map(|m| m.as_str()) {
+        None | Some(Some("random")) => Method::Random,
+        Some(Some("latin_hypercube")) => Method::LatinHypercube,
+        _ => {
+            return Err(problem(
+                "/draws/method",
+                "must be \"random\" or \"latin_hypercube\"",
+            ));
+        }
+    };
+    let given = obj
+        .get("parameters")
+        .and_then(Value::as_object)
+        .filter(|p| !p.is_empty())
+        .ok_or_else(|| {
+            problem(
+                "/draws/parameters",
+                "must be a non-empty object of path → distribution",
+            )
+        })?;
+    let mut parameters = Vec::new();
+    for (path, law) in given {
+        let at = format!("/draws/parameters/{}", escape(path));
+        let law = distribution(law, &at)?;
+        // A vector (a position, a force, a per-axis gain) is drawn component by
+        // component, each under its own path.
+        match vector_len(base, path) {
+            Some(n) => parameters.extend((0..n).map(|i| (format!("{path}.{i}"), law.clone()))),
+            None => parameters.push((path.clone(), law)),
+        }
+    }
+    let mut seen = BTreeMap::new();
+    for (p, _) in &parameters {
+        if seen.insert(p.clone(), ()).is_some() {
+            return Err(problem(
+                "/draws/parameters",
+                format!("`{p}` is drawn twice (a vector and one of its components)"),
+            ));
+        }
+    }
+    let parameters = parameters
+        .into_iter()
+        .map(|(path, law)| {
+            let strata = match method {
+                Method::Random => Vec::new(),
+                Method::LatinHypercube => permutation(count, seed, &path),
+            };
+            Parameter { path, law, strata }
+        })
+        .collect();
+    Ok(Draws {
+        count,
+        seed,
+        method,
+        parameters,
+    })
+}
+
+/// A permutation of 0..n seeded by (seed, path): Fisher–Yates over SplitMix64.
+fn permutation(n: usize, seed: u64, path: &str) -> Vec<u32> {
+    let mut order: Vec<u32> = (0..n as u32).collect();
+    let mut rng =
+        quadsim_core::rng::SplitMix64::new(mix(seed ^ fnv1a64(path.as_bytes())) ^ 0x4c48_5300);
+    for i in (1..n).rev() {
+        // Multiply-shift: uniform enough for a permutation of at most 10⁵ items.
+        let j = ((rng.next_u64() >> 32) * (i as u64 + 1)) >> 32;
+        order.swap(i, j as usize);
+    }
+    order
+}
+
+/// Sets `value` at the dotted `path` (`controller.kv`, `obstacles[0].radius_m`,
+/// `initial.position_m.0`) of `doc`, creating objects for missing keys.
+pub fn set_path(doc: &mut Value, path: &str, value: Value) -> Result<(), String> {
+    let pointer = json_pointer(path);
+    if pointer.is_empty() {
+        return Err("the path is empty".into());
+    }
+    let mut cur = doc;
+    let parts: Vec<&str> = pointer[1..].split('/').collect();
+    for (i, raw) in parts.iter().enumerate() {
+        let key = raw.replace("~1", "/").replace("~0", "~");
+        let last = i + 1 == parts.len();
+        cur = match cur {
+            Value::Object(m) => {
+                if last {
+                    m.insert(key, value);
+                    return Ok(());
+                }
+                m.entry(key).or_insert_with(|| json!({}))
+            }
+            Value::Array(a) => {
+                let idx: usize = key
+                    .parse()
+                    .map_err(|_| format!("`{key}` is not an array index"))?;
+                let len = a.len();
+                let slot = a
+                    .get_mut(idx)
+                    .ok_or_else(|| format!("index {idx} is past the end (length {len})"))?;
+                if last {
+                    *slot = value;
+                    return Ok(());
+                }
+                slot
+            }
+            _ => {
+                return Err(format!(
+                    "`{key}` is inside a value that is neither an object nor an array"
+                ));
+            }
+        };
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_normal_quantile_inverts_the_cdf_to_rounding_level() {
+        for &p in &[1e-300, 1e-12, 0.001, 0.02425, 0.1, 0.5, 0.7, 0.97575, 0.999] {
+            let x = normal_quantile(p);
+            assert!(((normal_cdf(x) - p) / p).abs() < 1e-13, "p = {p}: {x}");
+        }
+        assert!(normal_quantile(0.5).abs() < 1e-300);
+        assert!((normal_quantile(0.975) - 1.959_963_984_540_054).abs() < 1e-14);
+    }
+
+    #[test]
+    fn a_draw_is_a_function_of_seed_index_and_path() {
+        assert_eq!(
+            unit(7, 3, "vehicle.mass_kg").to_bits(),
+            unit(7, 3, "vehicle.mass_kg").to_bits()
+        );
+        assert_ne!(
+            unit(7, 3, "vehicle.mass_kg").to_bits(),
+            unit(7, 4, "vehicle.mass_kg").to_bits()
+        );
+        assert_ne!(
+            unit(7, 3, "vehicle.mass_kg").to_bits(),
+            unit(8, 3, "vehicle.mass_kg").to_bits()
+        );
+        assert_ne!(
+            unit(7, 3, "vehicle.mass_kg").to_bits(),
+            unit(7, 3, "controller.kv").to_bits()
+        );
+        let u = unit(0, 0, "");
+        assert!(u > 0.0 && u < 1.0);
+    }
+
+    fn study(draws: Value) -> Study {
+        let base = json!({ "name": "mc", "initial": { "position_m": [0, 0, 0] } });
+        Study::parse(&json!({ "base": base, "draws": draws }), 100_000).unwrap()
+    }
+
+    fn column(s: &Study, path: &str) -> Vec<f64> {
+        (0..s.len())
+            .map(|k| s.child(k).unwrap().label[path].as_f64().unwrap())
+            .collect()
+    }
+
+    /// Mean and variance of `xs`.
+    fn moments(xs: &[f64]) -> (f64, f64) {
+        let n = xs.len() as f64;
+        let mean = xs.iter().sum::<f64>() / n;
+        (
+            mean,
+            xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0),
+        )
+    }
+
+    #[test]
+    fn ten_thousand_draws_have_their_distributions_moments_within_sampling_error() {
+        let n = 10_000;
+        let s = study(json!({ "count": n, "seed": 42, "parameters": {
+            "a": { "type": "uniform", "low": 1.0, "high": 3.0 },
+            "b": { "type": "normal", "mean": 5.0, "std": 2.0 },
+            "c": { "type": "lognormal", "mu": 0.0, "sigma": 0.5 },
+            "d": { "type": "normal", "mean": 0.0, "std": 1.0, "low": 0.0 },
+        }}));
+        // Each check is at 4.5 standard errors: a correct sampler fails one in 10⁵ times,
+        // and the seed is fixed, so it either always passes or always fails.
+        let check = |name: &str, xs: &[f64], mean: f64, var: f64, kurt_excess: f64| {
+            let (m, v) = moments(xs);
+            assert!(
+                (m - mean).abs() < 4.5 * (var / n as f64).sqrt(),
+                "{name}: mean {m} vs {mean}"
+            );
+            // The variance of the sample variance is σ⁴ (2/(n-1) + κ/n).
+            let sd_v = var * (2.0 / (n as f64 - 1.0) + kurt_excess / n as f64).sqrt();
+            assert!(
+                (v - var).abs() < 4.5 * sd_v,
+                "{name}: variance {v} vs {var}"
+            );
+        };
+        let a = column(&s, "a");
+        assert!(a.iter().all(|x| (1.0..3.0).contains(x)));
+        check("uniform", &a, 2.0, 4.0 / 12.0, -1.2);
+        check("normal", &column(&s, "b"), 5.0, 4.0, 0.0);
+        let (mu, s2) = (0.0f64, 0.25f64);
+        let lmean = (mu + s2 / 2.0).exp();
+        let lvar = (s2.exp() - 1.0) * (2.0 * mu + s2).exp();
+        let lkurt = (4.0 * s2).exp() + 2.0 * (3.0 * s2).exp() + 3.0 * (2.0 * s2).exp() - 6.0;
+        check("lognormal", &column(&s, "c"), lmean, lvar, lkurt);
+        // The half-normal: mean √(2/π), variance 1 − 2/π.
+        let d = column(&s, "d");
+        assert!(d.iter().all(|x| *x >= 0.0));
+        let pi = std::f64::consts::PI;
+        check(
+            "truncated normal",
+            &d,
+            (2.0 / pi).sqrt(),
+            1.0 - 2.0 / pi,
+            0.87,
+        );
+    }
+
+    #[test]
+    fn latin_hypercube_hits_each_stratum_exactly_once_per_path() {
+        let n = 1_000;
+        let s = study(
+            json!({ "count": n, "seed": 3, "method": "latin_hypercube", "parameters": {
+                "x": { "type": "uniform", "low": 0.0, "high": 1.0 },
+                "initial.position_m": { "type": "uniform", "low": -10.0, "high": 10.0 },
+            }}),
+        );
+        for (path, low, width) in [
+            ("x", 0.0, 1.0),
+            ("initial.position_m.0", -10.0, 20.0),
+            ("initial.position_m.2", -10.0, 20.0),
+        ] {
+            let mut hits = vec![0u32; n];
+            for x in column(&s, path) {
+                hits[((x - low) / width * n as f64) as usize] += 1;
+            }
+            assert!(hits.iter().all(|h| *h == 1), "{path}");
+        }
+        // The components are drawn independently: not the same permutation.
+        assert_ne!(
+            column(&s, "initial.position_m.0"),
+            column(&s, "initial.position_m.1")
+        );
+    }
+
+    #[test]
+    fn draw_i_is_the_same_whatever_else_the_study_holds() {
+        let one = study(
+            json!({ "count": 10, "seed": 9, "parameters": { "x": { "type": "normal", "mean": 0, "std": 1 } } }),
+        );
+        let more = study(json!({ "count": 500, "seed": 9, "parameters": {
+            "x": { "type": "normal", "mean": 0, "std": 1 },
+            "y": { "type": "choice", "values": [1, 2, 3] },
+        } }));
+        assert_eq!(column(&one, "x")[..], column(&more, "x")[..10]);
+        let ys = column(&more, "y");
+        for v in [1.0f64, 2.0, 3.0] {
+            let n = ys.iter().filter(|y| y.to_bits() == v.to_bits()).count();
+            assert!((120..=215).contains(&n), "{v}: {n} of 500");
+        }
+    }
+
+    #[test]
+    fn a_grid_and_draws_compose_cell_major_with_the_same_draws_in_every_cell() {
+        let base = json!({ "name": "g" });
+        let s = Study::parse(
+            &json!({ "base": base, "sweep": { "controller.kv": [1, 2] },
+                     "draws": { "count": 3, "parameters": { "vehicle.mass_kg": { "type": "uniform", "low": 1, "high": 2 } } } }),
+            100,
+        )
+        .unwrap();
+        assert_eq!(s.len(), 6);
+        let c = |k| s.child(k).unwrap();
+        assert_eq!(c(0).label["controller.kv"], 1);
+        assert_eq!(c(3).label["controller.kv"], 2);
+        assert_eq!(c(4).label["draw"], 1);
+        assert_eq!(c(1).label["vehicle.mass_kg"], c(4).label["vehicle.mass_kg"]);
+        assert_eq!(
+            c(4).doc["vehicle"]["mass_kg"],
+            c(4).label["vehicle.mass_kg"]
+        );
+        let too_big = json!({ "base": {}, "sweep": { "a": [1, 2] }, "draws": { "count": 51, "parameters": { "a.b": { "type": "uniform", "low": 0, "high": 1 } } } });
+        assert_eq!(
+            Study::parse(&too_big, 100).unwrap_err().pointer,
+            "/draws/count"
+        );
+    }
+
+    #[test]
+    fn bad_distributions_are_refused_at_their_pointer() {
+        let bad = |law: Value| {
+            Study::parse(&json!({ "base": {}, "draws": { "count": 2, "parameters": { "vehicle.mass_kg": law } } }), 10)
+                .unwrap_err()
+                .pointer
+        };
+        assert_eq!(
+            bad(json!({ "type": "uniform", "low": 2, "high": 1 })),
+            "/draws/parameters/vehicle.mass_kg/high"
+        );
+        assert_eq!(
+            bad(json!({ "type": "normal", "mean": 0, "std": 0 })),
+            "/draws/parameters/vehicle.mass_kg/std"
+        );
+        assert_eq!(
+            bad(json!({ "type": "beta" })),
+            "/draws/parameters/vehicle.mass_kg/type"
+        );
+        assert_eq!(
+            bad(json!({ "type": "choice", "values": [] })),
+            "/draws/parameters/vehicle.mass_kg/values"
+        );
+        assert_eq!(
+            bad(json!({ "type": "uniform", "low": 0, "high": 1, "hi": 2 })),
+            "/draws/parameters/vehicle.mass_kg/hi"
+        );
+        assert_eq!(
+            bad(json!({ "type": "normal", "mean": 0, "std": 1, "low": 50 })),
+            "/draws/parameters/vehicle.mass_kg"
+        );
+    }
+}

@@ -1,0 +1,247 @@
+//! Studies through the API: Monte Carlo draws (deterministic whatever the workers, drawn
+//! values as metrics columns, an invalid draw failing alone), summary-only jobs whose
+//! samples are simulated again byte for byte (and 410 after an engine change).
+
+use serde_json::{Value, json};
+
+use crate::support::{Backend, TestApp, on_both_stores, short_scenario, test_app};
+
+/// A Monte Carlo study: the report's gains under a mass drawn from N(1.2, 0.9²) (some
+/// draws ≤ 0, which no vehicle has) and a start drawn per axis.
+fn monte_carlo(count: usize) -> Value {
+    json!({
+        "name": "mc",
+        "base": short_scenario("mc"),
+        "keep": "summary",
+        "draws": { "count": count, "seed": 11, "parameters": {
+            "vehicle.mass_kg": { "type": "normal", "mean": 1.2, "std": 0.9 },
+            "initial.position_m": { "type": "uniform", "low": -0.5, "high": 0.5 },
+        } }
+    })
+}
+
+/// The metrics table of a finished batch, as JSON columns.
+async fn metrics(app: &TestApp, body: &Value) -> Value {
+    let r = app.post_json("/v1/batches", body, &[]).await;
+    assert_eq!(r.status, 202, "{}", String::from_utf8_lossy(&r.body));
+    let location = r.header("location").unwrap().to_string();
+    let b = app.wait(&location).await;
+    assert!(b["state"] == "succeeded" || b["state"] == "failed", "{b}");
+    app.get(&format!("{location}/metrics")).await.json()
+}
+
+async fn draws_are_the_same_on_any_number_of_workers_and_an_invalid_one_fails_alone(
+    backend: Backend,
+) {
+    let n = 24;
+    let body = monte_carlo(n);
+    // What the draws must be: the study's own expansion, with no server.
+    let study = quadsim::study::Study::parse(&body, 1000).unwrap();
+    let masses: Vec<f64> = (0..n)
+        .map(|k| {
+            study.child(k).unwrap().label["vehicle.mass_kg"]
+                .as_f64()
+                .unwrap()
+        })
+        .collect();
+    let impossible = masses.iter().filter(|m| **m < 1e-5).count();
+    assert!(
+        impossible >= 1 && impossible < n,
+        "the seed must draw some impossible masses: {masses:?}"
+    );
+
+    let one = test_app(backend, "study-draws-1", 1, |_| {}, None).await;
+    let two = test_app(backend, "study-draws-2", 2, |_| {}, None).await;
+    let a = metrics(&one, &body).await;
+    let b = metrics(&two, &body).await;
+    assert_eq!(a["rows"], n);
+    let column = |t: &Value, name: &str| t["columns"][name].clone();
+    assert_eq!(column(&a, "vehicle.mass_kg"), json!(masses));
+    for name in ["initial.position_m.0", "initial.position_m.2", "draw"] {
+        assert!(column(&a, name).is_array(), "no column {name}: {a}");
+    }
+    // Everything but the job ids is the same whichever workers ran it, in whatever order.
+    for name in a["column_order"].as_array().unwrap() {
+        let name = name.as_str().unwrap();
+        if name != "job_id" {
+            assert_eq!(column(&a, name), column(&b, name), "{name}");
+        }
+    }
+    let states = column(&a, "state");
+    let failed: Vec<usize> = (0..n).filter(|i| states[*i] == "failed").collect();
+    let expected: Vec<usize> = (0..n).filter(|i| masses[*i] < 1e-5).collect();
+    assert_eq!(failed, expected, "exactly the impossible draws fail");
+    assert!(
+        column(&a, "position_error_max_m")[expected[0]].is_null(),
+        "a failed draw has no metrics"
+    );
+    // Its problem says where, as a submitted job's would.
+    let id = column(&a, "job_id")[expected[0]]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let job = one.get(&format!("/v1/jobs/{id}")).await.json();
+    assert_eq!(job["state"], "failed");
+    assert_eq!(
+        job["error"]["type"],
+        "tag:quadsim,2026:problem/invalid-scenario"
+    );
+    assert_eq!(job["error"]["errors"][0]["pointer"], "/vehicle/mass_kg");
+}
+
+async fn a_summary_only_job_gives_the_bytes_a_stored_result_has(backend: Backend) {
+    let app = test_app(backend, "study-replay", 2, |_| {}, None).await;
+    let scenario = short_scenario("replayed");
+    let run = |keep: &str| json!({ "keep": keep, "scenarios": [scenario.clone()] });
+    let mut ids = Vec::new();
+    for keep in ["samples", "summary"] {
+        let r = app.post_json("/v1/batches", &run(keep), &[]).await;
+        let location = r.header("location").unwrap().to_string();
+        let b = app.wait(&location).await;
+        assert_eq!(b["state"], "succeeded", "{b}");
+        ids.push(b["jobs"][0]["id"].as_str().unwrap().to_string());
+    }
+    let get = |path: String| {
+        let app = &app;
+        async move { app.get(&path).await }
+    };
+    for suffix in [
+        "result?format=parquet",
+        "result",
+        "plots/position_error.svg",
+        "report",
+    ] {
+        let stored = get(format!("/v1/jobs/{}/{suffix}", ids[0])).await;
+        let replayed = get(format!("/v1/jobs/{}/{suffix}", ids[1])).await;
+        assert_eq!(stored.status, 200, "{suffix}");
+        assert_eq!(replayed.status, 200, "{suffix}");
+        if suffix.starts_with("result") {
+            assert_eq!(stored.body, replayed.body, "{suffix}: the same bytes");
+            assert_eq!(stored.header("etag"), replayed.header("etag"), "{suffix}");
+        } else {
+            // Figures and reports name their job; the drawing is the same.
+            let text = |r: &crate::support::Reply| {
+                String::from_utf8(r.body.clone())
+                    .unwrap()
+                    .replace(&ids[0], "ID")
+                    .replace(&ids[1], "ID")
+            };
+            assert_eq!(text(&stored), text(&replayed), "{suffix}");
+        }
+    }
+    // The summary-only job stored no samples: its summary says the same as the other's.
+    let summary = |i: usize| {
+        let app = &app;
+        let id = ids[i].clone();
+        async move { app.get(&format!("/v1/jobs/{id}")).await.json()["summary"]["metrics"].clone() }
+    };
+    assert_eq!(summary(0).await, summary(1).await);
+    if backend == Backend::Sqlite {
+        // An engine upgrade since the run: the samples are not reproduced, but refused.
+        let db = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+            .join("study-replay")
+            .join("quadsim.sqlite3");
+        let pool = sqlx::SqlitePool::connect(&format!("sqlite://{}", db.display()))
+            .await
+            .unwrap();
+        sqlx::query("UPDATE jobs SET summary = json_set(summary, '$.engine_version', '0.0.0-old') WHERE id = $1")
+            .bind(&ids[1])
+            .execute(&pool)
+            .await
+            .unwrap();
+        let gone = get(format!("/v1/jobs/{}/result", ids[1])).await;
+        assert_eq!(gone.status, 410, "{}", String::from_utf8_lossy(&gone.body));
+        assert_eq!(
+            gone.json()["type"],
+            "tag:quadsim,2026:problem/engine-changed"
+        );
+        assert!(
+            gone.json()["detail"]
+                .as_str()
+                .unwrap()
+                .contains("0.0.0-old")
+        );
+        let still = get(format!("/v1/jobs/{}/result", ids[0])).await;
+        assert_eq!(
+            still.status, 200,
+            "a stored result is served whatever the engine"
+        );
+    }
+}
+
+async fn the_summary_aggregates_each_grid_cell_and_is_readable_while_the_batch_runs(
+    backend: Backend,
+) {
+    let mut body = monte_carlo(24);
+    body["sweep"] = json!({ "controller.kv": [2.0, 8.0] });
+    // Nothing runs yet: every job is counted unfinished, and the answer says to come back.
+    let idle = test_app(backend, "study-summary-idle", 0, |_| {}, None).await;
+    let r = idle.post_json("/v1/batches", &body, &[]).await;
+    let location = r.header("location").unwrap().to_string();
+    let early = idle.get(&format!("{location}/summary")).await;
+    assert_eq!(early.status, 200);
+    assert_eq!(early.header("retry-after"), Some("1"));
+    let t = early.json();
+    assert_eq!(t["columns"]["controller.kv"], json!([2.0, 8.0]));
+    let expected_failed: f64 = t["columns"]["failed"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .sum();
+    assert!(
+        expected_failed >= 1.0,
+        "impossible masses fail at once: {t}"
+    );
+
+    let app = test_app(backend, "study-summary", 2, |_| {}, None).await;
+    let m = metrics(&app, &body).await;
+    let r = app.post_json("/v1/batches", &body, &[]).await;
+    let location = r.header("location").unwrap().to_string();
+    app.wait(&location).await;
+    let summary = app.get(&format!("{location}/summary")).await;
+    assert_eq!(summary.header("retry-after"), None);
+    let t = summary.json();
+    assert_eq!(t["rows"], 2);
+    let col = |t: &Value, name: &str| t["columns"][name].as_array().unwrap().clone();
+    for (cell, kv) in [2.0, 8.0].into_iter().enumerate() {
+        // The same statistics, computed here from the metrics table.
+        let mut xs: Vec<f64> = (0..48)
+            .filter(|i| col(&m, "controller.kv")[*i] == kv)
+            .filter(|i| col(&m, "outcome")[*i] == "completed")
+            .map(|i| col(&m, "position_error_max_m")[i].as_f64().unwrap())
+            .collect();
+        xs.sort_by(f64::total_cmp);
+        let n = xs.len() as f64;
+        let mean = xs.iter().sum::<f64>() / n;
+        let std = (xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+        let at = |name: &str| col(&t, name)[cell].as_f64().unwrap();
+        assert_eq!(at("jobs").to_bits(), 24f64.to_bits());
+        assert_eq!(at("successes").to_bits(), n.to_bits());
+        assert_eq!((at("ran") + at("failed")).to_bits(), 24f64.to_bits());
+        assert!((at("position_error_max_m_mean") - mean).abs() <= 1e-12 * mean);
+        assert!((at("position_error_max_m_std") - std).abs() <= 1e-9 * std);
+        assert_eq!(at("position_error_max_m_min").to_bits(), xs[0].to_bits());
+        assert_eq!(
+            at("position_error_max_m_max").to_bits(),
+            xs[xs.len() - 1].to_bits()
+        );
+        let (lo, hi) = quadsim::output::wilson_95(n as u64, at("ran") as u64).unwrap();
+        assert_eq!(
+            (at("success_rate_ci95_low"), at("success_rate_ci95_high")),
+            (lo, hi)
+        );
+    }
+    let pq = app.get(&format!("{location}/summary?format=parquet")).await;
+    let (cols, _) = quadsim::output::read_parquet_columns(pq.body).unwrap();
+    assert!(
+        cols.iter()
+            .any(|(n, v)| n == "position_error_max_m_p95" && v.len() == 2)
+    );
+}
+
+on_both_stores!(
+    the_summary_aggregates_each_grid_cell_and_is_readable_while_the_batch_runs,
+    draws_are_the_same_on_any_number_of_workers_and_an_invalid_one_fails_alone,
+    a_summary_only_job_gives_the_bytes_a_stored_result_has,
+);
