@@ -39,6 +39,9 @@ pub enum Command {
     Compare(CompareArgs),
     /// Check a scenario file and report every problem with its JSON path.
     Validate(ValidateArgs),
+    /// Run a batch document (the body of `POST /v1/batches`: a list, a sweep, draws) on
+    /// every core, writing the metrics and aggregate tables the service would serve.
+    Batch(crate::batch::BatchArgs),
     /// Start the service and show a client session against it (the README's first command).
     Demo(crate::server::ServeArgs),
     /// Serve the HTTP API with a worker pool and the embedded store.

@@ -5,6 +5,7 @@
 //! knows no file format.
 
 pub mod api;
+pub mod batch;
 pub mod cli;
 pub mod demo;
 pub mod hash;

@@ -12,6 +12,7 @@ fn main() -> anyhow::Result<std::process::ExitCode> {
         Command::Run(a) => cmd_run(a),
         Command::Compare(a) => cmd_compare(a),
         Command::Validate(a) => cmd_validate(a),
+        Command::Batch(a) => quadsim::batch::cmd_batch(a),
         Command::Openapi => cmd_openapi(),
         Command::Completions { shell } => cmd_completions(*shell),
         Command::Serve(a) => Ok(serve_blocking(quadsim::server::serve(a.clone()))?),

@@ -240,7 +240,84 @@ async fn the_summary_aggregates_each_grid_cell_and_is_readable_while_the_batch_r
     );
 }
 
+/// `quadsim batch` runs the same study without a server: the same table, but for job ids.
+async fn quadsim_batch_writes_the_table_the_service_serves(backend: Backend) {
+    let mut body = monte_carlo(12);
+    body["sweep"] = json!({ "controller.kv": [2.0, 8.0] });
+    let app = test_app(backend, "study-cli", 2, |_| {}, None).await;
+    let served = metrics(&app, &body).await;
+    let dir = crate::support::scratch("study-cli-files");
+    let doc = dir.join("study.json");
+    std::fs::write(&doc, body.to_string()).unwrap();
+    let (m, sum) = (dir.join("metrics.json"), dir.join("summary.parquet"));
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_quadsim"))
+        .args([
+            "batch",
+            doc.to_str().unwrap(),
+            "--workers",
+            "2",
+            "--metrics",
+        ])
+        .arg(&m)
+        .arg("--summary")
+        .arg(&sum)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.stderr.is_empty(), "no progress bar off a terminal");
+    let local: Value = serde_json::from_slice(&std::fs::read(&m).unwrap()).unwrap();
+    assert_eq!(local["column_order"], served["column_order"]);
+    for name in served["column_order"].as_array().unwrap() {
+        let name = name.as_str().unwrap();
+        if name == "job_id" {
+            assert!(
+                local["columns"][name]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .all(Value::is_null)
+            );
+        } else {
+            assert_eq!(local["columns"][name], served["columns"][name], "{name}");
+        }
+    }
+    let (cols, _) = quadsim::output::read_parquet_columns(std::fs::read(&sum).unwrap()).unwrap();
+    assert!(
+        cols.iter()
+            .any(|(n, v)| n == "controller.kv" && v == &vec![2.0, 8.0])
+    );
+    // Keeping samples writes each job's result, the bytes a worker stores.
+    let samples = dir.join("samples");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_quadsim"))
+        .args([
+            "batch",
+            doc.to_str().unwrap(),
+            "--keep",
+            "samples",
+            "--samples-dir",
+        ])
+        .arg(&samples)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let first_ok = (0..24)
+        .find(|i| served["columns"]["state"][*i] == "succeeded")
+        .unwrap();
+    let bytes = std::fs::read(samples.join(format!("{first_ok:06}.parquet"))).unwrap();
+    let (cols, _) = quadsim::output::read_parquet_columns(bytes).unwrap();
+    assert!(cols.iter().any(|(n, v)| n == "t_s" && v.len() > 10));
+}
+
 on_both_stores!(
+    quadsim_batch_writes_the_table_the_service_serves,
     the_summary_aggregates_each_grid_cell_and_is_readable_while_the_batch_runs,
     draws_are_the_same_on_any_number_of_workers_and_an_invalid_one_fails_alone,
     a_summary_only_job_gives_the_bytes_a_stored_result_has,
