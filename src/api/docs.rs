@@ -382,7 +382,7 @@ pub fn openapi_document() -> Value {
         "get",
         op(
             "get_batch_plot",
-            "A summary metric of every succeeded job against a swept value (SVG)",
+            "A summary metric over the batch's jobs (SVG): lines against a swept value (one per value of `by`), a heatmap of a two-path grid, a histogram, or a scatter against a drawn value; outcomes other than success are markers that never set the scale",
             vec![
                 id(),
                 file_param(
@@ -393,15 +393,33 @@ pub fn openapi_document() -> Value {
                     "The metric: `METRIC.svg`.",
                 ),
                 json!({ "name": "x", "in": "query", "required": false, "schema": { "type": "string" },
-                        "description": "The swept JSON path on the x axis (default: the first swept path)." }),
+                        "description": "The swept or drawn JSON path on the x axis (default: the first swept path, else the first drawn one)." }),
+                json!({ "name": "by", "in": "query", "required": false, "schema": { "type": "string" },
+                        "description": "A second path: one line per value (lines), or the y axis (heatmap); default: the next swept path." }),
+                json!({ "name": "kind", "in": "query", "required": false, "schema": { "type": "string", "enum": ["lines", "heatmap", "histogram", "scatter"] },
+                        "description": "The figure (default: lines for a grid, scatter for draws or a list)." }),
             ],
             None,
             with_errors(
                 json!({ "200": drawing_response("The figure", "image/svg+xml", false) }),
                 &[
-                    ("400", "Not a sweep, or x is not one of its swept paths"),
+                    ("400", "x or by is not a path of the batch, or a bad kind"),
                     ("404", "No such batch (or not yours), or no such metric"),
                 ],
+            ),
+        ),
+    );
+    add(
+        "/v1/batches/{id}/report",
+        "get",
+        op(
+            "get_batch_report",
+            "One self-contained HTML page of a batch: the aggregates per cell and the study's figures",
+            vec![id()],
+            None,
+            with_errors(
+                json!({ "200": drawing_response("The page", "text/html", false) }),
+                &[("404", "No such batch (or not yours)")],
             ),
         ),
     );

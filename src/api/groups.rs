@@ -10,19 +10,18 @@ use serde_json::{Value, json};
 
 use super::caching::{FormatQuery, immutable, is_fresh};
 use super::extract::{ApiQuery, Format, JsonBody, PARQUET_MEDIA_TYPE, json_value, negotiate};
-use super::lookup::{all_results, cancel_ids, group, owned};
+use super::lookup::{all_results, cancel_ids, each_child, grid_paths, group, owned};
 use super::problem::ApiError;
 use super::state::{AppState, Caller};
 use super::submit::{
-    admit, failed_row, idempotency, insert, object, parent_row, parse_scenario, problem_at,
+    admit, failed_row, idempotency, insert, new_id, object, parent_row, parse_scenario, problem_at,
     reject_unknown, run_row, submitted,
 };
 use super::views::{derived_state, group_view, label_text, parent_view};
 use super::waiting::WaitQuery;
 use crate::hash::content_hash;
 use crate::output::{
-    Aggregates, MetricsTable, StudyRow, StudyTable, Table, write_stacked_json,
-    write_stacked_parquet,
+    Aggregates, MetricsTable, StudyTable, Table, write_stacked_json, write_stacked_parquet,
 };
 use crate::scenario::{ControllerFile, ScenarioProblems, json_pointer, structural};
 use crate::store::{JobKind, JobRecord};
@@ -246,50 +245,48 @@ pub(super) async fn submit_batch(
     let limits = state.config.limits;
     let owner = caller.0.clone();
     // Expanding and checking 10⁵ scenarios takes seconds of CPU: off the async threads.
+    // Each child becomes its row at once (its scenario document and parsed file are
+    // dropped), so the submission holds the rows only: measured, keeping every child's
+    // document and file until the end took 1.5 GB at 10⁵ children.
     let (name, rows) = tokio::task::block_in_place(|| -> Result<_, ApiError> {
-        let mut children = Vec::with_capacity(study.len());
+        let parent = new_id();
+        let mut rows = Vec::with_capacity(study.len() + 1);
+        let mut first_name = None;
         for k in 0..study.len() {
             let child = study
                 .child(k)
                 .map_err(|p| problem_at(p.pointer, p.detail))?;
-            let checked = Study::scenario(&child, &limits);
-            children.push((child, checked));
-        }
-        let mut files = Vec::with_capacity(children.len());
-        for (child, checked) in children {
-            match checked {
-                Ok(file) => files.push((child.label, Ok(file))),
+            let label = Some(Value::Object(child.label.clone()).to_string());
+            let mut row = match Study::scenario(&child, &limits) {
+                Ok(file) => {
+                    first_name.get_or_insert_with(|| file.name.clone());
+                    run_row(&file, &owner, Some(&parent), label, k as i64)
+                }
                 Err(p) if study.has_draws() => {
-                    let body = ApiError::invalid(&p, "").body();
-                    files.push((child.label, Err((child.doc, body))));
+                    let problem = ApiError::invalid(&p, "").body();
+                    let fallback = study.name.as_deref().unwrap_or("batch");
+                    failed_row(&child.doc, fallback, &owner, &parent, label, k, problem)
                 }
                 Err(p) => {
-                    let mut e = ApiError::invalid(&p, &study.pointer(files.len()));
-                    if !matches!(study.grid_paths().as_slice(), []) {
+                    let mut e = ApiError::invalid(&p, &study.pointer(k));
+                    if !study.grid_paths().is_empty() {
                         e.detail = format!("with {}: {}", Value::Object(child.label), e.detail);
                     }
                     return Err(e);
                 }
-            }
-        }
-        let name = study.name.clone().unwrap_or_else(|| {
-            files
-                .iter()
-                .find_map(|(_, f)| f.as_ref().ok().map(|f| f.name.clone()))
-                .unwrap_or_else(|| "batch".to_string())
-        });
-        let spec = study.spec(&name, content_hash(body.to_string().as_bytes()));
-        let mut rows = vec![parent_row(JobKind::Batch, &owner, name.clone(), &spec)];
-        let parent = rows[0].id.clone();
-        for (i, (label, file)) in files.into_iter().enumerate() {
-            let label = Some(Value::Object(label).to_string());
-            let mut row = match file {
-                Ok(f) => run_row(&f, &owner, Some(&parent), label, i as i64),
-                Err((doc, problem)) => failed_row(&doc, &name, &owner, &parent, label, i, problem),
             };
             row.keep = study.keep;
             rows.push(row);
         }
+        let name = study
+            .name
+            .clone()
+            .or(first_name)
+            .unwrap_or_else(|| "batch".to_string());
+        let spec = study.spec(&name, content_hash(body.to_string().as_bytes()));
+        let mut top = parent_row(JobKind::Batch, &owner, name.clone(), &spec);
+        top.id = parent;
+        rows.insert(0, top);
         Ok((name, rows))
     })?;
     tracing::debug!(batch = %name, jobs = rows.len() - 1, "batch expanded");
@@ -309,46 +306,6 @@ pub(super) async fn get_batch(
     q.wait_for(&state, &id).await?;
     let (parent, children) = group(&state, &caller, &id, Some(JobKind::Batch), "batch").await?;
     Ok((StatusCode::OK, axum::Json(group_view(&parent, &children))).into_response())
-}
-
-/// Jobs read per page when a batch's tables are built: about 3 MB of rows at once.
-const PAGE: i64 = 1000;
-
-/// Feeds every child of batch `id` to `each`, a page at a time (memory flat in the
-/// batch's size); returns whether every child has finished.
-async fn each_child(
-    state: &AppState,
-    id: &str,
-    mut each: impl FnMut(StudyRow<'_>),
-) -> Result<bool, ApiError> {
-    let mut after = -1;
-    let mut finished = true;
-    loop {
-        let page = state.shared.store.children_page(id, after, PAGE).await?;
-        for c in &page {
-            let label = c
-                .label
-                .as_deref()
-                .and_then(|l| serde_json::from_str::<Value>(l).ok())
-                .and_then(|v| match v {
-                    Value::Object(m) => Some(m),
-                    _ => None,
-                })
-                .unwrap_or_default();
-            finished &= c.state.is_terminal();
-            each(StudyRow {
-                job_id: Some(&c.id),
-                state: c.state.as_str(),
-                outcome: c.outcome.as_deref(),
-                label: &label,
-                summary: c.summary.as_ref(),
-            });
-        }
-        match page.last() {
-            Some(last) if page.len() as i64 == PAGE => after = last.position,
-            _ => return Ok(finished),
-        }
-    }
 }
 
 /// A batch's table as JSON or Parquet; `Retry-After` while jobs are unfinished (the
@@ -422,12 +379,4 @@ pub(super) async fn batch_summary(
         Aggregates::new(grid_paths(parent))
     })
     .await
-}
-
-/// The swept paths of a batch, from its stored spec (sorted: the grid's order).
-pub(super) fn grid_paths(parent: &JobRecord) -> Vec<String> {
-    serde_json::from_str::<Value>(&parent.spec)
-        .ok()
-        .and_then(|s| s["sweep"].as_object().map(|m| m.keys().cloned().collect()))
-        .unwrap_or_default()
 }

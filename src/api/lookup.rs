@@ -13,6 +13,9 @@ use quadsim_core::ENGINE_VERSION;
 use crate::hash::{etag_hash, hex};
 use crate::problem::ProblemKind;
 use crate::runner::run_stored;
+use serde_json::Value;
+
+use crate::output::StudyRow;
 use crate::store::{JobKind, JobRecord, JobState, Keep};
 
 /// Looks a job up for `caller`; another owner's job is 404, like a missing one.
@@ -156,4 +159,66 @@ pub(super) async fn group(
     let parent = owned(state, caller, id, kind, what).await?;
     let children = state.shared.store.children(id).await?;
     Ok((parent, children))
+}
+
+/// Jobs read per page when a batch's tables are built: about 3 MB of rows at once.
+const PAGE: i64 = 1000;
+
+/// Feeds every child of batch `id` to `each`, a page at a time (memory flat in the
+/// batch's size); returns whether every child has finished.
+pub(super) async fn each_child(
+    state: &AppState,
+    id: &str,
+    mut each: impl FnMut(StudyRow<'_>),
+) -> Result<bool, ApiError> {
+    let mut after = -1;
+    let mut finished = true;
+    loop {
+        let page = state.shared.store.children_page(id, after, PAGE).await?;
+        for c in &page {
+            let label = c
+                .label
+                .as_deref()
+                .and_then(|l| serde_json::from_str::<Value>(l).ok())
+                .and_then(|v| match v {
+                    Value::Object(m) => Some(m),
+                    _ => None,
+                })
+                .unwrap_or_default();
+            finished &= c.state.is_terminal();
+            each(StudyRow {
+                job_id: Some(&c.id),
+                state: c.state.as_str(),
+                outcome: c.outcome.as_deref(),
+                label: &label,
+                summary: c.summary.as_ref(),
+            });
+        }
+        match page.last() {
+            Some(last) if page.len() as i64 == PAGE => after = last.position,
+            _ => return Ok(finished),
+        }
+    }
+}
+
+/// The swept paths of a batch, from its stored spec (sorted: the grid's order).
+pub(super) fn grid_paths(parent: &JobRecord) -> Vec<String> {
+    serde_json::from_str::<Value>(&parent.spec)
+        .ok()
+        .and_then(|s| s["sweep"].as_object().map(|m| m.keys().cloned().collect()))
+        .unwrap_or_default()
+}
+
+/// The drawn paths of a batch (vector components with their index), from its stored spec.
+pub(super) fn drawn_paths(parent: &JobRecord) -> Vec<String> {
+    serde_json::from_str::<Value>(&parent.spec)
+        .ok()
+        .and_then(|s| {
+            s["draws"]["paths"].as_array().map(|a| {
+                a.iter()
+                    .filter_map(|p| p.as_str().map(str::to_string))
+                    .collect()
+            })
+        })
+        .unwrap_or_default()
 }

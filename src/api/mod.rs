@@ -68,6 +68,7 @@ pub const ROUTES: &[(&str, &str)] = &[
     ("get", "/v1/batches/{id}/metrics"),
     ("get", "/v1/batches/{id}/summary"),
     ("get", "/v1/batches/{id}/plots/{file}"),
+    ("get", "/v1/batches/{id}/report"),
     ("post", "/v1/batches/{id}/cancel"),
     ("get", "/v1/scenarios"),
     ("get", "/v1/scenarios/{name}"),
@@ -115,6 +116,7 @@ pub fn build_app(state: AppState) -> Router {
         .route("/v1/batches/{id}/metrics", get(groups::batch_metrics))
         .route("/v1/batches/{id}/summary", get(groups::batch_summary))
         .route("/v1/batches/{id}/plots/{file}", get(plots::batch_plot))
+        .route("/v1/batches/{id}/report", get(plots::batch_report_page))
         .route("/v1/batches/{id}/cancel", post(groups::cancel_group))
         .route("/v1/scenarios", get(meta::list_scenarios))
         .route(

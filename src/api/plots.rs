@@ -7,20 +7,21 @@ use axum::extract::{Extension, Path, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
-use serde_json::Value;
 
 use super::caching::immutable_as;
 use super::extract::ApiQuery;
-use super::lookup::{group, owned, result_of};
+use super::lookup::{drawn_paths, each_child, grid_paths, owned, result_of};
 use super::problem::ApiError;
 use super::state::{AppState, Caller};
 use super::views::label_text;
 use crate::hash::content_hash;
-use crate::plot::report::{comparison_report, run_report};
-use crate::plot::{FIGURES, RunData, batch_figure, figure};
+use crate::output::{Aggregates, StudyTable};
+use crate::plot::report::{batch_report, comparison_report, run_report};
+use crate::plot::study::{self as study_figures, StudyPoint};
+use crate::plot::{FIGURES, RunData, figure};
 use crate::problem::ProblemKind;
 use crate::runner::COMPARED_METRICS;
-use crate::store::{JobKind, JobRecord, JobState};
+use crate::store::{JobKind, JobRecord};
 
 const SVG: &str = "image/svg+xml";
 const HTML: &str = "text/html; charset=utf-8";
@@ -193,20 +194,99 @@ pub(super) async fn comparison_page(
 /// Query of a batch figure.
 #[derive(Debug, Deserialize)]
 pub(super) struct BatchPlotQuery {
+    /// The x path (default: the first swept path, else the first drawn one).
     x: Option<String>,
+    /// The second path: one line per value (lines), or the y axis (heatmap).
+    by: Option<String>,
+    /// `lines`, `heatmap`, `histogram` or `scatter` (default: lines for a grid, scatter
+    /// for draws or a list).
+    kind: Option<String>,
 }
 
-/// `GET /v1/batches/{id}/plots/{metric}.svg?x=PATH`: a summary metric of every succeeded
-/// job against the swept value at PATH (default: the first swept path).
-pub(super) async fn batch_plot(
-    State(state): State<AppState>,
-    Extension(caller): Extension<Caller>,
-    Path((id, file)): Path<(String, String)>,
-    ApiQuery(q): ApiQuery<BatchPlotQuery>,
-) -> Result<Response, ApiError> {
-    let metric = file
-        .strip_suffix(".svg")
+/// A batch's jobs as figure points for `metric`, with its swept and drawn paths.
+async fn study_points(
+    state: &AppState,
+    caller: &Caller,
+    id: &str,
+    metric: &str,
+) -> Result<(JobRecord, Vec<StudyPoint>, Vec<String>, Vec<String>), ApiError> {
+    let parent = owned(state, caller, id, Some(JobKind::Batch), "batch").await?;
+    let mut points = Vec::new();
+    each_child(state, id, |row| {
+        points.push(StudyPoint {
+            label: row.label.clone(),
+            outcome: row.outcome.unwrap_or(row.state).to_string(),
+            y: row.summary.and_then(|s| s["metrics"][metric].as_f64()),
+        });
+    })
+    .await?;
+    let (grid, drawn) = (grid_paths(&parent), drawn_paths(&parent));
+    Ok((parent, points, grid, drawn))
+}
+
+/// What to draw: the figure kind and its paths, from the query and the study's shape.
+fn batch_choice(
+    q: &BatchPlotQuery,
+    grid: &[String],
+    drawn: &[String],
+    points: &[StudyPoint],
+) -> Result<(String, String, Option<String>), ApiError> {
+    let mut known: Vec<String> = points
+        .iter()
+        .flat_map(|p| p.label.keys().cloned())
+        .collect();
+    known.sort();
+    known.dedup();
+    let check = |p: &String| -> Result<String, ApiError> {
+        if known.contains(p) {
+            Ok(p.clone())
+        } else {
+            Err(ApiError::bad_request(format!(
+                "{p:?} is not a swept or drawn path of this batch (its paths: {})",
+                if known.is_empty() {
+                    "none".to_string()
+                } else {
+                    known.join(", ")
+                }
+            )))
+        }
+    };
+    let kind = match q.kind.as_deref() {
+        None if !grid.is_empty() && drawn.is_empty() => "lines",
+        None => "scatter",
+        Some(k @ ("lines" | "heatmap" | "histogram" | "scatter")) => k,
+        Some(other) => {
+            return Err(ApiError::bad_request(format!(
+                "kind: {other:?}; expected lines, heatmap, histogram or scatter"
+            )));
+        }
+    };
+    let x = match &q.x {
+        Some(x) => check(x)?,
+        None => grid
+            .first()
+            .or(drawn.first())
+            .cloned()
+            .or_else(|| known.first().cloned())
+            .ok_or_else(|| ApiError::bad_request("this batch has no values to plot against"))?,
+    };
+    let by = match &q.by {
+        Some(b) => Some(check(b)?),
+        None => grid.iter().find(|g| **g != x).cloned(),
+    };
+    if kind == "heatmap" && by.is_none() {
+        return Err(ApiError::bad_request(
+            "a heatmap needs two swept paths (give by=PATH)",
+        ));
+    }
+    Ok((kind.to_string(), x, by))
+}
+
+/// The metric of a batch figure file (`position_error_max_m.svg`), or 404 naming them.
+fn batch_metric(file: &str) -> Result<String, ApiError> {
+    file.strip_suffix(".svg")
         .filter(|m| COMPARED_METRICS.iter().any(|(n, _)| n == m))
+        .map(str::to_string)
         .ok_or_else(|| {
             let names: Vec<String> = COMPARED_METRICS
                 .iter()
@@ -216,59 +296,112 @@ pub(super) async fn batch_plot(
                 ProblemKind::NotFound,
                 format!("batch figures are {}", names.join(", ")),
             )
-        })?
-        .to_string();
-    let (parent, children) = group(&state, &caller, &id, Some(JobKind::Batch), "batch").await?;
-    let rows: Vec<(serde_json::Map<String, Value>, Value)> = children
-        .iter()
-        .filter(|c| c.state == JobState::Succeeded)
-        .map(|c| {
-            let swept = c
-                .label
-                .as_deref()
-                .and_then(|l| serde_json::from_str::<Value>(l).ok())
-                .and_then(|v| v.as_object().cloned())
-                .unwrap_or_default();
-            (swept, c.summary.clone().unwrap_or(Value::Null))
         })
-        .collect();
-    let mut paths: Vec<String> = children
-        .iter()
-        .filter_map(|c| c.label.as_deref())
-        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
-        .filter_map(|v| v.as_object().map(|o| o.keys().cloned().collect::<Vec<_>>()))
-        .flatten()
-        .collect();
-    paths.sort();
-    paths.dedup();
-    let x = match q.x {
-        Some(x) if paths.contains(&x) => x,
-        Some(x) => {
-            return Err(ApiError::bad_request(format!(
-                "x: {x:?} is not a swept path of this batch (swept: {})",
-                if paths.is_empty() {
-                    "none: it is a list of scenarios".to_string()
-                } else {
-                    paths.join(", ")
-                }
-            )));
-        }
-        None => paths.first().cloned().ok_or_else(|| {
-            ApiError::bad_request(
-                "this batch is a list of scenarios, not a sweep: nothing to plot against",
-            )
-        })?,
-    };
+}
+
+fn draw(
+    kind: &str,
+    name: &str,
+    metric: &str,
+    x: &str,
+    by: Option<&str>,
+    points: &[StudyPoint],
+) -> String {
+    match (kind, by) {
+        ("heatmap", Some(by)) => study_figures::heatmap(name, metric, x, by, points),
+        ("histogram", _) => study_figures::histogram(name, metric, points),
+        ("scatter", _) => study_figures::scatter(name, metric, x, points),
+        _ => study_figures::lines(name, metric, x, by, points),
+    }
+}
+
+/// `GET /v1/batches/{id}/plots/{metric}.svg?kind=&x=&by=`: a summary metric over the
+/// batch's jobs: lines against a swept value (one per value of `by`), a heatmap of a
+/// two-path grid, a histogram, or a scatter against a drawn value; outcomes other than
+/// success are markers that never set the scale.
+pub(super) async fn batch_plot(
+    State(state): State<AppState>,
+    Extension(caller): Extension<Caller>,
+    Path((id, file)): Path<(String, String)>,
+    ApiQuery(q): ApiQuery<BatchPlotQuery>,
+) -> Result<Response, ApiError> {
+    let metric = batch_metric(&file)?;
+    let (parent, points, grid, drawn) = study_points(&state, &caller, &id, &metric).await?;
+    let (kind, x, by) = batch_choice(&q, &grid, &drawn, &points)?;
     let name = parent.name.clone();
     let _slot = state.render_slot().await?;
-    let svg = tokio::task::spawn_blocking(move || batch_figure(&name, &metric, &x, &rows))
-        .await
-        .map_err(ApiError::internal)?;
-    let mut res = (StatusCode::OK, svg).into_response();
-    // Not immutable: it grows as the batch's jobs finish.
+    let svg = tokio::task::spawn_blocking(move || {
+        draw(&kind, &name, &metric, &x, by.as_deref(), &points)
+    })
+    .await
+    .map_err(ApiError::internal)?;
+    Ok(fresh(SVG, svg))
+}
+
+/// A body that changes as the batch's jobs finish: never cached.
+fn fresh(content_type: &'static str, body: String) -> Response {
+    let mut res = (StatusCode::OK, body).into_response();
     res.headers_mut()
-        .insert(header::CONTENT_TYPE, HeaderValue::from_static(SVG));
+        .insert(header::CONTENT_TYPE, HeaderValue::from_static(content_type));
     res.headers_mut()
         .insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
+    res
+}
+
+/// `GET /v1/batches/{id}/report`: one self-contained page: the aggregates per cell and
+/// the study's figures of `position_error_max_m` (lines and a heatmap for a grid, a
+/// histogram and a scatter for draws).
+pub(super) async fn batch_report_page(
+    State(state): State<AppState>,
+    Extension(caller): Extension<Caller>,
+    Path(id): Path<String>,
+) -> Result<Response, ApiError> {
+    let metric = "position_error_max_m".to_string();
+    let (parent, points, grid, drawn) = study_points(&state, &caller, &id, &metric).await?;
+    let mut aggregates = Aggregates::new(grid.clone());
+    each_child(&state, &id, |row| aggregates.push(row)).await?;
+    let table = aggregates.into_table(Vec::new());
+    let name = parent.name.clone();
+    let _slot = state.render_slot().await?;
+    let html = tokio::task::spawn_blocking(move || {
+        let mut figures = Vec::new();
+        let q = |kind: &str| BatchPlotQuery {
+            x: None,
+            by: None,
+            kind: Some(kind.to_string()),
+        };
+        let mut kinds = Vec::new();
+        if !grid.is_empty() {
+            kinds.push("lines");
+        }
+        if grid.len() >= 2 {
+            kinds.push("heatmap");
+        }
+        if !drawn.is_empty() || grid.is_empty() {
+            kinds.extend(["histogram", "scatter"]);
+        }
+        for kind in kinds {
+            if let Ok((kind, x, by)) = batch_choice(&q(kind), &grid, &drawn, &points) {
+                let caption = format!(
+                    "{metric}: {kind} ({x}{})",
+                    by.as_deref()
+                        .map(|b| format!(" by {b}"))
+                        .unwrap_or_default()
+                );
+                figures.push((
+                    caption,
+                    draw(&kind, &name, &metric, &x, by.as_deref(), &points),
+                ));
+            }
+        }
+        batch_report(&name, &table, &figures)
+    })
+    .await
+    .map_err(ApiError::internal)?;
+    let mut res = fresh(HTML, html);
+    res.headers_mut().insert(
+        header::CONTENT_SECURITY_POLICY,
+        HeaderValue::from_static(REPORT_CSP),
+    );
     Ok(res)
 }

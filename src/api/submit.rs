@@ -51,7 +51,7 @@ pub(super) fn run_row(
 /// as drawn (it has no canonical form), its error the problem with its pointers.
 pub(super) fn failed_row(
     doc: &Value,
-    batch_name: &str,
+    fallback_name: &str,
     owner: &Option<String>,
     parent: &str,
     label: Option<String>,
@@ -67,7 +67,7 @@ pub(super) fn failed_row(
         name: doc["name"]
             .as_str()
             .filter(|n| !n.chars().any(char::is_control))
-            .unwrap_or(batch_name)
+            .unwrap_or(fallback_name)
             .to_string(),
         spec_hash: content_hash(spec.as_bytes()),
         spec,

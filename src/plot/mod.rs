@@ -9,6 +9,7 @@
 //! and every axis label says so.
 
 pub mod report;
+pub mod study;
 pub mod svg;
 
 use std::collections::HashMap;
@@ -743,73 +744,4 @@ fn marker(
         ty = round2(ty),
         label = esc(&kind.replace('_', " ")),
     );
-}
-
-/// A batch figure: `metric` (a summary metric) of each succeeded job against the swept
-/// value at `x_path`. `rows`: (swept values by path, summary) per job.
-pub fn batch_figure(
-    batch_name: &str,
-    metric: &str,
-    x_path: &str,
-    rows: &[(serde_json::Map<String, Value>, Value)],
-) -> String {
-    let scalar = |v: &Value| -> Option<f64> {
-        match v {
-            Value::Number(n) => n.as_f64(),
-            // A vector gain: its first component (all three are swept together in the grid).
-            Value::Array(a) => a.first().and_then(Value::as_f64),
-            _ => None,
-        }
-    };
-    let mut pts: Vec<(f64, f64)> = rows
-        .iter()
-        .filter_map(|(swept, summary)| {
-            let x = swept.get(x_path).and_then(scalar)?;
-            let y = summary["metrics"].get(metric).and_then(scalar)?;
-            (x.is_finite() && y.is_finite()).then_some((x, y))
-        })
-        .collect();
-    pts.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
-    let title = format!("{batch_name} — {metric} against {x_path}");
-    let f = Frame {
-        title: title.clone(),
-        x_label: format!("{x_path} (swept)"),
-        y_label: metric.to_string(),
-        x: range(pts.iter().map(|p| p.0), 0.05),
-        y: range(pts.iter().map(|p| p.1), 0.08),
-        log_y: false,
-    };
-    let mut svg = Svg::new("batch", &title);
-    svg.axes(&f);
-    svg.series(
-        &f,
-        &Series {
-            label: metric.to_string(),
-            color: PALETTE[0].to_string(),
-            dashed: false,
-            xs: pts.iter().map(|p| p.0).collect(),
-            ys: pts.iter().map(|p| p.1).collect(),
-        },
-    );
-    let mut dots = String::new();
-    for (x, y) in &pts {
-        let _ = write!(
-            dots,
-            r#"<circle class="point" data-x="{x}" data-y="{y}" cx="{}" cy="{}" r="3.5" fill="{}"/>"#,
-            round2(f.sx(*x)),
-            round2(f.sy(*y)),
-            PALETTE[0]
-        );
-    }
-    svg.raw(&dots);
-    svg.end_plot();
-    if pts.is_empty() {
-        svg.note("no succeeded job has both values");
-    }
-    svg.legend(&[(
-        format!("{metric} ({} jobs)", pts.len()),
-        PALETTE[0].to_string(),
-        false,
-    )]);
-    svg.finish()
 }

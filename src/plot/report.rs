@@ -9,6 +9,7 @@ use serde_json::Value;
 
 use super::svg::esc;
 use super::{FIGURES, RunData, figure};
+use crate::output::{ColumnData, Table};
 use crate::runner::{COMPARED_METRICS, comparison_table};
 
 const STYLE: &str = "body{font-family:sans-serif;margin:24px auto;max-width:860px;color:#222}\
@@ -177,6 +178,58 @@ pub fn comparison_report(runs: &[RunData]) -> String {
     figures(&mut out, runs);
     if let Some(r) = runs.first() {
         scenario_block(&mut out, r);
+    }
+    out.push_str("</body></html>\n");
+    out
+}
+
+/// The page of a batch: its aggregates per cell (jobs, successes, success rate with its
+/// 95 % interval, and the median and p95 of the position error) and its figures.
+pub fn batch_report(name: &str, aggregates: &Table, figures: &[(String, String)]) -> String {
+    let mut out = String::new();
+    head(&mut out, &format!("Batch {name}"));
+    out.push_str("<h2>Aggregates</h2><table>");
+    // The cell's swept values (the columns before `jobs`), then these.
+    const SHOWN: [&str; 10] = [
+        "jobs",
+        "unfinished",
+        "failed",
+        "outcome_diverged",
+        "successes",
+        "success_rate",
+        "success_rate_ci95_low",
+        "success_rate_ci95_high",
+        "position_error_max_m_p50",
+        "position_error_max_m_p95",
+    ];
+    let values = aggregates.columns.iter().take_while(|c| c.name != "jobs");
+    let named = SHOWN
+        .iter()
+        .filter_map(|n| aggregates.columns.iter().find(|c| c.name == *n));
+    let shown: Vec<&crate::output::TableColumn> = values.chain(named).collect();
+    out.push_str("<tr>");
+    for c in &shown {
+        let _ = write!(out, "<th>{}</th>", esc(&c.name));
+    }
+    out.push_str("</tr>");
+    for row in 0..aggregates.rows() {
+        out.push_str("<tr>");
+        for c in &shown {
+            let cell = match &c.data {
+                ColumnData::Number(v) => v[row].map_or(Value::Null, |x| serde_json::json!(x)),
+                ColumnData::Text(v) => v[row].clone().map_or(Value::Null, Value::String),
+            };
+            let _ = write!(out, "<td>{}</td>", esc(&fmt(&cell)));
+        }
+        out.push_str("</tr>");
+    }
+    out.push_str("</table><h2>Figures</h2>");
+    for (caption, svg) in figures {
+        let _ = write!(
+            out,
+            "<figure>{svg}<figcaption>{}</figcaption></figure>",
+            esc(caption)
+        );
     }
     out.push_str("</body></html>\n");
     out

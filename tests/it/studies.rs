@@ -316,7 +316,87 @@ async fn quadsim_batch_writes_the_table_the_service_serves(backend: Backend) {
     assert!(cols.iter().any(|(n, v)| n == "t_s" && v.len() > 10));
 }
 
+/// The study's figures: lines by a second path, a heatmap, a histogram and a scatter,
+/// each with the failed draws as markers; and the batch's report page.
+async fn a_study_has_its_figures_and_report(backend: Backend) {
+    let mut body = monte_carlo(24);
+    body["sweep"] = json!({ "controller.kv": [2.0, 8.0], "controller.kp": [20.0, 60.0] });
+    let app = test_app(backend, "study-figures", 2, |_| {}, None).await;
+    let r = app.post_json("/v1/batches", &body, &[]).await;
+    let location = r.header("location").unwrap().to_string();
+    app.wait(&location).await;
+    let batch = location.trim_start_matches("/v1/batches/").to_string();
+    let m = app.get(&format!("{location}/metrics")).await.json();
+    let states = m["columns"]["state"].as_array().unwrap().clone();
+    let failed = states.iter().filter(|s| **s == "failed").count();
+    let succeeded = states.len() - failed;
+    assert!(failed > 0 && succeeded > 0);
+    let svg = |query: &'static str| {
+        let (app, batch) = (&app, batch.clone());
+        async move {
+            let r = app
+                .get(&format!(
+                    "/v1/batches/{batch}/plots/position_error_max_m.svg?{query}"
+                ))
+                .await;
+            assert_eq!(
+                r.status,
+                200,
+                "{query}: {}",
+                String::from_utf8_lossy(&r.body)
+            );
+            String::from_utf8(r.body).unwrap()
+        }
+    };
+    let count = |text: &str, needle: &str| text.matches(needle).count();
+    let lines = svg("kind=lines&x=controller.kp&by=controller.kv").await;
+    roxmltree::Document::parse(&lines).unwrap();
+    assert_eq!(count(&lines, r#"class="series""#), 2, "one line per kv");
+    assert!(lines.contains("controller.kv = 2"));
+    assert_eq!(count(&lines, r#"class="point""#), succeeded);
+    assert_eq!(
+        count(&lines, r#"data-outcome="failed""#),
+        failed,
+        "failed draws are markers"
+    );
+    let heat = svg("kind=heatmap&x=controller.kp&by=controller.kv").await;
+    roxmltree::Document::parse(&heat).unwrap();
+    assert_eq!(count(&heat, r#"class="cell""#), 4);
+    assert!(heat.contains(r#"class="colour-bar""#));
+    let hist = svg("kind=histogram").await;
+    let doc = roxmltree::Document::parse(&hist).unwrap();
+    let in_bars: usize = doc
+        .descendants()
+        .filter(|n| n.attribute("class") == Some("bar"))
+        .map(|n| n.attribute("data-count").unwrap().parse::<usize>().unwrap())
+        .sum();
+    assert_eq!(in_bars, succeeded, "every successful run is in a bar");
+    let scatter = svg("kind=scatter&x=vehicle.mass_kg").await;
+    assert_eq!(count(&scatter, r#"class="point""#), succeeded);
+    assert_eq!(count(&scatter, r#"data-outcome="failed""#), failed);
+    let bad = app
+        .get(&format!(
+            "/v1/batches/{batch}/plots/position_error_max_m.svg?kind=pie"
+        ))
+        .await;
+    assert_eq!(bad.status, 400);
+    let page = app.get(&format!("/v1/batches/{batch}/report")).await;
+    assert_eq!(page.status, 200);
+    assert_eq!(
+        page.header("content-type"),
+        Some("text/html; charset=utf-8")
+    );
+    let html = String::from_utf8(page.body).unwrap();
+    assert_eq!(
+        count(&html, "<svg"),
+        4,
+        "lines, heatmap, histogram, scatter"
+    );
+    assert!(html.contains("success_rate_ci95_low"));
+}
+
 on_both_stores!(
+    a_study_has_its_figures_and_report,
     quadsim_batch_writes_the_table_the_service_serves,
     the_summary_aggregates_each_grid_cell_and_is_readable_while_the_batch_runs,
     draws_are_the_same_on_any_number_of_workers_and_an_invalid_one_fails_alone,
