@@ -47,6 +47,15 @@ impl StudyPoint {
     }
 }
 
+/// A colour-bar label: fixed point where it reads, else scientific.
+fn number(v: f64) -> String {
+    if v != 0.0 && (v.abs() < 1e-2 || v.abs() >= 1e5) {
+        format!("{v:.3e}")
+    } else {
+        format!("{v:.4}")
+    }
+}
+
 /// Markers of the outcomes that are not a success: (outcome, colour, SVG path of the
 /// marker centred on 0,0).
 const MARKS: &[(&str, &str, &str)] = &[
@@ -64,17 +73,18 @@ fn mark_of(outcome: &str) -> (&'static str, &'static str) {
         .map_or(("#7f7f7f", "M-3,-3H3V3H-3Z"), |(_, c, d)| (*c, *d))
 }
 
-/// A y (or colour) scale over the successful values: (range, log?).
-fn scale(values: impl Iterator<Item = f64> + Clone) -> ((f64, f64), bool) {
+/// A y (or colour) scale over the successful values, padded by `pad` of its span (a colour
+/// scale is not: its ends are the extreme values): (range, log?).
+fn scale(values: impl Iterator<Item = f64> + Clone, pad: f64) -> ((f64, f64), bool) {
     let (lo, hi) = values
         .clone()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
             (a.min(v), b.max(v))
         });
     if lo > 0.0 && hi / lo > 1e3 {
-        (range(values.map(f64::log10), 0.06), true)
+        (range(values.map(f64::log10), pad * 0.75), true)
     } else {
-        (range(values, 0.08), false)
+        (range(values, pad), false)
     }
 }
 
@@ -121,11 +131,11 @@ fn dot(s: &mut String, f: &Frame, x: f64, y: f64, color: &str, outcome: &str) {
     );
 }
 
-/// The metric against `x`, one line per value of `by` (if any), successes joined in x
-/// order within a line.
+/// The metric against `x`, one line per value of `by` (if any), through the median of
+/// the successful runs at each x; every successful run is a dot.
 pub fn lines(name: &str, metric: &str, x: &str, by: Option<&str>, points: &[StudyPoint]) -> String {
     let pts: Vec<(f64, &StudyPoint)> = points.iter().filter_map(|p| Some((p.at(x)?, p))).collect();
-    let ((ylo, yhi), log_y) = scale(pts.iter().filter_map(|(_, p)| p.ok()));
+    let ((ylo, yhi), log_y) = scale(pts.iter().filter_map(|(_, p)| p.ok()), 0.08);
     let title = match by {
         Some(b) => format!("{name} — {metric} against {x}, by {b}"),
         None => format!("{name} — {metric} against {x}"),
@@ -159,8 +169,16 @@ pub fn lines(name: &str, metric: &str, x: &str, by: Option<&str>, points: &[Stud
     let mut legend = Vec::new();
     let mut dots = String::new();
     for (i, (key, line)) in groups.iter_mut().enumerate() {
-        line.sort_by(|a, b| a.0.total_cmp(&b.0));
+        line.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
         let color = PALETTE[i % PALETTE.len()];
+        // With draws, several runs share an x: the line joins their medians.
+        let mut through: Vec<(f64, f64)> = Vec::new();
+        for chunk in line.chunk_by(|a, b| a.0.to_bits() == b.0.to_bits()) {
+            let ys: Vec<f64> = chunk.iter().map(|p| p.1).collect();
+            if let Some(m) = crate::output::quantile(&ys, 0.5) {
+                through.push((chunk[0].0, m));
+            }
+        }
         let label = match by {
             Some(b) => format!("{b} = {key}"),
             None => metric.to_string(),
@@ -171,8 +189,8 @@ pub fn lines(name: &str, metric: &str, x: &str, by: Option<&str>, points: &[Stud
                 label: label.clone(),
                 color: color.to_string(),
                 dashed: false,
-                xs: line.iter().map(|p| p.0).collect(),
-                ys: line.iter().map(|p| p.1).collect(),
+                xs: through.iter().map(|p| p.0).collect(),
+                ys: through.iter().map(|p| p.1).collect(),
             },
         );
         for (xv, y) in line.iter() {
@@ -216,7 +234,7 @@ fn finish(mut svg: Svg, marks: &str, successes: usize, empty: &str, all: &[&Stud
 /// The metric against a (drawn) value `x`, each job a dot coloured by outcome.
 pub fn scatter(name: &str, metric: &str, x: &str, points: &[StudyPoint]) -> String {
     let pts: Vec<(f64, &StudyPoint)> = points.iter().filter_map(|p| Some((p.at(x)?, p))).collect();
-    let ((ylo, yhi), log_y) = scale(pts.iter().filter_map(|(_, p)| p.ok()));
+    let ((ylo, yhi), log_y) = scale(pts.iter().filter_map(|(_, p)| p.ok()), 0.08);
     let title = format!("{name} — {metric} against {x}");
     let f = Frame {
         title: title.clone(),
@@ -325,12 +343,12 @@ pub fn heatmap(name: &str, metric: &str, x: &str, y: &str, points: &[StudyPoint]
             crate::output::quantile(v, 0.5).map(|m| (*k, m))
         })
         .collect();
-    let ((clo, chi), log_c) = scale(medians.values().copied());
+    let ((clo, chi), log_c) = scale(medians.values().copied(), 0.0);
     let colour_t = |v: f64| {
         let v = if log_c { v.log10() } else { v };
         (v - clo) / (chi - clo)
     };
-    let title = format!("{name} — median {metric} on {x} × {y}");
+    let title = format!("{name} — median {metric}");
     let mut svg = Svg::new("batch", &title);
     let (left, top, pw, ph) = (110.0, 50.0, WIDTH - 110.0 - 150.0, 330.0);
     let (cw, ch) = (pw / xs.len().max(1) as f64, ph / ys.len().max(1) as f64);
@@ -416,11 +434,7 @@ pub fn heatmap(name: &str, metric: &str, x: &str, y: &str, points: &[StudyPoint]
     for k in 0..5 {
         let t = k as f64 / 4.0;
         let v = clo + t * (chi - clo);
-        let label = if log_c {
-            format!("{:.3e}", 10f64.powf(v))
-        } else {
-            format!("{v:.4}")
-        };
+        let label = number(if log_c { 10f64.powf(v) } else { v });
         let _ = write!(
             s,
             r#"<text class="colour-tick" x="{:.2}" y="{:.2}" dy="4">{}</text>"#,
