@@ -14,6 +14,11 @@
 //!   threads against PostgreSQL with 1/2/4 `quadsim worker` processes (PostgreSQL from
 //!   `QUADSIM_BENCH_PG_URL` or `QUADSIM_TEST_PG_URL`; skipped without either).
 //!
+//! - **study**: one `POST /v1/batches` of 10 000 Monte Carlo draws (report-4 cut to 1 s,
+//!   `keep: summary`) end to end with 2 workers, and the same document through
+//!   `quadsim batch` on 2 threads, each against the core on the same 2 threads; stored
+//!   bytes per job.
+//!
 //! The server runs in this process on its own runtime (2 threads, as `quadsim serve` on
 //! this machine); clients run on another runtime. Everything shares the machine's 2 cores,
 //! which is the point of the latency part: the simulation must not starve the API.
@@ -859,6 +864,82 @@ fn memory(server_rt: &tokio::runtime::Runtime, client_rt: &tokio::runtime::Runti
     }
 }
 
+/// The study part (issue 12): see the module doc.
+fn study(server_rt: &tokio::runtime::Runtime, client_rt: &tokio::runtime::Runtime) {
+    const JOBS: usize = 10_000;
+    println!("## study: {JOBS} draws of report-4 cut to 1 s, keep: summary, 2 workers");
+    println!(
+        "| path | jobs/s | core jobs/s (2 threads, same run) | ratio | stored bytes per job |"
+    );
+    println!("| --- | --- | --- | --- | --- |");
+    let scenario = with_duration(REPORT_4, 1.0);
+    let body = serde_json::json!({
+        "name": "bench-study",
+        "base": scenario,
+        "keep": "summary",
+        "draws": { "count": JOBS, "seed": 1, "parameters": {
+            "vehicle.mass_kg": { "type": "uniform", "low": 1.1, "high": 1.3 },
+        } },
+    });
+    // The core first, then the service, then the core again: the ratio uses their mean,
+    // as the machine's speed drifts over a minute.
+    let (core_a, _) = core_jobs_per_s(&scenario, JOBS);
+    let dir = scratch("study");
+    let running = server_rt
+        .block_on(start(&serve_args(&dir, 2)))
+        .expect("server");
+    let base = format!("http://{}", running.addr);
+    let client = reqwest::Client::new();
+    let service = client_rt.block_on(async {
+        let t0 = Instant::now();
+        let r = client
+            .post(format!("{base}/v1/batches"))
+            .header("content-type", "application/json")
+            .body(serde_json::to_vec(&body).expect("json"))
+            .send()
+            .await
+            .expect("submit");
+        assert_eq!(r.status().as_u16(), 202, "batch submit status");
+        let id = body_json(r).await["id"].as_str().expect("id").to_string();
+        wait_succeeded(&client, &format!("{base}/v1/batches/{id}")).await;
+        JOBS as f64 / t0.elapsed().as_secs_f64()
+    });
+    server_rt.block_on(running.stop());
+    let stored: u64 = ["quadsim.sqlite3", "quadsim.sqlite3-wal"]
+        .iter()
+        .map(|f| std::fs::metadata(dir.join(f)).map_or(0, |m| m.len()))
+        .sum();
+    let _ = std::fs::remove_dir_all(&dir);
+    let (core_b, _) = core_jobs_per_s(&scenario, JOBS);
+    let local_dir = scratch("study-local");
+    let doc = local_dir.join("study.json");
+    std::fs::write(&doc, serde_json::to_vec(&body).expect("json")).expect("write");
+    let t0 = Instant::now();
+    quadsim::batch::cmd_batch(&quadsim::batch::BatchArgs {
+        file: doc,
+        workers: Some(2),
+        metrics: Some(local_dir.join("metrics.parquet")),
+        summary: None,
+        keep: None,
+        samples_dir: None,
+    })
+    .expect("quadsim batch");
+    let local = JOBS as f64 / t0.elapsed().as_secs_f64();
+    let _ = std::fs::remove_dir_all(&local_dir);
+    let (core_c, _) = core_jobs_per_s(&scenario, JOBS);
+    let core_service = (core_a + core_b) / 2.0;
+    let core_local = (core_b + core_c) / 2.0;
+    println!(
+        "| service (POST, 2 workers, SQLite) | {service:.0} | {core_service:.0} | {:.3} | {:.0} |",
+        service / core_service,
+        stored as f64 / JOBS as f64
+    );
+    println!(
+        "| quadsim batch (2 threads) | {local:.0} | {core_local:.0} | {:.3} | — |",
+        local / core_local
+    );
+}
+
 fn main() {
     // `cargo bench` passes `--bench`; any other argument picks parts.
     let parts: Vec<String> = std::env::args()
@@ -883,6 +964,9 @@ fn main() {
     }
     if want("throughput") {
         throughput(&server_rt, &client_rt);
+    }
+    if want("study") {
+        study(&server_rt, &client_rt);
     }
     if want("plots") {
         plots();
