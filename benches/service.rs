@@ -188,22 +188,27 @@ async fn batch_jobs_per_s(
         });
         let (client, base) = (client.clone(), base.to_string());
         tasks.push(tokio::spawn(async move {
-            let r = client
-                .post(format!("{base}/v1/batches"))
-                .header("content-type", "application/json")
-                .body(serde_json::to_vec(&body).expect("json"))
-                .send()
-                .await
-                .expect("submit");
-            assert_eq!(r.status().as_u16(), 202, "batch submit status");
-            let id = body_json(r).await["id"].as_str().expect("id").to_string();
-            wait_succeeded(&client, &format!("{base}/v1/batches/{id}")).await;
+            run_batch(&client, &base, &body).await;
         }));
     }
     for t in tasks {
         t.await.expect("task");
     }
     jobs as f64 / t0.elapsed().as_secs_f64()
+}
+
+/// Submits a batch document and long-polls it until it has succeeded.
+async fn run_batch(client: &reqwest::Client, base: &str, body: &Value) {
+    let r = client
+        .post(format!("{base}/v1/batches"))
+        .header("content-type", "application/json")
+        .body(serde_json::to_vec(body).expect("json"))
+        .send()
+        .await
+        .expect("submit");
+    assert_eq!(r.status().as_u16(), 202, "batch submit status");
+    let id = body_json(r).await["id"].as_str().expect("id").to_string();
+    wait_succeeded(client, &format!("{base}/v1/batches/{id}")).await;
 }
 
 /// Long-polls `url?wait=30` until its state is `succeeded` (panics on any other end).
@@ -892,16 +897,7 @@ fn study(server_rt: &tokio::runtime::Runtime, client_rt: &tokio::runtime::Runtim
     let client = reqwest::Client::new();
     let service = client_rt.block_on(async {
         let t0 = Instant::now();
-        let r = client
-            .post(format!("{base}/v1/batches"))
-            .header("content-type", "application/json")
-            .body(serde_json::to_vec(&body).expect("json"))
-            .send()
-            .await
-            .expect("submit");
-        assert_eq!(r.status().as_u16(), 202, "batch submit status");
-        let id = body_json(r).await["id"].as_str().expect("id").to_string();
-        wait_succeeded(&client, &format!("{base}/v1/batches/{id}")).await;
+        run_batch(&client, &base, &body).await;
         JOBS as f64 / t0.elapsed().as_secs_f64()
     });
     server_rt.block_on(running.stop());

@@ -131,18 +131,20 @@ fn dot(s: &mut String, f: &Frame, x: f64, y: f64, color: &str, outcome: &str) {
     );
 }
 
-/// The metric against `x`, one line per value of `by` (if any), through the median of
-/// the successful runs at each x; every successful run is a dot.
-pub fn lines(name: &str, metric: &str, x: &str, by: Option<&str>, points: &[StudyPoint]) -> String {
+/// The jobs with a value at `x`, and a figure of the metric against it: the y scale set by
+/// the successful runs, the axes drawn.
+fn against<'a>(
+    points: &'a [StudyPoint],
+    x: &str,
+    metric: &str,
+    title: String,
+    x_label: String,
+) -> (Vec<(f64, &'a StudyPoint)>, Frame, Svg) {
     let pts: Vec<(f64, &StudyPoint)> = points.iter().filter_map(|p| Some((p.at(x)?, p))).collect();
     let ((ylo, yhi), log_y) = scale(pts.iter().filter_map(|(_, p)| p.ok()), 0.08);
-    let title = match by {
-        Some(b) => format!("{name} — {metric} against {x}, by {b}"),
-        None => format!("{name} — {metric} against {x}"),
-    };
     let f = Frame {
         title: title.clone(),
-        x_label: format!("{x} (swept)"),
+        x_label,
         y_label: metric.to_string(),
         x: range(pts.iter().map(|p| p.0), 0.05),
         y: (ylo, yhi),
@@ -150,6 +152,17 @@ pub fn lines(name: &str, metric: &str, x: &str, by: Option<&str>, points: &[Stud
     };
     let mut svg = Svg::new("batch", &title);
     svg.axes(&f);
+    (pts, f, svg)
+}
+
+/// The metric against `x`, one line per value of `by` (if any), through the median of
+/// the successful runs at each x; every successful run is a dot.
+pub fn lines(name: &str, metric: &str, x: &str, by: Option<&str>, points: &[StudyPoint]) -> String {
+    let title = match by {
+        Some(b) => format!("{name} — {metric} against {x}, by {b}"),
+        None => format!("{name} — {metric} against {x}"),
+    };
+    let (pts, f, mut svg) = against(points, x, metric, title, format!("{x} (swept)"));
     let mut groups: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
     for (xv, p) in &pts {
         let key = by
@@ -233,19 +246,8 @@ fn finish(mut svg: Svg, marks: &str, successes: usize, empty: &str, all: &[&Stud
 
 /// The metric against a (drawn) value `x`, each job a dot coloured by outcome.
 pub fn scatter(name: &str, metric: &str, x: &str, points: &[StudyPoint]) -> String {
-    let pts: Vec<(f64, &StudyPoint)> = points.iter().filter_map(|p| Some((p.at(x)?, p))).collect();
-    let ((ylo, yhi), log_y) = scale(pts.iter().filter_map(|(_, p)| p.ok()), 0.08);
     let title = format!("{name} — {metric} against {x}");
-    let f = Frame {
-        title: title.clone(),
-        x_label: x.to_string(),
-        y_label: metric.to_string(),
-        x: range(pts.iter().map(|p| p.0), 0.05),
-        y: (ylo, yhi),
-        log_y,
-    };
-    let mut svg = Svg::new("batch", &title);
-    svg.axes(&f);
+    let (pts, f, svg) = against(points, x, metric, title, x.to_string());
     let mut dots = String::new();
     let ok: Vec<&(f64, &StudyPoint)> = pts.iter().filter(|(_, p)| p.ok().is_some()).collect();
     for (xv, p) in &ok {
