@@ -15,9 +15,11 @@
 //!   `QUADSIM_BENCH_PG_URL` or `QUADSIM_TEST_PG_URL`; skipped without either).
 //!
 //! - **study**: one `POST /v1/batches` of 10 000 Monte Carlo draws (report-4 cut to 1 s,
-//!   `keep: summary`) end to end with 2 workers, and the same document through
-//!   `quadsim batch` on 2 threads, each against the core on the same 2 threads; stored
-//!   bytes per job.
+//!   `keep: summary`) end to end with 2 workers on SQLite (again with a single job POSTed
+//!   every 20 ms beside it, for its latency), on PostgreSQL with two `quadsim worker`
+//!   processes, and through `quadsim batch` on 2 threads, each against the core on the
+//!   same 2 threads; 1 000 draws of 10 s that keep their samples against collect +
+//!   Parquet on 2 threads; stored bytes per job.
 //!
 //! The server runs in this process on its own runtime (2 threads, as `quadsim serve` on
 //! this machine); clients run on another runtime. Everything shares the machine's 2 cores,
@@ -139,15 +141,7 @@ async fn service_jobs_per_s(
         tasks.push(tokio::spawn(async move {
             let mut ids = Vec::new();
             while next.fetch_add(1, std::sync::atomic::Ordering::Relaxed) < jobs {
-                let r = client
-                    .post(format!("{base}/v1/jobs"))
-                    .header("content-type", "application/json")
-                    .body(body.clone())
-                    .send()
-                    .await
-                    .expect("submit");
-                assert_eq!(r.status().as_u16(), 202, "submit status");
-                let v = body_json(r).await;
+                let v = post_job(&client, &base, &body).await;
                 ids.push(v["id"].as_str().expect("id").to_string());
             }
             for id in ids {
@@ -226,6 +220,19 @@ async fn wait_succeeded(client: &reqwest::Client, url: &str) {
             other => panic!("{url} ended {other:?}"),
         }
     }
+}
+
+/// `POST /v1/jobs` with a JSON body; the job's view (the status must be 202).
+async fn post_job(client: &reqwest::Client, base: &str, body: &[u8]) -> Value {
+    let r = client
+        .post(format!("{base}/v1/jobs"))
+        .header("content-type", "application/json")
+        .body(body.to_vec())
+        .send()
+        .await
+        .expect("submit");
+    assert_eq!(r.status().as_u16(), 202, "submit status");
+    body_json(r).await
 }
 
 async fn body_json(r: reqwest::Response) -> Value {
@@ -345,14 +352,7 @@ fn latency(
         busy["simulation"]["output_rate_hz"] = 1.0.into();
         let busy = serde_json::to_vec(&busy).expect("json");
         for _ in 0..80 {
-            let r = client
-                .post(format!("{base}/v1/jobs"))
-                .header("content-type", "application/json")
-                .body(busy.clone())
-                .send()
-                .await
-                .expect("submit");
-            assert_eq!(r.status().as_u16(), 202);
+            post_job(&client, &base, &busy).await;
         }
         tokio::time::sleep(Duration::from_millis(300)).await;
         let small = serde_json::to_vec(&with_duration(REPORT_4, 1.0)).expect("json");
@@ -375,15 +375,7 @@ fn latency(
                         Some(i) => i.tick().await.into_std(),
                         None => Instant::now(),
                     };
-                    let r = client
-                        .post(format!("{base}/v1/jobs"))
-                        .header("content-type", "application/json")
-                        .body(small.clone())
-                        .send()
-                        .await
-                        .expect("submit");
-                    assert_eq!(r.status().as_u16(), 202);
-                    let v = body_json(r).await;
+                    let v = post_job(&client, &base, &small).await;
                     posts.push(t.elapsed());
                     let id = v["id"].as_str().expect("id").to_string();
                     let t = Instant::now();
@@ -516,14 +508,8 @@ fn queue(server_rt: &tokio::runtime::Runtime, client_rt: &tokio::runtime::Runtim
             let mut waits: Vec<i64> = client_rt.block_on(async {
                 let mut ids = Vec::new();
                 for _ in 0..100 {
-                    let r = client
-                        .post(format!("{base}/v1/jobs"))
-                        .header("content-type", "application/json")
-                        .body(body.clone())
-                        .send()
-                        .await
-                        .expect("submit");
-                    ids.push(body_json(r).await["id"].as_str().expect("id").to_string());
+                    let v = post_job(&client, &base, &body).await;
+                    ids.push(v["id"].as_str().expect("id").to_string());
                     tokio::time::sleep(Duration::from_millis(20)).await;
                 }
                 let mut waits = Vec::new();
@@ -869,44 +855,169 @@ fn memory(server_rt: &tokio::runtime::Runtime, client_rt: &tokio::runtime::Runti
     }
 }
 
+/// A Monte Carlo study of `count` draws of the mass around `scenario`, keeping `keep`.
+fn draws_body(scenario: &Value, count: usize, keep: &str) -> Value {
+    serde_json::json!({
+        "name": "bench-study",
+        "base": scenario,
+        "keep": keep,
+        "draws": { "count": count, "seed": 1, "parameters": {
+            "vehicle.mass_kg": { "type": "uniform", "low": 1.1, "high": 1.3 },
+        } },
+    })
+}
+
+/// Jobs/s of one batch through a server started with `args` (and whatever worker
+/// processes are already running on its database); with `probe`, a single job POSTed
+/// every 20 ms while the batch runs, whose POST latencies (p50, p99) come back too.
+fn batch_through(
+    server_rt: &tokio::runtime::Runtime,
+    client_rt: &tokio::runtime::Runtime,
+    args: &ServeArgs,
+    body: &Value,
+    probe: Option<&Value>,
+) -> (f64, Option<(Duration, Duration)>) {
+    let running = server_rt.block_on(start(args)).expect("server");
+    if args.backend.database_url.is_some() {
+        // Let worker processes connect and LISTEN before the clock starts.
+        std::thread::sleep(Duration::from_millis(1500));
+    }
+    let base = format!("http://{}", running.addr);
+    let client = reqwest::Client::new();
+    let jobs = body["draws"]["count"].as_u64().expect("count") as f64;
+    let out = client_rt.block_on(async {
+        let done = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let prober = probe.map(|p| {
+            let (client, base, done) = (client.clone(), base.clone(), Arc::clone(&done));
+            let body = serde_json::to_vec(p).expect("json");
+            tokio::spawn(async move {
+                let mut lat = Vec::new();
+                while !done.load(std::sync::atomic::Ordering::Relaxed) {
+                    let t = Instant::now();
+                    post_job(&client, &base, &body).await;
+                    lat.push(t.elapsed());
+                    tokio::time::sleep(Duration::from_millis(20)).await;
+                }
+                lat
+            })
+        });
+        let t0 = Instant::now();
+        run_batch(&client, &base, body).await;
+        let rate = jobs / t0.elapsed().as_secs_f64();
+        done.store(true, std::sync::atomic::Ordering::Relaxed);
+        let lat = match prober {
+            Some(t) => {
+                let mut l = t.await.expect("prober");
+                l.sort_unstable();
+                Some((percentile(&l, 0.5), percentile(&l, 0.99)))
+            }
+            None => None,
+        };
+        (rate, lat)
+    });
+    server_rt.block_on(running.stop());
+    out
+}
+
 /// The study part (issue 12): see the module doc.
 fn study(server_rt: &tokio::runtime::Runtime, client_rt: &tokio::runtime::Runtime) {
     const JOBS: usize = 10_000;
-    println!("## study: {JOBS} draws of report-4 cut to 1 s, keep: summary, 2 workers");
+    const SAMPLED: usize = 1_000;
     println!(
-        "| path | jobs/s | core jobs/s (2 threads, same run) | ratio | stored bytes per job |"
+        "## study: draws of report-4, 2 workers; each ratio against the core (or collect + Parquet) on 2 threads in the same run"
     );
-    println!("| --- | --- | --- | --- | --- |");
+    println!("| path | jobs | jobs/s | baseline jobs/s | ratio | stored bytes per job |");
+    println!("| --- | --- | --- | --- | --- | --- |");
     let scenario = with_duration(REPORT_4, 1.0);
-    let body = serde_json::json!({
-        "name": "bench-study",
-        "base": scenario,
-        "keep": "summary",
-        "draws": { "count": JOBS, "seed": 1, "parameters": {
-            "vehicle.mass_kg": { "type": "uniform", "low": 1.1, "high": 1.3 },
-        } },
-    });
-    // The core first, then the service, then the core again: the ratio uses their mean,
-    // as the machine's speed drifts over a minute.
+    let body = draws_body(&scenario, JOBS, "summary");
+    let stored = |dir: &std::path::Path| -> u64 {
+        ["quadsim.sqlite3", "quadsim.sqlite3-wal"]
+            .iter()
+            .map(|f| std::fs::metadata(dir.join(f)).map_or(0, |m| m.len()))
+            .sum()
+    };
+    let row = |path: &str, jobs: usize, rate: f64, baseline: f64, bytes: Option<f64>| {
+        println!(
+            "| {path} | {jobs} × 1 s | {rate:.0} | {baseline:.0} | {:.3} | {} |",
+            rate / baseline,
+            bytes.map_or("—".to_string(), |b| format!("{b:.0}"))
+        );
+    };
+    // Each service run sits between two core runs, and its ratio uses their mean: the
+    // machine's speed drifts over a minute.
     let (core_a, _) = core_jobs_per_s(&scenario, JOBS);
     let dir = scratch("study");
-    let running = server_rt
-        .block_on(start(&serve_args(&dir, 2)))
-        .expect("server");
-    let base = format!("http://{}", running.addr);
-    let client = reqwest::Client::new();
-    let service = client_rt.block_on(async {
-        let t0 = Instant::now();
-        run_batch(&client, &base, &body).await;
-        JOBS as f64 / t0.elapsed().as_secs_f64()
-    });
-    server_rt.block_on(running.stop());
-    let stored: u64 = ["quadsim.sqlite3", "quadsim.sqlite3-wal"]
-        .iter()
-        .map(|f| std::fs::metadata(dir.join(f)).map_or(0, |m| m.len()))
-        .sum();
+    let (service, _) = batch_through(server_rt, client_rt, &serve_args(&dir, 2), &body, None);
+    let bytes = stored(&dir) as f64 / JOBS as f64;
     let _ = std::fs::remove_dir_all(&dir);
     let (core_b, _) = core_jobs_per_s(&scenario, JOBS);
+    row(
+        "service (POST, 2 workers, SQLite)",
+        JOBS,
+        service,
+        (core_a + core_b) / 2.0,
+        Some(bytes),
+    );
+
+    // The same with single jobs POSTed beside it: their latency while the batch runs.
+    let dir = scratch("study-probe");
+    let probe = with_duration(REPORT_4, 0.1);
+    let (probed, lat) = batch_through(
+        server_rt,
+        client_rt,
+        &serve_args(&dir, 2),
+        &body,
+        Some(&probe),
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    let (core_c, _) = core_jobs_per_s(&scenario, JOBS);
+    row(
+        "the same, a POST /v1/jobs every 20 ms beside it",
+        JOBS,
+        probed,
+        (core_b + core_c) / 2.0,
+        None,
+    );
+
+    // PostgreSQL: an API-only server and two `quadsim worker` processes of one worker.
+    let pg = std::env::var("QUADSIM_BENCH_PG_URL")
+        .or_else(|_| std::env::var("QUADSIM_TEST_PG_URL"))
+        .ok();
+    let mut core_last = core_c;
+    if let Some(pg) = pg {
+        let url = client_rt.block_on(pg_schema(&pg, "bench_study"));
+        let mut procs: Vec<std::process::Child> = (0..2)
+            .map(|_| {
+                std::process::Command::new(env!("CARGO_BIN_EXE_quadsim"))
+                    .args(["worker", "--workers", "1", "--database-url", &url])
+                    .stderr(std::process::Stdio::null())
+                    .spawn()
+                    .expect("worker process")
+            })
+            .collect();
+        let dir = scratch("study-pg");
+        let mut args = serve_args(&dir, 0);
+        args.backend.database_url = Some(url);
+        args.backend.workers = Some(0);
+        let (on_pg, _) = batch_through(server_rt, client_rt, &args, &body, None);
+        for p in &mut procs {
+            let _ = p.kill();
+            let _ = p.wait();
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+        let (core_d, _) = core_jobs_per_s(&scenario, JOBS);
+        row(
+            "service (2 `quadsim worker` processes, PostgreSQL)",
+            JOBS,
+            on_pg,
+            (core_c + core_d) / 2.0,
+            None,
+        );
+        core_last = core_d;
+    } else {
+        println!("| PostgreSQL | skipped: set QUADSIM_BENCH_PG_URL | | | | |");
+    }
+
     let local_dir = scratch("study-local");
     let doc = local_dir.join("study.json");
     std::fs::write(&doc, serde_json::to_vec(&body).expect("json")).expect("write");
@@ -922,18 +1033,36 @@ fn study(server_rt: &tokio::runtime::Runtime, client_rt: &tokio::runtime::Runtim
     .expect("quadsim batch");
     let local = JOBS as f64 / t0.elapsed().as_secs_f64();
     let _ = std::fs::remove_dir_all(&local_dir);
-    let (core_c, _) = core_jobs_per_s(&scenario, JOBS);
-    let core_service = (core_a + core_b) / 2.0;
-    let core_local = (core_b + core_c) / 2.0;
-    println!(
-        "| service (POST, 2 workers, SQLite) | {service:.0} | {core_service:.0} | {:.3} | {:.0} |",
-        service / core_service,
-        stored as f64 / JOBS as f64
+    let (core_e, _) = core_jobs_per_s(&scenario, JOBS);
+    row(
+        "quadsim batch (2 threads)",
+        JOBS,
+        local,
+        (core_last + core_e) / 2.0,
+        None,
     );
+
+    // Samples kept: 1 000 draws of 10 s, against what a worker must compute anyway.
+    let ten = with_duration(REPORT_4, 10.0);
+    let sampled = draws_body(&ten, SAMPLED, "samples");
+    let collect_a = collect_encode_jobs_per_s(&ten, SAMPLED);
+    let dir = scratch("study-samples");
+    let (kept, _) = batch_through(server_rt, client_rt, &serve_args(&dir, 2), &sampled, None);
+    let bytes = stored(&dir) as f64 / SAMPLED as f64;
+    let _ = std::fs::remove_dir_all(&dir);
+    let collect_b = collect_encode_jobs_per_s(&ten, SAMPLED);
     println!(
-        "| quadsim batch (2 threads) | {local:.0} | {core_local:.0} | {:.3} | — |",
-        local / core_local
+        "| service, keep: samples (baseline: collect + Parquet) | {SAMPLED} × 10 s | {kept:.0} | {:.0} | {:.3} | {bytes:.0} |",
+        (collect_a + collect_b) / 2.0,
+        kept / ((collect_a + collect_b) / 2.0)
     );
+    if let Some((p50, p99)) = lat {
+        println!(
+            "\nPOST /v1/jobs while the {JOBS}-job batch runs: p50 {:.2} ms, p99 {:.2} ms",
+            ms(p50),
+            ms(p99)
+        );
+    }
 }
 
 fn main() {

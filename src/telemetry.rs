@@ -43,6 +43,10 @@ pub struct Metrics {
     submitted_total: AtomicU64,
     /// Leases that expired (a worker lost), reaped by this process.
     pub lease_expired: Counter,
+    /// Claims by this process's workers.
+    pub claims: Counter,
+    /// Jobs those claims took (a claim takes several children of one batch at once).
+    pub claimed_jobs: Counter,
 }
 
 /// A monotonic counter.
@@ -142,6 +146,20 @@ impl Metrics {
             "counter",
             "Leases of lost workers reaped by this process.",
             self.lease_expired.get(),
+        );
+        scalar(
+            &mut s,
+            "quadsim_worker_claims_total",
+            "counter",
+            "Claims by this process's workers (each a chunk of one or more jobs).",
+            self.claims.get(),
+        );
+        scalar(
+            &mut s,
+            "quadsim_worker_claimed_jobs_total",
+            "counter",
+            "Jobs taken by those claims.",
+            self.claimed_jobs.get(),
         );
         let _ = writeln!(
             s,

@@ -1,28 +1,38 @@
 //! The worker pool: the only code in the service that runs simulations. Each of N worker
-//! tasks claims one job at a time from the store and runs it on its own simulation thread,
-//! never on the runtime's threads, at a lower scheduling priority (nice 10 on Linux): when
+//! tasks claims work from the store and runs it on its own simulation thread, never on
+//! the runtime's threads, at a lower scheduling priority (nice 10 on Linux): when
 //! requests and simulations compete for the cores, requests go first, so HTTP latency does
-//! not depend on the simulation load. Progress and cancellation go through the core's observer; a
-//! heartbeat every 200 ms writes progress and reads cancel requests; a job that panics is
-//! failed with a problem and the worker lives on; a job over its wall-clock budget fails
-//! as timed out; at shutdown running jobs get a grace period, then go back to the queue.
+//! not depend on the simulation load.
+//!
+//! A claim is a chunk under one lease: a run alone, or, for the children of a batch,
+//! about [`CHUNK_WORK`] of them as this worker measured that batch (its first claim of a
+//! batch takes one job, to measure it). The chunk's jobs run one after another; their ends
+//! are written in one transaction when the chunk is done, so a study of 1 ms jobs costs a
+//! few transactions per 50 jobs, not two per job. Progress and cancellation go through the
+//! core's observer; a heartbeat every 200 ms renews the whole lease, writes the current
+//! job's progress and reads cancel requests for each job; a job that panics is failed
+//! with a problem and the worker lives on; a job over its wall-clock budget fails as
+//! timed out; at shutdown the running job gets a grace period and the chunk's unstarted
+//! jobs go back to the queue at once. A process killed mid-chunk loses only the chunk's
+//! unwritten ends: the jobs are still `running` under the dead lease, and are run again
+//! (runs are deterministic, so with the same result) after a restart or the lease's
+//! expiry.
 
 use std::ops::ControlFlow;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use quadsim_core::{Outcome, ResourceLimits};
 use serde_json::Value;
 use tokio::sync::watch;
-use tracing::Instrument;
 
 use crate::hash::{etag_hash, fnv1a64, hex};
 use crate::output::summary_json;
 use crate::problem::ProblemKind;
 use crate::queue::Shared;
 use crate::runner::{StoredRunError, run_stored};
-use crate::store::{Claimed, Completion, JobState};
+use crate::store::{Chunk, Completion, JobRecord, JobState, Keep, Settle};
 
 /// Worker settings.
 #[derive(Clone, Debug)]
@@ -175,10 +185,76 @@ enum StopReason {
     Draining,
 }
 
+/// How one job's run ended on the simulation thread.
 enum JobEnd {
     Done(Box<Completion>, u64),
     Stopped(StopReason),
     Invalid(Value),
+    Panicked(String),
+}
+
+/// The simulated work a claim aims at: with it, a chunk's claim, heartbeats and settling
+/// write are a few transactions per 50 ms of simulation rather than two per job (a 1 s
+/// scenario simulates in ≈ 1 ms, and its two transactions cost ≈ 3 ms: BENCHMARKS.md),
+/// while a result waits at most this long (plus the job itself) to be committed.
+const CHUNK_WORK: Duration = Duration::from_millis(50);
+
+/// The most jobs a chunk holds: bounds a settling transaction, and the results held in
+/// memory until it (64 × 56 KB for 1 s jobs that keep their samples).
+const MAX_CHUNK: i64 = 64;
+
+/// A chunk starts no job after this much of its time: the rest is released, unrun, for
+/// the next claim to size again (a batch whose first jobs were short and later ones long
+/// costs one chunk of long jobs, not 64).
+const CHUNK_OVERRUN: Duration = Duration::from_millis(200);
+
+/// What a worker has measured of the batch it ran last: its parent and the simulation
+/// time per job.
+#[derive(Clone, Debug, Default)]
+struct Estimate {
+    parent: Option<String>,
+    seconds_per_job: f64,
+}
+
+impl Estimate {
+    /// Jobs to claim with `first`: enough of its batch's for [`CHUNK_WORK`] when this
+    /// worker has run that batch before, else `first` alone (so it is measured). A run
+    /// without a parent is always alone: a single POSTed job keeps its latency.
+    fn size(&self, first: &JobRecord) -> i64 {
+        match (&first.parent_id, &self.parent) {
+            (Some(p), Some(q)) if p == q && self.seconds_per_job > 0.0 => {
+                let n = CHUNK_WORK.as_secs_f64() / self.seconds_per_job;
+                (n as i64).clamp(1, MAX_CHUNK)
+            }
+            _ => 1,
+        }
+    }
+}
+
+/// One job of a chunk as its worker and its simulation thread share it.
+#[derive(Debug, Default)]
+struct Slot {
+    /// Set by a cancel request (local or read by a heartbeat), a lost lease, the job's
+    /// timeout or the end of the drain grace; the run stops at its next sample.
+    cancel: Arc<AtomicBool>,
+    /// Why, when known (the first reason wins); a bare cancel flag means cancelled.
+    reason: Mutex<Option<StopReason>>,
+}
+
+impl Slot {
+    fn stop(&self, why: StopReason) {
+        if let Ok(mut r) = self.reason.lock() {
+            r.get_or_insert(why);
+        }
+        self.cancel.store(true, Ordering::SeqCst);
+    }
+    fn reason(&self) -> StopReason {
+        self.reason
+            .lock()
+            .ok()
+            .and_then(|r| *r)
+            .unwrap_or(StopReason::Cancelled)
+    }
 }
 
 /// Spawns the worker tasks; they stop when `shutdown` turns true (after draining).
@@ -216,6 +292,7 @@ async fn worker_loop(
         }
     };
     let mut failures = 0u32;
+    let mut estimate = Estimate::default();
     loop {
         if *shutdown.borrow() || shared.is_draining() {
             return;
@@ -225,16 +302,21 @@ async fn worker_loop(
         let notified = shared.work_available.notified();
         tokio::pin!(notified);
         notified.as_mut().enable();
-        match shared.store.claim(&name).await {
-            Ok(Some(claimed)) => {
+        match shared
+            .store
+            .claim_chunk(&name, |first| estimate.size(first))
+            .await
+        {
+            Ok(Some(chunk)) => {
+                shared.metrics.claims.inc_by(1);
+                shared.metrics.claimed_jobs.inc_by(chunk.jobs.len() as u64);
                 shared.busy.fetch_add(1, Ordering::SeqCst);
-                let span = tracing::info_span!("job", id = %claimed.job.id, name = %claimed.job.name, attempt = claimed.job.attempts);
-                let (id, parent) = (claimed.job.id.clone(), claimed.job.parent_id.clone());
-                run_job(shared, config, &sim, claimed, shutdown.clone())
-                    .instrument(span)
-                    .await;
+                if let Some(measured) =
+                    run_chunk(shared, config, &sim, chunk, shutdown.clone()).await
+                {
+                    estimate = measured;
+                }
                 shared.busy.fetch_sub(1, Ordering::SeqCst);
-                shared.announce_finished(&id, parent.as_deref());
             }
             Ok(None) => {
                 // Idle: wait for a submission, with a 1 s poll as a safety net (jobs made
@@ -271,89 +353,77 @@ fn backoff(failures: u32, worker: usize) -> Duration {
     Duration::from_millis((base_ms as f64 * (1.0 + jitter)) as u64)
 }
 
-async fn run_job(
+/// What the simulation thread hands back for one job of a chunk: how it ended and its
+/// wall time, or `None` when it was not started (released).
+type Ran = Option<(JobEnd, f64)>;
+
+/// Runs a chunk's jobs one after another on the worker's simulation thread, heartbeating
+/// the lease meanwhile, then writes every job's end in one transaction. Returns what was
+/// measured of the chunk's batch, for the next claim's size.
+async fn run_chunk(
     shared: &Arc<Shared>,
     config: &WorkerConfig,
     sim: &SimThread,
-    claimed: Claimed,
+    chunk: Chunk,
     mut shutdown: watch::Receiver<bool>,
-) {
-    let Claimed { job, lease } = claimed;
-    let id = job.id.clone();
-    let cancel = Arc::new(AtomicBool::new(false));
-    let reason = Arc::new(Mutex::new(None::<StopReason>));
-    let progress = Arc::new(AtomicU64::new(0f64.to_bits()));
+) -> Option<Estimate> {
+    let Chunk { lease, jobs } = chunk;
+    let slots: Arc<[Slot]> = jobs.iter().map(|_| Slot::default()).collect();
     if let Ok(mut map) = shared.running.lock() {
-        map.insert(id.clone(), Arc::clone(&cancel));
-    }
-    let started = Instant::now();
-    let deadline = started + config.job_timeout;
-    let limits = config.limits;
-    let before_run = config.before_run;
-    let spec = job.spec.clone();
-    let keep = job.keep;
-    let (c2, r2, p2) = (
-        Arc::clone(&cancel),
-        Arc::clone(&reason),
-        Arc::clone(&progress),
-    );
-    let handle = sim.run(move || -> JobEnd {
-        // The clock is read on every 16th call only: at 100 Hz samples that is every
-        // 160 steps (≈ 50 µs of CPU), far inside the timeout's resolution, and reading it
-        // at every sample cost 0.5 ms of a 50 s job on this VM.
-        let mut calls = 0u32;
-        let ran = run_stored(&spec, &limits, keep, before_run, |fraction| {
-            p2.store(fraction.clamp(0.0, 1.0).to_bits(), Ordering::Relaxed);
-            if c2.load(Ordering::Relaxed) {
-                return ControlFlow::Break(());
-            }
-            calls = calls.wrapping_add(1);
-            if calls.is_multiple_of(16) && Instant::now() > deadline {
-                if let Ok(mut r) = r2.lock() {
-                    r.get_or_insert(StopReason::TimedOut);
-                }
-                return ControlFlow::Break(());
-            }
-            ControlFlow::Continue(())
-        });
-        let (meta, summary, parquet) = match ran {
-            Ok(x) => x,
-            Err(StoredRunError::Invalid(p)) => {
-                return JobEnd::Invalid(
-                    ProblemKind::InvalidScenario.body(format!("the stored scenario: {p}")),
-                );
-            }
-            Err(StoredRunError::Encoding(e)) => {
-                tracing::error!(error = %e, "result encoding failed");
-                return JobEnd::Invalid(
-                    ProblemKind::Internal
-                        .body("the result could not be encoded; the log has the cause"),
-                );
-            }
-        };
-        if summary.outcome == Outcome::Stopped {
-            let why = r2
-                .lock()
-                .ok()
-                .and_then(|r| *r)
-                .unwrap_or(StopReason::Cancelled);
-            return JobEnd::Stopped(why);
+        for (job, slot) in jobs.iter().zip(slots.iter()) {
+            map.insert(job.id.clone(), Arc::clone(&slot.cancel));
         }
-        JobEnd::Done(
-            Box::new(Completion {
-                outcome: summary.outcome.name().to_string(),
-                summary: summary_json(&meta, &summary),
-                result: parquet.map(|p| {
-                    let etag = hex(etag_hash(&p));
-                    (p, etag)
-                }),
-            }),
-            summary.metrics.steps,
-        )
-    });
+    }
+    let current = Arc::new(AtomicUsize::new(0));
+    let progress = Arc::new(AtomicU64::new(0f64.to_bits()));
+    // Set when a shutdown begins: no further job of the chunk starts.
+    let no_more = Arc::new(AtomicBool::new(false));
+    let handle = {
+        let work: Vec<(String, Keep)> = jobs.iter().map(|j| (j.spec.clone(), j.keep)).collect();
+        let (slots, current, progress, no_more) = (
+            Arc::clone(&slots),
+            Arc::clone(&current),
+            Arc::clone(&progress),
+            Arc::clone(&no_more),
+        );
+        let (limits, before_run, timeout) = (config.limits, config.before_run, config.job_timeout);
+        sim.run(move || -> Vec<Ran> {
+            let began = Instant::now();
+            let mut out = Vec::with_capacity(work.len());
+            for (i, (spec, keep)) in work.iter().enumerate() {
+                let overrun = i > 0 && began.elapsed() > CHUNK_OVERRUN;
+                if no_more.load(Ordering::SeqCst) || overrun {
+                    out.push(None);
+                    continue;
+                }
+                let slot = &slots[i];
+                if slot.cancel.load(Ordering::SeqCst) {
+                    out.push(Some((JobEnd::Stopped(slot.reason()), 0.0)));
+                    continue;
+                }
+                progress.store(0f64.to_bits(), Ordering::Relaxed);
+                current.store(i, Ordering::SeqCst);
+                let started = Instant::now();
+                let end = catch(|| {
+                    run_one(
+                        spec,
+                        *keep,
+                        &limits,
+                        before_run,
+                        slot,
+                        &progress,
+                        started + timeout,
+                    )
+                })
+                .unwrap_or_else(JobEnd::Panicked);
+                out.push(Some((end, started.elapsed().as_secs_f64())));
+            }
+            out
+        })
+    };
 
-    // The first heartbeat after 200 ms, not at once: the claim has just written the row,
-    // and most short jobs finish before any heartbeat is due.
+    // The first heartbeat after 200 ms, not at once: the claim has just written the rows,
+    // and most short chunks finish before any heartbeat is due.
     let beat = Duration::from_millis(200);
     let mut tick = tokio::time::interval_at(tokio::time::Instant::now() + beat, beat);
     tokio::pin!(handle);
@@ -362,90 +432,201 @@ async fn run_job(
         tokio::select! {
             r = &mut handle => break r,
             _ = tick.tick() => {
+                let now = current.load(Ordering::SeqCst);
                 let p = f64::from_bits(progress.load(Ordering::Relaxed));
-                match shared.store.heartbeat(&id, &lease, p).await {
-                    Ok(Some(true)) => cancel.store(true, Ordering::SeqCst),
-                    Ok(Some(false)) => {}
-                    Ok(None) => {
-                        // Lease lost (deleted, or claimed elsewhere after expiry): stop, write nothing.
-                        if let Ok(mut r) = reason.lock() { r.get_or_insert(StopReason::Cancelled); }
-                        cancel.store(true, Ordering::SeqCst);
+                match shared.store.heartbeat_chunk(&lease, &jobs[now].id, p).await {
+                    Ok(held) => {
+                        let held: std::collections::HashMap<String, bool> = held.into_iter().collect();
+                        for (job, slot) in jobs.iter().zip(slots.iter()) {
+                            match held.get(&job.id) {
+                                Some(true) => slot.stop(StopReason::Cancelled),
+                                Some(false) => {}
+                                // Lost (deleted, or claimed elsewhere after expiry): stop,
+                                // and the fenced write will write nothing.
+                                None => slot.stop(StopReason::Cancelled),
+                            }
+                        }
                     }
                     Err(e) => tracing::debug!(error = %e, "heartbeat failed"),
                 }
                 if let Some(d) = drain_deadline && tokio::time::Instant::now() >= d {
-                    if let Ok(mut r) = reason.lock() { r.get_or_insert(StopReason::Draining); }
-                    cancel.store(true, Ordering::SeqCst);
+                    slots[current.load(Ordering::SeqCst)].stop(StopReason::Draining);
                 }
             }
             _ = shutdown.changed(), if drain_deadline.is_none() => {
+                no_more.store(true, Ordering::SeqCst);
                 drain_deadline = Some(tokio::time::Instant::now() + config.drain_timeout);
             }
         }
     };
     if let Ok(mut map) = shared.running.lock() {
-        map.remove(&id);
+        for job in &jobs {
+            map.remove(&job.id);
+        }
     }
-    let wall = started.elapsed().as_secs_f64();
-    let store = &shared.store;
-    // (metric label, steps, the write): a job's end is counted once its write is
-    // committed, never for a write that failed or found its lease gone.
-    let (label, steps, write) = match joined {
-        Ok(JobEnd::Done(c, steps)) => {
-            tracing::info!(outcome = %c.outcome, wall_s = wall, steps, "job succeeded");
-            let label = c.outcome.clone();
-            (Some(label), steps, store.complete(&id, &lease, *c).await)
+    let ran: Vec<Ran> = match joined {
+        Ok(ran) => ran,
+        Err(panic) => jobs
+            .iter()
+            .map(|_| Some((JobEnd::Panicked(panic.clone()), 0.0)))
+            .collect(),
+    };
+    settle_chunk(shared, config, &lease, &jobs, ran).await
+}
+
+/// Runs one job on the simulation thread: progress into `progress`, stopping when its
+/// slot says so or at `deadline`.
+fn run_one(
+    spec: &str,
+    keep: Keep,
+    limits: &ResourceLimits,
+    before_run: Option<fn(&str)>,
+    slot: &Slot,
+    progress: &AtomicU64,
+    deadline: Instant,
+) -> JobEnd {
+    // The clock is read on every 16th call only: at 100 Hz samples that is every 160 steps
+    // (≈ 50 µs of CPU), far inside the timeout's resolution, and reading it at every
+    // sample cost 0.5 ms of a 50 s job on this VM.
+    let mut calls = 0u32;
+    let ran = run_stored(spec, limits, keep, before_run, |fraction| {
+        progress.store(fraction.clamp(0.0, 1.0).to_bits(), Ordering::Relaxed);
+        if slot.cancel.load(Ordering::Relaxed) {
+            return ControlFlow::Break(());
         }
-        Ok(JobEnd::Stopped(StopReason::Draining)) => {
-            tracing::info!("job released for the next start");
-            (None, 0, store.release(&id, &lease).await)
+        calls = calls.wrapping_add(1);
+        if calls.is_multiple_of(16) && Instant::now() > deadline {
+            slot.stop(StopReason::TimedOut);
+            return ControlFlow::Break(());
         }
-        Ok(JobEnd::Stopped(StopReason::Cancelled)) => (
-            Some("cancelled".to_string()),
-            0,
-            store.finish(&id, &lease, JobState::Cancelled, None).await,
-        ),
-        Ok(JobEnd::Stopped(StopReason::TimedOut)) => {
-            let p = ProblemKind::JobTimeout.body(format!(
-                "stopped after {:.1} s of wall-clock time",
-                config.job_timeout.as_secs_f64()
-            ));
-            (
-                Some("timed_out".to_string()),
-                0,
-                store.finish(&id, &lease, JobState::Failed, Some(&p)).await,
-            )
+        ControlFlow::Continue(())
+    });
+    let (meta, summary, parquet) = match ran {
+        Ok(x) => x,
+        Err(StoredRunError::Invalid(p)) => {
+            return JobEnd::Invalid(
+                ProblemKind::InvalidScenario.body(format!("the stored scenario: {p}")),
+            );
         }
-        Ok(JobEnd::Invalid(p)) => (
-            Some("failed".to_string()),
-            0,
-            store.finish(&id, &lease, JobState::Failed, Some(&p)).await,
-        ),
-        Err(panic) => {
-            // A panic inside the simulation: fail this job, keep the worker.
-            tracing::error!(error = %panic, "job panicked");
-            let p =
-                ProblemKind::Internal.body("the simulation stopped unexpectedly; this is a bug");
-            (
-                Some("failed".to_string()),
-                0,
-                store.finish(&id, &lease, JobState::Failed, Some(&p)).await,
-            )
+        Err(StoredRunError::Encoding(e)) => {
+            tracing::error!(error = %e, "result encoding failed");
+            return JobEnd::Invalid(
+                ProblemKind::Internal
+                    .body("the result could not be encoded; the log has the cause"),
+            );
         }
     };
-    match write {
-        Ok(true) => {
-            if let Some(label) = label {
-                shared.metrics.job_finished(&label, wall, steps);
+    if summary.outcome == Outcome::Stopped {
+        return JobEnd::Stopped(slot.reason());
+    }
+    JobEnd::Done(
+        Box::new(Completion {
+            outcome: summary.outcome.name().to_string(),
+            summary: summary_json(&meta, &summary),
+            result: parquet.map(|p| {
+                let etag = hex(etag_hash(&p));
+                (p, etag)
+            }),
+        }),
+        summary.metrics.steps,
+    )
+}
+
+/// Writes the ends of a chunk's jobs in one transaction, then counts, logs and announces
+/// each one written. A job's end is counted once its write is committed, never for a
+/// write that failed or found its lease gone. Returns the chunk's measured cost.
+async fn settle_chunk(
+    shared: &Arc<Shared>,
+    config: &WorkerConfig,
+    lease: &str,
+    jobs: &[JobRecord],
+    ran: Vec<Ran>,
+) -> Option<Estimate> {
+    // (metric label: the outcome of a success, else the end; none for a release; wall s;
+    // steps) per job, beside the write.
+    let mut tally: Vec<(Option<String>, f64, u64)> = Vec::with_capacity(jobs.len());
+    let mut ends = Vec::with_capacity(jobs.len());
+    let (mut simulated_s, mut started) = (0.0, 0usize);
+    for (job, r) in jobs.iter().zip(ran) {
+        let failed = |p: Value| Settle::Ended {
+            state: JobState::Failed,
+            error: Some(p),
+        };
+        let (end, label, wall, steps) = match r {
+            None => (Settle::Released, None, 0.0, 0),
+            Some((end, wall)) => {
+                simulated_s += wall;
+                started += 1;
+                match end {
+                    JobEnd::Done(c, steps) => {
+                        let outcome = c.outcome.clone();
+                        (Settle::Succeeded(*c), Some(outcome), wall, steps)
+                    }
+                    JobEnd::Stopped(StopReason::Draining) => (Settle::Released, None, wall, 0),
+                    JobEnd::Stopped(StopReason::Cancelled) => (
+                        Settle::Ended {
+                            state: JobState::Cancelled,
+                            error: None,
+                        },
+                        Some("cancelled".to_string()),
+                        wall,
+                        0,
+                    ),
+                    JobEnd::Stopped(StopReason::TimedOut) => {
+                        let p = ProblemKind::JobTimeout.body(format!(
+                            "stopped after {:.1} s of wall-clock time",
+                            config.job_timeout.as_secs_f64()
+                        ));
+                        (failed(p), Some("timed_out".to_string()), wall, 0)
+                    }
+                    JobEnd::Invalid(p) => (failed(p), Some("failed".to_string()), wall, 0),
+                    JobEnd::Panicked(panic) => {
+                        // A panic inside the simulation: fail this job, keep the worker.
+                        tracing::error!(id = %job.id, error = %panic, "job panicked");
+                        let p = ProblemKind::Internal
+                            .body("the simulation stopped unexpectedly; this is a bug");
+                        (failed(p), Some("failed".to_string()), wall, 0)
+                    }
+                }
+            }
+        };
+        ends.push((job.id.clone(), end));
+        tally.push((label, wall, steps));
+    }
+    match shared.store.settle(lease, ends).await {
+        Ok(written) => {
+            for ((job, (label, wall, steps)), ok) in jobs.iter().zip(tally).zip(written) {
+                let span = tracing::info_span!("job", id = %job.id, name = %job.name, attempt = job.attempts);
+                let _entered = span.enter();
+                match (ok, label) {
+                    (true, Some(label)) => {
+                        tracing::info!(end = %label, wall_s = wall, steps, "job ended");
+                        shared.metrics.job_finished(&label, wall, steps);
+                    }
+                    (true, None) => tracing::info!("job released for the next claim"),
+                    (false, _) => {
+                        tracing::warn!(
+                            "lease lost before the job's end was written; nothing overwritten"
+                        )
+                    }
+                }
+            }
+            if jobs.len() > 1 {
+                // Released rows may wait for an idle worker of this process.
+                shared.work_available.notify_waiters();
             }
         }
-        Ok(false) => {
-            tracing::warn!("lease lost before the result was written; nothing overwritten")
-        }
         // The store's health logs an outage or a full disk once; the lease expires and
-        // the job runs again elsewhere (or after the restart).
-        Err(e) => tracing::debug!(error = %e, "could not record the job's end"),
+        // the jobs run again elsewhere (or after the restart).
+        Err(e) => tracing::debug!(error = %e, "could not record the chunk's ends"),
     }
+    for job in jobs {
+        shared.announce_finished(&job.id, job.parent_id.as_deref());
+    }
+    (started > 0).then(|| Estimate {
+        parent: jobs.first().and_then(|j| j.parent_id.clone()),
+        seconds_per_job: simulated_s / started as f64,
+    })
 }
 
 #[cfg(test)]

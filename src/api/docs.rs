@@ -515,8 +515,13 @@ pub fn openapi_document() -> Value {
         "get",
         op(
             "get_batch",
-            "Counts by state and the jobs",
-            vec![id(), wait.clone()],
+            "Counts by state, progress, and a page of the jobs (links.next and Link rel=next lead to the next page)",
+            vec![
+                id(),
+                wait.clone(),
+                json!({ "name": "after", "in": "query", "required": false, "description": "Jobs after this position (the last job's on the previous page)", "schema": { "type": "integer" } }),
+                json!({ "name": "limit", "in": "query", "required": false, "description": format!("Jobs on the page (default {})", super::views::BATCH_PAGE), "schema": { "type": "integer", "minimum": 1, "maximum": super::views::MAX_BATCH_PAGE } }),
+            ],
             None,
             with_errors(
                 json!({ "200": json_response("The batch", "Job") }),

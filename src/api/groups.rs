@@ -6,6 +6,7 @@
 use axum::extract::{Extension, Path, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
+use serde::Deserialize;
 use serde_json::{Value, json};
 
 use super::caching::{FormatQuery, immutable, is_fresh};
@@ -17,7 +18,7 @@ use super::submit::{
     admit, failed_row, idempotency, insert, new_id, object, parent_row, parse_scenario, problem_at,
     reject_unknown, run_row, submitted,
 };
-use super::views::{derived_state, group_view, label_text, parent_view};
+use super::views::{BATCH_PAGE, MAX_BATCH_PAGE, batch_view, group_view, label_text, parent_view};
 use super::waiting::WaitQuery;
 use crate::hash::content_hash;
 use crate::output::{
@@ -136,7 +137,9 @@ pub(super) async fn get_comparison(
         "comparison",
     )
     .await?;
-    Ok((StatusCode::OK, axum::Json(group_view(&parent, &children))).into_response())
+    let tally = state.shared.store.tally(&id).await?;
+    let body = group_view(&parent, &tally, &children, None);
+    Ok((StatusCode::OK, axum::Json(body)).into_response())
 }
 
 /// `GET /v1/comparisons/{id}/result`: every controller's samples, long format with a
@@ -219,13 +222,13 @@ pub(super) async fn cancel_group(
         .map(|c| c.id.clone())
         .collect();
     cancel_ids(&state, &open).await?;
-    let children = state.shared.store.children(&id).await?;
-    let status = if derived_state(&children).is_terminal() {
+    let tally = state.shared.store.tally(&id).await?;
+    let status = if tally.state().is_terminal() {
         StatusCode::OK
     } else {
         StatusCode::ACCEPTED
     };
-    Ok((status, axum::Json(parent_view(&parent, &children))).into_response())
+    Ok((status, axum::Json(parent_view(&parent, &tally))).into_response())
 }
 
 /// `POST /v1/batches`: `{"scenarios": [...]}`, or `{"base": {...}}` with a grid
@@ -301,11 +304,35 @@ pub(super) async fn get_batch(
     State(state): State<AppState>,
     Extension(caller): Extension<Caller>,
     Path(id): Path<String>,
-    ApiQuery(q): ApiQuery<WaitQuery>,
+    ApiQuery(q): ApiQuery<BatchQuery>,
 ) -> Result<Response, ApiError> {
-    q.wait_for(&state, &id).await?;
-    let (parent, children) = group(&state, &caller, &id, Some(JobKind::Batch), "batch").await?;
-    Ok((StatusCode::OK, axum::Json(group_view(&parent, &children))).into_response())
+    let limit = q.limit.unwrap_or(BATCH_PAGE);
+    if !(1..=MAX_BATCH_PAGE).contains(&limit) {
+        return Err(ApiError::bad_request(format!(
+            "limit must be 1 to {MAX_BATCH_PAGE}"
+        )));
+    }
+    WaitQuery { wait: q.wait }.wait_for(&state, &id).await?;
+    let parent = owned(&state, &caller, &id, Some(JobKind::Batch), "batch").await?;
+    let body = batch_view(&state, &parent, q.after.unwrap_or(-1), limit).await?;
+    let mut res = (StatusCode::OK, axum::Json(&body)).into_response();
+    if let Some(next) = body["links"]["next"].as_str()
+        && let Ok(v) = HeaderValue::from_str(&format!("<{next}>; rel=\"next\""))
+    {
+        res.headers_mut().insert(header::LINK, v);
+    }
+    Ok(res)
+}
+
+/// Query of `GET /v1/batches/{id}`: a long poll, and the page of jobs.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct BatchQuery {
+    wait: Option<u64>,
+    /// Jobs after this position (the last of the previous page).
+    after: Option<i64>,
+    /// Jobs on the page.
+    limit: Option<i64>,
 }
 
 /// A batch's table as JSON or Parquet; `Retry-After` while jobs are unfinished (the

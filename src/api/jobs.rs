@@ -16,7 +16,7 @@ use super::lookup::{cancel_ids, owned, result_of};
 use super::problem::ApiError;
 use super::state::{AppState, Caller};
 use super::submit::{admit, idempotency, insert, run_row, submitted, with_headers};
-use super::views::{derived_state, run_view, view};
+use super::views::{run_view, view};
 use super::waiting::{WaitQuery, wait_terminal};
 use crate::output::write_run_json;
 use crate::problem::ProblemKind;
@@ -73,7 +73,7 @@ pub(super) async fn delete_job(
     let job = owned(&state, &caller, &id, None, "job").await?;
     let finished = match job.kind {
         JobKind::Run => job.state.is_terminal(),
-        _ => derived_state(&state.shared.store.children(&id).await?).is_terminal(),
+        _ => state.shared.store.tally(&id).await?.state().is_terminal(),
     };
     if !finished {
         return Err(ApiError::new(

@@ -10,7 +10,7 @@ use serde_json::Value;
 use super::extract::prefer_wait;
 use super::problem::ApiError;
 use super::state::AppState;
-use super::views::{derived_state, path_for, view};
+use super::views::{path_for, view};
 use super::waiting::wait_terminal;
 
 use crate::hash::{content_hash, scenario_hash};
@@ -199,7 +199,7 @@ pub(super) async fn submitted(
             let r = wait_terminal(state, &id, wait).await?;
             let fin = match &r {
                 Some(j) if j.kind == JobKind::Run => j.state.is_terminal(),
-                Some(j) => derived_state(&state.shared.store.children(&j.id).await?).is_terminal(),
+                Some(j) => state.shared.store.tally(&j.id).await?.state().is_terminal(),
                 None => false,
             };
             (r, fin)

@@ -6,28 +6,8 @@ use super::problem::ApiError;
 use super::state::AppState;
 
 use crate::runner::comparison_table;
-use crate::store::{JobKind, JobRecord, JobState};
+use crate::store::{GroupTally, JobKind, JobRecord, JobState};
 use crate::timefmt::rfc3339;
-
-/// The state of a parent, derived from its children: running while any is unfinished
-/// (queued if none started), then failed if any failed, cancelled if all were, else
-/// succeeded.
-pub(super) fn derived_state(children: &[JobRecord]) -> JobState {
-    if children.iter().any(|c| !c.state.is_terminal()) {
-        return if children.iter().all(|c| c.state == JobState::Queued) {
-            JobState::Queued
-        } else {
-            JobState::Running
-        };
-    }
-    if children.iter().any(|c| c.state == JobState::Failed) {
-        JobState::Failed
-    } else if !children.is_empty() && children.iter().all(|c| c.state == JobState::Cancelled) {
-        JobState::Cancelled
-    } else {
-        JobState::Succeeded
-    }
-}
 
 pub(super) fn path_for(kind: JobKind) -> &'static str {
     match kind {
@@ -72,51 +52,63 @@ pub(super) fn run_view(j: &JobRecord) -> Value {
 }
 
 /// The JSON view of a parent (comparison or batch) with its derived state and counts.
-pub(super) fn parent_view(p: &JobRecord, children: &[JobRecord]) -> Value {
+pub(super) fn parent_view(p: &JobRecord, t: &GroupTally) -> Value {
     let base = format!("/v1/{}/{}", path_for(p.kind), p.id);
-    let state = derived_state(children);
-    let mut counts = serde_json::Map::new();
-    for s in JobState::ALL {
-        counts.insert(
-            s.as_str().into(),
-            json!(children.iter().filter(|c| c.state == s).count()),
-        );
-    }
-    let progress = if children.is_empty() {
-        1.0
-    } else {
-        children
-            .iter()
-            .map(|c| {
-                if c.state.is_terminal() {
-                    1.0
-                } else {
-                    c.progress
-                }
-            })
-            .sum::<f64>()
-            / children.len() as f64
-    };
+    let state = t.state();
+    let counts: serde_json::Map<String, Value> = t
+        .counts
+        .iter()
+        .map(|(s, n)| (s.as_str().to_string(), json!(n)))
+        .collect();
     json!({
         "id": p.id,
         "kind": p.kind.as_str(),
         "state": state.as_str(),
-        "progress": progress,
+        "progress": t.progress(),
         "created_at": rfc3339(p.created_at),
-        "finished_at": if state.is_terminal() { children.iter().filter_map(|c| c.finished_at).max().map(rfc3339) } else { None },
+        "finished_at": if state.is_terminal() { t.finished_at.map(rfc3339) } else { None },
         "name": p.name,
         "counts": counts,
         "links": { "self": base.clone(), "cancel": format!("{base}/cancel") },
     })
 }
 
+/// Jobs on one page of a batch's view, unless the query asks otherwise (at most
+/// [`MAX_BATCH_PAGE`]): a batch of 10⁵ answers in constant memory, its counts whole.
+pub(super) const BATCH_PAGE: i64 = 100;
+/// The largest page of a batch's jobs.
+pub(super) const MAX_BATCH_PAGE: i64 = 1000;
+
+/// A batch's view with the page of its jobs after position `after` (−1: from the
+/// first), and the link to the next page when this one is full.
+pub(super) async fn batch_view(
+    state: &AppState,
+    batch: &JobRecord,
+    after: i64,
+    limit: i64,
+) -> Result<Value, ApiError> {
+    let store = &state.shared.store;
+    let tally = store.tally(&batch.id).await?;
+    let page = store.children_page(&batch.id, after, limit).await?;
+    let next = match page.last() {
+        Some(last) if page.len() as i64 == limit => Some(format!(
+            "/v1/batches/{}?after={}&limit={limit}",
+            batch.id, last.position
+        )),
+        _ => None,
+    };
+    Ok(group_view(batch, &tally, &page, next))
+}
+
 /// The view of any job kind.
 pub(super) async fn view(state: &AppState, j: &JobRecord) -> Result<Value, ApiError> {
     Ok(match j.kind {
         JobKind::Run => run_view(j),
-        _ => {
+        JobKind::Batch => batch_view(state, j, -1, BATCH_PAGE).await?,
+        JobKind::Comparison => {
             let children = state.shared.store.children(&j.id).await?;
-            group_view(j, &children)
+            let tally = state.shared.store.tally(&j.id).await?;
+            group_view(j, &tally, &children, None)
         }
     })
 }
@@ -138,10 +130,16 @@ pub(super) fn child_brief(c: &JobRecord) -> Value {
     v
 }
 
-/// The full view of a comparison (with its table) or a batch (with its jobs): the body of
+/// The full view of a comparison (with its table: `children` are all its runs) or a batch
+/// (`children` are a page of its jobs, `next` the link to the next page): the body of
 /// both the submission answer and `GET`.
-pub(super) fn group_view(parent: &JobRecord, children: &[JobRecord]) -> Value {
-    let mut body = parent_view(parent, children);
+pub(super) fn group_view(
+    parent: &JobRecord,
+    tally: &GroupTally,
+    children: &[JobRecord],
+    next: Option<String>,
+) -> Value {
+    let mut body = parent_view(parent, tally);
     body["jobs"] = Value::Array(children.iter().map(child_brief).collect());
     let id = &parent.id;
     if parent.kind == JobKind::Comparison {
@@ -156,6 +154,9 @@ pub(super) fn group_view(parent: &JobRecord, children: &[JobRecord]) -> Value {
     } else {
         body["links"]["metrics"] = json!(format!("/v1/batches/{id}/metrics"));
         body["links"]["summary"] = json!(format!("/v1/batches/{id}/summary"));
+        if let Some(next) = next {
+            body["links"]["next"] = json!(next);
+        }
     }
     body
 }

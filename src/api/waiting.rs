@@ -30,7 +30,7 @@ pub(super) async fn wait_terminal(
             None => true,
             Some(j) if j.kind == JobKind::Run => j.state.is_terminal(),
             // A group is terminal when none of its children is queued or running (as
-            // `derived_state` has it): counted, not read, since this runs on every
+            // `GroupTally::state` has it): counted, not read, since this runs on every
             // child's end.
             Some(j) => state.shared.store.unfinished_children(&j.id).await? == 0,
         };

@@ -16,8 +16,8 @@
 macro_rules! statements {
     (
         now: ($($now:tt)*),
+        lock: $lock:expr,
         probe: $probe:expr,
-        claim: $claim:expr,
         reap_select: $reap_select:expr,
         cancel_queued: $cancel_queued:expr,
         cancel_running: $cancel_running:expr $(,)?
@@ -25,7 +25,8 @@ macro_rules! statements {
         $crate::store::machine::Statements {
             now: concat!("SELECT ", $($now)*),
             probe: $probe,
-            claim: $claim,
+            claim: claim!(($($now)*), $lock, "", "1"),
+            claim_siblings: claim!(($($now)*), $lock, " AND parent_id = $4", "$5"),
             reap_select: $reap_select,
             cancel_queued: $cancel_queued,
             cancel_running: $cancel_running,
@@ -40,6 +41,8 @@ macro_rules! statements {
                 columns!(),
                 " FROM jobs WHERE parent_id = $1 AND position > $2 ORDER BY position, id LIMIT $3"
             ),
+            tally: "SELECT state, count(*) AS n, sum(progress) AS progress, \
+                    max(finished_at) AS finished FROM jobs WHERE parent_id = $1 GROUP BY state",
             unfinished_children: "SELECT count(*) FROM jobs WHERE parent_id = $1 \
                                   AND state IN ('queued', 'running')",
             list: concat!(
@@ -60,11 +63,12 @@ macro_rules! statements {
                      label, position, idempotency_key, request_fingerprint, created_at, keep, \
                      error, finished_at) \
                      VALUES ($1, $2, $3, $4, $13, $5, $6, $7, $8, $9, $10, $11, $12, $14, $15, $16)",
+            // Every row of the lease is renewed; only the one running now has progress.
             heartbeat: concat!(
-                "UPDATE jobs SET progress = $1, lease_expires_at = ",
+                "UPDATE jobs SET progress = CASE WHEN id = $3 THEN $1 ELSE progress END, \
+                 lease_expires_at = ",
                 $($now)*,
-                " + $2 WHERE id = $3 AND lease = $4 AND state = 'running' \
-                 RETURNING cancel_requested"
+                " + $2 WHERE lease = $4 AND state = 'running' RETURNING id, cancel_requested"
             ),
             complete: concat!(
                 "UPDATE jobs SET state = 'succeeded', progress = 1, finished_at = ",
@@ -114,6 +118,32 @@ macro_rules! statements {
     };
 }
 
+/// queued → running: the oldest queued runs (`$filter` narrows them, `$limit` counts
+/// them) under lease `$1` of worker `$2` for `$3` ms, returning their rows. The candidates
+/// are chosen in a `MATERIALIZED` CTE with the backend's row lock (`$lock`: PostgreSQL's
+/// `FOR UPDATE SKIP LOCKED`; nothing in SQLite, whose writers are serialised): the fence
+/// keeps the planner from re-running the LIMIT subquery and updating more rows than asked
+/// (Oban's `basic.ex` engine), and concurrent claimers never block on, or both take, a row.
+macro_rules! claim {
+    (($($now:tt)*), $lock:expr, $filter:expr, $limit:expr) => {
+        concat!(
+            "WITH next AS MATERIALIZED (SELECT id FROM jobs \
+             WHERE state = 'queued' AND kind = 'run'",
+            $filter,
+            " ORDER BY created_at, id LIMIT ",
+            $limit,
+            $lock,
+            ") UPDATE jobs SET state = 'running', attempts = attempts + 1, lease = $1, \
+             lease_owner = $2, lease_expires_at = ",
+            $($now)*,
+            " + $3, started_at = coalesce(started_at, ",
+            $($now)*,
+            "), progress = 0 WHERE id IN (SELECT id FROM next) RETURNING ",
+            columns!()
+        )
+    };
+}
+
 /// The columns of a [`super::JobRecord`], as a macro so statements stay `&'static str`
 /// (sqlx 0.9 refuses dynamic SQL unless audited).
 macro_rules! columns {
@@ -130,12 +160,14 @@ pub(super) struct Statements {
     pub(super) now: &'static str,
     pub(super) probe: &'static str,
     pub(super) claim: &'static str,
+    pub(super) claim_siblings: &'static str,
     pub(super) reap_select: &'static str,
     pub(super) cancel_queued: &'static str,
     pub(super) cancel_running: &'static str,
     pub(super) get: &'static str,
     pub(super) children: &'static str,
     pub(super) children_page: &'static str,
+    pub(super) tally: &'static str,
     pub(super) unfinished_children: &'static str,
     pub(super) list: &'static str,
     pub(super) queue_depth: &'static str,
@@ -163,7 +195,7 @@ pub(super) type Migration = (i64, &'static str, &'static str);
 /// The transitions and reads of the queue for one backend type: `$store` has `pool`,
 /// `options`, `const SQL: Statements`, `const MIGRATIONS`, and the hooks `clock` (the time
 /// an insert stamps its rows with), `begin_write`, `begin_migration`, `adopt_legacy`,
-/// `announce_work` and `announce_done` (in a transaction, or after it with `None`).
+/// `announce_work` and `announce_done` (each in a transaction: delivered at commit).
 macro_rules! state_machine {
     ($store:ty, $db:ty) => {
         fn record(row: &<$db as sqlx::Database>::Row) -> Result<JobRecord, StoreError> {
@@ -316,7 +348,7 @@ macro_rules! state_machine {
                         .await?;
                 }
                 if jobs.iter().any(NewJob::queued) {
-                    Self::announce_work(Some(tx)).await?;
+                    Self::announce_work(tx).await?;
                 }
                 Ok(())
             }
@@ -353,6 +385,24 @@ macro_rules! state_machine {
                     .fetch_all(&self.pool)
                     .await?;
                 rows.iter().map(record).collect()
+            }
+
+            pub(super) async fn tally(&self, parent_id: &str) -> Result<GroupTally, StoreError> {
+                use sqlx::Row;
+                let rows = sqlx::query(Self::SQL.tally)
+                    .bind(parent_id)
+                    .fetch_all(&self.pool)
+                    .await?;
+                let mut by_state = Vec::with_capacity(rows.len());
+                for row in &rows {
+                    by_state.push((
+                        row.try_get::<String, _>("state")?,
+                        row.try_get::<i64, _>("n")?,
+                        row.try_get::<f64, _>("progress")?,
+                        row.try_get::<Option<i64>, _>("finished")?,
+                    ));
+                }
+                Ok(GroupTally::from_rows(by_state))
             }
 
             pub(super) async fn unfinished_children(
@@ -392,119 +442,141 @@ macro_rules! state_machine {
                 Ok(super::state_counts(rows))
             }
 
-            /// queued → running: the oldest queued run, leased to `worker`. One
-            /// autocommit statement read to its end (`fetch_all`): the commit happens in
-            /// the last step, so a commit that fails (a full disk) is an error here.
-            /// With `fetch_optional` the first row came back before the commit, whose
-            /// failure was then lost, and a worker ran a job nobody had given it.
-            pub(super) async fn claim(&self, worker: &str) -> Result<Option<Claimed>, StoreError> {
+            /// queued → running: the oldest queued run, leased to `worker`, and with it,
+            /// when it has a parent, up to `size(first) − 1` more queued runs of that
+            /// parent in queue order, all under one lease, in one transaction (a commit
+            /// that fails, on a full disk, is an error here, and no worker runs a job
+            /// nobody gave it). The chunk's rows come back in their parent's order.
+            pub(super) async fn claim_chunk(
+                &self,
+                worker: &str,
+                size: impl FnOnce(&JobRecord) -> i64,
+            ) -> Result<Option<Chunk>, StoreError> {
                 let lease = uuid::Uuid::now_v7().to_string();
+                let mut tx = self.begin_write().await?;
                 let rows = sqlx::query(Self::SQL.claim)
                     .bind(&lease)
                     .bind(worker)
                     .bind(self.lease_ms())
-                    .fetch_all(&self.pool)
+                    .fetch_all(&mut *tx)
                     .await?;
-                match rows.first() {
-                    Some(row) => Ok(Some(Claimed {
-                        job: record(row)?,
-                        lease,
-                    })),
-                    None => Ok(None),
+                let Some(first) = rows.first() else {
+                    tx.rollback().await?;
+                    return Ok(None);
+                };
+                let mut jobs = vec![record(first)?];
+                let more = size(&jobs[0]).saturating_sub(1);
+                if more > 0
+                    && let Some(parent) = jobs[0].parent_id.clone()
+                {
+                    let rows = sqlx::query(Self::SQL.claim_siblings)
+                        .bind(&lease)
+                        .bind(worker)
+                        .bind(self.lease_ms())
+                        .bind(&parent)
+                        .bind(more)
+                        .fetch_all(&mut *tx)
+                        .await?;
+                    for row in &rows {
+                        jobs.push(record(row)?);
+                    }
+                    jobs.sort_by_key(|j| j.position);
                 }
+                tx.commit().await?;
+                Ok(Some(Chunk { lease, jobs }))
             }
 
-            /// running → running: progress and a renewed lease; whether a cancel was
-            /// asked (`None`: the lease is lost). Read to its end, as `claim`.
-            pub(super) async fn heartbeat(
+            /// running → running: every row of the lease renewed, progress on `current`;
+            /// the rows still held, each with whether a cancel was asked (a row missing
+            /// is lost: deleted, or reaped and claimed elsewhere). Read to its end, so a
+            /// failed commit is an error.
+            pub(super) async fn heartbeat_chunk(
                 &self,
-                id: &str,
                 lease: &str,
+                current: &str,
                 progress: f64,
-            ) -> Result<Option<bool>, StoreError> {
+            ) -> Result<Vec<(String, bool)>, StoreError> {
                 use sqlx::Row;
                 let rows = sqlx::query(Self::SQL.heartbeat)
                     .bind(progress)
                     .bind(self.lease_ms())
-                    .bind(id)
+                    .bind(current)
                     .bind(lease)
                     .fetch_all(&self.pool)
                     .await?;
-                match rows.first() {
-                    Some(r) => Ok(Some(r.try_get::<bool, _>("cancel_requested")?)),
-                    None => Ok(None),
-                }
+                rows.iter()
+                    .map(|r| Ok((r.try_get("id")?, r.try_get::<bool, _>("cancel_requested")?)))
+                    .collect()
             }
 
-            /// running → succeeded, with the result in the same transaction; fenced by
-            /// the lease.
-            pub(super) async fn complete(
+            /// The ends of a chunk's jobs in one transaction, each fenced by the lease
+            /// (`true` where written): running → succeeded with the result, → failed or
+            /// cancelled, or → queued again without an attempt (a release: the worker gave
+            /// the job back unrun).
+            pub(super) async fn settle(
                 &self,
-                id: &str,
                 lease: &str,
-                c: Completion,
-            ) -> Result<bool, StoreError> {
+                ends: Vec<(String, Settle)>,
+            ) -> Result<Vec<bool>, StoreError> {
                 let mut tx = self.begin_write().await?;
-                let done = sqlx::query(Self::SQL.complete)
-                    .bind(&c.outcome)
-                    .bind(c.summary.to_string())
-                    .bind(id)
-                    .bind(lease)
-                    .execute(&mut *tx)
-                    .await?
-                    .rows_affected();
-                if done == 0 {
-                    tx.rollback().await?;
-                    return Ok(false);
+                let mut written = Vec::with_capacity(ends.len());
+                let mut released = false;
+                for (id, end) in ends {
+                    let (n, terminal) = match end {
+                        Settle::Succeeded(c) => {
+                            let n = sqlx::query(Self::SQL.complete)
+                                .bind(&c.outcome)
+                                .bind(c.summary.to_string())
+                                .bind(&id)
+                                .bind(lease)
+                                .execute(&mut *tx)
+                                .await?
+                                .rows_affected();
+                            if n > 0
+                                && let Some((parquet, etag)) = c.result
+                            {
+                                sqlx::query(Self::SQL.store_result)
+                                    .bind(&id)
+                                    .bind(parquet)
+                                    .bind(etag)
+                                    .execute(&mut *tx)
+                                    .await?;
+                            }
+                            (n, true)
+                        }
+                        Settle::Ended { state, error } => {
+                            let n = sqlx::query(Self::SQL.finish)
+                                .bind(state.as_str())
+                                .bind(error.as_ref().map(serde_json::Value::to_string))
+                                .bind(&id)
+                                .bind(lease)
+                                .execute(&mut *tx)
+                                .await?
+                                .rows_affected();
+                            (n, true)
+                        }
+                        Settle::Released => {
+                            let n = sqlx::query(Self::SQL.release)
+                                .bind(&id)
+                                .bind(lease)
+                                .execute(&mut *tx)
+                                .await?
+                                .rows_affected();
+                            released |= n > 0;
+                            (n, false)
+                        }
+                    };
+                    if n > 0 && terminal {
+                        Self::announce_done(&mut tx, &id).await?;
+                    }
+                    written.push(n > 0);
                 }
-                if let Some((parquet, etag)) = c.result {
-                    sqlx::query(Self::SQL.store_result)
-                        .bind(id)
-                        .bind(parquet)
-                        .bind(etag)
-                        .execute(&mut *tx)
-                        .await?;
+                if released {
+                    // Another process's idle worker can take them now, not at its next poll.
+                    Self::announce_work(&mut tx).await?;
                 }
-                self.announce_done(Some(&mut tx), id).await?;
                 tx.commit().await?;
-                Ok(true)
-            }
-
-            /// running → failed or cancelled; fenced by the lease.
-            pub(super) async fn finish(
-                &self,
-                id: &str,
-                lease: &str,
-                state: JobState,
-                error: Option<&serde_json::Value>,
-            ) -> Result<bool, StoreError> {
-                let n = sqlx::query(Self::SQL.finish)
-                    .bind(state.as_str())
-                    .bind(error.map(serde_json::Value::to_string))
-                    .bind(id)
-                    .bind(lease)
-                    .execute(&self.pool)
-                    .await?
-                    .rows_affected();
-                if n > 0 {
-                    self.announce_done(None, id).await?;
-                }
-                Ok(n > 0)
-            }
-
-            /// running → queued at a graceful shutdown, without an attempt; fenced.
-            pub(super) async fn release(&self, id: &str, lease: &str) -> Result<bool, StoreError> {
-                let n = sqlx::query(Self::SQL.release)
-                    .bind(id)
-                    .bind(lease)
-                    .execute(&self.pool)
-                    .await?
-                    .rows_affected();
-                if n > 0 {
-                    // Another process's idle worker can take it now, not at its next poll.
-                    self.announce_work_now().await?;
-                }
-                Ok(n > 0)
+                Ok(written)
             }
 
             /// queued → cancelled at once; running ones flagged (their heartbeat reads it).
@@ -586,7 +658,7 @@ macro_rules! state_machine {
                     }
                 }
                 if reaped.requeued > 0 {
-                    Self::announce_work(Some(&mut tx)).await?;
+                    Self::announce_work(&mut tx).await?;
                 }
                 tx.commit().await?;
                 Ok(reaped)

@@ -388,6 +388,34 @@ pub struct Claimed {
     pub lease: String,
 }
 
+/// Jobs claimed together under one lease: a run alone, or several queued children of one
+/// batch (see `Store::claim_chunk`).
+#[derive(Clone, Debug)]
+pub struct Chunk {
+    /// Lease token: every write by the worker carries it, and one heartbeat renews it for
+    /// every job of the chunk.
+    pub lease: String,
+    /// The jobs, in their parent's order.
+    pub jobs: Vec<JobRecord>,
+}
+
+/// How a worker ends one job of its chunk.
+#[derive(Clone, Debug)]
+pub enum Settle {
+    /// running → succeeded, with the result.
+    Succeeded(Completion),
+    /// running → failed (with its problem) or cancelled.
+    Ended {
+        /// `Failed` or `Cancelled`.
+        state: JobState,
+        /// The problem of a failure.
+        error: Option<Value>,
+    },
+    /// running → queued, without an attempt: the worker gives the job back unrun (at a
+    /// graceful shutdown, or a chunk that ran past its budget).
+    Released,
+}
+
 /// The result written by a worker.
 #[derive(Clone, Debug)]
 pub struct Completion {
@@ -475,6 +503,84 @@ impl Expired {
     }
 }
 
+/// A parent's children as counts, without the rows: a group's state, counts and progress
+/// in one aggregate query, whatever its size.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GroupTally {
+    /// Children per state, every state present, in lifecycle order.
+    pub counts: Vec<(JobState, i64)>,
+    /// The sum of the progress of the unfinished children.
+    open_progress: f64,
+    /// The latest end of a child.
+    pub finished_at: Option<i64>,
+}
+
+impl GroupTally {
+    /// From (state, count, progress sum, latest end) rows, one per state present.
+    fn from_rows(rows: Vec<(String, i64, f64, Option<i64>)>) -> GroupTally {
+        let mut open_progress = 0.0;
+        let mut finished_at = None;
+        let mut counts = Vec::with_capacity(rows.len());
+        for (state, n, progress, end) in rows {
+            if JobState::parse(&state).is_some_and(|s| !s.is_terminal()) {
+                open_progress += progress;
+            }
+            finished_at = finished_at.max(end);
+            counts.push((state, n));
+        }
+        GroupTally {
+            counts: state_counts(counts),
+            open_progress,
+            finished_at,
+        }
+    }
+
+    /// Children in `state`.
+    pub fn count(&self, state: JobState) -> i64 {
+        self.counts
+            .iter()
+            .find(|(s, _)| *s == state)
+            .map_or(0, |(_, n)| *n)
+    }
+
+    /// Every child.
+    pub fn total(&self) -> i64 {
+        self.counts.iter().map(|(_, n)| n).sum()
+    }
+
+    /// The parent's state, derived from its children: running while any is unfinished
+    /// (queued if none started), then failed if any failed, cancelled if all were, else
+    /// succeeded.
+    pub fn state(&self) -> JobState {
+        let (queued, running) = (self.count(JobState::Queued), self.count(JobState::Running));
+        if queued + running > 0 {
+            return if queued == self.total() {
+                JobState::Queued
+            } else {
+                JobState::Running
+            };
+        }
+        let total = self.total();
+        if self.count(JobState::Failed) > 0 {
+            JobState::Failed
+        } else if total > 0 && self.count(JobState::Cancelled) == total {
+            JobState::Cancelled
+        } else {
+            JobState::Succeeded
+        }
+    }
+
+    /// 0..1: ended children count whole, the others by their progress (1 with none).
+    pub fn progress(&self) -> f64 {
+        let total = self.total();
+        if total == 0 {
+            return 1.0;
+        }
+        let ended = total - self.count(JobState::Queued) - self.count(JobState::Running);
+        (ended as f64 + self.open_progress) / total as f64
+    }
+}
+
 /// Counts per state from (state, count) rows, every state present.
 fn state_counts(rows: Vec<(String, i64)>) -> Vec<(JobState, i64)> {
     let mut out: Vec<(JobState, i64)> = JobState::ALL.iter().map(|s| (*s, 0)).collect();
@@ -559,6 +665,10 @@ impl Store {
     ) -> Result<Vec<JobRecord>, StoreError> {
         dispatch!(self, s => s.children_page(parent_id, after_position, limit).await)
     }
+    /// A parent's children counted by state, with their progress and latest end.
+    pub async fn tally(&self, parent_id: &str) -> Result<GroupTally, StoreError> {
+        dispatch!(self, s => s.tally(parent_id).await)
+    }
     /// How many children of a parent are queued or running (0: the group is terminal).
     /// A count, not the rows: a batch's waiters ask it on every child's end.
     pub async fn unfinished_children(&self, parent_id: &str) -> Result<i64, StoreError> {
@@ -576,22 +686,56 @@ impl Store {
     pub async fn counts(&self) -> Result<Vec<(JobState, i64)>, StoreError> {
         dispatch!(self, s => s.counts().await)
     }
-    /// Claims the oldest queued run for `worker`.
-    pub async fn claim(&self, worker: &str) -> Result<Option<Claimed>, StoreError> {
-        dispatch!(self, s => s.claim(worker).await)
+    /// Claims the oldest queued run for `worker` and, when it is a child, up to
+    /// `size(first) − 1` more queued children of its parent, in one transaction under one
+    /// lease.
+    pub async fn claim_chunk(
+        &self,
+        worker: &str,
+        size: impl FnOnce(&JobRecord) -> i64,
+    ) -> Result<Option<Chunk>, StoreError> {
+        dispatch!(self, s => s.claim_chunk(worker, size).await)
     }
-    /// Records progress; returns whether a cancel was requested (and the lease still held).
+    /// Claims the oldest queued run alone.
+    pub async fn claim(&self, worker: &str) -> Result<Option<Claimed>, StoreError> {
+        let chunk = self.claim_chunk(worker, |_| 1).await?;
+        Ok(
+            chunk
+                .and_then(|Chunk { lease, mut jobs }| jobs.pop().map(|job| Claimed { job, lease })),
+        )
+    }
+    /// Renews every job of a lease and records `current`'s progress; returns the jobs
+    /// still held, each with whether a cancel was requested.
+    pub async fn heartbeat_chunk(
+        &self,
+        lease: &str,
+        current: &str,
+        progress: f64,
+    ) -> Result<Vec<(String, bool)>, StoreError> {
+        dispatch!(self, s => s.heartbeat_chunk(lease, current, progress).await)
+    }
+    /// One job's heartbeat: whether a cancel was requested (`None`: the lease is lost).
     pub async fn heartbeat(
         &self,
         id: &str,
         lease: &str,
         progress: f64,
     ) -> Result<Option<bool>, StoreError> {
-        dispatch!(self, s => s.heartbeat(id, lease, progress).await)
+        let held = self.heartbeat_chunk(lease, id, progress).await?;
+        Ok(held.into_iter().find(|(h, _)| h == id).map(|(_, c)| c))
+    }
+    /// Writes the ends of a chunk's jobs in one transaction, each fenced by the lease;
+    /// `true` where written.
+    pub async fn settle(
+        &self,
+        lease: &str,
+        ends: Vec<(String, Settle)>,
+    ) -> Result<Vec<bool>, StoreError> {
+        dispatch!(self, write, s => s.settle(lease, ends).await)
     }
     /// Fenced completion; false if the lease was lost.
     pub async fn complete(&self, id: &str, lease: &str, c: Completion) -> Result<bool, StoreError> {
-        dispatch!(self, write, s => s.complete(id, lease, c).await)
+        self.settle_one(id, lease, Settle::Succeeded(c)).await
     }
     /// Fenced terminal failure or cancellation.
     pub async fn finish(
@@ -601,11 +745,17 @@ impl Store {
         state: JobState,
         error: Option<&Value>,
     ) -> Result<bool, StoreError> {
-        dispatch!(self, write, s => s.finish(id, lease, state, error).await)
+        let error = error.cloned();
+        self.settle_one(id, lease, Settle::Ended { state, error })
+            .await
     }
     /// Fenced release back to the queue (graceful shutdown), without an attempt penalty.
     pub async fn release(&self, id: &str, lease: &str) -> Result<bool, StoreError> {
-        dispatch!(self, s => s.release(id, lease).await)
+        self.settle_one(id, lease, Settle::Released).await
+    }
+    async fn settle_one(&self, id: &str, lease: &str, end: Settle) -> Result<bool, StoreError> {
+        let written = self.settle(lease, vec![(id.to_string(), end)]).await?;
+        Ok(written.first().copied().unwrap_or(false))
     }
     /// Requests cancellation: queued runs are cancelled at once, running ones flagged.
     /// Returns the number of rows touched.

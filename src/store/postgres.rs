@@ -26,8 +26,8 @@ use sqlx::postgres::{PgConnectOptions, PgListener, PgPool, PgPoolOptions};
 
 use super::machine::{Migration, Statements};
 use super::{
-    Claimed, Completion, Idempotency, Inserted, JobKind, JobRecord, JobState, Keep, ListQuery,
-    NewJob, Reaped, StoreError, StoreHealth, StoreOptions,
+    Chunk, GroupTally, Idempotency, Inserted, JobKind, JobRecord, JobState, Keep, ListQuery,
+    NewJob, Reaped, Settle, StoreError, StoreHealth, StoreOptions,
 };
 
 /// The channel new runnable jobs are announced on.
@@ -103,6 +103,15 @@ CREATE TABLE results (
         3,
         "what a job keeps of its run",
         "ALTER TABLE jobs ADD COLUMN keep TEXT NOT NULL DEFAULT 'samples';",
+    ),
+    (
+        4,
+        "claims in chunks",
+        // A chunk takes the next queued runs of one parent, and a heartbeat renews every
+        // row of its lease: without these, each is a scan of the batch or of the table.
+        "CREATE INDEX jobs_queue_parent ON jobs (parent_id, created_at, id) \
+         WHERE state = 'queued' AND kind = 'run'; \
+         CREATE INDEX jobs_lease ON jobs (lease) WHERE state = 'running';",
     ),
 ];
 
@@ -232,36 +241,26 @@ impl PgStore {
     /// `NOTIFY quadsim_jobs` in the transaction (delivered at commit, never for a
     /// rollback): idle workers of every process wake at once.
     async fn announce_work(
-        tx: Option<&mut sqlx::Transaction<'_, sqlx::Postgres>>,
+        tx: &mut sqlx::Transaction<'_, sqlx::Postgres>,
     ) -> Result<(), StoreError> {
-        if let Some(tx) = tx {
-            sqlx::query("SELECT pg_notify($1, '')")
-                .bind(CHANNEL)
-                .execute(&mut **tx)
-                .await?;
-        }
-        Ok(())
-    }
-
-    async fn announce_work_now(&self) -> Result<(), StoreError> {
         sqlx::query("SELECT pg_notify($1, '')")
             .bind(CHANNEL)
-            .execute(&self.pool)
+            .execute(&mut **tx)
             .await?;
         Ok(())
     }
 
-    /// `NOTIFY quadsim_done` with "ID PARENT_ID": long polls on other replicas wake.
+    /// `NOTIFY quadsim_done` with "ID PARENT_ID" in the transaction: long polls on other
+    /// replicas wake once it commits.
     async fn announce_done(
-        &self,
-        tx: Option<&mut sqlx::Transaction<'_, sqlx::Postgres>>,
+        tx: &mut sqlx::Transaction<'_, sqlx::Postgres>,
         id: &str,
     ) -> Result<(), StoreError> {
-        let q = sqlx::query(DONE_NOTIFY).bind(DONE_CHANNEL).bind(id);
-        match tx {
-            Some(tx) => q.execute(&mut **tx).await?,
-            None => q.execute(&self.pool).await?,
-        };
+        sqlx::query(DONE_NOTIFY)
+            .bind(DONE_CHANNEL)
+            .bind(id)
+            .execute(&mut **tx)
+            .await?;
         Ok(())
     }
 
@@ -269,21 +268,10 @@ impl PgStore {
     /// agrees on.
     const SQL: Statements = statements! {
         now: ("quadsim_now_ms()"),
+        // Concurrent claimers skip each other's rows instead of waiting for them.
+        lock: " FOR UPDATE SKIP LOCKED",
         probe: "INSERT INTO quadsim_probe (id, at) VALUES (1, quadsim_now_ms()) \
                 ON CONFLICT (id) DO UPDATE SET at = excluded.at",
-        // SKIP LOCKED inside a MATERIALIZED CTE: the fence keeps the planner from
-        // re-running the LIMIT subquery and updating more rows than asked (Oban's
-        // `basic.ex` engine); concurrent claimers never block on, or both take, one row.
-        claim: concat!(
-            "WITH next AS MATERIALIZED (\
-                 SELECT id FROM jobs WHERE state = 'queued' AND kind = 'run' \
-                 ORDER BY created_at, id LIMIT 1 FOR UPDATE SKIP LOCKED) \
-             UPDATE jobs SET state = 'running', attempts = attempts + 1, lease = $1, \
-                 lease_owner = $2, lease_expires_at = quadsim_now_ms() + $3, \
-                 started_at = coalesce(started_at, quadsim_now_ms()), progress = 0 \
-             WHERE id IN (SELECT id FROM next) RETURNING ",
-            columns!()
-        ),
         // SKIP LOCKED: two processes reaping at once split the rows instead of waiting.
         reap_select: "SELECT id, lease, lease_owner, attempts, errors, quadsim_now_ms() AS now \
                       FROM jobs WHERE state = 'running' AND lease_expires_at < quadsim_now_ms() \

@@ -16,8 +16,8 @@ use sqlx::sqlite::{
 
 use super::machine::{Migration, Statements};
 use super::{
-    Claimed, Completion, Fault, Idempotency, Inserted, JobKind, JobRecord, JobState, Keep,
-    ListQuery, NewJob, Reaped, StoreError, StoreHealth, StoreOptions,
+    Chunk, Fault, GroupTally, Idempotency, Inserted, JobKind, JobRecord, JobState, Keep, ListQuery,
+    NewJob, Reaped, Settle, StoreError, StoreHealth, StoreOptions,
 };
 
 /// The migrations, in order (see `machine::state_machine!`'s `migrate`). The first two
@@ -78,6 +78,15 @@ CREATE TABLE IF NOT EXISTS results (
         4,
         "what a job keeps of its run",
         "ALTER TABLE jobs ADD COLUMN keep TEXT NOT NULL DEFAULT 'samples';",
+    ),
+    (
+        5,
+        "claims in chunks",
+        // A chunk takes the next queued runs of one parent, and a heartbeat renews every
+        // row of its lease: without these, each is a scan of the batch or of the table.
+        "CREATE INDEX jobs_queue_parent ON jobs (parent_id, created_at, id) \
+         WHERE state = 'queued' AND kind = 'run'; \
+         CREATE INDEX jobs_lease ON jobs (lease) WHERE state = 'running';",
     ),
 ];
 
@@ -391,19 +400,14 @@ impl SqliteStore {
 
     /// In process, the queue's `Notify` wakes the workers: nothing to announce here.
     async fn announce_work(
-        _tx: Option<&mut sqlx::Transaction<'_, sqlx::Sqlite>>,
+        _tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
     ) -> Result<(), StoreError> {
-        Ok(())
-    }
-
-    async fn announce_work_now(&self) -> Result<(), StoreError> {
         Ok(())
     }
 
     /// In process, the queue's broadcast announces finished jobs.
     async fn announce_done(
-        &self,
-        _tx: Option<&mut sqlx::Transaction<'_, sqlx::Sqlite>>,
+        _tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
         _id: &str,
     ) -> Result<(), StoreError> {
         Ok(())
@@ -412,20 +416,13 @@ impl SqliteStore {
     /// The statements of SQLite.
     const SQL: Statements = statements! {
         now: (now!()),
+        // One process owns the file and SQLite serialises writers: a claim needs no row
+        // lock.
+        lock: "",
         probe: concat!(
             "INSERT INTO probe (id, at) VALUES (1, ",
             now!(),
             ") ON CONFLICT (id) DO UPDATE SET at = excluded.at"
-        ),
-        // One process owns the file and SQLite serialises writers: the subquery and the
-        // update are one atomic step without row locks.
-        claim: concat!(
-            "UPDATE jobs SET state = 'running', attempts = attempts + 1, lease = $1, \
-             lease_owner = $2, lease_expires_at = ", now!(), " + $3, \
-             started_at = coalesce(started_at, ", now!(), "), progress = 0 \
-             WHERE id = (SELECT id FROM jobs WHERE state = 'queued' AND kind = 'run' \
-             ORDER BY created_at, id LIMIT 1) RETURNING ",
-            columns!()
         ),
         // Within one process this only matters for a worker task that hung.
         reap_select: concat!(
@@ -464,11 +461,11 @@ mod tests {
         let store = SqliteStore::open(&dir, StoreOptions::default())
             .await
             .unwrap();
-        assert_eq!(store.migrations().await.unwrap(), [1, 2, 3, 4]);
+        assert_eq!(store.migrations().await.unwrap(), [1, 2, 3, 4, 5]);
         // As the earlier mechanism left it: no table of migrations, version 2, no probe.
         sqlx::raw_sql(
             "DROP TABLE quadsim_migrations; DROP TABLE probe; ALTER TABLE jobs DROP COLUMN keep; \
-             PRAGMA user_version = 2;",
+             DROP INDEX jobs_queue_parent; DROP INDEX jobs_lease; PRAGMA user_version = 2;",
         )
         .execute(&store.pool)
         .await
@@ -477,7 +474,7 @@ mod tests {
         let store = SqliteStore::open(&dir, StoreOptions::default())
             .await
             .unwrap();
-        assert_eq!(store.migrations().await.unwrap(), [1, 2, 3, 4]);
+        assert_eq!(store.migrations().await.unwrap(), [1, 2, 3, 4, 5]);
         store.probe().await.unwrap();
         drop(store);
         let _ = std::fs::remove_dir_all(&dir);
@@ -500,9 +497,17 @@ mod tests {
         let before = wal_len(&dir);
         assert!(before > 0, "a small WAL is left as it is");
         assert!(before < WAL_TRUNCATE_BYTES);
-        checkpoint(&mut conn, &dir.join("quadsim.sqlite3-wal"), true)
-            .await
-            .unwrap();
+        // The store's own checkpointer may hold the checkpoint lock at this moment (then
+        // the pass gives up, as it does in service, and the next one truncates).
+        for _ in 0..20 {
+            checkpoint(&mut conn, &dir.join("quadsim.sqlite3-wal"), true)
+                .await
+                .unwrap();
+            if wal_len(&dir) == 0 {
+                break;
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+        }
         assert_eq!(
             wal_len(&dir),
             0,

@@ -1,7 +1,8 @@
 //! Many processes on one PostgreSQL (skipped, with a notice, unless `QUADSIM_TEST_PG_URL`
 //! is set): worker processes share a queue with exactly one result per job; a worker
 //! killed with SIGKILL loses its job to another; a cancel reaches another process within
-//! a second; an API replica restarted mid-batch loses nothing; replicas started together
+//! a second; a worker killed holding a chunk of a batch's children loses none and none ends
+//! twice; an API replica restarted mid-batch loses nothing; replicas started together
 //! run each migration once.
 
 use std::collections::HashMap;
@@ -9,7 +10,9 @@ use std::time::{Duration, Instant};
 
 use serde_json::{Value, json};
 
-use crate::support::{Proc, get, pg_schema_url, poll_until, post, short_scenario};
+use crate::support::{
+    Proc, chunked_study, get, metrics_without_ids, pg_schema_url, poll_until, post, short_scenario,
+};
 
 fn worker(url: &str, lease_s: &str) -> Proc {
     Proc::spawn(
@@ -219,6 +222,95 @@ async fn a_killed_worker_loses_its_job_to_another_and_cancel_crosses_processes()
     }
 }
 
+/// Two worker processes claim a batch's children in chunks; one is SIGKILLed while it
+/// holds a chunk (seen in the database: several children `running` under its lease). The
+/// other goes on, the dead chunk's lease expires and its children run again: every child
+/// ends once, succeeded, and the metrics are those of the same study never interrupted.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_worker_killed_mid_chunk_loses_no_child_and_none_ends_twice() {
+    let Some(url) = pg_schema_url("replicas_chunk").await else {
+        return;
+    };
+    let api = api(&url);
+    let pool = db(&url).await;
+    let client = reqwest::Client::new();
+    let count = 1500;
+    let study = chunked_study(count);
+    let mut workers = vec![worker(&url, "2"), worker(&url, "2")];
+    let (status, batch) = post(&client, format!("{}/v1/batches", api.base()), &study, None).await;
+    assert_eq!(status, 202, "{batch}");
+    let id = batch["id"].as_str().unwrap().to_string();
+    let mut killed = None;
+    let t0 = Instant::now();
+    while killed.is_none() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "no chunk of two or more seen"
+        );
+        // The holder of the largest chunk in flight, by its process id.
+        let held: Option<(String, i64)> = sqlx::query_as(
+            "SELECT lease_owner, count(*) FROM jobs WHERE parent_id = $1 AND state = 'running' \
+             GROUP BY lease_owner, lease ORDER BY count(*) DESC LIMIT 1",
+        )
+        .bind(&id)
+        .fetch_optional(&pool)
+        .await
+        .unwrap();
+        if let Some((owner, n)) = held
+            && n >= 2
+            && let Some(w) = workers
+                .iter_mut()
+                .find(|w| owner.starts_with(&format!("{}-", w.pid())))
+        {
+            w.kill9();
+            // Mid-chunk if the dead process's rows are still there, unsettled.
+            let left: i64 = sqlx::query_scalar(
+                "SELECT count(*) FROM jobs WHERE parent_id = $1 AND state = 'running' \
+                 AND lease_owner = $2",
+            )
+            .bind(&id)
+            .bind(&owner)
+            .fetch_one(&pool)
+            .await
+            .unwrap();
+            let pid = w.pid();
+            workers.retain(|w| w.pid() != pid);
+            workers.push(worker(&url, "2"));
+            if left >= 2 {
+                killed = Some(left);
+            }
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    let done = wait_batch(&client, api.base(), &id, Duration::from_secs(300)).await;
+    assert_eq!(
+        done["counts"]["succeeded"].as_u64(),
+        Some(count as u64),
+        "{}",
+        done["counts"]
+    );
+    let (rerun, results): (i64, i64) = sqlx::query_as(
+        "SELECT count(*) FILTER (WHERE attempts > 1), count(summary) FROM jobs WHERE parent_id = $1",
+    )
+    .bind(&id)
+    .fetch_one(&pool)
+    .await
+    .unwrap();
+    assert!(
+        rerun >= killed.unwrap(),
+        "the dead chunk ran again: {rerun} < {killed:?}"
+    );
+    assert_eq!(results, count as i64, "one summary per child");
+    let interrupted = metrics_without_ids(&client, api.base(), &id).await;
+    let (_, again) = post(&client, format!("{}/v1/batches", api.base()), &study, None).await;
+    let again = again["id"].as_str().unwrap().to_string();
+    wait_batch(&client, api.base(), &again, Duration::from_secs(300)).await;
+    assert_eq!(
+        interrupted,
+        metrics_without_ids(&client, api.base(), &again).await
+    );
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn an_api_replica_restarted_mid_batch_loses_nothing() {
     let Some(url) = pg_schema_url("replicas_restart").await else {
@@ -273,7 +365,7 @@ async fn replicas_started_together_migrate_once() {
         b.logged("database migration applied"),
     );
     assert!(
-        applied == (3, 0) || applied == (0, 3),
+        applied == (4, 0) || applied == (0, 4),
         "one replica applied every migration, the other none: {applied:?}"
     );
     let pool = db(&url).await;
@@ -282,7 +374,7 @@ async fn replicas_started_together_migrate_once() {
             .fetch_all(&pool)
             .await
             .unwrap();
-    assert_eq!(versions, vec![1, 2, 3]);
+    assert_eq!(versions, vec![1, 2, 3, 4]);
     let client = reqwest::Client::new();
     for p in [&a, &b] {
         let r = client

@@ -1,6 +1,7 @@
 //! The service over a real socket and as a real process: the report's scenarios via the
 //! API give the same summary as `quadsim run`; a server killed with SIGKILL mid-batch loses
-//! nothing on restart; a graceful stop puts a running job back in the queue.
+//! nothing on restart, also when it dies in the middle of a chunk of a batch's children; a
+//! graceful stop puts a running job back in the queue.
 
 use std::time::{Duration, Instant};
 
@@ -8,8 +9,8 @@ use quadsim::server::{ServeArgs, start};
 use serde_json::{Value, json};
 
 use crate::support::{
-    Backend, Proc, get, long_scenario, on_both_stores, pg_schema_url, poll_until, post, scratch,
-    short_scenario,
+    Backend, Proc, chunked_study, get, long_scenario, metrics_without_ids, on_both_stores,
+    pg_schema_url, poll_until, post, scratch, short_scenario,
 };
 
 /// Server options on a fresh store for `name`: the embedded one, or a fresh schema.
@@ -158,6 +159,112 @@ async fn kill_nine_mid_batch_loses_nothing() {
         assert_eq!(r.status().as_u16(), 200);
     }
     assert_eq!(reruns, 1, "exactly the interrupted job ran twice");
+}
+
+/// A batch's children are claimed in chunks (one worker holds several at once), and a
+/// server killed with SIGKILL while a chunk is in flight loses none of it: after a
+/// restart every child has ended once, succeeded, and the metrics table is the one the
+/// same study gives on a server never killed. Kills are repeated until one has landed
+/// mid-chunk (seen in the data file: several children left `running`).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn kill_nine_mid_chunk_ends_every_child_once_with_the_same_result() {
+    let dir = scratch("chunk-kill9");
+    let client = reqwest::Client::new();
+    let count = 1500;
+    let study = chunked_study(count);
+    let mut server = Proc::serve(&dir, 1);
+    let (status, batch) = post(
+        &client,
+        format!("{}/v1/batches", server.base()),
+        &study,
+        None,
+    )
+    .await;
+    assert_eq!(status, 202, "{batch}");
+    let id = batch["id"].as_str().unwrap().to_string();
+    let db = format!("sqlite://{}", dir.join("quadsim.sqlite3").display());
+    let mut mid_chunk = 0;
+    for _ in 0..5 {
+        let b = poll_until(
+            &client,
+            &format!("{}/v1/batches/{id}", server.base()),
+            Duration::from_secs(120),
+            |b| b["counts"]["running"].as_u64() >= Some(2),
+        )
+        .await;
+        assert!(
+            b["counts"]["queued"].as_u64() > Some(0),
+            "finished before a kill: {b}"
+        );
+        server.kill9();
+        drop(server);
+        let pool = sqlx::SqlitePool::connect(&db).await.unwrap();
+        let held: i64 = sqlx::query_scalar(
+            "SELECT count(*) FROM jobs WHERE parent_id = ? AND state = 'running'",
+        )
+        .bind(&id)
+        .fetch_one(&pool)
+        .await
+        .unwrap();
+        pool.close().await;
+        server = Proc::serve(&dir, 1);
+        if held >= 2 {
+            mid_chunk += 1;
+            break;
+        }
+    }
+    assert_eq!(mid_chunk, 1, "no kill landed while a chunk was in flight");
+
+    let t0 = Instant::now();
+    let done = loop {
+        let b = get(&client, format!("{}/v1/batches/{id}?wait=5", server.base())).await;
+        if b["state"] != "running" && b["state"] != "queued" {
+            break b;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(300), "{b}");
+    };
+    assert_eq!(
+        done["counts"]["succeeded"].as_u64(),
+        Some(count as u64),
+        "{}",
+        done["counts"]
+    );
+    let killed = metrics_without_ids(&client, server.base(), &id).await;
+    // The same study on the same server, never interrupted.
+    let (_, again) = post(
+        &client,
+        format!("{}/v1/batches", server.base()),
+        &study,
+        None,
+    )
+    .await;
+    let again = again["id"].as_str().unwrap().to_string();
+    loop {
+        let b = get(
+            &client,
+            format!("{}/v1/batches/{again}?wait=5", server.base()),
+        )
+        .await;
+        if b["state"] == "succeeded" {
+            break;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(600), "{b}");
+    }
+    assert_eq!(
+        killed,
+        metrics_without_ids(&client, server.base(), &again).await
+    );
+    // Each child ended once: one summary, and at most the interrupted attempt before it.
+    let pool = sqlx::SqlitePool::connect(&db).await.unwrap();
+    let (rerun, most): (i64, i64) = sqlx::query_as(
+        "SELECT count(*) FILTER (WHERE attempts > 1), max(attempts) FROM jobs WHERE parent_id = ?",
+    )
+    .bind(&id)
+    .fetch_one(&pool)
+    .await
+    .unwrap();
+    assert!(rerun >= 2, "the killed chunk's children ran again: {rerun}");
+    assert!(most <= 6, "{most}");
 }
 
 on_both_stores!(

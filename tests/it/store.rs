@@ -1,13 +1,14 @@
 //! The store conformance suite: one set of queue semantics, run on both backends
 //! (embedded SQLite always; PostgreSQL when `QUADSIM_TEST_PG_URL` is set). Claims are
 //! exclusive under concurrent claimers, leases expire and fence their stale holders,
-//! attempts are bounded, cancel/release/delete/idempotency/pagination behave the same.
+//! attempts are bounded, cancel/release/delete/idempotency/pagination behave the same, and
+//! a batch's children are claimed and settled in chunks under one lease.
 
 use std::collections::HashSet;
 use std::time::Duration;
 
 use quadsim::store::{
-    Completion, Idempotency, Inserted, JobKind, JobState, Keep, ListQuery, NewJob, Store,
+    Completion, Idempotency, Inserted, JobKind, JobState, Keep, ListQuery, NewJob, Settle, Store,
     StoreOptions,
 };
 use serde_json::json;
@@ -346,20 +347,7 @@ async fn retention_purges_finished_jobs_only(backend: Backend) {
 
 async fn a_group_counts_its_unfinished_children(backend: Backend) {
     let s = store(backend, "conf-group").await;
-    let parent = new_id();
-    let mut rows = vec![NewJob {
-        kind: JobKind::Batch,
-        ..run_job(&parent, "sweep")
-    }];
-    let kids: Vec<String> = (0..3).map(|_| new_id()).collect();
-    for (i, k) in kids.iter().enumerate() {
-        rows.push(NewJob {
-            parent_id: Some(parent.clone()),
-            position: i as i64,
-            ..run_job(k, &format!("kid{i}"))
-        });
-    }
-    s.insert(&rows, None, i64::MAX).await.unwrap();
+    let (parent, kids) = batch_of(&s, 3).await;
     // Another group's and a lone job's states do not count.
     s.insert(&[run_job(&new_id(), "lone")], None, i64::MAX)
         .await
@@ -449,7 +437,192 @@ async fn the_queue_depth_follows_every_transition_and_bounds_inserts(backend: Ba
     assert_eq!((created, depth().await), (1, 5));
 }
 
+/// A batch's parent and `n` queued children, inserted as one submission; their ids.
+async fn batch_of(s: &Store, n: usize) -> (String, Vec<String>) {
+    let parent = new_id();
+    let mut rows = vec![NewJob {
+        kind: JobKind::Batch,
+        ..run_job(&parent, "study")
+    }];
+    let kids: Vec<String> = (0..n).map(|_| new_id()).collect();
+    for (i, k) in kids.iter().enumerate() {
+        rows.push(NewJob {
+            parent_id: Some(parent.clone()),
+            position: i as i64,
+            ..run_job(k, &format!("kid{i}"))
+        });
+    }
+    s.insert(&rows, None, i64::MAX).await.unwrap();
+    (parent, kids)
+}
+
+/// A chunk takes the oldest queued run and the next children of its parent under one
+/// lease, in order; one heartbeat renews them all and reads each one's cancel; one
+/// settling write ends each as asked, fenced by the lease; a lone run is never chunked
+/// with another group's rows.
+async fn a_chunk_claims_a_batchs_children_under_one_lease_and_settles_them_at_once(
+    backend: Backend,
+) {
+    let s = store(backend, "conf-chunk").await;
+    let (parent, kids) = batch_of(&s, 6).await;
+    let lone = new_id();
+    s.insert(&[run_job(&lone, "lone")], None, i64::MAX)
+        .await
+        .unwrap();
+    let mut asked_with = None;
+    let chunk = s
+        .claim_chunk("w", |first| {
+            asked_with = Some(first.id.clone());
+            4
+        })
+        .await
+        .unwrap()
+        .unwrap();
+    assert_eq!(asked_with.as_deref(), Some(kids[0].as_str()));
+    let ids: Vec<&str> = chunk.jobs.iter().map(|j| j.id.as_str()).collect();
+    assert_eq!(
+        ids,
+        kids[..4].iter().map(String::as_str).collect::<Vec<_>>()
+    );
+    assert!(
+        chunk
+            .jobs
+            .iter()
+            .all(|j| j.parent_id.as_deref() == Some(parent.as_str()))
+    );
+    assert!(
+        chunk
+            .jobs
+            .iter()
+            .all(|j| j.attempts == 1 && j.state == JobState::Running)
+    );
+    assert_eq!(
+        s.queue_depth().await.unwrap(),
+        3,
+        "two children and the lone run"
+    );
+
+    // The heartbeat renews all four past the lease, and sees a cancel on one of them.
+    s.request_cancel(std::slice::from_ref(&kids[2]))
+        .await
+        .unwrap();
+    for _ in 0..3 {
+        tokio::time::sleep(Duration::from_millis(150)).await;
+        let held = s
+            .heartbeat_chunk(&chunk.lease, &kids[1], 0.5)
+            .await
+            .unwrap();
+        let mut held: Vec<(String, bool)> = held;
+        held.sort();
+        let mut want: Vec<(String, bool)> = kids[..4]
+            .iter()
+            .map(|k| (k.clone(), k == &kids[2]))
+            .collect();
+        want.sort();
+        assert_eq!(held, want);
+        assert_eq!(s.reap_expired().await.unwrap().requeued, 0);
+    }
+    assert_eq!(
+        s.get(&kids[1]).await.unwrap().unwrap().progress.to_bits(),
+        0.5f64.to_bits()
+    );
+    assert_eq!(
+        s.get(&kids[0]).await.unwrap().unwrap().progress.to_bits(),
+        0f64.to_bits()
+    );
+
+    // A stale lease writes nothing; the holder's one transaction writes every end.
+    let ends = |bytes: &'static [u8]| {
+        vec![
+            (kids[0].clone(), Settle::Succeeded(completion(bytes))),
+            (
+                kids[1].clone(),
+                Settle::Ended {
+                    state: JobState::Failed,
+                    error: Some(json!({"title": "boom"})),
+                },
+            ),
+            (
+                kids[2].clone(),
+                Settle::Ended {
+                    state: JobState::Cancelled,
+                    error: None,
+                },
+            ),
+            (kids[3].clone(), Settle::Released),
+        ]
+    };
+    assert_eq!(
+        s.settle("not-the-lease", ends(b"stale")).await.unwrap(),
+        [false; 4]
+    );
+    assert_eq!(
+        s.settle(&chunk.lease, ends(b"PAR1")).await.unwrap(),
+        [true; 4]
+    );
+    assert_eq!(
+        s.settle(&chunk.lease, ends(b"again")).await.unwrap(),
+        [false; 4],
+        "once"
+    );
+    let state = |i: usize| {
+        let s = s.clone();
+        let id = kids[i].clone();
+        async move { s.get(&id).await.unwrap().unwrap() }
+    };
+    assert_eq!(state(0).await.state, JobState::Succeeded);
+    assert_eq!(s.result(&kids[0]).await.unwrap().unwrap().0, b"PAR1");
+    assert_eq!(state(1).await.state, JobState::Failed);
+    assert_eq!(state(1).await.error, Some(json!({"title": "boom"})));
+    assert_eq!(state(2).await.state, JobState::Cancelled);
+    let released = state(3).await;
+    assert_eq!(
+        (released.state, released.attempts),
+        (JobState::Queued, 0),
+        "no attempt spent"
+    );
+
+    // The next chunk of this parent takes what is left of it, never the lone run.
+    let rest = s.claim_chunk("w", |_| 10).await.unwrap().unwrap();
+    let ids: Vec<&str> = rest.jobs.iter().map(|j| j.id.as_str()).collect();
+    assert_eq!(ids, [kids[3].as_str(), kids[4].as_str(), kids[5].as_str()]);
+    let alone = s.claim_chunk("w", |_| 10).await.unwrap().unwrap();
+    assert_eq!(alone.jobs.len(), 1, "a run without a parent comes alone");
+    assert_eq!(alone.jobs[0].id, lone);
+}
+
+/// Eight claimers of chunks split a 300-child batch: every child claimed once.
+async fn concurrent_chunk_claimers_take_each_child_exactly_once(backend: Backend) {
+    let s = store(backend, "conf-chunks").await;
+    let (_, kids) = batch_of(&s, 300).await;
+    let mut tasks = Vec::new();
+    for w in 0..8 {
+        let s = s.clone();
+        tasks.push(tokio::spawn(async move {
+            let mut got = Vec::new();
+            while let Some(c) = s.claim_chunk(&format!("w{w}"), |_| 7).await.unwrap() {
+                assert!(c.jobs.len() <= 7);
+                got.extend(c.jobs.into_iter().map(|j| j.id));
+            }
+            got
+        }));
+    }
+    let mut all = Vec::new();
+    for t in tasks {
+        all.extend(t.await.unwrap());
+    }
+    let unique: HashSet<&String> = all.iter().collect();
+    assert_eq!(
+        (all.len(), unique.len()),
+        (300, 300),
+        "every child once, none twice"
+    );
+    assert!(kids.iter().all(|k| unique.contains(k)));
+}
+
 on_both_stores!(
+    a_chunk_claims_a_batchs_children_under_one_lease_and_settles_them_at_once,
+    concurrent_chunk_claimers_take_each_child_exactly_once,
     the_queue_depth_follows_every_transition_and_bounds_inserts,
     concurrent_claimers_take_each_job_exactly_once,
     an_expired_lease_is_requeued_and_its_stale_holder_fenced,

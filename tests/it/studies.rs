@@ -395,7 +395,76 @@ async fn a_study_has_its_figures_and_report(backend: Backend) {
     assert!(html.contains("success_rate_ci95_low"));
 }
 
+/// A batch's view holds its counts whole and a page of its jobs: the pages, followed by
+/// `links.next` (and the `Link` header), give every job once, in order; the counts and
+/// progress come from the store's tally, not from the page.
+async fn a_batchs_view_pages_its_jobs_and_counts_them_all(backend: Backend) {
+    // No workers: every child stays queued, so the counts are known.
+    let app = test_app(backend, "study-pages", 0, |_| {}, None).await;
+    let r = app.post_json("/v1/batches", &monte_carlo(250), &[]).await;
+    assert_eq!(r.status, 202, "{}", String::from_utf8_lossy(&r.body));
+    let first = r.json();
+    assert_eq!(
+        first["jobs"].as_array().unwrap().len(),
+        100,
+        "the answer holds the first page"
+    );
+    let failed = first["counts"]["failed"].as_u64().unwrap();
+    assert!(
+        failed > 0,
+        "some drawn masses are impossible: {}",
+        first["counts"]
+    );
+    assert_eq!(first["counts"]["queued"].as_u64().unwrap() + failed, 250);
+    assert_eq!(first["state"], "running", "born-failed children have ended");
+    let id = first["id"].as_str().unwrap().to_string();
+    let mut url = format!("/v1/batches/{id}?limit=64");
+    let mut seen = Vec::new();
+    let mut pages = 0;
+    loop {
+        let page = app.get(&url).await;
+        assert_eq!(page.status, 200);
+        let v = page.json();
+        assert_eq!(v["counts"], first["counts"]);
+        pages += 1;
+        for j in v["jobs"].as_array().unwrap() {
+            seen.push(j["id"].as_str().unwrap().to_string());
+        }
+        match v["links"]["next"].as_str() {
+            Some(next) => {
+                assert_eq!(
+                    page.header("link"),
+                    Some(format!("<{next}>; rel=\"next\"").as_str())
+                );
+                url = next.to_string();
+            }
+            None => {
+                assert_eq!(page.header("link"), None);
+                break;
+            }
+        }
+    }
+    assert_eq!(pages, 4, "64 + 64 + 64 + 58");
+    let mut unique = seen.clone();
+    unique.sort();
+    unique.dedup();
+    assert_eq!((seen.len(), unique.len()), (250, 250));
+    let metrics = app.get(&format!("/v1/batches/{id}/metrics")).await.json();
+    let ids: Vec<String> = metrics["columns"]["job_id"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(ids, seen, "in the batch's order");
+    for bad in ["limit=0", "limit=1001", "after=x", "page=2"] {
+        let r = app.get(&format!("/v1/batches/{id}?{bad}")).await;
+        assert_eq!(r.status, 400, "{bad}");
+    }
+}
+
 on_both_stores!(
+    a_batchs_view_pages_its_jobs_and_counts_them_all,
     a_study_has_its_figures_and_report,
     quadsim_batch_writes_the_table_the_service_serves,
     the_summary_aggregates_each_grid_cell_and_is_readable_while_the_batch_runs,

@@ -436,3 +436,27 @@ impl Drop for Proc {
         let _ = self.child.wait();
     }
 }
+
+/// A Monte Carlo study of `count` short (0.2 s), summary-only children: small jobs, so
+/// workers claim them in chunks of many.
+pub(crate) fn chunked_study(count: usize) -> Value {
+    let mut base = short_scenario("chunked");
+    base["simulation"]["duration_s"] = serde_json::json!(0.2);
+    serde_json::json!({
+        "name": "chunked",
+        "base": base,
+        "keep": "summary",
+        "draws": { "count": count, "seed": 5, "parameters": {
+            "initial.position_m": { "type": "uniform", "low": -0.5, "high": 0.5 },
+        } }
+    })
+}
+
+/// A finished batch's metrics table (JSON) without its job ids: what the same study
+/// gives on any run of it.
+pub(crate) async fn metrics_without_ids(client: &reqwest::Client, base: &str, id: &str) -> Value {
+    let mut m = get(client, format!("{base}/v1/batches/{id}/metrics")).await;
+    let columns = m["columns"].as_object_mut().unwrap();
+    assert!(columns.remove("job_id").is_some(), "{m}");
+    m
+}
