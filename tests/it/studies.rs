@@ -4,7 +4,7 @@
 
 use serde_json::{Value, json};
 
-use crate::support::{Backend, TestApp, on_both_stores, short_scenario, test_app};
+use crate::support::{Backend, TestApp, chunked_study, on_both_stores, short_scenario, test_app};
 
 /// A Monte Carlo study: the report's gains under a mass drawn from N(1.2, 0.9²) (some
 /// draws ≤ 0, which no vehicle has) and a start drawn per axis.
@@ -463,7 +463,59 @@ async fn a_batchs_view_pages_its_jobs_and_counts_them_all(backend: Backend) {
     }
 }
 
+/// Cancelling a batch while a worker holds a chunk of it: the queued children are
+/// cancelled at once, the chunk's unstarted ones without running, and the batch ends
+/// within a heartbeat or two; the claims took several jobs each.
+async fn a_batch_is_cancelled_in_the_middle_of_a_chunk(backend: Backend) {
+    let app = test_app(backend, "study-cancel-chunk", 1, |_| {}, None).await;
+    let count = 2000;
+    let r = app
+        .post_json("/v1/batches", &chunked_study(count), &[])
+        .await;
+    assert_eq!(r.status, 202);
+    let location = r.header("location").unwrap().to_string();
+    let t0 = std::time::Instant::now();
+    loop {
+        let b = app.get(&location).await.json();
+        if b["counts"]["running"].as_u64() >= Some(2) {
+            break;
+        }
+        assert!(
+            t0.elapsed().as_secs() < 60,
+            "no chunk in flight: {}",
+            b["counts"]
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+    }
+    let asked = std::time::Instant::now();
+    let r = app
+        .post_json(&format!("{location}/cancel"), &json!({}), &[])
+        .await;
+    assert!(r.status == 200 || r.status == 202, "{}", r.status);
+    let done = app.wait(&location).await;
+    assert!(asked.elapsed().as_secs_f64() < 2.0, "{:?}", asked.elapsed());
+    let counts = &done["counts"];
+    let (ok, cancelled) = (
+        counts["succeeded"].as_u64().unwrap(),
+        counts["cancelled"].as_u64().unwrap(),
+    );
+    assert_eq!(ok + cancelled, count as u64, "{counts}");
+    assert!(ok >= 1 && cancelled > 1000, "{counts}");
+    let exposition = String::from_utf8(app.get("/metrics").await.body).unwrap();
+    let counter = |name: &str| -> f64 {
+        exposition
+            .lines()
+            .find_map(|l| l.strip_prefix(&format!("{name} ")))
+            .and_then(|v| v.parse().ok())
+            .unwrap()
+    };
+    let per_claim =
+        counter("quadsim_worker_claimed_jobs_total") / counter("quadsim_worker_claims_total");
+    assert!(per_claim > 2.0, "jobs per claim: {per_claim}");
+}
+
 on_both_stores!(
+    a_batch_is_cancelled_in_the_middle_of_a_chunk,
     a_batchs_view_pages_its_jobs_and_counts_them_all,
     a_study_has_its_figures_and_report,
     quadsim_batch_writes_the_table_the_service_serves,
