@@ -930,11 +930,20 @@ fn study(server_rt: &tokio::runtime::Runtime, client_rt: &tokio::runtime::Runtim
     println!("| --- | --- | --- | --- | --- | --- |");
     let scenario = with_duration(REPORT_4, 1.0);
     let body = draws_body(&scenario, JOBS, "summary");
+    // The database file once its WAL is checkpointed into it: the WAL holds copies of
+    // pages the file has too (counting both counted many pages twice).
     let stored = |dir: &std::path::Path| -> u64 {
-        ["quadsim.sqlite3", "quadsim.sqlite3-wal"]
-            .iter()
-            .map(|f| std::fs::metadata(dir.join(f)).map_or(0, |m| m.len()))
-            .sum()
+        let file = dir.join("quadsim.sqlite3");
+        client_rt.block_on(async {
+            let url = format!("sqlite://{}", file.display());
+            let pool = sqlx::SqlitePool::connect(&url).await.expect("data file");
+            sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
+                .execute(&pool)
+                .await
+                .expect("checkpoint");
+            pool.close().await;
+        });
+        std::fs::metadata(file).map_or(0, |m| m.len())
     };
     let row = |path: &str, jobs: usize, rate: f64, baseline: f64, bytes: Option<f64>| {
         println!(

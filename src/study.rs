@@ -452,8 +452,59 @@ impl Study {
         Ok(file)
     }
 
-    /// What the parent job stores of the study: enough to group, label and re-read it.
-    pub fn spec(&self, name: &str, request_hash: String) -> Value {
+    /// Whether the children's scenarios are rebuilt from the parent (a base with a grid or
+    /// draws, kept once in the parent's `document`) rather than stored per child (a list).
+    pub fn rebuilds_children(&self) -> bool {
+        matches!(self.source, Source::Design { .. })
+    }
+
+    /// The study a batch's parent stores, read back from its spec (see [`Study::spec`]).
+    pub fn from_parent_spec(parent_spec: &str) -> Result<Study, String> {
+        let spec: Value = serde_json::from_str(parent_spec).map_err(|e| e.to_string())?;
+        let document = spec
+            .get("document")
+            .ok_or("the batch keeps no document of its study")?;
+        // The cap was enforced when the batch was accepted.
+        Study::parse(document, usize::MAX).map_err(|p| format!("{}: {}", p.pointer, p.detail))
+    }
+
+    /// Child `k`'s canonical scenario JSON: the text its row would hold, byte for byte
+    /// (the same expansion and canonical form as at submission).
+    pub fn child_spec(&self, k: usize, limits: &ResourceLimits) -> Result<String, String> {
+        let child = self
+            .child(k)
+            .map_err(|p| format!("{}: {}", p.pointer, p.detail))?;
+        let file = Study::scenario(&child, limits).map_err(|p| p.to_string())?;
+        Ok(file.canonical_json())
+    }
+
+    /// A stored run's scenario JSON: its own, or, for a child of a designed study (which
+    /// keeps none), rebuilt at `position` from its parent's study (`study`: the parent's
+    /// spec read back; `None` when the run has no such parent).
+    pub fn stored_spec<'a>(
+        own: &'a str,
+        position: i64,
+        study: Option<&Result<Study, String>>,
+        limits: &ResourceLimits,
+    ) -> Result<std::borrow::Cow<'a, str>, String> {
+        if !own.is_empty() {
+            return Ok(std::borrow::Cow::Borrowed(own));
+        }
+        match study {
+            Some(Ok(study)) => {
+                let k = usize::try_from(position).map_err(|e| e.to_string())?;
+                study.child_spec(k, limits).map(std::borrow::Cow::Owned)
+            }
+            Some(Err(e)) => Err(e.clone()),
+            None => Err("the run keeps no scenario and its batch is gone".to_string()),
+        }
+    }
+
+    /// What the parent job stores of the study: enough to group, label and re-read it,
+    /// and for a designed study its `document` (the request), from which each child's
+    /// scenario is rebuilt: the base is stored once, not once per child (a 10⁵-draw
+    /// study's children would otherwise hold 10⁵ copies of it, half their size).
+    pub fn spec(&self, name: &str, request_hash: String, document: &Value) -> Value {
         let (sweep, draws) = match &self.source {
             Source::Design { axes, draws, .. } => (
                 Some(Value::Object(
@@ -472,7 +523,11 @@ impl Study {
             ),
             Source::List(_) => (None, None),
         };
-        json!({ "name": name, "jobs": self.len, "sweep": sweep, "draws": draws, "keep": self.keep.as_str(), "request_hash": request_hash })
+        let mut spec = json!({ "name": name, "jobs": self.len, "sweep": sweep, "draws": draws, "keep": self.keep.as_str(), "request_hash": request_hash });
+        if self.rebuilds_children() {
+            spec["document"] = document.clone();
+        }
+        spec
     }
 }
 

@@ -33,6 +33,7 @@ use crate::problem::ProblemKind;
 use crate::queue::Shared;
 use crate::runner::{StoredRunError, run_stored};
 use crate::store::{Chunk, Completion, JobRecord, JobState, Keep, Settle};
+use crate::study::Study;
 
 /// Worker settings.
 #[derive(Clone, Debug)]
@@ -374,12 +375,39 @@ async fn run_chunk(
             map.insert(job.id.clone(), Arc::clone(&slot.cancel));
         }
     }
+    // Children of a designed study keep no scenario: it is rebuilt from their parent's
+    // document, read once per chunk (a chunk's jobs share their parent).
+    let parent = jobs
+        .iter()
+        .find(|j| j.spec.is_empty())
+        .and_then(|j| j.parent_id.clone());
+    let parent_spec = match parent {
+        None => None,
+        Some(parent) => match shared.store.get(&parent).await {
+            Ok(p) => p.map(|p| p.spec),
+            Err(e) => {
+                // Nothing ran: the chunk goes back to the queue for the next claim.
+                tracing::debug!(error = %e, "could not read the chunk's batch");
+                if let Ok(mut map) = shared.running.lock() {
+                    for job in &jobs {
+                        map.remove(&job.id);
+                    }
+                }
+                let ran = jobs.iter().map(|_| None).collect();
+                settle_chunk(shared, config, &lease, &jobs, ran).await;
+                return None;
+            }
+        },
+    };
     let current = Arc::new(AtomicUsize::new(0));
     let progress = Arc::new(AtomicU64::new(0f64.to_bits()));
     // Set when a shutdown begins: no further job of the chunk starts.
     let no_more = Arc::new(AtomicBool::new(false));
     let handle = {
-        let work: Vec<(String, Keep)> = jobs.iter().map(|j| (j.spec.clone(), j.keep)).collect();
+        let work: Vec<(String, Keep, i64)> = jobs
+            .iter()
+            .map(|j| (j.spec.clone(), j.keep, j.position))
+            .collect();
         let (slots, current, progress, no_more) = (
             Arc::clone(&slots),
             Arc::clone(&current),
@@ -389,8 +417,9 @@ async fn run_chunk(
         let (limits, before_run, timeout) = (config.limits, config.before_run, config.job_timeout);
         sim.run(move || -> Vec<Ran> {
             let began = Instant::now();
+            let study = parent_spec.as_deref().map(Study::from_parent_spec);
             let mut out = Vec::with_capacity(work.len());
-            for (i, (spec, keep)) in work.iter().enumerate() {
+            for (i, (spec, keep, position)) in work.iter().enumerate() {
                 let overrun = i > 0 && began.elapsed() > CHUNK_OVERRUN;
                 if no_more.load(Ordering::SeqCst) || overrun {
                     out.push(None);
@@ -404,18 +433,16 @@ async fn run_chunk(
                 progress.store(0f64.to_bits(), Ordering::Relaxed);
                 current.store(i, Ordering::SeqCst);
                 let started = Instant::now();
-                let end = catch(|| {
-                    run_one(
-                        spec,
-                        *keep,
-                        &limits,
-                        before_run,
-                        slot,
-                        &progress,
-                        started + timeout,
-                    )
-                })
-                .unwrap_or_else(JobEnd::Panicked);
+                let end = match Study::stored_spec(spec, *position, study.as_ref(), &limits) {
+                    Ok(spec) => catch(|| {
+                        let deadline = started + timeout;
+                        run_one(&spec, *keep, &limits, before_run, slot, &progress, deadline)
+                    })
+                    .unwrap_or_else(JobEnd::Panicked),
+                    Err(e) => JobEnd::Invalid(
+                        ProblemKind::InvalidScenario.body(format!("the stored scenario: {e}")),
+                    ),
+                };
                 out.push(Some((end, started.elapsed().as_secs_f64())));
             }
             out

@@ -263,7 +263,12 @@ pub(super) async fn submit_batch(
             let mut row = match Study::scenario(&child, &limits) {
                 Ok(file) => {
                     first_name.get_or_insert_with(|| file.name.clone());
-                    run_row(&file, &owner, Some(&parent), label, k as i64)
+                    let mut row = run_row(&file, &owner, Some(&parent), label, k as i64);
+                    if study.rebuilds_children() {
+                        // Rebuilt from the parent's document when run (its hash stays).
+                        row.spec = String::new();
+                    }
+                    row
                 }
                 Err(p) if study.has_draws() => {
                     let problem = ApiError::invalid(&p, "").body();
@@ -286,7 +291,7 @@ pub(super) async fn submit_batch(
             .clone()
             .or(first_name)
             .unwrap_or_else(|| "batch".to_string());
-        let spec = study.spec(&name, content_hash(body.to_string().as_bytes()));
+        let spec = study.spec(&name, content_hash(body.to_string().as_bytes()), &body);
         let mut top = parent_row(JobKind::Batch, &owner, name.clone(), &spec);
         top.id = parent;
         rows.insert(0, top);

@@ -17,6 +17,7 @@ use serde_json::Value;
 
 use crate::output::StudyRow;
 use crate::store::{JobKind, JobRecord, JobState, Keep};
+use crate::study::Study;
 
 /// Looks a job up for `caller`; another owner's job is 404, like a missing one.
 pub(super) async fn owned(
@@ -102,10 +103,17 @@ pub(super) async fn result_of(
     // Set when this future is dropped (the client went away): the run stops.
     let stop = Arc::new(AtomicBool::new(false));
     let _guard = StopOnDrop(Arc::clone(&stop));
-    let (spec, limits) = (job.spec.clone(), state.config.limits);
+    // A child of a designed study keeps no scenario: its parent's document rebuilds it.
+    let parent_spec = match (&job.parent_id, job.spec.is_empty()) {
+        (Some(parent), true) => state.shared.store.get(parent).await?.map(|p| p.spec),
+        _ => None,
+    };
+    let (spec, position, limits) = (job.spec.clone(), job.position, state.config.limits);
     let ran = state
         .replays
         .run(move || {
+            let study = parent_spec.as_deref().map(Study::from_parent_spec);
+            let spec = Study::stored_spec(&spec, position, study.as_ref(), &limits)?;
             run_stored(&spec, &limits, Keep::Samples, None, |_| {
                 if stop.load(Ordering::Relaxed) {
                     ControlFlow::Break(())
@@ -113,6 +121,7 @@ pub(super) async fn result_of(
                     ControlFlow::Continue(())
                 }
             })
+            .map_err(|e| e.to_string())
         })
         .await
         .map_err(ApiError::internal)?

@@ -91,16 +91,25 @@ async fn draws_are_the_same_on_any_number_of_workers_and_an_invalid_one_fails_al
 
 async fn a_summary_only_job_gives_the_bytes_a_stored_result_has(backend: Backend) {
     let app = test_app(backend, "study-replay", 2, |_| {}, None).await;
-    let scenario = short_scenario("replayed");
+    let mut scenario = short_scenario("replayed");
+    scenario["simulation"]["seed"] = json!(7);
     let run = |keep: &str| json!({ "keep": keep, "scenarios": [scenario.clone()] });
+    // The same scenario as the one cell of a grid: that child keeps no scenario of its own,
+    // and is rebuilt from its batch's document when it runs and when it is replayed.
+    let designed =
+        json!({ "keep": "summary", "base": scenario.clone(), "sweep": { "simulation.seed": [7] } });
     let mut ids = Vec::new();
-    for keep in ["samples", "summary"] {
-        let r = app.post_json("/v1/batches", &run(keep), &[]).await;
+    for body in [run("samples"), run("summary"), designed] {
+        let r = app.post_json("/v1/batches", &body, &[]).await;
         let location = r.header("location").unwrap().to_string();
         let b = app.wait(&location).await;
         assert_eq!(b["state"], "succeeded", "{b}");
         ids.push(b["jobs"][0]["id"].as_str().unwrap().to_string());
     }
+    let rebuilt = app.shared.store.get(&ids[2]).await.unwrap().unwrap();
+    let listed = app.shared.store.get(&ids[1]).await.unwrap().unwrap();
+    assert_eq!(rebuilt.spec, "", "a grid's child stores no scenario");
+    assert_eq!(rebuilt.spec_hash, listed.spec_hash, "the same scenario");
     let get = |path: String| {
         let app = &app;
         async move { app.get(&path).await }
@@ -112,21 +121,24 @@ async fn a_summary_only_job_gives_the_bytes_a_stored_result_has(backend: Backend
         "report",
     ] {
         let stored = get(format!("/v1/jobs/{}/{suffix}", ids[0])).await;
-        let replayed = get(format!("/v1/jobs/{}/{suffix}", ids[1])).await;
         assert_eq!(stored.status, 200, "{suffix}");
-        assert_eq!(replayed.status, 200, "{suffix}");
-        if suffix.starts_with("result") {
-            assert_eq!(stored.body, replayed.body, "{suffix}: the same bytes");
-            assert_eq!(stored.header("etag"), replayed.header("etag"), "{suffix}");
-        } else {
-            // Figures and reports name their job; the drawing is the same.
-            let text = |r: &crate::support::Reply| {
-                String::from_utf8(r.body.clone())
-                    .unwrap()
-                    .replace(&ids[0], "ID")
-                    .replace(&ids[1], "ID")
-            };
-            assert_eq!(text(&stored), text(&replayed), "{suffix}");
+        for other in &ids[1..] {
+            let replayed = get(format!("/v1/jobs/{other}/{suffix}")).await;
+            assert_eq!(replayed.status, 200, "{suffix}");
+            if suffix.starts_with("result") {
+                assert_eq!(stored.body, replayed.body, "{suffix}: the same bytes");
+                assert_eq!(stored.header("etag"), replayed.header("etag"), "{suffix}");
+            } else {
+                // Figures and reports name their job; the drawing is the same.
+                let text = |r: &crate::support::Reply| {
+                    let mut t = String::from_utf8(r.body.clone()).unwrap();
+                    for id in &ids {
+                        t = t.replace(id.as_str(), "ID");
+                    }
+                    t
+                };
+                assert_eq!(text(&stored), text(&replayed), "{suffix}");
+            }
         }
     }
     // The summary-only job stored no samples: its summary says the same as the other's.
@@ -136,6 +148,7 @@ async fn a_summary_only_job_gives_the_bytes_a_stored_result_has(backend: Backend
         async move { app.get(&format!("/v1/jobs/{id}")).await.json()["summary"]["metrics"].clone() }
     };
     assert_eq!(summary(0).await, summary(1).await);
+    assert_eq!(summary(0).await, summary(2).await);
     if backend == Backend::Sqlite {
         // An engine upgrade since the run: the samples are not reproduced, but refused.
         let db = std::path::PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
