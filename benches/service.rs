@@ -191,8 +191,8 @@ async fn batch_jobs_per_s(
     jobs as f64 / t0.elapsed().as_secs_f64()
 }
 
-/// Submits a batch document and long-polls it until it has succeeded.
-async fn run_batch(client: &reqwest::Client, base: &str, body: &Value) {
+/// Submits a batch document and long-polls it until it has succeeded; its id.
+async fn run_batch(client: &reqwest::Client, base: &str, body: &Value) -> String {
     let r = client
         .post(format!("{base}/v1/batches"))
         .header("content-type", "application/json")
@@ -203,6 +203,7 @@ async fn run_batch(client: &reqwest::Client, base: &str, body: &Value) {
     assert_eq!(r.status().as_u16(), 202, "batch submit status");
     let id = body_json(r).await["id"].as_str().expect("id").to_string();
     wait_succeeded(client, &format!("{base}/v1/batches/{id}")).await;
+    id
 }
 
 /// Long-polls `url?wait=30` until its state is `succeeded` (panics on any other end).
@@ -902,9 +903,35 @@ fn batch_through(
             })
         });
         let t0 = Instant::now();
-        run_batch(&client, &base, body).await;
+        let id = run_batch(&client, &base, body).await;
         let rate = jobs / t0.elapsed().as_secs_f64();
         done.store(true, std::sync::atomic::Ordering::Relaxed);
+        if probe.is_none() && args.backend.database_url.is_none() {
+            // What reading the batch's tables costs the server in memory (server and
+            // client share this process: the client's copy of each body is counted too).
+            for table in [
+                "metrics?format=parquet",
+                "metrics",
+                "summary",
+                "summary?format=parquet",
+            ] {
+                let before = rss_kib();
+                let reset = reset_peak_rss();
+                let r = client
+                    .get(format!("{base}/v1/batches/{id}/{table}"))
+                    .send()
+                    .await
+                    .expect("table");
+                let bytes = r.bytes().await.expect("body").len();
+                let peak = peak_rss_kib("self").unwrap_or(0);
+                if reset {
+                    println!(
+                        "<!-- {table}: {bytes} bytes, peak RSS +{} KiB over {before} KiB -->",
+                        peak.saturating_sub(before)
+                    );
+                }
+            }
+        }
         let lat = match prober {
             Some(t) => {
                 let mut l = t.await.expect("prober");
