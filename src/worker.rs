@@ -622,21 +622,52 @@ async fn settle_chunk(
     }
     match shared.store.settle(lease, ends).await {
         Ok(written) => {
+            // A job alone logs its end at INFO; a chunk logs one INFO line, its jobs'
+            // ends at DEBUG (a 10⁵-job study would otherwise write 10⁵ lines, and
+            // formatting them took a tenth of a core beside the simulations).
+            let alone = jobs.len() == 1;
+            let (mut ended, mut released, mut lost) = (0usize, 0usize, 0usize);
             for ((job, (label, wall, steps)), ok) in jobs.iter().zip(tally).zip(written) {
                 let span = tracing::info_span!("job", id = %job.id, name = %job.name, attempt = job.attempts);
                 let _entered = span.enter();
                 match (ok, label) {
                     (true, Some(label)) => {
-                        tracing::info!(end = %label, wall_s = wall, steps, "job ended");
+                        ended += 1;
+                        if alone {
+                            tracing::info!(end = %label, wall_s = wall, steps, "job ended");
+                        } else {
+                            tracing::debug!(end = %label, wall_s = wall, steps, "job ended");
+                        }
                         shared.metrics.job_finished(&label, wall, steps);
                     }
-                    (true, None) => tracing::info!("job released for the next claim"),
+                    (true, None) => {
+                        released += 1;
+                        tracing::debug!("job released for the next claim");
+                    }
                     (false, _) => {
+                        lost += 1;
                         tracing::warn!(
                             "lease lost before the job's end was written; nothing overwritten"
                         )
                     }
                 }
+            }
+            if !alone {
+                let batch = jobs
+                    .first()
+                    .and_then(|j| j.parent_id.as_deref())
+                    .unwrap_or("");
+                tracing::info!(
+                    batch,
+                    jobs = jobs.len(),
+                    ended,
+                    released,
+                    lost,
+                    simulated_s,
+                    "chunk settled"
+                );
+            } else if released == 1 {
+                tracing::info!(id = %jobs[0].id, "job released for the next claim");
             }
             if jobs.len() > 1 {
                 // Released rows may wait for an idle worker of this process.

@@ -82,11 +82,14 @@ CREATE TABLE IF NOT EXISTS results (
     (
         5,
         "claims in chunks",
-        // A chunk takes the next queued runs of one parent, and a heartbeat renews every
-        // row of its lease: without these, each is a scan of the batch or of the table.
+        // A chunk takes the next queued runs of one parent, a heartbeat renews every row
+        // of its lease, and a batch's waiters count its unfinished children every 20 ms:
+        // without these, each is a scan of the batch or of the table (the count alone
+        // took a quarter of the CPU of a 10⁴-job study, measured with perf).
         "CREATE INDEX jobs_queue_parent ON jobs (parent_id, created_at, id) \
          WHERE state = 'queued' AND kind = 'run'; \
-         CREATE INDEX jobs_lease ON jobs (lease) WHERE state = 'running';",
+         CREATE INDEX jobs_lease ON jobs (lease) WHERE state = 'running'; \
+         CREATE INDEX jobs_unfinished ON jobs (parent_id) WHERE state IN ('queued', 'running');",
     ),
 ];
 
@@ -239,7 +242,11 @@ impl SqliteStore {
             // The checkpointer below does them in the background instead.
             .pragma("wal_autocheckpoint", "0")
             // When a writer restarts the WAL from its beginning, it cuts the file to this.
-            .pragma("journal_size_limit", "67108864");
+            .pragma("journal_size_limit", "67108864")
+            // 16 MiB of page cache per connection (the default is 2 MiB): a study's
+            // claims, settles and counts walk tens of MB of rows, and with the default
+            // every other page was read again from the file (`pread`, seen with perf).
+            .pragma("cache_size", "-16384");
         // Four connections: WAL lets readers proceed beside the one writer.
         let pool = SqlitePoolOptions::new()
             .max_connections(4)
@@ -465,7 +472,7 @@ mod tests {
         // As the earlier mechanism left it: no table of migrations, version 2, no probe.
         sqlx::raw_sql(
             "DROP TABLE quadsim_migrations; DROP TABLE probe; ALTER TABLE jobs DROP COLUMN keep; \
-             DROP INDEX jobs_queue_parent; DROP INDEX jobs_lease; PRAGMA user_version = 2;",
+             DROP INDEX jobs_queue_parent; DROP INDEX jobs_lease; DROP INDEX jobs_unfinished; PRAGMA user_version = 2;",
         )
         .execute(&store.pool)
         .await
