@@ -193,6 +193,13 @@ async fn batch_jobs_per_s(
 
 /// Submits a batch document and long-polls it until it has succeeded; its id.
 async fn run_batch(client: &reqwest::Client, base: &str, body: &Value) -> String {
+    let id = submit_batch(client, base, body).await;
+    wait_succeeded(client, &format!("{base}/v1/batches/{id}")).await;
+    id
+}
+
+/// Submits a batch document; its id once accepted.
+async fn submit_batch(client: &reqwest::Client, base: &str, body: &Value) -> String {
     let r = client
         .post(format!("{base}/v1/batches"))
         .header("content-type", "application/json")
@@ -201,9 +208,7 @@ async fn run_batch(client: &reqwest::Client, base: &str, body: &Value) -> String
         .await
         .expect("submit");
     assert_eq!(r.status().as_u16(), 202, "batch submit status");
-    let id = body_json(r).await["id"].as_str().expect("id").to_string();
-    wait_succeeded(client, &format!("{base}/v1/batches/{id}")).await;
-    id
+    body_json(r).await["id"].as_str().expect("id").to_string()
 }
 
 /// Long-polls `url?wait=30` until its state is `succeeded` (panics on any other end).
@@ -887,6 +892,11 @@ fn batch_through(
     let client = reqwest::Client::new();
     let jobs = body["draws"]["count"].as_u64().expect("count") as f64;
     let out = client_rt.block_on(async {
+        let t0 = Instant::now();
+        let id = submit_batch(&client, &base, body).await;
+        let submitted_s = t0.elapsed().as_secs_f64();
+        // The probe starts once the batch is accepted: its latency is that of a POST
+        // while the batch runs, not while the batch's own insert holds the write lock.
         let done = Arc::new(std::sync::atomic::AtomicBool::new(false));
         let prober = probe.map(|p| {
             let (client, base, done) = (client.clone(), base.clone(), Arc::clone(&done));
@@ -902,9 +912,13 @@ fn batch_through(
                 lat
             })
         });
-        let t0 = Instant::now();
-        let id = run_batch(&client, &base, body).await;
-        let rate = jobs / t0.elapsed().as_secs_f64();
+        wait_succeeded(&client, &format!("{base}/v1/batches/{id}")).await;
+        let total_s = t0.elapsed().as_secs_f64();
+        let rate = jobs / total_s;
+        println!(
+            "<!-- submission (expansion, validation, one insert) {submitted_s:.2} s of {total_s:.2} s; after it {:.0} jobs/s -->",
+            jobs / (total_s - submitted_s)
+        );
         done.store(true, std::sync::atomic::Ordering::Relaxed);
         if probe.is_none() && args.backend.database_url.is_none() {
             // What reading the batch's tables costs the server in memory (server and
