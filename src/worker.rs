@@ -5,9 +5,9 @@
 //! not depend on the simulation load.
 //!
 //! A claim is a chunk under one lease: a run alone, or, for the children of a batch,
-//! about [`CHUNK_WORK`] of them as this worker measured that batch (its first claim of a
-//! batch takes one job, to measure it). The chunk's jobs run one after another; their ends
-//! are written in one transaction when the chunk is done, so a study of 1 ms jobs costs a
+//! about 50 ms of them (`CHUNK_WORK`) as this worker measured that batch (its first claim
+//! of a batch takes one job, to measure it). The chunk's jobs run one after another; their
+//! ends are written in one transaction when the chunk is done, so a study of 1 ms jobs costs a
 //! few transactions per 50 jobs, not two per job. Progress and cancellation go through the
 //! core's observer; a heartbeat every 200 ms renews the whole lease, writes the current
 //! job's progress and reads cancel requests for each job; a job that panics is failed
