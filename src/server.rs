@@ -386,9 +386,11 @@ fn spawn_listener(
                 tokio::select! {
                     n = listener.recv() => match n {
                         Ok(n) if n.channel() == crate::store::DONE_CHANNEL => {
-                            // Payload: "ID PARENT_ID" (the parent may be empty).
-                            let (id, parent) = n.payload().split_once(' ').unwrap_or((n.payload(), ""));
-                            shared.announce_finished(id, (!parent.is_empty()).then_some(parent));
+                            // Payload: "PARENT_ID|ID ID …" (the parent may be empty).
+                            let (parent, ids) = n.payload().split_once('|').unwrap_or(("", n.payload()));
+                            for id in ids.split(' ').filter(|i| !i.is_empty()) {
+                                shared.announce_finished(id, (!parent.is_empty()).then_some(parent));
+                            }
                         }
                         Ok(_) => shared.work_available.notify_waiters(),
                         Err(e) => {

@@ -509,7 +509,8 @@ macro_rules! state_machine {
                     .collect()
             }
 
-            /// The ends of a chunk's jobs in one transaction, each fenced by the lease
+            /// The ends of a chunk's jobs (children of one parent) in one transaction, each
+            /// fenced by the lease
             /// (`true` where written): running → succeeded with the result, → failed or
             /// cancelled, or → queued again without an attempt (a release: the worker gave
             /// the job back unrun).
@@ -520,6 +521,7 @@ macro_rules! state_machine {
             ) -> Result<Vec<bool>, StoreError> {
                 let mut tx = self.begin_write().await?;
                 let mut written = Vec::with_capacity(ends.len());
+                let mut ended = Vec::with_capacity(ends.len());
                 let mut released = false;
                 for (id, end) in ends {
                     let (n, terminal) = match end {
@@ -567,9 +569,12 @@ macro_rules! state_machine {
                         }
                     };
                     if n > 0 && terminal {
-                        Self::announce_done(&mut tx, &id).await?;
+                        ended.push(id);
                     }
                     written.push(n > 0);
+                }
+                if !ended.is_empty() {
+                    Self::announce_done(&mut tx, &ended).await?;
                 }
                 if released {
                     // Another process's idle worker can take them now, not at its next poll.

@@ -32,12 +32,18 @@ use super::{
 
 /// The channel new runnable jobs are announced on.
 pub const CHANNEL: &str = "quadsim_jobs";
-/// The channel finished jobs are announced on (payload: the id), for long polls elsewhere.
+/// The channel finished jobs are announced on (payload: "PARENT_ID|ID …"), for long polls
+/// elsewhere.
 pub const DONE_CHANNEL: &str = "quadsim_done";
 
-/// Announces a finished job as "ID PARENT_ID" (parent empty for a top-level job).
+/// Announces finished jobs of one parent as "PARENT_ID|ID ID …" (the parent empty for a
+/// top-level job): one notification per chunk, not one per job (each is a statement, and
+/// PostgreSQL's own CPU shares the machine: 0.55 of 2 cores for a 10⁴-job study).
 const DONE_NOTIFY: &str =
-    "SELECT pg_notify($1, $2 || ' ' || coalesce((SELECT parent_id FROM jobs WHERE id = $2), ''))";
+    "SELECT pg_notify($1, coalesce((SELECT parent_id FROM jobs WHERE id = $2), '') || '|' || $3)";
+
+/// Ids in one notification: 100 × 37 bytes, inside PostgreSQL's 8 000-byte payload limit.
+const IDS_PER_NOTIFY: usize = 100;
 
 /// An arbitrary constant naming quadsim's migration lock among the database's advisory
 /// locks ("qsim" in ASCII).
@@ -253,17 +259,20 @@ impl PgStore {
         Ok(())
     }
 
-    /// `NOTIFY quadsim_done` with "ID PARENT_ID" in the transaction: long polls on other
+    /// `NOTIFY quadsim_done` with "PARENT_ID|ID …" in the transaction: long polls on other
     /// replicas wake once it commits.
     async fn announce_done(
         tx: &mut sqlx::Transaction<'_, sqlx::Postgres>,
-        id: &str,
+        ids: &[String],
     ) -> Result<(), StoreError> {
-        sqlx::query(DONE_NOTIFY)
-            .bind(DONE_CHANNEL)
-            .bind(id)
-            .execute(&mut **tx)
-            .await?;
+        for some in ids.chunks(IDS_PER_NOTIFY) {
+            sqlx::query(DONE_NOTIFY)
+                .bind(DONE_CHANNEL)
+                .bind(&some[0])
+                .bind(some.join(" "))
+                .execute(&mut **tx)
+                .await?;
+        }
         Ok(())
     }
 

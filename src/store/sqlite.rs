@@ -415,7 +415,7 @@ impl SqliteStore {
     /// In process, the queue's broadcast announces finished jobs.
     async fn announce_done(
         _tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>,
-        _id: &str,
+        _ids: &[String],
     ) -> Result<(), StoreError> {
         Ok(())
     }
