@@ -189,6 +189,16 @@ pub(super) struct Statements {
     pub(super) migration_record: &'static str,
 }
 
+/// The indexes chunked claims need, the same SQL in both dialects (a migration of each
+/// backend). A chunk takes the next queued runs of one parent, a heartbeat renews every
+/// row of its lease, and a batch's waiters count its unfinished children every 20 ms:
+/// without these, each is a scan of the batch or of the table (the count alone took a
+/// quarter of the CPU of a 10⁴-job study, measured with perf).
+pub(super) const CHUNK_INDEXES: &str = "CREATE INDEX jobs_queue_parent ON jobs (parent_id, created_at, id) \
+     WHERE state = 'queued' AND kind = 'run'; \
+     CREATE INDEX jobs_lease ON jobs (lease) WHERE state = 'running'; \
+     CREATE INDEX jobs_unfinished ON jobs (parent_id) WHERE state IN ('queued', 'running');";
+
 /// One schema migration: applied once, in order, in one transaction with its record.
 pub(super) type Migration = (i64, &'static str, &'static str);
 

@@ -79,18 +79,7 @@ CREATE TABLE IF NOT EXISTS results (
         "what a job keeps of its run",
         "ALTER TABLE jobs ADD COLUMN keep TEXT NOT NULL DEFAULT 'samples';",
     ),
-    (
-        5,
-        "claims in chunks",
-        // A chunk takes the next queued runs of one parent, a heartbeat renews every row
-        // of its lease, and a batch's waiters count its unfinished children every 20 ms:
-        // without these, each is a scan of the batch or of the table (the count alone
-        // took a quarter of the CPU of a 10⁴-job study, measured with perf).
-        "CREATE INDEX jobs_queue_parent ON jobs (parent_id, created_at, id) \
-         WHERE state = 'queued' AND kind = 'run'; \
-         CREATE INDEX jobs_lease ON jobs (lease) WHERE state = 'running'; \
-         CREATE INDEX jobs_unfinished ON jobs (parent_id) WHERE state IN ('queued', 'running');",
-    ),
+    (5, "claims in chunks", super::machine::CHUNK_INDEXES),
 ];
 
 /// SQLite's clock: the system's, in unix ms (one process owns the file, so it is the only
