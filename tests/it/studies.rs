@@ -259,28 +259,33 @@ async fn quadsim_batch_writes_the_table_the_service_serves(backend: Backend) {
     body["sweep"] = json!({ "controller.kv": [2.0, 8.0] });
     let app = test_app(backend, "study-cli", 2, |_| {}, None).await;
     let served = metrics(&app, &body).await;
-    let dir = crate::support::scratch("study-cli-files");
+    // One directory per backend: the two versions of this test run at once.
+    let dir = crate::support::scratch(&format!("study-cli-files-{backend:?}"));
     let doc = dir.join("study.json");
     std::fs::write(&doc, body.to_string()).unwrap();
     let (m, sum) = (dir.join("metrics.json"), dir.join("summary.parquet"));
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_quadsim"))
-        .args([
-            "batch",
-            doc.to_str().unwrap(),
-            "--workers",
-            "2",
-            "--metrics",
-        ])
-        .arg(&m)
-        .arg("--summary")
-        .arg(&sum)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let quadsim_batch = |args: &[&std::ffi::OsStr]| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_quadsim"))
+            .arg("batch")
+            .arg(&doc)
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        out
+    };
+    let out = quadsim_batch(&[
+        "--workers".as_ref(),
+        "2".as_ref(),
+        "--metrics".as_ref(),
+        m.as_os_str(),
+        "--summary".as_ref(),
+        sum.as_os_str(),
+    ]);
     assert!(out.stderr.is_empty(), "no progress bar off a terminal");
     let local: Value = serde_json::from_slice(&std::fs::read(&m).unwrap()).unwrap();
     assert_eq!(local["column_order"], served["column_order"]);
@@ -305,22 +310,12 @@ async fn quadsim_batch_writes_the_table_the_service_serves(backend: Backend) {
     );
     // Keeping samples writes each job's result, the bytes a worker stores.
     let samples = dir.join("samples");
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_quadsim"))
-        .args([
-            "batch",
-            doc.to_str().unwrap(),
-            "--keep",
-            "samples",
-            "--samples-dir",
-        ])
-        .arg(&samples)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    quadsim_batch(&[
+        "--keep".as_ref(),
+        "samples".as_ref(),
+        "--samples-dir".as_ref(),
+        samples.as_os_str(),
+    ]);
     let first_ok = (0..24)
         .find(|i| served["columns"]["state"][*i] == "succeeded")
         .unwrap();
