@@ -1,7 +1,7 @@
 //! `quadsim batch FILE.json`: the body of a `POST /v1/batches` run here, on every core,
 //! with no server and no store. The study is expanded by the same code as the service's
 //! ([`crate::study`]), each child is run by the same functions as a worker's, and the
-//! tables are built by the same builders ([`crate::output::MetricsTable`],
+//! tables are built by the same builders ([`crate::output::MetricsWriter`],
 //! [`crate::output::Aggregates`]): the metrics table equals the service's but for its
 //! `job_id` column (null here: there are no jobs) and its `quadsim.batch` metadata.
 //!
@@ -22,7 +22,10 @@ use quadsim_core::ResourceLimits;
 use serde_json::{Map, Value};
 
 use crate::cli::CliError;
-use crate::output::{Aggregates, MetricsTable, StudyRow, StudyTable, Table, summary_json};
+use crate::output::{
+    Aggregates, LabelColumn, MetricsWriter, StreamError, StudyRow, Table, spool_file, summary_json,
+    write_table_json,
+};
 use crate::runner::{meta_for, run_parquet, run_summary};
 use crate::scenario::ScenarioFile;
 use crate::study::{Keep, Study};
@@ -110,25 +113,23 @@ pub fn cmd_batch(args: &BatchArgs) -> Result<(), CliError> {
         .clamp(1, study.len().max(1));
     let ended = run_all(&files, keep, args.samples_dir.as_deref(), threads)?;
 
-    let mut metrics = MetricsTable::default();
     let mut aggregates = Aggregates::new(study.grid_paths());
-    for (label, end) in labels.iter().zip(&ended) {
-        let row = StudyRow {
+    let rows = || {
+        labels.iter().zip(&ended).map(|(label, end)| StudyRow {
             job_id: None,
             state: end.state,
             outcome: end.outcome.as_deref(),
             label,
             summary: end.summary.as_ref(),
-        };
-        metrics.push(row);
-        aggregates.push(row);
-    }
+        })
+    };
+    rows().for_each(|row| aggregates.push(row));
     let meta = vec![(
         "quadsim.batch".to_string(),
         study.name.clone().unwrap_or_default(),
     )];
     if let Some(path) = &args.metrics {
-        write_table(metrics.into_table(meta.clone()), path)?;
+        write_metrics(path, study.label_columns(), &meta, rows())?;
     }
     let summary = aggregates.into_table(meta);
     match &args.summary {
@@ -271,23 +272,66 @@ fn report_progress(ticks: &mpsc::Receiver<()>, total: usize) {
     }
 }
 
-/// Writes a table as `.parquet` or `.json` (by the extension).
-fn write_table(table: Table, path: &Path) -> Result<(), CliError> {
-    let failed = |e: &dyn std::fmt::Display| CliError::Failed(format!("{}: {e}", path.display()));
-    let bytes = match path
+/// A table file's format, by its extension.
+fn table_format(path: &Path) -> Result<TableFormat, CliError> {
+    match path
         .extension()
         .and_then(|e| e.to_str())
         .map(str::to_ascii_lowercase)
         .as_deref()
     {
-        Some("parquet") => table.to_parquet().map_err(|e| failed(&e))?,
-        Some("json") => serde_json::to_vec(&table.to_json()).map_err(|e| failed(&e))?,
-        _ => {
-            return Err(CliError::Usage(format!(
-                "{}: must end in .json or .parquet",
-                path.display()
-            )));
-        }
+        Some("parquet") => Ok(TableFormat::Parquet),
+        Some("json") => Ok(TableFormat::Json),
+        _ => Err(CliError::Usage(format!(
+            "{}: must end in .json or .parquet",
+            path.display()
+        ))),
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum TableFormat {
+    Parquet,
+    Json,
+}
+
+fn failed(path: &Path) -> impl Fn(&dyn std::fmt::Display) -> CliError + '_ {
+    move |e| CliError::Failed(format!("{}: {e}", path.display()))
+}
+
+/// Writes a table as `.parquet` or `.json` (by the extension).
+fn write_table(table: Table, path: &Path) -> Result<(), CliError> {
+    let bytes = match table_format(path)? {
+        TableFormat::Parquet => table.to_parquet().map_err(|e| failed(path)(&e))?,
+        TableFormat::Json => serde_json::to_vec(&table.to_json()).map_err(|e| failed(path)(&e))?,
     };
-    std::fs::write(path, bytes).map_err(|e| failed(&e))
+    std::fs::write(path, bytes).map_err(|e| failed(path)(&e))
+}
+
+/// Writes the metrics table by the writer the service streams with: the same bytes.
+fn write_metrics<'a>(
+    path: &Path,
+    labels: Vec<LabelColumn>,
+    meta: &[(String, String)],
+    rows: impl Iterator<Item = StudyRow<'a>>,
+) -> Result<(), CliError> {
+    let format = table_format(path)?;
+    let fail = failed(path);
+    let parquet = |out: std::fs::File| -> Result<std::fs::File, StreamError> {
+        let mut table = MetricsWriter::new(out, labels, meta)?;
+        for row in rows {
+            table.push(row)?;
+        }
+        table.finish()
+    };
+    let file = std::fs::File::create(path).map_err(|e| fail(&e))?;
+    match format {
+        TableFormat::Parquet => parquet(file).map(drop).map_err(|e| fail(&e)),
+        TableFormat::Json => {
+            let spool = parquet(spool_file().map_err(|e| fail(&e))?).map_err(|e| fail(&e))?;
+            let mut out = std::io::BufWriter::new(file);
+            write_table_json(spool, &mut out).map_err(|e| fail(&e))?;
+            out.flush().map_err(|e| fail(&e))
+        }
+    }
 }

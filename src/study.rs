@@ -23,6 +23,7 @@ use std::collections::BTreeMap;
 use serde_json::{Map, Value, json};
 
 use crate::hash::fnv1a64;
+use crate::output::LabelColumn;
 use crate::scenario::{ScenarioFile, ScenarioProblems, file_from_value, json_pointer};
 use quadsim_core::ResourceLimits;
 
@@ -268,6 +269,11 @@ pub struct Child {
     pub label: Map<String, Value>,
 }
 
+/// The label of a listed child: its index in the list.
+const INDEX_LABEL: &str = "index";
+/// The label of a drawn child: its draw's index in its cell.
+const DRAW_LABEL: &str = "draw";
+
 /// The keys of a batch document.
 pub const BATCH_KEYS: &[&str] = &["name", "scenarios", "base", "sweep", "draws", "keep"];
 
@@ -397,6 +403,45 @@ impl Study {
         }
     }
 
+    /// The label columns of the study's metrics table, known before any child runs:
+    /// `index` for a list; the swept paths, the drawn paths and `draw` for a design. A
+    /// column is numeric when every value it can take is a number.
+    pub fn label_columns(&self) -> Vec<LabelColumn> {
+        let column = |path: &str, numeric: bool| LabelColumn {
+            path: path.to_string(),
+            numeric,
+        };
+        match &self.source {
+            Source::List(_) => Study::list_label_columns(),
+            Source::Design { axes, draws, .. } => {
+                let mut out: Vec<LabelColumn> = axes
+                    .iter()
+                    .map(|(path, values)| column(path, values.iter().all(Value::is_number)))
+                    .collect();
+                if let Some(d) = draws {
+                    out.extend(d.parameters.iter().map(|p| {
+                        let numeric = match &p.law {
+                            Distribution::Choice(values) => values.iter().all(Value::is_number),
+                            _ => true,
+                        };
+                        column(&p.path, numeric)
+                    }));
+                    out.push(column(DRAW_LABEL, true));
+                }
+                out
+            }
+        }
+    }
+
+    /// The label columns of a list of scenarios (whose parent keeps no document to
+    /// rebuild the study from): the child's index.
+    pub fn list_label_columns() -> Vec<LabelColumn> {
+        vec![LabelColumn {
+            path: INDEX_LABEL.to_string(),
+            numeric: true,
+        }]
+    }
+
     /// The document's pointer to the scenario of child `k`.
     pub fn pointer(&self, k: usize) -> String {
         match &self.source {
@@ -410,7 +455,7 @@ impl Study {
         match &self.source {
             Source::List(list) => Ok(Child {
                 doc: list[k].clone(),
-                label: Map::from_iter([("index".to_string(), json!(k))]),
+                label: Map::from_iter([(INDEX_LABEL.to_string(), json!(k))]),
             }),
             Source::Design { base, axes, draws } => {
                 let count = draws.as_ref().map_or(1, |d| d.count);
@@ -435,7 +480,7 @@ impl Study {
                         })?;
                         label.insert(path.to_string(), v);
                     }
-                    label.insert("draw".to_string(), json!(draw));
+                    label.insert(DRAW_LABEL.to_string(), json!(draw));
                 }
                 Ok(Child { doc, label })
             }

@@ -11,8 +11,9 @@ use serde_json::{Value, json};
 
 use super::caching::{FormatQuery, immutable, is_fresh};
 use super::extract::{ApiQuery, Format, JsonBody, PARQUET_MEDIA_TYPE, json_value, negotiate};
-use super::lookup::{all_results, cancel_ids, each_child, grid_paths, group, owned};
+use super::lookup::{all_results, cancel_ids, each_child, grid_paths, group, label_columns, owned};
 use super::problem::ApiError;
+use super::render;
 use super::state::{AppState, Caller};
 use super::submit::{
     admit, failed_row, idempotency, insert, new_id, object, parent_row, parse_scenario, problem_at,
@@ -22,10 +23,11 @@ use super::views::{BATCH_PAGE, MAX_BATCH_PAGE, batch_view, group_view, label_tex
 use super::waiting::WaitQuery;
 use crate::hash::content_hash;
 use crate::output::{
-    Aggregates, MetricsTable, StudyTable, Table, write_stacked_json, write_stacked_parquet,
+    Aggregates, LabelColumn, MetricsWriter, StreamError, spool_file, write_stacked_json,
+    write_stacked_parquet, write_table_json,
 };
 use crate::scenario::{ControllerFile, ScenarioProblems, json_pointer, structural};
-use crate::store::{JobKind, JobRecord};
+use crate::store::{JobKind, Store, StoreError};
 use crate::study::Study;
 
 /// `POST /v1/comparisons`: `{"scenario": {...}, "controllers": [{"type": "geometric"}, ...]}`.
@@ -186,9 +188,7 @@ pub(super) async fn comparison_result(
             return Ok(axum::body::Body::empty());
         };
         Ok(match format {
-            Format::Json => {
-                crate::api::render::streamed(slot, move |w| write_stacked_json(runs, &mut &mut *w))
-            }
+            Format::Json => render::streamed(slot, move |w| write_stacked_json(runs, &mut &mut *w)),
             // Stacked in one pass of record batches; the output is what was asked for.
             Format::Parquet => {
                 let _slot = slot;
@@ -340,18 +340,12 @@ pub(super) struct BatchQuery {
     limit: Option<i64>,
 }
 
-/// A batch's table as JSON or Parquet; `Retry-After` while jobs are unfinished (the
-/// table is readable at any time, unfinished jobs counted as such).
-fn table_response(table: Table, format: Format, finished: bool) -> Result<Response, ApiError> {
-    let (body, ct) = match format {
-        Format::Json => (
-            serde_json::to_vec(&table.to_json()).map_err(ApiError::internal)?,
-            "application/json",
-        ),
-        Format::Parquet => (
-            table.to_parquet().map_err(ApiError::internal)?,
-            PARQUET_MEDIA_TYPE,
-        ),
+/// A batch table's response: its body, headers, and `Retry-After` while jobs are
+/// unfinished (the tables are readable at any time, unfinished jobs counted as such).
+fn table_response(body: axum::body::Body, format: Format, finished: bool) -> Response {
+    let ct = match format {
+        Format::Json => "application/json",
+        Format::Parquet => PARQUET_MEDIA_TYPE,
     };
     let mut res = (StatusCode::OK, body).into_response();
     let h = res.headers_mut();
@@ -360,29 +354,24 @@ fn table_response(table: Table, format: Format, finished: bool) -> Result<Respon
     if !finished {
         h.insert(header::RETRY_AFTER, HeaderValue::from_static("1"));
     }
-    Ok(res)
+    res
 }
 
-/// A batch's table, built from its jobs a page at a time by the builder `make` gives for
-/// the batch.
-async fn batch_table<T: StudyTable>(
-    state: &AppState,
-    caller: &Caller,
-    id: &str,
-    q: &FormatQuery,
-    headers: &HeaderMap,
-    make: impl FnOnce(&JobRecord) -> T,
-) -> Result<Response, ApiError> {
-    let format = negotiate(q.format_str(), headers)?;
-    let parent = owned(state, caller, id, Some(JobKind::Batch), "batch").await?;
-    let mut table = make(&parent);
-    let finished = each_child(state, id, |row| table.push(row)).await?;
-    let table = table.into_table(vec![("quadsim.batch".into(), id.to_string())]);
-    table_response(table, format, finished)
+/// Reading the store or writing a streamed table failed (after the status was sent: the
+/// body is cut and this is logged).
+#[derive(Debug, thiserror::Error)]
+enum TableError {
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    #[error(transparent)]
+    Stream(#[from] StreamError),
 }
 
 /// `GET /v1/batches/{id}/metrics`: one row per job, the swept and drawn values and the
 /// summary metrics (null for jobs without a result yet): the table a gain study plots.
+/// Streamed: Parquet a row group at a time as the jobs are read; JSON (columnar, so each
+/// column needs every row) from a spool file of that Parquet, one column at a time.
+/// Memory is flat in the batch's size either way.
 pub(super) async fn batch_metrics(
     State(state): State<AppState>,
     Extension(caller): Extension<Caller>,
@@ -390,10 +379,43 @@ pub(super) async fn batch_metrics(
     ApiQuery(q): ApiQuery<FormatQuery>,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
-    batch_table(&state, &caller, &id, &q, &headers, |_| {
-        MetricsTable::default()
-    })
-    .await
+    let format = negotiate(q.format_str(), &headers)?;
+    let parent = owned(&state, &caller, &id, Some(JobKind::Batch), "batch").await?;
+    let labels = label_columns(&parent);
+    // Before the first row is read: a job that ends meanwhile makes the header cautious,
+    // never wrong the other way.
+    let finished = state.shared.store.tally(&id).await?.state().is_terminal();
+    let slot = state.render_slot().await?;
+    let store = state.shared.store.clone();
+    let runtime = tokio::runtime::Handle::current();
+    let body = render::streamed(slot, move |mut out| -> Result<(), TableError> {
+        // On the blocking pool: the store's pages are awaited here, rows encoded here.
+        match format {
+            Format::Parquet => write_metrics(out, labels, &store, &id, &runtime).map(drop),
+            Format::Json => {
+                let spool = spool_file().map_err(StreamError::from)?;
+                let spool = write_metrics(spool, labels, &store, &id, &runtime)?;
+                Ok(write_table_json(spool, &mut out)?)
+            }
+        }
+    });
+    Ok(table_response(body, format, finished))
+}
+
+/// Batch `id`'s metrics table as Parquet to `out`, read from the store a page at a time.
+fn write_metrics<W: std::io::Write + Send>(
+    out: W,
+    labels: Vec<LabelColumn>,
+    store: &Store,
+    id: &str,
+    runtime: &tokio::runtime::Handle,
+) -> Result<W, TableError> {
+    let meta = [("quadsim.batch".to_string(), id.to_string())];
+    let mut table = MetricsWriter::new(out, labels, &meta)?;
+    runtime.block_on(each_child(store, id, |row| {
+        table.push(row).map_err(TableError::from)
+    }))?;
+    Ok(table.finish()?)
 }
 
 /// `GET /v1/batches/{id}/summary`: one row per grid cell (the whole batch without a
@@ -407,8 +429,19 @@ pub(super) async fn batch_summary(
     ApiQuery(q): ApiQuery<FormatQuery>,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
-    batch_table(&state, &caller, &id, &q, &headers, |parent| {
-        Aggregates::new(grid_paths(parent))
+    let format = negotiate(q.format_str(), &headers)?;
+    let parent = owned(&state, &caller, &id, Some(JobKind::Batch), "batch").await?;
+    let mut table = Aggregates::new(grid_paths(&parent));
+    let finished = each_child(&state.shared.store, &id, |row| {
+        table.push(row);
+        Ok::<_, ApiError>(())
     })
-    .await
+    .await?;
+    let table = table.into_table(vec![("quadsim.batch".into(), id.to_string())]);
+    // One row per cell: small, written whole.
+    let body = match format {
+        Format::Json => serde_json::to_vec(&table.to_json()).map_err(ApiError::internal)?,
+        Format::Parquet => table.to_parquet().map_err(ApiError::internal)?,
+    };
+    Ok(table_response(body.into(), format, finished))
 }

@@ -15,8 +15,8 @@ use crate::problem::ProblemKind;
 use crate::runner::run_stored;
 use serde_json::Value;
 
-use crate::output::StudyRow;
-use crate::store::{JobKind, JobRecord, JobState, Keep};
+use crate::output::{LabelColumn, StudyRow};
+use crate::store::{JobKind, JobRecord, JobState, Keep, Store, StoreError};
 use crate::study::Study;
 
 /// Looks a job up for `caller`; another owner's job is 404, like a missing one.
@@ -174,16 +174,16 @@ pub(super) async fn group(
 const PAGE: i64 = 1000;
 
 /// Feeds every child of batch `id` to `each`, a page at a time (memory flat in the
-/// batch's size); returns whether every child has finished.
-pub(super) async fn each_child(
-    state: &AppState,
+/// batch's size), until `each` fails; returns whether every child has finished.
+pub(super) async fn each_child<E: From<StoreError>>(
+    store: &Store,
     id: &str,
-    mut each: impl FnMut(StudyRow<'_>),
-) -> Result<bool, ApiError> {
+    mut each: impl FnMut(StudyRow<'_>) -> Result<(), E>,
+) -> Result<bool, E> {
     let mut after = -1;
     let mut finished = true;
     loop {
-        let page = state.shared.store.children_page(id, after, PAGE).await?;
+        let page = store.children_page(id, after, PAGE).await?;
         for c in &page {
             let label = c
                 .label
@@ -201,12 +201,21 @@ pub(super) async fn each_child(
                 outcome: c.outcome.as_deref(),
                 label: &label,
                 summary: c.summary.as_ref(),
-            });
+            })?;
         }
         match page.last() {
             Some(last) if page.len() as i64 == PAGE => after = last.position,
             _ => return Ok(finished),
         }
+    }
+}
+
+/// The label columns of a batch's metrics table, from the study its spec keeps (a
+/// design); a list's spec keeps no document, and its one label is the index.
+pub(super) fn label_columns(parent: &JobRecord) -> Vec<LabelColumn> {
+    match Study::from_parent_spec(&parent.spec) {
+        Ok(study) => study.label_columns(),
+        Err(_) => Study::list_label_columns(),
     }
 }
 

@@ -15,7 +15,7 @@ use super::problem::ApiError;
 use super::state::{AppState, Caller};
 use super::views::label_text;
 use crate::hash::content_hash;
-use crate::output::{Aggregates, StudyTable};
+use crate::output::Aggregates;
 use crate::plot::report::{batch_report, comparison_report, run_report};
 use crate::plot::study::{self as study_figures, StudyPoint};
 use crate::plot::{FIGURES, RunData, figure};
@@ -212,12 +212,13 @@ async fn study_points(
 ) -> Result<(JobRecord, Vec<StudyPoint>, Vec<String>, Vec<String>), ApiError> {
     let parent = owned(state, caller, id, Some(JobKind::Batch), "batch").await?;
     let mut points = Vec::new();
-    each_child(state, id, |row| {
+    each_child(&state.shared.store, id, |row| {
         points.push(StudyPoint {
             label: row.label.clone(),
             outcome: row.outcome.unwrap_or(row.state).to_string(),
             y: row.summary.and_then(|s| s["metrics"][metric].as_f64()),
         });
+        Ok::<_, ApiError>(())
     })
     .await?;
     let (grid, drawn) = (grid_paths(&parent), drawn_paths(&parent));
@@ -359,7 +360,11 @@ pub(super) async fn batch_report_page(
     let metric = "position_error_max_m".to_string();
     let (parent, points, grid, drawn) = study_points(&state, &caller, &id, &metric).await?;
     let mut aggregates = Aggregates::new(grid.clone());
-    each_child(&state, &id, |row| aggregates.push(row)).await?;
+    each_child(&state.shared.store, &id, |row| {
+        aggregates.push(row);
+        Ok::<_, ApiError>(())
+    })
+    .await?;
     let table = aggregates.into_table(Vec::new());
     let name = parent.name.clone();
     let _slot = state.render_slot().await?;

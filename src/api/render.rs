@@ -75,7 +75,7 @@ impl http_body::Body for ChannelBody {
 /// cause is logged.
 pub(super) fn streamed<E: std::fmt::Display>(
     slot: OwnedSemaphorePermit,
-    render: impl FnOnce(&mut dyn Write) -> Result<(), E> + Send + 'static,
+    render: impl FnOnce(&mut (dyn Write + Send)) -> Result<(), E> + Send + 'static,
 ) -> Body {
     let (tx, rx) = mpsc::channel(IN_FLIGHT);
     let span = tracing::Span::current();

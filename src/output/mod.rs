@@ -14,10 +14,11 @@ pub use self::parquet::{
     NamedColumns, ParquetError, ParquetSink, read_parquet_columns, write_parquet,
 };
 pub use self::stream::{
-    ParquetSource, StreamError, write_run_json, write_stacked_json, write_stacked_parquet,
+    ParquetSource, StreamError, spool_file, write_run_json, write_stacked_json,
+    write_stacked_parquet, write_table_json,
 };
 pub use self::study::{
-    Aggregates, MetricsTable, StudyRow, StudyTable, quantile, unit_of_metric, wilson_95,
+    Aggregates, LabelColumn, MetricsWriter, StudyRow, quantile, unit_of_metric, wilson_95,
 };
 pub use self::summary::{ResultMeta, summary_json};
 pub use self::tables::{

@@ -13,21 +13,18 @@ use std::io::Write;
 use std::sync::Arc;
 
 use arrow_array::{Array, ArrayRef, Float64Array, RecordBatch, StringArray};
-use arrow_schema::{DataType, Field, Schema};
+use arrow_schema::{DataType, Field};
 use bytes::Bytes;
 use parquet::arrow::ArrowWriter;
 use parquet::arrow::ProjectionMask;
 use parquet::arrow::arrow_reader::{
     ArrowReaderMetadata, ArrowReaderOptions, ParquetRecordBatchReaderBuilder,
 };
-use parquet::basic::Compression;
-use parquet::file::metadata::KeyValue;
-use parquet::file::properties::WriterProperties;
 use parquet::file::reader::ChunkReader;
 use serde_json::{Map, Value, json};
 
 use super::parquet::{ParquetError, key_values};
-use super::tables::unit_of;
+use super::tables::{table_properties, table_schema, unit_field, unit_of};
 
 /// Rows decoded at a time: 8 192 rows of one Float64 column are 64 KiB.
 const BATCH_ROWS: usize = 8192;
@@ -148,16 +145,25 @@ fn write_column_values<R: ParquetSource>(
     for batch in part.batches(Some(&[index]))? {
         let batch = batch?;
         let col = batch.column(0);
-        let Some(a) = col.as_any().downcast_ref::<Float64Array>() else {
+        if let Some(a) = col.as_any().downcast_ref::<Float64Array>() {
+            for k in 0..a.len() {
+                sep(out)?;
+                write_number(out, (!a.is_null(k)).then(|| a.value(k)))?;
+            }
+        } else if let Some(a) = col.as_any().downcast_ref::<StringArray>() {
+            for k in 0..a.len() {
+                sep(out)?;
+                if a.is_null(k) {
+                    out.write_all(b"null")?;
+                } else {
+                    serde_json::to_writer(&mut *out, a.value(k)).map_err(std::io::Error::from)?;
+                }
+            }
+        } else {
             for _ in 0..col.len() {
                 sep(out)?;
                 out.write_all(b"null")?;
             }
-            continue;
-        };
-        for k in 0..a.len() {
-            sep(out)?;
-            write_number(out, (!a.is_null(k)).then(|| a.value(k)))?;
         }
     }
     Ok(())
@@ -177,12 +183,14 @@ fn column_union<R: ParquetSource>(parts: &[Part<R>]) -> Vec<String> {
 }
 
 /// Writes `{"column_order": …, "columns": {…}, <tail keys>}` with the tail's keys (which
-/// all sort after `columns`) in order; `labels`: a leading text column `controller`.
+/// all sort after `columns`) in order; `labels`: a leading text column `controller`;
+/// `unit`: each column's unit, by name.
 fn write_columnar<R: ParquetSource>(
     out: &mut impl Write,
     parts: &[Part<R>],
     labels: Option<&[String]>,
     mut tail: Map<String, Value>,
+    unit: &dyn Fn(&str) -> Option<String>,
 ) -> Result<(), StreamError> {
     let data = column_union(parts);
     let mut order: Vec<&str> = Vec::new();
@@ -193,7 +201,7 @@ fn write_columnar<R: ParquetSource>(
     let rows: usize = parts.iter().map(|p| p.rows).sum();
     let units: Map<String, Value> = data
         .iter()
-        .filter_map(|n| unit_of(n).map(|u| (n.clone(), json!(u))))
+        .filter_map(|n| unit(n).map(|u| (n.clone(), json!(u))))
         .collect();
     tail.insert("rows".into(), json!(rows));
     tail.insert("units".into(), Value::Object(units));
@@ -277,7 +285,39 @@ pub fn write_run_json(
     let mut tail = Map::new();
     tail.insert("meta".into(), meta);
     tail.insert("summary".into(), summary);
-    write_columnar(out, std::slice::from_ref(&part), None, tail)
+    write_columnar(out, std::slice::from_ref(&part), None, tail, &unit_of)
+}
+
+/// An anonymous scratch file: created in the system's temporary directory and unlinked
+/// at once, so nothing is left behind whatever becomes of the process (the open handle
+/// keeps it until dropped).
+pub fn spool_file() -> std::io::Result<std::fs::File> {
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let n = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let path = std::env::temp_dir().join(format!("quadsim-spool-{}-{n}", std::process::id()));
+    let file = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create_new(true)
+        .open(&path)?;
+    std::fs::remove_file(&path)?;
+    Ok(file)
+}
+
+/// A table written as Parquet (a file: [`crate::output::MetricsWriter`]'s spool) turned
+/// into the columnar JSON of [`crate::output::Table::to_json`], byte for byte, one column
+/// at a time: `{column_order, columns, rows, units}`, units from the fields' metadata.
+pub fn write_table_json(
+    parquet: impl ParquetSource,
+    out: &mut impl Write,
+) -> Result<(), StreamError> {
+    let part = Part::open(parquet)?;
+    let schema = Arc::clone(part.meta.schema());
+    let unit = |name: &str| {
+        let field = schema.field_with_name(name).ok()?;
+        field.metadata().get("unit").cloned()
+    };
+    write_columnar(out, std::slice::from_ref(&part), None, Map::new(), &unit)
 }
 
 /// Several runs stacked in long format (a comparison): a leading `controller` column
@@ -287,7 +327,7 @@ pub fn write_stacked_json(
     out: &mut impl Write,
 ) -> Result<(), StreamError> {
     let (labels, parts) = open_all(runs)?;
-    write_columnar(out, &parts, Some(&labels), Map::new())
+    write_columnar(out, &parts, Some(&labels), Map::new(), &unit_of)
 }
 
 type Opened = (Vec<String>, Vec<Part<Bytes>>);
@@ -317,23 +357,10 @@ pub fn write_stacked_parquet(
             None => true,
             Some(i) => p.meta.schema().field(i).is_nullable(),
         });
-        let meta: HashMap<String, String> = unit_of(n)
-            .map(|u| HashMap::from([("unit".to_string(), u)]))
-            .unwrap_or_default();
-        fields.push(Field::new(n, DataType::Float64, nullable).with_metadata(meta));
+        fields.push(unit_field(n, DataType::Float64, nullable, unit_of(n)));
     }
-    let schema = Arc::new(
-        Schema::new(fields).with_metadata(metadata.iter().cloned().collect::<HashMap<_, _>>()),
-    );
-    let props = WriterProperties::builder()
-        .set_compression(Compression::SNAPPY)
-        .set_key_value_metadata(Some(
-            metadata
-                .iter()
-                .map(|(k, v)| KeyValue::new(k.clone(), v.clone()))
-                .collect(),
-        ))
-        .build();
+    let schema = table_schema(fields, &metadata);
+    let props = table_properties(&metadata).build();
     let mut writer = ArrowWriter::try_new(Vec::new(), Arc::clone(&schema), Some(props))?;
     for (label, part) in labels.iter().zip(&parts) {
         for batch in part.batches(None)? {

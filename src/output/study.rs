@@ -14,16 +14,26 @@
 //! columns). Quantiles interpolate linearly between order statistics (Hyndman & Fan's
 //! type 7, the default of pandas and NumPy).
 //!
-//! Memory: the metrics table holds its values (not the jobs' scenarios); the aggregates
-//! hold one f64 per successful run and metric, for the quantiles.
+//! Memory: the metrics table is written a row group at a time ([`MetricsWriter`]), flat in
+//! the study's size. The aggregates hold one f64 per successful run and metric for the
+//! quantiles: 13 metrics are 104 bytes a run, ≤ 11 MB at the batch cap of 10⁵ jobs. That
+//! is not flat, and it is chosen: exact quantiles need every value in memory or several
+//! passes over the data (Munro & Paterson 1980: p passes need Ω(n^(1/p)) memory), and a
+//! sketch's p5/p95 would differ from what pandas computes from the metrics table.
 
 use std::collections::BTreeMap;
+use std::io::Write;
+use std::sync::Arc;
 
+use arrow_array::{ArrayRef, Float64Array, RecordBatch, StringArray};
+use arrow_schema::{DataType, Field, SchemaRef};
+use parquet::arrow::ArrowWriter;
 use serde_json::{Map, Value};
 
 use quadsim_core::Outcome;
 
-use super::tables::{ColumnData, Table, TableColumn};
+use super::stream::StreamError;
+use super::tables::{ColumnData, Table, TableColumn, table_properties, table_schema, unit_field};
 use crate::runner::COMPARED_METRICS;
 
 /// One job of a study as the tables see it.
@@ -39,14 +49,6 @@ pub struct StudyRow<'a> {
     pub label: &'a Map<String, Value>,
     /// Its summary JSON, once succeeded.
     pub summary: Option<&'a Value>,
-}
-
-/// A table built one job at a time, in the study's order.
-pub trait StudyTable {
-    /// Adds a job.
-    fn push(&mut self, row: StudyRow<'_>);
-    /// The table, with file-level `metadata`.
-    fn into_table(self, metadata: Vec<(String, String)>) -> Table;
 }
 
 /// Names of the per-axis torque columns, from the summary's `torque_max_nm`.
@@ -95,79 +97,150 @@ pub fn unit_of_metric(name: &str) -> Option<String> {
 /// A label's values as one column: numbers when every value is a number (or missing),
 /// else the values' JSON text.
 fn value_column(name: &str, values: Vec<Option<Value>>) -> TableColumn {
-    let data = if values
+    let numeric = values
         .iter()
-        .all(|v| v.as_ref().is_none_or(Value::is_number))
-    {
-        ColumnData::Number(
-            values
-                .iter()
-                .map(|v| v.as_ref().and_then(Value::as_f64))
-                .collect(),
-        )
-    } else {
-        ColumnData::Text(
-            values
-                .iter()
-                .map(|v| v.as_ref().map(Value::to_string))
-                .collect(),
-        )
-    };
+        .all(|v| v.as_ref().is_none_or(Value::is_number));
     TableColumn {
         name: name.to_string(),
         unit: None,
-        data,
+        data: label_data(numeric, values.iter().map(Option::as_ref)),
     }
 }
 
-/// The metrics table, a row at a time.
-#[derive(Debug, Default)]
-pub struct MetricsTable {
+/// Label values as numbers, or as their JSON text.
+fn label_data<'a>(numeric: bool, values: impl Iterator<Item = Option<&'a Value>>) -> ColumnData {
+    if numeric {
+        ColumnData::Number(values.map(|v| v.and_then(Value::as_f64)).collect())
+    } else {
+        ColumnData::Text(values.map(|v| v.map(Value::to_string)).collect())
+    }
+}
+
+/// A label column of the metrics table, known before any row: a swept or drawn path (or
+/// `draw`, `index`), and whether every value it can take is a number (a Float64 column)
+/// or not (a text column of the values' JSON).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct LabelColumn {
+    /// The path, or `draw`, `index`.
+    pub path: String,
+    /// Whether the column is numeric.
+    pub numeric: bool,
+}
+
+/// Rows per record batch and row group of the metrics table: 8 192 rows of a 10-path
+/// study's 28 columns are ≈ 2 MB before encoding, the most the writer holds.
+const METRICS_BATCH_ROWS: usize = 8192;
+
+/// The metrics table (one row per job: `job_id`, `state`, `outcome`, the label columns in
+/// path order, the metrics), written as Parquet to `W` a row group at a time, so memory
+/// is one row group whatever the study's size. Its columns are fixed before the first row
+/// (by the study's document), so a table read while the batch runs has the same schema
+/// as the finished one.
+pub struct MetricsWriter<W: Write + Send> {
+    schema: SchemaRef,
+    labels: Vec<LabelColumn>,
+    writer: ArrowWriter<W>,
     job_id: Vec<Option<String>>,
-    state: Vec<Option<String>>,
+    state: Vec<String>,
     outcome: Vec<Option<String>>,
-    labels: Vec<Map<String, Value>>,
+    label_values: Vec<Vec<Option<Value>>>,
     metrics: Vec<Vec<Option<f64>>>,
 }
 
-impl StudyTable for MetricsTable {
-    fn push(&mut self, row: StudyRow<'_>) {
-        self.job_id.push(row.job_id.map(str::to_string));
-        self.state.push(Some(row.state.to_string()));
-        self.outcome.push(row.outcome.map(str::to_string));
-        self.labels.push(row.label.clone());
-        self.metrics.push(metric_values(row.summary));
-    }
-
-    /// `job_id`, `state`, `outcome`, the labels' paths (sorted), the metrics.
-    fn into_table(self, metadata: Vec<(String, String)>) -> Table {
-        let mut keys: Vec<String> = self.labels.iter().flat_map(|l| l.keys().cloned()).collect();
-        keys.sort();
-        keys.dedup();
-        let text = |name: &str, v: Vec<Option<String>>| TableColumn {
-            name: name.to_string(),
-            unit: None,
-            data: ColumnData::Text(v),
-        };
-        let mut columns = vec![
-            text("job_id", self.job_id),
-            text("state", self.state),
-            text("outcome", self.outcome),
+impl<W: Write + Send> MetricsWriter<W> {
+    /// A writer of a table with these label columns and file-level `metadata`.
+    pub fn new(
+        out: W,
+        mut labels: Vec<LabelColumn>,
+        metadata: &[(String, String)],
+    ) -> Result<MetricsWriter<W>, StreamError> {
+        labels.sort_by(|a, b| a.path.cmp(&b.path));
+        labels.dedup_by(|a, b| a.path == b.path);
+        let mut fields = vec![
+            Field::new("job_id", DataType::Utf8, true),
+            Field::new("state", DataType::Utf8, false),
+            Field::new("outcome", DataType::Utf8, true),
         ];
-        for key in &keys {
-            columns.push(value_column(
-                key,
-                self.labels.iter().map(|l| l.get(key).cloned()).collect(),
+        for l in &labels {
+            let ty = if l.numeric {
+                DataType::Float64
+            } else {
+                DataType::Utf8
+            };
+            fields.push(Field::new(&l.path, ty, true));
+        }
+        for name in metric_names() {
+            fields.push(unit_field(
+                name,
+                DataType::Float64,
+                true,
+                unit_of_metric(name),
             ));
         }
-        for (i, name) in metric_names().enumerate() {
-            columns.push(TableColumn {
-                name: name.to_string(),
-                unit: unit_of_metric(name),
-                data: ColumnData::Number(self.metrics.iter().map(|m| m[i]).collect()),
-            });
+        let schema = table_schema(fields, metadata);
+        let props = table_properties(metadata)
+            .set_max_row_group_row_count(Some(METRICS_BATCH_ROWS))
+            .build();
+        let writer = ArrowWriter::try_new(out, Arc::clone(&schema), Some(props))?;
+        Ok(MetricsWriter {
+            schema,
+            label_values: vec![Vec::new(); labels.len()],
+            labels,
+            writer,
+            job_id: Vec::new(),
+            state: Vec::new(),
+            outcome: Vec::new(),
+            metrics: vec![Vec::new(); metric_names().count()],
+        })
+    }
+
+    /// Adds a job (in the study's order); writes a row group when one is full.
+    pub fn push(&mut self, row: StudyRow<'_>) -> Result<(), StreamError> {
+        self.job_id.push(row.job_id.map(str::to_string));
+        self.state.push(row.state.to_string());
+        self.outcome.push(row.outcome.map(str::to_string));
+        for (l, values) in self.labels.iter().zip(&mut self.label_values) {
+            values.push(row.label.get(&l.path).cloned());
         }
-        Table { columns, metadata }
+        for (column, v) in self.metrics.iter_mut().zip(metric_values(row.summary)) {
+            column.push(v);
+        }
+        if self.state.len() >= METRICS_BATCH_ROWS {
+            self.write_batch()?;
+        }
+        Ok(())
+    }
+
+    fn write_batch(&mut self) -> Result<(), StreamError> {
+        if self.state.is_empty() {
+            return Ok(());
+        }
+        let mut arrays: Vec<ArrayRef> = vec![
+            Arc::new(StringArray::from(std::mem::take(&mut self.job_id))),
+            Arc::new(StringArray::from(std::mem::take(&mut self.state))),
+            Arc::new(StringArray::from(std::mem::take(&mut self.outcome))),
+        ];
+        for (l, values) in self.labels.iter().zip(&mut self.label_values) {
+            let values = std::mem::take(values);
+            arrays.push(
+                match label_data(l.numeric, values.iter().map(Option::as_ref)) {
+                    ColumnData::Number(v) => Arc::new(Float64Array::from(v)),
+                    ColumnData::Text(v) => Arc::new(StringArray::from(v)),
+                },
+            );
+        }
+        for column in &mut self.metrics {
+            arrays.push(Arc::new(Float64Array::from(std::mem::take(column))));
+        }
+        let batch = RecordBatch::try_new(Arc::clone(&self.schema), arrays)?;
+        self.writer.write(&batch)?;
+        Ok(())
+    }
+
+    /// Writes the last rows and the footer; the output.
+    pub fn finish(mut self) -> Result<W, StreamError> {
+        self.write_batch()?;
+        Ok(self.writer.into_inner()?)
     }
 }
 
@@ -252,11 +325,9 @@ impl Aggregates {
             index: BTreeMap::new(),
         }
     }
-}
 
-impl StudyTable for Aggregates {
     /// Adds a job to its cell.
-    fn push(&mut self, row: StudyRow<'_>) {
+    pub fn push(&mut self, row: StudyRow<'_>) {
         let values: Vec<Option<Value>> = self
             .grid
             .iter()
@@ -304,7 +375,7 @@ impl StudyTable for Aggregates {
     }
 
     /// One row per cell, in the order cells were first seen (the grid's order).
-    fn into_table(self, metadata: Vec<(String, String)>) -> Table {
+    pub fn into_table(self, metadata: Vec<(String, String)>) -> Table {
         let cells = self.cells;
         let mut columns = Vec::new();
         for (i, path) in self.grid.iter().enumerate() {
@@ -382,6 +453,102 @@ impl StudyTable for Aggregates {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_metrics_table_streams_in_row_groups_and_its_json_has_every_row_in_order() {
+        let n = 2 * METRICS_BATCH_ROWS + 5;
+        let labels = vec![
+            LabelColumn {
+                path: "vehicle.mass_kg".into(),
+                numeric: true,
+            },
+            LabelColumn {
+                path: "controller.type".into(),
+                numeric: false,
+            },
+        ];
+        let meta = [("quadsim.batch".to_string(), "b".to_string())];
+        let mut w = MetricsWriter::new(Vec::new(), labels, &meta).unwrap();
+        let mut sizes = Vec::new();
+        for i in 0..n {
+            let label = Map::from_iter([
+                (
+                    "vehicle.mass_kg".to_string(),
+                    serde_json::json!(i as f64 * 0.5),
+                ),
+                (
+                    "controller.type".to_string(),
+                    serde_json::json!("geometric"),
+                ),
+            ]);
+            let summary =
+                serde_json::json!({"metrics": {"steps": i, "torque_max_nm": [1.0, 2.0, i]}});
+            let id = format!("j{i}");
+            w.push(StudyRow {
+                job_id: Some(&id),
+                state: if i % 3 == 0 { "queued" } else { "succeeded" },
+                outcome: (i % 3 != 0).then_some("completed"),
+                label: &label,
+                summary: (i % 3 != 0).then_some(&summary),
+            })
+            .unwrap();
+            sizes.push(w.writer.bytes_written());
+        }
+        // Row groups leave the writer as they fill: its output grows before the end.
+        assert!(
+            sizes[METRICS_BATCH_ROWS] > sizes[METRICS_BATCH_ROWS - 2],
+            "{sizes:?}"
+        );
+        let bytes = w.finish().unwrap();
+        let reader =
+            parquet::file::reader::SerializedFileReader::new(bytes::Bytes::from(bytes.clone()))
+                .unwrap();
+        use parquet::file::reader::FileReader;
+        assert_eq!(reader.metadata().num_row_groups(), 3);
+
+        let mut json = Vec::new();
+        crate::output::write_table_json(bytes::Bytes::from(bytes), &mut json).unwrap();
+        let doc: Value = serde_json::from_slice(&json).unwrap();
+        assert_eq!(doc["rows"], n);
+        let order: Vec<&str> = doc["column_order"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_str().unwrap())
+            .collect();
+        assert_eq!(
+            order[..5],
+            [
+                "job_id",
+                "state",
+                "outcome",
+                "controller.type",
+                "vehicle.mass_kg"
+            ]
+        );
+        let col = |name: &str| doc["columns"][name].as_array().unwrap().clone();
+        let (ids, mass, kind, steps, tz) = (
+            col("job_id"),
+            col("vehicle.mass_kg"),
+            col("controller.type"),
+            col("steps"),
+            col("torque_max_z_nm"),
+        );
+        for i in [0, 1, METRICS_BATCH_ROWS, n - 1] {
+            assert_eq!(ids[i], format!("j{i}"));
+            assert_eq!(mass[i].as_f64(), Some(i as f64 * 0.5));
+            // A text label is the value's JSON.
+            assert_eq!(kind[i], "\"geometric\"");
+            if i % 3 == 0 {
+                assert!(steps[i].is_null() && tz[i].is_null());
+            } else {
+                assert_eq!(steps[i].as_f64(), Some(i as f64));
+                assert_eq!(tz[i].as_f64(), Some(i as f64));
+            }
+        }
+        assert_eq!(doc["units"]["torque_max_z_nm"], "N m");
+        assert!(doc["units"].get("vehicle.mass_kg").is_none());
+    }
 
     #[test]
     fn the_wilson_interval_matches_its_published_values() {

@@ -7,11 +7,11 @@ use std::collections::HashMap;
 use std::sync::Arc;
 
 use arrow_array::{Array, ArrayRef, Float64Array, RecordBatch, StringArray};
-use arrow_schema::{DataType, Field, Schema};
+use arrow_schema::{DataType, Field, Schema, SchemaRef};
 use parquet::arrow::ArrowWriter;
 use parquet::basic::Compression;
 use parquet::file::metadata::KeyValue;
-use parquet::file::properties::WriterProperties;
+use parquet::file::properties::{WriterProperties, WriterPropertiesBuilder};
 use serde_json::{Map, Value, json};
 
 use super::columns::{CLEARANCE_COLUMN, COLUMNS};
@@ -100,21 +100,10 @@ impl Table {
                     ColumnData::Number(v) => (DataType::Float64, v.iter().any(Option::is_none)),
                     ColumnData::Text(v) => (DataType::Utf8, v.iter().any(Option::is_none)),
                 };
-                let mut meta = HashMap::new();
-                if let Some(u) = &c.unit {
-                    meta.insert("unit".to_string(), u.clone());
-                }
-                Field::new(&c.name, ty, nullable).with_metadata(meta)
+                unit_field(&c.name, ty, nullable, c.unit.clone())
             })
             .collect();
-        let schema = Arc::new(
-            Schema::new(fields).with_metadata(
-                self.metadata
-                    .iter()
-                    .cloned()
-                    .collect::<HashMap<String, String>>(),
-            ),
-        );
+        let schema = table_schema(fields, &self.metadata);
         let arrays: Vec<ArrayRef> = self
             .columns
             .iter()
@@ -124,19 +113,39 @@ impl Table {
             })
             .collect();
         let batch = RecordBatch::try_new(Arc::clone(&schema), arrays)?;
-        let props = WriterProperties::builder()
-            .set_compression(Compression::SNAPPY)
-            .set_key_value_metadata(Some(
-                self.metadata
-                    .iter()
-                    .map(|(k, v)| KeyValue::new(k.clone(), v.clone()))
-                    .collect(),
-            ))
-            .build();
+        let props = table_properties(&self.metadata).build();
         let mut writer = ArrowWriter::try_new(Vec::new(), schema, Some(props))?;
         writer.write(&batch)?;
         Ok(writer.into_inner()?)
     }
+}
+
+/// A table's Arrow schema: its fields, and `metadata` as the schema's (where pyarrow's
+/// `schema.metadata` finds it).
+pub(super) fn table_schema(fields: Vec<Field>, metadata: &[(String, String)]) -> SchemaRef {
+    let metadata: HashMap<String, String> = metadata.iter().cloned().collect();
+    Arc::new(Schema::new(fields).with_metadata(metadata))
+}
+
+/// The writer properties of a table's Parquet: snappy (the one codec built in), and
+/// `metadata` as the file's key-value metadata.
+pub(super) fn table_properties(metadata: &[(String, String)]) -> WriterPropertiesBuilder {
+    WriterProperties::builder()
+        .set_compression(Compression::SNAPPY)
+        .set_key_value_metadata(Some(
+            metadata
+                .iter()
+                .map(|(k, v)| KeyValue::new(k.clone(), v.clone()))
+                .collect(),
+        ))
+}
+
+/// A field with its unit, when it has one, in its metadata.
+pub(super) fn unit_field(name: &str, ty: DataType, nullable: bool, unit: Option<String>) -> Field {
+    let meta: HashMap<String, String> = unit
+        .map(|u| HashMap::from([("unit".to_string(), u)]))
+        .unwrap_or_default();
+    Field::new(name, ty, nullable).with_metadata(meta)
 }
 
 /// The unit of a result column, from the column table.

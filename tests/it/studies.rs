@@ -207,11 +207,36 @@ async fn the_summary_aggregates_each_grid_cell_and_is_readable_while_the_batch_r
         "impossible masses fail at once: {t}"
     );
 
+    // The metrics table too, with the columns of the finished one (its schema comes from
+    // the study, not from the rows there are), and no metrics for unfinished jobs.
+    let early_metrics = idle.get(&format!("{location}/metrics")).await;
+    assert_eq!(early_metrics.header("retry-after"), Some("1"));
+    let early_metrics = early_metrics.json();
+    let states = early_metrics["columns"]["state"].as_array().unwrap();
+    assert_eq!(states.len(), 48);
+    for (i, state) in states.iter().enumerate() {
+        assert!(state == "queued" || state == "failed", "{state}");
+        assert!(early_metrics["columns"]["position_error_max_m"][i].is_null());
+    }
+    let early_pq = idle
+        .get(&format!("{location}/metrics?format=parquet"))
+        .await;
+    let early_pq = quadsim::output::read_parquet_columns(early_pq.body)
+        .unwrap()
+        .0;
+
     let app = test_app(backend, "study-summary", 2, |_| {}, None).await;
     let m = metrics(&app, &body).await;
+    assert_eq!(early_metrics["column_order"], m["column_order"]);
     let r = app.post_json("/v1/batches", &body, &[]).await;
     let location = r.header("location").unwrap().to_string();
     app.wait(&location).await;
+    let finished_pq = app.get(&format!("{location}/metrics?format=parquet")).await;
+    let finished_pq = quadsim::output::read_parquet_columns(finished_pq.body)
+        .unwrap()
+        .0;
+    let names = |c: &[(String, Vec<f64>)]| c.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&early_pq), names(&finished_pq));
     let summary = app.get(&format!("{location}/summary")).await;
     assert_eq!(summary.header("retry-after"), None);
     let t = summary.json();
