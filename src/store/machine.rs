@@ -202,8 +202,9 @@ pub(super) const CHUNK_INDEXES: &str = "CREATE INDEX jobs_queue_parent ON jobs (
 /// One schema migration: applied once, in order, in one transaction with its record.
 pub(super) type Migration = (i64, &'static str, &'static str);
 
-/// The transitions and reads of the queue for one backend type: `$store` has `pool`,
-/// `options`, `const SQL: Statements`, `const MIGRATIONS`, and the hooks `clock` (the time
+/// The transitions and reads of the queue for one backend type: `$store` has `pool` (for
+/// reads), `options`, `const SQL: Statements`, `const MIGRATIONS`, and the hooks
+/// `writes` (the pool a statement that writes goes through), `clock` (the time
 /// an insert stamps its rows with), `begin_write`, `begin_migration`, `adopt_legacy`,
 /// `announce_work` and `announce_done` (each in a transaction: delivered at commit).
 macro_rules! state_machine {
@@ -287,7 +288,7 @@ macro_rules! state_machine {
             }
 
             pub(super) async fn probe(&self) -> Result<(), StoreError> {
-                sqlx::query(Self::SQL.probe).execute(&self.pool).await?;
+                sqlx::query(Self::SQL.probe).execute(self.writes()).await?;
                 Ok(())
             }
 
@@ -512,7 +513,7 @@ macro_rules! state_machine {
                     .bind(self.lease_ms())
                     .bind(current)
                     .bind(lease)
-                    .fetch_all(&self.pool)
+                    .fetch_all(self.writes())
                     .await?;
                 rows.iter()
                     .map(|r| Ok((r.try_get("id")?, r.try_get::<bool, _>("cancel_requested")?)))
@@ -615,7 +616,7 @@ macro_rules! state_machine {
             pub(super) async fn delete(&self, id: &str) -> Result<bool, StoreError> {
                 let n = sqlx::query(Self::SQL.delete)
                     .bind(id)
-                    .execute(&self.pool)
+                    .execute(self.writes())
                     .await?
                     .rows_affected();
                 Ok(n > 0)
@@ -686,7 +687,7 @@ macro_rules! state_machine {
             ) -> Result<u64, StoreError> {
                 let n = sqlx::query(Self::SQL.purge)
                     .bind(cutoff_ms)
-                    .execute(&self.pool)
+                    .execute(self.writes())
                     .await?
                     .rows_affected();
                 Ok(n)
