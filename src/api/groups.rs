@@ -11,7 +11,10 @@ use serde_json::{Value, json};
 
 use super::caching::{FormatQuery, immutable, is_fresh};
 use super::extract::{ApiQuery, Format, JsonBody, PARQUET_MEDIA_TYPE, json_value, negotiate};
-use super::lookup::{all_results, cancel_ids, each_child, grid_paths, group, label_columns, owned};
+use super::lookup::{
+    all_results, cancel_ids, each_child, each_child_blocking, grid_paths, group, label_columns,
+    owned,
+};
 use super::problem::ApiError;
 use super::render;
 use super::state::{AppState, Caller};
@@ -412,9 +415,9 @@ fn write_metrics<W: std::io::Write + Send>(
 ) -> Result<W, TableError> {
     let meta = [("quadsim.batch".to_string(), id.to_string())];
     let mut table = MetricsWriter::new(out, labels, &meta)?;
-    runtime.block_on(each_child(store, id, |row| {
+    each_child_blocking(runtime, store, id, |row| {
         table.push(row).map_err(TableError::from)
-    }))?;
+    })?;
     Ok(table.finish()?)
 }
 

@@ -180,11 +180,53 @@ pub(super) async fn each_child<E: From<StoreError>>(
     id: &str,
     mut each: impl FnMut(StudyRow<'_>) -> Result<(), E>,
 ) -> Result<bool, E> {
-    let mut after = -1;
-    let mut finished = true;
-    loop {
+    let mut pages = Pages::default();
+    while let Some(after) = pages.after {
         let page = store.children_page(id, after, PAGE).await?;
-        for c in &page {
+        pages.feed(&page, &mut each)?;
+    }
+    Ok(pages.finished)
+}
+
+/// [`each_child`] from a thread of the blocking pool: each page is awaited on `runtime`,
+/// and `each` runs outside it (it may block, as a streamed body's writer does).
+pub(super) fn each_child_blocking<E: From<StoreError>>(
+    runtime: &tokio::runtime::Handle,
+    store: &Store,
+    id: &str,
+    mut each: impl FnMut(StudyRow<'_>) -> Result<(), E>,
+) -> Result<bool, E> {
+    let mut pages = Pages::default();
+    while let Some(after) = pages.after {
+        let page = runtime.block_on(store.children_page(id, after, PAGE))?;
+        pages.feed(&page, &mut each)?;
+    }
+    Ok(pages.finished)
+}
+
+/// Where a walk through a batch's children is: the position to read after (none at the
+/// end), and whether every child seen had finished.
+struct Pages {
+    after: Option<i64>,
+    finished: bool,
+}
+
+impl Default for Pages {
+    fn default() -> Pages {
+        Pages {
+            after: Some(-1),
+            finished: true,
+        }
+    }
+}
+
+impl Pages {
+    fn feed<E>(
+        &mut self,
+        page: &[JobRecord],
+        each: &mut impl FnMut(StudyRow<'_>) -> Result<(), E>,
+    ) -> Result<(), E> {
+        for c in page {
             let label = c
                 .label
                 .as_deref()
@@ -194,7 +236,7 @@ pub(super) async fn each_child<E: From<StoreError>>(
                     _ => None,
                 })
                 .unwrap_or_default();
-            finished &= c.state.is_terminal();
+            self.finished &= c.state.is_terminal();
             each(StudyRow {
                 job_id: Some(&c.id),
                 state: c.state.as_str(),
@@ -203,10 +245,11 @@ pub(super) async fn each_child<E: From<StoreError>>(
                 summary: c.summary.as_ref(),
             })?;
         }
-        match page.last() {
-            Some(last) if page.len() as i64 == PAGE => after = last.position,
-            _ => return Ok(finished),
-        }
+        self.after = match page.last() {
+            Some(last) if page.len() as i64 == PAGE => Some(last.position),
+            _ => None,
+        };
+        Ok(())
     }
 }
 

@@ -547,7 +547,38 @@ async fn a_batch_is_cancelled_in_the_middle_of_a_chunk(backend: Backend) {
     assert!(per_claim > 2.0, "jobs per claim: {per_claim}");
 }
 
+/// A metrics table of several row groups streams whole, as Parquet and as JSON: the
+/// writer blocks on the connection from the blocking pool, between pages of the store
+/// (run inside the runtime's `block_on`, its first full row group panicked the render).
+async fn a_metrics_table_of_many_row_groups_streams_whole(backend: Backend) {
+    let n = 20_000;
+    let mut body = monte_carlo(n);
+    // Every draw is invalid: each child fails at submission, and nothing needs to run.
+    body["draws"]["parameters"]["vehicle.mass_kg"] =
+        json!({ "type": "uniform", "low": -2.0, "high": -1.0 });
+    let app = test_app(backend, "study-many-rows", 0, |_| {}, None).await;
+    let r = app.post_json("/v1/batches", &body, &[]).await;
+    assert_eq!(r.status, 202, "{}", String::from_utf8_lossy(&r.body));
+    let location = r.header("location").unwrap().to_string();
+    assert_eq!(app.wait(&location).await["state"], "failed");
+    let m = app.get(&format!("{location}/metrics")).await.json();
+    assert_eq!(m["rows"], n);
+    let states = m["columns"]["state"].as_array().unwrap();
+    assert!(states.iter().all(|s| s == "failed"));
+    assert_eq!(m["columns"]["draw"][n - 1], json!((n - 1) as f64));
+    let pq = app.get(&format!("{location}/metrics?format=parquet")).await;
+    let (cols, _) = quadsim::output::read_parquet_columns(pq.body).unwrap();
+    let draw = &cols.iter().find(|(name, _)| name == "draw").unwrap().1;
+    assert_eq!(draw.len(), n);
+    assert!(
+        draw.iter()
+            .enumerate()
+            .all(|(i, d)| d.to_bits() == (i as f64).to_bits())
+    );
+}
+
 on_both_stores!(
+    a_metrics_table_of_many_row_groups_streams_whole,
     a_batch_is_cancelled_in_the_middle_of_a_chunk,
     a_batchs_view_pages_its_jobs_and_counts_them_all,
     a_study_has_its_figures_and_report,
