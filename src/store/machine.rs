@@ -20,7 +20,8 @@ macro_rules! statements {
         probe: $probe:expr,
         reap_select: $reap_select:expr,
         cancel_queued: $cancel_queued:expr,
-        cancel_running: $cancel_running:expr $(,)?
+        cancel_running: $cancel_running:expr,
+        completions: $completions:expr $(,)?
     ) => {
         $crate::store::machine::Statements {
             now: concat!("SELECT ", $($now)*),
@@ -75,6 +76,18 @@ macro_rules! statements {
                 $($now)*,
                 ", outcome = $1, summary = $2, lease = NULL, lease_expires_at = NULL \
                  WHERE id = $3 AND lease = $4 AND state = 'running'"
+            ),
+            // A chunk's summary-only successes in one statement: `$1` is a JSON array of
+            // `{id, outcome, summary}` (the summary as JSON text, stored as given), read
+            // by the dialect's `completions` as a relation `v`.
+            complete_chunk: concat!(
+                "UPDATE jobs SET state = 'succeeded', progress = 1, finished_at = ",
+                $($now)*,
+                ", outcome = v.outcome, summary = v.summary, lease = NULL, lease_expires_at = NULL \
+                 FROM ",
+                $completions,
+                " WHERE jobs.id = v.id AND jobs.lease = $2 AND jobs.state = 'running' \
+                 RETURNING jobs.id"
             ),
             store_result: "INSERT INTO results (job_id, parquet, etag) VALUES ($1, $2, $3) \
                            ON CONFLICT (job_id) DO UPDATE SET parquet = excluded.parquet, \
@@ -176,6 +189,7 @@ pub(super) struct Statements {
     pub(super) insert: &'static str,
     pub(super) heartbeat: &'static str,
     pub(super) complete: &'static str,
+    pub(super) complete_chunk: &'static str,
     pub(super) store_result: &'static str,
     pub(super) finish: &'static str,
     pub(super) release: &'static str,
@@ -531,11 +545,39 @@ macro_rules! state_machine {
                 ends: Vec<(String, Settle)>,
             ) -> Result<Vec<bool>, StoreError> {
                 let mut tx = self.begin_write().await?;
-                let mut written = Vec::with_capacity(ends.len());
+                let mut written = vec![false; ends.len()];
                 let mut ended = Vec::with_capacity(ends.len());
                 let mut released = false;
-                for (id, end) in ends {
+                // The summary-only successes (a study's bulk) in one statement: one round
+                // trip per chunk rather than one per job.
+                let bulk: Vec<serde_json::Value> = ends
+                    .iter()
+                    .filter_map(|(id, end)| match end {
+                        Settle::Succeeded(c) if c.result.is_none() => Some(serde_json::json!({
+                            "id": id, "outcome": c.outcome, "summary": c.summary.to_string(),
+                        })),
+                        _ => None,
+                    })
+                    .collect();
+                if !bulk.is_empty() {
+                    let done: std::collections::HashSet<String> =
+                        sqlx::query_scalar(Self::SQL.complete_chunk)
+                            .bind(serde_json::Value::Array(bulk).to_string())
+                            .bind(lease)
+                            .fetch_all(&mut *tx)
+                            .await?
+                            .into_iter()
+                            .collect();
+                    for (i, (id, _)) in ends.iter().enumerate() {
+                        if done.contains(id) {
+                            written[i] = true;
+                            ended.push(id.clone());
+                        }
+                    }
+                }
+                for (i, (id, end)) in ends.into_iter().enumerate() {
                     let (n, terminal) = match end {
+                        Settle::Succeeded(c) if c.result.is_none() => continue,
                         Settle::Succeeded(c) => {
                             let n = sqlx::query(Self::SQL.complete)
                                 .bind(&c.outcome)
@@ -582,7 +624,7 @@ macro_rules! state_machine {
                     if n > 0 && terminal {
                         ended.push(id);
                     }
-                    written.push(n > 0);
+                    written[i] = n > 0;
                 }
                 if !ended.is_empty() {
                     Self::announce_done(&mut tx, &ended).await?;

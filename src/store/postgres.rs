@@ -289,6 +289,7 @@ impl PgStore {
         cancel_running: "UPDATE jobs SET cancel_requested = true \
                          WHERE id IN (SELECT json_array_elements_text($1::json)) \
                          AND state = 'running'",
+        completions: "json_to_recordset($1::json) AS v(id text, outcome text, summary text)",
     };
 
     const MIGRATIONS: &'static [Migration] = MIGRATIONS;

@@ -531,17 +531,20 @@ async fn a_chunk_claims_a_batchs_children_under_one_lease_and_settles_them_at_on
         0f64.to_bits()
     );
 
-    // A stale lease writes nothing; the holder's one transaction writes every end.
+    // A stale lease writes nothing; the holder's one transaction writes every end (the
+    // summary-only success by the one statement for a chunk's, beside the rest).
+    let summary_only = json!({"outcome": "goal_reached", "metrics": {"steps": 1.0e-7}});
     let ends = |bytes: &'static [u8]| {
         vec![
-            (kids[0].clone(), Settle::Succeeded(completion(bytes))),
             (
-                kids[1].clone(),
-                Settle::Ended {
-                    state: JobState::Failed,
-                    error: Some(json!({"title": "boom"})),
-                },
+                kids[0].clone(),
+                Settle::Succeeded(Completion {
+                    outcome: "goal_reached".to_string(),
+                    summary: summary_only.clone(),
+                    result: None,
+                }),
             ),
+            (kids[1].clone(), Settle::Succeeded(completion(bytes))),
             (
                 kids[2].clone(),
                 Settle::Ended {
@@ -570,10 +573,14 @@ async fn a_chunk_claims_a_batchs_children_under_one_lease_and_settles_them_at_on
         let id = kids[i].clone();
         async move { s.get(&id).await.unwrap().unwrap() }
     };
-    assert_eq!(state(0).await.state, JobState::Succeeded);
-    assert_eq!(s.result(&kids[0]).await.unwrap().unwrap().0, b"PAR1");
-    assert_eq!(state(1).await.state, JobState::Failed);
-    assert_eq!(state(1).await.error, Some(json!({"title": "boom"})));
+    let bulk = state(0).await;
+    assert_eq!(bulk.state, JobState::Succeeded);
+    assert_eq!(bulk.outcome.as_deref(), Some("goal_reached"));
+    assert_eq!(bulk.summary, Some(summary_only.clone()));
+    assert!(bulk.finished_at.is_some() && bulk.progress.to_bits() == 1f64.to_bits());
+    assert!(s.result(&kids[0]).await.unwrap().is_none());
+    assert_eq!(state(1).await.state, JobState::Succeeded);
+    assert_eq!(s.result(&kids[1]).await.unwrap().unwrap().0, b"PAR1");
     assert_eq!(state(2).await.state, JobState::Cancelled);
     let released = state(3).await;
     assert_eq!(
