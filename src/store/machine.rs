@@ -20,8 +20,8 @@ macro_rules! statements {
         probe: $probe:expr,
         reap_select: $reap_select:expr,
         cancel_queued: $cancel_queued:expr,
-        cancel_running: $cancel_running:expr,
-        completions: $completions:expr $(,)?
+        cancel_running: $cancel_running:expr
+        $(, completions: $completions:expr)? $(,)?
     ) => {
         $crate::store::machine::Statements {
             now: concat!("SELECT ", $($now)*),
@@ -77,18 +77,7 @@ macro_rules! statements {
                 ", outcome = $1, summary = $2, lease = NULL, lease_expires_at = NULL \
                  WHERE id = $3 AND lease = $4 AND state = 'running'"
             ),
-            // A chunk's summary-only successes in one statement: `$1` is a JSON array of
-            // `{id, outcome, summary}` (the summary as JSON text, stored as given), read
-            // by the dialect's `completions` as a relation `v`.
-            complete_chunk: concat!(
-                "UPDATE jobs SET state = 'succeeded', progress = 1, finished_at = ",
-                $($now)*,
-                ", outcome = v.outcome, summary = v.summary, lease = NULL, lease_expires_at = NULL \
-                 FROM ",
-                $completions,
-                " WHERE jobs.id = v.id AND jobs.lease = $2 AND jobs.state = 'running' \
-                 RETURNING jobs.id"
-            ),
+            complete_chunk: complete_chunk!(($($now)*) $(, $completions)?),
             store_result: "INSERT INTO results (job_id, parquet, etag) VALUES ($1, $2, $3) \
                            ON CONFLICT (job_id) DO UPDATE SET parquet = excluded.parquet, \
                            etag = excluded.etag",
@@ -128,6 +117,31 @@ macro_rules! statements {
             migration_record: "INSERT INTO quadsim_migrations (version, description) \
                                VALUES ($1, $2)",
         }
+    };
+}
+
+/// A chunk's summary-only successes in one statement, for a backend that gives
+/// `completions`, its spelling of a relation `v` of `{id, outcome, summary}` read from the
+/// JSON array `$1` (the summary as JSON text, stored as given). Where a statement costs a
+/// round trip (PostgreSQL: 64 jobs in one statement, 3 ms with the JSON's parse), that
+/// saves one per job. SQLite gives none: in process a statement costs no round trip, and
+/// its planner joins a `json_each` as the inner loop, parsing the JSON once per row of
+/// the lease: 35 ms a 64-job chunk, where 64 `UPDATE`s take 1.3 ms (measured with the
+/// `sqlite3` module on summaries of 1.6 KB).
+macro_rules! complete_chunk {
+    (($($now:tt)*)) => {
+        None
+    };
+    (($($now:tt)*), $completions:expr) => {
+        Some(concat!(
+            "UPDATE jobs SET state = 'succeeded', progress = 1, finished_at = ",
+            $($now)*,
+            ", outcome = v.outcome, summary = v.summary, lease = NULL, lease_expires_at = NULL \
+             FROM ",
+            $completions,
+            " WHERE jobs.id = v.id AND jobs.lease = $2 AND jobs.state = 'running' \
+             RETURNING jobs.id"
+        ))
     };
 }
 
@@ -189,7 +203,7 @@ pub(super) struct Statements {
     pub(super) insert: &'static str,
     pub(super) heartbeat: &'static str,
     pub(super) complete: &'static str,
-    pub(super) complete_chunk: &'static str,
+    pub(super) complete_chunk: Option<&'static str>,
     pub(super) store_result: &'static str,
     pub(super) finish: &'static str,
     pub(super) release: &'static str,
@@ -548,20 +562,26 @@ macro_rules! state_machine {
                 let mut written = vec![false; ends.len()];
                 let mut ended = Vec::with_capacity(ends.len());
                 let mut released = false;
-                // The summary-only successes (a study's bulk) in one statement: one round
-                // trip per chunk rather than one per job.
-                let bulk: Vec<serde_json::Value> = ends
-                    .iter()
-                    .filter_map(|(id, end)| match end {
-                        Settle::Succeeded(c) if c.result.is_none() => Some(serde_json::json!({
-                            "id": id, "outcome": c.outcome, "summary": c.summary.to_string(),
-                        })),
-                        _ => None,
-                    })
-                    .collect();
-                if !bulk.is_empty() {
+                // The summary-only successes (a study's bulk) in one statement where the
+                // backend has one (see `complete_chunk!`): one round trip per chunk.
+                let summary_only = |end: &Settle| {
+                    matches!(end, Settle::Succeeded(c) if c.result.is_none())
+                };
+                let in_bulk = Self::SQL
+                    .complete_chunk
+                    .filter(|_| ends.iter().any(|(_, end)| summary_only(end)));
+                if let Some(statement) = in_bulk {
+                    let bulk: Vec<serde_json::Value> = ends
+                        .iter()
+                        .filter_map(|(id, end)| match end {
+                            Settle::Succeeded(c) if c.result.is_none() => Some(serde_json::json!({
+                                "id": id, "outcome": c.outcome, "summary": c.summary.to_string(),
+                            })),
+                            _ => None,
+                        })
+                        .collect();
                     let done: std::collections::HashSet<String> =
-                        sqlx::query_scalar(Self::SQL.complete_chunk)
+                        sqlx::query_scalar(statement)
                             .bind(serde_json::Value::Array(bulk).to_string())
                             .bind(lease)
                             .fetch_all(&mut *tx)
@@ -577,7 +597,7 @@ macro_rules! state_machine {
                 }
                 for (i, (id, end)) in ends.into_iter().enumerate() {
                     let (n, terminal) = match end {
-                        Settle::Succeeded(c) if c.result.is_none() => continue,
+                        ref end if in_bulk.is_some() && summary_only(end) => continue,
                         Settle::Succeeded(c) => {
                             let n = sqlx::query(Self::SQL.complete)
                                 .bind(&c.outcome)

@@ -451,9 +451,6 @@ impl SqliteStore {
         ),
         cancel_running: "UPDATE jobs SET cancel_requested = true \
                          WHERE id IN (SELECT value FROM json_each($1)) AND state = 'running'",
-        completions: "(SELECT json_extract(value, '$.id') AS id, \
-                      json_extract(value, '$.outcome') AS outcome, \
-                      json_extract(value, '$.summary') AS summary FROM json_each($1)) AS v",
     };
 
     const MIGRATIONS: &'static [Migration] = MIGRATIONS;
