@@ -230,9 +230,8 @@ pub(super) const CHUNK_INDEXES: &str = "CREATE INDEX jobs_queue_parent ON jobs (
 /// One schema migration: applied once, in order, in one transaction with its record.
 pub(super) type Migration = (i64, &'static str, &'static str);
 
-/// The transitions and reads of the queue for one backend type: `$store` has `pool` (for
-/// reads), `options`, `const SQL: Statements`, `const MIGRATIONS`, and the hooks
-/// `writes` (the pool a statement that writes goes through), `clock` (the time
+/// The transitions and reads of the queue for one backend type: `$store` has `pool`,
+/// `options`, `const SQL: Statements`, `const MIGRATIONS`, and the hooks `clock` (the time
 /// an insert stamps its rows with), `begin_write`, `begin_migration`, `adopt_legacy`,
 /// `announce_work` and `announce_done` (each in a transaction: delivered at commit).
 macro_rules! state_machine {
@@ -316,7 +315,7 @@ macro_rules! state_machine {
             }
 
             pub(super) async fn probe(&self) -> Result<(), StoreError> {
-                sqlx::query(Self::SQL.probe).execute(self.writes()).await?;
+                sqlx::query(Self::SQL.probe).execute(&self.pool).await?;
                 Ok(())
             }
 
@@ -541,7 +540,7 @@ macro_rules! state_machine {
                     .bind(self.lease_ms())
                     .bind(current)
                     .bind(lease)
-                    .fetch_all(self.writes())
+                    .fetch_all(&self.pool)
                     .await?;
                 rows.iter()
                     .map(|r| Ok((r.try_get("id")?, r.try_get::<bool, _>("cancel_requested")?)))
@@ -678,7 +677,7 @@ macro_rules! state_machine {
             pub(super) async fn delete(&self, id: &str) -> Result<bool, StoreError> {
                 let n = sqlx::query(Self::SQL.delete)
                     .bind(id)
-                    .execute(self.writes())
+                    .execute(&self.pool)
                     .await?
                     .rows_affected();
                 Ok(n > 0)
@@ -749,7 +748,7 @@ macro_rules! state_machine {
             ) -> Result<u64, StoreError> {
                 let n = sqlx::query(Self::SQL.purge)
                     .bind(cutoff_ms)
-                    .execute(self.writes())
+                    .execute(&self.pool)
                     .await?
                     .rows_affected();
                 Ok(n)

@@ -212,11 +212,6 @@ impl PgStore {
             .await?)
     }
 
-    /// Writes share the pool: PostgreSQL's row locks order them.
-    fn writes(&self) -> &PgPool {
-        &self.pool
-    }
-
     async fn begin_write(&self) -> Result<sqlx::Transaction<'_, sqlx::Postgres>, StoreError> {
         Ok(self.pool.begin().await?)
     }

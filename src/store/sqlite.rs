@@ -93,10 +93,7 @@ macro_rules! now {
 /// The embedded SQLite store.
 #[derive(Clone, Debug)]
 pub struct SqliteStore {
-    /// Reads.
     pool: SqlitePool,
-    /// Writes: one connection (see [`SqliteStore::writes`]).
-    writer: SqlitePool,
     options: StoreOptions,
     /// Runs being inserted right now on the fast and the exact path (this process owns
     /// the file, so these are all of them): see `insert`.
@@ -239,21 +236,15 @@ impl SqliteStore {
             // claims, settles and counts walk tens of MB of rows, and with the default
             // every other page was read again from the file (`pread`, seen with perf).
             .pragma("cache_size", "-16384");
-        // Four connections for reads (WAL lets readers proceed beside the one writer),
-        // and one for writes.
+        // Four connections: WAL lets readers proceed beside the one writer.
         let pool = SqlitePoolOptions::new()
             .max_connections(4)
-            .connect_with(connect.clone())
-            .await?;
-        let writer = SqlitePoolOptions::new()
-            .max_connections(1)
             .connect_with(connect.clone())
             .await?;
         let lock = std::sync::Arc::new(lock);
         let health = std::sync::Arc::new(StoreHealth::default());
         let store = SqliteStore {
             pool,
-            writer,
             options,
             inserting: std::sync::Arc::new([
                 std::sync::atomic::AtomicI64::new(0),
@@ -283,7 +274,7 @@ impl SqliteStore {
     /// Truncates the WAL now (tests: a full disk is then full for the WAL too).
     pub async fn truncate_wal(&self) -> Result<(), StoreError> {
         sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
-            .execute(self.writes())
+            .execute(&self.pool)
             .await?;
         Ok(())
     }
@@ -345,7 +336,7 @@ impl SqliteStore {
         // One process owns the file, so every `running` row at start-up is an orphan of a
         // process that died. Runs are deterministic: the re-run gives the same result.
         let n = sqlx::query("UPDATE jobs SET state = 'queued', lease = NULL, lease_owner = NULL, lease_expires_at = NULL, progress = 0 WHERE state = 'running'")
-            .execute(self.writes())
+            .execute(&self.pool)
             .await?
             .rows_affected();
         Ok(n)
@@ -357,19 +348,10 @@ impl SqliteStore {
         Ok(crate::timefmt::now_ms())
     }
 
-    /// Every write goes through one connection, so writers wait their turn for it in the
-    /// pool's fair queue rather than in SQLite's busy handler, which sleeps 1, 2, 5, 10,
-    /// 15, 20, 25 … ms between tries (`sqliteDefaultBusyCallback`): a POST that found a
-    /// chunk's settle holding the lock slept through the first few steps whatever the
-    /// settle's length, and POST p99 while a batch ran was 29–36 ms (BENCHMARKS.md).
-    fn writes(&self) -> &SqlitePool {
-        &self.writer
-    }
-
     /// A write transaction: `BEGIN IMMEDIATE` takes the write lock at once, so the
     /// transaction never has to upgrade a read lock (which fails with SQLITE_BUSY).
     async fn begin_write(&self) -> Result<sqlx::Transaction<'_, sqlx::Sqlite>, StoreError> {
-        Ok(self.writes().begin_with("BEGIN IMMEDIATE").await?)
+        Ok(self.pool.begin_with("BEGIN IMMEDIATE").await?)
     }
 
     async fn begin_migration(&self) -> Result<sqlx::Transaction<'_, sqlx::Sqlite>, StoreError> {
