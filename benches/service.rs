@@ -15,8 +15,10 @@
 //!   `QUADSIM_BENCH_PG_URL` or `QUADSIM_TEST_PG_URL`; skipped without either).
 //!
 //! - **study**: one `POST /v1/batches` of 10 000 Monte Carlo draws (report-4 cut to 1 s,
-//!   `keep: summary`) end to end with 2 workers on SQLite (again with a single job POSTed
-//!   every 20 ms beside it, for its latency), on PostgreSQL with two `quadsim worker`
+//!   `keep: summary`) end to end with 2 workers on SQLite (in this process, and as a
+//!   `quadsim serve` process of its own, with its simulation threads' CPU and run-queue
+//!   wait from `/proc/…/schedstat`; again with a single job POSTed every 20 ms beside it,
+//!   for its latency), on PostgreSQL with two `quadsim worker`
 //!   processes, and through `quadsim batch` on 2 threads, each against the core on the
 //!   same 2 threads; 1 000 draws of 10 s that keep their samples against collect +
 //!   Parquet on 2 threads; stored bytes per job.
@@ -892,6 +894,7 @@ fn batch_through(
     let client = reqwest::Client::new();
     let jobs = body["draws"]["count"].as_u64().expect("count") as f64;
     let out = client_rt.block_on(async {
+        let sims_before = schedstat_ns(std::process::id(), "quadsim-sim");
         let t0 = Instant::now();
         let id = submit_batch(&client, &base, body).await;
         let submitted_s = t0.elapsed().as_secs_f64();
@@ -915,16 +918,23 @@ fn batch_through(
         wait_succeeded(&client, &format!("{base}/v1/batches/{id}")).await;
         let total_s = t0.elapsed().as_secs_f64();
         let rate = jobs / total_s;
+        let sims = schedstat_ns(std::process::id(), "quadsim-sim");
         println!(
-            "<!-- submission (expansion, validation, one insert) {submitted_s:.2} s of {total_s:.2} s; after it {:.0} jobs/s -->",
-            jobs / (total_s - submitted_s)
+            "<!-- submission (expansion, validation, one insert) {submitted_s:.2} s of {total_s:.2} s; after it {:.0} jobs/s; simulation threads {:.3} ms on a CPU and {:.3} ms waiting for one, per job -->",
+            jobs / (total_s - submitted_s),
+            (sims.0 - sims_before.0) as f64 / 1e6 / jobs,
+            (sims.1 - sims_before.1) as f64 / 1e6 / jobs,
         );
         done.store(true, std::sync::atomic::Ordering::Relaxed);
         if probe.is_none() && args.backend.database_url.is_none() {
             // What reading the batch's tables costs the server in memory (server and
             // client share this process: the client's copy of each body is counted too).
+            // The first read also fills SQLite's page caches (16 MiB a connection); the
+            // second shows what a read costs once they are warm.
             for table in [
                 "metrics?format=parquet",
+                "metrics?format=parquet",
+                "metrics",
                 "metrics",
                 "summary",
                 "summary?format=parquet",
@@ -957,6 +967,74 @@ fn batch_through(
         (rate, lat)
     });
     server_rt.block_on(running.stop());
+    out
+}
+
+/// Nanoseconds on a CPU and waiting for one, summed over process `pid`'s threads whose
+/// name starts with `prefix` (`/proc/PID/task/TID/schedstat`).
+fn schedstat_ns(pid: u32, prefix: &str) -> (u64, u64) {
+    let mut total = (0, 0);
+    let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) else {
+        return total;
+    };
+    for t in tasks.flatten() {
+        let comm = std::fs::read_to_string(t.path().join("comm")).unwrap_or_default();
+        if !comm.starts_with(prefix) {
+            continue;
+        }
+        let stat = std::fs::read_to_string(t.path().join("schedstat")).unwrap_or_default();
+        let mut f = stat
+            .split_whitespace()
+            .map(|v| v.parse::<u64>().unwrap_or(0));
+        total.0 += f.next().unwrap_or(0);
+        total.1 += f.next().unwrap_or(0);
+    }
+    total
+}
+
+/// One batch through `quadsim serve` in a process of its own (2 workers, a fresh data
+/// directory), end to end from the POST: jobs/s, and its simulation threads' (ms on a
+/// CPU, ms waiting for one) over the run.
+fn own_process_batch(client_rt: &tokio::runtime::Runtime, body: &Value) -> (f64, (f64, f64)) {
+    let dir = scratch("study-own");
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("a free port")
+        .port();
+    let mut server = std::process::Command::new(env!("CARGO_BIN_EXE_quadsim"))
+        .args([
+            "serve",
+            "--workers",
+            "2",
+            "--max-queued-jobs",
+            "100000",
+            "--addr",
+        ])
+        .arg(format!("127.0.0.1:{port}"))
+        .arg("--data-dir")
+        .arg(&dir)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("quadsim serve");
+    let base = format!("http://127.0.0.1:{port}");
+    let client = reqwest::Client::new();
+    let jobs = body["draws"]["count"].as_u64().expect("count") as f64;
+    let out = client_rt.block_on(async {
+        while client.get(format!("{base}/readyz")).send().await.is_err() {
+            tokio::time::sleep(Duration::from_millis(50)).await;
+        }
+        let before = schedstat_ns(server.id(), "quadsim-sim");
+        let t0 = Instant::now();
+        let id = submit_batch(&client, &base, body).await;
+        wait_succeeded(&client, &format!("{base}/v1/batches/{id}")).await;
+        let rate = jobs / t0.elapsed().as_secs_f64();
+        let after = schedstat_ns(server.id(), "quadsim-sim");
+        let ms = |a: u64, b: u64| (a - b) as f64 / 1e6;
+        (rate, (ms(after.0, before.0), ms(after.1, before.1)))
+    });
+    let _ = server.kill();
+    let _ = server.wait();
+    let _ = std::fs::remove_dir_all(&dir);
     out
 }
 
@@ -1007,6 +1085,24 @@ fn study(server_rt: &tokio::runtime::Runtime, client_rt: &tokio::runtime::Runtim
         service,
         (core_a + core_b) / 2.0,
         Some(bytes),
+    );
+
+    // The same server as a process of its own (`quadsim serve`, as a user runs it), with
+    // what its simulation threads did per job (their schedstat: on a CPU, and waiting for
+    // one).
+    let (own, sims) = own_process_batch(client_rt, &body);
+    let (core_own, _) = core_jobs_per_s(&scenario, JOBS);
+    row(
+        "service as its own process (`quadsim serve`, 2 workers, SQLite)",
+        JOBS,
+        own,
+        (core_b + core_own) / 2.0,
+        None,
+    );
+    println!(
+        "<!-- its simulation threads: {:.3} ms on a CPU and {:.3} ms waiting for one, per job -->",
+        sims.0 / JOBS as f64,
+        sims.1 / JOBS as f64
     );
 
     // The same with single jobs POSTed beside it: their latency while the batch runs.
