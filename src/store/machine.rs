@@ -21,7 +21,9 @@ macro_rules! statements {
         reap_select: $reap_select:expr,
         cancel_queued: $cancel_queued:expr,
         cancel_running: $cancel_running:expr
-        $(, completions: $completions:expr)? $(,)?
+        ,
+        completions: $completions:expr,
+        chunk_fence: $fence:expr $(,)?
     ) => {
         $crate::store::machine::Statements {
             now: concat!("SELECT ", $($now)*),
@@ -77,7 +79,7 @@ macro_rules! statements {
                 ", outcome = $1, summary = $2, lease = NULL, lease_expires_at = NULL \
                  WHERE id = $3 AND lease = $4 AND state = 'running'"
             ),
-            complete_chunk: complete_chunk!(($($now)*) $(, $completions)?),
+            complete_chunk: complete_chunk!(($($now)*), $completions, $fence),
             store_result: "INSERT INTO results (job_id, parquet, etag) VALUES ($1, $2, $3) \
                            ON CONFLICT (job_id) DO UPDATE SET parquet = excluded.parquet, \
                            etag = excluded.etag",
@@ -120,28 +122,25 @@ macro_rules! statements {
     };
 }
 
-/// A chunk's summary-only successes in one statement, for a backend that gives
-/// `completions`, its spelling of a relation `v` of `{id, outcome, summary}` read from the
-/// JSON array `$1` (the summary as JSON text, stored as given). Where a statement costs a
-/// round trip (PostgreSQL: 64 jobs in one statement, 3 ms with the JSON's parse), that
-/// saves one per job. SQLite gives none: in process a statement costs no round trip, and
-/// its planner joins a `json_each` as the inner loop, parsing the JSON once per row of
-/// the lease: 35 ms a 64-job chunk, where 64 `UPDATE`s take 1.3 ms (measured with the
-/// `sqlite3` module on summaries of 1.6 KB).
+/// A chunk's summary-only successes in one statement: `$completions` is the backend's
+/// spelling of a relation `v` of `{id, outcome, summary}` read from the JSON array `$1`
+/// (the summary as JSON text, stored as given), `$fence` its test of the lease (`$2`) and
+/// state. One statement rather than one per job: a transaction that awaits 64 statements
+/// holds the write lock for their round trips (on SQLite, through sqlx's connection
+/// thread, a POST waited 9–14 ms behind a chunk's settle and claim, seen in sqlx's
+/// statement log; on PostgreSQL each is a network round trip).
 macro_rules! complete_chunk {
-    (($($now:tt)*)) => {
-        None
-    };
-    (($($now:tt)*), $completions:expr) => {
-        Some(concat!(
+    (($($now:tt)*), $completions:expr, $fence:expr) => {
+        concat!(
             "UPDATE jobs SET state = 'succeeded', progress = 1, finished_at = ",
             $($now)*,
             ", outcome = v.outcome, summary = v.summary, lease = NULL, lease_expires_at = NULL \
              FROM ",
             $completions,
-            " WHERE jobs.id = v.id AND jobs.lease = $2 AND jobs.state = 'running' \
-             RETURNING jobs.id"
-        ))
+            " WHERE jobs.id = v.id AND ",
+            $fence,
+            " RETURNING jobs.id"
+        )
     };
 }
 
@@ -203,7 +202,7 @@ pub(super) struct Statements {
     pub(super) insert: &'static str,
     pub(super) heartbeat: &'static str,
     pub(super) complete: &'static str,
-    pub(super) complete_chunk: Option<&'static str>,
+    pub(super) complete_chunk: &'static str,
     pub(super) store_result: &'static str,
     pub(super) finish: &'static str,
     pub(super) release: &'static str,
@@ -561,26 +560,23 @@ macro_rules! state_machine {
                 let mut written = vec![false; ends.len()];
                 let mut ended = Vec::with_capacity(ends.len());
                 let mut released = false;
-                // The summary-only successes (a study's bulk) in one statement where the
-                // backend has one (see `complete_chunk!`): one round trip per chunk.
+                // The summary-only successes (a study's bulk) in one statement (see
+                // `complete_chunk!`).
                 let summary_only = |end: &Settle| {
                     matches!(end, Settle::Succeeded(c) if c.result.is_none())
                 };
-                let in_bulk = Self::SQL
-                    .complete_chunk
-                    .filter(|_| ends.iter().any(|(_, end)| summary_only(end)));
-                if let Some(statement) = in_bulk {
-                    let bulk: Vec<serde_json::Value> = ends
-                        .iter()
-                        .filter_map(|(id, end)| match end {
-                            Settle::Succeeded(c) if c.result.is_none() => Some(serde_json::json!({
-                                "id": id, "outcome": c.outcome, "summary": c.summary.to_string(),
-                            })),
-                            _ => None,
-                        })
-                        .collect();
+                let bulk: Vec<serde_json::Value> = ends
+                    .iter()
+                    .filter_map(|(id, end)| match end {
+                        Settle::Succeeded(c) if c.result.is_none() => Some(serde_json::json!({
+                            "id": id, "outcome": c.outcome, "summary": c.summary.to_string(),
+                        })),
+                        _ => None,
+                    })
+                    .collect();
+                if !bulk.is_empty() {
                     let done: std::collections::HashSet<String> =
-                        sqlx::query_scalar(statement)
+                        sqlx::query_scalar(Self::SQL.complete_chunk)
                             .bind(serde_json::Value::Array(bulk).to_string())
                             .bind(lease)
                             .fetch_all(&mut *tx)
@@ -596,7 +592,7 @@ macro_rules! state_machine {
                 }
                 for (i, (id, end)) in ends.into_iter().enumerate() {
                     let (n, terminal) = match end {
-                        ref end if in_bulk.is_some() && summary_only(end) => continue,
+                        ref end if summary_only(end) => continue,
                         Settle::Succeeded(c) => {
                             let n = sqlx::query(Self::SQL.complete)
                                 .bind(&c.outcome)

@@ -285,6 +285,7 @@ impl PgStore {
                          WHERE id IN (SELECT json_array_elements_text($1::json)) \
                          AND state = 'running'",
         completions: "json_to_recordset($1::json) AS v(id text, outcome text, summary text)",
+        chunk_fence: "jobs.lease = $2 AND jobs.state = 'running'",
     };
 
     const MIGRATIONS: &'static [Migration] = MIGRATIONS;

@@ -433,6 +433,16 @@ impl SqliteStore {
         ),
         cancel_running: "UPDATE jobs SET cancel_requested = true \
                          WHERE id IN (SELECT value FROM json_each($1)) AND state = 'running'",
+        completions: "(SELECT json_extract(value, '$.id') AS id, \
+                      json_extract(value, '$.outcome') AS outcome, \
+                      json_extract(value, '$.summary') AS summary FROM json_each($1)) AS v",
+        // The unary `+` keeps the lease's index out of the plan (SQLite's documented way
+        // to disqualify a term): with it, the planner took the lease's rows as the outer
+        // loop and scanned the `json_each`, parsing the JSON again, for each of them
+        // (35 ms a 64-job chunk); without it, the JSON is the outer loop and each row is
+        // found by its key (1.4 ms, as fast as 64 separate `UPDATE`s without their round
+        // trips; measured with the `sqlite3` module, summaries of 1.6 KB).
+        chunk_fence: "+jobs.lease = $2 AND +jobs.state = 'running'",
     };
 
     const MIGRATIONS: &'static [Migration] = MIGRATIONS;
@@ -510,6 +520,35 @@ mod tests {
             "on a full store the WAL's space is given back"
         );
         drop(conn);
+        drop(store);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_chunks_settle_finds_each_row_by_its_key() {
+        let dir = std::env::temp_dir().join(format!("quadsim-plan-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let store = SqliteStore::open(&dir, StoreOptions::default())
+            .await
+            .unwrap();
+        use sqlx::Row;
+        let explain = format!("EXPLAIN QUERY PLAN {}", SqliteStore::SQL.complete_chunk);
+        let plan: Vec<String> = sqlx::query(sqlx::AssertSqlSafe(explain))
+            .bind("[]")
+            .bind("lease")
+            .fetch_all(&store.pool)
+            .await
+            .unwrap()
+            .iter()
+            .map(|r| r.get::<String, _>("detail"))
+            .collect();
+        // The JSON is the outer loop, parsed once; each job is found by its primary key.
+        assert!(plan[0].starts_with("SCAN json_each"), "{plan:?}");
+        assert!(
+            plan.iter()
+                .any(|p| p.contains("sqlite_autoindex_jobs_1 (id=?)")),
+            "{plan:?}"
+        );
         drop(store);
         let _ = std::fs::remove_dir_all(&dir);
     }
