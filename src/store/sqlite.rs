@@ -454,6 +454,16 @@ state_machine!(SqliteStore, sqlx::Sqlite);
 mod tests {
     use super::*;
 
+    /// A store in a fresh scratch directory named after `name`, and that directory.
+    async fn scratch_store(name: &str) -> (SqliteStore, std::path::PathBuf) {
+        let dir = std::env::temp_dir().join(format!("quadsim-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let store = SqliteStore::open(&dir, StoreOptions::default())
+            .await
+            .unwrap();
+        (store, dir)
+    }
+
     fn wal_len(dir: &Path) -> u64 {
         std::fs::metadata(dir.join("quadsim.sqlite3-wal")).map_or(0, |m| m.len())
     }
@@ -462,11 +472,7 @@ mod tests {
     /// is adopted at that version: nothing is applied twice, the rest is applied.
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn a_database_from_before_the_migrations_table_is_adopted() {
-        let dir = std::env::temp_dir().join(format!("quadsim-legacy-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        let store = SqliteStore::open(&dir, StoreOptions::default())
-            .await
-            .unwrap();
+        let (store, dir) = scratch_store("legacy").await;
         assert_eq!(store.migrations().await.unwrap(), [1, 2, 3, 4, 5]);
         // As the earlier mechanism left it: no table of migrations, version 2, no probe.
         sqlx::raw_sql(
@@ -488,11 +494,7 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn a_checkpointed_wal_is_truncated_when_large_or_when_the_store_is_full() {
-        let dir = std::env::temp_dir().join(format!("quadsim-wal-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        let store = SqliteStore::open(&dir, StoreOptions::default())
-            .await
-            .unwrap();
+        let (store, dir) = scratch_store("wal").await;
         for _ in 0..20 {
             store.probe().await.unwrap();
         }
@@ -526,11 +528,7 @@ mod tests {
 
     #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
     async fn a_chunks_settle_finds_each_row_by_its_key() {
-        let dir = std::env::temp_dir().join(format!("quadsim-plan-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        let store = SqliteStore::open(&dir, StoreOptions::default())
-            .await
-            .unwrap();
+        let (store, dir) = scratch_store("plan").await;
         use sqlx::Row;
         let explain = format!("EXPLAIN QUERY PLAN {}", SqliteStore::SQL.complete_chunk);
         let plan: Vec<String> = sqlx::query(sqlx::AssertSqlSafe(explain))
