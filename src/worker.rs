@@ -294,8 +294,20 @@ async fn worker_loop(
     };
     let mut failures = 0u32;
     let mut estimate = Estimate::default();
+    // A batch chunk's ends, run but not yet written, and the write of the one before, in
+    // flight: a chunk's ends are written while the next chunk simulates (at most one
+    // write in flight per worker), so the simulation thread does not idle through the
+    // settling transaction (for `keep: samples` children, ≈ 300 KB of Parquet a job).
+    let mut pending: Option<Settlement> = None;
+    let mut writing: Option<tokio::task::JoinHandle<()>> = None;
     loop {
         if *shutdown.borrow() || shared.is_draining() {
+            if let Some(p) = pending.take() {
+                p.write(shared).await;
+            }
+            if let Some(w) = writing.take() {
+                let _ = w.await;
+            }
             return;
         }
         // Register for the wake-up before looking at the queue: a job queued between the
@@ -303,19 +315,38 @@ async fn worker_loop(
         let notified = shared.work_available.notified();
         tokio::pin!(notified);
         notified.as_mut().enable();
-        match shared
+        let claimed = shared
             .store
             .claim_chunk(&name, |first| estimate.size(first))
-            .await
-        {
+            .await;
+        // The previous chunk's ends: written beside the next chunk's run when there is
+        // one, else here before idling (the claim first: its short transaction then does
+        // not queue behind the settling one for the write lock, and the new chunk's
+        // simulation starts at once).
+        if let Some(p) = pending.take() {
+            if let Some(w) = writing.take() {
+                let _ = w.await;
+            }
+            if matches!(claimed, Ok(Some(_))) {
+                let shared = Arc::clone(shared);
+                writing = Some(tokio::spawn(async move { p.write(&shared).await }));
+            } else {
+                p.write(shared).await;
+            }
+        }
+        match claimed {
             Ok(Some(chunk)) => {
                 shared.metrics.claims.inc_by(1);
                 shared.metrics.claimed_jobs.inc_by(chunk.jobs.len() as u64);
                 shared.busy.fetch_add(1, Ordering::SeqCst);
-                if let Some(measured) =
-                    run_chunk(shared, config, &sim, chunk, shutdown.clone()).await
-                {
+                let ran = run_chunk(shared, config, &sim, chunk, shutdown.clone()).await;
+                if let Some(measured) = ran.estimate() {
                     estimate = measured;
+                }
+                if ran.overlaps_next() {
+                    pending = Some(ran);
+                } else {
+                    ran.write(shared).await;
                 }
                 shared.busy.fetch_sub(1, Ordering::SeqCst);
             }
@@ -367,7 +398,7 @@ async fn run_chunk(
     sim: &SimThread,
     chunk: Chunk,
     mut shutdown: watch::Receiver<bool>,
-) -> Option<Estimate> {
+) -> Settlement {
     let Chunk { lease, jobs } = chunk;
     let slots: Arc<[Slot]> = jobs.iter().map(|_| Slot::default()).collect();
     if let Ok(mut map) = shared.running.lock() {
@@ -394,8 +425,7 @@ async fn run_chunk(
                     }
                 }
                 let ran = jobs.iter().map(|_| None).collect();
-                settle_chunk(shared, config, &lease, &jobs, ran).await;
-                return None;
+                return Settlement::new(config, lease, jobs, ran);
             }
         },
     };
@@ -498,7 +528,7 @@ async fn run_chunk(
             .map(|_| Some((JobEnd::Panicked(panic.clone()), 0.0)))
             .collect(),
     };
-    settle_chunk(shared, config, &lease, &jobs, ran).await
+    Settlement::new(config, lease, jobs, ran)
 }
 
 /// Runs one job on the simulation thread: progress into `progress`, stopping when its
@@ -559,132 +589,173 @@ fn run_one(
     )
 }
 
-/// Writes the ends of a chunk's jobs in one transaction, then counts, logs and announces
-/// each one written. A job's end is counted once its write is committed, never for a
-/// write that failed or found its lease gone. Returns the chunk's measured cost.
-async fn settle_chunk(
-    shared: &Arc<Shared>,
-    config: &WorkerConfig,
-    lease: &str,
-    jobs: &[JobRecord],
-    ran: Vec<Ran>,
-) -> Option<Estimate> {
-    // (metric label: the outcome of a success, else the end; none for a release; wall s;
-    // steps) per job, beside the write.
-    let mut tally: Vec<(Option<String>, f64, u64)> = Vec::with_capacity(jobs.len());
-    let mut ends = Vec::with_capacity(jobs.len());
-    let (mut simulated_s, mut started) = (0.0, 0usize);
-    for (job, r) in jobs.iter().zip(ran) {
-        let failed = |p: Value| Settle::Ended {
-            state: JobState::Failed,
-            error: Some(p),
-        };
-        let (end, label, wall, steps) = match r {
-            None => (Settle::Released, None, 0.0, 0),
-            Some((end, wall)) => {
-                simulated_s += wall;
-                started += 1;
-                match end {
-                    JobEnd::Done(c, steps) => {
-                        let outcome = c.outcome.clone();
-                        (Settle::Succeeded(*c), Some(outcome), wall, steps)
-                    }
-                    JobEnd::Stopped(StopReason::Draining) => (Settle::Released, None, wall, 0),
-                    JobEnd::Stopped(StopReason::Cancelled) => (
-                        Settle::Ended {
-                            state: JobState::Cancelled,
-                            error: None,
-                        },
-                        Some("cancelled".to_string()),
-                        wall,
-                        0,
-                    ),
-                    JobEnd::Stopped(StopReason::TimedOut) => {
-                        let p = ProblemKind::JobTimeout.body(format!(
-                            "stopped after {:.1} s of wall-clock time",
-                            config.job_timeout.as_secs_f64()
-                        ));
-                        (failed(p), Some("timed_out".to_string()), wall, 0)
-                    }
-                    JobEnd::Invalid(p) => (failed(p), Some("failed".to_string()), wall, 0),
-                    JobEnd::Panicked(panic) => {
-                        // A panic inside the simulation: fail this job, keep the worker.
-                        tracing::error!(id = %job.id, error = %panic, "job panicked");
-                        let p = ProblemKind::Internal
-                            .body("the simulation stopped unexpectedly; this is a bug");
-                        (failed(p), Some("failed".to_string()), wall, 0)
-                    }
-                }
-            }
-        };
-        ends.push((job.id.clone(), end));
-        tally.push((label, wall, steps));
-    }
-    match shared.store.settle(lease, ends).await {
-        Ok(written) => {
-            // A job alone logs its end at INFO; a chunk logs one INFO line, its jobs'
-            // ends at DEBUG (a 10⁵-job study would otherwise write 10⁵ lines, and
-            // formatting them took a tenth of a core beside the simulations).
-            let alone = jobs.len() == 1;
-            let (mut ended, mut released, mut lost) = (0usize, 0usize, 0usize);
-            for ((job, (label, wall, steps)), ok) in jobs.iter().zip(tally).zip(written) {
-                let span = tracing::info_span!("job", id = %job.id, name = %job.name, attempt = job.attempts);
-                let _entered = span.enter();
-                match (ok, label) {
-                    (true, Some(label)) => {
-                        ended += 1;
-                        if alone {
-                            tracing::info!(end = %label, wall_s = wall, steps, "job ended");
-                        } else {
-                            tracing::debug!(end = %label, wall_s = wall, steps, "job ended");
+/// A chunk's ends as its worker will write them: what each job's end is, its metric label
+/// (the outcome of a success, else the end; none for a release), wall time and steps.
+struct Settlement {
+    lease: String,
+    jobs: Vec<JobRecord>,
+    ends: Vec<(String, Settle)>,
+    tally: Vec<(Option<String>, f64, u64)>,
+    /// Simulation wall time of the jobs started, and how many were.
+    simulated_s: f64,
+    started: usize,
+}
+
+impl Settlement {
+    fn new(
+        config: &WorkerConfig,
+        lease: String,
+        jobs: Vec<JobRecord>,
+        ran: Vec<Ran>,
+    ) -> Settlement {
+        let mut tally: Vec<(Option<String>, f64, u64)> = Vec::with_capacity(jobs.len());
+        let mut ends = Vec::with_capacity(jobs.len());
+        let (mut simulated_s, mut started) = (0.0, 0usize);
+        for (job, r) in jobs.iter().zip(ran) {
+            let failed = |p: Value| Settle::Ended {
+                state: JobState::Failed,
+                error: Some(p),
+            };
+            let (end, label, wall, steps) = match r {
+                None => (Settle::Released, None, 0.0, 0),
+                Some((end, wall)) => {
+                    simulated_s += wall;
+                    started += 1;
+                    match end {
+                        JobEnd::Done(c, steps) => {
+                            let outcome = c.outcome.clone();
+                            (Settle::Succeeded(*c), Some(outcome), wall, steps)
                         }
-                        shared.metrics.job_finished(&label, wall, steps);
-                    }
-                    (true, None) => {
-                        released += 1;
-                        tracing::debug!("job released for the next claim");
-                    }
-                    (false, _) => {
-                        lost += 1;
-                        tracing::warn!(
-                            "lease lost before the job's end was written; nothing overwritten"
-                        )
+                        JobEnd::Stopped(StopReason::Draining) => (Settle::Released, None, wall, 0),
+                        JobEnd::Stopped(StopReason::Cancelled) => (
+                            Settle::Ended {
+                                state: JobState::Cancelled,
+                                error: None,
+                            },
+                            Some("cancelled".to_string()),
+                            wall,
+                            0,
+                        ),
+                        JobEnd::Stopped(StopReason::TimedOut) => {
+                            let p = ProblemKind::JobTimeout.body(format!(
+                                "stopped after {:.1} s of wall-clock time",
+                                config.job_timeout.as_secs_f64()
+                            ));
+                            (failed(p), Some("timed_out".to_string()), wall, 0)
+                        }
+                        JobEnd::Invalid(p) => (failed(p), Some("failed".to_string()), wall, 0),
+                        JobEnd::Panicked(panic) => {
+                            // A panic inside the simulation: fail this job, keep the worker.
+                            tracing::error!(id = %job.id, error = %panic, "job panicked");
+                            let p = ProblemKind::Internal
+                                .body("the simulation stopped unexpectedly; this is a bug");
+                            (failed(p), Some("failed".to_string()), wall, 0)
+                        }
                     }
                 }
-            }
-            if !alone {
-                let batch = jobs
-                    .first()
-                    .and_then(|j| j.parent_id.as_deref())
-                    .unwrap_or("");
-                tracing::info!(
-                    batch,
-                    jobs = jobs.len(),
-                    ended,
-                    released,
-                    lost,
-                    simulated_s,
-                    "chunk settled"
-                );
-            } else if released == 1 {
-                tracing::info!(id = %jobs[0].id, "job released for the next claim");
-            }
-            if jobs.len() > 1 {
-                // Released rows may wait for an idle worker of this process.
-                shared.work_available.notify_waiters();
-            }
+            };
+            ends.push((job.id.clone(), end));
+            tally.push((label, wall, steps));
         }
-        // The store's health logs an outage or a full disk once; the lease expires and
-        // the jobs run again elsewhere (or after the restart).
-        Err(e) => tracing::debug!(error = %e, "could not record the chunk's ends"),
+        Settlement {
+            lease,
+            jobs,
+            ends,
+            tally,
+            simulated_s,
+            started,
+        }
     }
-    for job in jobs {
-        shared.announce_finished(&job.id, job.parent_id.as_deref());
+
+    /// What the chunk measured of its batch, for the next claim's size.
+    fn estimate(&self) -> Option<Estimate> {
+        (self.started > 0).then(|| Estimate {
+            parent: self.jobs.first().and_then(|j| j.parent_id.clone()),
+            seconds_per_job: self.simulated_s / self.started as f64,
+        })
     }
-    (started > 0).then(|| Estimate {
-        parent: jobs.first().and_then(|j| j.parent_id.clone()),
-        seconds_per_job: simulated_s / started as f64,
-    })
+
+    /// Whether these ends may be written beside the next chunk's run: a batch's children,
+    /// whose waiters wait for the batch. A run alone is written at once, so a single
+    /// POSTed job keeps its latency.
+    fn overlaps_next(&self) -> bool {
+        self.jobs.iter().all(|j| j.parent_id.is_some())
+    }
+
+    /// Writes the ends in one transaction, then counts, logs and announces each one
+    /// written. A job's end is counted once its write is committed, never for a write
+    /// that failed or found its lease gone.
+    async fn write(self, shared: &Shared) {
+        let Settlement {
+            lease,
+            jobs,
+            ends,
+            tally,
+            simulated_s,
+            ..
+        } = self;
+        match shared.store.settle(&lease, ends).await {
+            Ok(written) => {
+                // A job alone logs its end at INFO; a chunk logs one INFO line, its jobs'
+                // ends at DEBUG (a 10⁵-job study would otherwise write 10⁵ lines, and
+                // formatting them took a tenth of a core beside the simulations).
+                let alone = jobs.len() == 1;
+                let (mut ended, mut released, mut lost) = (0usize, 0usize, 0usize);
+                for ((job, (label, wall, steps)), ok) in jobs.iter().zip(tally).zip(written) {
+                    let span = tracing::info_span!("job", id = %job.id, name = %job.name, attempt = job.attempts);
+                    let _entered = span.enter();
+                    match (ok, label) {
+                        (true, Some(label)) => {
+                            ended += 1;
+                            if alone {
+                                tracing::info!(end = %label, wall_s = wall, steps, "job ended");
+                            } else {
+                                tracing::debug!(end = %label, wall_s = wall, steps, "job ended");
+                            }
+                            shared.metrics.job_finished(&label, wall, steps);
+                        }
+                        (true, None) => {
+                            released += 1;
+                            tracing::debug!("job released for the next claim");
+                        }
+                        (false, _) => {
+                            lost += 1;
+                            tracing::warn!(
+                                "lease lost before the job's end was written; nothing overwritten"
+                            )
+                        }
+                    }
+                }
+                if !alone {
+                    let batch = jobs
+                        .first()
+                        .and_then(|j| j.parent_id.as_deref())
+                        .unwrap_or("");
+                    tracing::info!(
+                        batch,
+                        jobs = jobs.len(),
+                        ended,
+                        released,
+                        lost,
+                        simulated_s,
+                        "chunk settled"
+                    );
+                } else if released == 1 {
+                    tracing::info!(id = %jobs[0].id, "job released for the next claim");
+                }
+                if jobs.len() > 1 {
+                    // Released rows may wait for an idle worker of this process.
+                    shared.work_available.notify_waiters();
+                }
+            }
+            // The store's health logs an outage or a full disk once; the lease expires and
+            // the jobs run again elsewhere (or after the restart).
+            Err(e) => tracing::debug!(error = %e, "could not record the chunk's ends"),
+        }
+        for job in &jobs {
+            shared.announce_finished(&job.id, job.parent_id.as_deref());
+        }
+    }
 }
 
 #[cfg(test)]

@@ -547,6 +547,39 @@ async fn a_batch_is_cancelled_in_the_middle_of_a_chunk(backend: Backend) {
     assert!(per_claim > 2.0, "jobs per claim: {per_claim}");
 }
 
+/// A worker writes the ends of every job it ran before it stops: a batch chunk's ends are
+/// written while the next chunk runs, and the last one's when the worker returns, so a
+/// drained worker leaves no child `running` (each would wait for a restart or its lease's
+/// expiry to run again).
+async fn a_stopped_worker_leaves_no_child_running(backend: Backend) {
+    let mut app = test_app(backend, "study-stop", 2, |_| {}, None).await;
+    // Enough that the batch is still running when the workers stop.
+    let count = 10_000;
+    let r = app
+        .post_json("/v1/batches", &chunked_study(count), &[])
+        .await;
+    assert_eq!(r.status, 202);
+    let location = r.header("location").unwrap().to_string();
+    let t0 = std::time::Instant::now();
+    loop {
+        let b = app.get(&location).await.json();
+        if b["counts"]["succeeded"].as_u64() >= Some(200) {
+            break;
+        }
+        assert!(t0.elapsed().as_secs() < 60, "too slow: {}", b["counts"]);
+        tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+    }
+    app.stop_workers().await;
+    let counts = app.get(&location).await.json()["counts"].clone();
+    assert_eq!(counts["running"], 0, "{counts}");
+    let (ok, queued) = (
+        counts["succeeded"].as_u64().unwrap(),
+        counts["queued"].as_u64().unwrap(),
+    );
+    assert_eq!(ok + queued, count as u64, "{counts}");
+    assert!(ok >= 200 && queued > 0, "{counts}");
+}
+
 /// A metrics table of several row groups streams whole, as Parquet and as JSON: the
 /// writer blocks on the connection from the blocking pool, between pages of the store
 /// (run inside the runtime's `block_on`, its first full row group panicked the render).
@@ -578,6 +611,7 @@ async fn a_metrics_table_of_many_row_groups_streams_whole(backend: Backend) {
 }
 
 on_both_stores!(
+    a_stopped_worker_leaves_no_child_running,
     a_metrics_table_of_many_row_groups_streams_whole,
     a_batch_is_cancelled_in_the_middle_of_a_chunk,
     a_batchs_view_pages_its_jobs_and_counts_them_all,

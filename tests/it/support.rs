@@ -140,7 +140,19 @@ pub(crate) use on_both_stores;
 pub(crate) struct TestApp {
     pub(crate) router: Router,
     pub(crate) shared: Arc<Shared>,
-    _shutdown: tokio::sync::watch::Sender<bool>,
+    shutdown: tokio::sync::watch::Sender<bool>,
+    workers: Vec<tokio::task::JoinHandle<()>>,
+}
+
+impl TestApp {
+    /// Shuts the workers down as `serve` does at its end (no job starts, the running one
+    /// gets the drain grace) and waits until every one has returned.
+    pub(crate) async fn stop_workers(&mut self) {
+        let _ = self.shutdown.send(true);
+        for w in self.workers.drain(..) {
+            w.await.expect("a worker task panicked");
+        }
+    }
 }
 
 /// Builds an app; `tweak` edits the API config before it is frozen.
@@ -171,7 +183,7 @@ pub(crate) fn test_app_on(
         .unwrap();
     tweak(&mut config);
     let (tx, rx) = tokio::sync::watch::channel(false);
-    spawn(
+    let handles = spawn(
         Arc::clone(&shared),
         WorkerConfig {
             workers,
@@ -186,7 +198,8 @@ pub(crate) fn test_app_on(
     TestApp {
         router,
         shared,
-        _shutdown: tx,
+        shutdown: tx,
+        workers: handles,
     }
 }
 
