@@ -960,6 +960,10 @@ fn batch_through(
             Some(t) => {
                 let mut l = t.await.expect("prober");
                 l.sort_unstable();
+                // Every latency, for pooling the runs of an A/B (a p99 of ≈ 150 POSTs is
+                // their second largest).
+                let all: Vec<String> = l.iter().map(|d| format!("{:.2}", ms(*d))).collect();
+                println!("<!-- POST latencies ms ({}): {} -->", l.len(), all.join(" "));
                 Some((percentile(&l, 0.5), percentile(&l, 0.99)))
             }
             None => None,
