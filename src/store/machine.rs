@@ -226,12 +226,22 @@ pub(super) const CHUNK_INDEXES: &str = "CREATE INDEX jobs_queue_parent ON jobs (
      CREATE INDEX jobs_lease ON jobs (lease) WHERE state = 'running'; \
      CREATE INDEX jobs_unfinished ON jobs (parent_id) WHERE state IN ('queued', 'running');";
 
+/// Whose write transaction begins: the API's (a submission, a cancel: a request waits for
+/// it) or a worker's or the reaper's (claims, settles: nobody waits on the line). A backend
+/// with one writer at a time lets the API's go first (`sqlite`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Writer {
+    Api,
+    Worker,
+}
+
 /// One schema migration: applied once, in order, in one transaction with its record.
 pub(super) type Migration = (i64, &'static str, &'static str);
 
 /// The transitions and reads of the queue for one backend type: `$store` has `pool`,
 /// `options`, `const SQL: Statements`, `const MIGRATIONS`, and the hooks `clock` (the time
-/// an insert stamps its rows with), `begin_write`, `begin_migration`, `adopt_legacy`,
+/// an insert stamps its rows with), `begin_write` (a write transaction and the turn that
+/// must outlive it), `begin_migration`, `adopt_legacy`,
 /// `announce_work` and `announce_done` (each in a transaction: delivered at commit).
 macro_rules! state_machine {
     ($store:ty, $db:ty) => {
@@ -277,7 +287,7 @@ macro_rules! state_machine {
         /// record, the first under the backend's write lock (replicas starting together
         /// apply each one exactly once).
         async fn migrate(store: &$store) -> Result<(), StoreError> {
-            let mut tx = store.begin_migration().await?;
+            let (_turn, mut tx) = store.begin_migration().await?;
             sqlx::query(<$store>::SQL.migrations_table)
                 .execute(&mut *tx)
                 .await?;
@@ -490,7 +500,7 @@ macro_rules! state_machine {
                 size: impl FnOnce(&JobRecord) -> i64,
             ) -> Result<Option<Chunk>, StoreError> {
                 let lease = uuid::Uuid::now_v7().to_string();
-                let mut tx = self.begin_write().await?;
+                let (_turn, mut tx) = self.begin_write(Writer::Worker).await?;
                 let rows = sqlx::query(Self::SQL.claim)
                     .bind(&lease)
                     .bind(worker)
@@ -556,7 +566,7 @@ macro_rules! state_machine {
                 lease: &str,
                 ends: Vec<(String, Settle)>,
             ) -> Result<Vec<bool>, StoreError> {
-                let mut tx = self.begin_write().await?;
+                let (_turn, mut tx) = self.begin_write(Writer::Worker).await?;
                 let mut written = vec![false; ends.len()];
                 let mut ended = Vec::with_capacity(ends.len());
                 let mut released = false;
@@ -655,7 +665,7 @@ macro_rules! state_machine {
             /// queued → cancelled at once; running ones flagged (their heartbeat reads it).
             pub(super) async fn request_cancel(&self, ids: &[String]) -> Result<u64, StoreError> {
                 let ids = serde_json::Value::from(ids.to_vec()).to_string();
-                let mut tx = self.begin_write().await?;
+                let (_turn, mut tx) = self.begin_write(Writer::Api).await?;
                 let queued = sqlx::query(Self::SQL.cancel_queued)
                     .bind(&ids)
                     .execute(&mut *tx)
@@ -693,7 +703,7 @@ macro_rules! state_machine {
             /// with each attempt's reason. Every process runs this (no leader).
             pub(super) async fn reap_expired(&self) -> Result<Reaped, StoreError> {
                 use sqlx::Row;
-                let mut tx = self.begin_write().await?;
+                let (_turn, mut tx) = self.begin_write(Writer::Worker).await?;
                 let rows = sqlx::query(Self::SQL.reap_select)
                     .fetch_all(&mut *tx)
                     .await?;

@@ -24,7 +24,7 @@ use std::time::Duration;
 
 use sqlx::postgres::{PgConnectOptions, PgListener, PgPool, PgPoolOptions};
 
-use super::machine::{Migration, Statements};
+use super::machine::{Migration, Statements, Writer};
 use super::{
     Chunk, GroupTally, Idempotency, Inserted, JobKind, JobRecord, JobState, Keep, ListQuery,
     NewJob, Reaped, Settle, StoreError, StoreHealth, StoreOptions,
@@ -212,19 +212,25 @@ impl PgStore {
             .await?)
     }
 
-    async fn begin_write(&self) -> Result<sqlx::Transaction<'_, sqlx::Postgres>, StoreError> {
-        Ok(self.pool.begin().await?)
+    /// Writers take no turn here: PostgreSQL locks rows, not the database.
+    async fn begin_write(
+        &self,
+        _writer: Writer,
+    ) -> Result<((), sqlx::Transaction<'_, sqlx::Postgres>), StoreError> {
+        Ok(((), self.pool.begin().await?))
     }
 
     /// Migrations run under a transaction-scoped advisory lock: released at commit or
     /// rollback, even if this process dies, and replicas starting together wait their turn.
-    async fn begin_migration(&self) -> Result<sqlx::Transaction<'_, sqlx::Postgres>, StoreError> {
+    async fn begin_migration(
+        &self,
+    ) -> Result<((), sqlx::Transaction<'_, sqlx::Postgres>), StoreError> {
         let mut tx = self.pool.begin().await?;
         sqlx::query("SELECT pg_advisory_xact_lock($1)")
             .bind(MIGRATION_LOCK)
             .execute(&mut *tx)
             .await?;
-        Ok(tx)
+        Ok(((), tx))
     }
 
     /// The migrations table has been there from the first version.

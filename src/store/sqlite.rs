@@ -14,7 +14,7 @@ use sqlx::sqlite::{
     SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous,
 };
 
-use super::machine::{Migration, Statements};
+use super::machine::{Migration, Statements, Writer};
 use super::{
     Chunk, Fault, GroupTally, Idempotency, Inserted, JobKind, JobRecord, JobState, Keep, ListQuery,
     NewJob, Reaped, Settle, StoreError, StoreHealth, StoreOptions,
@@ -101,6 +101,42 @@ pub struct SqliteStore {
     pub(super) health: std::sync::Arc<StoreHealth>,
     /// Held open for the store's life: the lock is released when the last clone drops.
     _lock: std::sync::Arc<std::fs::File>,
+    /// Whose write transaction is next (see [`WriteTurn`]).
+    turns: WriteTurns,
+}
+
+/// Write transactions wait for their turn here, in this process, not in SQLite: a writer
+/// that finds the write lock taken sleeps in SQLite's busy handler (1, 2, 5, 10, 15 … ms
+/// between tries), so a POST behind a worker's 1.5 ms settle was seen waiting 9–13 ms
+/// (sqlx's statement log, BENCHMARKS.md). Here a turn passes the moment the last
+/// transaction ends, and the API's go first: the workers line up for one place in the
+/// queue (`workers`), so a submission waits for at most the transaction under way and
+/// one worker's.
+#[derive(Clone, Debug, Default)]
+struct WriteTurns {
+    turn: std::sync::Arc<tokio::sync::Mutex<()>>,
+    workers: std::sync::Arc<tokio::sync::Mutex<()>>,
+}
+
+/// A write transaction's turn: held until the transaction ends (the store's code binds it
+/// beside the transaction, and a turn dropped first would let the next writer into
+/// SQLite's busy handler). Fields drop in order: the turn passes, then the workers' place.
+pub(super) struct WriteTurn {
+    _turn: tokio::sync::OwnedMutexGuard<()>,
+    _worker: Option<tokio::sync::OwnedMutexGuard<()>>,
+}
+
+impl WriteTurns {
+    async fn take(&self, writer: Writer) -> WriteTurn {
+        let worker = match writer {
+            Writer::Api => None,
+            Writer::Worker => Some(std::sync::Arc::clone(&self.workers).lock_owned().await),
+        };
+        WriteTurn {
+            _turn: std::sync::Arc::clone(&self.turn).lock_owned().await,
+            _worker: worker,
+        }
+    }
 }
 
 /// A WAL past this size is truncated once every frame in it has been checkpointed: a
@@ -252,6 +288,7 @@ impl SqliteStore {
             ]),
             health,
             _lock: lock,
+            turns: WriteTurns::default(),
         };
         // On a full disk the migrations (already applied) write nothing, or fail with
         // SQLITE_FULL: then the store still opens, for reads, and writes answer 507 until
@@ -307,7 +344,7 @@ impl SqliteStore {
         let exact = std::ptr::eq(in_flight.counter, &self.inserting[1]);
         // BEGIN IMMEDIATE takes the write lock first, so the key check and the insert are
         // one atomic step and a lock upgrade can never fail with SQLITE_BUSY.
-        let mut tx = self.begin_write().await?;
+        let (_turn, mut tx) = self.begin_write(Writer::Api).await?;
         if let Some(answer) = Self::replay(&mut tx, &top.owner, idem).await? {
             tx.rollback().await?;
             return Ok(answer);
@@ -350,12 +387,19 @@ impl SqliteStore {
 
     /// A write transaction: `BEGIN IMMEDIATE` takes the write lock at once, so the
     /// transaction never has to upgrade a read lock (which fails with SQLITE_BUSY).
-    async fn begin_write(&self) -> Result<sqlx::Transaction<'_, sqlx::Sqlite>, StoreError> {
-        Ok(self.pool.begin_with("BEGIN IMMEDIATE").await?)
+    /// The transaction begins once it is `writer`'s turn (see [`WriteTurns`]).
+    async fn begin_write(
+        &self,
+        writer: Writer,
+    ) -> Result<(WriteTurn, sqlx::Transaction<'_, sqlx::Sqlite>), StoreError> {
+        let turn = self.turns.take(writer).await;
+        Ok((turn, self.pool.begin_with("BEGIN IMMEDIATE").await?))
     }
 
-    async fn begin_migration(&self) -> Result<sqlx::Transaction<'_, sqlx::Sqlite>, StoreError> {
-        self.begin_write().await
+    async fn begin_migration(
+        &self,
+    ) -> Result<(WriteTurn, sqlx::Transaction<'_, sqlx::Sqlite>), StoreError> {
+        self.begin_write(Writer::Worker).await
     }
 
     /// A database from before the migrations table records its version in
@@ -462,6 +506,36 @@ mod tests {
             .await
             .unwrap();
         (store, dir)
+    }
+
+    /// The API's write goes before a worker's that was waiting first: a worker holds the
+    /// turn, a second worker then waits, then a submission; when the turn passes, the
+    /// submission has it first (one FIFO lock would give it to the second worker).
+    #[tokio::test]
+    async fn the_apis_write_turn_comes_before_a_waiting_workers() {
+        let turns = WriteTurns::default();
+        let held = turns.take(Writer::Worker).await;
+        let order = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let wait = |writer: Writer| {
+            let (turns, order) = (turns.clone(), std::sync::Arc::clone(&order));
+            tokio::spawn(async move {
+                let _turn = turns.take(writer).await;
+                order.lock().unwrap().push(writer);
+                tokio::time::sleep(Duration::from_millis(5)).await;
+            })
+        };
+        let worker = wait(Writer::Worker);
+        tokio::time::sleep(Duration::from_millis(20)).await;
+        let api = wait(Writer::Api);
+        tokio::time::sleep(Duration::from_millis(20)).await;
+        assert!(
+            order.lock().unwrap().is_empty(),
+            "a turn was taken while held"
+        );
+        drop(held);
+        api.await.unwrap();
+        worker.await.unwrap();
+        assert_eq!(*order.lock().unwrap(), [Writer::Api, Writer::Worker]);
     }
 
     fn wal_len(dir: &Path) -> u64 {
