@@ -1,0 +1,32 @@
+"""A Python client for quadsim, the quadrotor simulation service.
+
+    from quadsim_client import Client
+    qs = Client("http://127.0.0.1:8080", api_key=None)
+    run = qs.run(scenario)              # submit, wait (long polls), raise on failure
+    df = run.samples.to_pandas()        # units in df.attrs["units"]
+    cmp = qs.compare(scenario, ["hierarchical", "geometric"]); cmp.table
+    study = qs.batch(base, sweep={"controller.kv": [2.0, 8.0]}, keep="summary")
+    study.wait(progress=True); study.metrics.to_pandas()
+"""
+
+from .client import AsyncClient, Client, Comparison, Run, Study, print_progress
+from .errors import JobFailed, ProblemError, QuadsimError, WaitTimeout
+from .models import Job, JobPage, Validation
+from .tables import Table
+
+__all__ = [
+    "AsyncClient",
+    "Client",
+    "Comparison",
+    "Job",
+    "JobFailed",
+    "JobPage",
+    "ProblemError",
+    "QuadsimError",
+    "Run",
+    "Study",
+    "Table",
+    "Validation",
+    "WaitTimeout",
+    "print_progress",
+]

@@ -1,0 +1,371 @@
+"""The sync `Client` and the async `AsyncClient`: each drives the flows of `_flows`
+(the operations, written once) over httpx, retrying 503 after its Retry-After, and wraps
+what a researcher holds on to (a run, a comparison, a study) in a handle."""
+
+from __future__ import annotations
+
+import asyncio
+import sys
+import time
+from typing import Any, Callable, Dict, Iterator, AsyncIterator, Mapping, Optional, Iterable
+
+import httpx
+
+from . import _flows as f
+from .models import Job, JobPage, Validation
+from .tables import Table
+
+#: Connect, write and pool timeouts; reads get `read_timeout_s`, and long polls their wait
+#: plus `_flows.READ_MARGIN_S` (httpx's default of 5 s would cut every `?wait=30`).
+_TIMEOUTS = dict(connect=10.0, write=60.0, pool=30.0)
+
+
+def _headers(api_key: Optional[str]) -> Dict[str, str]:
+    h = {"User-Agent": "quadsim-client/0.1"}
+    if api_key:
+        h["Authorization"] = f"Bearer {api_key}"
+    return h
+
+
+def _build(client: Any, request: f.Request) -> httpx.Request:
+    extensions = {}
+    if request.timeout_s is not None:
+        extensions["timeout"] = httpx.Timeout(request.timeout_s, **_TIMEOUTS).as_dict()
+    return client.build_request(
+        request.method,
+        request.path,
+        params=request.params,
+        json=request.json,
+        headers=request.headers,
+        extensions=extensions,
+    )
+
+
+def print_progress(job: Job) -> None:
+    """A one-line progress display on stderr (`wait(progress=True)`)."""
+    counts = job.counts or {}
+    total = sum(counts.values()) or 1
+    done = sum(counts.get(s, 0) for s in f.TERMINAL)
+    sys.stderr.write(f"\r{job.kind} {job.id[:13]} {job.state}: {done}/{total} jobs ({100 * done / total:.0f} %)")
+    if job.finished:
+        sys.stderr.write("\n")
+    sys.stderr.flush()
+
+
+def _progress(progress: Any) -> Optional[Callable[[Job], None]]:
+    if progress is True:
+        return print_progress
+    return progress or None
+
+
+class Client:
+    """A quadsim server, synchronously: `Client("http://127.0.0.1:8080")`.
+
+    The methods named like the API's operations (`submit_job`, `get_batch_metrics`, ...)
+    are one request each; `run`, `compare` and `batch` submit and hand back a handle.
+    """
+
+    def __init__(self, base_url: str, api_key: Optional[str] = None, read_timeout_s: float = 60.0, transport: Optional[httpx.BaseTransport] = None):
+        self._http = httpx.Client(
+            base_url=base_url.rstrip("/"),
+            headers=_headers(api_key),
+            timeout=httpx.Timeout(read_timeout_s, **_TIMEOUTS),
+            transport=transport,
+        )
+
+    def close(self) -> None:
+        self._http.close()
+
+    def __enter__(self) -> "Client":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    def _drive(self, flow: f.Flow) -> Any:
+        try:
+            request = next(flow)
+            while True:
+                request = flow.send(self._send(request))
+        except StopIteration as stop:
+            return stop.value
+
+    def _send(self, request: f.Request) -> httpx.Response:
+        attempt = 0
+        while True:
+            response = self._http.send(_build(self._http, request))
+            pause = f.retry_pause(response, attempt) if 503 not in request.ok else None
+            if pause is None:
+                return f.check(request, response)
+            attempt += 1
+            time.sleep(pause)
+
+    # --- one request each (the OpenAPI operation ids) ---------------------------------
+    def healthz(self) -> Dict[str, Any]:
+        return self._drive(f.healthz())
+
+    def readyz(self) -> Dict[str, Any]:
+        return self._drive(f.readyz())
+
+    def metrics(self) -> str:
+        return self._drive(f.metrics())
+
+    def openapi(self) -> Dict[str, Any]:
+        return self._drive(f.openapi())
+
+    def list_scenarios(self) -> list:
+        return self._drive(f.list_scenarios())
+
+    def get_scenario(self, name: str) -> Dict[str, Any]:
+        return self._drive(f.get_scenario(name))
+
+    def validate_scenario(self, scenario: Mapping[str, Any]) -> Validation:
+        return self._drive(f.validate_scenario(scenario))
+
+    def submit_job(self, scenario: Mapping[str, Any], idempotency_key: Optional[str] = None) -> Job:
+        return self._drive(f.submit_job(scenario, idempotency_key))
+
+    def get_job(self, id: str, wait: Optional[int] = None) -> Job:
+        return self._drive(f.get_job(id, wait))
+
+    def list_jobs(self, state: Optional[str] = None, kind: Optional[str] = None, page_size: Optional[int] = None, page_token: Optional[str] = None) -> JobPage:
+        return self._drive(f.list_jobs(state, kind, page_size, page_token))
+
+    def cancel_job(self, id: str) -> Job:
+        return self._drive(f.cancel_job(id))
+
+    def delete_job(self, id: str) -> None:
+        return self._drive(f.delete_job(id))
+
+    def get_job_result(self, id: str, format: str = "parquet") -> Any:
+        return self._drive(f.get_job_result(id, format))
+
+    def get_job_plot(self, id: str, file: str) -> str:
+        return self._drive(f.get_job_plot(id, file))
+
+    def get_job_report(self, id: str) -> str:
+        return self._drive(f.get_job_report(id))
+
+    def submit_comparison(self, scenario: Mapping[str, Any], controllers: Optional[Iterable[Any]] = None, idempotency_key: Optional[str] = None) -> Job:
+        return self._drive(f.submit_comparison(scenario, controllers, idempotency_key))
+
+    def get_comparison(self, id: str, wait: Optional[int] = None) -> Job:
+        return self._drive(f.get_comparison(id, wait))
+
+    def cancel_comparison(self, id: str) -> Job:
+        return self._drive(f.cancel_comparison(id))
+
+    def get_comparison_result(self, id: str, format: str = "parquet") -> Any:
+        return self._drive(f.get_comparison_result(id, format))
+
+    def get_comparison_plot(self, id: str, file: str) -> str:
+        return self._drive(f.get_comparison_plot(id, file))
+
+    def get_comparison_report(self, id: str) -> str:
+        return self._drive(f.get_comparison_report(id))
+
+    def submit_batch(self, document: Mapping[str, Any], idempotency_key: Optional[str] = None) -> Job:
+        return self._drive(f.submit_batch(document, idempotency_key))
+
+    def get_batch(self, id: str, wait: Optional[int] = None, after: Optional[int] = None, limit: Optional[int] = None) -> Job:
+        return self._drive(f.get_batch(id, wait, after, limit))
+
+    def cancel_batch(self, id: str) -> Job:
+        return self._drive(f.cancel_batch(id))
+
+    def get_batch_metrics(self, id: str, format: str = "parquet") -> Any:
+        return self._drive(f.get_batch_metrics(id, format))
+
+    def get_batch_summary(self, id: str, format: str = "parquet") -> Any:
+        return self._drive(f.get_batch_summary(id, format))
+
+    def get_batch_plot(self, id: str, file: str, x: Optional[str] = None, by: Optional[str] = None, kind: Optional[str] = None) -> str:
+        return self._drive(f.get_batch_plot(id, file, x, by, kind))
+
+    def get_batch_report(self, id: str) -> str:
+        return self._drive(f.get_batch_report(id))
+
+    # --- what a script writes ---------------------------------------------------------
+    def jobs(self, state: Optional[str] = None, kind: Optional[str] = None, page_size: Optional[int] = None) -> Iterator[Job]:
+        """Every job (newest first), page after page."""
+        token: Optional[str] = None
+        while True:
+            page = self.list_jobs(state, kind, page_size, token)
+            yield from page.jobs
+            if not page.next_page_token:
+                return
+            token = page.next_page_token
+
+    def wait(self, job: Job, timeout_s: Optional[float] = None, progress: Any = None) -> Job:
+        return self._drive(f.wait(job, timeout_s, _progress(progress)))
+
+    def run(self, scenario: Mapping[str, Any], timeout_s: Optional[float] = None) -> "Run":
+        """Submits `scenario`, waits (long polls), raises `JobFailed` unless it succeeded."""
+        return Run(self, self._drive(f.run(scenario, timeout_s)))
+
+    def compare(self, scenario: Mapping[str, Any], controllers: Optional[Iterable[Any]] = None, timeout_s: Optional[float] = None) -> "Comparison":
+        """Runs `scenario` under each controller (names or controller sections)."""
+        return Comparison(self, self._drive(f.compare(scenario, controllers, timeout_s)))
+
+    def batch(self, base: Optional[Mapping[str, Any]] = None, **study: Any) -> "Study":
+        """Submits a study (`sweep=`, `draws=`, `keep=`, `name=`, or `scenarios=`); not
+        waited for: `Study.wait()`."""
+        return Study(self, self._drive(f.batch(f.study_document(base, **study))))
+
+
+class _Handle:
+    """What a run, a comparison and a study share: the job's view, its figures and its
+    report (through the client's `get_{kind}_plot` and `get_{kind}_report`)."""
+
+    _kind = "job"
+
+    def __init__(self, client: Client, job: Job):
+        self.client, self.job = client, job
+
+    @property
+    def id(self) -> str:
+        return self.job.id
+
+    def plot(self, file: str, **params: Any) -> str:
+        """A figure as SVG text (see the API's plot operations for `file` and params)."""
+        return getattr(self.client, f"get_{self._kind}_plot")(self.id, file, **params)
+
+    def report(self) -> str:
+        """The self-contained HTML report."""
+        return getattr(self.client, f"get_{self._kind}_report")(self.id)
+
+
+class Run(_Handle):
+    """A finished run; its samples are fetched once, when first asked for."""
+
+    _samples: Optional[Table] = None
+
+    @property
+    def metrics(self) -> Dict[str, Any]:
+        return self.job.metrics
+
+    @property
+    def samples(self) -> Table:
+        if self._samples is None:
+            self._samples = self.client.get_job_result(self.id)
+        return self._samples
+
+
+class Comparison(_Handle):
+    """A finished comparison; `table` stacks every controller's samples (fetched once)."""
+
+    _kind = "comparison"
+    _table: Optional[Table] = None
+
+    @property
+    def table(self) -> Table:
+        if self._table is None:
+            self._table = self.client.get_comparison_result(self.id)
+        return self._table
+
+
+class Study(_Handle):
+    """A submitted batch: wait for it, then read its tables and figures (the tables can
+    also be read while it runs, its unfinished jobs counted as such, so they are read
+    anew each time)."""
+
+    _kind = "batch"
+
+    def wait(self, timeout_s: Optional[float] = None, progress: Any = None) -> "Study":
+        """Long-polls until every child has ended; `progress=True` shows a line on stderr."""
+        self.job = self.client.wait(self.job, timeout_s, progress)
+        return self
+
+    def cancel(self) -> "Study":
+        self.job = self.client.cancel_batch(self.id)
+        return self
+
+    @property
+    def metrics(self) -> Table:
+        return self.client.get_batch_metrics(self.id)
+
+    @property
+    def summary(self) -> Table:
+        return self.client.get_batch_summary(self.id)
+
+
+class AsyncClient:
+    """The same operations as `Client`, as coroutines (`await qs.get_job(id)`)."""
+
+    def __init__(self, base_url: str, api_key: Optional[str] = None, read_timeout_s: float = 60.0, transport: Optional[httpx.AsyncBaseTransport] = None):
+        self._http = httpx.AsyncClient(
+            base_url=base_url.rstrip("/"),
+            headers=_headers(api_key),
+            timeout=httpx.Timeout(read_timeout_s, **_TIMEOUTS),
+            transport=transport,
+        )
+
+    async def aclose(self) -> None:
+        await self._http.aclose()
+
+    async def __aenter__(self) -> "AsyncClient":
+        return self
+
+    async def __aexit__(self, *exc: Any) -> None:
+        await self.aclose()
+
+    async def _drive(self, flow: f.Flow) -> Any:
+        try:
+            request = next(flow)
+            while True:
+                request = flow.send(await self._send(request))
+        except StopIteration as stop:
+            return stop.value
+
+    async def _send(self, request: f.Request) -> httpx.Response:
+        attempt = 0
+        while True:
+            response = await self._http.send(_build(self._http, request))
+            pause = f.retry_pause(response, attempt) if 503 not in request.ok else None
+            if pause is None:
+                return f.check(request, response)
+            attempt += 1
+            await asyncio.sleep(pause)
+
+    async def jobs(self, state: Optional[str] = None, kind: Optional[str] = None, page_size: Optional[int] = None) -> AsyncIterator[Job]:
+        token: Optional[str] = None
+        while True:
+            page = await self.list_jobs(state, kind, page_size, token)
+            for job in page.jobs:
+                yield job
+            if not page.next_page_token:
+                return
+            token = page.next_page_token
+
+    async def wait(self, job: Job, timeout_s: Optional[float] = None, progress: Any = None) -> Job:
+        return await self._drive(f.wait(job, timeout_s, _progress(progress)))
+
+    async def run(self, scenario: Mapping[str, Any], timeout_s: Optional[float] = None) -> Job:
+        """Submits, waits, raises unless it succeeded; the finished job (samples:
+        `await qs.get_job_result(job.id)`)."""
+        return await self._drive(f.run(scenario, timeout_s))
+
+    async def compare(self, scenario: Mapping[str, Any], controllers: Optional[Iterable[Any]] = None, timeout_s: Optional[float] = None) -> Job:
+        return await self._drive(f.compare(scenario, controllers, timeout_s))
+
+    async def batch(self, base: Optional[Mapping[str, Any]] = None, **study: Any) -> Job:
+        return await self._drive(f.batch(f.study_document(base, **study)))
+
+
+def _one_request(name: str) -> Any:
+    flow = getattr(f, name)
+
+    async def op(self: AsyncClient, *args: Any, **kwargs: Any) -> Any:
+        return await self._drive(flow(*args, **kwargs))
+
+    op.__name__ = name
+    op.__qualname__ = f"AsyncClient.{name}"
+    op.__doc__ = getattr(Client, name).__doc__ or flow.__doc__
+    return op
+
+
+# The async client's one-request methods are the sync client's, as coroutines: made from
+# the same flows rather than written out a second time.
+for _name in [n for n, v in vars(Client).items() if callable(v) and not n.startswith("_") and hasattr(f, n) and n not in ("wait", "run", "compare", "batch")]:
+    setattr(AsyncClient, _name, _one_request(_name))
+del _name
