@@ -277,6 +277,10 @@ macro_rules! gains {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct ScenarioFile {
+    /// The JSON Schema the file follows, for editors: accepted and dropped, so it is no
+    /// part of the scenario, its canonical text or its hash.
+    #[serde(rename = "$schema", default, skip_serializing)]
+    pub schema: Option<String>,
     /// Name shown in outputs. Default `"unnamed"`.
     #[serde(default = "default_name")]
     pub name: String,

@@ -55,6 +55,22 @@ fn unknown_fields_are_rejected_with_their_path() {
     assert!(p[0].1.contains("unknown field `gian`"), "{}", p[0].1);
 }
 
+/// A file may name its JSON Schema (`$schema`, for editors); the key is dropped, so the
+/// scenario, its canonical text and its hash are those of the file without it.
+#[test]
+fn a_schema_key_is_accepted_and_no_part_of_the_scenario() {
+    let mut doc = minimal();
+    doc["$schema"] = json!("https://example.org/quadsim/scenario.schema.json");
+    let limits = ResourceLimits::default();
+    let (with, _) = parse(doc.to_string().as_bytes(), &limits).unwrap();
+    let (without, _) = parse(minimal().to_string().as_bytes(), &limits).unwrap();
+    assert_eq!(with.canonical_json(), without.canonical_json());
+    assert!(!with.canonical_json().contains("schema"));
+    // Only a string names a schema.
+    doc["$schema"] = json!(3);
+    assert_eq!(problems(&doc)[0].0, "$schema");
+}
+
 #[test]
 fn type_errors_name_the_field() {
     let mut doc = minimal();
