@@ -1,43 +1,30 @@
-"""What a scientist's script does with quadsim: submit the report's APF scenario,
-wait for it, download the Parquet result, and read it with pyarrow.
+"""What a scientist's script does with quadsim, on the Python client: run the report's
+APF scenario, read its samples with pyarrow, then a Monte Carlo study whose aggregates
+pandas checks.
 
 Usage: python tests/python/scientist.py http://127.0.0.1:8080
 Exits non-zero (an AssertionError) if anything a user relies on is missing.
 """
 
-import io
 import json
 import sys
-import time
 from pathlib import Path
 
-import pyarrow.parquet as pq
-import requests
+from quadsim_client import Client
 
 base = sys.argv[1].rstrip("/")
 root = Path(__file__).resolve().parents[2]
 scenario = json.loads((root / "scenarios" / "report-5-apf-hierarchical.json").read_text())
+qs = Client(base)
 
-# Submit, then poll the status monitor (the Location header) until it is finished.
-r = requests.post(f"{base}/v1/jobs", json=scenario, timeout=30)
-assert r.status_code == 202, r.text
-job_url = base + r.headers["Location"]
-deadline = time.time() + 120
-while True:
-    job = requests.get(job_url, params={"wait": 10}, timeout=30).json()
-    if job["state"] in ("succeeded", "failed", "cancelled"):
-        break
-    assert time.time() < deadline, job
-assert job["state"] == "succeeded", job
-assert job["outcome"] == "goal_reached", job
-metrics = job["summary"]["metrics"]
+# Submit and wait (long polls); the client raises unless the run succeeded.
+run = qs.run(scenario, timeout_s=120)
+assert run.job.outcome == "goal_reached", run.job
+metrics = run.metrics
 assert metrics["min_clearance_m"] > 0, metrics
 
 # The result as Parquet, read the way pandas/polars users do.
-r = requests.get(f"{job_url}/result", headers={"Accept": "application/vnd.apache.parquet"}, timeout=30)
-assert r.status_code == 200, r.text
-assert r.headers["Content-Type"] == "application/vnd.apache.parquet"
-table = pq.read_table(io.BytesIO(r.content))
+table = run.samples.to_arrow()
 for column in ["t_s", "x_m", "y_m", "z_m", "thrust_n", "tau_x_nm", "apf_rep_y", "min_clearance_m"]:
     assert column in table.column_names, column
 assert table.num_rows == 5001, table.num_rows
@@ -51,43 +38,33 @@ t = table.column("t_s").to_pylist()
 assert t[0] == 0.0 and abs(t[-1] - 50.0) < 1e-9
 ys = table.column("y_m").to_pylist()
 assert min(ys) < -2.5, "the vehicle goes round the cylinder on the -y side"
+assert run.samples.to_pandas().attrs["units"]["thrust_n"] == "N"
 
 # The JSON form is columnar, with units.
-doc = requests.get(f"{job_url}/result", params={"format": "json"}, timeout=30).json()
+doc = qs.get_job_result(run.id, format="json")
 assert doc["units"]["thrust_n"] == "N"
 assert len(doc["columns"]["t_s"]) == 5001
 
 # A Monte Carlo study: a grid of two gains, each cell with the same 40 draws of mass
 # and start; only summaries kept. Read the aggregates and check them with pandas.
-import pandas as pd
-
-base_url = base
-scenario = requests.get(f"{base_url}/v1/scenarios/report-2-hierarchical-high-gains", timeout=30).json()
+scenario = qs.get_scenario("report-2-hierarchical-high-gains")
 scenario["simulation"]["duration_s"] = 2.0
-study = {
-    "name": "mass and start",
-    "base": scenario,
-    "keep": "summary",
-    "sweep": {"controller.kv": [2.0, 8.0]},
-    "draws": {"count": 40, "seed": 7, "method": "latin_hypercube", "parameters": {
+study = qs.batch(
+    scenario,
+    name="mass and start",
+    keep="summary",
+    sweep={"controller.kv": [2.0, 8.0]},
+    draws={"count": 40, "seed": 7, "method": "latin_hypercube", "parameters": {
         "vehicle.mass_kg": {"type": "normal", "mean": 1.2, "std": 0.2, "low": 0.6, "high": 1.8},
         "initial.position_m": {"type": "uniform", "low": -0.5, "high": 0.5},
     }},
-}
-r = requests.post(f"{base_url}/v1/batches", json=study, timeout=60)
-assert r.status_code == 202, r.text
-batch_url = base_url + r.headers["Location"]
-deadline = time.time() + 300
-while True:
-    b = requests.get(batch_url, params={"wait": 10}, timeout=30).json()
-    if b["state"] in ("succeeded", "failed", "cancelled"):
-        break
-    assert time.time() < deadline, b["counts"]
+).wait(timeout_s=300)
+b = study.job.raw
 assert b["counts"]["succeeded"] == 80, b["counts"]
-metrics = pd.read_parquet(io.BytesIO(requests.get(f"{batch_url}/metrics", params={"format": "parquet"}, timeout=30).content))
+metrics = study.metrics.to_pandas()
 assert len(metrics) == 80 and "vehicle.mass_kg" in metrics and "initial.position_m.1" in metrics
 assert metrics["vehicle.mass_kg"].between(0.6, 1.8).all()
-summary = pd.read_parquet(io.BytesIO(requests.get(f"{batch_url}/summary", params={"format": "parquet"}, timeout=30).content))
+summary = study.summary.to_pandas()
 assert list(summary["controller.kv"]) == [2.0, 8.0], summary
 ok = metrics[metrics["outcome"].isin(["completed", "goal_reached"])]
 for _, cell in summary.iterrows():
