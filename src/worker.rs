@@ -201,7 +201,8 @@ enum JobEnd {
 const CHUNK_WORK: Duration = Duration::from_millis(50);
 
 /// The most jobs a chunk holds: bounds a settling transaction, and the results held in
-/// memory until it (64 × 56 KB for 1 s jobs that keep their samples).
+/// memory until it (64 × 56 KB for 1 s jobs that keep their samples; a worker holds two
+/// chunks' at most, the one being written and the one running).
 const MAX_CHUNK: i64 = 64;
 
 /// A chunk starts no job after this much of its time: the rest is released, unrun, for
