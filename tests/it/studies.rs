@@ -496,12 +496,9 @@ async fn a_batchs_view_pages_its_jobs_and_counts_them_all(backend: Backend) {
     }
 }
 
-/// Cancelling a batch while a worker holds a chunk of it: the queued children are
-/// cancelled at once, the chunk's unstarted ones without running, and the batch ends
-/// within a heartbeat or two; the claims took several jobs each.
-async fn a_batch_is_cancelled_in_the_middle_of_a_chunk(backend: Backend) {
-    let app = test_app(backend, "study-cancel-chunk", 1, |_| {}, None).await;
-    let count = 2000;
+/// Submits a [`chunked_study`] of `count` children and polls it until at least `n` of
+/// them are in `state` (within 60 s); the batch's location.
+async fn chunked_study_until(app: &TestApp, count: usize, state: &str, n: u64) -> String {
     let r = app
         .post_json("/v1/batches", &chunked_study(count), &[])
         .await;
@@ -510,16 +507,25 @@ async fn a_batch_is_cancelled_in_the_middle_of_a_chunk(backend: Backend) {
     let t0 = std::time::Instant::now();
     loop {
         let b = app.get(&location).await.json();
-        if b["counts"]["running"].as_u64() >= Some(2) {
-            break;
+        if b["counts"][state].as_u64() >= Some(n) {
+            return location;
         }
         assert!(
             t0.elapsed().as_secs() < 60,
-            "no chunk in flight: {}",
+            "not {n} {state} in 60 s: {}",
             b["counts"]
         );
         tokio::time::sleep(std::time::Duration::from_millis(10)).await;
     }
+}
+
+/// Cancelling a batch while a worker holds a chunk of it: the queued children are
+/// cancelled at once, the chunk's unstarted ones without running, and the batch ends
+/// within a heartbeat or two; the claims took several jobs each.
+async fn a_batch_is_cancelled_in_the_middle_of_a_chunk(backend: Backend) {
+    let app = test_app(backend, "study-cancel-chunk", 1, |_| {}, None).await;
+    let count = 2000;
+    let location = chunked_study_until(&app, count, "running", 2).await;
     let asked = std::time::Instant::now();
     let r = app
         .post_json(&format!("{location}/cancel"), &json!({}), &[])
@@ -555,20 +561,7 @@ async fn a_stopped_worker_leaves_no_child_running(backend: Backend) {
     let mut app = test_app(backend, "study-stop", 2, |_| {}, None).await;
     // Enough that the batch is still running when the workers stop.
     let count = 10_000;
-    let r = app
-        .post_json("/v1/batches", &chunked_study(count), &[])
-        .await;
-    assert_eq!(r.status, 202);
-    let location = r.header("location").unwrap().to_string();
-    let t0 = std::time::Instant::now();
-    loop {
-        let b = app.get(&location).await.json();
-        if b["counts"]["succeeded"].as_u64() >= Some(200) {
-            break;
-        }
-        assert!(t0.elapsed().as_secs() < 60, "too slow: {}", b["counts"]);
-        tokio::time::sleep(std::time::Duration::from_millis(10)).await;
-    }
+    let location = chunked_study_until(&app, count, "succeeded", 200).await;
     app.stop_workers().await;
     let counts = app.get(&location).await.json()["counts"].clone();
     assert_eq!(counts["running"], 0, "{counts}");
