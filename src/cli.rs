@@ -48,8 +48,11 @@ pub enum Command {
     Serve(crate::server::ServeArgs),
     /// Run workers only (no HTTP) on a PostgreSQL store shared with `serve` replicas.
     Worker(crate::server::WorkerArgs),
-    /// Print the OpenAPI document (the committed `openapi/openapi.json`).
-    Openapi,
+    /// Print the OpenAPI document of `quadsim serve` with these flags (its limits and its
+    /// security); without flags, the committed `openapi/openapi.json`.
+    Openapi(crate::server::ServeArgs),
+    /// Print the JSON Schema of a scenario file (the committed `openapi/scenario.schema.json`).
+    Schema,
     /// Print a shell completion script (`quadsim completions bash > /etc/bash_completion.d/quadsim`).
     Completions {
         /// bash, zsh, fish, elvish or powershell.
@@ -385,10 +388,12 @@ pub fn render_table(table: &Value) -> String {
 
 /// `quadsim compare`.
 pub fn cmd_compare(args: &CompareArgs) -> Result<(), CliError> {
-    if !(2..=8).contains(&args.controllers.len()) {
-        return Err(CliError::Usage(
-            "--controllers: give 2 to 8 controllers".into(),
-        ));
+    if !crate::runner::COMPARED_CONTROLLERS.contains(&args.controllers.len()) {
+        return Err(CliError::Usage(format!(
+            "--controllers: give {} to {} controllers",
+            crate::runner::COMPARED_CONTROLLERS.start(),
+            crate::runner::COMPARED_CONTROLLERS.end()
+        )));
     }
     let (file, _) = load(&args.file)?;
     let files = comparison_files(&file, &args.controllers)
@@ -456,7 +461,15 @@ pub fn cmd_completions(shell: clap_complete::Shell) -> Result<(), CliError> {
     out(String::from_utf8_lossy(&script).trim_end())
 }
 
+/// `quadsim schema`.
+pub fn cmd_schema() -> Result<(), CliError> {
+    out(&serde_json::to_string_pretty(&crate::api::scenario_schema()).unwrap_or_default())
+}
+
 /// `quadsim openapi`.
-pub fn cmd_openapi() -> Result<(), CliError> {
-    out(&serde_json::to_string_pretty(&crate::api::openapi_document()).unwrap_or_default())
+pub fn cmd_openapi(args: &crate::server::ServeArgs) -> Result<(), CliError> {
+    let config = args
+        .api_config()
+        .map_err(|e| CliError::Usage(e.to_string()))?;
+    out(&serde_json::to_string_pretty(&crate::api::openapi_document(&config)).unwrap_or_default())
 }

@@ -3,7 +3,8 @@
 
 use clap::Parser;
 use quadsim::cli::{
-    Cli, CliError, Command, cmd_compare, cmd_completions, cmd_openapi, cmd_run, cmd_validate,
+    Cli, CliError, Command, cmd_compare, cmd_completions, cmd_openapi, cmd_run, cmd_schema,
+    cmd_validate,
 };
 
 fn main() -> anyhow::Result<std::process::ExitCode> {
@@ -13,7 +14,8 @@ fn main() -> anyhow::Result<std::process::ExitCode> {
         Command::Compare(a) => cmd_compare(a),
         Command::Validate(a) => cmd_validate(a),
         Command::Batch(a) => quadsim::batch::cmd_batch(a),
-        Command::Openapi => cmd_openapi(),
+        Command::Openapi(a) => cmd_openapi(a),
+        Command::Schema => cmd_schema(),
         Command::Completions { shell } => cmd_completions(*shell),
         Command::Serve(a) => Ok(serve_blocking(quadsim::server::serve(a.clone()))?),
         Command::Demo(a) => Ok(serve_blocking(quadsim::demo::demo(a.clone()))?),

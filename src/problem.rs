@@ -3,7 +3,9 @@
 //! (`api::problem`) and the `error` of a failed job (worker, store) both come from it, so
 //! a new kind is one line here; the README's list is tested against [`ProblemKind::ALL`].
 
-use serde_json::{Value, json};
+use schemars::JsonSchema;
+use serde::Serialize;
+use serde_json::Value;
 
 /// The prefix of every problem `type` (RFC 9457 §3.1.1; a tag URI, RFC 4151).
 pub const TYPE_PREFIX: &str = "tag:quadsim,2026:problem/";
@@ -97,16 +99,53 @@ impl ProblemKind {
         format!("{TYPE_PREFIX}{}", self.slug())
     }
 
+    /// The problem of this kind with `detail`.
+    pub fn problem(self, detail: impl Into<String>) -> Problem {
+        Problem {
+            type_: self.type_uri(),
+            title: self.title().to_string(),
+            status: self.status(),
+            detail: detail.into(),
+            instance: None,
+            errors: Vec::new(),
+        }
+    }
+
     /// The problem+json object of this kind with `detail` (the form stored as a failed
     /// job's `error`).
     pub fn body(self, detail: impl Into<String>) -> Value {
-        json!({
-            "type": self.type_uri(),
-            "title": self.title(),
-            "status": self.status(),
-            "detail": detail.into(),
-        })
+        serde_json::to_value(self.problem(detail)).unwrap_or(Value::Null)
     }
+}
+
+/// The problem+json document (RFC 9457) every error answers with, and that a failed job
+/// keeps as its `error`.
+#[derive(Debug, Serialize, JsonSchema)]
+pub struct Problem {
+    /// The kind, a tag URI (`tag:quadsim,2026:problem/SLUG`): what a client branches on.
+    #[serde(rename = "type")]
+    pub type_: String,
+    /// The kind, for people.
+    pub title: String,
+    /// The HTTP status.
+    pub status: u16,
+    /// What happened, for this request.
+    pub detail: String,
+    /// The request's path (absent in a job's stored `error`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub instance: Option<String>,
+    /// Every problem found in a scenario, each at its JSON pointer.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub errors: Vec<FieldProblem>,
+}
+
+/// One problem in a request body, at its RFC 6901 pointer.
+#[derive(Clone, Debug, Serialize, JsonSchema)]
+pub struct FieldProblem {
+    /// Where (`/vehicle/mass_kg`; a batch's: under its list or base).
+    pub pointer: String,
+    /// What is wrong, and what the field takes.
+    pub detail: String,
 }
 
 #[cfg(test)]

@@ -2,9 +2,13 @@
 //! (synchronously, on the caller's thread), with provenance for the outputs, and
 //! side-by-side comparison of controllers.
 
+use std::collections::BTreeMap;
 use std::ops::ControlFlow;
 
-use serde_json::{Value, json};
+use schemars::JsonSchema;
+use serde::Serialize;
+
+use serde_json::Value;
 
 use quadsim_core::{ENGINE_VERSION, ResourceLimits, RunSummary, Scenario, run};
 
@@ -251,42 +255,85 @@ pub fn run_comparison(
         .collect())
 }
 
+/// How many controllers a comparison runs: at least two to compare, at most eight on one
+/// figure's legend and one table's width.
+pub const COMPARED_CONTROLLERS: std::ops::RangeInclusive<usize> = 2..=8;
+
+/// The side-by-side table of a comparison.
+#[derive(Debug, Serialize, JsonSchema)]
+pub struct ComparisonTable {
+    /// The controllers' labels, in the order asked for.
+    pub controllers: Vec<String>,
+    /// Each controller's outcome (null before its run ends).
+    #[schemars(with = "BTreeMap<String, Option<String>>")]
+    pub outcomes: serde_json::Map<String, Value>,
+    /// One row per compared metric.
+    pub rows: Vec<TableRow>,
+}
+
+/// One metric across the controllers.
+#[derive(Debug, Serialize, JsonSchema)]
+pub struct TableRow {
+    /// The metric's name in a run's `summary.metrics`.
+    pub metric: &'static str,
+    /// Which way is better: `lower`, `higher` or `none`.
+    pub better: &'static str,
+    /// Each controller's value (null when absent).
+    #[schemars(with = "BTreeMap<String, Option<f64>>")]
+    pub values: serde_json::Map<String, Value>,
+    /// The controller with the best value; null without one, or when all are equal.
+    pub best: Option<String>,
+}
+
 /// The side-by-side table: one row per metric, one value per controller, the best marked.
 pub fn comparison_table(labels: &[String], summaries: &[Value]) -> Value {
-    let rows: Vec<Value> = COMPARED_METRICS
+    let rows: Vec<TableRow> = COMPARED_METRICS
         .iter()
         .map(|(name, better)| {
-            let values: Vec<Value> = summaries.iter().map(|s| s["metrics"][*name].clone()).collect();
+            let values: Vec<Value> = summaries
+                .iter()
+                .map(|s| s["metrics"][*name].clone())
+                .collect();
             let numeric: Vec<Option<f64>> = values.iter().map(Value::as_f64).collect();
             let best = match better {
                 Better::Neither => None,
                 Better::Lower | Better::Higher => {
-                    let pick = numeric.iter().enumerate().filter_map(|(i, v)| v.map(|x| (i, x)));
+                    let pick = numeric
+                        .iter()
+                        .enumerate()
+                        .filter_map(|(i, v)| v.map(|x| (i, x)));
                     let best = if *better == Better::Lower {
                         pick.min_by(|a, b| a.1.total_cmp(&b.1))
                     } else {
                         pick.max_by(|a, b| a.1.total_cmp(&b.1))
                     };
                     // No winner when all are equal.
-                    best.filter(|(_, x)| numeric.iter().flatten().any(|y| y.to_bits() != x.to_bits()))
-                        .map(|(i, _)| labels[i].clone())
+                    best.filter(|(_, x)| {
+                        numeric.iter().flatten().any(|y| y.to_bits() != x.to_bits())
+                    })
+                    .map(|(i, _)| labels[i].clone())
                 }
             };
-            let mut map = serde_json::Map::new();
-            for (l, v) in labels.iter().zip(values) {
-                map.insert(l.clone(), v);
+            TableRow {
+                metric: name,
+                better: match better {
+                    Better::Lower => "lower",
+                    Better::Higher => "higher",
+                    Better::Neither => "none",
+                },
+                values: labels.iter().cloned().zip(values).collect(),
+                best,
             }
-            json!({
-                "metric": name,
-                "better": match better { Better::Lower => "lower", Better::Higher => "higher", Better::Neither => "none" },
-                "values": map,
-                "best": best,
-            })
         })
         .collect();
-    json!({
-        "controllers": labels,
-        "outcomes": labels.iter().zip(summaries).map(|(l, s)| (l.clone(), s["outcome"].clone())).collect::<serde_json::Map<_, _>>(),
-        "rows": rows,
-    })
+    let table = ComparisonTable {
+        controllers: labels.to_vec(),
+        outcomes: labels
+            .iter()
+            .zip(summaries)
+            .map(|(l, s)| (l.clone(), s["outcome"].clone()))
+            .collect(),
+        rows,
+    };
+    serde_json::to_value(table).unwrap_or(Value::Null)
 }

@@ -28,7 +28,7 @@ use quadsim_core::world::{Obstacle, Shape};
 use quadsim_core::{
     CloudBudget, Field, InitialField, InitialState, Integrator, Invalid, Mat3, ObstacleField,
     Parts, PlannerField, PlannerParams, Positive3, ResourceLimits, RestToRestParams, Scenario,
-    SimulationField, SimulationParams, SolidField, Vec3, Vehicle, VehicleField, presets,
+    SimulationField, SimulationParams, SolidField, Vec3, Vehicle, VehicleField, bounds, presets,
 };
 
 // ---- Sections with exact paths ------------------------------------------------------
@@ -155,9 +155,13 @@ fn tagged_body<E: serde::de::Error>(value: Value, tag: &'static str) -> Result<(
 /// names it; `tests/it/scenario_format.rs` round-trips every variant.
 macro_rules! tagged {
     ($enum:ident by $tag:literal { $($variant:ident($ty:ty) = $name:literal),* $(,)? }) => {
+        impl $enum {
+            /// The names its tag takes.
+            pub const KINDS: &[&str] = &[$($name),*];
+        }
         impl<'de> Deserialize<'de> for $enum {
             fn deserialize<D: Deserializer<'de>>(d: D) -> Result<$enum, D::Error> {
-                const KINDS: &[&str] = &[$($name),*];
+                const KINDS: &[&str] = $enum::KINDS;
                 let (kind, rest) = tagged_body::<D::Error>(Value::deserialize(d)?, $tag)?;
                 match kind.as_str() {
                     $($name => body::<$ty, D::Error>(rest).map($enum::$variant),)*
@@ -170,6 +174,65 @@ macro_rules! tagged {
             }
         }
     };
+}
+
+// ---- The validator's single-value bounds, in the schema --------------------------------
+
+/// Schema transforms stating the bounds the core checks one value against (its
+/// [`bounds`]): `tests/it/scenario_format.rs` proves the schema and the validator agree at
+/// each bound, and that no field the validator bounds lacks one here.
+mod bound {
+    use quadsim_core::bounds as b;
+    use schemars::Schema;
+    use serde_json::{Value, json};
+
+    fn range(s: &mut Schema, min: Option<f64>, max: Option<f64>) {
+        if let Some(m) = min {
+            s.insert("minimum".into(), json!(m));
+        }
+        if let Some(m) = max {
+            s.insert("maximum".into(), json!(m));
+        }
+    }
+    /// A gain, a length, a time: finite, normal and > 0.
+    pub(super) fn positive(s: &mut Schema) {
+        range(s, Some(b::MIN_POSITIVE), None);
+    }
+    pub(super) fn non_negative(s: &mut Schema) {
+        range(s, Some(0.0), None);
+    }
+    pub(super) fn mass(s: &mut Schema) {
+        range(s, Some(b::MASS_KG.0), Some(b::MASS_KG.1));
+    }
+    pub(super) fn gravity(s: &mut Schema) {
+        range(s, Some(b::GRAVITY_M_S2.0), Some(b::GRAVITY_M_S2.1));
+    }
+    pub(super) fn dt(s: &mut Schema) {
+        range(s, Some(b::DT_S.0), Some(b::DT_S.1));
+    }
+    /// Each component within ±[`b::MAX_COORDINATE_M`].
+    pub(super) fn coordinates(s: &mut Schema) {
+        if let Some(Value::Object(items)) = s.get_mut("items") {
+            items.insert("minimum".into(), json!(-b::MAX_COORDINATE_M));
+            items.insert("maximum".into(), json!(b::MAX_COORDINATE_M));
+        }
+    }
+    pub(super) fn gamma(s: &mut Schema) {
+        s.insert("enum".into(), json!(b::APF_GAMMAS));
+    }
+    pub(super) fn attempts(s: &mut Schema) {
+        s.insert("minimum".into(), json!(b::ESCAPE_ATTEMPTS.0));
+        s.insert("maximum".into(), json!(b::ESCAPE_ATTEMPTS.1));
+    }
+    /// At most so many characters, none a control character (JSON Schema counts code
+    /// points, as the check does).
+    pub(super) fn name(s: &mut Schema) {
+        s.insert("maxLength".into(), json!(b::NAME_MAX_CHARS));
+        s.insert(
+            "pattern".into(),
+            json!("^[^\\u0000-\\u001f\\u007f-\\u009f]*$"),
+        );
+    }
 }
 
 // ---- Conversion to the core ---------------------------------------------------------
@@ -283,6 +346,7 @@ pub struct ScenarioFile {
     pub schema: Option<String>,
     /// Name shown in outputs. Default `"unnamed"`.
     #[serde(default = "default_name")]
+    #[schemars(transform = bound::name)]
     pub name: String,
     /// Free text for readers. Default empty.
     #[serde(default, skip_serializing_if = "String::is_empty")]
@@ -347,8 +411,8 @@ impl JsonSchema for Gain3 {
         json_schema!({
             "description": "One gain per axis (x, y, z); a single number means the same on every axis.",
             "oneOf": [
-                { "type": "number" },
-                { "type": "array", "items": { "type": "number" }, "minItems": 3, "maxItems": 3 }
+                { "type": "number", "minimum": bounds::MIN_POSITIVE },
+                { "type": "array", "items": { "type": "number", "minimum": bounds::MIN_POSITIVE }, "minItems": 3, "maxItems": 3 }
             ]
         })
     }
@@ -428,12 +492,14 @@ impl From<Inertia> for [[f64; 3]; 3] {
 pub struct VehicleFile {
     /// kg. Default 1.2.
     #[serde(default = "default_mass")]
+    #[schemars(transform = bound::mass)]
     pub mass_kg: f64,
     /// kg·m². Default [1.2416, 1.2416, 2.4832].
     #[serde(default = "default_inertia")]
     pub inertia_kg_m2: Inertia,
     /// m/s². Default 9.81.
     #[serde(default = "default_gravity")]
+    #[schemars(transform = bound::gravity)]
     pub gravity_m_s2: f64,
     /// Actuator limits. Default none.
     #[serde(default, deserialize_with = "object")]
@@ -446,6 +512,7 @@ pub struct VehicleFile {
     pub external_torque_nm: [f64; 3],
     /// Radius kept clear of obstacles, m. Default 0 (a point, as in the report).
     #[serde(default)]
+    #[schemars(transform = bound::non_negative)]
     pub collision_radius_m: f64,
 }
 
@@ -481,9 +548,11 @@ impl Default for VehicleFile {
 pub struct LimitsFile {
     /// N.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = bound::non_negative)]
     pub thrust_min_n: Option<f64>,
     /// N.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = bound::positive)]
     pub thrust_max_n: Option<f64>,
     /// Per body axis, N·m.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -495,6 +564,7 @@ pub struct LimitsFile {
 #[serde(deny_unknown_fields)]
 pub struct InitialFile {
     /// NED, m (required; z < 0 is above the ground).
+    #[schemars(transform = bound::coordinates)]
     pub position_m: [f64; 3],
     /// m/s. Default zero.
     #[serde(default)]
@@ -522,15 +592,18 @@ pub enum PlannerFile {
 #[serde(deny_unknown_fields)]
 pub struct Poly7File {
     /// m (required).
+    #[schemars(transform = bound::coordinates)]
     pub goal_m: [f64; 3],
     /// rad. Default: the initial yaw.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub goal_yaw_rad: Option<f64>,
     /// Duration of the motion, s. Default 20.
     #[serde(default = "default_arrival")]
+    #[schemars(transform = bound::positive)]
     pub arrival_time_s: f64,
     /// When the motion starts, s. Default 0.
     #[serde(default)]
+    #[schemars(transform = bound::non_negative)]
     pub start_time_s: f64,
 }
 
@@ -543,29 +616,36 @@ fn default_arrival() -> f64 {
 #[serde(deny_unknown_fields)]
 pub struct ApfFile {
     /// m (required).
+    #[schemars(transform = bound::coordinates)]
     pub goal_m: [f64; 3],
     /// k_a. Default 0.8 (report §4).
     #[serde(default = "d_k_a")]
+    #[schemars(transform = bound::positive)]
     pub k_attractive: f64,
     /// k_r. Default 0.6.
     #[serde(default = "d_k_r")]
+    #[schemars(transform = bound::positive)]
     pub k_repulsive: f64,
     /// η0, m. Default 3.5.
     #[serde(default = "d_eta0")]
+    #[schemars(transform = bound::positive)]
     pub influence_m: f64,
     /// 2 or 3. Default 2.
     #[serde(default = "d_gamma")]
+    #[schemars(transform = bound::gamma)]
     pub gamma: u8,
     /// `velocity` (default, as the report) or `acceleration`.
     #[serde(default)]
     pub force_use: ForceUseFile,
     /// Velocity damping k_d in acceleration use, 1/s. Default 1.
     #[serde(default = "d_damping")]
+    #[schemars(transform = bound::positive)]
     pub damping_1_s: f64,
     /// EMA time constant τ_f, s. Default 0.5: the start then accelerates at k_a/τ_f =
     /// 1.6 m/s² (about 9° of tilt) instead of a step, and the 0.5 s lag is short against
     /// the ~2 s it takes to reach the first range of influence.
     #[serde(default = "d_tau")]
+    #[schemars(transform = bound::positive)]
     pub filter_time_constant_s: f64,
     /// Heading. Default constant at the initial yaw.
     #[serde(default)]
@@ -634,6 +714,7 @@ pub struct ConstantYawFile {
 pub struct AlongVelocityYawFile {
     /// Below this speed the heading is held, m/s. Default 0.1.
     #[serde(default = "d_min_speed")]
+    #[schemars(transform = bound::positive)]
     pub min_speed_m_s: f64,
 }
 
@@ -653,15 +734,19 @@ impl Default for YawFile {
 pub struct StuckFile {
     /// s.
     #[serde(default = "d_dwell")]
+    #[schemars(transform = bound::positive)]
     pub dwell_s: f64,
     /// Units of the force.
     #[serde(default = "d_force_thr")]
+    #[schemars(transform = bound::positive)]
     pub force_threshold: f64,
     /// m.
     #[serde(default = "d_progress")]
+    #[schemars(transform = bound::positive)]
     pub progress_threshold_m: f64,
     /// m.
     #[serde(default = "d_goal_dist")]
+    #[schemars(transform = bound::positive)]
     pub min_goal_distance_m: f64,
 }
 
@@ -696,6 +781,7 @@ impl Default for StuckFile {
 pub enum EscapeFile {
     /// End the run `stuck`.
     #[default]
+    #[schemars(extend("additionalProperties" = false))]
     None,
     /// Field off, walk in a seeded random collision-free horizontal direction.
     RandomWalk(RandomWalkFile),
@@ -709,12 +795,15 @@ pub enum EscapeFile {
 pub struct RandomWalkFile {
     /// s. Default 3.
     #[serde(default = "d_walk_duration")]
+    #[schemars(transform = bound::positive)]
     pub duration_s: f64,
     /// m/s. Default 1.
     #[serde(default = "d_walk_speed")]
+    #[schemars(transform = bound::positive)]
     pub speed_m_s: f64,
     /// Default 5.
     #[serde(default = "d_attempts")]
+    #[schemars(transform = bound::attempts)]
     pub max_attempts: u32,
 }
 
@@ -724,9 +813,11 @@ pub struct RandomWalkFile {
 pub struct TangentialFile {
     /// Tangential/repulsive ratio. Default 1.
     #[serde(default = "d_gain")]
+    #[schemars(transform = bound::positive)]
     pub gain: f64,
     /// Default 5.
     #[serde(default = "d_attempts")]
+    #[schemars(transform = bound::attempts)]
     pub max_attempts: u32,
 }
 
@@ -771,9 +862,11 @@ macro_rules! obstacle_struct {
             $($(#[$fdoc])* pub $field: $ty,)*
             /// Per-obstacle k_r; default the planner's.
             #[serde(default, skip_serializing_if = "Option::is_none")]
+            #[schemars(transform = bound::positive)]
             pub k_repulsive: Option<f64>,
             /// Per-obstacle η0, m; default the planner's.
             #[serde(default, skip_serializing_if = "Option::is_none")]
+            #[schemars(transform = bound::positive)]
             pub influence_m: Option<f64>,
         }
     };
@@ -785,8 +878,10 @@ obstacle_struct!(
         /// Axis (x, y), m.
         center_xy_m: [f64; 2],
         /// m.
+        #[schemars(transform = bound::positive)]
         radius_m: f64,
         /// Height above the ground, m.
+        #[schemars(transform = bound::positive)]
         height_m: f64,
     }
 );
@@ -796,6 +891,7 @@ obstacle_struct!(
         /// m.
         center_m: [f64; 3],
         /// m.
+        #[schemars(transform = bound::positive)]
         radius_m: f64,
     }
 );
@@ -821,6 +917,7 @@ obstacle_struct!(
         /// The shape sampled.
         shape: BasicShapeFile,
         /// m.
+        #[schemars(transform = bound::positive)]
         spacing_m: f64,
     }
 );
@@ -844,8 +941,10 @@ pub struct CylinderShape {
     /// Axis (x, y), m.
     pub center_xy_m: [f64; 2],
     /// m.
+    #[schemars(transform = bound::positive)]
     pub radius_m: f64,
     /// m.
+    #[schemars(transform = bound::positive)]
     pub height_m: f64,
 }
 
@@ -856,6 +955,7 @@ pub struct SphereShape {
     /// m.
     pub center_m: [f64; 3],
     /// m.
+    #[schemars(transform = bound::positive)]
     pub radius_m: f64,
 }
 
@@ -960,21 +1060,26 @@ impl ControllerFile {
 pub struct SimulationFile {
     /// s. Default 0.001 (the report's sampling time).
     #[serde(default = "d_dt")]
+    #[schemars(transform = bound::dt)]
     pub dt_s: f64,
     /// s. Default 50 (the report's T_end).
     #[serde(default = "d_duration")]
+    #[schemars(transform = bound::positive)]
     pub duration_s: f64,
     /// `rk4` (default) or `semi_implicit_euler`.
     #[serde(default)]
     pub integrator: IntegratorFile,
     /// Hz. Default 100; at most 1/dt_s.
     #[serde(default = "d_rate")]
+    #[schemars(transform = bound::positive)]
     pub output_rate_hz: f64,
     /// Seed of every random draw. Default 0.
     #[serde(default)]
+    #[schemars(extend("maximum" = u64::MAX))]
     pub seed: u64,
     /// m. Default 0.05.
     #[serde(default = "d_tol")]
+    #[schemars(transform = bound::positive)]
     pub goal_tolerance_m: f64,
 }
 
@@ -1462,6 +1567,15 @@ impl ScenarioFile {
                 },
             }),
         };
+        // The damping is the core's only in acceleration use; a file's value is still
+        // checked (the schema bounds it whatever the use), so no bad number passes unseen.
+        if let PlannerFile::Apf(a) = &self.planner
+            && a.force_use == ForceUseFile::Velocity
+            && let Err(rule) = quadsim_core::Positive::new(a.damping_1_s)
+        {
+            let field = Field::Planner(PlannerField::Damping);
+            found.push((rank(&field), Problem::new(path_of(field), &rule)));
+        }
         let controller = match self.controller.to_core() {
             Ok(c) => c,
             Err(problems) => {

@@ -451,6 +451,15 @@ fn api_keys(args: &ServeArgs) -> Result<HashMap<String, String>, ServeError> {
 }
 
 impl ServeArgs {
+    /// The flags' defaults (and their environment variables): `quadsim serve` without
+    /// flags, whose document is the committed one.
+    pub fn defaults() -> ServeArgs {
+        use clap::{Args, FromArgMatches};
+        let command = ServeArgs::augment_args(clap::Command::new("serve"));
+        let matches = command.get_matches_from(["serve"]);
+        ServeArgs::from_arg_matches(&matches).unwrap_or_else(|e| e.exit())
+    }
+
     /// The API's settings from these flags (the one place flags become settings): keys
     /// read, durations checked, "the number of cores" resolved.
     pub fn api_config(&self) -> Result<ApiConfig, ServeError> {

@@ -56,6 +56,16 @@ pub use scenario::{
     PlannerParams, ResourceLimits, RestToRestParams, RunSettings, Scenario, ScenarioError,
     SimulationField, SimulationParams, SolidField, VehicleField,
 };
+/// The bounds a single value is checked against, for the file format's schema to state.
+pub mod bounds {
+    pub use crate::check::MAX_COORDINATE_M;
+    pub use crate::scenario::{
+        APF_GAMMAS, DT_S, ESCAPE_ATTEMPTS, GRAVITY_M_S2, MASS_KG, NAME_MAX_CHARS,
+    };
+    /// The smallest positive value a "positive" quantity takes: the smallest normal f64
+    /// (a subnormal one is a typo, and slow).
+    pub const MIN_POSITIVE: f64 = f64::MIN_POSITIVE;
+}
 pub use sim::{Event, EventKind, MAX_EVENTS, Observer, Outcome, RunSummary, Sample, run};
 pub use state::{Command, State};
 pub use vehicle::Vehicle;

@@ -528,7 +528,7 @@ impl Parts {
             // log line, a header or a file name any of them is trouble.
             c.push(Field::Name, Rule::ControlCharacters);
         }
-        if self.name.chars().count() > 200 {
+        if self.name.chars().count() > NAME_MAX_CHARS {
             c.push(Field::Name, Rule::TooLong);
         }
         let mut problems = c.problems;
@@ -551,12 +551,24 @@ fn lift<F, G>(found: Vec<Invalid<F>>, wrap: impl Fn(F) -> G) -> Vec<Invalid<G>> 
     found.into_iter().map(|p| p.map(&wrap)).collect()
 }
 
+/// The longest scenario name, characters (it is a label in tables and figure legends).
+pub const NAME_MAX_CHARS: usize = 200;
+/// The repulsive potential's exponents γ the report defines (§4).
+pub const APF_GAMMAS: [u8; 2] = [2, 3];
+/// Escape attempts before a run ends `stuck`: at least one, and few enough that a
+/// run cannot spend its whole budget circling.
+pub const ESCAPE_ATTEMPTS: (u32, u32) = (1, 1000);
+/// The integration step's bounds, s: below 1 µs a run of seconds is millions of steps of
+/// rounding; above 0.1 s RK4 is unstable for the report's gains.
+pub const DT_S: (f64, f64) = (1e-6, 0.1);
+
 /// Physical bounds of a vehicle: from a 10 mg flapping-wing robot to a 100 t airframe,
 /// with gravity from a small asteroid's to ten times Jupiter's. Outside them a value is a
 /// typo or an attack (`mass_kg: 1e-320` "completed" with subnormal arithmetic), never a
 /// vehicle.
-const MASS_KG: (f64, f64) = (1e-5, 1e5);
-const GRAVITY_M_S2: (f64, f64) = (1e-3, 300.0);
+pub const MASS_KG: (f64, f64) = (1e-5, 1e5);
+/// Gravity's bounds, m/s² (see [`MASS_KG`]).
+pub const GRAVITY_M_S2: (f64, f64) = (1e-3, 300.0);
 /// Principal moments of inertia, kg·m²: a 10 mg body of 1 mm (1e-11) to a large airframe.
 const INERTIA_KG_M2: (f64, f64) = (1e-12, 1e7);
 
@@ -640,7 +652,7 @@ impl PlannerParams {
                 c.positive(F::KAttractive, a.k_attractive);
                 c.positive(F::KRepulsive, a.k_repulsive);
                 c.positive(F::Influence, a.influence_m);
-                if a.gamma != 2 && a.gamma != 3 {
+                if !APF_GAMMAS.contains(&a.gamma) {
                     c.push(F::Gamma, Rule::NotTwoOrThree);
                 }
                 c.positive(F::FilterTimeConstant, a.filter_time_constant_s);
@@ -675,7 +687,7 @@ impl PlannerParams {
                         Some(max_attempts)
                     }
                 };
-                if attempts.is_some_and(|n| n == 0 || n > 1000) {
+                if attempts.is_some_and(|n| !(ESCAPE_ATTEMPTS.0..=ESCAPE_ATTEMPTS.1).contains(&n)) {
                     c.push(F::EscapeAttempts, Rule::AttemptsOutOfRange);
                 }
             }
@@ -692,7 +704,7 @@ impl RunSettings {
     ) -> Result<RunSettings, Vec<Invalid<SimulationField>>> {
         use SimulationField as F;
         let mut c = Checker::new();
-        if c.finite(F::Dt, s.dt_s) && !(1e-6..=0.1).contains(&s.dt_s) {
+        if c.finite(F::Dt, s.dt_s) && !(DT_S.0..=DT_S.1).contains(&s.dt_s) {
             c.push(F::Dt, Rule::StepOutOfRange);
         }
         c.positive(F::Duration, s.duration_s);

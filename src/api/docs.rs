@@ -1,28 +1,158 @@
-//! The OpenAPI 3.1 document, generated from the code: the scenario schemas are derived
-//! from the serde types (schemars, JSON Schema 2020-12, which OpenAPI 3.1 uses), the paths
-//! follow the route table (`ROUTES`, beside the router). Committed as `openapi/openapi.json`; a test fails when the
-//! two drift (`quadsim openapi > openapi/openapi.json` regenerates it).
+//! The OpenAPI 3.1 document, from the same declarations as the router: each route of the
+//! table in `api/mod.rs` is an [`Operation`] holding both its handler and its description,
+//! so a route cannot be served undocumented or documented unserved. Bodies' schemas are
+//! derived from their Rust types (schemars, JSON Schema 2020-12, which OpenAPI 3.1 uses):
+//! requests as serde reads them, responses as serde writes them. Limits come from the
+//! server's own [`ApiConfig`]. The default configuration's document is committed as
+//! `openapi/openapi.json`; a test fails when the two drift (`quadsim openapi >
+//! openapi/openapi.json` regenerates it).
 
-use schemars::generate::SchemaSettings;
+use axum::routing::MethodRouter;
+use schemars::generate::{Contract, SchemaSettings};
+use schemars::{JsonSchema, SchemaGenerator};
 use serde_json::{Map, Value, json};
 
+use super::problem::Problem;
+use super::state::{ApiConfig, AppState};
 use crate::scenario::{ControllerFile, ScenarioFile};
 
-fn problem_response(description: &str) -> Value {
-    json!({ "description": description, "content": { "application/problem+json": { "schema": { "$ref": "#/components/schemas/Problem" } } } })
+/// Who may call an operation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) enum Access {
+    /// `/v1`: a bearer key when the server has keys.
+    Key,
+    /// `/metrics`: a key too with `--metrics-auth`.
+    Metrics,
+    /// Probes and this document: anyone.
+    Open,
 }
 
-fn json_response(description: &str, schema: &str) -> Value {
-    json!({ "description": description, "content": { "application/json": { "schema": { "$ref": format!("#/components/schemas/{schema}") } } } })
+/// One route: what the router serves and what the document says about it.
+pub(super) struct Operation {
+    /// `get`, `post` or `delete` (OpenAPI's spelling).
+    pub method: &'static str,
+    /// The path in OpenAPI syntax (axum's too: `{id}`).
+    pub path: &'static str,
+    /// Who may call it.
+    pub access: Access,
+    /// The largest body, bytes (413 above), for operations that take one.
+    pub body_limit: Option<usize>,
+    /// The OpenAPI operation object, without `security` (added from `access`).
+    pub spec: Value,
+    /// The handler.
+    pub route: MethodRouter<AppState>,
 }
 
-fn with_errors(mut responses: Value, codes: &[(&str, &str)]) -> Value {
+/// The schemas the operations refer to: requests as serde deserialises them (defaults
+/// optional, unknown fields refused), responses as serde serialises them (a field that is
+/// always written is required).
+pub(super) struct Schemas {
+    requests: SchemaGenerator,
+    responses: SchemaGenerator,
+    /// Request documents read by hand rather than by serde (comparisons and batches: their
+    /// problems' pointers reach into the scenarios inside), so their schemas are written here.
+    written: Map<String, Value>,
+}
+
+impl Schemas {
+    pub(super) fn new() -> Schemas {
+        let generator = |contract: Contract| {
+            SchemaSettings::draft2020_12()
+                .with(|s| {
+                    s.definitions_path = "/components/schemas".into();
+                    s.contract = contract;
+                })
+                .into_generator()
+        };
+        Schemas {
+            requests: generator(Contract::Deserialize),
+            responses: generator(Contract::Serialize),
+            written: Map::new(),
+        }
+    }
+    /// A `$ref` to a schema written by hand under `name`.
+    fn written(&mut self, name: &str, schema: Value) -> Value {
+        self.written.insert(name.to_string(), schema);
+        json!({ "$ref": format!("#/components/schemas/{name}") })
+    }
+    /// The schema (a `$ref` for a named type) of a request body of type `T`.
+    pub(super) fn request<T: JsonSchema>(&mut self) -> Value {
+        self.requests.subschema_for::<T>().to_value()
+    }
+    /// The schema of a response body of type `T`.
+    pub(super) fn response<T: JsonSchema>(&mut self) -> Value {
+        self.responses.subschema_for::<T>().to_value()
+    }
+    fn components(mut self) -> Map<String, Value> {
+        let mut all: Map<String, Value> = self.requests.take_definitions(true);
+        all.append(&mut self.written);
+        for (name, schema) in self.responses.take_definitions(true) {
+            // A type in both directions must read and write the same shape; the drift
+            // test's document would show the two otherwise.
+            debug_assert!(
+                all.get(&name).is_none_or(|s| *s == schema),
+                "{name} differs between request and response"
+            );
+            all.entry(name).or_insert(schema);
+        }
+        for (name, schema) in &mut all {
+            title_variants(name, schema);
+        }
+        all
+    }
+}
+
+/// Names each variant of a tagged union (`ControllerFile`'s `{"type": "geometric", …}` is
+/// `GeometricController`), so that generated clients name their classes after what they
+/// are rather than `Type0`, `Type1`.
+fn title_variants(name: &str, schema: &mut Value) {
+    let base = name.strip_suffix("File").unwrap_or(name);
+    let Some(variants) = schema.get_mut("oneOf").and_then(Value::as_array_mut) else {
+        return;
+    };
+    for v in variants {
+        let tag = v["properties"].as_object().and_then(|props| {
+            props
+                .values()
+                .find_map(|p| p.get("const").and_then(Value::as_str))
+        });
+        if let (Some(tag), None) = (tag, v.get("title")) {
+            let pascal: String = tag
+                .split('_')
+                .map(|w| {
+                    let mut c = w.chars();
+                    c.next()
+                        .map(|f| f.to_ascii_uppercase().to_string() + c.as_str())
+                        .unwrap_or_default()
+                })
+                .collect();
+            v["title"] = Value::String(format!("{pascal}{base}"));
+        }
+    }
+}
+
+/// A response answering with JSON of `schema`.
+pub(super) fn json_response(description: &str, schema: Value) -> Value {
+    json!({ "description": description, "content": { "application/json": { "schema": schema } } })
+}
+
+fn problem_response(schemas: &mut Schemas, description: &str) -> Value {
+    json!({ "description": description, "content": { "application/problem+json": { "schema": schemas.response::<Problem>() } } })
+}
+
+/// `responses` with a problem response for each (status, description).
+pub(super) fn with_errors(
+    schemas: &mut Schemas,
+    mut responses: Value,
+    codes: &[(&str, &str)],
+) -> Value {
     for (code, text) in codes {
-        responses[*code] = problem_response(text);
+        responses[*code] = problem_response(schemas, text);
     }
     responses
 }
 
+/// What every `/v1` operation may also answer.
 const COMMON: &[(&str, &str)] = &[
     (
         "401",
@@ -42,30 +172,21 @@ const COMMON: &[(&str, &str)] = &[
     ),
 ];
 
-fn id_param() -> Value {
-    json!({ "name": "id", "in": "path", "required": true, "schema": { "type": "string" } })
+pub(super) fn id_param() -> Value {
+    json!({ "name": "id", "in": "path", "required": true, "schema": { "type": "string" }, "description": "The job's id." })
 }
 
-fn format_param() -> Value {
-    json!({ "name": "format", "in": "query", "required": false, "schema": { "type": "string", "enum": ["json", "parquet"] },
-            "description": "Overrides Accept: `json` or `parquet`." })
+pub(super) fn wait_param() -> Value {
+    json!({ "name": "wait", "in": "query", "required": false, "schema": { "type": "integer", "minimum": 0 },
+            "description": format!("Long-poll up to N seconds (capped at {}) until the job is finished.", super::waiting::MAX_WAIT_S) })
 }
 
-fn file_param(names: Vec<String>, description: &str) -> Value {
+pub(super) fn file_param(names: Vec<String>, description: &str) -> Value {
     json!({ "name": "file", "in": "path", "required": true, "schema": { "type": "string", "enum": names }, "description": description })
 }
 
-fn figure_param() -> Value {
-    file_param(
-        crate::plot::FIGURES
-            .iter()
-            .map(|(n, _)| format!("{n}.svg"))
-            .collect(),
-        "The figure: `NAME.svg`.",
-    )
-}
-
-fn drawing_response(description: &str, media: &str, immutable: bool) -> Value {
+/// An SVG or HTML answer (`media`); an immutable one carries its ETag.
+pub(super) fn drawing_response(description: &str, media: &str, immutable: bool) -> Value {
     let mut r = json!({ "description": description, "content": { media: { "schema": { "type": "string" } } } });
     if immutable {
         r["headers"] = json!({ "ETag": { "schema": { "type": "string" } } });
@@ -73,30 +194,59 @@ fn drawing_response(description: &str, media: &str, immutable: bool) -> Value {
     r
 }
 
-fn json_body(schema: &str, description: &str) -> Value {
-    json!({ "required": true, "description": description, "content": { "application/json": { "schema": { "$ref": format!("#/components/schemas/{schema}") } } } })
+/// A request body of `schema`, at most `limit` bytes.
+pub(super) fn json_body(schema: Value, description: &str, limit: usize) -> Value {
+    json!({ "required": true, "description": format!("{description}; at most {limit} bytes (413 above)."),
+            "content": { "application/json": { "schema": schema } } })
 }
 
-fn result_response(description: &str) -> Value {
+/// A table or samples as `media`: columnar JSON, or a Parquet file (one media type per
+/// operation, as generated clients read one per response).
+pub(super) fn table_response(description: &str, media: &str, immutable: bool) -> Value {
+    let schema = if media == "application/json" {
+        json!({ "type": "object", "description": "Columnar: one array per column, with the columns' units." })
+    } else {
+        json!({ "type": "string", "format": "binary", "contentMediaType": media })
+    };
+    let mut r = json!({ "description": description, "content": { media: { "schema": schema } } });
+    if immutable {
+        r["headers"] = json!({ "ETag": { "schema": { "type": "string" } } });
+    }
+    r
+}
+
+/// The answers to a submission: 202 with the new job, or 200 once it finished within
+/// `Prefer: wait`; both link to the operations on what was created (OpenAPI links, which
+/// clients and schemathesis' stateful phase follow).
+pub(super) fn accepted(schema: Value, links: &[&str]) -> Value {
+    let links: Map<String, Value> = links
+        .iter()
+        .map(|op| {
+            (
+                (*op).to_string(),
+                json!({ "operationId": op, "parameters": { "id": "$response.body#/id" } }),
+            )
+        })
+        .collect();
     json!({
-        "description": description,
-        "headers": { "ETag": { "schema": { "type": "string" } } },
-        "content": {
-            "application/json": { "schema": { "type": "object" } },
-            "application/vnd.apache.parquet": { "schema": { "type": "string", "format": "binary" } }
-        }
+        "202": { "description": "Accepted; poll the Location",
+                 "headers": { "Location": { "schema": { "type": "string" }, "description": "The new job." } },
+                 "content": { "application/json": { "schema": schema.clone() } },
+                 "links": links.clone() },
+        "200": { "description": "Finished within `Prefer: wait=N`",
+                 "content": { "application/json": { "schema": schema } },
+                 "links": links },
     })
 }
 
-fn accepted(schema: &str) -> Value {
-    json!({
-        "202": { "description": "Accepted; poll the Location", "headers": { "Location": { "schema": { "type": "string" } } },
-                 "content": { "application/json": { "schema": { "$ref": format!("#/components/schemas/{schema}") } } } },
-        "200": json_response("Finished within `Prefer: wait=N`", schema),
-    })
-}
-
-fn op(id: &str, summary: &str, params: Vec<Value>, body: Option<Value>, responses: Value) -> Value {
+/// An operation object.
+pub(super) fn op(
+    id: &str,
+    summary: &str,
+    params: Vec<Value>,
+    body: Option<Value>,
+    responses: Value,
+) -> Value {
     let mut o = json!({ "operationId": id, "summary": summary, "responses": responses });
     if !params.is_empty() {
         o["parameters"] = Value::Array(params);
@@ -107,65 +257,87 @@ fn op(id: &str, summary: &str, params: Vec<Value>, body: Option<Value>, response
     o
 }
 
-fn submission_headers() -> Vec<Value> {
+/// The headers a submission takes.
+pub(super) fn submission_headers() -> Vec<Value> {
     vec![
         json!({ "name": "Idempotency-Key", "in": "header", "required": false, "schema": { "type": "string", "maxLength": 255 },
                 "description": "The same key and body give the same job (kept with the job); the same key with another body is 422." }),
         json!({ "name": "Prefer", "in": "header", "required": false, "schema": { "type": "string" },
-                "description": "`wait=N` (N <= 30): answer 200 with the finished job if it finishes within N seconds." }),
+                "description": format!("`wait=N` (N <= {}): answer 200 with the finished job if it finishes within N seconds.", super::waiting::MAX_WAIT_S) }),
     ]
 }
 
-/// The document served at `/openapi.json`.
-pub fn openapi_document() -> Value {
-    let mut generator = SchemaSettings::draft2020_12()
-        .with(|s| s.definitions_path = "/components/schemas".into())
-        .into_generator();
-    let scenario = generator.subschema_for::<ScenarioFile>();
-    let controller = generator.subschema_for::<ControllerFile>();
-    let mut schemas: Map<String, Value> = generator.take_definitions(true).into_iter().collect();
-    schemas.insert(
-        "ScenarioFile".into(),
-        schemas
-            .get("ScenarioFile")
-            .cloned()
-            .unwrap_or_else(|| scenario.to_value()),
-    );
-    schemas.insert("Problem".into(), json!({
-        "type": "object", "required": ["type", "title", "status"],
-        "properties": {
-            "type": { "type": "string" }, "title": { "type": "string" }, "status": { "type": "integer" },
-            "detail": { "type": "string" }, "instance": { "type": "string" },
-            "errors": { "type": "array", "items": { "type": "object", "properties": { "pointer": { "type": "string" }, "detail": { "type": "string" } } } }
+/// The security requirement of `access` on a server with `config`: a server with keys
+/// needs the bearer on `/v1`; one without accepts a request with or without it.
+fn security(access: Access, config: &ApiConfig) -> Value {
+    let keys = config.api_keys.is_some();
+    match access {
+        Access::Key if keys => json!([{ "bearer": [] }]),
+        Access::Key => json!([{ "bearer": [] }, {}]),
+        Access::Metrics if keys && config.metrics_auth => json!([{ "bearer": [] }]),
+        Access::Metrics | Access::Open => json!([]),
+    }
+}
+
+/// The document of `operations` on a server with `config`.
+pub(super) fn document(
+    config: &ApiConfig,
+    mut schemas: Schemas,
+    operations: &[Operation],
+) -> Value {
+    let mut paths = Map::new();
+    for o in operations {
+        let mut spec = o.spec.clone();
+        spec["security"] = security(o.access, config);
+        if o.access == Access::Key {
+            for (code, text) in COMMON {
+                if spec["responses"].get(code).is_none() {
+                    spec["responses"][code] = problem_response(&mut schemas, text);
+                }
+            }
         }
-    }));
-    let state = json!({ "type": "string", "enum": ["queued", "running", "succeeded", "failed", "cancelled"] });
-    schemas.insert("Job".into(), json!({
-        "type": "object", "required": ["id", "kind", "state", "progress", "created_at", "links"],
-        "properties": {
-            "id": { "type": "string" }, "kind": { "type": "string", "enum": ["run", "comparison", "batch"] }, "state": state,
-            "progress": { "type": "number", "minimum": 0, "maximum": 1 }, "attempts": { "type": "integer" },
-            "created_at": { "type": "string" }, "started_at": { "type": ["string", "null"] }, "finished_at": { "type": ["string", "null"] },
-            "scenario": { "type": "object" }, "outcome": { "type": "string" }, "summary": { "type": "object" }, "error": { "$ref": "#/components/schemas/Problem" },
-            "counts": { "type": "object" }, "jobs": { "type": "array", "items": { "type": "object" } }, "table": { "type": "object" },
-            "links": { "type": "object" }
+        let item = paths.entry(o.path.to_string()).or_insert_with(|| json!({}));
+        item[o.method] = spec;
+    }
+    json!({
+        "openapi": "3.1.0",
+        "info": {
+            "title": "quadsim",
+            "version": env!("CARGO_PKG_VERSION"),
+            "description": "Quadrotor simulation jobs: submit JSON scenarios, poll, fetch results as JSON or Parquet, compare controllers, sweep gains. Frame NED, SI units. Errors are RFC 9457 problem+json."
+        },
+        "paths": paths,
+        "components": {
+            "schemas": schemas.components(),
+            "securitySchemes": { "bearer": { "type": "http", "scheme": "bearer", "description": "Required on /v1 when the server has API keys." } }
         }
-    }));
-    schemas.insert("JobList".into(), json!({
-        "type": "object", "required": ["jobs", "next_page_token"],
-        "properties": { "jobs": { "type": "array", "items": { "$ref": "#/components/schemas/Job" } }, "next_page_token": { "type": "string" } }
-    }));
-    schemas.insert("ComparisonRequest".into(), json!({
+    })
+}
+
+/// `POST /v1/comparisons`' body.
+pub(super) fn comparison_request(schemas: &mut Schemas) -> Value {
+    let scenario = schemas.request::<ScenarioFile>();
+    let controller = schemas.request::<ControllerFile>();
+    let kinds: Vec<&str> = ControllerFile::KINDS.to_vec();
+    let allowed = crate::runner::COMPARED_CONTROLLERS;
+    schemas.written("ComparisonRequest", json!({
         "type": "object", "required": ["scenario"], "additionalProperties": false,
         "properties": {
-            "scenario": { "$ref": "#/components/schemas/ScenarioFile" },
-            "controllers": { "type": "array", "minItems": 2, "maxItems": 8, "items": { "oneOf": [
-                { "type": "object", "required": ["type"], "additionalProperties": false, "properties": { "type": { "type": "string", "enum": ["hierarchical", "geometric"] } } },
-                controller.to_value()
-            ] } }
+            "scenario": scenario,
+            "controllers": { "type": "array", "minItems": allowed.start(), "maxItems": allowed.end(),
+                "description": "Each controller by its type alone (the scenario's gains when the scenario's controller is of that type, else the defaults), or with its gains. Default: hierarchical and geometric.",
+                "items": { "oneOf": [
+                    { "title": "ControllerByType", "type": "object", "required": ["type"], "additionalProperties": false, "properties": { "type": { "type": "string", "enum": kinds } } },
+                    controller
+                ] } }
         }
-    }));
-    let cap = crate::study::DEFAULT_MAX_BATCH_JOBS;
+    }))
+}
+
+/// `POST /v1/batches`' body, with this server's largest batch.
+pub(super) fn batch_request(schemas: &mut Schemas, config: &ApiConfig) -> Value {
+    let cap = config.max_batch_jobs;
+    let scenario = schemas.request::<ScenarioFile>();
     let keep = json!({ "type": "string", "enum": ["samples", "summary"], "default": "samples",
         "description": "What each job keeps: every sample (a Parquet result), or its summary, metrics and events only (about 1 KB); a summary-only job's samples, figures and report are simulated again when asked for (same bytes), or 410 after an engine upgrade." });
     let number = json!({ "type": "number" });
@@ -177,535 +349,65 @@ pub fn openapi_document() -> Value {
         req.extend_from_slice(required);
         json!({ "type": "object", "required": req, "additionalProperties": false, "properties": p })
     };
-    schemas.insert("Distribution".into(), json!({
+    let distribution = schemas.written("Distribution", json!({
         "description": "The law of one drawn scalar (a vector path is drawn component by component), sampled by its inverse CDF.",
         "oneOf": [
             law("uniform", &["low", "high"], json!({ "low": number, "high": number })),
             law("normal", &["mean", "std"], json!({ "mean": number, "std": positive, "low": number, "high": number })),
             law("lognormal", &["mu", "sigma"], json!({ "mu": number, "sigma": positive })),
-            law("choice", &["values"], json!({ "values": { "type": "array", "minItems": 1 } })),
+            law("choice", &["values"], json!({ "values": { "type": "array", "minItems": 1, "items": {} } })),
         ]
     }));
-    schemas.insert("Draws".into(), json!({
+    let draws = schemas.written("Draws", json!({
         "type": "object", "required": ["count", "parameters"], "additionalProperties": false,
         "description": "Monte Carlo draws: draw i of a path depends only on (seed, i, path) (latin_hypercube also on count), so a study gives the same draws on any machine and any number of workers. Every grid cell gets the same draws.",
         "properties": {
             "count": { "type": "integer", "minimum": 1, "maximum": cap },
             "seed": { "type": "integer", "minimum": 0, "maximum": u64::MAX, "default": 0 },
             "method": { "type": "string", "enum": ["random", "latin_hypercube"], "default": "random" },
-            "parameters": { "type": "object", "minProperties": 1, "additionalProperties": { "$ref": "#/components/schemas/Distribution" },
+            "parameters": { "type": "object", "minProperties": 1, "additionalProperties": distribution,
                             "description": "Dotted JSON paths (`vehicle.mass_kg`, `initial.position_m.0`, `controller.kp`) to distributions." }
         }
     }));
-    schemas.insert("BatchRequest".into(), json!({
-        "oneOf": [
-            { "type": "object", "required": ["scenarios"], "additionalProperties": false, "properties": {
-                "name": { "type": "string" },
-                "keep": keep,
-                "scenarios": { "type": "array", "minItems": 1, "maxItems": cap, "items": { "$ref": "#/components/schemas/ScenarioFile" } } } },
-            { "type": "object", "required": ["base"], "additionalProperties": false,
-              "anyOf": [{ "required": ["sweep"] }, { "required": ["draws"] }],
-              "properties": {
-                "name": { "type": "string" },
-                "keep": keep,
-                "base": { "$ref": "#/components/schemas/ScenarioFile" },
-                "sweep": { "type": "object", "minProperties": 1, "additionalProperties": { "type": "array", "minItems": 1 },
-                           "description": format!("Dotted JSON paths (`controller.kv`, `obstacles[0].radius_m`) to lists of values, expanded as a grid (paths sorted, the last fastest); grid × draws at most {cap} jobs (`--max-batch-jobs`).") },
-                "draws": { "$ref": "#/components/schemas/Draws" } } }
-        ]
+    let list = schemas.written("BatchList", json!({
+        "type": "object", "required": ["scenarios"], "additionalProperties": false,
+        "description": "A list of scenarios, one job each.",
+        "properties": {
+            "name": { "type": "string" },
+            "keep": keep,
+            "scenarios": { "type": "array", "minItems": 1, "maxItems": cap, "items": scenario } }
     }));
-    schemas.insert("Validation".into(), json!({
-        "type": "object", "required": ["valid", "errors"],
-        "properties": { "valid": { "type": "boolean" }, "errors": { "type": "array", "items": { "type": "object" } },
-                        "name": { "type": "string" }, "steps": { "type": "integer" }, "output_rows": { "type": "integer" } }
+    let scenario = schemas.request::<ScenarioFile>();
+    let designed = schemas.written("BatchStudy", json!({
+        "type": "object", "required": ["base"], "additionalProperties": false,
+        "description": "A base scenario with a grid (`sweep`), Monte Carlo draws, or both (every cell gets the same draws); one of the two at least (422 without).",
+        "properties": {
+            "name": { "type": "string" },
+            "keep": keep,
+            "base": scenario,
+            "sweep": { "type": "object", "minProperties": 1, "additionalProperties": { "type": "array", "minItems": 1, "items": {} },
+                       "description": format!("Dotted JSON paths (`controller.kv`, `obstacles[0].radius_m`) to lists of values, expanded as a grid (paths sorted, the last fastest); grid × draws at most {cap} jobs on this server (`--max-batch-jobs`).") },
+            "draws": draws }
     }));
-    schemas.insert("Health".into(), json!({ "type": "object", "required": ["status"], "properties": { "status": { "type": "string" }, "checks": { "type": "object" } } }));
-    schemas.insert("ScenarioList".into(), json!({ "type": "object", "required": ["scenarios"], "properties": { "scenarios": { "type": "array", "items": { "type": "object" } } } }));
-
-    let submit_errors: &[(&str, &str)] = &[
-        ("400", "Malformed JSON or header"),
-        ("408", "The body did not arrive within the body timeout"),
-        (
-            "413",
-            "Body too large (a declared length is refused before the body is read)",
-        ),
-        ("415", "Not application/json"),
-        (
-            "422",
-            "Invalid scenario (every problem with its JSON pointer) or reused idempotency key",
-        ),
-        ("401", "Missing or invalid API key"),
-        ("503", "Queue full or draining; see Retry-After"),
-    ];
-    let result_errors: &[(&str, &str)] = &[
-        ("400", "Bad format parameter"),
-        ("404", "No such job"),
-        ("406", "Neither JSON nor Parquet acceptable"),
-        ("409", "No result (yet): see Retry-After"),
-        (
-            "410",
-            "A summary-only job that an earlier engine ran: its samples cannot be reproduced",
-        ),
-    ];
-    let mut paths = Map::new();
-    let mut add = |path: &str, method: &str, operation: Value| {
-        let entry = paths.entry(path.to_string()).or_insert_with(|| json!({}));
-        entry[method] = operation;
-    };
-    let id = id_param;
-    let wait = json!({ "name": "wait", "in": "query", "required": false, "schema": { "type": "integer", "minimum": 0 }, "description": "Long-poll up to N seconds (capped at 30) until the job is finished." });
-
-    add(
-        "/v1/jobs",
-        "post",
-        op(
-            "submit_job",
-            "Submit a scenario",
-            submission_headers(),
-            Some(json_body("ScenarioFile", "A scenario file")),
-            with_errors(accepted("Job"), submit_errors),
-        ),
-    );
-    add(
-        "/v1/jobs",
-        "get",
-        op(
-            "list_jobs",
-            "List jobs, newest first",
-            vec![
-                json!({ "name": "state", "in": "query", "required": false, "schema": state }),
-                json!({ "name": "kind", "in": "query", "required": false, "schema": { "type": "string", "enum": ["run", "comparison", "batch"] } }),
-                json!({ "name": "page_size", "in": "query", "required": false, "schema": { "type": "integer", "minimum": 0 } }),
-                json!({ "name": "page_token", "in": "query", "required": false, "schema": { "type": "string" } }),
-            ],
-            None,
-            with_errors(
-                json!({ "200": json_response("A page of jobs", "JobList") }),
-                &[("400", "Bad filter or page token")],
-            ),
-        ),
-    );
-    add(
-        "/v1/jobs/{id}",
-        "get",
-        op(
-            "get_job",
-            "A job's state",
-            vec![id(), wait.clone()],
-            None,
-            with_errors(
-                json!({ "200": json_response("The job", "Job") }),
-                &[
-                    ("400", "Bad query parameter"),
-                    ("404", "No such job (or not yours)"),
-                ],
-            ),
-        ),
-    );
-    add(
-        "/v1/jobs/{id}",
-        "delete",
-        op(
-            "delete_job",
-            "Delete a finished job and its result",
-            vec![id()],
-            None,
-            with_errors(
-                json!({ "204": { "description": "Deleted" } }),
-                &[("404", "No such job"), ("409", "Not finished")],
-            ),
-        ),
-    );
-    add(
-        "/v1/jobs/{id}/result",
-        "get",
-        op(
-            "get_job_result",
-            "Samples and summary, JSON (columnar) or Parquet",
-            vec![id(), format_param()],
-            None,
-            with_errors(
-                json!({ "200": result_response("The result"), "304": { "description": "Not modified" } }),
-                result_errors,
-            ),
-        ),
-    );
-    for (kind, what, one) in [
-        ("jobs", "job", "the run"),
-        (
-            "comparisons",
-            "comparison",
-            "every controller, one line each",
-        ),
-    ] {
-        add(
-            &format!("/v1/{kind}/{{id}}/plots/{{file}}"),
-            "get",
-            op(
-                &format!("get_{what}_plot"),
-                &format!("A figure (SVG) of {one}"),
-                vec![id(), figure_param()],
-                None,
-                with_errors(
-                    json!({ "200": drawing_response("The figure", "image/svg+xml", true), "304": { "description": "Not modified" } }),
-                    &[
-                        ("404", "No such job (or not yours), or no such figure"),
-                        ("409", "No result (yet): see Retry-After"),
-                        ("410", "A summary-only run that an earlier engine ran"),
-                    ],
-                ),
-            ),
-        );
-        add(
-            &format!("/v1/{kind}/{{id}}/report"),
-            "get",
-            op(
-                &format!("get_{what}_report"),
-                &format!(
-                    "One self-contained HTML page of {one}: scenario, outcome, metrics, figures"
-                ),
-                vec![id()],
-                None,
-                with_errors(
-                    json!({ "200": drawing_response("The page", "text/html", true), "304": { "description": "Not modified" } }),
-                    &[
-                        ("404", "No such job (or not yours)"),
-                        ("409", "No result (yet): see Retry-After"),
-                        ("410", "A summary-only run that an earlier engine ran"),
-                    ],
-                ),
-            ),
-        );
-    }
-    add(
-        "/v1/batches/{id}/plots/{file}",
-        "get",
-        op(
-            "get_batch_plot",
-            "A summary metric over the batch's jobs (SVG): lines against a swept value (one per value of `by`), a heatmap of a two-path grid, a histogram, or a scatter against a drawn value; outcomes other than success are markers that never set the scale",
-            vec![
-                id(),
-                file_param(
-                    crate::runner::COMPARED_METRICS
-                        .iter()
-                        .map(|(n, _)| format!("{n}.svg"))
-                        .collect(),
-                    "The metric: `METRIC.svg`.",
-                ),
-                json!({ "name": "x", "in": "query", "required": false, "schema": { "type": "string" },
-                        "description": "The swept or drawn JSON path on the x axis (default: the first swept path, else the first drawn one)." }),
-                json!({ "name": "by", "in": "query", "required": false, "schema": { "type": "string" },
-                        "description": "A second path: one line per value (lines), or the y axis (heatmap); default: the next swept path." }),
-                json!({ "name": "kind", "in": "query", "required": false, "schema": { "type": "string", "enum": ["lines", "heatmap", "histogram", "scatter"] },
-                        "description": "The figure (default: lines for a grid, scatter for draws or a list)." }),
-            ],
-            None,
-            with_errors(
-                json!({ "200": drawing_response("The figure", "image/svg+xml", false) }),
-                &[
-                    ("400", "x or by is not a path of the batch, or a bad kind"),
-                    ("404", "No such batch (or not yours), or no such metric"),
-                ],
-            ),
-        ),
-    );
-    add(
-        "/v1/batches/{id}/report",
-        "get",
-        op(
-            "get_batch_report",
-            "One self-contained HTML page of a batch: the aggregates per cell and the study's figures",
-            vec![id()],
-            None,
-            with_errors(
-                json!({ "200": drawing_response("The page", "text/html", false) }),
-                &[("404", "No such batch (or not yours)")],
-            ),
-        ),
-    );
-    add(
-        "/v1/jobs/{id}/cancel",
-        "post",
-        op(
-            "cancel_job",
-            "Cancel (idempotent)",
-            vec![id()],
-            None,
-            with_errors(
-                json!({ "200": json_response("Cancelled or already finished", "Job"), "202": json_response("Stopping", "Job") }),
-                &[
-                    ("400", "Bad query parameter"),
-                    ("404", "No such job (or not yours)"),
-                ],
-            ),
-        ),
-    );
-    add(
-        "/v1/comparisons",
-        "post",
-        op(
-            "submit_comparison",
-            "One scenario under 2 to 8 controllers",
-            submission_headers(),
-            Some(json_body("ComparisonRequest", "Scenario and controllers")),
-            with_errors(accepted("Job"), submit_errors),
-        ),
-    );
-    add(
-        "/v1/comparisons/{id}",
-        "get",
-        op(
-            "get_comparison",
-            "State and side-by-side metrics table",
-            vec![id(), wait.clone()],
-            None,
-            with_errors(
-                json!({ "200": json_response("The comparison", "Job") }),
-                &[
-                    ("400", "Bad query parameter"),
-                    ("404", "No such job (or not yours)"),
-                ],
-            ),
-        ),
-    );
-    add(
-        "/v1/comparisons/{id}/result",
-        "get",
-        op(
-            "get_comparison_result",
-            "Every controller's samples with a controller column",
-            vec![id(), format_param()],
-            None,
-            with_errors(
-                json!({ "200": result_response("The results"), "304": { "description": "Not modified" } }),
-                result_errors,
-            ),
-        ),
-    );
-    add(
-        "/v1/comparisons/{id}/cancel",
-        "post",
-        op(
-            "cancel_comparison",
-            "Cancel every unfinished job",
-            vec![id()],
-            None,
-            with_errors(
-                json!({ "200": json_response("Finished", "Job"), "202": json_response("Stopping", "Job") }),
-                &[
-                    ("400", "Bad query parameter"),
-                    ("404", "No such job (or not yours)"),
-                ],
-            ),
-        ),
-    );
-    add(
-        "/v1/batches",
-        "post",
-        op(
-            "submit_batch",
-            "A list of scenarios or a sweep grid",
-            submission_headers(),
-            Some(json_body("BatchRequest", "Scenarios or base and sweep")),
-            with_errors(accepted("Job"), submit_errors),
-        ),
-    );
-    add(
-        "/v1/batches/{id}",
-        "get",
-        op(
-            "get_batch",
-            "Counts by state, progress, and a page of the jobs (links.next and Link rel=next lead to the next page)",
-            vec![
-                id(),
-                wait.clone(),
-                json!({ "name": "after", "in": "query", "required": false, "description": "Jobs after this position (the last job's on the previous page)", "schema": { "type": "integer" } }),
-                json!({ "name": "limit", "in": "query", "required": false, "description": format!("Jobs on the page (default {})", super::views::BATCH_PAGE), "schema": { "type": "integer", "minimum": 1, "maximum": super::views::MAX_BATCH_PAGE } }),
-            ],
-            None,
-            with_errors(
-                json!({ "200": json_response("The batch", "Job") }),
-                &[
-                    ("400", "Bad query parameter"),
-                    ("404", "No such job (or not yours)"),
-                ],
-            ),
-        ),
-    );
-    add(
-        "/v1/batches/{id}/metrics",
-        "get",
-        op(
-            "get_batch_metrics",
-            "One row per job: swept values and summary metrics",
-            vec![id(), format_param()],
-            None,
-            with_errors(
-                json!({ "200": result_response("The table") }),
-                &[
-                    ("400", "Bad format parameter"),
-                    ("404", "No such batch"),
-                    ("406", "Not acceptable"),
-                ],
-            ),
-        ),
-    );
-    add(
-        "/v1/batches/{id}/summary",
-        "get",
-        op(
-            "get_batch_summary",
-            "One row per grid cell (the whole batch without a grid): counts by state and outcome, the success rate (completed or goal_reached, over the runs that ended) with its 95 % Wilson interval, and each metric's count, mean, std, min, p5, p50, p95 and max over the successful runs; readable while the batch runs (Retry-After until it ends)",
-            vec![id(), format_param()],
-            None,
-            with_errors(
-                json!({ "200": result_response("The table") }),
-                &[
-                    ("400", "Bad format parameter"),
-                    ("404", "No such batch"),
-                    ("406", "Not acceptable"),
-                ],
-            ),
-        ),
-    );
-    add(
-        "/v1/batches/{id}/cancel",
-        "post",
-        op(
-            "cancel_batch",
-            "Cancel every unfinished job",
-            vec![id()],
-            None,
-            with_errors(
-                json!({ "200": json_response("Finished", "Job"), "202": json_response("Stopping", "Job") }),
-                &[
-                    ("400", "Bad query parameter"),
-                    ("404", "No such job (or not yours)"),
-                ],
-            ),
-        ),
-    );
-    add(
-        "/v1/scenarios",
-        "get",
-        op(
-            "list_scenarios",
-            "The scenarios shipped in the binary",
-            vec![],
-            None,
-            json!({ "200": json_response("Names and descriptions", "ScenarioList") }),
-        ),
-    );
-    add(
-        "/v1/scenarios/{name}",
-        "get",
-        op(
-            "get_scenario",
-            "One shipped scenario file",
-            vec![
-                json!({ "name": "name", "in": "path", "required": true, "schema": { "type": "string" } }),
-            ],
-            None,
-            with_errors(
-                json!({ "200": json_response("The file", "ScenarioFile") }),
-                &[("404", "No such scenario")],
-            ),
-        ),
-    );
-    add(
-        "/v1/scenarios/validate",
-        "post",
-        op(
-            "validate_scenario",
-            "Every problem with its JSON pointer; nothing is run",
-            vec![],
-            Some(json_body("ScenarioFile", "A scenario file")),
-            with_errors(
-                json!({ "200": json_response("The verdict", "Validation") }),
-                &[
-                    ("400", "Malformed JSON"),
-                    ("408", "The body did not arrive within the body timeout"),
-                    ("413", "Body too large"),
-                    ("415", "Not application/json"),
-                    (
-                        "422",
-                        "Invalid scenario: every problem with its JSON pointer",
-                    ),
-                ],
-            ),
-        ),
-    );
-    add(
-        "/healthz",
-        "get",
-        op(
-            "healthz",
-            "Liveness (checks nothing)",
-            vec![],
-            None,
-            json!({ "200": json_response("Alive", "Health") }),
-        ),
-    );
-    add(
-        "/readyz",
-        "get",
-        op(
-            "readyz",
-            "Readiness: store, workers, not draining",
-            vec![],
-            None,
-            json!({ "200": json_response("Ready", "Health"), "503": json_response("Not ready", "Health") }),
-        ),
-    );
-    add(
-        "/metrics",
-        "get",
-        op(
-            "metrics",
-            "Prometheus metrics",
-            vec![],
-            None,
-            json!({ "200": { "description": "Text exposition format", "content": { "text/plain": { "schema": { "type": "string" } } } } }),
-        ),
-    );
-    add(
-        "/openapi.json",
-        "get",
-        op(
-            "openapi",
-            "This document",
-            vec![],
-            None,
-            json!({ "200": { "description": "OpenAPI 3.1", "content": { "application/json": { "schema": { "type": "object" } } } } }),
-        ),
-    );
-
-    // Every /v1 operation may also answer 401, 500, 503 and 507.
-    for (path, item) in paths.iter_mut() {
-        if !path.starts_with("/v1/") {
-            continue;
-        }
-        if let Some(ops) = item.as_object_mut() {
-            for operation in ops.values_mut() {
-                for (code, text) in COMMON {
-                    if operation["responses"].get(*code).is_none() {
-                        operation["responses"][*code] = problem_response(text);
-                    }
-                }
-            }
-        }
-    }
-    json!({
-        "openapi": "3.1.0",
-        "info": {
-            "title": "quadsim",
-            "version": env!("CARGO_PKG_VERSION"),
-            "description": "Quadrotor simulation jobs: submit JSON scenarios, poll, fetch results as JSON or Parquet, compare controllers, sweep gains. Frame NED, SI units. Errors are RFC 9457 problem+json."
-        },
-        "paths": paths,
-        "components": {
-            "schemas": schemas,
-            "securitySchemes": { "bearer": { "type": "http", "scheme": "bearer", "description": "Required on /v1 when the server has API keys." } }
-        }
-    })
+    schemas.written("BatchRequest", json!({ "oneOf": [list, designed] }))
 }
+
+/// The JSON Schema (2020-12) of a scenario file, standalone (`$defs`): what editors
+/// validate against (a file names it in `$schema`), with the bounds the validator checks
+/// one value against. Served at `/v1/schemas/scenario.json`, committed as
+/// `openapi/scenario.schema.json`.
+pub fn scenario_schema() -> Value {
+    let mut generator = SchemaSettings::draft2020_12().into_generator();
+    let mut root = generator.root_schema_for::<ScenarioFile>().to_value();
+    if let Some(Value::Object(defs)) = root.get_mut("$defs") {
+        for (name, schema) in defs.iter_mut() {
+            title_variants(name, schema);
+        }
+    }
+    root["$id"] = json!("https://quadsim.dev/schemas/scenario.json");
+    root
+}
+
+/// The served document, rendered once when the router is built.
+#[derive(Debug)]
+pub struct Document(pub String);

@@ -10,6 +10,7 @@ use quadsim_core::ResourceLimits;
 
 use super::problem::ApiError;
 use super::state::AppState;
+use super::waiting::MAX_WAIT_S;
 
 use crate::problem::ProblemKind;
 
@@ -173,12 +174,12 @@ pub fn negotiate(format: Option<&str>, headers: &HeaderMap) -> Result<Format, Ap
     })
 }
 
-/// `Prefer: wait=N` (RFC 7240), capped at 30 s.
+/// `Prefer: wait=N` (RFC 7240), capped at [`MAX_WAIT_S`].
 pub fn prefer_wait(headers: &HeaderMap) -> Option<Duration> {
     let v = headers.get("prefer")?.to_str().ok()?;
     v.split(',')
         .filter_map(|p| p.trim().strip_prefix("wait="))
         .filter_map(|n| n.trim().parse::<u64>().ok())
-        .map(|n| Duration::from_secs(n.min(30)))
+        .map(|n| Duration::from_secs(n.min(MAX_WAIT_S)))
         .next()
 }

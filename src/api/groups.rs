@@ -54,10 +54,16 @@ pub(super) async fn submit_comparison(
     let entries = list
         .as_array()
         .ok_or_else(|| problem_at("/controllers".into(), "must be an array".into()))?;
-    if !(2..=8).contains(&entries.len()) {
+    let allowed = crate::runner::COMPARED_CONTROLLERS;
+    if !allowed.contains(&entries.len()) {
         return Err(problem_at(
             "/controllers".into(),
-            format!("give 2 to 8 controllers, not {}", entries.len()),
+            format!(
+                "give {} to {} controllers, not {}",
+                allowed.start(),
+                allowed.end(),
+                entries.len()
+            ),
         ));
     }
     let mut files = Vec::new();

@@ -8,7 +8,6 @@ use axum::extract::{Extension, Path, State};
 use axum::http::{HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
-use serde_json::json;
 
 use super::caching::{FormatQuery, immutable, is_fresh};
 use super::extract::{ApiQuery, Format, JsonBody, negotiate, parse_off_runtime};
@@ -16,11 +15,17 @@ use super::lookup::{cancel_ids, owned, result_of};
 use super::problem::ApiError;
 use super::state::{AppState, Caller};
 use super::submit::{admit, idempotency, insert, run_row, submitted, with_headers};
-use super::views::{run_view, view};
-use super::waiting::{WaitQuery, wait_terminal};
+use super::views::{JobPage, run_view, to_json, view};
+use super::waiting::{MAX_WAIT_S, WaitQuery, wait_terminal};
 use crate::output::write_run_json;
 use crate::problem::ProblemKind;
 use crate::store::{JobKind, JobRecord, JobState, ListQuery};
+
+/// Jobs on a page of the list unless `page_size` says otherwise.
+pub(super) const DEFAULT_PAGE: i64 = 50;
+/// The largest page of the list (a larger `page_size` gets this many): each job on it is a
+/// store read and about 1 KB of JSON.
+pub(super) const MAX_PAGE: i64 = 500;
 
 /// `POST /v1/jobs`.
 pub(super) async fn submit(
@@ -47,7 +52,7 @@ pub(super) async fn get_job(
 ) -> Result<Response, ApiError> {
     let mut job = owned(&state, &caller, &id, None, "job").await?;
     if let Some(w) = q.wait
-        && let Some(j) = wait_terminal(&state, &id, Duration::from_secs(w.min(30))).await?
+        && let Some(j) = wait_terminal(&state, &id, Duration::from_secs(w.min(MAX_WAIT_S))).await?
     {
         job = j;
     }
@@ -208,10 +213,9 @@ pub(super) async fn list(
         (_, k) => k,
     };
     let size = match p.page_size {
-        None => 50,
+        None | Some(0) => DEFAULT_PAGE,
         Some(n) if n < 0 => return Err(ApiError::bad_request("page_size must be >= 0")),
-        Some(0) => 50,
-        Some(n) => n.min(500),
+        Some(n) => n.min(MAX_PAGE),
     };
     let filter = format!(
         "{}:{}",
@@ -272,7 +276,10 @@ pub(super) async fn list(
     }
     Ok(with_headers(
         StatusCode::OK,
-        json!({ "jobs": jobs, "next_page_token": next }),
+        to_json(&JobPage {
+            jobs,
+            next_page_token: next,
+        }),
         None,
         &extra,
     ))

@@ -8,13 +8,14 @@ use axum::Json;
 use axum::extract::{Path, State};
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use serde_json::{Value, json};
+use serde_json::Value;
 
 use crate::store::Fault;
 
 use super::extract::{JsonBody, parse_off_runtime};
 use super::problem::ApiError;
 use super::state::AppState;
+use super::views::{Health, ReadinessChecks, ScenarioEntry, ScenarioList, Validation, WorkerCheck};
 
 /// The files of `scenarios/`, compiled in (a test checks none is missing).
 pub const EMBEDDED_SCENARIOS: &[(&str, &str)] = &[
@@ -66,7 +67,11 @@ pub const EMBEDDED_SCENARIOS: &[(&str, &str)] = &[
 
 /// `GET /healthz`.
 pub(super) async fn healthz() -> Response {
-    (StatusCode::OK, Json(json!({ "status": "pass" }))).into_response()
+    let body = Health {
+        status: "pass",
+        checks: None,
+    };
+    (StatusCode::OK, Json(body)).into_response()
 }
 
 /// `GET /readyz`: 503 + Retry-After unless the store takes a write (a one-row update: a
@@ -86,14 +91,24 @@ pub(super) async fn readyz(State(state): State<AppState>) -> Response {
     let workers_ok = alive >= state.config.workers;
     let draining = state.shared.is_draining();
     let ready = store_ok && workers_ok && !draining;
-    let body = json!({
-        "status": if ready { "pass" } else if draining { "draining" } else { "fail" },
-        "checks": {
-            "store": store,
-            "workers": { "status": if workers_ok { "pass" } else { "fail" }, "alive": alive, "configured": state.config.workers },
-            "draining": draining,
+    let body = Health {
+        status: if ready {
+            "pass"
+        } else if draining {
+            "draining"
+        } else {
+            "fail"
         },
-    });
+        checks: Some(ReadinessChecks {
+            store,
+            workers: WorkerCheck {
+                status: if workers_ok { "pass" } else { "fail" },
+                alive,
+                configured: state.config.workers,
+            },
+            draining,
+        }),
+    };
     let mut res = (
         if ready {
             StatusCode::OK
@@ -134,21 +149,43 @@ pub(super) async fn metrics(State(state): State<AppState>) -> Response {
     res
 }
 
-/// `GET /openapi.json`.
-pub(super) async fn openapi() -> Response {
-    (StatusCode::OK, Json(super::docs::openapi_document())).into_response()
+/// `GET /openapi.json`: the document of this server (its limits and its security),
+/// built once with its router.
+pub(super) async fn openapi(
+    axum::Extension(doc): axum::Extension<std::sync::Arc<super::docs::Document>>,
+) -> Response {
+    let mut res = (StatusCode::OK, doc.0.clone()).into_response();
+    res.headers_mut().insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("application/json"),
+    );
+    res
+}
+
+/// `GET /v1/schemas/scenario.json`.
+pub(super) async fn scenario_schema() -> Response {
+    let mut res = (StatusCode::OK, super::docs::scenario_schema().to_string()).into_response();
+    res.headers_mut().insert(
+        header::CONTENT_TYPE,
+        HeaderValue::from_static("application/schema+json"),
+    );
+    res
 }
 
 /// `GET /v1/scenarios`.
 pub(super) async fn list_scenarios() -> Response {
-    let items: Vec<Value> = EMBEDDED_SCENARIOS
+    let scenarios = EMBEDDED_SCENARIOS
         .iter()
         .map(|(name, text)| {
             let doc: Value = serde_json::from_str(text).unwrap_or(Value::Null);
-            json!({ "name": name, "description": doc["description"], "links": { "self": format!("/v1/scenarios/{name}") } })
+            ScenarioEntry {
+                name,
+                description: doc["description"].as_str().map(str::to_string),
+                links: [("self", format!("/v1/scenarios/{name}"))].into(),
+            }
         })
         .collect();
-    (StatusCode::OK, Json(json!({ "scenarios": items }))).into_response()
+    (StatusCode::OK, Json(ScenarioList { scenarios })).into_response()
 }
 
 /// `GET /v1/scenarios/{name}`: the file as shipped, ready to submit.
@@ -174,6 +211,12 @@ pub(super) async fn validate(
     let (file, scenario) =
         parse_off_runtime(&body, &state.config.limits).map_err(|p| ApiError::invalid(&p, ""))?;
     let s = scenario.settings();
-    let doc = json!({ "valid": true, "errors": [], "name": file.name, "steps": s.steps, "output_rows": s.output_rows() });
+    let doc = Validation {
+        valid: true,
+        errors: Vec::new(),
+        name: file.name,
+        steps: s.steps,
+        output_rows: s.output_rows(),
+    };
     Ok((StatusCode::OK, Json(doc)).into_response())
 }

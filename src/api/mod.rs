@@ -25,6 +25,7 @@ mod submit;
 mod views;
 mod waiting;
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use axum::Router;
@@ -32,111 +33,720 @@ use axum::extract::{MatchedPath, Request};
 use axum::http::{HeaderMap, HeaderValue, header};
 use axum::middleware::{self, Next};
 use axum::response::{IntoResponse, Response};
-use axum::routing::{get, post};
+use axum::routing::{delete, get, post};
+use serde_json::{Value, json};
 
-pub use docs::openapi_document;
+pub use docs::{Document, scenario_schema};
 pub use extract::{
     ApiQuery, Format, JsonBody, PARQUET_MEDIA_TYPE, json_value, negotiate, parse_off_runtime,
     prefer_wait,
 };
 pub use meta::EMBEDDED_SCENARIOS;
 pub use problem::ApiError;
+pub use problem::{FieldProblem, Problem};
 pub use state::{ApiConfig, AppState, Caller};
+pub use views::{
+    BriefLinks, Health, Job, JobBrief, JobLinks, JobPage, ReadinessChecks, ScenarioEntry,
+    ScenarioList, ScenarioRef, Validation, WorkerCheck,
+};
+pub use waiting::MAX_WAIT_S;
 
 use crate::problem::ProblemKind;
+use crate::scenario::ScenarioFile;
+use crate::store::{JobKind, JobState};
+use docs::{Access, Operation, Schemas};
 use extract::limited;
+use views::{BATCH_PAGE, MAX_BATCH_PAGE};
 
-/// Every route, as (method, path) in OpenAPI syntax; the drift test checks the document
-/// and the router against it.
-pub const ROUTES: &[(&str, &str)] = &[
-    ("post", "/v1/jobs"),
-    ("get", "/v1/jobs"),
-    ("get", "/v1/jobs/{id}"),
-    ("delete", "/v1/jobs/{id}"),
-    ("get", "/v1/jobs/{id}/result"),
-    ("get", "/v1/jobs/{id}/plots/{file}"),
-    ("get", "/v1/jobs/{id}/report"),
-    ("post", "/v1/jobs/{id}/cancel"),
-    ("post", "/v1/comparisons"),
-    ("get", "/v1/comparisons/{id}"),
-    ("get", "/v1/comparisons/{id}/result"),
-    ("get", "/v1/comparisons/{id}/plots/{file}"),
-    ("get", "/v1/comparisons/{id}/report"),
-    ("post", "/v1/comparisons/{id}/cancel"),
-    ("post", "/v1/batches"),
-    ("get", "/v1/batches/{id}"),
-    ("get", "/v1/batches/{id}/metrics"),
-    ("get", "/v1/batches/{id}/summary"),
-    ("get", "/v1/batches/{id}/plots/{file}"),
-    ("get", "/v1/batches/{id}/report"),
-    ("post", "/v1/batches/{id}/cancel"),
-    ("get", "/v1/scenarios"),
-    ("get", "/v1/scenarios/{name}"),
-    ("post", "/v1/scenarios/validate"),
-    ("get", "/healthz"),
-    ("get", "/readyz"),
-    ("get", "/metrics"),
-    ("get", "/openapi.json"),
-];
-
-/// The application router (testable without a socket).
-pub fn build_app(state: AppState) -> Router {
-    let body = state.config.max_body_bytes;
-    let batch_body = state.config.max_batch_body_bytes;
-    let v1 = Router::new()
-        .route(
+/// Every route: its handler and its description, declared together (see `docs`). The
+/// router and the OpenAPI document are both built from this list and from `config`.
+fn operations(s: &mut Schemas, config: &ApiConfig) -> Vec<Operation> {
+    use docs::{
+        accepted, batch_request, comparison_request, drawing_response, file_param, id_param as id,
+        json_body, json_response, op, submission_headers, wait_param as wait, with_errors,
+    };
+    let body = config.max_body_bytes;
+    let batch_body = config.max_batch_body_bytes;
+    let job = s.response::<Job>();
+    let scenario = s.request::<ScenarioFile>();
+    let page = s.response::<JobPage>();
+    let verdict = s.response::<Validation>();
+    let submit_errors: &[(&str, &str)] = &[
+        ("400", "Malformed JSON or header"),
+        ("408", "The body did not arrive within the body timeout"),
+        (
+            "413",
+            "Body too large (a declared length is refused before the body is read)",
+        ),
+        ("415", "Not application/json"),
+        (
+            "422",
+            "Invalid scenario (every problem with its JSON pointer) or reused idempotency key",
+        ),
+        ("503", "Queue full or draining; see Retry-After"),
+    ];
+    let result_errors: &[(&str, &str)] = &[
+        ("400", "Bad format parameter"),
+        ("404", "No such job (or not yours)"),
+        ("406", "Neither JSON nor Parquet acceptable"),
+        ("409", "No result (yet): see Retry-After"),
+        (
+            "410",
+            "A summary-only job that an earlier engine ran: its samples cannot be reproduced",
+        ),
+    ];
+    let state_errors: &[(&str, &str)] = &[
+        ("400", "Bad query parameter"),
+        ("404", "No such job (or not yours)"),
+    ];
+    let drawing_errors: &[(&str, &str)] = &[
+        ("404", "No such job (or not yours), or no such figure"),
+        ("409", "No result (yet): see Retry-After"),
+        ("410", "A summary-only run that an earlier engine ran"),
+    ];
+    let figures = || {
+        file_param(
+            crate::plot::FIGURES
+                .iter()
+                .map(|(n, _)| format!("{n}.svg"))
+                .collect(),
+            "The figure: `NAME.svg`.",
+        )
+    };
+    let key = |method, path, spec, route| Operation {
+        method,
+        path,
+        access: Access::Key,
+        body_limit: None,
+        spec,
+        route,
+    };
+    let mut ops = vec![
+        Operation {
+            body_limit: Some(body),
+            ..key(
+                "post",
+                "/v1/jobs",
+                op(
+                    "submit_job",
+                    "Submit a scenario",
+                    submission_headers(),
+                    Some(json_body(scenario.clone(), "A scenario file", body)),
+                    with_errors(
+                        s,
+                        accepted(job.clone(), &["get_job", "get_job_result", "cancel_job"]),
+                        submit_errors,
+                    ),
+                ),
+                post(jobs::submit),
+            )
+        },
+        key(
+            "get",
             "/v1/jobs",
-            limited(post(jobs::submit).get(jobs::list), body),
-        )
-        .route("/v1/jobs/{id}", get(jobs::get_job).delete(jobs::delete_job))
-        .route("/v1/jobs/{id}/result", get(jobs::result))
-        .route("/v1/jobs/{id}/plots/{file}", get(plots::job_plot))
-        .route("/v1/jobs/{id}/report", get(plots::job_report))
-        .route("/v1/jobs/{id}/cancel", post(jobs::cancel))
-        .route(
-            "/v1/comparisons",
-            limited(post(groups::submit_comparison), body),
-        )
-        .route("/v1/comparisons/{id}", get(groups::get_comparison))
-        .route(
-            "/v1/comparisons/{id}/result",
-            get(groups::comparison_result),
-        )
-        .route("/v1/comparisons/{id}/cancel", post(groups::cancel_group))
-        .route(
+            op(
+                "list_jobs",
+                "List jobs, newest first (Link rel=next, with the same filters, leads to the next page)",
+                vec![
+                    json!({ "name": "state", "in": "query", "required": false, "schema": s.response::<JobState>(),
+                            "description": "Runs in this state (a parent's state is derived, so this lists runs)." }),
+                    json!({ "name": "kind", "in": "query", "required": false, "schema": s.response::<JobKind>() }),
+                    json!({ "name": "page_size", "in": "query", "required": false, "schema": { "type": "integer", "minimum": 0 },
+                            "description": format!("Jobs per page (0 or absent: {}; at most {}).", jobs::DEFAULT_PAGE, jobs::MAX_PAGE) }),
+                    json!({ "name": "page_token", "in": "query", "required": false, "schema": { "type": "string" },
+                            "description": "The previous page's next_page_token." }),
+                ],
+                None,
+                with_errors(
+                    s,
+                    json!({ "200": json_response("A page of jobs", page) }),
+                    &[("400", "Bad filter or page token")],
+                ),
+            ),
+            get(jobs::list),
+        ),
+        key(
+            "get",
+            "/v1/jobs/{id}",
+            op(
+                "get_job",
+                "A job's state",
+                vec![id(), wait()],
+                None,
+                with_errors(
+                    s,
+                    json!({ "200": json_response("The job", job.clone()) }),
+                    state_errors,
+                ),
+            ),
+            get(jobs::get_job),
+        ),
+        key(
+            "delete",
+            "/v1/jobs/{id}",
+            op(
+                "delete_job",
+                "Delete a finished job and its result",
+                vec![id()],
+                None,
+                with_errors(
+                    s,
+                    json!({ "204": { "description": "Deleted" } }),
+                    &[
+                        ("404", "No such job (or not yours)"),
+                        ("409", "Not finished"),
+                    ],
+                ),
+            ),
+            delete(jobs::delete_job),
+        ),
+        key(
+            "get",
+            "/v1/jobs/{id}/plots/{file}",
+            op(
+                "get_job_plot",
+                "A figure (SVG) of the run",
+                vec![id(), figures()],
+                None,
+                with_errors(
+                    s,
+                    json!({ "200": drawing_response("The figure", "image/svg+xml", true), "304": { "description": "Not modified" } }),
+                    drawing_errors,
+                ),
+            ),
+            get(plots::job_plot),
+        ),
+        key(
+            "get",
+            "/v1/jobs/{id}/report",
+            op(
+                "get_job_report",
+                "One self-contained HTML page of the run: scenario, outcome, metrics, figures",
+                vec![id()],
+                None,
+                with_errors(
+                    s,
+                    json!({ "200": drawing_response("The page", "text/html", true), "304": { "description": "Not modified" } }),
+                    drawing_errors,
+                ),
+            ),
+            get(plots::job_report),
+        ),
+        key(
+            "post",
+            "/v1/jobs/{id}/cancel",
+            op(
+                "cancel_job",
+                "Cancel (idempotent)",
+                vec![id()],
+                None,
+                with_errors(
+                    s,
+                    json!({ "200": json_response("Cancelled or already finished", job.clone()), "202": json_response("Stopping", job.clone()) }),
+                    state_errors,
+                ),
+            ),
+            post(jobs::cancel),
+        ),
+    ];
+    let comparison = comparison_request(s);
+    ops.extend([
+        Operation {
+            body_limit: Some(body),
+            ..key(
+                "post",
+                "/v1/comparisons",
+                op(
+                    "submit_comparison",
+                    "One scenario under several controllers",
+                    submission_headers(),
+                    Some(json_body(comparison, "Scenario and controllers", body)),
+                    with_errors(
+                        s,
+                        accepted(
+                            job.clone(),
+                            &["get_comparison", "get_comparison_result", "cancel_comparison"],
+                        ),
+                        submit_errors,
+                    ),
+                ),
+                post(groups::submit_comparison),
+            )
+        },
+        key(
+            "get",
+            "/v1/comparisons/{id}",
+            op(
+                "get_comparison",
+                "State and side-by-side metrics table",
+                vec![id(), wait()],
+                None,
+                with_errors(
+                    s,
+                    json!({ "200": json_response("The comparison", job.clone()) }),
+                    state_errors,
+                ),
+            ),
+            get(groups::get_comparison),
+        ),
+        key(
+            "get",
             "/v1/comparisons/{id}/plots/{file}",
+            op(
+                "get_comparison_plot",
+                "A figure (SVG) of every controller, one line each",
+                vec![id(), figures()],
+                None,
+                with_errors(
+                    s,
+                    json!({ "200": drawing_response("The figure", "image/svg+xml", true), "304": { "description": "Not modified" } }),
+                    drawing_errors,
+                ),
+            ),
             get(plots::comparison_plot),
-        )
-        .route("/v1/comparisons/{id}/report", get(plots::comparison_page))
-        .route(
-            "/v1/batches",
-            limited(post(groups::submit_batch), batch_body),
-        )
-        .route("/v1/batches/{id}", get(groups::get_batch))
-        .route("/v1/batches/{id}/metrics", get(groups::batch_metrics))
-        .route("/v1/batches/{id}/summary", get(groups::batch_summary))
-        .route("/v1/batches/{id}/plots/{file}", get(plots::batch_plot))
-        .route("/v1/batches/{id}/report", get(plots::batch_report_page))
-        .route("/v1/batches/{id}/cancel", post(groups::cancel_group))
-        .route("/v1/scenarios", get(meta::list_scenarios))
-        .route(
-            "/v1/scenarios/validate",
-            limited(post(meta::validate), body),
-        )
-        .route("/v1/scenarios/{name}", get(meta::get_scenario))
-        .route_layer(middleware::from_fn_with_state(state.clone(), authenticate));
-    Router::new()
-        .merge(v1)
-        .route("/healthz", get(meta::healthz))
-        .route("/readyz", get(meta::readyz))
-        .route(
-            "/metrics",
-            get(meta::metrics).route_layer(middleware::from_fn_with_state(
+        ),
+        key(
+            "get",
+            "/v1/comparisons/{id}/report",
+            op(
+                "get_comparison_report",
+                "One self-contained HTML page of every controller, one line each: scenario, outcome, metrics, figures",
+                vec![id()],
+                None,
+                with_errors(
+                    s,
+                    json!({ "200": drawing_response("The page", "text/html", true), "304": { "description": "Not modified" } }),
+                    drawing_errors,
+                ),
+            ),
+            get(plots::comparison_page),
+        ),
+        key(
+            "post",
+            "/v1/comparisons/{id}/cancel",
+            op(
+                "cancel_comparison",
+                "Cancel every unfinished job",
+                vec![id()],
+                None,
+                with_errors(
+                    s,
+                    json!({ "200": json_response("Finished", job.clone()), "202": json_response("Stopping", job.clone()) }),
+                    state_errors,
+                ),
+            ),
+            post(groups::cancel_group),
+        ),
+    ]);
+    let batch = batch_request(s, config);
+    ops.extend([
+        Operation {
+            body_limit: Some(batch_body),
+            ..key(
+                "post",
+                "/v1/batches",
+                op(
+                    "submit_batch",
+                    "A list of scenarios, or a base with a sweep grid and Monte Carlo draws",
+                    submission_headers(),
+                    Some(json_body(batch, "Scenarios, or a base with a sweep and draws", batch_body)),
+                    with_errors(
+                        s,
+                        accepted(
+                            job.clone(),
+                            &["get_batch", "get_batch_metrics", "get_batch_summary", "cancel_batch"],
+                        ),
+                        submit_errors,
+                    ),
+                ),
+                post(groups::submit_batch),
+            )
+        },
+        key(
+            "get",
+            "/v1/batches/{id}",
+            op(
+                "get_batch",
+                "Counts by state, progress, and a page of the jobs (links.next and Link rel=next lead to the next page)",
+                vec![
+                    id(),
+                    wait(),
+                    json!({ "name": "after", "in": "query", "required": false, "description": "Jobs after this position (the last job's on the previous page)", "schema": { "type": "integer" } }),
+                    json!({ "name": "limit", "in": "query", "required": false, "description": format!("Jobs on the page (default {BATCH_PAGE})"), "schema": { "type": "integer", "minimum": 1, "maximum": MAX_BATCH_PAGE } }),
+                ],
+                None,
+                with_errors(
+                    s,
+                    json!({ "200": json_response("The batch", job.clone()) }),
+                    state_errors,
+                ),
+            ),
+            get(groups::get_batch),
+        ),
+        key(
+            "get",
+            "/v1/batches/{id}/plots/{file}",
+            op(
+                "get_batch_plot",
+                "A summary metric over the batch's jobs (SVG): lines against a swept value (one per value of `by`), a heatmap of a two-path grid, a histogram, or a scatter against a drawn value; outcomes other than success are markers that never set the scale",
+                vec![
+                    id(),
+                    file_param(
+                        crate::runner::COMPARED_METRICS
+                            .iter()
+                            .map(|(n, _)| format!("{n}.svg"))
+                            .collect(),
+                        "The metric: `METRIC.svg`.",
+                    ),
+                    json!({ "name": "x", "in": "query", "required": false, "schema": { "type": "string" },
+                            "description": "The swept or drawn JSON path on the x axis (default: the first swept path, else the first drawn one)." }),
+                    json!({ "name": "by", "in": "query", "required": false, "schema": { "type": "string" },
+                            "description": "A second path: one line per value (lines), or the y axis (heatmap); default: the next swept path." }),
+                    json!({ "name": "kind", "in": "query", "required": false, "schema": { "type": "string", "enum": ["lines", "heatmap", "histogram", "scatter"] },
+                            "description": "The figure (default: lines for a grid, scatter for draws or a list)." }),
+                ],
+                None,
+                with_errors(
+                    s,
+                    json!({ "200": drawing_response("The figure", "image/svg+xml", false) }),
+                    &[
+                        ("400", "x or by is not a path of the batch, or a bad kind"),
+                        ("404", "No such batch (or not yours), or no such metric"),
+                    ],
+                ),
+            ),
+            get(plots::batch_plot),
+        ),
+        key(
+            "get",
+            "/v1/batches/{id}/report",
+            op(
+                "get_batch_report",
+                "One self-contained HTML page of a batch: the aggregates per cell and the study's figures",
+                vec![id()],
+                None,
+                with_errors(
+                    s,
+                    json!({ "200": drawing_response("The page", "text/html", false) }),
+                    &[("404", "No such batch (or not yours)")],
+                ),
+            ),
+            get(plots::batch_report_page),
+        ),
+        key(
+            "post",
+            "/v1/batches/{id}/cancel",
+            op(
+                "cancel_batch",
+                "Cancel every unfinished job",
+                vec![id()],
+                None,
+                with_errors(
+                    s,
+                    json!({ "200": json_response("Finished", job.clone()), "202": json_response("Stopping", job.clone()) }),
+                    state_errors,
+                ),
+            ),
+            post(groups::cancel_group),
+        ),
+        key(
+            "get",
+            "/v1/scenarios",
+            op(
+                "list_scenarios",
+                "The scenarios shipped in the binary",
+                vec![],
+                None,
+                json!({ "200": json_response("Names and descriptions", s.response::<ScenarioList>()) }),
+            ),
+            get(meta::list_scenarios),
+        ),
+        key(
+            "get",
+            "/v1/scenarios/{name}",
+            op(
+                "get_scenario",
+                "One shipped scenario file",
+                vec![
+                    json!({ "name": "name", "in": "path", "required": true, "schema": { "type": "string", "enum": EMBEDDED_SCENARIOS.iter().map(|(n, _)| *n).collect::<Vec<_>>() } }),
+                ],
+                None,
+                with_errors(
+                    s,
+                    json!({ "200": json_response("The file", scenario.clone()) }),
+                    &[("404", "No such scenario")],
+                ),
+            ),
+            get(meta::get_scenario),
+        ),
+        Operation {
+            // Editors fetch it to check a file as it is typed: no key needed.
+            access: Access::Open,
+            ..key(
+                "get",
+                "/v1/schemas/scenario.json",
+                op(
+                    "get_scenario_schema",
+                    "The JSON Schema of a scenario file, with the bounds the validator checks each value against (what other checks remain is in the 422 of a submission)",
+                    vec![],
+                    None,
+                    json!({ "200": { "description": "JSON Schema 2020-12", "content": { "application/schema+json": { "schema": { "type": "object" } } } } }),
+                ),
+                get(meta::scenario_schema),
+            )
+        },
+        Operation {
+            body_limit: Some(body),
+            ..key(
+                "post",
+                "/v1/scenarios/validate",
+                op(
+                    "validate_scenario",
+                    "Every problem with its JSON pointer; nothing is run",
+                    vec![],
+                    Some(json_body(scenario, "A scenario file", body)),
+                    with_errors(
+                        s,
+                        json!({ "200": json_response("The verdict", verdict) }),
+                        &[
+                            ("400", "Malformed JSON"),
+                            ("408", "The body did not arrive within the body timeout"),
+                            ("413", "Body too large"),
+                            ("415", "Not application/json"),
+                            (
+                                "422",
+                                "Invalid scenario: every problem with its JSON pointer",
+                            ),
+                        ],
+                    ),
+                ),
+                post(meta::validate),
+            )
+        },
+    ]);
+    ops.extend(table_operations(
+        s,
+        ["/v1/jobs/{id}/result", "/v1/jobs/{id}/result.parquet"],
+        "get_job_result",
+        "Samples and summary",
+        true,
+        result_errors,
+        get(jobs::result),
+    ));
+    ops.extend(table_operations(
+        s,
+        [
+            "/v1/comparisons/{id}/result",
+            "/v1/comparisons/{id}/result.parquet",
+        ],
+        "get_comparison_result",
+        "Every controller's samples with a controller column",
+        true,
+        result_errors,
+        get(groups::comparison_result),
+    ));
+    ops.extend(table_operations(
+        s,
+        [
+            "/v1/batches/{id}/metrics",
+            "/v1/batches/{id}/metrics.parquet",
+        ],
+        "get_batch_metrics",
+        "One row per job: swept and drawn values, outcome and summary metrics",
+        false,
+        &[
+            ("400", "Bad format parameter"),
+            ("404", "No such batch (or not yours)"),
+            ("406", "Not acceptable"),
+        ],
+        get(groups::batch_metrics),
+    ));
+    ops.extend(table_operations(
+        s,
+        ["/v1/batches/{id}/summary", "/v1/batches/{id}/summary.parquet"],
+        "get_batch_summary",
+        "One row per grid cell (the whole batch without a grid): counts by state and outcome, the success rate (completed or goal_reached, over the runs that ended) with its 95 % Wilson interval, and each metric's count, mean, std, min, p5, p50, p95 and max over the successful runs; readable while the batch runs (Retry-After until it ends)",
+        false,
+        &[
+                    ("400", "Bad format parameter"),
+                    ("404", "No such batch (or not yours)"),
+                    ("406", "Not acceptable"),
+                ],
+        get(groups::batch_summary),
+        ));
+    let health = s.response::<Health>();
+    let open = |method, path, spec, route| Operation {
+        method,
+        path,
+        access: Access::Open,
+        body_limit: None,
+        spec,
+        route,
+    };
+    ops.extend([
+        open(
+            "get",
+            "/healthz",
+            op(
+                "healthz",
+                "Liveness (checks nothing)",
+                vec![],
+                None,
+                json!({ "200": json_response("Alive", health.clone()) }),
+            ),
+            get(meta::healthz),
+        ),
+        open(
+            "get",
+            "/readyz",
+            op(
+                "readyz",
+                "Readiness: store, workers, not draining",
+                vec![],
+                None,
+                json!({ "200": json_response("Ready", health.clone()), "503": json_response("Not ready", health) }),
+            ),
+            get(meta::readyz),
+        ),
+        Operation {
+            access: Access::Metrics,
+            ..open(
+                "get",
+                "/metrics",
+                op(
+                    "metrics",
+                    "Prometheus metrics",
+                    vec![],
+                    None,
+                    with_errors(
+                        s,
+                        json!({ "200": { "description": "Text exposition format", "content": { "text/plain": { "schema": { "type": "string" } } } } }),
+                        &[("401", "Missing or invalid API key (with --metrics-auth)")],
+                    ),
+                ),
+                get(meta::metrics),
+            )
+        },
+        open(
+            "get",
+            "/openapi.json",
+            op(
+                "openapi",
+                "This document",
+                vec![],
+                None,
+                json!({ "200": { "description": "OpenAPI 3.1", "content": { "application/json": { "schema": { "type": "object" } } } } }),
+            ),
+            get(meta::openapi),
+        ),
+    ]);
+    ops
+}
+
+/// A table's two operations: columnar JSON at `paths[0]`, and the same as a Parquet file
+/// at `paths[1]` (one media type per operation: generated clients read one per answer).
+fn table_operations(
+    s: &mut Schemas,
+    paths: [&'static str; 2],
+    id: &str,
+    summary: &str,
+    immutable: bool,
+    errors: &[(&str, &str)],
+    route: axum::routing::MethodRouter<AppState>,
+) -> [Operation; 2] {
+    use docs::{id_param, op, table_response, with_errors};
+    let not_modified = |mut r: Value| {
+        if immutable {
+            r["304"] = json!({ "description": "Not modified" });
+        }
+        r
+    };
+    let file = paths[1].rsplit('/').next().unwrap_or_default();
+    let json = op(
+        id,
+        &format!("{summary}, as columnar JSON (the Parquet file: `{file}`)"),
+        vec![id_param()],
+        None,
+        with_errors(
+            s,
+            not_modified(json!({ "200": table_response(summary, "application/json", immutable) })),
+            errors,
+        ),
+    );
+    let parquet = op(
+        &format!("{id}_parquet"),
+        &format!("{summary}, as a Parquet file (units and provenance in its metadata)"),
+        vec![id_param()],
+        None,
+        with_errors(
+            s,
+            not_modified(json!({ "200": table_response(summary, PARQUET_MEDIA_TYPE, immutable) })),
+            errors,
+        ),
+    );
+    let operation = |path, spec, route| Operation {
+        method: "get",
+        path,
+        access: Access::Key,
+        body_limit: None,
+        spec,
+        route,
+    };
+    [
+        operation(paths[0], json, route.clone()),
+        operation(
+            paths[1],
+            parquet,
+            route.route_layer(middleware::map_request(as_parquet)),
+        ),
+    ]
+}
+
+/// A `.parquet` route's request, as its JSON route's handler reads one that asks for Parquet.
+async fn as_parquet(mut req: Request) -> Request {
+    let path = req.uri().path().to_string();
+    let mut parts = req.uri().clone().into_parts();
+    parts.path_and_query = format!("{path}?format=parquet").parse().ok();
+    if let Ok(uri) = axum::http::Uri::from_parts(parts) {
+        *req.uri_mut() = uri;
+    }
+    req
+}
+
+/// The OpenAPI document of a server with `config`.
+pub fn openapi_document(config: &ApiConfig) -> Value {
+    let mut schemas = Schemas::new();
+    let ops = operations(&mut schemas, config);
+    docs::document(config, schemas, &ops)
+}
+
+/// The application router (testable without a socket), and its document at
+/// `/openapi.json`, built from the same operations.
+pub fn build_app(state: AppState) -> Router {
+    let config = Arc::clone(&state.config);
+    let mut schemas = Schemas::new();
+    let ops = operations(&mut schemas, &config);
+    let document = Arc::new(Document(docs::document(&config, schemas, &ops).to_string()));
+    let mut router = Router::new();
+    for o in ops {
+        let mut route = o.route;
+        if let Some(bytes) = o.body_limit {
+            route = limited(route, bytes);
+        }
+        route = match o.access {
+            Access::Key => {
+                route.route_layer(middleware::from_fn_with_state(state.clone(), authenticate))
+            }
+            Access::Metrics => route.route_layer(middleware::from_fn_with_state(
                 state.clone(),
                 authenticate_metrics,
             )),
-        )
-        .route("/openapi.json", get(meta::openapi))
+            Access::Open => route,
+        };
+        router = router.route(o.path, route);
+    }
+    router
+        .layer(axum::Extension(document))
         .fallback(|| async { ApiError::new(ProblemKind::NotFound, "no such route") })
         .method_not_allowed_fallback(|| async {
             ApiError::new(

@@ -7,9 +7,10 @@
 
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use serde_json::{Value, json};
+use serde_json::Value;
 
 use crate::problem::ProblemKind;
+pub use crate::problem::{FieldProblem, Problem};
 use crate::scenario::{ScenarioProblems, json_pointer};
 use crate::store::{Fault, StoreError};
 
@@ -21,7 +22,7 @@ pub struct ApiError {
     /// What happened, for this request.
     pub detail: String,
     /// Validation problems.
-    pub errors: Vec<Value>,
+    pub errors: Vec<FieldProblem>,
     /// Seconds for `Retry-After`.
     pub retry_after: Option<u64>,
     /// Close the connection after this answer (`Connection: close`): a body left unread.
@@ -62,7 +63,10 @@ impl ApiError {
     /// 422 `kind` with one problem at `pointer`.
     pub fn at(kind: ProblemKind, pointer: String, detail: String) -> ApiError {
         ApiError {
-            errors: vec![json!({ "pointer": pointer, "detail": detail })],
+            errors: vec![FieldProblem {
+                pointer,
+                detail: detail.clone(),
+            }],
             ..ApiError::new(kind, detail)
         }
     }
@@ -73,10 +77,13 @@ impl ApiError {
             let detail = problems.problems.first().map(|p| p.message.clone());
             return ApiError::new(ProblemKind::InvalidJson, detail.unwrap_or_default());
         }
-        let errors: Vec<Value> = problems
+        let errors: Vec<FieldProblem> = problems
             .problems
             .iter()
-            .map(|p| json!({ "pointer": format!("{prefix}{}", json_pointer(&p.path)), "detail": p.message }))
+            .map(|p| FieldProblem {
+                pointer: format!("{prefix}{}", json_pointer(&p.path)),
+                detail: p.message.clone(),
+            })
             .collect();
         let detail = if errors.len() == 1 {
             format!("1 problem: {}", problems.problems[0])
@@ -97,11 +104,9 @@ impl ApiError {
     }
     /// The problem body without `instance` (for a problem stored with a job).
     pub fn body(&self) -> Value {
-        let mut body = self.kind.body(self.detail.clone());
-        if !self.errors.is_empty() {
-            body["errors"] = Value::Array(self.errors.clone());
-        }
-        body
+        let mut problem = self.kind.problem(self.detail.clone());
+        problem.errors.clone_from(&self.errors);
+        serde_json::to_value(problem).unwrap_or(Value::Null)
     }
     /// Adds `Retry-After`.
     pub fn retry_after(mut self, seconds: u64) -> ApiError {
@@ -136,10 +141,7 @@ impl From<StoreError> for ApiError {
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         let status = self.status();
-        let mut body = self.kind.body(self.detail);
-        if !self.errors.is_empty() {
-            body["errors"] = Value::Array(self.errors);
-        }
+        let body = self.body();
         let mut res = (status, body.to_string()).into_response();
         res.headers_mut().insert(
             header::CONTENT_TYPE,

@@ -63,6 +63,10 @@ pub(super) async fn wait_terminal(
     }
 }
 
+/// The longest long poll (`?wait=`, `Prefer: wait=`), s: well inside the 60 s idle
+/// timeout of common proxies and load balancers, so a waiting request is not cut.
+pub const MAX_WAIT_S: u64 = 30;
+
 /// Query of `GET /v1/jobs/{id}`.
 #[derive(Debug, Deserialize)]
 pub(super) struct WaitQuery {
@@ -70,10 +74,10 @@ pub(super) struct WaitQuery {
 }
 
 impl WaitQuery {
-    /// Long-polls (at most 30 s) when `wait` was given.
+    /// Long-polls (at most [`MAX_WAIT_S`]) when `wait` was given.
     pub(super) async fn wait_for(&self, state: &AppState, id: &str) -> Result<(), ApiError> {
         if let Some(w) = self.wait {
-            wait_terminal(state, id, Duration::from_secs(w.min(30))).await?;
+            wait_terminal(state, id, Duration::from_secs(w.min(MAX_WAIT_S))).await?;
         }
         Ok(())
     }

@@ -1,7 +1,9 @@
 //! The run summary (outcome, metrics, events) as JSON. Metric names are a contract: users'
 //! scripts read them.
 
-use serde_json::{Map, Value, json};
+use schemars::JsonSchema;
+use serde::Serialize;
+use serde_json::Value;
 
 use quadsim_core::{EventKind, RunSummary, Vec3};
 
@@ -26,83 +28,205 @@ pub struct ResultMeta {
     pub inertia_kg_m2: [[f64; 3]; 3],
 }
 
-fn vec(v: &Vec3) -> Value {
-    json!([v.x, v.y, v.z])
+/// A finite number, or `None` (null): metrics are finite by construction; this is the
+/// last guard that no NaN or infinity reaches a JSON document.
+fn num(x: f64) -> Option<f64> {
+    x.is_finite().then_some(x)
 }
 
-/// A finite number, or null (metrics are finite by construction; this is the last guard
-/// that no NaN or infinity reaches a JSON document).
-fn num(x: f64) -> Value {
-    if x.is_finite() { json!(x) } else { Value::Null }
+fn vec(v: &Vec3) -> [Option<f64>; 3] {
+    [num(v.x), num(v.y), num(v.z)]
+}
+
+/// The summary object `quadsim run` prints, the API returns as a run's `summary` and
+/// Parquet keeps in its metadata. Metric names are a contract: users' scripts read them.
+#[derive(Debug, Serialize, JsonSchema)]
+pub struct RunSummaryDoc {
+    /// The scenario's name.
+    pub scenario: String,
+    /// The controller that flew it (`hierarchical`, `geometric`).
+    pub controller: String,
+    /// How the run ended.
+    #[schemars(with = "OutcomeName")]
+    pub outcome: &'static str,
+    /// Simulated time at the end, s.
+    pub end_time_s: Option<f64>,
+    /// The run's metrics.
+    pub metrics: MetricsDoc,
+    /// What happened, in time order (at most the event log's capacity).
+    pub events: Vec<EventDoc>,
+    /// Events past the log's capacity, not listed.
+    pub events_dropped: u64,
+    /// `quadsim-core`'s version and build: results are bit-identical for one engine.
+    pub engine_version: String,
+    /// The scenario's seed.
+    pub seed: u64,
+    /// Hash of the canonical scenario and the engine version.
+    pub scenario_hash: String,
+}
+
+/// The outcome names of the core's [`Outcome`](quadsim_core::Outcome).
+struct OutcomeName;
+
+impl JsonSchema for OutcomeName {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "Outcome".into()
+    }
+    fn json_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        let names: Vec<&str> = quadsim_core::Outcome::ALL
+            .iter()
+            .map(|o| o.name())
+            .collect();
+        schemars::json_schema!({ "type": "string", "enum": names })
+    }
+}
+
+/// A run's metrics (null where a metric does not apply or is not reached).
+#[derive(Debug, Serialize, JsonSchema)]
+pub struct MetricsDoc {
+    /// max ‖e_p‖, m.
+    pub position_error_max_m: Option<f64>,
+    /// RMS of ‖e_p‖ over the steps, m.
+    pub position_error_rms_m: Option<f64>,
+    /// ‖e_p‖ at the end, m.
+    pub position_error_final_m: Option<f64>,
+    /// max ‖e_v‖, m/s.
+    pub velocity_error_max_m_s: Option<f64>,
+    /// max ‖attitude error‖, rad.
+    pub attitude_error_max_rad: Option<f64>,
+    /// From when on ‖e_p‖ < 1e-3 m, s; null if not below at the end.
+    pub settling_time_1e3_s: Option<f64>,
+    /// From when on ‖e_p‖ < 1e-5 m, s; null if not below at the end.
+    pub settling_time_1e5_s: Option<f64>,
+    /// Smallest applied thrust, N.
+    pub thrust_min_n: Option<f64>,
+    /// Largest applied thrust, N.
+    pub thrust_max_n: Option<f64>,
+    /// Largest |applied torque| per body axis (FRD), N·m.
+    pub torque_max_nm: [Option<f64>; 3],
+    /// ∫ ‖τ‖² dt, N²·m²·s.
+    pub control_effort: Option<f64>,
+    /// Time with any limit active, s.
+    pub saturation_time_s: Option<f64>,
+    /// Time per limit, s.
+    pub saturation: SaturationDoc,
+    /// Smallest clearance to any obstacle (minus the vehicle radius), m; null without obstacles.
+    pub min_clearance_m: Option<f64>,
+    /// Length of the flown path, m.
+    pub path_length_m: Option<f64>,
+    /// First time within the goal tolerance, s.
+    pub goal_reached_time_s: Option<f64>,
+    /// Integration steps taken.
+    pub steps: u64,
+    /// Steps on which the controller used a singularity fallback.
+    pub singular_steps: u64,
+}
+
+/// Time at each limit, s.
+#[derive(Debug, Serialize, JsonSchema)]
+pub struct SaturationDoc {
+    /// Thrust at its minimum, s.
+    pub thrust_min_s: Option<f64>,
+    /// Thrust at its maximum, s.
+    pub thrust_max_s: Option<f64>,
+    /// Torque at its limit, per body axis, s.
+    pub torque_s: [Option<f64>; 3],
+}
+
+/// One event of a run.
+#[derive(Debug, Serialize, JsonSchema)]
+pub struct EventDoc {
+    /// When, s.
+    pub t_s: Option<f64>,
+    /// `singularity`, `local_minimum`, `escape_started`, `escape_ended`, `goal_reached`,
+    /// `collision` or `diverged`.
+    pub kind: &'static str,
+    /// Which singularity (singularity events).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub singularity: Option<&'static str>,
+    /// Where, NED, m (planner, goal and collision events).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub position_m: Option<[Option<f64>; 3]>,
+    /// The obstacle touched: its index in the world (the ground is last when enabled).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub obstacle: Option<usize>,
+    /// Why the run diverged.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reason: Option<&'static str>,
+}
+
+impl EventDoc {
+    fn new(e: &quadsim_core::Event) -> EventDoc {
+        let mut doc = EventDoc {
+            t_s: num(e.t_s),
+            kind: e.kind.name(),
+            singularity: None,
+            position_m: None,
+            obstacle: None,
+            reason: None,
+        };
+        match e.kind {
+            EventKind::Singularity(k) => doc.singularity = Some(k.name()),
+            EventKind::LocalMinimum(p)
+            | EventKind::EscapeStarted(p)
+            | EventKind::EscapeEnded(p)
+            | EventKind::GoalReached(p) => doc.position_m = Some(vec(&p)),
+            EventKind::Collision {
+                position_m,
+                obstacle,
+            } => {
+                doc.position_m = Some(vec(&position_m));
+                doc.obstacle = Some(obstacle);
+            }
+            EventKind::Diverged(reason) => doc.reason = Some(reason),
+        }
+        doc
+    }
+}
+
+impl RunSummaryDoc {
+    /// The summary of a run.
+    pub fn new(meta: &ResultMeta, s: &RunSummary) -> RunSummaryDoc {
+        let m = &s.metrics;
+        RunSummaryDoc {
+            scenario: meta.scenario_name.clone(),
+            controller: meta.controller.clone(),
+            outcome: s.outcome.name(),
+            end_time_s: num(s.end_time_s),
+            metrics: MetricsDoc {
+                position_error_max_m: num(m.position_error_max_m),
+                position_error_rms_m: num(m.position_error_rms_m),
+                position_error_final_m: num(m.position_error_final_m),
+                velocity_error_max_m_s: num(m.velocity_error_max_m_s),
+                attitude_error_max_rad: num(m.attitude_error_max_rad),
+                settling_time_1e3_s: m.settling_time_1e3_s.and_then(num),
+                settling_time_1e5_s: m.settling_time_1e5_s.and_then(num),
+                thrust_min_n: num(m.thrust_min_n),
+                thrust_max_n: num(m.thrust_max_n),
+                torque_max_nm: vec(&m.torque_max_nm),
+                control_effort: num(m.control_effort),
+                saturation_time_s: num(m.saturation_time_s),
+                saturation: SaturationDoc {
+                    thrust_min_s: num(m.saturation.thrust_min_s),
+                    thrust_max_s: num(m.saturation.thrust_max_s),
+                    torque_s: vec(&m.saturation.torque_s),
+                },
+                min_clearance_m: m.min_clearance_m.and_then(num),
+                path_length_m: num(m.path_length_m),
+                goal_reached_time_s: m.goal_reached_time_s.and_then(num),
+                steps: m.steps,
+                singular_steps: m.singular_steps,
+            },
+            events: s.events.iter().map(EventDoc::new).collect(),
+            events_dropped: s.events_dropped,
+            engine_version: meta.engine_version.clone(),
+            seed: meta.seed,
+            scenario_hash: meta.scenario_hash.clone(),
+        }
+    }
 }
 
 /// The summary object `quadsim run` prints and the API returns.
 pub fn summary_json(meta: &ResultMeta, s: &RunSummary) -> Value {
-    let m = &s.metrics;
-    let events: Vec<Value> = s
-        .events
-        .iter()
-        .map(|e| {
-            let mut o = Map::new();
-            o.insert("t_s".into(), num(e.t_s));
-            o.insert("kind".into(), json!(e.kind.name()));
-            match e.kind {
-                EventKind::Singularity(k) => {
-                    o.insert("singularity".into(), json!(k.name()));
-                }
-                EventKind::LocalMinimum(p)
-                | EventKind::EscapeStarted(p)
-                | EventKind::EscapeEnded(p)
-                | EventKind::GoalReached(p) => {
-                    o.insert("position_m".into(), vec(&p));
-                }
-                EventKind::Collision {
-                    position_m,
-                    obstacle,
-                } => {
-                    o.insert("position_m".into(), vec(&position_m));
-                    o.insert("obstacle".into(), json!(obstacle));
-                }
-                EventKind::Diverged(reason) => {
-                    o.insert("reason".into(), json!(reason));
-                }
-            }
-            Value::Object(o)
-        })
-        .collect();
-    json!({
-        "scenario": meta.scenario_name,
-        "controller": meta.controller,
-        "outcome": s.outcome.name(),
-        "end_time_s": num(s.end_time_s),
-        "metrics": {
-            "position_error_max_m": num(m.position_error_max_m),
-            "position_error_rms_m": num(m.position_error_rms_m),
-            "position_error_final_m": num(m.position_error_final_m),
-            "velocity_error_max_m_s": num(m.velocity_error_max_m_s),
-            "attitude_error_max_rad": num(m.attitude_error_max_rad),
-            "settling_time_1e3_s": m.settling_time_1e3_s.map_or(Value::Null, num),
-            "settling_time_1e5_s": m.settling_time_1e5_s.map_or(Value::Null, num),
-            "thrust_min_n": num(m.thrust_min_n),
-            "thrust_max_n": num(m.thrust_max_n),
-            "torque_max_nm": vec(&m.torque_max_nm),
-            "control_effort": num(m.control_effort),
-            "saturation_time_s": num(m.saturation_time_s),
-            "saturation": {
-                "thrust_min_s": num(m.saturation.thrust_min_s),
-                "thrust_max_s": num(m.saturation.thrust_max_s),
-                "torque_s": vec(&m.saturation.torque_s),
-            },
-            "min_clearance_m": m.min_clearance_m.map_or(Value::Null, num),
-            "path_length_m": num(m.path_length_m),
-            "goal_reached_time_s": m.goal_reached_time_s.map_or(Value::Null, num),
-            "steps": m.steps,
-            "singular_steps": m.singular_steps,
-        },
-        "events": events,
-        "events_dropped": s.events_dropped,
-        "engine_version": meta.engine_version,
-        "seed": meta.seed,
-        "scenario_hash": meta.scenario_hash,
-    })
+    serde_json::to_value(RunSummaryDoc::new(meta, s)).unwrap_or(Value::Null)
 }

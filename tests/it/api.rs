@@ -93,6 +93,15 @@ async fn a_job_runs_and_its_result_comes_as_json_or_parquet(backend: Backend) {
     assert_eq!(kv["quadsim.controller"], "hierarchical");
     let by_query = app.get(&format!("{location}/result?format=parquet")).await;
     assert_eq!(by_query.body, pq.body);
+    // The document's Parquet operation: the same bytes, its own media type and ETag.
+    let by_path = app.get(&format!("{location}/result.parquet")).await;
+    assert_eq!(by_path.status, 200);
+    assert_eq!(by_path.body, pq.body);
+    assert_eq!(
+        by_path.header("content-type"),
+        Some("application/vnd.apache.parquet")
+    );
+    assert_eq!(by_path.header("etag"), pq.header("etag"));
     assert_problem(
         &app.request(
             "GET",
@@ -454,7 +463,7 @@ async fn comparisons_run_each_controller_and_tabulate_them(backend: Backend) {
     let result = app.get(&format!("{location}/result")).await.json();
     assert_eq!(result["rows"], 7002);
     assert_eq!(result["column_order"][0], "controller");
-    let pq = app.get(&format!("{location}/result?format=parquet")).await;
+    let pq = app.get(&format!("{location}/result.parquet")).await;
     let labels = quadsim::output::read_text_column(pq.body, "controller").unwrap();
     assert_eq!(
         labels
@@ -511,7 +520,7 @@ async fn batches_expand_sweeps_and_tabulate_metrics(backend: Backend) {
             .iter()
             .all(|v| v.as_f64().unwrap() > 0.0)
     );
-    let pq = app.get(&format!("{location}/metrics?format=parquet")).await;
+    let pq = app.get(&format!("{location}/metrics.parquet")).await;
     let (cols, _) = quadsim::output::read_parquet_columns(pq.body).unwrap();
     assert!(
         cols.iter()
@@ -790,10 +799,12 @@ async fn health_readiness_and_metrics(backend: Backend) {
     assert_problem(&r, 503, "draining");
 }
 
-/// The committed `openapi/openapi.json` is the generated document, and the document, the
-/// route table and the router agree.
+/// The committed `openapi/openapi.json` is the generated document of `quadsim serve`
+/// without flags, the router serves every documented operation, and a server's own
+/// document carries its limits and security.
 async fn openapi_document_matches_the_code_and_the_routes(backend: Backend) {
-    let generated = quadsim::api::openapi_document();
+    let defaults = quadsim::server::ServeArgs::defaults().api_config().unwrap();
+    let generated = quadsim::api::openapi_document(&defaults);
     let path = crate::support::root().join("openapi/openapi.json");
     if std::env::var_os("QUADSIM_BLESS").is_some() {
         std::fs::create_dir_all(path.parent().unwrap()).unwrap();
@@ -817,15 +828,41 @@ async fn openapi_document_matches_the_code_and_the_routes(backend: Backend) {
         }
     }
     documented.sort();
-    let mut routes: Vec<(String, String)> = quadsim::api::ROUTES
-        .iter()
-        .map(|(m, p)| (m.to_string(), p.to_string()))
-        .collect();
-    routes.sort();
-    assert_eq!(documented, routes);
+    assert_eq!(documented.len(), 33, "{documented:?}");
     // Each route exists in the router for its method (neither the 404 fallback nor 405).
-    let app = test_app(backend, "api-routes", 0, |_| {}, None).await;
-    for (method, p) in quadsim::api::ROUTES {
+    let app = test_app(
+        backend,
+        "api-routes",
+        0,
+        |c| {
+            c.max_batch_jobs = 77;
+            c.api_keys = Some([("k".to_string(), "owner".to_string())].into());
+        },
+        None,
+    )
+    .await;
+    // The scenario schema, for editors: without a key, as committed.
+    let schema = app.get("/v1/schemas/scenario.json").await;
+    assert_eq!(schema.status, 200);
+    assert_eq!(
+        schema.header("content-type"),
+        Some("application/schema+json")
+    );
+    assert_eq!(schema.json(), quadsim::api::scenario_schema());
+    let served = app.get("/openapi.json").await.json();
+    // This server's limit and its keys, not the defaults.
+    let batch = &served["components"]["schemas"]["BatchList"]["properties"]["scenarios"];
+    assert_eq!(batch["maxItems"], 77, "{batch}");
+    assert_eq!(
+        served["paths"]["/v1/jobs"]["post"]["security"],
+        json!([{ "bearer": [] }])
+    );
+    assert_eq!(served["paths"]["/healthz"]["get"]["security"], json!([]));
+    assert_eq!(
+        generated["paths"]["/v1/jobs"]["post"]["security"],
+        json!([{ "bearer": [] }, {}])
+    );
+    for (method, p) in &documented {
         let uri = p
             .replace("{id}", "00000000-0000-0000-0000-000000000000")
             .replace("{name}", "report-4-geometric");
@@ -833,7 +870,10 @@ async fn openapi_document_matches_the_code_and_the_routes(backend: Backend) {
             .request(
                 &method.to_uppercase(),
                 &uri,
-                &[("content-type", "application/json")],
+                &[
+                    ("content-type", "application/json"),
+                    ("authorization", "Bearer k"),
+                ],
                 Some(b"{}".to_vec()),
             )
             .await;

@@ -314,3 +314,332 @@ fn every_tagged_variant_round_trips() {
         json!({ "type": "apf", "goal_m": [5, 0, -2], "escape": { "strategy": "none", "gain": 1 } });
     assert_eq!(problems(&doc)[0].0, "planner.escape.gain");
 }
+
+// ---- The JSON Schema of scenario files and the validator agree -------------------------
+
+/// The schema node describing `instance` at `path` (object keys and array indices), through
+/// `$ref`s, tagged unions (the variant whose tag the instance carries) and nullable types,
+/// with the node's location in the schema for the coverage count.
+fn schema_at<'a>(root: &'a Value, path: &[Value], instance: &Value) -> (String, &'a Value) {
+    fn resolve<'a>(
+        root: &'a Value,
+        mut at: String,
+        mut node: &'a Value,
+        instance: &Value,
+    ) -> (String, &'a Value) {
+        loop {
+            if let Some(r) = node.get("$ref").and_then(Value::as_str) {
+                let name = r.trim_start_matches("#/$defs/");
+                at = format!("$defs/{name}");
+                node = &root["$defs"][name];
+            } else if let Some(variants) = node
+                .get("oneOf")
+                .or_else(|| node.get("anyOf"))
+                .and_then(Value::as_array)
+            {
+                let chosen = variants.iter().enumerate().find(|(_, v)| {
+                    let v = match v.get("$ref").and_then(Value::as_str) {
+                        Some(r) => &root["$defs"][r.trim_start_matches("#/$defs/")],
+                        None => v,
+                    };
+                    let types: Vec<&str> = match &v["type"] {
+                        Value::String(t) => vec![t.as_str()],
+                        Value::Array(ts) => ts.iter().filter_map(Value::as_str).collect(),
+                        _ => vec![],
+                    };
+                    let type_ok = types.is_empty() && !instance.is_null()
+                        || match instance {
+                            Value::Null => types.contains(&"null"),
+                            Value::Number(_) => {
+                                types.contains(&"number") || types.contains(&"integer")
+                            }
+                            Value::Array(_) => types.contains(&"array"),
+                            Value::Object(_) => types.contains(&"object"),
+                            _ => true,
+                        };
+                    let tags_ok = v["properties"].as_object().is_none_or(|props| {
+                        props
+                            .iter()
+                            .all(|(k, p)| p.get("const").is_none_or(|c| instance.get(k) == Some(c)))
+                    });
+                    type_ok && tags_ok
+                });
+                let (i, v) =
+                    chosen.unwrap_or_else(|| panic!("no variant of {at} takes {instance}"));
+                at = format!("{at}/oneOf/{i}");
+                node = v;
+            } else {
+                return (at, node);
+            }
+        }
+    }
+    let (mut at, mut node) = resolve(root, String::new(), root, instance);
+    let mut here = instance;
+    for step in path {
+        let (next_at, next, next_here) = match step {
+            Value::String(k) => (
+                format!("{at}/properties/{k}"),
+                &node["properties"][k],
+                &here[k],
+            ),
+            Value::Number(i) => {
+                let i = i.as_u64().unwrap() as usize;
+                (format!("{at}/items"), &node["items"], &here[i])
+            }
+            _ => unreachable!(),
+        };
+        (at, node) = resolve(root, next_at, next, next_here);
+        here = next_here;
+    }
+    (at, node)
+}
+
+/// Whether the schema node takes the number `x` (the keywords the format's schema uses;
+/// integers compared as integers, so u64::MAX is not rounded to 2⁶⁴).
+fn schema_takes(node: &Value, x: &Value) -> bool {
+    use std::cmp::Ordering;
+    fn int(v: &Value) -> Option<i128> {
+        v.as_i64()
+            .map(i128::from)
+            .or_else(|| v.as_u64().map(i128::from))
+    }
+    fn cmp(a: &Value, b: &Value) -> Ordering {
+        match (int(a), int(b)) {
+            (Some(a), Some(b)) => a.cmp(&b),
+            _ => a.as_f64().unwrap().total_cmp(&b.as_f64().unwrap()),
+        }
+    }
+    if node["type"] == "integer" && int(x).is_none() {
+        return false; // JSON Schema would take 2.0; the format writes integers as such
+    }
+    node.get("minimum")
+        .is_none_or(|m| cmp(x, m) != Ordering::Less)
+        && node
+            .get("maximum")
+            .is_none_or(|m| cmp(x, m) != Ordering::Greater)
+        && node["enum"]
+            .as_array()
+            .is_none_or(|e| e.iter().any(|v| cmp(v, x) == Ordering::Equal))
+}
+
+/// `x` as a client writes it: an integral value of an integer field as an integer.
+fn written(x: f64, integer: bool) -> Value {
+    if integer && x.fract() == 0.0 && x.abs() < 9.2e18 {
+        json!(x as i64)
+    } else {
+        json!(x)
+    }
+}
+
+/// Problems of other checks than one value's bounds: they may name the same field.
+const NOT_BOUNDS: &[&str] = &[
+    "the minimum thrust",
+    "the smallest corner",
+    " steps of dt",
+    "output rows",
+    "at most 1/dt",
+    "inside",
+    "cloud points",
+];
+
+fn numeric_leaves(v: &Value, path: &mut Vec<Value>, out: &mut Vec<(Vec<Value>, f64)>) {
+    match v {
+        Value::Number(n) => out.push((path.clone(), n.as_f64().unwrap())),
+        Value::Array(a) => {
+            for (i, x) in a.iter().enumerate() {
+                path.push(json!(i));
+                numeric_leaves(x, path, out);
+                path.pop();
+            }
+        }
+        Value::Object(m) => {
+            for (k, x) in m {
+                path.push(json!(k));
+                numeric_leaves(x, path, out);
+                path.pop();
+            }
+        }
+        _ => {}
+    }
+}
+
+fn pointer_of(path: &[Value]) -> String {
+    path.iter()
+        .map(|s| match s {
+            Value::String(k) => format!("/{k}"),
+            other => format!("/{other}"),
+        })
+        .collect()
+}
+
+fn set_at(doc: &mut Value, path: &[Value], x: Value) {
+    let mut at = doc;
+    for s in path {
+        at = match s {
+            Value::String(k) => &mut at[k.as_str()],
+            Value::Number(i) => &mut at[i.as_u64().unwrap() as usize],
+            _ => unreachable!(),
+        };
+    }
+    *at = x;
+}
+
+/// The committed `openapi/scenario.schema.json` is the generated schema, and at every
+/// numeric field of every shipped scenario (with its defaults written out) and of a file
+/// using every other variant, the schema and the validator agree value by value: at each
+/// bound, one step past it, and at values no bound allows (−1, 0, a subnormal, 1e7,
+/// 1e300). Every bound the schema states is probed.
+#[test]
+fn the_scenario_schema_states_the_validators_bounds_and_they_agree_at_each() {
+    let schema = quadsim::api::scenario_schema();
+    let path = crate::support::root().join("openapi/scenario.schema.json");
+    if std::env::var_os("QUADSIM_BLESS").is_some() {
+        std::fs::write(&path, serde_json::to_string_pretty(&schema).unwrap() + "\n").unwrap();
+    }
+    let committed: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert!(
+        committed == schema,
+        "openapi/scenario.schema.json is stale: run `cargo run -q -- schema > openapi/scenario.schema.json`"
+    );
+
+    let mut fixtures: Vec<Value> = quadsim::api::EMBEDDED_SCENARIOS
+        .iter()
+        .map(|(_, text)| serde_json::from_str(text).unwrap())
+        .collect();
+    fixtures.push(json!({
+        "initial": { "position_m": [0, 0, -2] },
+        "vehicle": { "limits": { "thrust_min_n": 1.0, "thrust_max_n": 30.0, "torque_max_nm": [1.0, 1.0, 0.5] } },
+        "planner": { "type": "apf", "goal_m": [20, 0, -2], "force_use": "acceleration",
+                     "yaw": { "mode": "along_velocity" }, "escape": { "strategy": "tangential" } },
+        "obstacles": [
+            { "type": "sphere", "center_m": [10, 5, -2], "radius_m": 1, "k_repulsive": 0.5, "influence_m": 2 },
+            { "type": "box", "min_m": [10, -8, -3], "max_m": [11, -7, -1], "k_repulsive": 0.5, "influence_m": 2 },
+            { "type": "sampled", "spacing_m": 0.5, "shape": { "type": "cylinder", "center_xy_m": [5, 9], "radius_m": 0.5, "height_m": 2 },
+              "k_repulsive": 0.5, "influence_m": 2 },
+            { "type": "cylinder", "center_xy_m": [-5, 9], "radius_m": 0.5, "height_m": 2, "k_repulsive": 0.5, "influence_m": 2 },
+            { "type": "points", "points_m": [[-9, -9, -1]], "k_repulsive": 0.5, "influence_m": 2 }
+        ],
+        "controller": { "type": "geometric", "kp": 16, "kv": 5.6, "kr": 8.81, "kw": 2.54 },
+        "simulation": { "duration_s": 2 }
+    }));
+    let limits = ResourceLimits::default();
+    let mut bounded = std::collections::BTreeSet::new();
+    let mut probed = std::collections::BTreeSet::new();
+    let mut checked = 0;
+    // Each fixture as written (a gain may be one number) and with its defaults written out.
+    let docs: Vec<Value> = fixtures
+        .into_iter()
+        .flat_map(|fixture| {
+            let file = quadsim::scenario::file_from_value(fixture.clone()).unwrap();
+            [
+                fixture,
+                serde_json::from_str(&file.canonical_json()).unwrap(),
+            ]
+        })
+        .collect();
+    for doc in docs {
+        let mut leaves = Vec::new();
+        numeric_leaves(&doc, &mut Vec::new(), &mut leaves);
+        for (leaf, value) in leaves {
+            let (at, node) = schema_at(&schema, &leaf, &doc);
+            let integer = node["type"] == "integer";
+            let mut candidates: Vec<Value> = [value, -1.0, 0.0, 5e-324, 1e7, 1e300]
+                .into_iter()
+                .map(|x| written(x, integer))
+                .collect();
+            for (key, toward) in [("minimum", f64::NEG_INFINITY), ("maximum", f64::INFINITY)] {
+                if let Some(b) = node.get(key).filter(|b| b.is_number()) {
+                    bounded.insert(format!("{at}/{key}"));
+                    candidates.push(b.clone());
+                    if integer {
+                        // The next integer past it (none past u64::MAX: JSON has it, serde not).
+                        let step = if toward > 0.0 { 1 } else { -1 };
+                        if let Some(past) = b.as_i64().and_then(|i| i.checked_add(step)) {
+                            candidates.push(json!(past));
+                        } else if let Some(past) =
+                            b.as_u64().and_then(|u| u.checked_add_signed(step))
+                        {
+                            candidates.push(json!(past));
+                        }
+                    } else {
+                        candidates.push(json!(next_toward(b.as_f64().unwrap(), toward)));
+                    }
+                }
+            }
+            if node["minimum"].is_number() || node["maximum"].is_number() || node["enum"].is_array()
+            {
+                probed.insert(at.clone());
+            }
+            let pointer = pointer_of(&leaf);
+            for x in candidates {
+                let mut changed = doc.clone();
+                set_at(&mut changed, &leaf, x.clone());
+                let refused: Vec<String> = match parse(changed.to_string().as_bytes(), &limits) {
+                    Ok(_) => vec![],
+                    Err(p) => p
+                        .problems
+                        .into_iter()
+                        // At the field, or at an axis of it (a scalar gain is three).
+                        .filter(|p| {
+                            let at = json_pointer(&p.path);
+                            at == pointer || at.starts_with(&format!("{pointer}/"))
+                        })
+                        .filter(|p| !NOT_BOUNDS.iter().any(|n| p.message.contains(n)))
+                        .map(|p| p.message)
+                        .collect(),
+                };
+                assert_eq!(
+                    schema_takes(node, &x),
+                    refused.is_empty(),
+                    "{pointer} = {x}: the schema ({at}: {node}) and the validator ({refused:?}) disagree"
+                );
+                checked += 1;
+            }
+        }
+    }
+    // Every bound of the schema was probed by some fixture's field.
+    let mut stated = std::collections::BTreeSet::new();
+    collect_bounds(&schema, String::new(), &mut stated);
+    let unprobed: Vec<_> = stated.difference(&bounded).collect();
+    assert!(
+        unprobed.is_empty(),
+        "bounds no fixture probes: {unprobed:?}"
+    );
+    assert!(
+        probed.len() >= 30 && checked > 1000,
+        "{} fields, {checked} values",
+        probed.len()
+    );
+}
+
+fn next_toward(x: f64, toward: f64) -> f64 {
+    // One ulp past the bound (toward ±∞), or a representable step for 0.
+    let bits = x.to_bits();
+    let up = toward > x;
+    match (x == 0.0, x > 0.0, up) {
+        (true, _, true) => f64::from_bits(1),
+        (true, _, false) => -f64::from_bits(1),
+        (false, true, true) | (false, false, false) => f64::from_bits(bits + 1),
+        _ => f64::from_bits(bits - 1),
+    }
+}
+
+fn collect_bounds(v: &Value, at: String, out: &mut std::collections::BTreeSet<String>) {
+    if let Value::Object(m) = v {
+        for (k, x) in m {
+            let here = if at.is_empty() {
+                k.clone()
+            } else {
+                format!("{at}/{k}")
+            };
+            if (k == "minimum" || k == "maximum") && x.is_number() {
+                out.insert(here.clone());
+            }
+            collect_bounds(x, here, out);
+        }
+    } else if let Value::Array(a) = v {
+        for (i, x) in a.iter().enumerate() {
+            collect_bounds(x, format!("{at}/{i}"), out);
+        }
+    }
+}
