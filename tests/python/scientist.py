@@ -41,7 +41,7 @@ assert min(ys) < -2.5, "the vehicle goes round the cylinder on the -y side"
 assert run.samples.to_pandas().attrs["units"]["thrust_n"] == "N"
 
 # The JSON form is columnar, with units.
-doc = qs.get_job_result(run.id, format="json")
+doc = qs.get_job_result(run.id)
 assert doc["units"]["thrust_n"] == "N"
 assert len(doc["columns"]["t_s"]) == 5001
 

@@ -27,6 +27,9 @@ def test_service_documents(qs):
     assert qs.readyz()["ready"] is True
     assert "quadsim_jobs" in qs.metrics()
     assert qs.openapi()["openapi"].startswith("3.")
+    schema = qs.get_scenario_schema()
+    assert schema["properties"]["vehicle"]["$ref"] == "#/$defs/VehicleFile"
+    assert schema["$defs"]["VehicleFile"]["properties"]["mass_kg"]["minimum"] > 0
     names = [s["name"] for s in qs.list_scenarios()]
     assert "report-4-geometric" in names
 
@@ -42,7 +45,7 @@ def test_a_run_gives_its_samples_with_units_and_its_figures(qs, short):
     assert df.attrs["metadata"]["quadsim.summary"]["outcome"] == "completed"
     table = run.samples.to_arrow()
     assert table.schema.field("thrust_n").metadata[b"unit"] == b"N"
-    doc = qs.get_job_result(run.id, format="json")
+    doc = qs.get_job_result(run.id)
     assert doc["columns"]["t_s"] == list(df["t_s"])
     assert run.plot("position_error.svg").lstrip().startswith("<svg")
     assert "<html" in run.report().lower()
@@ -114,14 +117,41 @@ def test_cancel_then_delete(qs, short):
 def test_the_async_client_runs_the_same_operations(base_url, short):
     async def main():
         async with AsyncClient(base_url) as aqs:
-            job = await aqs.run(short)
-            table = await aqs.get_job_result(job.id)
+            run = await aqs.run(short)
+            table = await run.samples()
             assert isinstance(table, Table) and len(table) == 101
+            assert table is await run.samples(), "fetched once"
+            assert (await aqs.get_job_result(run.id))["columns"]
+            assert "<svg" in await run.plot("position_error.svg")
             assert (await aqs.healthz())["status"] == "pass"
             ids = [j.id async for j in aqs.jobs(kind="run", page_size=1)]
-            assert job.id in ids
+            assert run.id in ids
+            cmp = await aqs.compare(short, ["hierarchical", "geometric"])
+            assert set((await cmp.table()).to_arrow().column("controller").to_pylist()) == {"hierarchical", "geometric"}
+            study = await aqs.batch(short, sweep={"controller.kp": [4.0, 8.0]}, keep="summary")
+            await study.wait()
+            assert len(await study.metrics()) == 2 and len(await study.summary()) == 2
 
     asyncio.run(main())
+
+
+def test_the_async_methods_have_the_sync_ones_signatures():
+    # Typed once per client, written out so that a type checker sees both: they must agree.
+    import inspect
+
+    # `close` and the context manager are `aclose` and `async with` on the other side.
+    names = [n for n, v in vars(Client).items() if callable(v) and not n.startswith("_") and n not in ("jobs", "close")]
+    assert len(names) > 30
+    for name in names:
+        sync, asyn = getattr(Client, name), getattr(AsyncClient, name)
+        assert inspect.iscoroutinefunction(asyn), name
+        s, a = inspect.signature(sync), inspect.signature(asyn)
+        assert list(s.parameters) == list(a.parameters), name
+        for p in s.parameters:
+            assert s.parameters[p].annotation == a.parameters[p].annotation, (name, p)
+        returns = [str(x.return_annotation).strip("'\"") for x in (s, a)]
+        handles = {"Run": "AsyncRun", "Comparison": "AsyncComparison", "Study": "AsyncStudy"}
+        assert handles.get(returns[0], returns[0]) == returns[1], (name, returns)
 
 
 def test_a_503_is_retried_after_its_retry_after_with_the_same_idempotency_key():
@@ -144,3 +174,36 @@ def test_a_503_is_retried_after_its_retry_after_with_the_same_idempotency_key():
         with pytest.raises(ProblemError) as e:
             qs.get_job("j")
     assert e.value.status == 503 and e.value.detail == "draining"
+
+
+def test_a_type_checker_sees_what_each_method_of_both_clients_takes_and_returns(tmp_path):
+    # mypy on a script that uses the clients: right uses pass, wrong ones are caught,
+    # the async client's included (its methods are written out, not made at run time).
+    mypy = pytest.importorskip("mypy.api")
+    good = tmp_path / "good.py"
+    good.write_text(
+        "from quadsim_client import AsyncClient, Client, Job, Table\n"
+        "def use(qs: Client) -> float:\n"
+        "    job: Job = qs.get_job('x', wait=1)\n"
+        "    t: Table = qs.get_job_result_parquet(job.id)\n"
+        "    return job.progress + len(t)\n"
+        "async def ause(qs: AsyncClient) -> float:\n"
+        "    job: Job = await qs.get_job('x', wait=1)\n"
+        "    run = await qs.run({})\n"
+        "    t: Table = await run.samples()\n"
+        "    study = await (await qs.batch({}, sweep={'controller.kp': [1.0]})).wait()\n"
+        "    s: Table = await study.summary()\n"
+        "    return job.progress + len(t) + len(s)\n"
+    )
+    bad = tmp_path / "bad.py"
+    bad.write_text(
+        "from quadsim_client import AsyncClient\n"
+        "async def ause(qs: AsyncClient) -> None:\n"
+        "    name: str = await qs.get_job('x')\n"
+        "    await qs.get_batch(3)\n"
+    )
+    out, _, status = mypy.run(["--no-incremental", "--ignore-missing-imports", str(good)])
+    assert status == 0, out
+    out, _, status = mypy.run(["--no-incremental", "--ignore-missing-imports", str(bad)])
+    assert status == 1, out
+    assert 'has type "Job", variable has type "str"' in out and '"get_batch" of "AsyncClient"' in out, out

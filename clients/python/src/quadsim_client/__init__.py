@@ -9,13 +9,16 @@
     study.wait(progress=True); study.metrics.to_pandas()
 """
 
-from .client import AsyncClient, Client, Comparison, Run, Study, print_progress
+from .client import AsyncClient, AsyncComparison, AsyncRun, AsyncStudy, Client, Comparison, Run, Study, print_progress
 from .errors import JobFailed, ProblemError, QuadsimError, WaitTimeout
 from .models import Job, JobPage, Validation
 from .tables import Table
 
 __all__ = [
     "AsyncClient",
+    "AsyncComparison",
+    "AsyncRun",
+    "AsyncStudy",
     "Client",
     "Comparison",
     "Job",

@@ -129,6 +129,11 @@ def get_scenario(name: str) -> Flow:
     return (yield Request("GET", f"/v1/scenarios/{name}")).json()
 
 
+def get_scenario_schema() -> Flow:
+    """The JSON Schema of a scenario file (what editors check a file against)."""
+    return (yield Request("GET", "/v1/schemas/scenario.json")).json()
+
+
 def validate_scenario(scenario: Mapping[str, Any]) -> Flow:
     r = yield Request("POST", "/v1/scenarios/validate", json=scenario, ok=(422,))
     return Validation.from_json(r.json())
@@ -166,17 +171,24 @@ def delete_job(id: str) -> Flow:
     return None
 
 
-def _table(path: str, format: str) -> Flow:
-    """A tabular answer: a `Table` of its Parquet, or its columnar JSON document."""
-    if format not in ("parquet", "json"):
-        raise ValueError(f"format must be 'parquet' or 'json', not {format!r}")
-    r = yield Request("GET", path, params={"format": format})
-    return Table(r.content) if format == "parquet" else r.json()
+def _json(path: str) -> Flow:
+    """A columnar JSON document (one array per column, with the columns' units)."""
+    return (yield Request("GET", path)).json()
 
 
-def get_job_result(id: str, format: str = "parquet") -> Flow:
-    """The samples: a `Table` (Parquet, with units), or the columnar JSON document."""
-    return (yield from _table(f"/v1/jobs/{id}/result", format))
+def _parquet(path: str) -> Flow:
+    """A Parquet answer as a `Table` (units and provenance in its metadata)."""
+    return Table((yield Request("GET", path)).content)
+
+
+def get_job_result(id: str) -> Flow:
+    """The samples and summary as columnar JSON."""
+    return (yield from _json(f"/v1/jobs/{id}/result"))
+
+
+def get_job_result_parquet(id: str) -> Flow:
+    """The samples as a `Table` (Parquet, with units)."""
+    return (yield from _parquet(f"/v1/jobs/{id}/result.parquet"))
 
 
 def get_job_plot(id: str, file: str) -> Flow:
@@ -217,9 +229,14 @@ def cancel_comparison(id: str) -> Flow:
     return _job((yield Request("POST", f"/v1/comparisons/{id}/cancel")))
 
 
-def get_comparison_result(id: str, format: str = "parquet") -> Flow:
-    """Every controller's samples stacked, with a `controller` column."""
-    return (yield from _table(f"/v1/comparisons/{id}/result", format))
+def get_comparison_result(id: str) -> Flow:
+    """Every controller's samples stacked, with a `controller` column, as columnar JSON."""
+    return (yield from _json(f"/v1/comparisons/{id}/result"))
+
+
+def get_comparison_result_parquet(id: str) -> Flow:
+    """Every controller's samples stacked, with a `controller` column, as a `Table`."""
+    return (yield from _parquet(f"/v1/comparisons/{id}/result.parquet"))
 
 
 def get_comparison_plot(id: str, file: str) -> Flow:
@@ -276,15 +293,26 @@ def cancel_batch(id: str) -> Flow:
     return _job((yield Request("POST", f"/v1/batches/{id}/cancel")))
 
 
-def get_batch_metrics(id: str, format: str = "parquet") -> Flow:
-    """One row per child: its drawn and swept values, state, outcome and metrics."""
-    return (yield from _table(f"/v1/batches/{id}/metrics", format))
+def get_batch_metrics(id: str) -> Flow:
+    """One row per child (its drawn and swept values, state, outcome and metrics), as
+    columnar JSON."""
+    return (yield from _json(f"/v1/batches/{id}/metrics"))
 
 
-def get_batch_summary(id: str, format: str = "parquet") -> Flow:
-    """One row per grid cell: counts, success rate with its 95 % Wilson interval, and
-    each metric's count, mean, std, min, p5, p50, p95 and max."""
-    return (yield from _table(f"/v1/batches/{id}/summary", format))
+def get_batch_metrics_parquet(id: str) -> Flow:
+    """One row per child, as a `Table`."""
+    return (yield from _parquet(f"/v1/batches/{id}/metrics.parquet"))
+
+
+def get_batch_summary(id: str) -> Flow:
+    """One row per grid cell (counts, success rate with its 95 % Wilson interval, and
+    each metric's count, mean, std, min, p5, p50, p95 and max), as columnar JSON."""
+    return (yield from _json(f"/v1/batches/{id}/summary"))
+
+
+def get_batch_summary_parquet(id: str) -> Flow:
+    """One row per grid cell, as a `Table`."""
+    return (yield from _parquet(f"/v1/batches/{id}/summary.parquet"))
 
 
 def get_batch_plot(id: str, file: str, x: Optional[str] = None, by: Optional[str] = None, kind: Optional[str] = None) -> Flow:

@@ -7,7 +7,7 @@ from __future__ import annotations
 import asyncio
 import sys
 import time
-from typing import Any, Callable, Dict, Iterator, AsyncIterator, Mapping, Optional, Iterable
+from typing import Any, AsyncIterator, Callable, Dict, Iterable, Iterator, List, Mapping, Optional
 
 import httpx
 
@@ -100,7 +100,7 @@ class Client:
             attempt += 1
             time.sleep(pause)
 
-    # --- one request each (the OpenAPI operation ids) ---------------------------------
+    # --- one request each (the OpenAPI operation ids; each one flow of `_flows`) -----------
     def healthz(self) -> Dict[str, Any]:
         return self._drive(f.healthz())
 
@@ -113,11 +113,14 @@ class Client:
     def openapi(self) -> Dict[str, Any]:
         return self._drive(f.openapi())
 
-    def list_scenarios(self) -> list:
+    def list_scenarios(self) -> List[Dict[str, Any]]:
         return self._drive(f.list_scenarios())
 
     def get_scenario(self, name: str) -> Dict[str, Any]:
         return self._drive(f.get_scenario(name))
+
+    def get_scenario_schema(self) -> Dict[str, Any]:
+        return self._drive(f.get_scenario_schema())
 
     def validate_scenario(self, scenario: Mapping[str, Any]) -> Validation:
         return self._drive(f.validate_scenario(scenario))
@@ -137,8 +140,11 @@ class Client:
     def delete_job(self, id: str) -> None:
         return self._drive(f.delete_job(id))
 
-    def get_job_result(self, id: str, format: str = "parquet") -> Any:
-        return self._drive(f.get_job_result(id, format))
+    def get_job_result(self, id: str) -> Dict[str, Any]:
+        return self._drive(f.get_job_result(id))
+
+    def get_job_result_parquet(self, id: str) -> Table:
+        return self._drive(f.get_job_result_parquet(id))
 
     def get_job_plot(self, id: str, file: str) -> str:
         return self._drive(f.get_job_plot(id, file))
@@ -155,8 +161,11 @@ class Client:
     def cancel_comparison(self, id: str) -> Job:
         return self._drive(f.cancel_comparison(id))
 
-    def get_comparison_result(self, id: str, format: str = "parquet") -> Any:
-        return self._drive(f.get_comparison_result(id, format))
+    def get_comparison_result(self, id: str) -> Dict[str, Any]:
+        return self._drive(f.get_comparison_result(id))
+
+    def get_comparison_result_parquet(self, id: str) -> Table:
+        return self._drive(f.get_comparison_result_parquet(id))
 
     def get_comparison_plot(self, id: str, file: str) -> str:
         return self._drive(f.get_comparison_plot(id, file))
@@ -173,11 +182,17 @@ class Client:
     def cancel_batch(self, id: str) -> Job:
         return self._drive(f.cancel_batch(id))
 
-    def get_batch_metrics(self, id: str, format: str = "parquet") -> Any:
-        return self._drive(f.get_batch_metrics(id, format))
+    def get_batch_metrics(self, id: str) -> Dict[str, Any]:
+        return self._drive(f.get_batch_metrics(id))
 
-    def get_batch_summary(self, id: str, format: str = "parquet") -> Any:
-        return self._drive(f.get_batch_summary(id, format))
+    def get_batch_metrics_parquet(self, id: str) -> Table:
+        return self._drive(f.get_batch_metrics_parquet(id))
+
+    def get_batch_summary(self, id: str) -> Dict[str, Any]:
+        return self._drive(f.get_batch_summary(id))
+
+    def get_batch_summary_parquet(self, id: str) -> Table:
+        return self._drive(f.get_batch_summary_parquet(id))
 
     def get_batch_plot(self, id: str, file: str, x: Optional[str] = None, by: Optional[str] = None, kind: Optional[str] = None) -> str:
         return self._drive(f.get_batch_plot(id, file, x, by, kind))
@@ -247,7 +262,7 @@ class Run(_Handle):
     @property
     def samples(self) -> Table:
         if self._samples is None:
-            self._samples = self.client.get_job_result(self.id)
+            self._samples = self.client.get_job_result_parquet(self.id)
         return self._samples
 
 
@@ -260,7 +275,7 @@ class Comparison(_Handle):
     @property
     def table(self) -> Table:
         if self._table is None:
-            self._table = self.client.get_comparison_result(self.id)
+            self._table = self.client.get_comparison_result_parquet(self.id)
         return self._table
 
 
@@ -282,11 +297,11 @@ class Study(_Handle):
 
     @property
     def metrics(self) -> Table:
-        return self.client.get_batch_metrics(self.id)
+        return self.client.get_batch_metrics_parquet(self.id)
 
     @property
     def summary(self) -> Table:
-        return self.client.get_batch_summary(self.id)
+        return self.client.get_batch_summary_parquet(self.id)
 
 
 class AsyncClient:
@@ -327,6 +342,106 @@ class AsyncClient:
             attempt += 1
             await asyncio.sleep(pause)
 
+    # --- one request each (the OpenAPI operation ids; each one flow of `_flows`) -----------
+    async def healthz(self) -> Dict[str, Any]:
+        return await self._drive(f.healthz())
+
+    async def readyz(self) -> Dict[str, Any]:
+        return await self._drive(f.readyz())
+
+    async def metrics(self) -> str:
+        return await self._drive(f.metrics())
+
+    async def openapi(self) -> Dict[str, Any]:
+        return await self._drive(f.openapi())
+
+    async def list_scenarios(self) -> List[Dict[str, Any]]:
+        return await self._drive(f.list_scenarios())
+
+    async def get_scenario(self, name: str) -> Dict[str, Any]:
+        return await self._drive(f.get_scenario(name))
+
+    async def get_scenario_schema(self) -> Dict[str, Any]:
+        return await self._drive(f.get_scenario_schema())
+
+    async def validate_scenario(self, scenario: Mapping[str, Any]) -> Validation:
+        return await self._drive(f.validate_scenario(scenario))
+
+    async def submit_job(self, scenario: Mapping[str, Any], idempotency_key: Optional[str] = None) -> Job:
+        return await self._drive(f.submit_job(scenario, idempotency_key))
+
+    async def get_job(self, id: str, wait: Optional[int] = None) -> Job:
+        return await self._drive(f.get_job(id, wait))
+
+    async def list_jobs(self, state: Optional[str] = None, kind: Optional[str] = None, page_size: Optional[int] = None, page_token: Optional[str] = None) -> JobPage:
+        return await self._drive(f.list_jobs(state, kind, page_size, page_token))
+
+    async def cancel_job(self, id: str) -> Job:
+        return await self._drive(f.cancel_job(id))
+
+    async def delete_job(self, id: str) -> None:
+        return await self._drive(f.delete_job(id))
+
+    async def get_job_result(self, id: str) -> Dict[str, Any]:
+        return await self._drive(f.get_job_result(id))
+
+    async def get_job_result_parquet(self, id: str) -> Table:
+        return await self._drive(f.get_job_result_parquet(id))
+
+    async def get_job_plot(self, id: str, file: str) -> str:
+        return await self._drive(f.get_job_plot(id, file))
+
+    async def get_job_report(self, id: str) -> str:
+        return await self._drive(f.get_job_report(id))
+
+    async def submit_comparison(self, scenario: Mapping[str, Any], controllers: Optional[Iterable[Any]] = None, idempotency_key: Optional[str] = None) -> Job:
+        return await self._drive(f.submit_comparison(scenario, controllers, idempotency_key))
+
+    async def get_comparison(self, id: str, wait: Optional[int] = None) -> Job:
+        return await self._drive(f.get_comparison(id, wait))
+
+    async def cancel_comparison(self, id: str) -> Job:
+        return await self._drive(f.cancel_comparison(id))
+
+    async def get_comparison_result(self, id: str) -> Dict[str, Any]:
+        return await self._drive(f.get_comparison_result(id))
+
+    async def get_comparison_result_parquet(self, id: str) -> Table:
+        return await self._drive(f.get_comparison_result_parquet(id))
+
+    async def get_comparison_plot(self, id: str, file: str) -> str:
+        return await self._drive(f.get_comparison_plot(id, file))
+
+    async def get_comparison_report(self, id: str) -> str:
+        return await self._drive(f.get_comparison_report(id))
+
+    async def submit_batch(self, document: Mapping[str, Any], idempotency_key: Optional[str] = None) -> Job:
+        return await self._drive(f.submit_batch(document, idempotency_key))
+
+    async def get_batch(self, id: str, wait: Optional[int] = None, after: Optional[int] = None, limit: Optional[int] = None) -> Job:
+        return await self._drive(f.get_batch(id, wait, after, limit))
+
+    async def cancel_batch(self, id: str) -> Job:
+        return await self._drive(f.cancel_batch(id))
+
+    async def get_batch_metrics(self, id: str) -> Dict[str, Any]:
+        return await self._drive(f.get_batch_metrics(id))
+
+    async def get_batch_metrics_parquet(self, id: str) -> Table:
+        return await self._drive(f.get_batch_metrics_parquet(id))
+
+    async def get_batch_summary(self, id: str) -> Dict[str, Any]:
+        return await self._drive(f.get_batch_summary(id))
+
+    async def get_batch_summary_parquet(self, id: str) -> Table:
+        return await self._drive(f.get_batch_summary_parquet(id))
+
+    async def get_batch_plot(self, id: str, file: str, x: Optional[str] = None, by: Optional[str] = None, kind: Optional[str] = None) -> str:
+        return await self._drive(f.get_batch_plot(id, file, x, by, kind))
+
+    async def get_batch_report(self, id: str) -> str:
+        return await self._drive(f.get_batch_report(id))
+
     async def jobs(self, state: Optional[str] = None, kind: Optional[str] = None, page_size: Optional[int] = None) -> AsyncIterator[Job]:
         token: Optional[str] = None
         while True:
@@ -340,32 +455,82 @@ class AsyncClient:
     async def wait(self, job: Job, timeout_s: Optional[float] = None, progress: Any = None) -> Job:
         return await self._drive(f.wait(job, timeout_s, _progress(progress)))
 
-    async def run(self, scenario: Mapping[str, Any], timeout_s: Optional[float] = None) -> Job:
-        """Submits, waits, raises unless it succeeded; the finished job (samples:
-        `await qs.get_job_result(job.id)`)."""
-        return await self._drive(f.run(scenario, timeout_s))
+    async def run(self, scenario: Mapping[str, Any], timeout_s: Optional[float] = None) -> "AsyncRun":
+        """Submits, waits, raises unless it succeeded (`await run.samples()`)."""
+        return AsyncRun(self, await self._drive(f.run(scenario, timeout_s)))
 
-    async def compare(self, scenario: Mapping[str, Any], controllers: Optional[Iterable[Any]] = None, timeout_s: Optional[float] = None) -> Job:
-        return await self._drive(f.compare(scenario, controllers, timeout_s))
+    async def compare(self, scenario: Mapping[str, Any], controllers: Optional[Iterable[Any]] = None, timeout_s: Optional[float] = None) -> "AsyncComparison":
+        """Runs `scenario` under each controller (`await cmp.table()`)."""
+        return AsyncComparison(self, await self._drive(f.compare(scenario, controllers, timeout_s)))
 
-    async def batch(self, base: Optional[Mapping[str, Any]] = None, **study: Any) -> Job:
-        return await self._drive(f.batch(f.study_document(base, **study)))
-
-
-def _one_request(name: str) -> Any:
-    flow = getattr(f, name)
-
-    async def op(self: AsyncClient, *args: Any, **kwargs: Any) -> Any:
-        return await self._drive(flow(*args, **kwargs))
-
-    op.__name__ = name
-    op.__qualname__ = f"AsyncClient.{name}"
-    op.__doc__ = getattr(Client, name).__doc__ or flow.__doc__
-    return op
+    async def batch(self, base: Optional[Mapping[str, Any]] = None, **study: Any) -> "AsyncStudy":
+        """Submits a study; not waited for: `await study.wait()`."""
+        return AsyncStudy(self, await self._drive(f.batch(f.study_document(base, **study))))
 
 
-# The async client's one-request methods are the sync client's, as coroutines: made from
-# the same flows rather than written out a second time.
-for _name in [n for n, v in vars(Client).items() if callable(v) and not n.startswith("_") and hasattr(f, n) and n not in ("wait", "run", "compare", "batch")]:
-    setattr(AsyncClient, _name, _one_request(_name))
-del _name
+class _AsyncHandle:
+    """`_Handle` for the async client: the same reads, as coroutines."""
+
+    _kind = "job"
+
+    def __init__(self, client: AsyncClient, job: Job):
+        self.client, self.job = client, job
+
+    @property
+    def id(self) -> str:
+        return self.job.id
+
+    async def plot(self, file: str, **params: Any) -> str:
+        """A figure as SVG text."""
+        return await getattr(self.client, f"get_{self._kind}_plot")(self.id, file, **params)
+
+    async def report(self) -> str:
+        """The self-contained HTML report."""
+        return await getattr(self.client, f"get_{self._kind}_report")(self.id)
+
+
+class AsyncRun(_AsyncHandle):
+    """A finished run; `await run.samples()` fetches its samples once."""
+
+    _samples: Optional[Table] = None
+
+    @property
+    def metrics(self) -> Dict[str, Any]:
+        return self.job.metrics
+
+    async def samples(self) -> Table:
+        if self._samples is None:
+            self._samples = await self.client.get_job_result_parquet(self.id)
+        return self._samples
+
+
+class AsyncComparison(_AsyncHandle):
+    """A finished comparison; `await cmp.table()` stacks every controller's samples."""
+
+    _kind = "comparison"
+    _table: Optional[Table] = None
+
+    async def table(self) -> Table:
+        if self._table is None:
+            self._table = await self.client.get_comparison_result_parquet(self.id)
+        return self._table
+
+
+class AsyncStudy(_AsyncHandle):
+    """A submitted batch, for the async client."""
+
+    _kind = "batch"
+
+    async def wait(self, timeout_s: Optional[float] = None, progress: Any = None) -> "AsyncStudy":
+        self.job = await self.client.wait(self.job, timeout_s, progress)
+        return self
+
+    async def cancel(self) -> "AsyncStudy":
+        self.job = await self.client.cancel_batch(self.id)
+        return self
+
+    async def metrics(self) -> Table:
+        return await self.client.get_batch_metrics_parquet(self.id)
+
+    async def summary(self) -> Table:
+        return await self.client.get_batch_summary_parquet(self.id)
