@@ -176,6 +176,58 @@ macro_rules! tagged {
     };
 }
 
+// ---- The schema of scenario files ----------------------------------------------------
+
+/// The JSON Schema (2020-12) of a scenario file, standalone (`$defs`): what editors
+/// validate against (a file names it in `$schema`), with the bounds the validator checks
+/// one value against. Served at `/v1/schemas/scenario.json`, committed as
+/// `openapi/scenario.schema.json`.
+pub fn scenario_schema() -> Value {
+    SCHEMA.clone()
+}
+
+/// Generated once: the structural check reads it on every refused file.
+static SCHEMA: std::sync::LazyLock<Value> = std::sync::LazyLock::new(|| {
+    let mut generator = schemars::generate::SchemaSettings::draft2020_12().into_generator();
+    let mut root = generator.root_schema_for::<ScenarioFile>().to_value();
+    if let Some(Value::Object(defs)) = root.get_mut("$defs") {
+        for (name, schema) in defs.iter_mut() {
+            title_variants(name, schema);
+        }
+    }
+    root["$id"] = json!("https://quadsim.dev/schemas/scenario.json");
+    root
+});
+
+/// Names each variant of a tagged union (`ControllerFile`'s `{"type": "geometric", …}` is
+/// `GeometricController`), so that generated clients name their classes after what they
+/// are rather than `Type0`, `Type1`.
+pub fn title_variants(name: &str, schema: &mut Value) {
+    let base = name.strip_suffix("File").unwrap_or(name);
+    let Some(variants) = schema.get_mut("oneOf").and_then(Value::as_array_mut) else {
+        return;
+    };
+    for v in variants {
+        let tag = v["properties"].as_object().and_then(|props| {
+            props
+                .values()
+                .find_map(|p| p.get("const").and_then(Value::as_str))
+        });
+        if let (Some(tag), None) = (tag, v.get("title")) {
+            let pascal: String = tag
+                .split('_')
+                .map(|w| {
+                    let mut c = w.chars();
+                    c.next()
+                        .map(|f| f.to_ascii_uppercase().to_string() + c.as_str())
+                        .unwrap_or_default()
+                })
+                .collect();
+            v["title"] = Value::String(format!("{pascal}{base}"));
+        }
+    }
+}
+
 // ---- The validator's single-value bounds, in the schema --------------------------------
 
 /// Schema transforms stating the bounds the core checks one value against (its
@@ -1267,11 +1319,17 @@ pub fn structural(e: serde_path_to_error::Error<serde_json::Error>) -> ScenarioP
     ScenarioProblems::one(join_path(&outer, deeper), strip_position(message))
 }
 
-/// Parses JSON bytes into a [`ScenarioFile`] in one pass, reporting the first structural
-/// problem at its path.
+/// Parses JSON bytes into a [`ScenarioFile`] in one pass; when that fails, reports every
+/// structural problem of the document at once (see [`crate::shape`]).
 pub fn parse_file(bytes: &[u8]) -> Result<ScenarioFile, ScenarioProblems> {
     let de = &mut serde_json::Deserializer::from_slice(bytes);
-    let Root(file) = serde_path_to_error::deserialize(&mut *de).map_err(structural)?;
+    let Root(file) = serde_path_to_error::deserialize(&mut *de).map_err(|e| {
+        let first = structural(e);
+        match serde_json::from_slice::<Value>(bytes) {
+            Ok(doc) if !first.syntax => every_structural(&doc, first),
+            _ => first,
+        }
+    })?;
     de.end().map_err(|e| {
         let mut p = ScenarioProblems::one("", e.to_string());
         p.syntax = true;
@@ -1281,11 +1339,27 @@ pub fn parse_file(bytes: &[u8]) -> Result<ScenarioFile, ScenarioProblems> {
 }
 
 /// Reads a [`ScenarioFile`] from a JSON value already parsed (a section of a comparison
-/// or a batch), reporting the first structural problem at its path.
+/// or a batch), reporting every structural problem when it is not one.
 pub fn file_from_value(value: Value) -> Result<ScenarioFile, ScenarioProblems> {
-    serde_path_to_error::deserialize(value)
-        .map(|Root(file)| file)
-        .map_err(structural)
+    match serde_path_to_error::deserialize(&value) {
+        Ok(Root(file)) => Ok(file),
+        Err(e) => Err(every_structural(&value, structural(e))),
+    }
+}
+
+/// Every structural problem of `doc`, serde's `first` among them (kept should the
+/// schema's walk miss it: serde is the one that refuses).
+fn every_structural(doc: &Value, first: ScenarioProblems) -> ScenarioProblems {
+    let mut problems = crate::shape::problems(&SCHEMA, doc);
+    for p in first.problems {
+        if !problems.iter().any(|q| q.path == p.path) {
+            problems.push(p);
+        }
+    }
+    ScenarioProblems {
+        problems,
+        syntax: false,
+    }
 }
 
 /// Parses and validates: JSON bytes to a runnable [`Scenario`].

@@ -837,6 +837,14 @@ pub fn set_path(doc: &mut Value, path: &str, value: Value) -> Result<(), String>
                     m.insert(key, value);
                     return Ok(());
                 }
+                // An index into a list the base does not have: say so, rather than make
+                // an object of it (which the scenario would refuse as the wrong type).
+                if !m.contains_key(&key) && parts[i + 1].parse::<usize>().is_ok() {
+                    return Err(format!(
+                        "the base scenario has no `{}` list: give it the items the path sweeps into",
+                        dotted(&parts[..=i])
+                    ));
+                }
                 m.entry(key).or_insert_with(|| json!({}))
             }
             Value::Array(a) => {
@@ -844,9 +852,13 @@ pub fn set_path(doc: &mut Value, path: &str, value: Value) -> Result<(), String>
                     .parse()
                     .map_err(|_| format!("`{key}` is not an array index"))?;
                 let len = a.len();
-                let slot = a
-                    .get_mut(idx)
-                    .ok_or_else(|| format!("index {idx} is past the end (length {len})"))?;
+                let slot = a.get_mut(idx).ok_or_else(|| {
+                    format!(
+                        "the base scenario's `{}` has {len} item{}: there is no item {idx}",
+                        dotted(&parts[..i]),
+                        if len == 1 { "" } else { "s" }
+                    )
+                })?;
                 if last {
                     *slot = value;
                     return Ok(());
@@ -863,9 +875,41 @@ pub fn set_path(doc: &mut Value, path: &str, value: Value) -> Result<(), String>
     Ok(())
 }
 
+/// Pointer segments as the dotted path a study names (`obstacles[0].radius_m`).
+fn dotted(parts: &[&str]) -> String {
+    let mut out = String::new();
+    for p in parts {
+        if p.parse::<usize>().is_ok() {
+            out.push_str(&format!("[{p}]"));
+        } else {
+            if !out.is_empty() {
+                out.push('.');
+            }
+            out.push_str(p);
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_path_into_a_list_the_base_lacks_is_refused_in_the_studys_terms() {
+        let mut base = json!({ "planner": { "type": "apf" } });
+        let e = set_path(&mut base, "obstacles[0].radius_m", json!(1.0)).unwrap_err();
+        assert!(e.contains("no `obstacles` list"), "{e}");
+        let mut base = json!({ "obstacles": [] });
+        let e = set_path(&mut base, "obstacles[0].radius_m", json!(1.0)).unwrap_err();
+        assert!(
+            e.contains("`obstacles` has 0 items: there is no item 0"),
+            "{e}"
+        );
+        let mut base = json!({ "initial": {} });
+        set_path(&mut base, "initial.position_m", json!([0, 0, -1])).unwrap();
+        assert_eq!(base["initial"]["position_m"][2], -1);
+    }
 
     #[test]
     fn the_normal_quantile_inverts_the_cdf_to_rounding_level() {

@@ -96,38 +96,9 @@ impl Schemas {
             all.entry(name).or_insert(schema);
         }
         for (name, schema) in &mut all {
-            title_variants(name, schema);
+            crate::scenario::title_variants(name, schema);
         }
         all
-    }
-}
-
-/// Names each variant of a tagged union (`ControllerFile`'s `{"type": "geometric", …}` is
-/// `GeometricController`), so that generated clients name their classes after what they
-/// are rather than `Type0`, `Type1`.
-fn title_variants(name: &str, schema: &mut Value) {
-    let base = name.strip_suffix("File").unwrap_or(name);
-    let Some(variants) = schema.get_mut("oneOf").and_then(Value::as_array_mut) else {
-        return;
-    };
-    for v in variants {
-        let tag = v["properties"].as_object().and_then(|props| {
-            props
-                .values()
-                .find_map(|p| p.get("const").and_then(Value::as_str))
-        });
-        if let (Some(tag), None) = (tag, v.get("title")) {
-            let pascal: String = tag
-                .split('_')
-                .map(|w| {
-                    let mut c = w.chars();
-                    c.next()
-                        .map(|f| f.to_ascii_uppercase().to_string() + c.as_str())
-                        .unwrap_or_default()
-                })
-                .collect();
-            v["title"] = Value::String(format!("{pascal}{base}"));
-        }
     }
 }
 
@@ -390,22 +361,6 @@ pub(super) fn batch_request(schemas: &mut Schemas, config: &ApiConfig) -> Value 
             "draws": draws }
     }));
     schemas.written("BatchRequest", json!({ "oneOf": [list, designed] }))
-}
-
-/// The JSON Schema (2020-12) of a scenario file, standalone (`$defs`): what editors
-/// validate against (a file names it in `$schema`), with the bounds the validator checks
-/// one value against. Served at `/v1/schemas/scenario.json`, committed as
-/// `openapi/scenario.schema.json`.
-pub fn scenario_schema() -> Value {
-    let mut generator = SchemaSettings::draft2020_12().into_generator();
-    let mut root = generator.root_schema_for::<ScenarioFile>().to_value();
-    if let Some(Value::Object(defs)) = root.get_mut("$defs") {
-        for (name, schema) in defs.iter_mut() {
-            title_variants(name, schema);
-        }
-    }
-    root["$id"] = json!("https://quadsim.dev/schemas/scenario.json");
-    root
 }
 
 /// The served document, rendered once when the router is built.

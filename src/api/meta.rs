@@ -164,7 +164,11 @@ pub(super) async fn openapi(
 
 /// `GET /v1/schemas/scenario.json`.
 pub(super) async fn scenario_schema() -> Response {
-    let mut res = (StatusCode::OK, super::docs::scenario_schema().to_string()).into_response();
+    let mut res = (
+        StatusCode::OK,
+        crate::scenario::scenario_schema().to_string(),
+    )
+        .into_response();
     res.headers_mut().insert(
         header::CONTENT_TYPE,
         HeaderValue::from_static("application/schema+json"),

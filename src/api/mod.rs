@@ -36,7 +36,8 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::{delete, get, post};
 use serde_json::{Value, json};
 
-pub use docs::{Document, scenario_schema};
+pub use crate::scenario::scenario_schema;
+pub use docs::Document;
 pub use extract::{
     ApiQuery, Format, JsonBody, PARQUET_MEDIA_TYPE, json_value, negotiate, parse_off_runtime,
     prefer_wait,

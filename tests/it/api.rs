@@ -560,13 +560,15 @@ async fn batches_expand_sweeps_and_tabulate_metrics(backend: Backend) {
     assert_eq!(r.json()["errors"][0]["pointer"], "/base/controller/kv/0");
     let member = json!({ "scenarios": [short_scenario("a"), { "initial": {} }] });
     let r = app.post_json("/v1/batches", &member, &[]).await.json();
-    assert_eq!(r["errors"][0]["pointer"], "/scenarios/1/initial");
+    // Every structural problem of the member at once, each at the missing field's pointer.
+    assert_eq!(r["errors"][0]["pointer"], "/scenarios/1/initial/position_m");
     assert!(
         r["errors"][0]["detail"]
             .as_str()
             .unwrap()
-            .contains("missing field `position_m`")
+            .starts_with("missing field `position_m`: an array of 3 numbers")
     );
+    assert_eq!(r["errors"][1]["pointer"], "/scenarios/1/planner");
 }
 
 async fn batches_and_comparisons_can_be_cancelled_whole(backend: Backend) {

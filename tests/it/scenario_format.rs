@@ -87,7 +87,11 @@ fn type_errors_name_the_field() {
     assert_eq!(problems(&doc)[0].0, "obstacles[0].shape.center_m");
     let mut doc = minimal();
     doc["planner"]["type"] = json!("rrt");
-    assert!(problems(&doc)[0].1.contains("unknown variant `rrt`"));
+    assert!(
+        problems(&doc)[0]
+            .1
+            .starts_with("unknown type `rrt`, expected one of `poly7`, `apf`")
+    );
 }
 
 #[test]
@@ -228,7 +232,10 @@ fn sections_must_be_objects_and_tags_strings() {
     doc["simulation"] = json!([0.001, 10.0]);
     assert_eq!(
         problems(&doc)[0],
-        ("simulation".to_string(), "expected an object".to_string())
+        (
+            "simulation".to_string(),
+            "expected an object, not an array of 2".to_string()
+        )
     );
     let mut doc = minimal();
     doc["planner"]["type"] = json!(0);
@@ -642,4 +649,85 @@ fn collect_bounds(v: &Value, at: String, out: &mut std::collections::BTreeSet<St
             collect_bounds(x, format!("{at}/{i}"), out);
         }
     }
+}
+
+/// A file with several structural faults gets every one in one answer, each at its path
+/// and saying what the field takes in the file's terms (serde alone stops at the first).
+#[test]
+fn every_structural_problem_is_reported_at_once_in_the_files_terms() {
+    let mut doc = minimal();
+    doc["vehicle"] = json!({ "mass_kg": "heavy", "inertia_kg_m2": [[1, 0, 0], [0, 1, 0]] });
+    doc["planner"]["gaol_m"] = json!([1, 0, -2]);
+    doc["controller"] = json!({ "type": "geometric", "kp": [1, 2] });
+    doc["obstacles"] = json!([{ "type": "cylinder", "center_xy_m": [1, 2], "radius_m": true }, { "type": "cone" }]);
+    doc["simulation"] = json!({ "dt_s": null });
+    let p = problems(&doc);
+    let at = |path: &str| -> String {
+        p.iter()
+            .filter(|(q, _)| q == path)
+            .map(|(_, m)| m.clone())
+            .collect::<Vec<_>>()
+            .join(" | ")
+    };
+    let expected = [
+        (
+            "controller.kp",
+            "expected an array of 3 numbers, each > 0, not an array of 2",
+        ),
+        (
+            "controller.kr",
+            "missing field `kr`: a number, > 0 or an array of 3 numbers, each > 0",
+        ),
+        (
+            "controller.kv",
+            "missing field `kv`: a number, > 0 or an array of 3 numbers, each > 0",
+        ),
+        (
+            "controller.kw",
+            "missing field `kw`: a number, > 0 or an array of 3 numbers, each > 0",
+        ),
+        (
+            "obstacles[0].height_m",
+            "missing field `height_m`: a number, > 0",
+        ),
+        (
+            "obstacles[0].radius_m",
+            "expected a number in m, > 0, not true",
+        ),
+        (
+            "obstacles[1].type",
+            "unknown type `cone`, expected one of `cylinder`, `sphere`, `box`, `points`, `sampled`",
+        ),
+        (
+            "planner.gaol_m",
+            "unknown field `gaol_m`, expected one of `arrival_time_s`, `goal_m`, `goal_yaw_rad`, `start_time_s`, `type`",
+        ),
+        (
+            "simulation.dt_s",
+            "expected a number in s, between 1e-6 and 1e-1, not null",
+        ),
+        (
+            "vehicle.inertia_kg_m2",
+            "expected an array of 3 numbers or an array of 3 arrays of 3 numbers, not an array of 2",
+        ),
+        (
+            "vehicle.mass_kg",
+            "expected a number in kg, between 1e-5 and 1e5, not the string \"heavy\"",
+        ),
+    ];
+    for (path, message) in expected {
+        assert_eq!(at(path), message, "{p:#?}");
+    }
+    assert_eq!(p.len(), expected.len(), "{p:#?}");
+    // A valid file pays nothing: serde reads it; and one fault alone is one problem.
+    assert!(problems(&minimal()).is_empty());
+    let mut one = minimal();
+    one["ground"] = json!("yes");
+    assert_eq!(
+        problems(&one),
+        vec![(
+            "ground".to_string(),
+            "expected true or false, not the string \"yes\"".to_string()
+        )]
+    );
 }
