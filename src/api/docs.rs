@@ -171,11 +171,16 @@ pub(super) fn json_body(schema: Value, description: &str, limit: usize) -> Value
             "content": { "application/json": { "schema": schema } } })
 }
 
-/// A table or samples as `media`: columnar JSON, or a Parquet file (one media type per
-/// operation, as generated clients read one per response).
-pub(super) fn table_response(description: &str, media: &str, immutable: bool) -> Value {
+/// A table or samples as `media`: columnar JSON of `schema`, or a Parquet file (one media
+/// type per operation, as generated clients read one per response).
+pub(super) fn table_response(
+    description: &str,
+    media: &str,
+    schema: Value,
+    immutable: bool,
+) -> Value {
     let schema = if media == "application/json" {
-        json!({ "type": "object", "description": "Columnar: one array per column, with the columns' units." })
+        schema
     } else {
         json!({ "type": "string", "format": "binary", "contentMediaType": media })
     };

@@ -656,6 +656,7 @@ fn table_operations(
     route: axum::routing::MethodRouter<AppState>,
 ) -> [Operation; 2] {
     use docs::{id_param, op, table_response, with_errors};
+    let columnar = s.response::<crate::output::ColumnarDoc>();
     let not_modified = |mut r: Value| {
         if immutable {
             r["304"] = json!({ "description": "Not modified" });
@@ -670,7 +671,9 @@ fn table_operations(
         None,
         with_errors(
             s,
-            not_modified(json!({ "200": table_response(summary, "application/json", immutable) })),
+            not_modified(
+                json!({ "200": table_response(summary, "application/json", columnar, immutable) }),
+            ),
             errors,
         ),
     );
@@ -681,7 +684,9 @@ fn table_operations(
         None,
         with_errors(
             s,
-            not_modified(json!({ "200": table_response(summary, PARQUET_MEDIA_TYPE, immutable) })),
+            not_modified(
+                json!({ "200": table_response(summary, PARQUET_MEDIA_TYPE, Value::Null, immutable) }),
+            ),
             errors,
         ),
     );

@@ -14,7 +14,7 @@ pub use self::parquet::{
     NamedColumns, ParquetError, ParquetSink, read_parquet_columns, write_parquet,
 };
 pub use self::stream::{
-    ParquetSource, StreamError, spool_file, write_run_json, write_stacked_json,
+    ColumnarDoc, ParquetSource, StreamError, spool_file, write_run_json, write_stacked_json,
     write_stacked_parquet, write_table_json,
 };
 pub use self::study::{

@@ -182,6 +182,41 @@ fn column_union<R: ParquetSource>(parts: &[Part<R>]) -> Vec<String> {
     names
 }
 
+// `write_columnar` writes this document column by column and never builds it; the type
+// states its shape for the API's document, which schemathesis checks answers against.
+/// A table as columnar JSON: `pandas.DataFrame(doc["columns"])[doc["column_order"]]`.
+#[derive(schemars::JsonSchema)]
+pub struct ColumnarDoc {
+    /// The columns' names, in the table's order.
+    pub column_order: Vec<String>,
+    /// Each column's values by name: numbers, null where a value is absent, text for a
+    /// label column (`controller`, a batch's outcome).
+    pub columns: std::collections::BTreeMap<String, Vec<Cell>>,
+    /// Rows in every column.
+    pub rows: u64,
+    /// Each column's unit by name (a column without one is absent).
+    pub units: std::collections::BTreeMap<String, String>,
+    /// A run's provenance: scenario, controller, engine version, seed, hash, frame (NED),
+    /// Euler order (ZYX), the vehicle's mass and inertia (a run's result only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub meta: Option<Map<String, Value>>,
+    /// A run's summary (a run's result only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub summary: Option<super::RunSummaryDoc>,
+}
+
+/// One value of a column: a number, text, or null.
+pub struct Cell;
+
+impl schemars::JsonSchema for Cell {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "Cell".into()
+    }
+    fn json_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        schemars::json_schema!({ "type": ["number", "string", "null"] })
+    }
+}
+
 /// Writes `{"column_order": …, "columns": {…}, <tail keys>}` with the tail's keys (which
 /// all sort after `columns`) in order; `labels`: a leading text column `controller`;
 /// `unit`: each column's unit, by name.

@@ -55,6 +55,8 @@ assert call("healthz").parsed.status == "pass"
 assert call("readyz").parsed.checks.store == "pass"
 assert b"quadsim_jobs" in call("metrics").content
 assert json.loads(call("openapi").content)["openapi"] == "3.1.0"
+schema = json.loads(call("get_scenario_schema").content)
+assert schema["$defs"]["VehicleFile"]["properties"]["mass_kg"]["minimum"] > 0
 names = [s.name for s in call("list_scenarios").parsed.scenarios]
 assert "report-4-geometric" in names
 scenario = call("get_scenario", models.GetScenarioName("report-4-geometric")).parsed
@@ -69,8 +71,9 @@ assert isinstance(job, models.Job) and job.kind == models.JobKind.RUN
 job = call("get_job", job.id, wait=30).parsed
 assert job.state == models.JobState.SUCCEEDED, job
 assert job.summary.metrics.steps == 1000 and job.summary.outcome == models.Outcome.COMPLETED
-columns = json.loads(call("get_job_result", job.id).content)
-assert columns, "the columnar JSON has columns"
+columnar = call("get_job_result", job.id).parsed
+assert columnar.rows == 101 and columnar.column_order[0] == "t_s", columnar
+assert columnar.units["thrust_n"] == "N" and columnar.summary.outcome == models.Outcome.COMPLETED
 samples = pq.read_table(io.BytesIO(call("get_job_result_parquet", job.id).parsed.payload.read()))
 assert samples.num_rows == 101 and samples.schema.field("thrust_n").metadata[b"unit"] == b"N"
 svg = call("get_job_plot", job.id, models.GetJobPlotFile("position_error.svg")).content
