@@ -2,15 +2,19 @@
 //! and for yaw, p(t) = p0 + (pf − p0) σ(s), s = (t − t0)/T ∈ [0, 1], with
 //! σ(s) = 35 s⁴ − 84 s⁵ + 70 s⁶ − 20 s⁷, the unique degree-7 polynomial with σ(0) = 0,
 //! σ(1) = 1 and zero 1st, 2nd and 3rd derivatives at both ends (σ' = 140 s³ (1 − s)³).
-//! Before t0 the start is held, after t0 + T the goal.
+//! Before t0 the start is held, from t0 + T the goal. Each piece holds from its start
+//! (right-continuous, as the value at t governs the step from t): at t0 the polynomial,
+//! whose snap σ''''(0) = 840 gives 840·Δp/T⁴ there (the snap jumps from zero), and at
+//! t0 + T the hold, whose snap is zero (σ''''(1) = −840 jumps to it).
 
 use crate::math::Vec3;
 use crate::reference::Reference;
 
-/// σ(s) and its first four derivatives with respect to s, for s clamped to [0, 1].
+/// σ(s) and its first four derivatives with respect to s: the polynomial on [0, 1), the
+/// holds before and from 1.
 #[inline]
 pub fn poly7_basis(s: f64) -> [f64; 5] {
-    if s <= 0.0 {
+    if s < 0.0 {
         return [0.0; 5];
     }
     if s >= 1.0 {

@@ -28,10 +28,13 @@ fn rest_to_rest() -> RestToRest {
 
 #[test]
 fn poly7_meets_its_boundary_conditions() {
-    let b0 = poly7_basis(0.0);
-    let b1 = poly7_basis(1.0);
-    assert_eq!(b0, [0.0; 5]);
-    assert_eq!(b1, [1.0, 0.0, 0.0, 0.0, 0.0]);
+    // Each piece from its start: at 0 the polynomial, snap included (σ'''' = 840); at 1 the
+    // goal's hold, whose values the polynomial meets there but for the snap (−840).
+    assert_eq!(poly7_basis(0.0), [0.0, 0.0, 0.0, 0.0, 840.0]);
+    assert_eq!(poly7_basis(-1e-12), [0.0; 5]);
+    assert_eq!(poly7_basis(1.0), [1.0, 0.0, 0.0, 0.0, 0.0]);
+    let before_end = poly7_basis(1.0 - 1e-9);
+    assert!((before_end[4] + 840.0).abs() < 1e-4, "{before_end:?}");
     // The polynomial itself (not the clamp) at the ends: σ(1) = 1, σ'(1) = σ''(1) = σ'''(1) = 0.
     let s = 1.0 - 1e-9;
     let b = poly7_basis(s);
@@ -39,6 +42,15 @@ fn poly7_meets_its_boundary_conditions() {
         (b[0] - 1.0).abs() < 1e-12 && b[1].abs() < 1e-12 && b[2].abs() < 1e-6 && b[3].abs() < 1e-4
     );
     let p = rest_to_rest();
+    // The reference's snap at the start of the motion is the polynomial's, 840·Δp/T⁴.
+    let at_start = p.reference(p.start_time_s);
+    let expected = (p.goal_m - p.start_m) * 840.0 / p.arrival_time_s.powi(4);
+    assert!(
+        (at_start.snap_m_s4 - expected).norm() <= 1e-15 * expected.norm(),
+        "{:?}",
+        at_start.snap_m_s4
+    );
+    assert_eq!(at_start.velocity_m_s, Vec3::zeros());
     let start = p.reference(0.0);
     let end = p.reference(30.0);
     assert_eq!(start.position_m, p.start_m);
