@@ -784,6 +784,10 @@ impl Default for YawFile {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct StuckFile {
+    /// `false` turns the detector off: a vehicle caught in a local minimum hovers there
+    /// until the end (`completed`). Default true.
+    #[serde(default = "d_enabled", skip_serializing_if = "is_true")]
+    pub enabled: bool,
     /// s.
     #[serde(default = "d_dwell")]
     #[schemars(transform = bound::positive)]
@@ -802,7 +806,15 @@ pub struct StuckFile {
     pub min_goal_distance_m: f64,
 }
 
-// The detector's defaults are the core's (`presets::default_stuck_detection`).
+// The detector's defaults are the core's (`presets::default_stuck_detection`). On by
+// default, and then not written: the canonical text (and hash) of a file that does not
+// turn it off is what it was before the switch existed.
+fn d_enabled() -> bool {
+    presets::default_stuck_detection().enabled
+}
+fn is_true(b: &bool) -> bool {
+    *b
+}
 fn d_dwell() -> f64 {
     presets::default_stuck_detection().dwell_s
 }
@@ -819,6 +831,7 @@ fn d_goal_dist() -> f64 {
 impl Default for StuckFile {
     fn default() -> StuckFile {
         StuckFile {
+            enabled: d_enabled(),
             dwell_s: d_dwell(),
             force_threshold: d_force_thr(),
             progress_threshold_m: d_progress(),
@@ -1622,6 +1635,7 @@ impl ScenarioFile {
                     },
                 },
                 stuck: StuckDetection {
+                    enabled: a.stuck.enabled,
                     dwell_s: a.stuck.dwell_s,
                     force_threshold: a.stuck.force_threshold,
                     progress_threshold_m: a.stuck.progress_threshold_m,

@@ -84,6 +84,7 @@ pub fn report_tracking() -> Parts {
 /// goal only within 2.5 cm of it, so the thresholds separate a minimum from arrival.
 pub fn default_stuck_detection() -> StuckDetection {
     StuckDetection {
+        enabled: true,
         dwell_s: 2.0,
         force_threshold: 0.02,
         progress_threshold_m: 0.05,

@@ -731,3 +731,41 @@ fn every_structural_problem_is_reported_at_once_in_the_files_terms() {
         )]
     );
 }
+
+/// `planner.stuck.enabled: false` turns the local-minimum detector off: the report's
+/// trapped run (which ends `stuck` at its first local minimum) hovers there to the end.
+/// A file that leaves it on keeps its canonical text, so its hash and result are as they
+/// were before the switch existed.
+#[test]
+fn the_stuck_detector_can_be_switched_off() {
+    let text = std::fs::read_to_string(
+        crate::support::root().join("scenarios/report-7-local-minimum.json"),
+    )
+    .unwrap();
+    let mut doc: Value = serde_json::from_str(&text).unwrap();
+    let limits = ResourceLimits::default();
+    let (on, scenario) = parse(doc.to_string().as_bytes(), &limits).unwrap();
+    assert!(!on.canonical_json().contains("enabled"));
+    let run = |f: &quadsim::scenario::ScenarioFile, s| {
+        quadsim::runner::run_collect(f, s, |_| std::ops::ControlFlow::Continue(())).summary
+    };
+    let stuck = run(&on, &scenario);
+    assert_eq!(stuck.outcome.name(), "stuck");
+    doc["planner"]["stuck"] = json!({ "enabled": false });
+    let (off, scenario) = parse(doc.to_string().as_bytes(), &limits).unwrap();
+    assert!(off.canonical_json().contains("\"enabled\":false"));
+    let hovered = run(&off, &scenario);
+    assert_eq!(hovered.outcome.name(), "completed");
+    assert!(
+        hovered
+            .events
+            .iter()
+            .all(|e| e.kind.name() != "local_minimum")
+    );
+    assert!(
+        hovered.end_time_s > stuck.end_time_s + 10.0,
+        "{} vs {}",
+        hovered.end_time_s,
+        stuck.end_time_s
+    );
+}

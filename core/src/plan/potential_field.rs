@@ -58,6 +58,10 @@ pub enum YawMode {
 /// Thresholds of the local-minimum detector.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StuckDetection {
+    /// Off: no local minimum is ever declared, so a vehicle caught in one hovers there
+    /// until the run ends (`completed`), as a plain APF does; the report's experiments
+    /// run with it on.
+    pub enabled: bool,
     /// How long the condition must hold, s.
     pub dwell_s: f64,
     /// ‖F‖ below this counts as no force (units of the force).
@@ -460,6 +464,9 @@ impl PotentialField {
             return [None, None];
         }
         let s = self.params.stuck;
+        if !s.enabled {
+            return [None, None];
+        }
         let far = (self.params.goal_m - position_m).norm() > s.min_goal_distance_m;
         if !(far && self.forces.total.norm() < s.force_threshold) {
             self.stuck_since = None;
