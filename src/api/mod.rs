@@ -64,7 +64,7 @@ use views::{BATCH_PAGE, MAX_BATCH_PAGE};
 fn operations(s: &mut Schemas, config: &ApiConfig) -> Vec<Operation> {
     use docs::{
         accepted, batch_request, comparison_request, drawing_response, file_param, id_param as id,
-        json_body, json_response, op, submission_headers, wait_param as wait, with_errors,
+        json_body, json_response, op, submission_headers, with_errors,
     };
     let body = config.max_body_bytes;
     let batch_body = config.max_batch_body_bytes;
@@ -95,10 +95,6 @@ fn operations(s: &mut Schemas, config: &ApiConfig) -> Vec<Operation> {
             "410",
             "A summary-only job that an earlier engine ran: its samples cannot be reproduced",
         ),
-    ];
-    let state_errors: &[(&str, &str)] = &[
-        ("400", "Bad query parameter"),
-        ("404", "No such job (or not yours)"),
     ];
     let drawing_errors: &[(&str, &str)] = &[
         ("404", "No such job (or not yours), or no such figure"),
@@ -166,20 +162,11 @@ fn operations(s: &mut Schemas, config: &ApiConfig) -> Vec<Operation> {
             ),
             get(jobs::list),
         ),
-        key(
-            "get",
-            "/v1/jobs/{id}",
-            op(
-                "get_job",
-                "A job's state",
-                vec![id(), wait()],
-                None,
-                with_errors(
-                    s,
-                    json!({ "200": json_response("The job", job.clone()) }),
-                    state_errors,
-                ),
-            ),
+        state_operation(
+            s,
+            &job,
+            ["/v1/jobs/{id}", "get_job", "A job's state", "The job"],
+            vec![],
             get(jobs::get_job),
         ),
         key(
@@ -233,20 +220,15 @@ fn operations(s: &mut Schemas, config: &ApiConfig) -> Vec<Operation> {
             ),
             get(plots::job_report),
         ),
-        key(
-            "post",
-            "/v1/jobs/{id}/cancel",
-            op(
+        cancel_operation(
+            s,
+            &job,
+            [
+                "/v1/jobs/{id}/cancel",
                 "cancel_job",
                 "Cancel (idempotent)",
-                vec![id()],
-                None,
-                with_errors(
-                    s,
-                    json!({ "200": json_response("Cancelled or already finished", job.clone()), "202": json_response("Stopping", job.clone()) }),
-                    state_errors,
-                ),
-            ),
+                "Cancelled or already finished",
+            ],
             post(jobs::cancel),
         ),
     ];
@@ -274,20 +256,11 @@ fn operations(s: &mut Schemas, config: &ApiConfig) -> Vec<Operation> {
                 post(groups::submit_comparison),
             )
         },
-        key(
-            "get",
-            "/v1/comparisons/{id}",
-            op(
-                "get_comparison",
-                "State and side-by-side metrics table",
-                vec![id(), wait()],
-                None,
-                with_errors(
-                    s,
-                    json!({ "200": json_response("The comparison", job.clone()) }),
-                    state_errors,
-                ),
-            ),
+        state_operation(
+            s,
+            &job,
+            ["/v1/comparisons/{id}", "get_comparison", "State and side-by-side metrics table", "The comparison"],
+            vec![],
             get(groups::get_comparison),
         ),
         key(
@@ -322,20 +295,10 @@ fn operations(s: &mut Schemas, config: &ApiConfig) -> Vec<Operation> {
             ),
             get(plots::comparison_page),
         ),
-        key(
-            "post",
-            "/v1/comparisons/{id}/cancel",
-            op(
-                "cancel_comparison",
-                "Cancel every unfinished job",
-                vec![id()],
-                None,
-                with_errors(
-                    s,
-                    json!({ "200": json_response("Finished", job.clone()), "202": json_response("Stopping", job.clone()) }),
-                    state_errors,
-                ),
-            ),
+        cancel_operation(
+            s,
+            &job,
+            ["/v1/comparisons/{id}/cancel", "cancel_comparison", "Cancel every unfinished job", "Finished"],
             post(groups::cancel_group),
         ),
     ]);
@@ -363,25 +326,19 @@ fn operations(s: &mut Schemas, config: &ApiConfig) -> Vec<Operation> {
                 post(groups::submit_batch),
             )
         },
-        key(
-            "get",
-            "/v1/batches/{id}",
-            op(
+        state_operation(
+            s,
+            &job,
+            [
+                "/v1/batches/{id}",
                 "get_batch",
                 "Counts by state, progress, and a page of the jobs (links.next and Link rel=next lead to the next page)",
-                vec![
-                    id(),
-                    wait(),
-                    json!({ "name": "after", "in": "query", "required": false, "description": "Jobs after this position (the last job's on the previous page)", "schema": { "type": "integer" } }),
-                    json!({ "name": "limit", "in": "query", "required": false, "description": format!("Jobs on the page (default {BATCH_PAGE})"), "schema": { "type": "integer", "minimum": 1, "maximum": MAX_BATCH_PAGE } }),
-                ],
-                None,
-                with_errors(
-                    s,
-                    json!({ "200": json_response("The batch", job.clone()) }),
-                    state_errors,
-                ),
-            ),
+                "The batch",
+            ],
+            vec![
+                json!({ "name": "after", "in": "query", "required": false, "description": "Jobs after this position (the last job's on the previous page)", "schema": { "type": "integer" } }),
+                json!({ "name": "limit", "in": "query", "required": false, "description": format!("Jobs on the page (default {BATCH_PAGE})"), "schema": { "type": "integer", "minimum": 1, "maximum": MAX_BATCH_PAGE } }),
+            ],
             get(groups::get_batch),
         ),
         key(
@@ -434,20 +391,10 @@ fn operations(s: &mut Schemas, config: &ApiConfig) -> Vec<Operation> {
             ),
             get(plots::batch_report_page),
         ),
-        key(
-            "post",
-            "/v1/batches/{id}/cancel",
-            op(
-                "cancel_batch",
-                "Cancel every unfinished job",
-                vec![id()],
-                None,
-                with_errors(
-                    s,
-                    json!({ "200": json_response("Finished", job.clone()), "202": json_response("Stopping", job.clone()) }),
-                    state_errors,
-                ),
-            ),
+        cancel_operation(
+            s,
+            &job,
+            ["/v1/batches/{id}/cancel", "cancel_batch", "Cancel every unfinished job", "Finished"],
             post(groups::cancel_group),
         ),
         key(
@@ -642,6 +589,67 @@ fn operations(s: &mut Schemas, config: &ApiConfig) -> Vec<Operation> {
         ),
     ]);
     ops
+}
+
+/// The errors of reading or cancelling one job.
+const STATE_ERRORS: &[(&str, &str)] = &[
+    ("400", "Bad query parameter"),
+    ("404", "No such job (or not yours)"),
+];
+
+/// `GET` of a job of any kind (long-polled with `?wait`): `[path, operation id, summary,
+/// answer]`, with `params` after `id` and `wait`.
+fn state_operation(
+    s: &mut Schemas,
+    job: &Value,
+    [path, id, summary, answer]: [&'static str; 4],
+    params: Vec<Value>,
+    route: axum::routing::MethodRouter<AppState>,
+) -> Operation {
+    use docs::{id_param, json_response, op, wait_param, with_errors};
+    let mut all = vec![id_param(), wait_param()];
+    all.extend(params);
+    let responses = json!({ "200": json_response(answer, job.clone()) });
+    Operation {
+        method: "get",
+        path,
+        access: Access::Key,
+        body_limit: None,
+        spec: op(
+            id,
+            summary,
+            all,
+            None,
+            with_errors(s, responses, STATE_ERRORS),
+        ),
+        route,
+    }
+}
+
+/// `POST …/cancel` of a job of any kind (idempotent): `[path, operation id, summary, the
+/// 200's description]`; 202 while it stops.
+fn cancel_operation(
+    s: &mut Schemas,
+    job: &Value,
+    [path, id, summary, done]: [&'static str; 4],
+    route: axum::routing::MethodRouter<AppState>,
+) -> Operation {
+    use docs::{id_param, json_response, op, with_errors};
+    let responses = json!({ "200": json_response(done, job.clone()), "202": json_response("Stopping", job.clone()) });
+    Operation {
+        method: "post",
+        path,
+        access: Access::Key,
+        body_limit: None,
+        spec: op(
+            id,
+            summary,
+            vec![id_param()],
+            None,
+            with_errors(s, responses, STATE_ERRORS),
+        ),
+        route,
+    }
 }
 
 /// A table's two operations: columnar JSON at `paths[0]`, and the same as a Parquet file
