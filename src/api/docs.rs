@@ -351,9 +351,8 @@ pub(super) fn batch_request(schemas: &mut Schemas, config: &ApiConfig) -> Value 
         "properties": {
             "name": { "type": "string" },
             "keep": keep,
-            "scenarios": { "type": "array", "minItems": 1, "maxItems": cap, "items": scenario } }
+            "scenarios": { "type": "array", "minItems": 1, "maxItems": cap, "items": scenario.clone() } }
     }));
-    let scenario = schemas.request::<ScenarioFile>();
     let designed = schemas.written("BatchStudy", json!({
         "type": "object", "required": ["base"], "additionalProperties": false,
         "description": "A base scenario with a grid (`sweep`), Monte Carlo draws, or both (every cell gets the same draws); one of the two at least (422 without).",

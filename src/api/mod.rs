@@ -96,20 +96,6 @@ fn operations(s: &mut Schemas, config: &ApiConfig) -> Vec<Operation> {
             "A summary-only job that an earlier engine ran: its samples cannot be reproduced",
         ),
     ];
-    let drawing_errors: &[(&str, &str)] = &[
-        ("404", "No such job (or not yours), or no such figure"),
-        ("409", "No result (yet): see Retry-After"),
-        ("410", "A summary-only run that an earlier engine ran"),
-    ];
-    let figures = || {
-        file_param(
-            crate::plot::FIGURES
-                .iter()
-                .map(|(n, _)| format!("{n}.svg"))
-                .collect(),
-            "The figure: `NAME.svg`.",
-        )
-    };
     let key = |method, path, spec, route| Operation {
         method,
         path,
@@ -188,38 +174,6 @@ fn operations(s: &mut Schemas, config: &ApiConfig) -> Vec<Operation> {
             ),
             delete(jobs::delete_job),
         ),
-        key(
-            "get",
-            "/v1/jobs/{id}/plots/{file}",
-            op(
-                "get_job_plot",
-                "A figure (SVG) of the run",
-                vec![id(), figures()],
-                None,
-                with_errors(
-                    s,
-                    json!({ "200": drawing_response("The figure", "image/svg+xml", true), "304": { "description": "Not modified" } }),
-                    drawing_errors,
-                ),
-            ),
-            get(plots::job_plot),
-        ),
-        key(
-            "get",
-            "/v1/jobs/{id}/report",
-            op(
-                "get_job_report",
-                "One self-contained HTML page of the run: scenario, outcome, metrics, figures",
-                vec![id()],
-                None,
-                with_errors(
-                    s,
-                    json!({ "200": drawing_response("The page", "text/html", true), "304": { "description": "Not modified" } }),
-                    drawing_errors,
-                ),
-            ),
-            get(plots::job_report),
-        ),
         cancel_operation(
             s,
             &job,
@@ -248,7 +202,11 @@ fn operations(s: &mut Schemas, config: &ApiConfig) -> Vec<Operation> {
                         s,
                         accepted(
                             job.clone(),
-                            &["get_comparison", "get_comparison_result", "cancel_comparison"],
+                            &[
+                                "get_comparison",
+                                "get_comparison_result",
+                                "cancel_comparison",
+                            ],
                         ),
                         submit_errors,
                     ),
@@ -259,46 +217,24 @@ fn operations(s: &mut Schemas, config: &ApiConfig) -> Vec<Operation> {
         state_operation(
             s,
             &job,
-            ["/v1/comparisons/{id}", "get_comparison", "State and side-by-side metrics table", "The comparison"],
+            [
+                "/v1/comparisons/{id}",
+                "get_comparison",
+                "State and side-by-side metrics table",
+                "The comparison",
+            ],
             vec![],
             get(groups::get_comparison),
-        ),
-        key(
-            "get",
-            "/v1/comparisons/{id}/plots/{file}",
-            op(
-                "get_comparison_plot",
-                "A figure (SVG) of every controller, one line each",
-                vec![id(), figures()],
-                None,
-                with_errors(
-                    s,
-                    json!({ "200": drawing_response("The figure", "image/svg+xml", true), "304": { "description": "Not modified" } }),
-                    drawing_errors,
-                ),
-            ),
-            get(plots::comparison_plot),
-        ),
-        key(
-            "get",
-            "/v1/comparisons/{id}/report",
-            op(
-                "get_comparison_report",
-                "One self-contained HTML page of every controller, one line each: scenario, outcome, metrics, figures",
-                vec![id()],
-                None,
-                with_errors(
-                    s,
-                    json!({ "200": drawing_response("The page", "text/html", true), "304": { "description": "Not modified" } }),
-                    drawing_errors,
-                ),
-            ),
-            get(plots::comparison_page),
         ),
         cancel_operation(
             s,
             &job,
-            ["/v1/comparisons/{id}/cancel", "cancel_comparison", "Cancel every unfinished job", "Finished"],
+            [
+                "/v1/comparisons/{id}/cancel",
+                "cancel_comparison",
+                "Cancel every unfinished job",
+                "Finished",
+            ],
             post(groups::cancel_group),
         ),
     ]);
@@ -522,6 +458,26 @@ fn operations(s: &mut Schemas, config: &ApiConfig) -> Vec<Operation> {
                 ],
         get(groups::batch_summary),
         ));
+    ops.extend(drawing_operations(
+        s,
+        [
+            "/v1/jobs/{id}/plots/{file}",
+            "/v1/jobs/{id}/report",
+            "job",
+            "the run",
+        ],
+        [get(plots::job_plot), get(plots::job_report)],
+    ));
+    ops.extend(drawing_operations(
+        s,
+        [
+            "/v1/comparisons/{id}/plots/{file}",
+            "/v1/comparisons/{id}/report",
+            "comparison",
+            "every controller, one line each",
+        ],
+        [get(plots::comparison_plot), get(plots::comparison_page)],
+    ));
     let health = s.response::<Health>();
     let open = |method, path, spec, route| Operation {
         method,
@@ -589,6 +545,58 @@ fn operations(s: &mut Schemas, config: &ApiConfig) -> Vec<Operation> {
         ),
     ]);
     ops
+}
+
+/// A run's or a comparison's figure and report (immutable once it has ended):
+/// `[figure path, report path, operation id's noun, what they show]`.
+fn drawing_operations(
+    s: &mut Schemas,
+    [plot_path, report_path, what, one]: [&'static str; 4],
+    [plot, report]: [axum::routing::MethodRouter<AppState>; 2],
+) -> [Operation; 2] {
+    use docs::{drawing_response, file_param, id_param, op, with_errors};
+    let errors: &[(&str, &str)] = &[
+        ("404", "No such job (or not yours), or no such figure"),
+        ("409", "No result (yet): see Retry-After"),
+        ("410", "A summary-only run that an earlier engine ran"),
+    ];
+    let figures = file_param(
+        crate::plot::FIGURES
+            .iter()
+            .map(|(n, _)| format!("{n}.svg"))
+            .collect(),
+        "The figure: `NAME.svg`.",
+    );
+    let mut answer = |description, media| {
+        let r = json!({ "200": drawing_response(description, media, true), "304": { "description": "Not modified" } });
+        with_errors(s, r, errors)
+    };
+    let plot_spec = op(
+        &format!("get_{what}_plot"),
+        &format!("A figure (SVG) of {one}"),
+        vec![id_param(), figures],
+        None,
+        answer("The figure", "image/svg+xml"),
+    );
+    let report_spec = op(
+        &format!("get_{what}_report"),
+        &format!("One self-contained HTML page of {one}: scenario, outcome, metrics, figures"),
+        vec![id_param()],
+        None,
+        answer("The page", "text/html"),
+    );
+    let operation = |path, spec, route| Operation {
+        method: "get",
+        path,
+        access: Access::Key,
+        body_limit: None,
+        spec,
+        route,
+    };
+    [
+        operation(plot_path, plot_spec, plot),
+        operation(report_path, report_spec, report),
+    ]
 }
 
 /// The errors of reading or cancelling one job.
