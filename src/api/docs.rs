@@ -236,7 +236,7 @@ pub(super) fn op(
 /// The headers a submission takes.
 pub(super) fn submission_headers() -> Vec<Value> {
     vec![
-        json!({ "name": "Idempotency-Key", "in": "header", "required": false, "schema": { "type": "string", "maxLength": 255 },
+        json!({ "name": "Idempotency-Key", "in": "header", "required": false, "schema": { "type": "string", "minLength": 1, "maxLength": 255 },
                 "description": "The same key and body give the same job (kept with the job); the same key with another body is 422." }),
         json!({ "name": "Prefer", "in": "header", "required": false, "schema": { "type": "string" },
                 "description": format!("`wait=N` (N <= {}): answer 200 with the finished job if it finishes within N seconds.", super::waiting::MAX_WAIT_S) }),

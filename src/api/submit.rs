@@ -92,7 +92,9 @@ pub(super) fn idempotency(
         .map_err(|_| ApiError::bad_request("Idempotency-Key must be visible ASCII"))?
         .trim()
         .trim_matches('"');
-    if key.is_empty() || key.len() > 255 {
+    // The header as sent is measured (the document's maxLength), not what is left after
+    // trimming quotes and spaces: 256 characters are refused however they are made up.
+    if key.is_empty() || raw.len() > 255 {
         return Err(ApiError::bad_request(
             "Idempotency-Key must be 1 to 255 characters",
         ));

@@ -228,6 +228,12 @@ async fn idempotency_keys_replay_or_refuse(backend: Backend) {
     assert_eq!(b.status, 202);
     assert_eq!(a.json()["id"], b.json()["id"]);
     assert_eq!(b.header("idempotent-replayed"), Some("true"));
+    // The documented maxLength is the header's (schemathesis sent 254 characters in quotes).
+    let long = format!("\"{}\"", "k".repeat(254));
+    let r = app
+        .post_json("/v1/jobs", &body, &[("idempotency-key", long.as_str())])
+        .await;
+    assert_eq!(r.status, 400, "{}", long.len());
     let mut other = body.clone();
     other["name"] = json!("different");
     assert_problem(
