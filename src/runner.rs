@@ -13,8 +13,10 @@ use serde_json::Value;
 use quadsim_core::{ENGINE_VERSION, ResourceLimits, RunSummary, Scenario, run};
 
 use crate::hash::scenario_hash;
-use crate::output::{ParquetError, ParquetSink, ResultMeta, Trajectory, TrajectoryCollector};
-use crate::scenario::{ScenarioFile, ScenarioProblems};
+use crate::output::{
+    ColumnSet, ParquetError, ParquetSink, ResultMeta, Trajectory, TrajectoryCollector,
+};
+use crate::scenario::{ControllerFile, ScenarioFile, ScenarioProblems};
 
 /// A finished run.
 #[derive(Clone, Debug)]
@@ -54,7 +56,8 @@ pub fn run_collect(
 ) -> RunResult {
     let end = scenario.settings().end_time_s().max(f64::MIN_POSITIVE);
     let rows = usize::try_from(scenario.settings().output_rows()).unwrap_or(0);
-    let mut collector = TrajectoryCollector::with_progress(rows, |t| on_progress(t / end));
+    let mut collector =
+        TrajectoryCollector::with_progress(ColumnSet::of(scenario), rows, |t| on_progress(t / end));
     let summary = run(scenario, &mut collector);
     RunResult {
         meta: meta_for(file, scenario, file.canonical_json()),
@@ -167,7 +170,7 @@ pub fn run_parquet<W: std::io::Write + Send>(
     let rows = usize::try_from(scenario.settings().output_rows()).unwrap_or(0);
     let end_s = scenario.settings().end_time_s().max(f64::MIN_POSITIVE);
     let mut observer = ToParquet {
-        sink: ParquetSink::new(out, &meta, rows)?,
+        sink: ParquetSink::new(out, &meta, ColumnSet::of(scenario), rows)?,
         error: None,
         progress: Progress { end_s, on_progress },
     };
@@ -224,7 +227,10 @@ pub fn comparison_files(
                 .ok_or_else(|| {
                     ScenarioProblems::one(
                         format!("controllers[{i}]"),
-                        format!("unknown controller `{kind}`; expected hierarchical or geometric"),
+                        format!(
+                            "unknown controller `{kind}`; expected one of {}",
+                            ControllerFile::KINDS.join(", ")
+                        ),
                     )
                 })
         })

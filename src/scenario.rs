@@ -21,14 +21,18 @@ use serde_json::{Value, json};
 
 use quadsim_core::control::{
     Controller, GeometricController, GeometricGains, HierarchicalController, HierarchicalGains,
+    PassivityController, PassivityGains,
 };
+use quadsim_core::disturbance::{DrydenParams, Gust};
 use quadsim_core::plan::{EscapeStrategy, ForceUse, PotentialFieldParams, StuckDetection, YawMode};
 use quadsim_core::vehicle::ActuatorLimits;
 use quadsim_core::world::{Obstacle, Shape};
 use quadsim_core::{
-    CloudBudget, Field, InitialField, InitialState, Integrator, Invalid, Mat3, ObstacleField,
-    Parts, PlannerField, PlannerParams, Positive3, ResourceLimits, RestToRestParams, Scenario,
-    SimulationField, SimulationParams, SolidField, Vec3, Vehicle, VehicleField, bounds, presets,
+    CloudBudget, DisturbanceField, Disturbances, Drag, EstimatorField, EstimatorParams, Field,
+    Frame, InitialField, InitialState, Integrator, Invalid, Mat3, ObstacleField, Parts,
+    PlannerField, PlannerParams, Positive3, Profile, ResourceLimits, RestToRestParams, Scenario,
+    SimulationField, SimulationParams, SolidField, Vec3, Vehicle, VehicleField, Wind, WindField,
+    WrenchProfile, bounds, presets,
 };
 
 // ---- Sections with exact paths ------------------------------------------------------
@@ -269,6 +273,30 @@ mod bound {
             items.insert("maximum".into(), json!(b::MAX_COORDINATE_M));
         }
     }
+    /// Each component of a wind vector within ±[`b::WIND_SPEED_M_S`].
+    pub(super) fn wind_vector(s: &mut Schema) {
+        if let Some(Value::Object(items)) = s.get_mut("items") {
+            items.insert("minimum".into(), json!(-b::WIND_SPEED_M_S));
+            items.insert("maximum".into(), json!(b::WIND_SPEED_M_S));
+        }
+    }
+    /// A wind speed > 0, at most [`b::WIND_SPEED_M_S`].
+    pub(super) fn wind_speed(s: &mut Schema) {
+        range(s, Some(b::MIN_POSITIVE), Some(b::WIND_SPEED_M_S));
+    }
+    /// Each component ≥ 0.
+    pub(super) fn non_negative_items(s: &mut Schema) {
+        if let Some(Value::Object(items)) = s.get_mut("items") {
+            items.insert("minimum".into(), json!(0.0));
+        }
+    }
+    pub(super) fn estimator_order(s: &mut Schema) {
+        s.insert("minimum".into(), json!(b::ESTIMATOR_ORDERS.0));
+        s.insert("maximum".into(), json!(b::ESTIMATOR_ORDERS.1));
+    }
+    pub(super) fn estimator_c0(s: &mut Schema) {
+        range(s, Some(b::ESTIMATOR_C0_1_S.0), Some(b::ESTIMATOR_C0_1_S.1));
+    }
     pub(super) fn gamma(s: &mut Schema) {
         s.insert("enum".into(), json!(b::APF_GAMMAS));
     }
@@ -423,6 +451,215 @@ pub struct ScenarioFile {
     /// Simulation settings. Defaults: dt 0.001 s, 50 s, RK4, 100 Hz, seed 0, tolerance 0.05 m.
     #[serde(default, deserialize_with = "object")]
     pub simulation: SimulationFile,
+    /// External wrenches in time, summed. Default none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub disturbances: Vec<DisturbanceFile>,
+    /// The wind; it acts through `vehicle.drag`. Default still air.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "some_object"
+    )]
+    pub wind: Option<WindFile>,
+    /// The momentum-based wrench estimator. Default none.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "some_object"
+    )]
+    pub estimator: Option<EstimatorFile>,
+}
+
+/// An optional section that, when present, must be an object.
+fn some_object<'de, D: Deserializer<'de>, T: Deserialize<'de>>(
+    d: D,
+) -> Result<Option<T>, D::Error> {
+    object(d).map(Some)
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
+}
+
+// ---- Disturbances, wind, drag and the estimator ---------------------------------------
+
+/// The frame of a disturbance's vectors.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum FrameFile {
+    /// World NED (default).
+    #[default]
+    World,
+    /// Body FRD.
+    Body,
+}
+
+fn is_world(f: &FrameFile) -> bool {
+    *f == FrameFile::World
+}
+
+/// `disturbances[i]`: `{"type": "constant" | "step" | "ramp" | "sinusoid", ...}`.
+#[derive(Clone, Debug, PartialEq, Serialize, JsonSchema)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum DisturbanceFile {
+    /// Always on.
+    Constant(ConstantDisturbance),
+    /// On at `on_s`, off at `off_s` (never, without it).
+    Step(StepDisturbance),
+    /// From zero at `start_s` linearly to full at `end_s`, full after.
+    Ramp(RampDisturbance),
+    /// Per axis i: `force_n[i]` (and `torque_nm[i]`) × sin(2π `frequency_hz[i]` t + `phase_rad[i]`).
+    Sinusoid(SinusoidDisturbance),
+}
+
+macro_rules! disturbance_struct {
+    ($(#[$doc:meta])* $name:ident { $($(#[$fdoc:meta])* $field:ident : $ty:ty),* $(,)? }) => {
+        $(#[$doc])*
+        #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+        #[serde(deny_unknown_fields)]
+        pub struct $name {
+            /// N (an amplitude for a sinusoid). Default zero.
+            #[serde(default)]
+            pub force_n: [f64; 3],
+            /// N·m (an amplitude for a sinusoid). Default zero.
+            #[serde(default)]
+            pub torque_nm: [f64; 3],
+            /// `world` (default) or `body`: the frame of both vectors.
+            #[serde(default, skip_serializing_if = "is_world")]
+            pub frame: FrameFile,
+            $($(#[$fdoc])* pub $field: $ty,)*
+        }
+    };
+}
+
+disturbance_struct!(
+    /// `{"type": "constant"}`.
+    ConstantDisturbance {}
+);
+disturbance_struct!(
+    /// `{"type": "step"}`.
+    StepDisturbance {
+        /// s.
+        on_s: f64,
+        /// s, after `on_s`. Default: never off.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        off_s: Option<f64>,
+    }
+);
+disturbance_struct!(
+    /// `{"type": "ramp"}`.
+    RampDisturbance {
+        /// s.
+        start_s: f64,
+        /// s, after `start_s`.
+        end_s: f64,
+    }
+);
+disturbance_struct!(
+    /// `{"type": "sinusoid"}`.
+    SinusoidDisturbance {
+        /// Hz per axis, ≥ 0.
+        #[schemars(transform = bound::non_negative_items)]
+        frequency_hz: [f64; 3],
+        /// rad per axis. Default zero.
+        #[serde(default)]
+        phase_rad: [f64; 3],
+    }
+);
+
+/// `wind`: the air's velocity, world frame; the vehicle feels v − w through its drag.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct WindFile {
+    /// Steady wind, m/s, world NED. Default zero.
+    #[serde(default)]
+    #[schemars(transform = bound::wind_vector)]
+    pub mean_m_s: [f64; 3],
+    /// Discrete 1-cosine gusts, added to the mean. Default none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub gusts: Vec<GustFile>,
+    /// Dryden turbulence (MIL-F-8785C low altitude), added to both. Default none.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "some_object"
+    )]
+    pub turbulence: Option<TurbulenceFile>,
+}
+
+/// `wind.gusts[i]`: (A/2)(1 − cos(2π (t − start_s)/length_s)) during the gust.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct GustFile {
+    /// s.
+    pub start_s: f64,
+    /// The whole gust, s; its peak is at start_s + length_s/2.
+    #[schemars(transform = bound::positive)]
+    pub length_s: f64,
+    /// Peak wind A, m/s, world NED.
+    #[schemars(transform = bound::wind_vector)]
+    pub amplitude_m_s: [f64; 3],
+}
+
+/// `wind.turbulence`: Dryden turbulence, generated from `simulation.seed`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct TurbulenceFile {
+    /// Wind speed at 20 ft, m/s: light 7.7, moderate 15.4, severe 23.2 (15, 30, 45 kt).
+    #[schemars(transform = bound::wind_speed)]
+    pub w20_m_s: f64,
+    /// Altitude of the intensities and scale lengths, m (used within 10–1000 ft).
+    /// Default: the initial altitude.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = bound::positive)]
+    pub altitude_m: Option<f64>,
+    /// Airspeed of Taylor's frozen turbulence, m/s. Default: the mean wind speed, at
+    /// least 1 m/s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = bound::wind_speed)]
+    pub airspeed_m_s: Option<f64>,
+}
+
+/// `vehicle.drag`: f = −R (diag(d) v_b + ‖v_b‖ diag(c) v_b), v_b = Rᵀ (v − w).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct DragFile {
+    /// Linear (rotor) drag d per body axis, N·s/m. Default zero.
+    #[serde(default)]
+    #[schemars(transform = bound::non_negative_items)]
+    pub linear_n_s_m: [f64; 3],
+    /// Quadratic (parasitic) drag c per body axis, N·s²/m². Default zero.
+    #[serde(default)]
+    #[schemars(transform = bound::non_negative_items)]
+    pub quadratic_n_s2_m2: [f64; 3],
+}
+
+impl DragFile {
+    fn is_zero(&self) -> bool {
+        *self == DragFile::default()
+    }
+}
+
+/// `estimator`: the r-th order momentum-based wrench estimator (Ruggiero et al. 2015).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct EstimatorFile {
+    /// r, 1–4. Default 2.
+    #[serde(default = "d_order")]
+    #[schemars(transform = bound::estimator_order)]
+    pub order: u8,
+    /// c₀, 1/s: every pole's bandwidth (r = 1: the time constant is 1/c₀). Default 10.
+    #[serde(default = "d_c0")]
+    #[schemars(transform = bound::estimator_c0)]
+    pub c0_1_s: f64,
+}
+
+// The estimator's defaults are the course projects', defined once in the core.
+fn d_order() -> u8 {
+    EstimatorParams::course().order
+}
+fn d_c0() -> f64 {
+    EstimatorParams::course().c0_1_s
 }
 
 fn default_name() -> String {
@@ -556,16 +793,25 @@ pub struct VehicleFile {
     /// Actuator limits. Default none.
     #[serde(default, deserialize_with = "object")]
     pub limits: LimitsFile,
-    /// Constant external force, world frame, N. Default zero.
+    /// Constant external force, world frame, N. Default zero. The same as a `constant`
+    /// entry of `disturbances` (kept so that older files read and hash as before).
     #[serde(default)]
     pub external_force_n: [f64; 3],
-    /// Constant external torque, body frame, N·m. Default zero.
+    /// Constant external torque, body frame, N·m. Default zero. The same as a `constant`
+    /// entry of `disturbances` with `"frame": "body"`.
     #[serde(default)]
     pub external_torque_nm: [f64; 3],
     /// Radius kept clear of obstacles, m. Default 0 (a point, as in the report).
     #[serde(default)]
     #[schemars(transform = bound::non_negative)]
     pub collision_radius_m: f64,
+    /// Aerodynamic drag, through which the wind acts. Default none.
+    #[serde(
+        default,
+        skip_serializing_if = "DragFile::is_zero",
+        deserialize_with = "object"
+    )]
+    pub drag: DragFile,
 }
 
 // The vehicle's defaults are the report's course model, defined once in the core.
@@ -590,6 +836,7 @@ impl Default for VehicleFile {
             external_force_n: [0.0; 3],
             external_torque_nm: [0.0; 3],
             collision_radius_m: 0.0,
+            drag: DragFile::default(),
         }
     }
 }
@@ -1042,6 +1289,8 @@ pub enum ControllerFile {
     Hierarchical(HierarchicalFile),
     /// Lee, Leok & McClamroch 2010.
     Geometric(GeometricFile),
+    /// Ruggiero, Cacace, Sadeghian & Lippiello 2015 (passivity-based, RPY).
+    Passivity(PassivityFile),
 }
 
 gains! {
@@ -1055,6 +1304,9 @@ gains! {
         k_eta_p: Gain3,
         /// K_ηv, 1/s.
         k_eta_v: Gain3,
+        /// Cancel the estimator's wrench (needs `estimator`). Default false.
+        #[serde(default, skip_serializing_if = "is_false")]
+        compensate_estimate: bool,
     }
 }
 
@@ -1069,6 +1321,28 @@ gains! {
         kr: Gain3,
         /// k_Ω, N·m·s/rad.
         kw: Gain3,
+        /// Cancel the estimator's wrench (needs `estimator`). Default false.
+        #[serde(default, skip_serializing_if = "is_false")]
+        compensate_estimate: bool,
+    }
+}
+
+gains! {
+    /// Passivity-based gains (all required but the switch).
+    PassivityFile => PassivityGains {
+        /// K_p, 1/s² (outer loop).
+        kp: Gain3,
+        /// K_v, 1/s (outer loop).
+        kv: Gain3,
+        /// ν, 1/s: the reference velocity's gain.
+        nu: Gain3,
+        /// D_o, N·m·s/rad.
+        d_o: Gain3,
+        /// K_o, N·m/rad.
+        k_o: Gain3,
+        /// Cancel the estimator's wrench (needs `estimator`). Default false.
+        #[serde(default, skip_serializing_if = "is_false")]
+        compensate_estimate: bool,
     }
 }
 
@@ -1080,23 +1354,37 @@ pub fn default_controller() -> ControllerFile {
 }
 
 impl ControllerFile {
-    /// `hierarchical` or `geometric`.
+    /// `hierarchical`, `geometric` or `passivity`.
     pub fn kind(&self) -> &'static str {
         match self {
             ControllerFile::Hierarchical(_) => "hierarchical",
             ControllerFile::Geometric(_) => "geometric",
+            ControllerFile::Passivity(_) => "passivity",
         }
     }
 
     /// The documented default gains of a controller kind, by name (the report's:
-    /// hierarchical 60/8/60/10, geometric 100/8/(20,20,3.5)/(5,6.5,2.5)).
+    /// hierarchical 60/8/60/10, geometric 100/8/(20,20,3.5)/(5,6.5,2.5); passivity the
+    /// course template's 60/8, ν 10, D_o 10, K_o 300).
     pub fn default_for(kind: &str) -> Option<ControllerFile> {
         match kind {
             "hierarchical" => Some(default_controller()),
             "geometric" => Some(ControllerFile::Geometric(GeometricFile::from_core(
                 &presets::report_geometric_gains(),
             ))),
+            "passivity" => Some(ControllerFile::Passivity(PassivityFile::from_core(
+                &PassivityGains::course(),
+            ))),
             _ => None,
+        }
+    }
+
+    /// True when the controller cancels the estimator's wrench.
+    pub fn compensates_estimate(&self) -> bool {
+        match self {
+            ControllerFile::Hierarchical(g) => g.compensate_estimate,
+            ControllerFile::Geometric(g) => g.compensate_estimate,
+            ControllerFile::Passivity(g) => g.compensate_estimate,
         }
     }
 
@@ -1111,6 +1399,9 @@ impl ControllerFile {
             ControllerFile::Geometric(g) => g
                 .to_core(&mut cx)
                 .map(|g| Controller::Geometric(GeometricController::new(g))),
+            ControllerFile::Passivity(p) => p
+                .to_core(&mut cx)
+                .map(|g| Controller::Passivity(PassivityController::new(g))),
         };
         match controller {
             Some(c) if cx.problems.is_empty() => Ok(c),
@@ -1222,6 +1513,13 @@ tagged!(BasicShapeFile by "type" {
 tagged!(ControllerFile by "type" {
     Hierarchical(HierarchicalFile) = "hierarchical",
     Geometric(GeometricFile) = "geometric",
+    Passivity(PassivityFile) = "passivity",
+});
+tagged!(DisturbanceFile by "type" {
+    Constant(ConstantDisturbance) = "constant",
+    Step(StepDisturbance) = "step",
+    Ramp(RampDisturbance) = "ramp",
+    Sinusoid(SinusoidDisturbance) = "sinusoid",
 });
 
 /// A variant without fields (`{"strategy": "none"}`).
@@ -1402,8 +1700,8 @@ fn vehicle_path(f: VehicleField) -> String {
         F::Inertia => "inertia_kg_m2".into(),
         F::Gravity => "gravity_m_s2".into(),
         F::CollisionRadius => "collision_radius_m".into(),
-        F::ExternalForce(i) => axis("external_force_n", i),
-        F::ExternalTorque(i) => axis("external_torque_nm", i),
+        F::DragLinear(i) => axis("drag.linear_n_s_m", i),
+        F::DragQuadratic(i) => axis("drag.quadratic_n_s2_m2", i),
         F::ThrustMin => "limits.thrust_min_n".into(),
         F::ThrustMax => "limits.thrust_max_n".into(),
         F::TorqueMax(i) => axis("limits.torque_max_nm", i),
@@ -1489,9 +1787,43 @@ fn simulation_path(f: SimulationField) -> String {
     format!("simulation.{rest}")
 }
 
+fn disturbance_path(index: usize, f: DisturbanceField) -> String {
+    use DisturbanceField as F;
+    let rest = match f {
+        F::Force(a) => axis("force_n", a),
+        F::Torque(a) => axis("torque_nm", a),
+        F::On => "on_s".into(),
+        F::Off => "off_s".into(),
+        F::Start => "start_s".into(),
+        F::End => "end_s".into(),
+        F::Frequency(a) => axis("frequency_hz", a),
+        F::Phase(a) => axis("phase_rad", a),
+    };
+    format!("disturbances[{index}].{rest}")
+}
+
+fn wind_path(f: WindField) -> String {
+    use WindField as F;
+    let rest = match f {
+        F::Mean(a) => axis("mean_m_s", a),
+        F::GustStart(g) => format!("gusts[{g}].start_s"),
+        F::GustLength(g) => format!("gusts[{g}].length_s"),
+        F::GustAmplitude(g, a) => format!("gusts[{g}].amplitude_m_s[{a}]"),
+        F::W20 => "turbulence.w20_m_s".into(),
+        F::Altitude => "turbulence.altitude_m".into(),
+        F::Airspeed => "turbulence.airspeed_m_s".into(),
+    };
+    format!("wind.{rest}")
+}
+
 /// The JSON path of a core field.
 fn path_of(f: Field) -> String {
     match f {
+        Field::Disturbance(i, d) => disturbance_path(i, d),
+        Field::Wind(w) => wind_path(w),
+        Field::Estimator(EstimatorField::Order) => "estimator.order".into(),
+        Field::Estimator(EstimatorField::C0) => "estimator.c0_1_s".into(),
+        Field::Compensation => "controller.compensate_estimate".into(),
         Field::Name => "name".into(),
         Field::Vehicle(v) => vehicle_path(v),
         Field::Initial(i) => initial_path(i),
@@ -1517,6 +1849,10 @@ fn rank(f: &Field) -> Rank {
         Field::Obstacles => (6, 0, 0),
         Field::Obstacle(i, ObstacleField::KRepulsive | ObstacleField::Influence) => (7, *i, 0),
         Field::Obstacle(i, _) => (7, *i, 1),
+        Field::Compensation => CONTROLLER_RANK,
+        Field::Disturbance(i, _) => (10, *i, 0),
+        Field::Wind(_) => (11, 0, 0),
+        Field::Estimator(_) => (12, 0, 0),
     }
 }
 
@@ -1533,6 +1869,52 @@ fn placeholder() -> Obstacle {
         shape: Shape::Ground,
         k_repulsive: None,
         influence_m: None,
+    }
+}
+
+impl DisturbanceFile {
+    /// The core's wrench profile (its checks are the core's).
+    fn to_core(&self) -> WrenchProfile {
+        let frame = |f: FrameFile| match f {
+            FrameFile::World => Frame::World,
+            FrameFile::Body => Frame::Body,
+        };
+        let (force, torque, f, profile) = match self {
+            DisturbanceFile::Constant(d) => (d.force_n, d.torque_nm, d.frame, Profile::Constant),
+            DisturbanceFile::Step(d) => (
+                d.force_n,
+                d.torque_nm,
+                d.frame,
+                Profile::Step {
+                    on_s: d.on_s,
+                    off_s: d.off_s.unwrap_or(f64::INFINITY),
+                },
+            ),
+            DisturbanceFile::Ramp(d) => (
+                d.force_n,
+                d.torque_nm,
+                d.frame,
+                Profile::Ramp {
+                    start_s: d.start_s,
+                    end_s: d.end_s,
+                },
+            ),
+            DisturbanceFile::Sinusoid(d) => (
+                d.force_n,
+                d.torque_nm,
+                d.frame,
+                Profile::Sinusoid {
+                    frequency_hz: v3(&d.frequency_hz),
+                    phase_rad: v3(&d.phase_rad),
+                },
+            ),
+        };
+        WrenchProfile {
+            force_n: v3(&force),
+            torque_nm: v3(&torque),
+            frame: frame(f),
+            profile,
+        }
     }
 }
 
@@ -1700,6 +2082,52 @@ impl ScenarioFile {
             // Over the limit: the core says so once; nothing is built.
             vec![placeholder(); self.obstacles.len()]
         };
+        let mut wrenches: Vec<WrenchProfile> = self
+            .disturbances
+            .iter()
+            .map(DisturbanceFile::to_core)
+            .collect();
+        // The vehicle's constant wrench of older files: the same as `constant` entries, after
+        // the list (a force adds nothing to the torque, so the sums are the old ones, bit for bit).
+        if v.external_force_n.iter().any(|&x| x != 0.0) {
+            wrenches.push(WrenchProfile::constant(
+                Frame::World,
+                v3(&v.external_force_n),
+                Vec3::zeros(),
+            ));
+        }
+        if v.external_torque_nm.iter().any(|&x| x != 0.0) {
+            wrenches.push(WrenchProfile::constant(
+                Frame::Body,
+                Vec3::zeros(),
+                v3(&v.external_torque_nm),
+            ));
+        }
+        let wind = self
+            .wind
+            .as_ref()
+            .map(|w| Wind {
+                mean_m_s: v3(&w.mean_m_s),
+                gusts: w
+                    .gusts
+                    .iter()
+                    .map(|g| Gust {
+                        start_s: g.start_s,
+                        length_s: g.length_s,
+                        amplitude_m_s: v3(&g.amplitude_m_s),
+                    })
+                    .collect(),
+                turbulence: w.turbulence.as_ref().map(|t| DrydenParams {
+                    w20_m_s: t.w20_m_s,
+                    // Default: where the vehicle starts (NED: altitude −z), within the model's domain.
+                    altitude_m: t.altitude_m.unwrap_or(
+                        (-self.initial.position_m[2])
+                            .max(quadsim_core::disturbance::DRYDEN_ALTITUDE_M.0),
+                    ),
+                    airspeed_m_s: t.airspeed_m_s,
+                }),
+            })
+            .unwrap_or_default();
         let parts = Parts {
             name: self.name.clone(),
             vehicle: Vehicle {
@@ -1712,8 +2140,10 @@ impl ScenarioFile {
                     thrust_max_n: v.limits.thrust_max_n,
                     torque_max_nm: v.limits.torque_max_nm.map(|g| v3(&g.0)),
                 },
-                external_force_n: v3(&v.external_force_n),
-                external_torque_nm: v3(&v.external_torque_nm),
+                drag: Drag {
+                    linear_n_s_m: v3(&v.drag.linear_n_s_m),
+                    quadratic_n_s2_m2: v3(&v.drag.quadratic_n_s2_m2),
+                },
                 collision_radius_m: v.collision_radius_m,
             },
             initial: InitialState {
@@ -1737,6 +2167,11 @@ impl ScenarioFile {
                 seed: self.simulation.seed,
                 goal_tolerance_m: self.simulation.goal_tolerance_m,
             },
+            disturbances: Disturbances { wrenches, wind },
+            estimator: self.estimator.as_ref().map(|e| EstimatorParams {
+                order: e.order,
+                c0_1_s: e.c0_1_s,
+            }),
         };
         (parts, found)
     }
@@ -1753,10 +2188,21 @@ impl ScenarioFile {
             // Some parts are stand-ins: the rules that need the whole world are left out.
             parts.problems(limits)
         };
+        let listed = self.disturbances.len();
+        let at = |f: Field| match f {
+            // The vehicle's own constant wrench, converted after the list.
+            Field::Disturbance(i, DisturbanceField::Force(a)) if i >= listed => {
+                axis("vehicle.external_force_n", a)
+            }
+            Field::Disturbance(i, DisturbanceField::Torque(a)) if i >= listed => {
+                axis("vehicle.external_torque_nm", a)
+            }
+            f => path_of(f),
+        };
         let mut all: Vec<(Rank, Problem)> = found;
         all.extend(
             core.into_iter()
-                .map(|p| (rank(&p.field), Problem::new(path_of(p.field), &p.rule))),
+                .map(|p| (rank(&p.field), Problem::new(at(p.field), &p.rule))),
         );
         all.sort_by_key(|(rank, _)| *rank);
         Err(ScenarioProblems {
@@ -1773,13 +2219,21 @@ impl ScenarioFile {
     }
 
     /// The controller of `kind` a comparison runs: this file's own when it is of that
-    /// kind, else the kind's documented defaults; `None` for an unknown kind.
+    /// kind, else the kind's documented defaults, compensating the estimate when this
+    /// file's controller does (the comparison is then of controllers that all use it);
+    /// `None` for an unknown kind.
     pub fn controller_of_kind(&self, kind: &str) -> Option<ControllerFile> {
         if self.controller.kind() == kind {
-            Some(self.controller.clone())
-        } else {
-            ControllerFile::default_for(kind)
+            return Some(self.controller.clone());
         }
+        let mut c = ControllerFile::default_for(kind)?;
+        let compensate = self.controller.compensates_estimate();
+        match &mut c {
+            ControllerFile::Hierarchical(g) => g.compensate_estimate = compensate,
+            ControllerFile::Geometric(g) => g.compensate_estimate = compensate,
+            ControllerFile::Passivity(g) => g.compensate_estimate = compensate,
+        }
+        Some(c)
     }
 
     /// Canonical JSON (every default written out, keys sorted): the form that is hashed

@@ -8,7 +8,7 @@ use std::sync::Arc;
 
 use divan::{Bencher, black_box};
 use quadsim_core::control::Controller;
-use quadsim_core::integrate::{Integrator, step};
+use quadsim_core::integrate::{Integrator, calm, step};
 use quadsim_core::plan::{EscapeStrategy, PotentialField};
 use quadsim_core::world::{KdTree, Shape, sample_surface};
 use quadsim_core::{
@@ -106,12 +106,17 @@ fn control_and_rk4_step(bencher: Bencher, kind: &str) {
     let (v, s, r) = moving_reference();
     let mut c = controller(kind);
     bencher.bench_local(|| {
-        let out = c.compute(&v, black_box(&s), black_box(&r));
+        let out = c.compute(
+            &v,
+            black_box(&s),
+            black_box(&r),
+            &quadsim_core::Sensed::default(),
+        );
         let cmd = quadsim_core::Command {
             thrust_n: out.thrust_n,
             torque_body_nm: out.torque_body_nm,
         };
-        step(Integrator::Rk4, &v, black_box(&s), &cmd, 1e-3)
+        step(Integrator::Rk4, &v, black_box(&s), &cmd, 1e-3, calm)
     });
 }
 

@@ -59,6 +59,12 @@ pub enum Rule {
     /// A maximum at or below its minimum.
     #[error("must be > {0}")]
     NotAbove(Other),
+    /// An estimator order outside 1 … 4.
+    #[error("must be between 1 and 4")]
+    OrderOutOfRange,
+    /// Compensation asked of a scenario without an estimator.
+    #[error("needs an estimator to compensate")]
+    NeedsEstimator,
     /// γ other than 2 or 3.
     #[error("must be 2 or 3")]
     NotTwoOrThree,
@@ -129,6 +135,10 @@ pub enum Other {
     MinimumThrust,
     /// The box's smallest corner.
     MinimumCorner,
+    /// The time a step comes on.
+    StepOn,
+    /// The time a ramp starts.
+    RampStart,
 }
 
 impl fmt::Display for Other {
@@ -136,6 +146,8 @@ impl fmt::Display for Other {
         f.write_str(match self {
             Other::MinimumThrust => "the minimum thrust",
             Other::MinimumCorner => "the smallest corner",
+            Other::StepOn => "the time it comes on",
+            Other::RampStart => "the ramp's start",
         })
     }
 }

@@ -6,22 +6,29 @@
 //! ω = Q(η) η̇, its time derivative, M(η) = Qᵀ I Q and C(η, η̇) = Qᵀ S(Qη̇) I Q + Qᵀ I Q̇
 //! (so that M η̈ = −C η̇ + Qᵀ τ). η = (φ, θ, ψ), ZYX.
 
+use crate::estimator::Wrench;
 use crate::math::{E3, Mat3, Vec3, hat};
 use crate::state::{Command, State, StateDerivative};
 use crate::vehicle::Vehicle;
 
-/// The state derivative of the coordinate-free model under a constant command.
+/// The state derivative of the coordinate-free model under a command and an external
+/// wrench (force world frame, torque body frame; [`crate::disturbance`]).
 #[inline]
-pub fn derivative(vehicle: &Vehicle, state: &State, command: &Command) -> StateDerivative {
+pub fn derivative(
+    vehicle: &Vehicle,
+    state: &State,
+    command: &Command,
+    external: &Wrench,
+) -> StateDerivative {
     let r = &state.r_body_to_world;
     let w = &state.omega_body_rad_s;
     let thrust_dir_world = r * E3;
     let velocity_dot = E3 * vehicle.gravity_m_s2
         - thrust_dir_world * (command.thrust_n / vehicle.mass_kg)
-        + vehicle.external_force_n / vehicle.mass_kg;
+        + external.force_world_n / vehicle.mass_kg;
     let iw = vehicle.inertia_kg_m2 * w;
     let omega_dot = vehicle.inertia_inv_kg_m2
-        * (-w.cross(&iw) + command.torque_body_nm + vehicle.external_torque_nm);
+        * (-w.cross(&iw) + command.torque_body_nm + external.torque_body_nm);
     StateDerivative {
         position_dot: state.velocity_m_s,
         velocity_dot,

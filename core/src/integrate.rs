@@ -7,8 +7,13 @@
 //! - [`Integrator::SemiImplicitEuler`]: v and ω first, then p and R with the new rates;
 //!   R is advanced by the exponential map, R ← R exp(S(ω dt)), so it is on SO(3) by
 //!   construction. First order, about 4× cheaper.
+//!
+//! The external wrench is evaluated at each stage's time and state (`external(h, state)`,
+//! h the stage's offset into the step), so a drag or a profile in time is integrated to
+//! the scheme's order.
 
 use crate::dynamics::derivative;
+use crate::estimator::Wrench;
 use crate::math::{exp_so3, reorthonormalize};
 use crate::state::{Command, State, StateDerivative};
 use crate::vehicle::Vehicle;
@@ -32,7 +37,14 @@ fn offset(state: &State, k: &StateDerivative, h: f64) -> State {
     }
 }
 
-/// Advances `state` by `dt_s` under `command`.
+/// The external wrench of an undisturbed world: none, at any time and state.
+#[inline]
+pub fn calm(_h_s: f64, _state: &State) -> Wrench {
+    Wrench::default()
+}
+
+/// Advances `state` by `dt_s` under `command` and the external wrench `external(h, s)`
+/// at offset h into the step and state s.
 #[inline]
 pub fn step(
     integrator: Integrator,
@@ -40,13 +52,16 @@ pub fn step(
     state: &State,
     command: &Command,
     dt_s: f64,
+    external: impl Fn(f64, &State) -> Wrench,
 ) -> State {
+    let d = |h: f64, s: &State| derivative(vehicle, s, command, &external(h, s));
     match integrator {
         Integrator::Rk4 => {
-            let k1 = derivative(vehicle, state, command);
-            let k2 = derivative(vehicle, &offset(state, &k1, 0.5 * dt_s), command);
-            let k3 = derivative(vehicle, &offset(state, &k2, 0.5 * dt_s), command);
-            let k4 = derivative(vehicle, &offset(state, &k3, dt_s), command);
+            let half = 0.5 * dt_s;
+            let k1 = d(0.0, state);
+            let k2 = d(half, &offset(state, &k1, half));
+            let k3 = d(half, &offset(state, &k2, half));
+            let k4 = d(dt_s, &offset(state, &k3, dt_s));
             let h6 = dt_s / 6.0;
             let r = state.r_body_to_world
                 + (k1.rotation_dot + (k2.rotation_dot + k3.rotation_dot) * 2.0 + k4.rotation_dot)
@@ -68,7 +83,7 @@ pub fn step(
             }
         }
         Integrator::SemiImplicitEuler => {
-            let k = derivative(vehicle, state, command);
+            let k = d(0.0, state);
             let velocity = state.velocity_m_s + k.velocity_dot * dt_s;
             let omega = state.omega_body_rad_s + k.omega_dot * dt_s;
             State {

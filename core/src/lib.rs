@@ -30,7 +30,9 @@
 
 pub mod check;
 pub mod control;
+pub mod disturbance;
 pub mod dynamics;
+pub mod estimator;
 pub mod integrate;
 pub mod jet;
 pub mod math;
@@ -46,21 +48,28 @@ pub mod vehicle;
 pub mod world;
 
 pub use check::{Invalid, Positive, Positive3, Rule};
-pub use control::{AttitudeFeedforward, ControlOutput, Controller, SingularityKind};
+pub use control::{AttitudeFeedforward, ControlOutput, Controller, Sensed, SingularityKind};
+pub use disturbance::{
+    Disturbances, Drag, Environment, External, Frame, Gust, Profile, Wind, WrenchProfile,
+};
+pub use estimator::{Estimator, EstimatorParams, Wrench};
 pub use integrate::Integrator;
 pub use math::{Mat3, Vec3, Vec4};
 pub use metrics::Metrics;
 pub use reference::Reference;
 pub use scenario::{
-    CloudBudget, Field, InitialField, InitialState, ObstacleField, Parts, PlannerField,
-    PlannerParams, ResourceLimits, RestToRestParams, RunSettings, Scenario, ScenarioError,
-    SimulationField, SimulationParams, SolidField, VehicleField,
+    CloudBudget, DisturbanceField, EstimatorField, Field, InitialField, InitialState,
+    ObstacleField, Parts, PlannerField, PlannerParams, ResourceLimits, RestToRestParams,
+    RunSettings, Scenario, ScenarioError, SimulationField, SimulationParams, SolidField,
+    VehicleField, WindField,
 };
 /// The bounds a single value is checked against, for the file format's schema to state.
 pub mod bounds {
     pub use crate::check::MAX_COORDINATE_M;
+    pub use crate::estimator::ESTIMATOR_ORDERS;
     pub use crate::scenario::{
-        APF_GAMMAS, DT_S, ESCAPE_ATTEMPTS, GRAVITY_M_S2, MASS_KG, NAME_MAX_CHARS,
+        APF_GAMMAS, DT_S, ESCAPE_ATTEMPTS, ESTIMATOR_C0_1_S, GRAVITY_M_S2, MASS_KG, NAME_MAX_CHARS,
+        WIND_SPEED_M_S,
     };
     /// The smallest positive value a "positive" quantity takes: the smallest normal f64
     /// (a subnormal one is a typo, and slow).

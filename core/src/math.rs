@@ -12,6 +12,13 @@ pub type Vec4 = nalgebra::Vector4<f64>;
 /// A 3×3 matrix of `f64`.
 pub type Mat3 = nalgebra::Matrix3<f64>;
 
+/// A 2-vector of `f64` (the states of a second-order forming filter).
+pub type Vec2 = nalgebra::Vector2<f64>;
+/// A 2×2 matrix of `f64`.
+pub type Mat2 = nalgebra::Matrix2<f64>;
+/// An N×M matrix of `f64`, for the small linear systems of filters and estimators.
+pub type Mat<const N: usize, const M: usize> = nalgebra::SMatrix<f64, N, M>;
+
 /// e3 = (0, 0, 1): in the NED world frame it points **down**.
 pub const E3: Vec3 = Vec3::new(0.0, 0.0, 1.0);
 
@@ -203,4 +210,32 @@ pub fn unit_vector_derivatives(
     let r_ddot = n_dot.dot(f_dot) + n.dot(f_ddot);
     let n_ddot = (f_ddot - n_dot * (2.0 * r_dot) - n * r_ddot) / r;
     Some((n, n_dot, n_ddot))
+}
+
+/// The matrix exponential e^A of a small matrix, by scaling and squaring a Taylor series:
+/// A is halved until ‖A‖∞ ≤ 1/2, where 20 terms leave a remainder below 2⁻²¹/21! (far
+/// below rounding), then squared back. Used once per run to discretise linear filters, so
+/// plain and exact to rounding rather than fast.
+pub fn expm<const N: usize>(a: &Mat<N, N>) -> Mat<N, N> {
+    let norm = a
+        .row_iter()
+        .map(|r| r.iter().map(|x| x.abs()).sum::<f64>())
+        .fold(0.0, f64::max);
+    let mut squarings = 0;
+    let mut scale = 1.0;
+    while norm * scale > 0.5 {
+        scale *= 0.5;
+        squarings += 1;
+    }
+    let x = a * scale;
+    let mut term = Mat::<N, N>::identity();
+    let mut sum = Mat::<N, N>::identity();
+    for k in 1..=20 {
+        term = term * x / k as f64;
+        sum += term;
+    }
+    for _ in 0..squarings {
+        sum = sum * sum;
+    }
+    sum
 }

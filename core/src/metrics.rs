@@ -54,6 +54,10 @@ pub struct Metrics {
     pub steps: u64,
     /// Steps on which the controller used a singularity fallback.
     pub singular_steps: u64,
+    /// RMS over the steps of ‖f̂ − f_ext‖, N; `None` without an estimator.
+    pub estimate_force_error_rms_n: Option<f64>,
+    /// RMS over the steps of ‖τ̂ − τ_ext‖, N·m; `None` without an estimator.
+    pub estimate_torque_error_rms_nm: Option<f64>,
 }
 
 /// Running accumulator behind [`Metrics`].
@@ -66,6 +70,9 @@ pub(crate) struct MetricsAccumulator {
     last_above_1e5: Option<f64>,
     last_pos_err: f64,
     dt_s: f64,
+    sum_sq_force_est_err: f64,
+    sum_sq_torque_est_err: f64,
+    estimates: u64,
 }
 
 /// What one control instant contributes.
@@ -103,6 +110,8 @@ impl MetricsAccumulator {
                 goal_reached_time_s: None,
                 steps: 0,
                 singular_steps: 0,
+                estimate_force_error_rms_n: None,
+                estimate_torque_error_rms_nm: None,
             },
             sum_sq_pos_err: 0.0,
             samples: 0,
@@ -110,6 +119,9 @@ impl MetricsAccumulator {
             last_above_1e5: None,
             last_pos_err: 0.0,
             dt_s,
+            sum_sq_force_est_err: 0.0,
+            sum_sq_torque_est_err: 0.0,
+            estimates: 0,
         }
     }
 
@@ -144,6 +156,14 @@ impl MetricsAccumulator {
             return true;
         }
         false
+    }
+
+    /// Records the estimator's error at one control instant.
+    #[inline]
+    pub(crate) fn estimate(&mut self, force_error_n: &Vec3, torque_error_nm: &Vec3) {
+        self.sum_sq_force_est_err += force_error_n.norm_squared();
+        self.sum_sq_torque_est_err += torque_error_nm.norm_squared();
+        self.estimates += 1;
     }
 
     /// Records one integration interval of length dt under the applied command.
@@ -192,6 +212,11 @@ impl MetricsAccumulator {
         };
         m.settling_time_1e3_s = settle(self.last_above_1e3, 1e-3, self.last_pos_err, self.dt_s);
         m.settling_time_1e5_s = settle(self.last_above_1e5, 1e-5, self.last_pos_err, self.dt_s);
+        if self.estimates > 0 {
+            let n = self.estimates as f64;
+            m.estimate_force_error_rms_n = Some((self.sum_sq_force_est_err / n).sqrt());
+            m.estimate_torque_error_rms_nm = Some((self.sum_sq_torque_est_err / n).sqrt());
+        }
         if !m.thrust_min_n.is_finite() {
             m.thrust_min_n = 0.0;
         }

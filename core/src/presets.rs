@@ -7,6 +7,7 @@ use crate::check::Positive3;
 use crate::control::{
     Controller, GeometricController, GeometricGains, HierarchicalController, HierarchicalGains,
 };
+use crate::disturbance::Disturbances;
 use crate::math::Vec3;
 use crate::plan::{EscapeStrategy, PotentialFieldParams, StuckDetection};
 use crate::scenario::{InitialState, Parts, PlannerParams, RestToRestParams, SimulationParams};
@@ -76,6 +77,8 @@ pub fn report_tracking() -> Parts {
         ground: false,
         controller: hierarchical(1.0, 0.5, 1.0, 0.7),
         simulation: SimulationParams::report(),
+        disturbances: Disturbances::default(),
+        estimator: None,
     }
 }
 

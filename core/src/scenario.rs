@@ -11,6 +11,8 @@ use std::sync::Arc;
 
 use crate::check::{Blocker, Checker, Invalid, Other, Rule};
 use crate::control::Controller;
+use crate::disturbance::{Disturbances, Profile};
+use crate::estimator::{ESTIMATOR_ORDERS, EstimatorParams};
 use crate::integrate::Integrator;
 use crate::math::{Mat3, Vec3};
 use crate::plan::{
@@ -118,6 +120,10 @@ pub struct Parts {
     pub controller: Controller,
     /// Simulation settings.
     pub simulation: SimulationParams,
+    /// External wrenches, wind and drag (default: none; the ideal model).
+    pub disturbances: Disturbances,
+    /// The wrench estimator, if any.
+    pub estimator: Option<EstimatorParams>,
 }
 
 /// Resource limits: set by whoever runs scenarios (CLI, service), never by the scenario.
@@ -189,10 +195,10 @@ pub enum VehicleField {
     Gravity,
     /// Collision radius.
     CollisionRadius,
-    /// External force, one axis.
-    ExternalForce(usize),
-    /// External torque, one axis.
-    ExternalTorque(usize),
+    /// Linear drag coefficient, one body axis.
+    DragLinear(usize),
+    /// Quadratic drag coefficient, one body axis.
+    DragQuadratic(usize),
     /// Lowest thrust.
     ThrustMin,
     /// Highest thrust.
@@ -301,6 +307,55 @@ pub enum ObstacleField {
     Influence,
 }
 
+/// A field of one wrench disturbance.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DisturbanceField {
+    /// Force, one axis.
+    Force(usize),
+    /// Torque, one axis.
+    Torque(usize),
+    /// A step's on time.
+    On,
+    /// A step's off time.
+    Off,
+    /// A ramp's start.
+    Start,
+    /// A ramp's end.
+    End,
+    /// A sinusoid's frequency, one axis.
+    Frequency(usize),
+    /// A sinusoid's phase, one axis.
+    Phase(usize),
+}
+
+/// A field of the wind.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum WindField {
+    /// The mean wind, one axis.
+    Mean(usize),
+    /// A gust's start, by gust index.
+    GustStart(usize),
+    /// A gust's length.
+    GustLength(usize),
+    /// A gust's amplitude, (gust, axis).
+    GustAmplitude(usize, usize),
+    /// The turbulence's W₂₀.
+    W20,
+    /// The turbulence's altitude.
+    Altitude,
+    /// The turbulence's airspeed.
+    Airspeed,
+}
+
+/// A field of the estimator.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum EstimatorField {
+    /// r.
+    Order,
+    /// c₀.
+    C0,
+}
+
 /// A field of the simulation settings.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum SimulationField {
@@ -331,6 +386,14 @@ pub enum Field {
     Obstacle(usize, ObstacleField),
     /// The simulation settings.
     Simulation(SimulationField),
+    /// One wrench disturbance, by index.
+    Disturbance(usize, DisturbanceField),
+    /// The wind.
+    Wind(WindField),
+    /// The estimator.
+    Estimator(EstimatorField),
+    /// The controller's compensation switch (a cross-part rule: it needs an estimator).
+    Compensation,
 }
 
 /// Every problem found in a scenario.
@@ -383,6 +446,9 @@ pub struct Scenario {
     pub(crate) planner: Planner,
     pub(crate) controller: Controller,
     pub(crate) settings: RunSettings,
+    pub(crate) disturbances: Disturbances,
+    pub(crate) estimator: Option<EstimatorParams>,
+    pub(crate) seed: u64,
 }
 
 impl Scenario {
@@ -402,6 +468,8 @@ impl Scenario {
             ground,
             controller,
             simulation,
+            disturbances,
+            estimator,
         } = parts;
         let mut world = World { obstacles };
         if ground {
@@ -484,6 +552,9 @@ impl Scenario {
             planner,
             controller,
             settings,
+            disturbances,
+            estimator,
+            seed: simulation.seed,
         })
     }
 
@@ -510,6 +581,23 @@ impl Scenario {
     /// The controller prototype (each run starts from a copy).
     pub fn controller(&self) -> &Controller {
         &self.controller
+    }
+
+    /// The disturbances.
+    pub fn disturbances(&self) -> &Disturbances {
+        &self.disturbances
+    }
+
+    /// True when anything disturbs the vehicle (wrench profiles, wind or drag): its
+    /// samples then carry the external wrench, the wind and the drag.
+    pub fn is_disturbed(&self) -> bool {
+        let d = &self.disturbances;
+        !d.wrenches.is_empty() || !d.wind.is_calm() || !self.vehicle.drag.is_zero()
+    }
+
+    /// The estimator, if any: its samples then carry the estimate.
+    pub fn estimator(&self) -> Option<&EstimatorParams> {
+        self.estimator.as_ref()
     }
 }
 
@@ -543,6 +631,16 @@ impl Parts {
             }
         };
         problems.extend(world_problems(&self.obstacles, limits));
+        problems.extend(self.disturbances.problems());
+        if let Some(e) = &self.estimator {
+            problems.extend(lift(e.problems(), Field::Estimator));
+        }
+        if self.estimator.is_none() && self.controller.compensates_estimate() {
+            problems.push(Invalid {
+                field: Field::Compensation,
+                rule: Rule::NeedsEstimator,
+            });
+        }
         (problems, settings)
     }
 }
@@ -561,6 +659,106 @@ pub const ESCAPE_ATTEMPTS: (u32, u32) = (1, 1000);
 /// The integration step's bounds, s: below 1 µs a run of seconds is millions of steps of
 /// rounding; above 0.1 s RK4 is unstable for the report's gains.
 pub const DT_S: (f64, f64) = (1e-6, 0.1);
+
+/// Wind speeds, m/s, per component and for W₂₀ and the airspeed: beyond 1 km/s the air
+/// is no wind a quadrotor flies in (a typo), and the drag's square would overflow sooner.
+pub const WIND_SPEED_M_S: f64 = 1e3;
+/// The estimator's c₀ bounds, 1/s: above 10⁴ s⁻¹ (10 × a 1 kHz step rate) the estimate is
+/// the raw per-step momentum residual; below 10⁻³ s⁻¹ it never converges in a run.
+pub const ESTIMATOR_C0_1_S: (f64, f64) = (1e-3, 1e4);
+
+impl EstimatorParams {
+    /// Every rule the estimator's parameters break.
+    pub fn problems(&self) -> Vec<Invalid<EstimatorField>> {
+        let mut c = Checker::new();
+        if !(ESTIMATOR_ORDERS.0..=ESTIMATOR_ORDERS.1).contains(&self.order) {
+            c.push(EstimatorField::Order, Rule::OrderOutOfRange);
+        }
+        c.within(EstimatorField::C0, self.c0_1_s, ESTIMATOR_C0_1_S, "1/s");
+        c.problems
+    }
+}
+
+impl Disturbances {
+    /// Every rule the wrench profiles and the wind break (the drag is the vehicle's).
+    pub fn problems(&self) -> Vec<Invalid<Field>> {
+        let speed = (-WIND_SPEED_M_S, WIND_SPEED_M_S);
+        let mut out = Vec::new();
+        for (i, w) in self.wrenches.iter().enumerate() {
+            use DisturbanceField as F;
+            let mut c = Checker::new();
+            c.vec_finite(F::Force, &w.force_n);
+            c.vec_finite(F::Torque, &w.torque_nm);
+            match w.profile {
+                Profile::Constant => {}
+                Profile::Step { on_s, off_s } => {
+                    c.finite(F::On, on_s);
+                    // Off may be +∞ (never); any other value must be finite and later.
+                    if off_s != f64::INFINITY
+                        && c.finite(F::Off, off_s)
+                        && on_s.is_finite()
+                        && off_s <= on_s
+                    {
+                        c.push(F::Off, Rule::NotAbove(Other::StepOn));
+                    }
+                }
+                Profile::Ramp { start_s, end_s } => {
+                    let ok = c.finite(F::Start, start_s);
+                    if c.finite(F::End, end_s) && ok && end_s <= start_s {
+                        c.push(F::End, Rule::NotAbove(Other::RampStart));
+                    }
+                }
+                Profile::Sinusoid {
+                    frequency_hz,
+                    phase_rad,
+                } => {
+                    for a in 0..3 {
+                        c.non_negative(F::Frequency(a), frequency_hz[a]);
+                    }
+                    c.vec_finite(F::Phase, &phase_rad);
+                }
+            }
+            out.extend(lift(c.problems, |f| Field::Disturbance(i, f)));
+        }
+        use WindField as F;
+        let mut c = Checker::new();
+        let wind = &self.wind;
+        for a in 0..3 {
+            c.within(F::Mean(a), wind.mean_m_s[a], speed, "m/s");
+        }
+        for (g, gust) in wind.gusts.iter().enumerate() {
+            c.finite(F::GustStart(g), gust.start_s);
+            c.positive(F::GustLength(g), gust.length_s);
+            for a in 0..3 {
+                c.within(F::GustAmplitude(g, a), gust.amplitude_m_s[a], speed, "m/s");
+            }
+        }
+        // A speed > 0 and at most WIND_SPEED_M_S.
+        let positive_speed = |c: &mut Checker<WindField>, f: WindField, x: f64| {
+            if x.is_finite() && x > WIND_SPEED_M_S {
+                c.push(
+                    f,
+                    Rule::Between {
+                        lo: f64::MIN_POSITIVE,
+                        hi: WIND_SPEED_M_S,
+                        unit: "m/s",
+                    },
+                );
+            } else {
+                c.positive(f, x);
+            }
+        };
+        if let Some(t) = &wind.turbulence {
+            positive_speed(&mut c, F::W20, t.w20_m_s);
+            c.positive(F::Altitude, t.altitude_m);
+            if let Some(v) = t.airspeed_m_s {
+                positive_speed(&mut c, F::Airspeed, v);
+            }
+        }
+        out.extend(lift(c.problems, Field::Wind));
+        out
+    }
+}
 
 /// Physical bounds of a vehicle: from a 10 mg flapping-wing robot to a 100 t airframe,
 /// with gravity from a small asteroid's to ten times Jupiter's. Outside them a value is a
@@ -597,8 +795,10 @@ impl Vehicle {
         } else {
             c.push(F::Inertia, Rule::NotAllFinite);
         }
-        c.vec_finite(F::ExternalForce, &self.external_force_n);
-        c.vec_finite(F::ExternalTorque, &self.external_torque_nm);
+        for i in 0..3 {
+            c.non_negative(F::DragLinear(i), self.drag.linear_n_s_m[i]);
+            c.non_negative(F::DragQuadratic(i), self.drag.quadratic_n_s2_m2[i]);
+        }
         let l = &self.limits;
         if let Some(lo) = l.thrust_min_n {
             c.non_negative(F::ThrustMin, lo);

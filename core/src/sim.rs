@@ -6,7 +6,9 @@
 
 use std::ops::ControlFlow;
 
-use crate::control::{Controller, SingularityKind};
+use crate::control::{Controller, Sensed, SingularityKind};
+use crate::disturbance::{Environment, External};
+use crate::estimator::{Estimator, Wrench};
 use crate::integrate::step;
 use crate::math::{Vec3, Vec4, euler_zyx_from_rotation, quaternion_from_rotation, unwrap_angle};
 use crate::metrics::{Metrics, MetricsAccumulator, Observation};
@@ -55,6 +57,11 @@ pub struct Sample {
     pub apf_repulsive: Vec3,
     /// Smallest clearance of the vehicle to any obstacle, m; `None` without obstacles.
     pub min_clearance_m: Option<f64>,
+    /// The external wrench, the wind and the drag; `None` when nothing disturbs the
+    /// vehicle ([`Scenario::is_disturbed`]).
+    pub external: Option<External>,
+    /// The estimator's wrench; `None` without an estimator.
+    pub estimate: Option<Wrench>,
 }
 
 /// Receives a run's samples.
@@ -232,6 +239,10 @@ pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
     let radius = vehicle.collision_radius_m;
 
     let mut state = scenario.initial;
+    let mut environment =
+        Environment::new(&scenario.disturbances, &vehicle.drag, dt, scenario.seed);
+    let disturbed = scenario.is_disturbed();
+    let mut estimator = scenario.estimator.as_ref().map(|p| Estimator::new(p, dt));
     let mut metrics = MetricsAccumulator::new(dt);
     let mut log = EventLog {
         events: Vec::with_capacity(MAX_EVENTS),
@@ -246,7 +257,13 @@ pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
     let outcome = loop {
         let t = n as f64 * dt;
         let reference = planner.reference(t);
-        let out = controller.compute(vehicle, &state, &reference);
+        let external = environment.at(t, &state);
+        let estimate = estimator.as_ref().map(Estimator::estimate);
+        let sensed = Sensed {
+            external_force_n: external.force_world_n,
+            estimate,
+        };
+        let out = controller.compute(vehicle, &state, &reference, &sensed);
         let (thrust, torque, sat) = vehicle.limits.saturate(out.thrust_n, out.torque_body_nm);
         let clearance = if has_obstacles {
             world
@@ -278,6 +295,12 @@ pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
             },
             settings.goal_tolerance_m,
         );
+        if let Some(w) = &estimate {
+            metrics.estimate(
+                &(w.force_world_n - external.force_world_n),
+                &(w.torque_body_nm - external.torque_body_nm),
+            );
+        }
         if first_reach {
             reached = true;
             log.push(t, EventKind::GoalReached(state.position_m));
@@ -328,6 +351,8 @@ pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
                 apf_attractive: forces.attractive,
                 apf_repulsive: forces.repulsive,
                 min_clearance_m: clearance.map(|(d, _)| d),
+                external: disturbed.then_some(external),
+                estimate,
             }
         };
 
@@ -349,7 +374,16 @@ pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
             thrust_n: thrust,
             torque_body_nm: torque,
         };
-        let next = step(settings.integrator, vehicle, &state, &command, dt);
+        let env = &environment;
+        // An idle environment answers zero at once: the ideal model's step, bit for bit.
+        let next = step(
+            settings.integrator,
+            vehicle,
+            &state,
+            &command,
+            dt,
+            |h, s| env.at(t + h, s).wrench(),
+        );
         if let Some(reason) = divergence(&next) {
             log.push(t + dt, EventKind::Diverged(reason));
             if !due {
@@ -374,6 +408,10 @@ pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
                 PlannerEvent::GaveUp { .. } => pending = Some(Outcome::Stuck),
             }
         }
+        if let Some(e) = &mut estimator {
+            e.update(vehicle, &state, &next, &command, dt);
+        }
+        environment.advance();
         state = next;
         n += 1;
     };

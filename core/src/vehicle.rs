@@ -1,7 +1,9 @@
-//! Vehicle parameters: rigid-body mass properties, gravity, actuator limits and constant
-//! disturbances. Frames: world NED (z down), body FRD; thrust acts along −b3 (up for a
-//! level vehicle), torques are about the body axes.
+//! Vehicle parameters: rigid-body mass properties, gravity, actuator limits and drag.
+//! Frames: world NED (z down), body FRD; thrust acts along −b3 (up for a level vehicle),
+//! torques are about the body axes. External wrenches and the wind are the scenario's
+//! [`crate::disturbance::Disturbances`].
 
+use crate::disturbance::Drag;
 use crate::math::{Mat3, Vec3};
 
 /// Mass properties and limits of one quadrotor. [`crate::Scenario::new`] checks every
@@ -20,10 +22,8 @@ pub struct Vehicle {
     pub gravity_m_s2: f64,
     /// Actuator limits; `None` fields are unlimited.
     pub limits: ActuatorLimits,
-    /// Constant external force in the world frame, N (wind, tether, payload error).
-    pub external_force_n: Vec3,
-    /// Constant external torque in the body frame, N·m.
-    pub external_torque_nm: Vec3,
+    /// Aerodynamic drag (zero: none, as in the report).
+    pub drag: Drag,
     /// Radius of the sphere that must stay clear of obstacles, m (0 = a point).
     pub collision_radius_m: f64,
 }
@@ -41,7 +41,7 @@ pub struct ActuatorLimits {
 
 impl Vehicle {
     /// The course model of the report (Prof. Ruggiero's Simulink template): m = 1.2 kg,
-    /// I = diag(1.2416, 1.2416, 2.4832) kg·m², g = 9.81 m/s², no limits, no disturbance.
+    /// I = diag(1.2416, 1.2416, 2.4832) kg·m², g = 9.81 m/s², no limits, no drag.
     pub fn report_course_model() -> Vehicle {
         let inertia = Mat3::from_diagonal(&Vec3::new(1.2416, 1.2416, 2.4832));
         Vehicle {
@@ -50,8 +50,7 @@ impl Vehicle {
             inertia_inv_kg_m2: inertia.try_inverse().unwrap_or_else(Mat3::identity),
             gravity_m_s2: 9.81,
             limits: ActuatorLimits::default(),
-            external_force_n: Vec3::zeros(),
-            external_torque_nm: Vec3::zeros(),
+            drag: Drag::default(),
             collision_radius_m: 0.0,
         }
     }

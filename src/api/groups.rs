@@ -80,7 +80,10 @@ pub(super) async fn submit_comparison(
             file.controller_of_kind(kind).ok_or_else(|| {
                 problem_at(
                     format!("{pointer}/type"),
-                    format!("unknown controller `{kind}`; expected hierarchical or geometric"),
+                    format!(
+                        "unknown controller `{kind}`; expected one of {}",
+                        ControllerFile::KINDS.join(", ")
+                    ),
                 )
             })?
         } else {

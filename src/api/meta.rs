@@ -20,6 +20,18 @@ use super::views::{Health, ReadinessChecks, ScenarioEntry, ScenarioList, Validat
 /// The files of `scenarios/`, compiled in (a test checks none is missing).
 pub const EMBEDDED_SCENARIOS: &[(&str, &str)] = &[
     (
+        "dryden-apf-seed-1",
+        include_str!("../../scenarios/dryden-apf-seed-1.json"),
+    ),
+    (
+        "dryden-apf-seed-2",
+        include_str!("../../scenarios/dryden-apf-seed-2.json"),
+    ),
+    (
+        "dryden-apf-seed-3",
+        include_str!("../../scenarios/dryden-apf-seed-3.json"),
+    ),
+    (
         "example-actuator-limits-wind",
         include_str!("../../scenarios/example-actuator-limits-wind.json"),
     ),
@@ -30,6 +42,14 @@ pub const EMBEDDED_SCENARIOS: &[(&str, &str)] = &[
     (
         "example-random-walk-escape",
         include_str!("../../scenarios/example-random-walk-escape.json"),
+    ),
+    (
+        "gust-1-poly7-estimator",
+        include_str!("../../scenarios/gust-1-poly7-estimator.json"),
+    ),
+    (
+        "gust-2-poly7-compensated",
+        include_str!("../../scenarios/gust-2-poly7-compensated.json"),
     ),
     (
         "report-1-hierarchical-low-gains",
@@ -62,6 +82,10 @@ pub const EMBEDDED_SCENARIOS: &[(&str, &str)] = &[
     (
         "report-8-local-minimum-escape",
         include_str!("../../scenarios/report-8-local-minimum-escape.json"),
+    ),
+    (
+        "wrench-estimator-convergence",
+        include_str!("../../scenarios/wrench-estimator-convergence.json"),
     ),
 ];
 

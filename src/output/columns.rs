@@ -1,10 +1,15 @@
 //! The output columns: one flat snake_case name, unit and meaning per scalar of a
 //! [`Sample`], in one table so JSON and Parquet cannot disagree. Frames: world NED for
 //! positions, velocities, references and errors; body FRD for rates and torques.
+//!
+//! A run has the columns of [`COLUMNS`], then those of the groups its scenario uses
+//! ([`ColumnSet`]: the disturbances' when anything disturbs the vehicle, the estimate's
+//! with an estimator), then the nullable clearance: a scenario without them has exactly
+//! the columns it always had.
 
 use std::ops::ControlFlow;
 
-use quadsim_core::{Observer, Sample};
+use quadsim_core::{External, Observer, Sample, Scenario, Wrench};
 
 /// One output column.
 pub struct Column {
@@ -177,6 +182,140 @@ pub static COLUMNS: &[Column] = &[
         .z),
 ];
 
+fn ext(s: &Sample, f: impl Fn(&External) -> f64) -> f64 {
+    s.external.as_ref().map_or(f64::NAN, f)
+}
+
+fn est(s: &Sample, f: impl Fn(&Wrench) -> f64) -> f64 {
+    s.estimate.as_ref().map_or(f64::NAN, f)
+}
+
+/// The columns of a disturbed run (wrench profiles, wind or drag).
+pub static DISTURBANCE_COLUMNS: &[Column] = &[
+    col!("wind_x_m_s", "m/s", "wind north", |s| ext(s, |e| e
+        .wind_m_s
+        .x)),
+    col!("wind_y_m_s", "m/s", "wind east", |s| ext(s, |e| e
+        .wind_m_s
+        .y)),
+    col!("wind_z_m_s", "m/s", "wind down", |s| ext(s, |e| e
+        .wind_m_s
+        .z)),
+    col!("drag_x_n", "N", "drag force north", |s| ext(s, |e| e
+        .drag_world_n
+        .x)),
+    col!("drag_y_n", "N", "drag force east", |s| ext(s, |e| e
+        .drag_world_n
+        .y)),
+    col!("drag_z_n", "N", "drag force down", |s| ext(s, |e| e
+        .drag_world_n
+        .z)),
+    col!(
+        "f_ext_x_n",
+        "N",
+        "whole external force north (disturbances and drag)",
+        |s| ext(s, |e| e.force_world_n.x)
+    ),
+    col!("f_ext_y_n", "N", "whole external force east", |s| ext(
+        s,
+        |e| e.force_world_n.y
+    )),
+    col!("f_ext_z_n", "N", "whole external force down", |s| ext(
+        s,
+        |e| e.force_world_n.z
+    )),
+    col!("tau_ext_x_nm", "N m", "external torque, body x", |s| ext(
+        s,
+        |e| e.torque_body_nm.x
+    )),
+    col!("tau_ext_y_nm", "N m", "external torque, body y", |s| ext(
+        s,
+        |e| e.torque_body_nm.y
+    )),
+    col!("tau_ext_z_nm", "N m", "external torque, body z", |s| ext(
+        s,
+        |e| e.torque_body_nm.z
+    )),
+];
+
+/// The columns of a run with an estimator.
+pub static ESTIMATE_COLUMNS: &[Column] = &[
+    col!("f_hat_x_n", "N", "estimated external force north", |s| est(
+        s,
+        |w| w.force_world_n.x
+    )),
+    col!("f_hat_y_n", "N", "estimated external force east", |s| est(
+        s,
+        |w| w.force_world_n.y
+    )),
+    col!("f_hat_z_n", "N", "estimated external force down", |s| est(
+        s,
+        |w| w.force_world_n.z
+    )),
+    col!(
+        "tau_hat_x_nm",
+        "N m",
+        "estimated external torque, body x",
+        |s| est(s, |w| w.torque_body_nm.x)
+    ),
+    col!(
+        "tau_hat_y_nm",
+        "N m",
+        "estimated external torque, body y",
+        |s| est(s, |w| w.torque_body_nm.y)
+    ),
+    col!(
+        "tau_hat_z_nm",
+        "N m",
+        "estimated external torque, body z",
+        |s| est(s, |w| w.torque_body_nm.z)
+    ),
+];
+
+/// Which column groups a run has, beyond [`COLUMNS`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ColumnSet {
+    /// [`DISTURBANCE_COLUMNS`].
+    pub disturbed: bool,
+    /// [`ESTIMATE_COLUMNS`].
+    pub estimate: bool,
+}
+
+impl ColumnSet {
+    /// The groups `scenario`'s samples carry.
+    pub fn of(scenario: &Scenario) -> ColumnSet {
+        ColumnSet {
+            disturbed: scenario.is_disturbed(),
+            estimate: scenario.estimator().is_some(),
+        }
+    }
+
+    /// The non-nullable columns, in output order.
+    pub fn columns(self) -> impl Iterator<Item = &'static Column> {
+        let none: &'static [Column] = &[];
+        COLUMNS
+            .iter()
+            .chain(if self.disturbed {
+                DISTURBANCE_COLUMNS
+            } else {
+                none
+            })
+            .chain(if self.estimate {
+                ESTIMATE_COLUMNS
+            } else {
+                none
+            })
+    }
+}
+
+/// Every column any run may have (for a column's unit by name).
+pub fn every_column() -> impl Iterator<Item = &'static Column> {
+    COLUMNS
+        .iter()
+        .chain(DISTURBANCE_COLUMNS)
+        .chain(ESTIMATE_COLUMNS)
+}
+
 /// The nullable last column.
 pub const CLEARANCE_COLUMN: (&str, &str, &str) = (
     "min_clearance_m",
@@ -187,24 +326,27 @@ pub const CLEARANCE_COLUMN: (&str, &str, &str) = (
 /// A collected trajectory, column-major.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Trajectory {
-    /// One vector per entry of [`COLUMNS`].
+    /// The column groups it has.
+    pub set: ColumnSet,
+    /// One vector per column of `set.columns()`.
     pub columns: Vec<Vec<f64>>,
     /// `min_clearance_m`.
     pub clearance: Vec<Option<f64>>,
 }
 
 impl Trajectory {
-    /// An empty trajectory with room for `rows`.
-    pub fn with_capacity(rows: usize) -> Trajectory {
+    /// An empty trajectory of the columns of `set`, with room for `rows`.
+    pub fn with_capacity(set: ColumnSet, rows: usize) -> Trajectory {
         Trajectory {
-            columns: COLUMNS.iter().map(|_| Vec::with_capacity(rows)).collect(),
+            set,
+            columns: set.columns().map(|_| Vec::with_capacity(rows)).collect(),
             clearance: Vec::with_capacity(rows),
         }
     }
 
     /// Appends one sample's row.
     pub fn push(&mut self, sample: &Sample) {
-        for (col, def) in self.columns.iter_mut().zip(COLUMNS) {
+        for (col, def) in self.columns.iter_mut().zip(self.set.columns()) {
             col.push((def.get)(sample));
         }
         self.clearance.push(sample.min_clearance_m);
@@ -222,8 +364,8 @@ impl Trajectory {
 
     /// The column called `name`.
     pub fn column(&self, name: &str) -> Option<&[f64]> {
-        COLUMNS
-            .iter()
+        self.set
+            .columns()
             .position(|c| c.name == name)
             .map(|i| self.columns[i].as_slice())
     }
@@ -238,17 +380,17 @@ pub struct TrajectoryCollector<F: FnMut(f64) -> ControlFlow<()>> {
 }
 
 impl TrajectoryCollector<fn(f64) -> ControlFlow<()>> {
-    /// A collector with no progress callback, sized for `rows`.
-    pub fn new(rows: usize) -> TrajectoryCollector<fn(f64) -> ControlFlow<()>> {
-        TrajectoryCollector::with_progress(rows, |_| ControlFlow::Continue(()))
+    /// A collector of the columns of `set` with no progress callback, sized for `rows`.
+    pub fn new(set: ColumnSet, rows: usize) -> TrajectoryCollector<fn(f64) -> ControlFlow<()>> {
+        TrajectoryCollector::with_progress(set, rows, |_| ControlFlow::Continue(()))
     }
 }
 
 impl<F: FnMut(f64) -> ControlFlow<()>> TrajectoryCollector<F> {
     /// A collector calling `on_progress(t_s)` at each sample and poll.
-    pub fn with_progress(rows: usize, on_progress: F) -> TrajectoryCollector<F> {
+    pub fn with_progress(set: ColumnSet, rows: usize, on_progress: F) -> TrajectoryCollector<F> {
         TrajectoryCollector {
-            trajectory: Trajectory::with_capacity(rows),
+            trajectory: Trajectory::with_capacity(set, rows),
             on_progress,
         }
     }

@@ -9,7 +9,10 @@ mod study;
 mod summary;
 mod tables;
 
-pub use self::columns::{CLEARANCE_COLUMN, COLUMNS, Column, Trajectory, TrajectoryCollector};
+pub use self::columns::{
+    CLEARANCE_COLUMN, COLUMNS, Column, ColumnSet, DISTURBANCE_COLUMNS, ESTIMATE_COLUMNS,
+    Trajectory, TrajectoryCollector, every_column,
+};
 pub use self::parquet::{
     NamedColumns, ParquetError, ParquetSink, read_parquet_columns, write_parquet,
 };

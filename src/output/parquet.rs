@@ -18,7 +18,7 @@ use parquet::file::properties::WriterProperties;
 
 use quadsim_core::{RunSummary, Sample};
 
-use super::columns::{CLEARANCE_COLUMN, COLUMNS, Trajectory};
+use super::columns::{CLEARANCE_COLUMN, ColumnSet, Trajectory};
 use super::summary::{ResultMeta, summary_json};
 
 /// Writing or reading Parquet failed.
@@ -72,9 +72,14 @@ pub struct ParquetSink<W: Write + Send> {
 
 impl<W: Write + Send> ParquetSink<W> {
     /// A sink writing to `out`; `rows`: the run's expected rows (sizes the buffer).
-    pub fn new(out: W, meta: &ResultMeta, rows: usize) -> Result<ParquetSink<W>, ParquetError> {
-        let mut fields: Vec<Field> = COLUMNS
-            .iter()
+    pub fn new(
+        out: W,
+        meta: &ResultMeta,
+        set: ColumnSet,
+        rows: usize,
+    ) -> Result<ParquetSink<W>, ParquetError> {
+        let mut fields: Vec<Field> = set
+            .columns()
             .map(|c| field(c.name, c.unit, c.description, false))
             .collect();
         fields.push(field(
@@ -119,7 +124,7 @@ impl<W: Write + Send> ParquetSink<W> {
         Ok(ParquetSink {
             writer,
             schema,
-            buffer: Trajectory::with_capacity(rows.min(CHUNK_ROWS)),
+            buffer: Trajectory::with_capacity(set, rows.min(CHUNK_ROWS)),
         })
     }
 
@@ -127,7 +132,9 @@ impl<W: Write + Send> ParquetSink<W> {
     pub fn push(&mut self, sample: &Sample) -> Result<(), ParquetError> {
         self.buffer.push(sample);
         if self.buffer.len() >= CHUNK_ROWS {
-            let full = std::mem::replace(&mut self.buffer, Trajectory::with_capacity(CHUNK_ROWS));
+            let set = self.buffer.set;
+            let full =
+                std::mem::replace(&mut self.buffer, Trajectory::with_capacity(set, CHUNK_ROWS));
             self.write(full)?;
         }
         Ok(())
@@ -181,7 +188,7 @@ pub fn write_parquet(
     summary: &RunSummary,
     t: Trajectory,
 ) -> Result<Vec<u8>, ParquetError> {
-    let mut sink = ParquetSink::new(Vec::new(), meta, 0)?;
+    let mut sink = ParquetSink::new(Vec::new(), meta, t.set, 0)?;
     sink.write(t)?;
     sink.finish(meta, summary)
 }

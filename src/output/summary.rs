@@ -120,6 +120,12 @@ pub struct MetricsDoc {
     pub steps: u64,
     /// Steps on which the controller used a singularity fallback.
     pub singular_steps: u64,
+    /// RMS over the steps of ‖f̂ − f_ext‖, N (with an estimator only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub estimate_force_error_rms_n: Option<f64>,
+    /// RMS over the steps of ‖τ̂ − τ_ext‖, N·m (with an estimator only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub estimate_torque_error_rms_nm: Option<f64>,
 }
 
 /// Time at each limit, s.
@@ -216,6 +222,8 @@ impl RunSummaryDoc {
                 goal_reached_time_s: m.goal_reached_time_s.and_then(num),
                 steps: m.steps,
                 singular_steps: m.singular_steps,
+                estimate_force_error_rms_n: m.estimate_force_error_rms_n.and_then(num),
+                estimate_torque_error_rms_nm: m.estimate_torque_error_rms_nm.and_then(num),
             },
             events: s.events.iter().map(EventDoc::new).collect(),
             events_dropped: s.events_dropped,

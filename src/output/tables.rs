@@ -14,7 +14,7 @@ use parquet::file::metadata::KeyValue;
 use parquet::file::properties::{WriterProperties, WriterPropertiesBuilder};
 use serde_json::{Map, Value, json};
 
-use super::columns::{CLEARANCE_COLUMN, COLUMNS};
+use super::columns::{CLEARANCE_COLUMN, every_column};
 use super::parquet::{ParquetError, read_parquet_columns};
 
 /// One column's values.
@@ -150,8 +150,7 @@ pub(super) fn unit_field(name: &str, ty: DataType, nullable: bool, unit: Option<
 
 /// The unit of a result column, from the column table.
 pub(super) fn unit_of(name: &str) -> Option<String> {
-    COLUMNS
-        .iter()
+    every_column()
         .find(|c| c.name == name)
         .map(|c| c.unit.to_string())
         .or_else(|| (name == CLEARANCE_COLUMN.0).then(|| CLEARANCE_COLUMN.1.to_string()))

@@ -17,7 +17,7 @@ use std::fmt::Write;
 
 use serde_json::Value;
 
-use crate::output::{COLUMNS, ParquetError, Trajectory, read_parquet_columns};
+use crate::output::{ParquetError, Trajectory, read_parquet_columns};
 use crate::runner::RunResult;
 use crate::scenario::{BasicShapeFile, ObstacleFile, PlannerFile, ScenarioFile};
 use svg::{Frame, PALETTE, Series, Svg, esc, ramp, range};
@@ -47,8 +47,9 @@ impl RunData {
     }
 
     fn from_parts(label: &str, t: &Trajectory, scenario_json: &str, summary: Value) -> RunData {
-        let mut columns: HashMap<String, Vec<f64>> = COLUMNS
-            .iter()
+        let mut columns: HashMap<String, Vec<f64>> = t
+            .set
+            .columns()
             .zip(&t.columns)
             .map(|(c, v)| (c.name.to_string(), v.clone()))
             .collect();

@@ -111,19 +111,30 @@ fn run_file(file: &Path) -> Run {
     let (f, s) = parse(&bytes, &ResourceLimits::default())
         .unwrap_or_else(|e| panic!("{}: {e}", file.display()));
     let r = run_collect(&f, &s, |_| std::ops::ControlFlow::Continue(()));
-    // FNV-1a over every sample's bits, column after column, clearances included.
-    let mut bytes = Vec::new();
-    for column in &r.trajectory.columns {
-        for x in column {
-            bytes.extend_from_slice(&x.to_bits().to_le_bytes());
+    // FNV-1a over every sample's bits, column after column, clearances included: the
+    // columns every run has, then (a second hash) those of the groups a scenario uses, so
+    // that a scenario's physics digest does not change when a group is added to it.
+    let bits = |columns: &[Vec<f64>]| {
+        let mut bytes = Vec::new();
+        for column in columns {
+            for x in column {
+                bytes.extend_from_slice(&x.to_bits().to_le_bytes());
+            }
         }
-    }
+        bytes
+    };
+    let base = quadsim::output::COLUMNS.len();
+    let mut bytes = bits(&r.trajectory.columns[..base]);
     for c in &r.trajectory.clearance {
         bytes.extend_from_slice(&c.map_or(u64::MAX, f64::to_bits).to_le_bytes());
     }
+    let mut digest = format!("{}-{}", r.trajectory.clearance.len(), content_hash(&bytes));
+    if r.trajectory.columns.len() > base {
+        digest += &format!("+{}", content_hash(&bits(&r.trajectory.columns[base..])));
+    }
     Run {
         golden: golden_of(&summary_json(&r.meta, &r.summary)),
-        digest: format!("{}-{}", r.trajectory.clearance.len(), content_hash(&bytes)),
+        digest,
     }
 }
 

@@ -447,6 +447,9 @@ const NOT_BOUNDS: &[&str] = &[
     "at most 1/dt",
     "inside",
     "cloud points",
+    "the time it comes on",
+    "the ramp's start",
+    "needs an estimator",
 ];
 
 fn numeric_leaves(v: &Value, path: &mut Vec<Value>, out: &mut Vec<(Vec<Value>, f64)>) {
@@ -527,6 +530,23 @@ fn the_scenario_schema_states_the_validators_bounds_and_they_agree_at_each() {
             { "type": "points", "points_m": [[-9, -9, -1]], "k_repulsive": 0.5, "influence_m": 2 }
         ],
         "controller": { "type": "geometric", "kp": 16, "kv": 5.6, "kr": 8.81, "kw": 2.54 },
+        "simulation": { "duration_s": 2 }
+    }));
+    // The disturbances, the wind and the controller variants no shipped file uses.
+    fixtures.push(json!({
+        "initial": { "position_m": [0, 0, -2] },
+        "vehicle": { "drag": { "linear_n_s_m": [0.1, 0.2, 0.3], "quadratic_n_s2_m2": [0.01, 0.02, 0.03] } },
+        "planner": { "type": "poly7", "goal_m": [1, 0, -2] },
+        "disturbances": [
+            { "type": "step", "force_n": [1, 0, 0], "on_s": 0.5, "off_s": 1.5 },
+            { "type": "ramp", "torque_nm": [0, 0, 0.1], "frame": "body", "start_s": 0.2, "end_s": 1.0 },
+            { "type": "sinusoid", "force_n": [0.5, 0.5, 0], "frequency_hz": [1, 2, 0], "phase_rad": [0, 1, 0] }
+        ],
+        "wind": { "mean_m_s": [1, 2, 0], "gusts": [{ "start_s": 0.5, "length_s": 1, "amplitude_m_s": [0, 3, 0] }],
+                  "turbulence": { "w20_m_s": 7.7, "altitude_m": 10, "airspeed_m_s": 4 } },
+        "estimator": { "order": 3, "c0_1_s": 20 },
+        "controller": { "type": "passivity", "kp": 60, "kv": 8, "nu": 10, "d_o": 10, "k_o": 300,
+                        "compensate_estimate": true },
         "simulation": { "duration_s": 2 }
     }));
     let limits = ResourceLimits::default();

@@ -9,9 +9,13 @@
 //! Ω_c = (R_cᵀ Ṙ_c)^∨ and Ω̇_c = (R_cᵀ R̈_c − S(Ω_c)²)^∨, with Ṙ_c and R̈_c from Ȧ and Ä by
 //! the chain rule through the feedback (the model's acceleration and jerk, the reference's
 //! jerk and snap): the paper's assumption that they are known, met exactly.
+//!
+//! With `compensate_estimate`, the estimated wrench (f̂, τ̂) is cancelled: A − f̂ in the
+//! position loop (then m ẍ = m ẍ_d − k_x e_x − k_v e_v + f_e − f̂) and M − τ̂.
 
 use crate::check::Positive3;
-use crate::control::{AttitudeFeedforward, ControlOutput, SingularityKind};
+use crate::control::hierarchical::cancelled_torque;
+use crate::control::{AttitudeFeedforward, ControlOutput, Sensed, SingularityKind};
 use crate::math::{E3, Mat3, Vec3, hat, unit_vector_derivatives, vee};
 use crate::presets::{diagonal, per_axis};
 use crate::reference::Reference;
@@ -29,6 +33,8 @@ pub struct GeometricGains {
     pub kr: Positive3,
     /// k_Ω, N·m·s/rad.
     pub kw: Positive3,
+    /// Cancel the estimator's wrench (see the module doc).
+    pub compensate_estimate: bool,
 }
 
 impl GeometricGains {
@@ -39,6 +45,7 @@ impl GeometricGains {
             kv: diagonal(8.0),
             kr: per_axis(20.0, 20.0, 3.5),
             kw: per_axis(5.0, 6.5, 2.5),
+            compensate_estimate: false,
         }
     }
 }
@@ -86,6 +93,7 @@ impl GeometricController {
         vehicle: &Vehicle,
         state: &State,
         r: &Reference,
+        sensed: &Sensed,
     ) -> DesiredRotation {
         let m = vehicle.mass_kg;
         let g = vehicle.gravity_m_s2;
@@ -96,8 +104,13 @@ impl GeometricController {
 
         let e_x = state.position_m - r.position_m;
         let e_v = state.velocity_m_s - r.velocity_m_s;
-        let a_vec = -k.kp.component_mul(&e_x) - k.kv.component_mul(&e_v) - E3 * (m * g)
+        let mut a_vec = -k.kp.component_mul(&e_x) - k.kv.component_mul(&e_v) - E3 * (m * g)
             + r.acceleration_m_s2 * m;
+        if k.compensate_estimate
+            && let Some(w) = &sensed.estimate
+        {
+            a_vec -= w.force_world_n;
+        }
         let r_e3 = rot * E3;
         let thrust_n = -a_vec.dot(&r_e3);
 
@@ -105,7 +118,7 @@ impl GeometricController {
             AttitudeFeedforward::ClosedLoop => {
                 let r_e3_dot = rot * omega.cross(&E3);
                 // Measured acceleration, external force included (see the hierarchical loop).
-                let accel = E3 * g - r_e3 * (thrust_n / m) + vehicle.external_force_n / m;
+                let accel = E3 * g - r_e3 * (thrust_n / m) + sensed.external_force_n / m;
                 let a_dot = -k.kp.component_mul(&e_v)
                     - k.kv.component_mul(&(accel - r.acceleration_m_s2))
                     + r.jerk_m_s3 * m;
@@ -174,11 +187,17 @@ impl GeometricController {
     }
 
     /// One control update (see the module doc for the law).
-    pub fn compute(&mut self, vehicle: &Vehicle, state: &State, r: &Reference) -> ControlOutput {
+    pub fn compute(
+        &mut self,
+        vehicle: &Vehicle,
+        state: &State,
+        r: &Reference,
+        sensed: &Sensed,
+    ) -> ControlOutput {
         let k = &self.gains;
         let rot = &state.r_body_to_world;
         let omega = &state.omega_body_rad_s;
-        let d = self.desired_rotation(vehicle, state, r);
+        let d = self.desired_rotation(vehicle, state, r, sensed);
         self.last_b1c = Some(d.r_c.column(0).into());
         let (rc, omega_c, omega_c_dot) = (d.r_c, d.omega_c_rad_s, d.omega_c_dot_rad_s2);
         let thrust_n = d.thrust_n;
@@ -189,7 +208,8 @@ impl GeometricController {
         let j = &vehicle.inertia_kg_m2;
         let torque = -k.kr.component_mul(&e_r) - k.kw.component_mul(&e_w)
             + omega.cross(&(j * omega))
-            - j * (hat(omega) * rt_rc * omega_c - rt_rc * omega_c_dot);
+            - j * (hat(omega) * rt_rc * omega_c - rt_rc * omega_c_dot)
+            - cancelled_torque(k.compensate_estimate, sensed);
         ControlOutput {
             thrust_n,
             torque_body_nm: torque,

@@ -14,9 +14,13 @@
 //! written so that μz − g = 0 is a limit, not a division by zero. η̇_d and η̈_d come from
 //! ṅ and n̈ (closed loop: μ̇ uses the measured acceleration, i.e. thrust plus external force
 //! over mass as an accelerometer reports it, and μ̈ its jerk).
+//!
+//! With `compensate_estimate`, the estimated wrench ŵ = (f̂, τ̂) is cancelled (prior-art
+//! §1.2–1.3): μ̄ = μ_d − f̂/m in the outer loop and τ_b − τ̂ (τ̂ is a body torque, the
+//! [`crate::estimator`]'s) in the inner one; f̂ is taken as constant in μ̄'s derivatives.
 
 use crate::check::Positive3;
-use crate::control::{AttitudeFeedforward, ControlOutput, SingularityKind};
+use crate::control::{AttitudeFeedforward, ControlOutput, Sensed, SingularityKind};
 use crate::dynamics::{q_matrix, q_matrix_dot, q_matrix_inverse};
 use crate::math::{
     E3, Mat3, Vec3, euler_zyx_from_rotation, rotation_from_euler_zyx, unit_vector_derivatives,
@@ -39,6 +43,8 @@ pub struct HierarchicalGains {
     /// K_ηv, 1/s. Raising it alone damps the attitude ringing at the end of the manoeuvre
     /// (report §3, third simulation).
     pub k_eta_v: Positive3,
+    /// Cancel the estimator's wrench (see the module doc).
+    pub compensate_estimate: bool,
 }
 
 impl HierarchicalGains {
@@ -50,6 +56,7 @@ impl HierarchicalGains {
             kv: diagonal(8.0),
             k_eta_p: diagonal(60.0),
             k_eta_v: diagonal(10.0),
+            compensate_estimate: false,
         }
     }
 }
@@ -60,7 +67,7 @@ const MAX_TILT_RAD: f64 = 80.0 * std::f64::consts::PI / 180.0;
 
 /// Below this |cos θ| the vehicle is considered at the pitch singularity (θ within 2.9°
 /// of ±90°): Q⁻¹ would amplify rate noise by more than 20×.
-const PITCH_SINGULAR_COS: f64 = 0.05;
+pub(crate) const PITCH_SINGULAR_COS: f64 = 0.05;
 
 /// The report's inversion of the outer loop: (u_T, φ_d, θ_d) from μ and ψ_d, for
 /// μz − g < 0. Exposed for the round-trip test; the controller uses the same formulas.
@@ -121,17 +128,127 @@ impl HierarchicalController {
         vehicle: &Vehicle,
         state: &State,
         r: &Reference,
+        sensed: &Sensed,
+    ) -> DesiredAttitude {
+        let k = &self.gains;
+        let outer = OuterLoop {
+            kp: &k.kp,
+            kv: &k.kv,
+            feedforward: self.feedforward,
+            compensate: k.compensate_estimate,
+        };
+        outer.desired_attitude(vehicle, state, r, sensed)
+    }
+
+    /// One control update (see the module doc for the law).
+    pub fn compute(
+        &mut self,
+        vehicle: &Vehicle,
+        state: &State,
+        r: &Reference,
+        sensed: &Sensed,
+    ) -> ControlOutput {
+        let k = &self.gains;
+        let desired = self.desired_attitude(vehicle, state, r, sensed);
+        let cancel = cancelled_torque(k.compensate_estimate, sensed);
+        let thrust_n = desired.thrust_n;
+        let singularity = desired.singularity;
+        let (eta_d, eta_d_dot, eta_d_ddot) = (
+            desired.eta_rad,
+            desired.eta_dot_rad_s,
+            desired.eta_ddot_rad_s2,
+        );
+        let psi = r.yaw_rad;
+
+        let eta = measured_eta(&mut self.yaw_unwrapped_rad, state, psi);
+
+        let w = &state.omega_body_rad_s;
+        let inertia = &vehicle.inertia_kg_m2;
+        let mut e_eta = eta - eta_d;
+        e_eta.z = wrap_angle(e_eta.z);
+
+        if eta.y.cos().abs() < PITCH_SINGULAR_COS {
+            // Q(η) is singular: stabilise the attitude on SO(3) instead, with the inner
+            // gains as proportional and rate gains (no Q⁻¹ needed).
+            let r_d = rotation_from_euler_zyx(&eta_d);
+            let e_r = vee(&(r_d.transpose() * state.r_body_to_world
+                - state.r_body_to_world.transpose() * r_d))
+                * 0.5;
+            let torque = inertia * (-k.k_eta_p.component_mul(&e_r) - k.k_eta_v.component_mul(w))
+                + w.cross(&(inertia * w))
+                - cancel;
+            return ControlOutput {
+                thrust_n,
+                torque_body_nm: torque,
+                attitude_error: e_eta,
+                rate_error: *w,
+                singularity: Some(SingularityKind::PitchSingular),
+            };
+        }
+
+        let eta_dot = q_matrix_inverse(&eta) * w;
+        let e_eta_dot = eta_dot - eta_d_dot;
+        let tau_tilde =
+            -k.k_eta_p.component_mul(&e_eta) - k.k_eta_v.component_mul(&e_eta_dot) + eta_d_ddot;
+        let q = q_matrix(&eta);
+        let q_dot = q_matrix_dot(&eta, &eta_dot);
+        let torque: Vec3 =
+            inertia * (q * tau_tilde + q_dot * eta_dot) + w.cross(&(inertia * w)) - cancel;
+        ControlOutput {
+            thrust_n,
+            torque_body_nm: torque,
+            attitude_error: e_eta,
+            rate_error: e_eta_dot,
+            singularity,
+        }
+    }
+}
+
+/// Used by tests: the report's literal inner-loop torque I Q τ̃ + Q⁻ᵀ C η̇.
+pub fn report_inner_loop_torque(
+    inertia: &Mat3,
+    eta: &Vec3,
+    eta_dot: &Vec3,
+    tau_tilde: &Vec3,
+) -> Vec3 {
+    let q = q_matrix(eta);
+    let c = crate::dynamics::c_matrix(inertia, eta, eta_dot);
+    let q_inv_t = q_matrix_inverse(eta).transpose();
+    inertia * q * tau_tilde + q_inv_t * c * eta_dot
+}
+
+/// The outer loop's gains and switches, shared by the hierarchical and the passivity-based
+/// controllers (both invert the same thrust-vector law).
+pub(crate) struct OuterLoop<'a> {
+    pub(crate) kp: &'a Positive3,
+    pub(crate) kv: &'a Positive3,
+    pub(crate) feedforward: AttitudeFeedforward,
+    pub(crate) compensate: bool,
+}
+
+impl OuterLoop<'_> {
+    /// Thrust and η_d with its derivatives (see the module doc).
+    pub(crate) fn desired_attitude(
+        &self,
+        vehicle: &Vehicle,
+        state: &State,
+        r: &Reference,
+        sensed: &Sensed,
     ) -> DesiredAttitude {
         let g = vehicle.gravity_m_s2;
         let m = vehicle.mass_kg;
-        let k = &self.gains;
+        let k = self;
         let mut singularity = None;
 
-        // Outer loop.
         let e_p = state.position_m - r.position_m;
         let e_v = state.velocity_m_s - r.velocity_m_s;
         let mu = -k.kp.component_mul(&e_p) - k.kv.component_mul(&e_v) + r.acceleration_m_s2;
         let mut f = E3 * g - mu; // along R_d e3, per unit mass
+        if self.compensate
+            && let Some(w) = &sensed.estimate
+        {
+            f += w.force_world_n / m;
+        }
         let mut derivatives_valid = true;
 
         // Keep the thrust axis within MAX_TILT_RAD of the vertical (thrust up).
@@ -169,7 +286,7 @@ impl HierarchicalController {
                     // The acceleration an accelerometer reports: thrust and the external
                     // force. Leaving the disturbance out turns a steady wind into a
                     // phantom rotation of the desired attitude.
-                    let accel = E3 * g - r_e3 * (thrust_n / m) + vehicle.external_force_n / m;
+                    let accel = E3 * g - r_e3 * (thrust_n / m) + sensed.external_force_n / m;
                     let mu_dot = -k.kp.component_mul(&e_v)
                         - k.kv.component_mul(&(accel - r.acceleration_m_s2))
                         + r.jerk_m_s3;
@@ -234,78 +351,30 @@ impl HierarchicalController {
             singularity,
         }
     }
-
-    /// One control update (see the module doc for the law).
-    pub fn compute(&mut self, vehicle: &Vehicle, state: &State, r: &Reference) -> ControlOutput {
-        let k = &self.gains;
-        let desired = self.desired_attitude(vehicle, state, r);
-        let thrust_n = desired.thrust_n;
-        let singularity = desired.singularity;
-        let (eta_d, eta_d_dot, eta_d_ddot) = (
-            desired.eta_rad,
-            desired.eta_dot_rad_s,
-            desired.eta_ddot_rad_s2,
-        );
-        let psi = r.yaw_rad;
-
-        // The vehicle's RPY state, yaw kept continuous across ±π.
-        let mut eta = euler_zyx_from_rotation(&state.r_body_to_world);
-        let yaw = match self.yaw_unwrapped_rad {
-            Some(prev) => unwrap_angle(prev, eta.z),
-            None => unwrap_angle(psi, eta.z),
-        };
-        self.yaw_unwrapped_rad = Some(yaw);
-        eta.z = yaw;
-
-        let w = &state.omega_body_rad_s;
-        let inertia = &vehicle.inertia_kg_m2;
-        let mut e_eta = eta - eta_d;
-        e_eta.z = wrap_angle(e_eta.z);
-
-        if eta.y.cos().abs() < PITCH_SINGULAR_COS {
-            // Q(η) is singular: stabilise the attitude on SO(3) instead, with the inner
-            // gains as proportional and rate gains (no Q⁻¹ needed).
-            let r_d = rotation_from_euler_zyx(&eta_d);
-            let e_r = vee(&(r_d.transpose() * state.r_body_to_world
-                - state.r_body_to_world.transpose() * r_d))
-                * 0.5;
-            let torque = inertia * (-k.k_eta_p.component_mul(&e_r) - k.k_eta_v.component_mul(w))
-                + w.cross(&(inertia * w));
-            return ControlOutput {
-                thrust_n,
-                torque_body_nm: torque,
-                attitude_error: e_eta,
-                rate_error: *w,
-                singularity: Some(SingularityKind::PitchSingular),
-            };
-        }
-
-        let eta_dot = q_matrix_inverse(&eta) * w;
-        let e_eta_dot = eta_dot - eta_d_dot;
-        let tau_tilde =
-            -k.k_eta_p.component_mul(&e_eta) - k.k_eta_v.component_mul(&e_eta_dot) + eta_d_ddot;
-        let q = q_matrix(&eta);
-        let q_dot = q_matrix_dot(&eta, &eta_dot);
-        let torque: Vec3 = inertia * (q * tau_tilde + q_dot * eta_dot) + w.cross(&(inertia * w));
-        ControlOutput {
-            thrust_n,
-            torque_body_nm: torque,
-            attitude_error: e_eta,
-            rate_error: e_eta_dot,
-            singularity,
-        }
-    }
 }
 
-/// Used by tests: the report's literal inner-loop torque I Q τ̃ + Q⁻ᵀ C η̇.
-pub fn report_inner_loop_torque(
-    inertia: &Mat3,
-    eta: &Vec3,
-    eta_dot: &Vec3,
-    tau_tilde: &Vec3,
+/// The vehicle's RPY angles, yaw kept continuous across ±π in `yaw_unwrapped_rad` (first
+/// unwrapped next to the reference's `psi_ref_rad`).
+pub(crate) fn measured_eta(
+    yaw_unwrapped_rad: &mut Option<f64>,
+    state: &State,
+    psi_ref_rad: f64,
 ) -> Vec3 {
-    let q = q_matrix(eta);
-    let c = crate::dynamics::c_matrix(inertia, eta, eta_dot);
-    let q_inv_t = q_matrix_inverse(eta).transpose();
-    inertia * q * tau_tilde + q_inv_t * c * eta_dot
+    let mut eta = euler_zyx_from_rotation(&state.r_body_to_world);
+    let yaw = match *yaw_unwrapped_rad {
+        Some(prev) => unwrap_angle(prev, eta.z),
+        None => unwrap_angle(psi_ref_rad, eta.z),
+    };
+    *yaw_unwrapped_rad = Some(yaw);
+    eta.z = yaw;
+    eta
+}
+
+/// The body torque a controller subtracts to cancel the estimate: τ̂ when compensating.
+#[inline]
+pub(crate) fn cancelled_torque(compensate: bool, sensed: &Sensed) -> Vec3 {
+    match (compensate, &sensed.estimate) {
+        (true, Some(w)) => w.torque_body_nm,
+        _ => Vec3::zeros(),
+    }
 }

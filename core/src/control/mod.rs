@@ -11,17 +11,31 @@
 
 mod geometric;
 mod hierarchical;
+mod passivity;
 
 pub use geometric::{DesiredRotation, GeometricController, GeometricGains};
 pub use hierarchical::{
     DesiredAttitude, HierarchicalController, HierarchicalGains, desired_roll_pitch_thrust,
     report_inner_loop_torque,
 };
+pub use passivity::{PassivityController, PassivityGains, passivity_literal_torque};
 
+use crate::estimator::Wrench;
 use crate::math::Vec3;
 use crate::reference::Reference;
 use crate::state::State;
 use crate::vehicle::Vehicle;
+
+/// What a controller senses besides the state.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Sensed {
+    /// The external force an accelerometer implies (m times the measured acceleration,
+    /// minus gravity and thrust), world frame, N: the closed-loop feed-forward's
+    /// acceleration includes it. Zero in a still, undisturbed world.
+    pub external_force_n: Vec3,
+    /// The estimator's wrench, when the scenario has an estimator.
+    pub estimate: Option<Wrench>,
+}
 
 /// How the derivatives of the desired attitude are obtained.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -89,6 +103,8 @@ pub enum Controller {
     Hierarchical(HierarchicalController),
     /// Geometric controller on SE(3) (Lee, Leok & McClamroch 2010).
     Geometric(GeometricController),
+    /// Passivity-based RPY controller (Ruggiero et al. 2015).
+    Passivity(PassivityController),
 }
 
 impl Controller {
@@ -99,10 +115,12 @@ impl Controller {
         vehicle: &Vehicle,
         state: &State,
         reference: &Reference,
+        sensed: &Sensed,
     ) -> ControlOutput {
         let out = match self {
-            Controller::Hierarchical(c) => c.compute(vehicle, state, reference),
-            Controller::Geometric(c) => c.compute(vehicle, state, reference),
+            Controller::Hierarchical(c) => c.compute(vehicle, state, reference, sensed),
+            Controller::Geometric(c) => c.compute(vehicle, state, reference, sensed),
+            Controller::Passivity(c) => c.compute(vehicle, state, reference, sensed),
         };
         if out.thrust_n.is_finite() && out.torque_body_nm.iter().all(|x| x.is_finite()) {
             out
@@ -119,11 +137,21 @@ impl Controller {
         }
     }
 
-    /// Short name: `hierarchical` or `geometric`.
+    /// Short name: `hierarchical`, `geometric` or `passivity`.
     pub fn name(&self) -> &'static str {
         match self {
             Controller::Hierarchical(_) => "hierarchical",
             Controller::Geometric(_) => "geometric",
+            Controller::Passivity(_) => "passivity",
+        }
+    }
+
+    /// True when the controller cancels the estimator's wrench.
+    pub fn compensates_estimate(&self) -> bool {
+        match self {
+            Controller::Hierarchical(c) => c.gains.compensate_estimate,
+            Controller::Geometric(c) => c.gains.compensate_estimate,
+            Controller::Passivity(c) => c.gains.compensate_estimate,
         }
     }
 }

@@ -10,12 +10,12 @@ use quadsim_core::dynamics::{derivative, q_matrix, q_matrix_dot};
 use quadsim_core::math::*;
 use quadsim_core::plan::RestToRest;
 use quadsim_core::presets;
-use quadsim_core::{Command, Reference, State, Vehicle};
+use quadsim_core::{Command, Reference, State, Vehicle, Wrench};
 
 fn gains_h(kp: f64, kv: f64, kep: f64, kev: f64) -> HierarchicalGains {
     match presets::hierarchical(kp, kv, kep, kev) {
         Controller::Hierarchical(c) => c.gains,
-        Controller::Geometric(_) => unreachable!(),
+        _ => unreachable!(),
     }
 }
 
@@ -34,7 +34,7 @@ fn both_controllers_command_exact_hover_at_the_reference() {
             Controller::Geometric(GeometricController::new(gains_g())),
         ];
         for c in &mut controllers {
-            let out = c.compute(&v, &s, &r);
+            let out = c.compute(&v, &s, &r, &Sensed::default());
             assert!(
                 (out.thrust_n - v.hover_thrust_n()).abs() < 1e-12,
                 "{}",
@@ -69,7 +69,7 @@ proptest! {
         let s = State::at_rest(Vec3::zeros(), Vec3::zeros());
         let mut reference = Reference::hold(Vec3::zeros(), psi);
         reference.acceleration_m_s2 = mu;
-        let d = HierarchicalController::new(gains_h(1.0, 1.0, 1.0, 1.0)).desired_attitude(&v, &s, &reference);
+        let d = HierarchicalController::new(gains_h(1.0, 1.0, 1.0, 1.0)).desired_attitude(&v, &s, &reference, &Sensed::default());
         if phi.abs() < 1.0 && theta.abs() < 1.0 {
             prop_assert!((d.eta_rad.x - phi).abs() < 1e-11 && (d.eta_rad.y - theta).abs() < 1e-11);
             prop_assert!((d.thrust_n - u).abs() < 1e-11 * u);
@@ -104,7 +104,7 @@ fn closed_loop_step(
     h: f64,
 ) -> State {
     let f = |c: &mut Controller, s: &State, t: f64| {
-        let out = c.compute(v, s, &plan.reference(t));
+        let out = c.compute(v, s, &plan.reference(t), &Sensed::default());
         derivative(
             v,
             s,
@@ -112,6 +112,7 @@ fn closed_loop_step(
                 thrust_n: out.thrust_n,
                 torque_body_nm: out.torque_body_nm,
             },
+            &Wrench::default(),
         )
     };
     let add = |s: &State, k: &quadsim_core::state::StateDerivative, h: f64| State {
@@ -173,7 +174,7 @@ fn analytic_desired_euler_rates_match_finite_differences() {
     let hc = HierarchicalController::new(gains);
     let eta_d: Vec<_> = states
         .iter()
-        .map(|(t, s)| hc.desired_attitude(&v, s, &plan.reference(*t)))
+        .map(|(t, s)| hc.desired_attitude(&v, s, &plan.reference(*t), &Sensed::default()))
         .collect();
     let mid = 2;
     let fd1 = (eta_d[mid + 1].eta_rad - eta_d[mid - 1].eta_rad) / (2.0 * h);
@@ -201,7 +202,7 @@ fn analytic_desired_euler_rates_match_finite_differences() {
     let mut reference_only = HierarchicalController::new(gains);
     reference_only.feedforward = AttitudeFeedforward::ReferenceOnly;
     let (t, s) = states[mid];
-    let wrong = reference_only.desired_attitude(&v, &s, &plan.reference(t));
+    let wrong = reference_only.desired_attitude(&v, &s, &plan.reference(t), &Sensed::default());
     assert!((wrong.eta_dot_rad_s - fd1).norm() > 100.0 * (d.eta_dot_rad_s - fd1).norm());
 }
 
@@ -215,7 +216,7 @@ fn analytic_commanded_rates_match_finite_differences() {
     let gc = GeometricController::new(gains);
     let d: Vec<_> = states
         .iter()
-        .map(|(t, s)| gc.desired_rotation(&v, s, &plan.reference(*t)))
+        .map(|(t, s)| gc.desired_rotation(&v, s, &plan.reference(*t), &Sensed::default()))
         .collect();
     let mid = 2;
     let rc_dot = (d[mid + 1].r_c - d[mid - 1].r_c) / (2.0 * h);
@@ -251,7 +252,7 @@ fn geometric_torque_keeps_the_gyroscopic_term() {
     };
     let mut r = Reference::hold(Vec3::zeros(), 0.0);
     r.yaw_rate_rad_s = yaw_rate;
-    let out = GeometricController::new(gains_g()).compute(&v, &s, &r);
+    let out = GeometricController::new(gains_g()).compute(&v, &s, &r, &Sensed::default());
     let w = s.omega_body_rad_s;
     let gyro = w.cross(&(v.inertia_kg_m2 * w));
     assert!(gyro.norm() > 0.05);
@@ -279,7 +280,7 @@ fn closed_loop_jacobian(make: &dyn Fn() -> Controller, yaw: f64) -> Mat12 {
             r_body_to_world: r0 * exp_so3(&Vec3::new(x[6], x[7], x[8])),
             omega_body_rad_s: Vec3::new(x[9], x[10], x[11]),
         };
-        let out = make().compute(&v, &s, &reference);
+        let out = make().compute(&v, &s, &reference, &Sensed::default());
         let d = derivative(
             &v,
             &s,
@@ -287,6 +288,7 @@ fn closed_loop_jacobian(make: &dyn Fn() -> Controller, yaw: f64) -> Mat12 {
                 thrust_n: out.thrust_n,
                 torque_body_nm: out.torque_body_nm,
             },
+            &Wrench::default(),
         );
         [
             s.velocity_m_s.x,
@@ -366,5 +368,28 @@ fn report_gain_sets_are_stable_only_with_closed_loop_derivatives() {
             (re - expected).abs() < 0.01,
             "reference-only {kp}/{kv}/{kep}/{kev}: max Re = {re}, expected {expected}"
         );
+    }
+}
+
+/// The passivity-based controller is asymptotically stable about hover, and its yaw
+/// decouples there with the designed poles of I_z s² + (I_z ν + D_o) s + D_o ν + K_o
+/// (a wrong sign or a missing ν term in η̈_r moves them).
+#[test]
+fn the_passivity_controller_is_stable_about_hover_with_its_designed_yaw_poles() {
+    let g = PassivityGains::course();
+    let iz = Vehicle::report_course_model().inertia_kg_m2[(2, 2)];
+    let (nu, d, k) = (g.nu.z, g.d_o.z, g.k_o.z);
+    let (a, b, c) = (iz, iz * nu + d, d * nu + k);
+    let re = -b / (2.0 * a);
+    let im = (4.0 * a * c - b * b).sqrt() / (2.0 * a);
+    for yaw in [0.0, std::f64::consts::FRAC_PI_4] {
+        let make = || Controller::Passivity(PassivityController::new(PassivityGains::course()));
+        let jac = closed_loop_jacobian(&make, yaw);
+        assert!(max_real_part(&jac) < -1e-3, "yaw {yaw}: unstable");
+        let found = jac
+            .complex_eigenvalues()
+            .iter()
+            .any(|z| (z.re - re).abs() < 1e-5 && (z.im.abs() - im).abs() < 1e-5);
+        assert!(found, "yaw {yaw}: no pole at {re} ± {im}i");
     }
 }

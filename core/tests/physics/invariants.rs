@@ -5,9 +5,9 @@ use quadsim_core::dynamics::{
     angular_momentum_world, c_matrix, derivative, kinetic_energy_j, m_matrix, q_matrix,
     q_matrix_inverse,
 };
-use quadsim_core::integrate::{Integrator, step};
+use quadsim_core::integrate::{Integrator, calm, step};
 use quadsim_core::math::*;
-use quadsim_core::{Command, State, Vehicle};
+use quadsim_core::{Command, State, Vehicle, Wrench};
 
 use crate::support::central_difference;
 
@@ -32,7 +32,7 @@ fn hover_at_weight_is_a_fixed_point() {
     for integrator in [Integrator::Rk4, Integrator::SemiImplicitEuler] {
         let mut s = start;
         for _ in 0..10_000 {
-            s = step(integrator, &v, &s, &cmd, 1e-3);
+            s = step(integrator, &v, &s, &cmd, 1e-3, calm);
         }
         assert!(
             (s.position_m - start.position_m).norm() < 1e-9,
@@ -41,7 +41,7 @@ fn hover_at_weight_is_a_fixed_point() {
         assert!(s.velocity_m_s.norm() < 1e-10);
         assert!((s.r_body_to_world - Mat3::identity()).norm() < 1e-15);
     }
-    let d = derivative(&v, &start, &cmd);
+    let d = derivative(&v, &start, &cmd, &Wrench::default());
     assert!(
         d.velocity_dot.norm() < 1e-14,
         "hover must not accelerate: {}",
@@ -67,7 +67,7 @@ fn torque_free_rotation_conserves_momentum_energy_and_so3() {
     let e0 = kinetic_energy_j(&v0, &s);
     let mut worst_so3: f64 = 0.0;
     for k in 0..1_000_000 {
-        s = step(Integrator::Rk4, &v0, &s, &cmd, 1e-3);
+        s = step(Integrator::Rk4, &v0, &s, &cmd, 1e-3, calm);
         if k % 1000 == 0 {
             worst_so3 = worst_so3.max(orthonormality_error(&s.r_body_to_world));
         }
@@ -100,7 +100,7 @@ fn semi_implicit_euler_stays_on_so3() {
         torque_body_nm: Vec3::new(0.01, 0.0, -0.02),
     };
     for _ in 0..100_000 {
-        s = step(Integrator::SemiImplicitEuler, &v, &s, &cmd, 1e-3);
+        s = step(Integrator::SemiImplicitEuler, &v, &s, &cmd, 1e-3, calm);
     }
     assert!(orthonormality_error(&s.r_body_to_world) < 1e-12);
 }
@@ -116,7 +116,7 @@ fn final_state(dt: f64, integrator: Integrator) -> State {
     };
     let n = (1.0 / dt).round() as usize;
     for _ in 0..n {
-        s = step(integrator, &v, &s, &cmd, dt);
+        s = step(integrator, &v, &s, &cmd, dt, calm);
     }
     s
 }
@@ -181,7 +181,7 @@ fn rpy_model_matches_the_coordinate_free_model() {
     let mut eta = eta0;
     let mut eta_dot = q_matrix_inverse(&eta0) * omega0;
     for _ in 0..2000 {
-        s = step(Integrator::Rk4, &v0, &s, &cmd, dt);
+        s = step(Integrator::Rk4, &v0, &s, &cmd, dt, calm);
         let k1 = (eta_dot, accel(&eta, &eta_dot));
         let k2 = (
             eta_dot + k1.1 * dt / 2.0,

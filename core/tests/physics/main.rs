@@ -7,6 +7,8 @@ mod source_files;
 mod support;
 
 mod controllers;
+mod disturbances;
+mod estimator;
 mod invariants;
 mod planners;
 mod report;

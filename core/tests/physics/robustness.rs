@@ -346,7 +346,11 @@ fn a_steady_crosswind_leaves_only_the_proportional_offset() {
         (presets::geometric_report(), 1.5 / 100.0),
     ] {
         let mut spec = presets::report_tracking();
-        spec.vehicle.external_force_n = Vec3::new(0.0, 1.5, 0.0);
+        spec.disturbances.wrenches = vec![WrenchProfile::constant(
+            Frame::World,
+            Vec3::new(0.0, 1.5, 0.0),
+            Vec3::zeros(),
+        )];
         spec.controller = controller;
         let (summary, samples) = run_collect(&scenario(spec));
         assert_eq!(summary.outcome, Outcome::Completed);
