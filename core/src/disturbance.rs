@@ -560,11 +560,18 @@ impl Environment {
     }
 
     /// Everything acting on `state` at `t_s`.
-    #[inline]
+    #[inline(always)]
     pub fn at(&self, t_s: f64, state: &State) -> External {
+        // Forced inline so that the undisturbed run (five calls a step: the loop's and
+        // RK4's four stages) pays one predictable branch, not a call returning 96 bytes:
+        // measured 7.6 % more instructions than before disturbances existed without it.
         if self.idle {
             return External::default();
         }
+        self.disturbed_at(t_s, state)
+    }
+
+    fn disturbed_at(&self, t_s: f64, state: &State) -> External {
         let r = &state.r_body_to_world;
         let mut force = Vec3::zeros();
         let mut torque = Vec3::zeros();

@@ -9,7 +9,7 @@ use std::ops::ControlFlow;
 use crate::control::{Controller, Sensed, SingularityKind};
 use crate::disturbance::{Environment, External};
 use crate::estimator::{Estimator, Wrench};
-use crate::integrate::step;
+use crate::integrate::{calm, step};
 use crate::math::{Vec3, Vec4, euler_zyx_from_rotation, quaternion_from_rotation, unwrap_angle};
 use crate::metrics::{Metrics, MetricsAccumulator, Observation};
 use crate::plan::{Planner, PlannerEvent};
@@ -375,15 +375,20 @@ pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
             torque_body_nm: torque,
         };
         let env = &environment;
-        // An idle environment answers zero at once: the ideal model's step, bit for bit.
-        let next = step(
-            settings.integrator,
-            vehicle,
-            &state,
-            &command,
-            dt,
-            |h, s| env.at(t + h, s).wrench(),
-        );
+        // An idle environment takes the ideal model's step (bit for bit the same as a
+        // zero wrench), monomorphised apart so that its four RK4 stages ask nothing.
+        let next = if env.is_idle() {
+            step(settings.integrator, vehicle, &state, &command, dt, calm)
+        } else {
+            step(
+                settings.integrator,
+                vehicle,
+                &state,
+                &command,
+                dt,
+                |h, s| env.at(t + h, s).wrench(),
+            )
+        };
         if let Some(reason) = divergence(&next) {
             log.push(t + dt, EventKind::Diverged(reason));
             if !due {
