@@ -24,7 +24,9 @@ use quadsim_core::control::{
     PassivityController, PassivityGains,
 };
 use quadsim_core::disturbance::{DrydenParams, Gust};
-use quadsim_core::plan::{EscapeStrategy, ForceUse, PotentialFieldParams, StuckDetection, YawMode};
+use quadsim_core::plan::{
+    EscapeStrategy, Filter, ForceUse, PotentialFieldParams, StuckDetection, YawMode,
+};
 use quadsim_core::vehicle::ActuatorLimits;
 use quadsim_core::world::{Obstacle, Shape};
 use quadsim_core::{
@@ -296,6 +298,9 @@ mod bound {
     }
     pub(super) fn estimator_c0(s: &mut Schema) {
         range(s, Some(b::ESTIMATOR_C0_1_S.0), Some(b::ESTIMATOR_C0_1_S.1));
+    }
+    pub(super) fn ema_alpha(s: &mut Schema) {
+        range(s, Some(b::EMA_ALPHA.0), Some(b::EMA_ALPHA.1));
     }
     pub(super) fn gamma(s: &mut Schema) {
         s.insert("enum".into(), json!(b::APF_GAMMAS));
@@ -940,12 +945,18 @@ pub struct ApfFile {
     #[serde(default = "d_damping")]
     #[schemars(transform = bound::positive)]
     pub damping_1_s: f64,
-    /// EMA time constant τ_f, s. Default 0.5: the start then accelerates at k_a/τ_f =
-    /// 1.6 m/s² (about 9° of tilt) instead of a step, and the 0.5 s lag is short against
-    /// the ~2 s it takes to reach the first range of influence.
+    /// EMA time constant τ_f of the continuous filter, s. Default 0.5: the start then
+    /// accelerates at k_a/τ_f = 1.6 m/s² (about 9° of tilt) instead of a step, and the
+    /// 0.5 s lag is short against the ~2 s it takes to reach the first range of
+    /// influence. Not used when `filter` is given.
     #[serde(default = "d_tau")]
     #[schemars(transform = bound::positive)]
     pub filter_time_constant_s: f64,
+    /// The report's discrete EMA instead of the continuous filter:
+    /// `{"type": "ema", "alpha": α}`, v ← (1 − α) v + α F once per step (τ_f = dt_s/α).
+    /// Default: absent (the continuous filter with `filter_time_constant_s`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub filter: Option<FilterFile>,
     /// Heading. Default constant at the initial yaw.
     #[serde(default)]
     pub yaw: YawFile,
@@ -974,7 +985,27 @@ fn d_damping() -> f64 {
     1.0
 }
 fn d_tau() -> f64 {
-    PotentialFieldParams::report(Vec3::zeros()).filter_time_constant_s
+    PotentialFieldParams::report(Vec3::zeros())
+        .filter
+        .time_constant_s(d_dt())
+}
+
+/// `planner.filter`: the discrete filter laws.
+#[derive(Clone, Debug, PartialEq, Serialize, JsonSchema)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum FilterFile {
+    /// The report's exponential moving average with a constant weight per step.
+    Ema(EmaFile),
+}
+
+/// `{"type": "ema"}`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct EmaFile {
+    /// The new value's weight per step, in (0, 1] (required; 1 is no filter). α = dt_s/τ
+    /// matches a continuous filter of time constant τ.
+    #[schemars(transform = bound::ema_alpha)]
+    pub alpha: f64,
 }
 
 /// How the APF force is used.
@@ -1478,6 +1509,7 @@ pub enum IntegratorFile {
 }
 
 tagged!(PlannerFile by "type" { Poly7(Poly7File) = "poly7", Apf(Box<ApfFile>) = "apf" });
+tagged!(FilterFile by "type" { Ema(EmaFile) = "ema" });
 tagged!(YawFile by "mode" {
     Constant(ConstantYawFile) = "constant",
     AlongVelocity(AlongVelocityYawFile) = "along_velocity",
@@ -1734,6 +1766,7 @@ fn planner_path(f: PlannerField) -> String {
         F::Influence => "influence_m".into(),
         F::Gamma => "gamma".into(),
         F::FilterTimeConstant => "filter_time_constant_s".into(),
+        F::FilterAlpha => "filter.alpha".into(),
         F::Damping => "damping_1_s".into(),
         F::YawConstant => "yaw.yaw_rad".into(),
         F::YawMinSpeed => "yaw.min_speed_m_s".into(),
@@ -2009,7 +2042,12 @@ impl ScenarioFile {
                         damping_1_s: a.damping_1_s,
                     },
                 },
-                filter_time_constant_s: a.filter_time_constant_s,
+                filter: match &a.filter {
+                    None => Filter::Continuous {
+                        time_constant_s: a.filter_time_constant_s,
+                    },
+                    Some(FilterFile::Ema(e)) => Filter::Ema { alpha: e.alpha },
+                },
                 yaw: match &a.yaw {
                     YawFile::Constant(y) => YawMode::Constant(y.yaw_rad.unwrap_or(initial_yaw)),
                     YawFile::AlongVelocity(y) => YawMode::AlongVelocity {
@@ -2044,6 +2082,14 @@ impl ScenarioFile {
             && let Err(rule) = quadsim_core::Positive::new(a.damping_1_s)
         {
             let field = Field::Planner(PlannerField::Damping);
+            found.push((rank(&field), Problem::new(path_of(field), &rule)));
+        }
+        // Likewise the continuous filter's time constant under the discrete law.
+        if let PlannerFile::Apf(a) = &self.planner
+            && a.filter.is_some()
+            && let Err(rule) = quadsim_core::Positive::new(a.filter_time_constant_s)
+        {
+            let field = Field::Planner(PlannerField::FilterTimeConstant);
             found.push((rank(&field), Problem::new(path_of(field), &rule)));
         }
         let controller = match self.controller.to_core() {

@@ -73,6 +73,55 @@ fn report_scenario(bencher: Bencher, name: &str) {
         });
 }
 
+/// The report's high-gain move (report-2) with every disturbance model on: Dryden
+/// turbulence over a mean wind and a gust, linear and quadratic drag, and a second-order
+/// estimator compensated by the controller (the issue's ≥ 1.5 M steps/s case).
+#[divan::bench(args = ["hierarchical", "geometric", "passivity"])]
+fn disturbed_scenario(bencher: Bencher, kind: &str) {
+    use quadsim_core::control::{PassivityController, PassivityGains};
+    use quadsim_core::disturbance::{DrydenParams, Gust};
+    use quadsim_core::{Drag, EstimatorParams};
+    let mut s = report("2-hierarchical-high");
+    s.controller = match kind {
+        "hierarchical" => presets::hierarchical(60.0, 8.0, 60.0, 10.0),
+        "geometric" => presets::geometric_report(),
+        _ => Controller::Passivity(PassivityController::new(PassivityGains::course())),
+    };
+    s.vehicle.drag = Drag {
+        linear_n_s_m: Vec3::repeat(0.3),
+        quadratic_n_s2_m2: Vec3::repeat(0.02),
+    };
+    s.disturbances.wind.mean_m_s = Vec3::new(3.0, 0.0, 0.0);
+    s.disturbances.wind.gusts = vec![Gust {
+        start_s: 9.0,
+        length_s: 4.0,
+        amplitude_m_s: Vec3::new(0.0, 6.0, 0.0),
+    }];
+    s.disturbances.wind.turbulence = Some(DrydenParams {
+        w20_m_s: 15.4,
+        altitude_m: 5.0,
+        airspeed_m_s: None,
+    });
+    s.estimator = Some(EstimatorParams::course());
+    match &mut s.controller {
+        Controller::Hierarchical(c) => c.gains.compensate_estimate = true,
+        Controller::Geometric(c) => c.gains.compensate_estimate = true,
+        Controller::Passivity(c) => c.gains.compensate_estimate = true,
+    }
+    let scenario = Scenario::new(s, &ResourceLimits::default()).unwrap();
+    let steps = run(&scenario, &mut |_: &Sample| ControlFlow::Continue(()))
+        .metrics
+        .steps;
+    bencher
+        .counter(divan::counter::ItemsCount::new(steps))
+        .bench(|| {
+            run(black_box(&scenario), &mut |s: &Sample| {
+                black_box(s);
+                ControlFlow::Continue(())
+            })
+        });
+}
+
 fn moving_reference() -> (Vehicle, State, Reference) {
     let v = Vehicle::report_course_model();
     let mut s = State::at_rest(Vec3::new(1.0, -1.0, -5.0), Vec3::new(0.02, -0.01, 0.3));
@@ -135,7 +184,14 @@ fn apf_planner_step(bencher: Bencher) {
     .unwrap()
     .world()
     .clone();
-    let mut p = PotentialField::new(params, Arc::new(world), Vec3::new(1.0, -1.0, -5.0), 0.0, 0);
+    let mut p = PotentialField::new(
+        params,
+        Arc::new(world),
+        Vec3::new(1.0, -1.0, -5.0),
+        0.0,
+        1e-3,
+        0,
+    );
     for k in 0..5000 {
         let _ = p.advance(f64::from(k) * 1e-3, 1e-3);
     }

@@ -68,8 +68,8 @@ pub mod bounds {
     pub use crate::check::MAX_COORDINATE_M;
     pub use crate::estimator::ESTIMATOR_ORDERS;
     pub use crate::scenario::{
-        APF_GAMMAS, DT_S, ESCAPE_ATTEMPTS, ESTIMATOR_C0_1_S, GRAVITY_M_S2, MASS_KG, NAME_MAX_CHARS,
-        WIND_SPEED_M_S,
+        APF_GAMMAS, DT_S, EMA_ALPHA, ESCAPE_ATTEMPTS, ESTIMATOR_C0_1_S, GRAVITY_M_S2, MASS_KG,
+        NAME_MAX_CHARS, WIND_SPEED_M_S,
     };
     /// The smallest positive value a "positive" quantity takes: the smallest normal f64
     /// (a subnormal one is a typo, and slow).

@@ -16,7 +16,8 @@ use crate::estimator::{ESTIMATOR_ORDERS, EstimatorParams};
 use crate::integrate::Integrator;
 use crate::math::{Mat3, Vec3};
 use crate::plan::{
-    EscapeStrategy, ForceUse, Planner, PotentialField, PotentialFieldParams, RestToRest, YawMode,
+    EscapeStrategy, Filter, ForceUse, Planner, PotentialField, PotentialFieldParams, RestToRest,
+    YawMode,
 };
 use crate::state::State;
 use crate::vehicle::Vehicle;
@@ -243,8 +244,10 @@ pub enum PlannerField {
     Influence,
     /// γ.
     Gamma,
-    /// τ_f.
+    /// τ_f (continuous filter).
     FilterTimeConstant,
+    /// α (the report's discrete EMA).
+    FilterAlpha,
     /// k_d (acceleration use).
     Damping,
     /// Constant heading.
@@ -540,6 +543,7 @@ impl Scenario {
                     Arc::clone(&world),
                     initial.position_m,
                     initial.euler_rad.z,
+                    simulation.dt_s,
                     simulation.seed,
                 )))
             }
@@ -663,6 +667,9 @@ pub const DT_S: (f64, f64) = (1e-6, 0.1);
 /// Wind speeds, m/s, per component and for W₂₀ and the airspeed: beyond 1 km/s the air
 /// is no wind a quadrotor flies in (a typo), and the drag's square would overflow sooner.
 pub const WIND_SPEED_M_S: f64 = 1e3;
+/// The discrete EMA's weight α per step: 1 is no filter (v = F); below 10⁻⁹ the planned
+/// point would not move in any run (τ_f = Δt/α ≥ 10³ s even at the smallest step).
+pub const EMA_ALPHA: (f64, f64) = (1e-9, 1.0);
 /// The estimator's c₀ bounds, 1/s: above 10⁴ s⁻¹ (10 × a 1 kHz step rate) the estimate is
 /// the raw per-step momentum residual; below 10⁻³ s⁻¹ it never converges in a run.
 pub const ESTIMATOR_C0_1_S: (f64, f64) = (1e-3, 1e4);
@@ -855,7 +862,12 @@ impl PlannerParams {
                 if !APF_GAMMAS.contains(&a.gamma) {
                     c.push(F::Gamma, Rule::NotTwoOrThree);
                 }
-                c.positive(F::FilterTimeConstant, a.filter_time_constant_s);
+                match a.filter {
+                    Filter::Continuous { time_constant_s } => {
+                        c.positive(F::FilterTimeConstant, time_constant_s);
+                    }
+                    Filter::Ema { alpha } => c.within(F::FilterAlpha, alpha, EMA_ALPHA, ""),
+                }
                 if let ForceUse::Acceleration { damping_1_s } = a.force_use {
                     c.positive(F::Damping, damping_1_s);
                 }

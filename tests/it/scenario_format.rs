@@ -310,6 +310,10 @@ fn every_tagged_variant_round_trips() {
         .unwrap();
         docs.push(doc);
     }
+    let mut doc = minimal();
+    doc["planner"] =
+        json!({ "type": "apf", "goal_m": [5, 0, -2], "filter": { "type": "ema", "alpha": 0.01 } });
+    docs.push(doc);
     for doc in docs {
         let (file, _) = parse(doc.to_string().as_bytes(), &ResourceLimits::default())
             .unwrap_or_else(|p| panic!("{doc}: {p}"));
@@ -520,7 +524,8 @@ fn the_scenario_schema_states_the_validators_bounds_and_they_agree_at_each() {
         "initial": { "position_m": [0, 0, -2] },
         "vehicle": { "limits": { "thrust_min_n": 1.0, "thrust_max_n": 30.0, "torque_max_nm": [1.0, 1.0, 0.5] } },
         "planner": { "type": "apf", "goal_m": [20, 0, -2], "force_use": "acceleration",
-                     "yaw": { "mode": "along_velocity" }, "escape": { "strategy": "tangential" } },
+                     "yaw": { "mode": "along_velocity" }, "escape": { "strategy": "tangential" },
+                     "filter": { "type": "ema", "alpha": 0.002 } },
         "obstacles": [
             { "type": "sphere", "center_m": [10, 5, -2], "radius_m": 1, "k_repulsive": 0.5, "influence_m": 2 },
             { "type": "box", "min_m": [10, -8, -3], "max_m": [11, -7, -1], "k_repulsive": 0.5, "influence_m": 2 },
@@ -788,4 +793,66 @@ fn the_stuck_detector_can_be_switched_off() {
         hovered.end_time_s,
         stuck.end_time_s
     );
+}
+
+/// `planner.filter: {"type": "ema", "alpha": α}` runs the report's discrete filter. With
+/// α = dt_s/τ_f the report's APF course is the continuous filter's to within a few
+/// millimetres (first order in dt), yet not bit-equal (a different law); a file without
+/// `filter` keeps its canonical text. A bad α or kind is reported at its path.
+#[test]
+fn the_reports_discrete_ema_is_a_planner_filter() {
+    let text = std::fs::read_to_string(
+        crate::support::root().join("scenarios/report-5-apf-hierarchical.json"),
+    )
+    .unwrap();
+    let mut doc: Value = serde_json::from_str(&text).unwrap();
+    let limits = ResourceLimits::default();
+    let (continuous, scenario) = parse(doc.to_string().as_bytes(), &limits).unwrap();
+    assert!(!continuous.canonical_json().contains("\"filter\""));
+    let positions = |s: &quadsim_core::Scenario| {
+        let mut out = Vec::new();
+        let summary = quadsim_core::run(s, &mut |sample: &quadsim_core::Sample| {
+            out.push(sample.ref_position_m);
+            std::ops::ControlFlow::Continue(())
+        });
+        (summary, out)
+    };
+    let (a, pa) = positions(&scenario);
+    let tau = doc["planner"]["filter_time_constant_s"]
+        .as_f64()
+        .unwrap_or(0.5);
+    let dt = doc["simulation"]["dt_s"].as_f64().unwrap_or(1e-3);
+    doc["planner"]["filter"] = json!({ "type": "ema", "alpha": dt / tau });
+    let (ema, scenario) = parse(doc.to_string().as_bytes(), &limits).unwrap();
+    assert!(
+        ema.canonical_json()
+            .contains("\"filter\":{\"alpha\":0.002,\"type\":\"ema\"}")
+    );
+    let (b, pb) = positions(&scenario);
+    assert_eq!(a.outcome.name(), b.outcome.name());
+    assert_eq!(pa.len(), pb.len());
+    let gap = pa
+        .iter()
+        .zip(&pb)
+        .map(|(x, y)| (x - y).norm())
+        .fold(0.0, f64::max);
+    assert!(gap > 0.0 && gap < 5e-3, "{gap}");
+
+    for (filter, path) in [
+        (json!({ "type": "ema", "alpha": 0 }), "planner.filter.alpha"),
+        (
+            json!({ "type": "ema", "alpha": 1.5 }),
+            "planner.filter.alpha",
+        ),
+        (json!({ "type": "ema" }), "planner.filter"),
+        (
+            json!({ "type": "ema", "alpha": 0.1, "beta": 1 }),
+            "planner.filter.beta",
+        ),
+        (json!({ "type": "butterworth" }), "planner.filter.type"),
+    ] {
+        doc["planner"]["filter"] = filter.clone();
+        let found = problems(&doc);
+        assert!(found.iter().any(|(p, _)| p == path), "{filter}: {found:?}");
+    }
 }

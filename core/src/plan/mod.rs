@@ -6,8 +6,9 @@ mod potential_field;
 mod rest_to_rest;
 
 pub use potential_field::{
-    ApfForces, EscapeStrategy, ForceUse, PotentialField, PotentialFieldParams, StuckDetection,
-    YawMode, attractive_force, attractive_potential, repulsive_force, repulsive_potential,
+    ApfForces, EscapeStrategy, Filter, ForceUse, PotentialField, PotentialFieldParams,
+    StuckDetection, YawMode, attractive_force, attractive_potential, repulsive_force,
+    repulsive_potential,
 };
 pub use rest_to_rest::{RestToRest, poly7_basis};
 

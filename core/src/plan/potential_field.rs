@@ -7,13 +7,22 @@
 //!   f_r,i = k_r,i/η² (1/η − 1/η0)^(γ−1) ∇η, the negative gradient of
 //!   U_r,i = (k_r,i/γ)(1/η − 1/η0)^γ; zero beyond η0.
 //! - The total force F(q) = f_a + Σ f_r,i drives the planned point through an
-//!   exponential-moving-average filter in continuous form with time constant τ_f:
+//!   exponential-moving-average filter ([`Filter`]), by default in continuous form with
+//!   time constant τ_f:
 //!   velocity use (the report's choice): v̇ = (F(q) − v)/τ_f, q̇ = v;
 //!   acceleration use: ȧ = (F(q) − k_d v − a)/τ_f, v̇ = a, q̇ = v (k_d damps the otherwise
 //!   undamped motion in the field).
 //!   The planner integrates this ODE with RK4 at the simulation step. Jerk and snap follow
 //!   by differentiating the filter once and twice; the time derivatives of F along the
 //!   path come exactly from jets ([`crate::jet`]).
+//! - The report's own law (§4, "an exponential moving average filter … at the exit of the
+//!   block *calculate force*") is the discrete EMA of constant weight α per step Δt:
+//!   v_{k+1} = (1 − α) v_k + α F(q_k), q_{k+1} = q_k + Δt v_{k+1} (acceleration use:
+//!   a_{k+1} = (1 − α) a_k + α (F(q_k) − k_d v_k), v_{k+1} = v_k + Δt a_{k+1},
+//!   q_{k+1} = q_k + Δt v_{k+1}). It is the semi-implicit Euler step of the continuous
+//!   filter with τ_f = Δt/α, so it converges to it at first order as Δt → 0 with Δt/α
+//!   fixed; its reference derivatives are the continuous filter's at that τ_f (the
+//!   discrete path's differences tend to them at the same order).
 //! - Local minimum: ‖F‖ below a threshold and the planned point moving less than a
 //!   threshold for a dwell time, while far from the goal. Escapes: `None` (the run ends
 //!   stuck), `RandomWalk` (the report's suggestion: field off, a seeded random
@@ -41,6 +50,31 @@ pub enum ForceUse {
         /// Velocity damping k_d, 1/s (> 0).
         damping_1_s: f64,
     },
+}
+
+/// The exponential moving average between the force and the planned motion.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Filter {
+    /// First order in continuous time, integrated with RK4 at the simulation step.
+    Continuous {
+        /// τ_f, s (> 0).
+        time_constant_s: f64,
+    },
+    /// The report's discrete EMA, one update per simulation step.
+    Ema {
+        /// The new value's weight α per step, in (0, 1]; τ_f = Δt/α.
+        alpha: f64,
+    },
+}
+
+impl Filter {
+    /// The time constant τ_f, s, at simulation step `dt_s`.
+    pub fn time_constant_s(&self, dt_s: f64) -> f64 {
+        match *self {
+            Filter::Continuous { time_constant_s } => time_constant_s,
+            Filter::Ema { alpha } => dt_s / alpha,
+        }
+    }
 }
 
 /// Desired heading.
@@ -110,8 +144,8 @@ pub struct PotentialFieldParams {
     pub gamma: u8,
     /// Velocity or acceleration use of the force.
     pub force_use: ForceUse,
-    /// EMA time constant τ_f, s (> 0).
-    pub filter_time_constant_s: f64,
+    /// The EMA: continuous with a time constant, or the report's discrete law.
+    pub filter: Filter,
     /// Heading.
     pub yaw: YawMode,
     /// Local-minimum detector.
@@ -132,7 +166,9 @@ impl PotentialFieldParams {
             influence_m: 3.5,
             gamma: 2,
             force_use: ForceUse::Velocity,
-            filter_time_constant_s: 0.5,
+            filter: Filter::Continuous {
+                time_constant_s: 0.5,
+            },
             yaw: YawMode::Constant(0.0),
             stuck: crate::presets::default_stuck_detection(),
             escape: EscapeStrategy::None,
@@ -215,6 +251,8 @@ enum Mode {
 pub struct PotentialField {
     params: PotentialFieldParams,
     world: Arc<World>,
+    /// τ_f at the simulation step (fixed for a run).
+    tau_s: f64,
     q_m: Vec3,
     v_m_s: Vec3,
     a_m_s2: Vec3,
@@ -244,13 +282,15 @@ struct Forces<T> {
 }
 
 impl PotentialField {
-    /// A planner at rest at `start_m` with heading `start_yaw_rad`; the random-walk
-    /// escape draws its headings from `seed` (the scenario's).
+    /// A planner at rest at `start_m` with heading `start_yaw_rad`, stepped every `dt_s`
+    /// (the discrete EMA's time constant depends on it); the random-walk escape draws
+    /// its headings from `seed` (the scenario's).
     pub fn new(
         params: PotentialFieldParams,
         world: Arc<World>,
         start_m: Vec3,
         start_yaw_rad: f64,
+        dt_s: f64,
         seed: u64,
     ) -> PotentialField {
         let yaw_rad = match params.yaw {
@@ -258,6 +298,7 @@ impl PotentialField {
             YawMode::AlongVelocity { .. } => start_yaw_rad,
         };
         let mut p = PotentialField {
+            tau_s: params.filter.time_constant_s(dt_s),
             params,
             world,
             q_m: start_m,
@@ -359,7 +400,7 @@ impl PotentialField {
     }
 
     fn filter_derivative_with(&self, f: &Vec3, v: &Vec3, a: &Vec3) -> (Vec3, Vec3, Vec3) {
-        let tau = self.params.filter_time_constant_s;
+        let tau = self.tau_s;
         match self.params.force_use {
             ForceUse::Velocity => (*v, (f - v) / tau, Vec3::zeros()),
             ForceUse::Acceleration { damping_1_s } => (*v, *a, (f - v * damping_1_s - a) / tau),
@@ -369,7 +410,7 @@ impl PotentialField {
     /// Recomputes the cached reference and forces from (q, v, a). One jet evaluation
     /// gives the force (its order-0 coefficient) and its two time derivatives.
     fn refresh(&mut self) {
-        let tau = self.params.filter_time_constant_s;
+        let tau = self.tau_s;
         let (q, v) = (self.q_m, self.v_m_s);
         // In velocity use the path's acceleration is the filter's, (F(q) − v)/τ, so F
         // is needed before the jet's path can be built: one plain evaluation, then the
@@ -420,10 +461,27 @@ impl PotentialField {
         self.forces = forces;
     }
 
-    /// One RK4 step of the filter ODE, then the stuck detector and the escape logic.
-    /// Returns at most two events (a minimum and the escape it starts, say).
+    /// One step of the filter (RK4 of the continuous one, or one discrete EMA update),
+    /// then the stuck detector and the escape logic. Returns at most two events (a
+    /// minimum and the escape it starts, say).
     pub fn advance(&mut self, t_s: f64, dt_s: f64) -> [Option<PlannerEvent>; 2] {
         let (q, v, a) = (self.q_m, self.v_m_s, self.a_m_s2);
+        if let Filter::Ema { alpha } = self.params.filter {
+            // F(q_k) is cached by the last refresh.
+            let f = self.forces.total;
+            match self.params.force_use {
+                ForceUse::Velocity => {
+                    self.v_m_s = v * (1.0 - alpha) + f * alpha;
+                }
+                ForceUse::Acceleration { damping_1_s } => {
+                    self.a_m_s2 = a * (1.0 - alpha) + (f - v * damping_1_s) * alpha;
+                    self.v_m_s = v + self.a_m_s2 * dt_s;
+                }
+            }
+            self.q_m = q + self.v_m_s * dt_s;
+            self.refresh();
+            return self.update_mode(t_s + dt_s);
+        }
         // F(q) at the current state is cached by the last refresh: RK4's first stage.
         let k1 = self.filter_derivative_with(&self.forces.total, &v, &a);
         let h = 0.5 * dt_s;

@@ -1,6 +1,7 @@
 //! Planner tests: polynomial boundary conditions and derivatives, obstacle distance
 //! gradients, the APF force as the gradient of its potential, the exact jerk and snap of
-//! the filtered field, and the k-d tree against brute force.
+//! the filtered field, the report's discrete EMA (its law and its first-order convergence
+//! to the continuous filter), and the k-d tree against brute force.
 #![allow(
     clippy::float_cmp,
     reason = "boundary values of the polynomial and the k-d tree's distances are exact by construction"
@@ -156,11 +157,22 @@ proptest! {
 }
 
 fn report_field(force_use: ForceUse) -> PotentialField {
+    report_field_with(
+        force_use,
+        Filter::Continuous {
+            time_constant_s: 0.5,
+        },
+        1e-3,
+    )
+}
+
+fn report_field_with(force_use: ForceUse, filter: Filter, dt_s: f64) -> PotentialField {
     let spec = presets::report_apf(0.0, EscapeStrategy::None);
     let quadsim_core::PlannerParams::PotentialField(mut params) = spec.planner else {
         unreachable!()
     };
     params.force_use = force_use;
+    params.filter = filter;
     // The world exactly as a scenario builds it from the preset (cylinder and ground).
     let world = quadsim_core::Scenario::new(
         presets::report_apf(0.0, EscapeStrategy::None),
@@ -169,7 +181,14 @@ fn report_field(force_use: ForceUse) -> PotentialField {
     .unwrap()
     .world()
     .clone();
-    PotentialField::new(params, Arc::new(world), Vec3::new(1.0, -1.0, -5.0), 0.0, 0)
+    PotentialField::new(
+        params,
+        Arc::new(world),
+        Vec3::new(1.0, -1.0, -5.0),
+        0.0,
+        dt_s,
+        0,
+    )
 }
 
 /// The reference's velocity, acceleration, jerk and snap against finite differences of
@@ -248,6 +267,98 @@ fn a_planner_step_advances_by_the_filtered_velocity_once() {
         (after.position_m - before.position_m - expected).norm() < 1e-9 * expected.norm().max(1.0)
     );
     assert!(before.velocity_m_s.norm() > 0.5);
+}
+
+/// One step of the discrete filter is the report's law, exactly: v ← (1 − α) v + α F(q),
+/// then q ← q + Δt v with the new v (acceleration use: a ← (1 − α) a + α (F − k_d v),
+/// v ← v + Δt a, q ← q + Δt v).
+#[test]
+fn the_discrete_ema_step_is_the_reports_law() {
+    let (dt, alpha, k_d) = (1e-3, 0.002, 1.0);
+    for force_use in [
+        ForceUse::Velocity,
+        ForceUse::Acceleration { damping_1_s: k_d },
+    ] {
+        let mut p = report_field_with(force_use, Filter::Ema { alpha }, dt);
+        for k in 0..2500 {
+            let _ = p.advance(f64::from(k) * dt, dt);
+        }
+        let (before, f) = (p.reference(), p.forces().total);
+        let _ = p.advance(2.5, dt);
+        let after = p.reference();
+        let (q, v, a) = (
+            before.position_m,
+            before.velocity_m_s,
+            before.acceleration_m_s2,
+        );
+        let v_next = match force_use {
+            ForceUse::Velocity => {
+                let v_next = v * (1.0 - alpha) + f * alpha;
+                // The reference's acceleration is the continuous law's at τ = Δt/α.
+                let tau = dt / alpha;
+                assert!(
+                    (after.acceleration_m_s2 - (p.forces().total - v_next) / tau).norm() < 1e-12
+                );
+                v_next
+            }
+            ForceUse::Acceleration { .. } => {
+                let a_next = a * (1.0 - alpha) + (f - v * k_d) * alpha;
+                assert_eq!(after.acceleration_m_s2, a_next);
+                v + a_next * dt
+            }
+        };
+        assert_eq!(after.velocity_m_s, v_next, "{force_use:?}");
+        assert_eq!(after.position_m, q + v_next * dt, "{force_use:?}");
+        assert!(v.norm() > 0.3, "{force_use:?}: must be moving");
+    }
+}
+
+/// With α = Δt/τ the discrete EMA's path approaches the continuous filter's (RK4 at the
+/// same step, exact to O(Δt⁴)) as Δt → 0 at first order: halving Δt halves the largest
+/// position gap over the first 6 s, which cross the cylinder's range of influence.
+#[test]
+fn the_discrete_ema_converges_to_the_continuous_filter_at_first_order() {
+    let tau = 0.5;
+    for force_use in [
+        ForceUse::Velocity,
+        ForceUse::Acceleration { damping_1_s: 1.0 },
+    ] {
+        let gap = |dt: f64| {
+            let mut c = report_field_with(
+                force_use,
+                Filter::Continuous {
+                    time_constant_s: tau,
+                },
+                dt,
+            );
+            let mut e = report_field_with(force_use, Filter::Ema { alpha: dt / tau }, dt);
+            let steps = (6.0 / dt).round() as u32;
+            let mut worst: f64 = 0.0;
+            for k in 0..steps {
+                let t = f64::from(k) * dt;
+                let _ = c.advance(t, dt);
+                let _ = e.advance(t, dt);
+                worst = worst.max((c.reference().position_m - e.reference().position_m).norm());
+            }
+            assert!(
+                c.forces().repulsive.norm() > 0.05,
+                "must reach the cylinder's range"
+            );
+            worst
+        };
+        let dts = [4e-3, 2e-3, 1e-3, 5e-4];
+        let gaps: Vec<f64> = dts.iter().map(|&dt| gap(dt)).collect();
+        for w in gaps.windows(2) {
+            let order = (w[0] / w[1]).log2();
+            assert!(
+                (0.9..1.1).contains(&order),
+                "{force_use:?}: order {order} from gaps {gaps:?}"
+            );
+        }
+        // Measured: 0.39 mm (velocity use) and 0.49 mm (acceleration use) at Δt = 0.5 ms,
+        // each halving with Δt to four digits.
+        assert!(gaps[3] < 1e-3, "{force_use:?}: {gaps:?}");
+    }
 }
 
 proptest! {
