@@ -1,7 +1,8 @@
 //! Figures and reports: the report's plots (position, velocity, attitude and rate errors,
 //! thrust, torques, the APF forces, the error norm on a log scale, the trajectory from
-//! above and from the side with the obstacles to scale) for one run or, overlaid, for the
-//! runs of a comparison; a metric against a swept value for a batch; one self-contained
+//! above and from the side with the obstacles to scale) and the disturbances' (wind, drag,
+//! the external wrench against its estimate) for one run or, overlaid, for the runs of a
+//! comparison; a metric against a swept value for a batch; one self-contained
 //! HTML page per job or comparison ([`report`]).
 //!
 //! Inputs are the stored results (Parquet) or a fresh run, turned into [`RunData`]; both
@@ -131,7 +132,41 @@ pub const FIGURES: &[(&str, &str)] = &[
         "trajectory_side",
         "the path from the side (north–altitude), obstacles to scale",
     ),
+    (
+        "wind",
+        "the wind per axis and its speed (runs with disturbances)",
+    ),
+    (
+        "drag_force",
+        "the aerodynamic drag force per axis and its norm (runs with disturbances)",
+    ),
+    (
+        "external_force",
+        "the external force acting (solid) and the estimator's (dashed), per axis",
+    ),
+    (
+        "external_torque",
+        "the external torque acting (solid) and the estimator's (dashed), per axis",
+    ),
 ];
+
+/// The figures drawn only from the columns a disturbed or estimated run adds, with a
+/// column each needs: a report leaves one out when no run has that column.
+const OPTIONAL_FIGURES: &[(&str, &str)] = &[
+    ("wind", "wind_x_m_s"),
+    ("drag_force", "drag_x_n"),
+    ("external_force", "f_hat_x_n"),
+    ("external_torque", "tau_hat_x_nm"),
+];
+
+/// True when figure `name` has something to draw for `runs` (every figure but the
+/// disturbance ones always does; those need their columns in some run).
+pub fn has_data(name: &str, runs: &[RunData]) -> bool {
+    OPTIONAL_FIGURES
+        .iter()
+        .find(|(n, _)| *n == name)
+        .is_none_or(|(_, column)| runs.iter().any(|r| r.columns.contains_key(*column)))
+}
 
 const AXES: [(&str, &str); 3] = [("x", "north"), ("y", "east"), ("z", "down")];
 
@@ -318,11 +353,111 @@ pub fn figure(name: &str, runs: &[RunData]) -> Option<String> {
                 true,
             )
         }
+        "wind" => axis_figure(
+            "wind",
+            "wind (m/s, NED)",
+            ["wind_x_m_s", "wind_y_m_s", "wind_z_m_s"],
+            ["w_x (north)", "w_y (east)", "w_z (down)"],
+            Some("‖w‖"),
+        ),
+        "drag_force" => axis_figure(
+            "aerodynamic drag",
+            "drag force (N, NED)",
+            ["drag_x_n", "drag_y_n", "drag_z_n"],
+            ["x (north)", "y (east)", "z (down)"],
+            Some("‖f_drag‖"),
+        ),
+        "external_force" => acting_and_estimated(
+            name,
+            &title_of("external force, acting (solid) and estimated (dashed)"),
+            "external force (N, NED)",
+            runs,
+            [
+                ["f_ext_x_n", "f_ext_y_n", "f_ext_z_n"],
+                ["f_hat_x_n", "f_hat_y_n", "f_hat_z_n"],
+            ],
+            ["x (north)", "y (east)", "z (down)"],
+        ),
+        "external_torque" => acting_and_estimated(
+            name,
+            &title_of("external torque, acting (solid) and estimated (dashed)"),
+            "external torque (N m, body FRD)",
+            runs,
+            [
+                ["tau_ext_x_nm", "tau_ext_y_nm", "tau_ext_z_nm"],
+                ["tau_hat_x_nm", "tau_hat_y_nm", "tau_hat_z_nm"],
+            ],
+            ["x (roll)", "y (pitch)", "z (yaw)"],
+        ),
         "trajectory_top" => map(name, runs, View::Top, &title_of("path from above")),
         "trajectory_side" => map(name, runs, View::Side, &title_of("path from the side")),
         _ => return None,
     };
     Some(svg)
+}
+
+/// A wrench against its estimate: one run, per axis (acting solid, estimated dashed, one
+/// colour per axis); several, the two norms per run (one colour per run). A run without
+/// disturbances has no acting-wrench columns (it is zero): only its estimate is drawn.
+fn acting_and_estimated(
+    id: &str,
+    title: &str,
+    y_label: &str,
+    runs: &[RunData],
+    [acting, estimated]: [[&str; 3]; 2],
+    axis_names: [&str; 3],
+) -> String {
+    let mut series = Vec::new();
+    let mut push = |label: String, color: &str, dashed: bool, r: &RunData, ys: Vec<f64>| {
+        if !ys.is_empty() {
+            series.push(Series {
+                label,
+                color: color.to_string(),
+                dashed,
+                xs: r.col("t_s").to_vec(),
+                ys,
+            });
+        }
+    };
+    if let [r] = runs {
+        for (k, axis) in axis_names.iter().enumerate() {
+            push(
+                format!("{axis} acting"),
+                PALETTE[k],
+                false,
+                r,
+                r.col(acting[k]).to_vec(),
+            );
+            let ys = r.col(estimated[k]).to_vec();
+            push(format!("{axis} estimated"), PALETTE[k], true, r, ys);
+        }
+    } else {
+        for (i, r) in runs.iter().enumerate() {
+            let color = PALETTE[i % PALETTE.len()];
+            let norm = |cols: [&str; 3]| {
+                if r.col(cols[0]).is_empty() {
+                    Vec::new()
+                } else {
+                    r.norm(cols)
+                }
+            };
+            push(
+                format!("{}: ‖acting‖", r.label),
+                color,
+                false,
+                r,
+                norm(acting),
+            );
+            push(
+                format!("{}: ‖estimated‖", r.label),
+                color,
+                true,
+                r,
+                norm(estimated),
+            );
+        }
+    }
+    time_chart(id, title, y_label, &series, false)
 }
 
 fn time_chart(id: &str, title: &str, y_label: &str, series: &[Series], log_y: bool) -> String {

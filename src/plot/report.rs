@@ -8,7 +8,7 @@ use std::fmt::Write;
 use serde_json::Value;
 
 use super::svg::esc;
-use super::{FIGURES, RunData, figure};
+use super::{FIGURES, RunData, figure, has_data};
 use crate::output::{ColumnData, Table};
 use crate::runner::{COMPARED_METRICS, comparison_table};
 
@@ -50,6 +50,9 @@ fn head(out: &mut String, title: &str) {
 fn figures(out: &mut String, runs: &[RunData]) {
     out.push_str("<h2>Figures</h2>");
     for (name, what) in FIGURES {
+        if !has_data(name, runs) {
+            continue;
+        }
         if let Some(svg) = figure(name, runs) {
             let _ = write!(
                 out,

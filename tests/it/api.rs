@@ -488,6 +488,36 @@ async fn comparisons_run_each_controller_and_tabulate_them(backend: Backend) {
         r.json()["controllers"],
         json!(["hierarchical", "hierarchical#2"])
     );
+    // The three controllers side by side under the report's move with a gust, each
+    // cancelling the estimated wrench as the scenario's own controller does (a kind
+    // alone takes its defaults and the scenario's compensation): every one holds the
+    // path within 2 cm (1.1, 1.3 and 0.7 cm over the whole run), and the report draws
+    // the estimate for each.
+    let mut gust = scenario_json("gust-2-poly7-compensated");
+    gust["simulation"]["duration_s"] = json!(14.0);
+    let three = json!({ "scenario": gust, "controllers": [
+        { "type": "hierarchical" }, { "type": "geometric" }, { "type": "passivity" } ] });
+    let r = app.post_json("/v1/comparisons", &three, &[]).await;
+    assert_eq!(r.status, 202, "{}", String::from_utf8_lossy(&r.body));
+    let location = r.header("location").unwrap().to_string();
+    let c = app.wait(&location).await;
+    assert_eq!(c["state"], "succeeded");
+    assert_eq!(
+        c["controllers"],
+        json!(["hierarchical", "geometric", "passivity"])
+    );
+    let rows = c["table"]["rows"].as_array().unwrap();
+    let max = rows
+        .iter()
+        .find(|r| r["metric"] == "position_error_max_m")
+        .unwrap();
+    for k in ["hierarchical", "geometric", "passivity"] {
+        let v = max["values"][k].as_f64().unwrap();
+        assert!(v > 1e-3 && v < 0.02, "{k}: {v}");
+    }
+    let page = String::from_utf8(app.get(&format!("{location}/report")).await.body).unwrap();
+    assert!(page.contains("<th>hierarchical</th><th>geometric</th><th>passivity</th>"));
+    assert!(page.contains("<figure id=\"external_force\">"));
     let one = app
         .post_json(
             "/v1/comparisons",

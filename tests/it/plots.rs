@@ -462,3 +462,113 @@ fn compare_writes_the_side_by_side_report() {
 }
 
 on_both_stores!(the_api_draws_the_same_bytes_as_the_cli_and_reports_comparisons_and_batches);
+
+/// A disturbed, estimated run draws the wind (the 1-cosine gust on the mean wind shows in
+/// the east component's peak), the drag, and the external wrench against its estimate;
+/// its report holds those four figures besides the ten, and the side-by-side report of
+/// the three controllers overlays one acting and one estimated norm per controller.
+#[test]
+fn disturbance_figures_show_the_wind_the_drag_and_the_estimated_wrench() {
+    let dir = cli_plots("gust-2-poly7-compensated");
+    let expected: &[(&str, &[&str], &str)] = &[
+        (
+            "wind",
+            &["w_x (north)", "w_y (east)", "w_z (down)", "‖w‖"],
+            "wind (m/s, NED)",
+        ),
+        (
+            "drag_force",
+            &["x (north)", "y (east)", "z (down)", "‖f_drag‖"],
+            "drag force (N, NED)",
+        ),
+        (
+            "external_force",
+            &[
+                "x (north) acting",
+                "x (north) estimated",
+                "y (east) acting",
+                "y (east) estimated",
+                "z (down) acting",
+                "z (down) estimated",
+            ],
+            "external force (N, NED)",
+        ),
+        (
+            "external_torque",
+            &[
+                "x (roll) acting",
+                "x (roll) estimated",
+                "y (pitch) acting",
+                "y (pitch) estimated",
+                "z (yaw) acting",
+                "z (yaw) estimated",
+            ],
+            "external torque (N m, body FRD)",
+        ),
+    ];
+    for (name, series, y_label) in expected {
+        let text = read(&dir, &format!("{name}.svg"));
+        let doc = roxmltree::Document::parse(&text).unwrap();
+        let labels: Vec<&str> = by_class(&doc, "series")
+            .iter()
+            .map(|n| n.attribute("data-label").unwrap())
+            .collect();
+        assert_eq!(&labels, series, "{name}");
+        for s in by_class(&doc, "series") {
+            let path = s.first_element_child().unwrap();
+            assert!(
+                path.attribute("d").unwrap().matches('L').count() > 10,
+                "{name}"
+            );
+        }
+        assert_eq!(text_of(&doc, "y-label"), vec![y_label.to_string()]);
+        assert!(text_of(&doc, "note").is_empty(), "{name}: has data");
+    }
+    // Mean 2 m/s north, the gust 6 m/s east at its peak (t = 11 s): the axis reaches 6.
+    let wind = read(&dir, "wind.svg");
+    let plot = Plot::of(&roxmltree::Document::parse(&wind).unwrap());
+    assert!(plot.y.1 >= 6.0 && plot.y.1 < 8.0, "{:?}", plot.y);
+    let html = read(&dir, "report.html");
+    assert_eq!(html.matches("<svg ").count(), 14);
+
+    let page = dir.join("cmp.html");
+    let out = Command::new(env!("CARGO_BIN_EXE_quadsim"))
+        .args([
+            "compare",
+            "scenarios/gust-2-poly7-compensated.json",
+            "--controllers",
+            "hierarchical,geometric,passivity",
+            "--report",
+        ])
+        .arg(&page)
+        .current_dir(crate::support::root())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let html = std::fs::read_to_string(&page).unwrap();
+    assert!(html.contains("<th>hierarchical</th><th>geometric</th><th>passivity</th>"));
+    assert_eq!(html.matches("<svg ").count(), 14);
+    let start = html.find("<figure id=\"external_force\">").unwrap();
+    let end = html[start..].find("</svg>").unwrap() + start + 6;
+    let svg_start = html[start..].find("<svg ").unwrap() + start;
+    let doc = roxmltree::Document::parse(&html[svg_start..end]).unwrap();
+    let labels: Vec<&str> = by_class(&doc, "series")
+        .iter()
+        .map(|n| n.attribute("data-label").unwrap())
+        .collect();
+    assert_eq!(
+        labels,
+        [
+            "hierarchical: ‖acting‖",
+            "hierarchical: ‖estimated‖",
+            "geometric: ‖acting‖",
+            "geometric: ‖estimated‖",
+            "passivity: ‖acting‖",
+            "passivity: ‖estimated‖",
+        ]
+    );
+}
