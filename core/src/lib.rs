@@ -41,6 +41,7 @@ pub mod plan;
 pub mod presets;
 pub mod reference;
 pub mod rng;
+pub mod rotor;
 pub mod scenario;
 pub mod sim;
 pub mod state;

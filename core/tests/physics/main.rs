@@ -14,4 +14,5 @@ mod planners;
 mod report;
 mod robustness;
 mod rotations;
+mod rotors;
 mod tidy;
