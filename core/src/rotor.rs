@@ -27,6 +27,13 @@
 //! 3. if no thrust lets them fit, roll and pitch are scaled together by the largest
 //!    μ ∈ [0, 1] that fits (their direction kept), with the thrust then closest to the
 //!    demand, and no yaw.
+//!
+//! Motors ([`MotorLag`]): first order, ω̇ = (ω_c − ω)/τ with τ the rise time constant
+//! while the speed climbs to its command and the fall one while it drops, as RotorS
+//! (`time_constant_up`, `time_constant_down`) and L2F model them. Over a step the command
+//! is held, so the speed approaches it monotonically and never switches constant within
+//! the step: ω(t₀ + h) = ω_c + (ω(t₀) − ω_c) e^{−h/τ} is the exact solution, and any stage
+//! of an integrator can read the speed at its own time off it instead of integrating it.
 
 use crate::math::{Mat, Vec3};
 
@@ -371,5 +378,31 @@ impl Mixer {
             }
         }
         mu.max(0.0)
+    }
+}
+
+/// First-order motor lag with separate rise and fall time constants (module doc).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MotorLag {
+    /// τ while the speed rises to its command, s (≥ 0; 0 is no lag).
+    pub rise_s: f64,
+    /// τ while it falls, s (≥ 0).
+    pub fall_s: f64,
+}
+
+impl MotorLag {
+    /// The speed `h_s` after a speed of `speed_rad_s` under the held command
+    /// `command_rad_s`, exactly.
+    #[inline]
+    pub fn speed_after(&self, speed_rad_s: f64, command_rad_s: f64, h_s: f64) -> f64 {
+        let tau = if command_rad_s > speed_rad_s {
+            self.rise_s
+        } else {
+            self.fall_s
+        };
+        if tau <= 0.0 {
+            return command_rad_s;
+        }
+        command_rad_s + (speed_rad_s - command_rad_s) * (-h_s / tau).exp()
     }
 }

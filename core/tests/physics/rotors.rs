@@ -1,11 +1,15 @@
 //! Rotors: the mixer's signs in FRD, mixer ∘ allocation = identity inside the speed
 //! limits (property), the X layout's hover speed √(mg / (4 k_f)), the documented order in
 //! which a saturated demand is given up (yaw, then thrust, then roll and pitch together),
-//! speeds always within their limits, and layouts that cannot make every axis rejected.
+//! speeds always within their limits, layouts that cannot make every axis rejected, and
+//! the motors' first-order lag (63 % of a step at its rise or fall time constant, and the
+//! exact solution composing over sub-steps).
 
 use proptest::prelude::*;
 use quadsim_core::math::{Mat, Vec3};
-use quadsim_core::rotor::{Allocation, Layout, MAX_ROTORS, Mixer, Rotor, RotorParams, Spin};
+use quadsim_core::rotor::{
+    Allocation, Layout, MAX_ROTORS, Mixer, MotorLag, Rotor, RotorParams, Spin,
+};
 
 /// A Hummingbird-sized vehicle (0.17 m arms; k_f, k_m of the order RotorPy publishes):
 /// 12.5 N per rotor at 1 500 rad/s.
@@ -43,10 +47,14 @@ fn close(a: f64, b: f64) -> bool {
     (a - b).abs() <= 1e-9 * (1.0 + b.abs())
 }
 
+/// Some rotor at a speed limit, compared in thrust (ω²): near ω = 0 a rounding-level
+/// thrust is a visible speed (√(1e-15 N / k_f) ≈ 1e-5 rad/s).
 fn at_a_limit(a: &Allocation, p: &RotorParams) -> bool {
-    a.speeds_rad_s[..p.rotors.len()]
-        .iter()
-        .any(|w| close(*w, p.speed_max_rad_s) || close(*w, p.speed_min_rad_s))
+    let scale = 1e-9 * p.speed_max_rad_s * p.speed_max_rad_s;
+    a.speeds_rad_s[..p.rotors.len()].iter().any(|w| {
+        (w * w - p.speed_max_rad_s * p.speed_max_rad_s).abs() < scale
+            || (w * w - p.speed_min_rad_s * p.speed_min_rad_s).abs() < scale
+    })
 }
 
 /// Speeding up one rotor turns the body as FRD says: the X layout's front-right
@@ -276,4 +284,39 @@ fn a_layout_that_cannot_make_every_axis_has_no_mixer() {
     let a = m.allocate(30.0, &Vec3::new(0.3, -0.2, 0.05));
     assert!(!a.saturated && close(a.thrust_n, 30.0));
     assert!((a.torque_body_nm - Vec3::new(0.3, -0.2, 0.05)).norm() < 1e-9);
+}
+
+/// A step in command reaches 63.2 % (1 − 1/e) at the rise time constant going up and at
+/// the fall one going down; split into sub-steps the exact solution gives the same speed;
+/// zero time constants are no lag.
+#[test]
+fn a_motor_step_reaches_63_percent_at_its_time_constant() {
+    let lag = MotorLag {
+        rise_s: 0.0125,
+        fall_s: 0.025,
+    };
+    let up = lag.speed_after(100.0, 600.0, 0.0125);
+    assert!(
+        (up - (100.0 + 500.0 * (1.0 - (-1.0f64).exp()))).abs() < 1e-9,
+        "{up}"
+    );
+    assert!(((up - 100.0) / 500.0 - 0.632).abs() < 1e-3);
+    let down = lag.speed_after(600.0, 100.0, 0.025);
+    assert!(((600.0 - down) / 500.0 - 0.632).abs() < 1e-3, "{down}");
+    // Ten sub-steps of 2.5 ms compose to one of 25 ms.
+    let mut w = 100.0;
+    for _ in 0..10 {
+        w = lag.speed_after(w, 600.0, 0.0025);
+    }
+    assert!((w - lag.speed_after(100.0, 600.0, 0.025)).abs() < 1e-9);
+    // Never past the command.
+    assert!(lag.speed_after(100.0, 600.0, 10.0) <= 600.0);
+    let ideal = MotorLag {
+        rise_s: 0.0,
+        fall_s: 0.0,
+    };
+    assert_eq!(
+        ideal.speed_after(100.0, 600.0, 1e-3).to_bits(),
+        600.0f64.to_bits()
+    );
 }
