@@ -33,6 +33,7 @@ pub mod control;
 pub mod disturbance;
 pub mod dynamics;
 pub mod estimator;
+pub mod ground_effect;
 pub mod integrate;
 pub mod jet;
 pub mod math;

@@ -9,6 +9,7 @@ mod support;
 mod controllers;
 mod disturbances;
 mod estimator;
+mod ground_effect;
 mod invariants;
 mod planners;
 mod report;

@@ -1,0 +1,79 @@
+//! Ground effect: how much more thrust a rotor gives near the ground at the same speed
+//! (issue 15, the actuator layer; not yet part of a scenario).
+//!
+//! - Single rotor, Cheeseman & Bennett 1955 ("The effect of the ground on a helicopter
+//!   rotor in forward flight", ARC R&M 3021), from the method of images at constant
+//!   power: T_IGE / T_OGE = 1 / (1 − (R / 4z)²), R the rotor radius and z its height
+//!   above the ground. gym-pybullet-drones (`BaseAviary._groundEffect`) uses the same
+//!   (R/4z)² term per propeller.
+//! - Multirotor, the image model of Sanchez-Cuevas, Heredia & Ollero 2017
+//!   ("Characterization of the aerodynamic ground effect and its influence in multirotor
+//!   control", Int. J. Aerospace Eng. 2017, 1823056) as the course projects implement it
+//!   (prior-art §1.8; the paper's fuselage term K_b is left out): with d the distance
+//!   between neighbouring rotors,
+//!   T_IGE / T_OGE = 1 / (1 − (R/4z)² − z R² / (d² + 4z²)^{3/2} − z R² / (2 (2d² + 4z²)^{3/2})),
+//!   the images of the two neighbours and of the opposite rotor adding to the own one.
+//!
+//! Domain and guards. Both formulas come from potential flow (the method of images) and
+//! break down close to the ground: at z = R/4 the single-rotor one has a pole, and the
+//! multirotor one reaches its pole higher up, the closer the rotors. Below
+//! [`MIN_HEIGHT_RADII`] the height is taken as that (the factor then holds, 1.33 for one
+//! rotor), and the factor never exceeds [`MAX_FACTOR`] (the multirotor denominator can
+//! otherwise fall to zero for close rotors). Above
+//! [`MAX_HEIGHT_RADII`] (one rotor diameter, where Leishman, "Principles of Helicopter
+//! Aerodynamics", §5, puts the end of ground effect) the factor is 1: it steps there from
+//! 1 / (1 − 1/64) = 1.016 for one rotor.
+
+/// The lowest height the formulas are used at, in rotor radii: twice the single-rotor
+/// factor's pole (z = R/4), where it is 4/3 and still changing slowly.
+pub const MIN_HEIGHT_RADII: f64 = 0.5;
+/// The height above which there is no ground effect, in rotor radii (one diameter).
+pub const MAX_HEIGHT_RADII: f64 = 2.0;
+/// The largest factor given: twice the thrust (the single-rotor factor is 1.33 at the
+/// lowest height; only the multirotor model's close-rotor terms can exceed this).
+pub const MAX_FACTOR: f64 = 2.0;
+
+/// The ground-effect model.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum GroundEffect {
+    /// Cheeseman–Bennett, each rotor on its own.
+    SingleRotor {
+        /// R, m (> 0).
+        radius_m: f64,
+    },
+    /// The multirotor image model.
+    Multirotor {
+        /// R, m (> 0).
+        radius_m: f64,
+        /// d, the distance between neighbouring rotors, m (> 0).
+        spacing_m: f64,
+    },
+}
+
+impl GroundEffect {
+    /// T_IGE / T_OGE for a rotor `height_m` above the ground (guarded as the module doc
+    /// says; 1 beyond the domain, and for a rotor at or below the ground too, where no
+    /// formula applies and a collision ends the run anyway).
+    pub fn factor(&self, height_m: f64) -> f64 {
+        let r = match *self {
+            GroundEffect::SingleRotor { radius_m } | GroundEffect::Multirotor { radius_m, .. } => {
+                radius_m
+            }
+        };
+        if height_m.is_nan() || height_m <= 0.0 || height_m > MAX_HEIGHT_RADII * r {
+            return 1.0;
+        }
+        let z = height_m.max(MIN_HEIGHT_RADII * r);
+        let own = (r / (4.0 * z)).powi(2);
+        let denominator = match *self {
+            GroundEffect::SingleRotor { .. } => 1.0 - own,
+            GroundEffect::Multirotor { spacing_m: d, .. } => {
+                let r2z = r * r * z;
+                let d2 = d * d;
+                let z2 = 4.0 * z * z;
+                1.0 - own - r2z / (d2 + z2).powf(1.5) - r2z / (2.0 * (2.0 * d2 + z2).powf(1.5))
+            }
+        };
+        (1.0 / denominator.max(1.0 / MAX_FACTOR)).min(MAX_FACTOR)
+    }
+}
