@@ -27,6 +27,7 @@ use quadsim_core::disturbance::{DrydenParams, Gust};
 use quadsim_core::plan::{
     EscapeStrategy, Filter, ForceUse, PotentialFieldParams, StuckDetection, YawMode,
 };
+use quadsim_core::rotor::{Layout, MotorLag, Rotor, RotorParams, RotorSet, Spin};
 use quadsim_core::vehicle::ActuatorLimits;
 use quadsim_core::world::{Obstacle, Shape};
 use quadsim_core::{
@@ -817,6 +818,133 @@ pub struct VehicleFile {
         deserialize_with = "object"
     )]
     pub drag: DragFile,
+    /// Rotors and motors between the controller and the rigid body. Default none: the
+    /// report's ideal thrust and torque.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rotors: Option<RotorsFile>,
+}
+
+/// `vehicle.rotors`: f_i = k_f ω_i² along −z_b and k_m ω_i² against the spin; the
+/// controller's thrust and torque become rotor speeds through the mixer's inverse, giving
+/// up yaw, then thrust, then roll and pitch at the speed limits.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RotorsFile {
+    /// Where the rotors are and how they spin (required).
+    pub layout: LayoutFile,
+    /// k_f, N/(rad/s)² (required).
+    #[schemars(transform = bound::positive)]
+    pub thrust_coefficient_n_s2: f64,
+    /// k_m, N·m/(rad/s)² (required).
+    #[schemars(transform = bound::positive)]
+    pub moment_coefficient_nm_s2: f64,
+    /// ω_min, rad/s. Default 0.
+    #[serde(default)]
+    #[schemars(transform = bound::non_negative)]
+    pub speed_min_rad_s: f64,
+    /// ω_max, rad/s (required).
+    #[schemars(transform = bound::positive)]
+    pub speed_max_rad_s: f64,
+    /// First-order motor lag. Default none: speeds follow their commands at once.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub motor: Option<MotorFile>,
+}
+
+/// `vehicle.rotors.layout`.
+#[derive(Clone, Debug, PartialEq, Serialize, JsonSchema)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum LayoutFile {
+    /// Four arms at ±45° and ±135° (PX4 order: front-right CCW, back-left CCW,
+    /// front-left CW, back-right CW).
+    X(ArmFile),
+    /// Four arms along the body axes (right CCW, left CCW, front CW, back CW).
+    Plus(ArmFile),
+    /// 4 to 8 rotors where you put them.
+    Custom(CustomLayoutFile),
+}
+
+/// `{"type": "x"}` or `{"type": "plus"}`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ArmFile {
+    /// Centre to hub, m (required).
+    #[schemars(transform = bound::positive)]
+    pub arm_length_m: f64,
+}
+
+/// `{"type": "custom"}`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct CustomLayoutFile {
+    /// The rotors (required).
+    pub rotors: Vec<RotorFile>,
+}
+
+/// One rotor of a custom layout.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RotorFile {
+    /// Hub position, body frame FRD, m (required).
+    #[schemars(transform = bound::coordinates)]
+    pub position_m: [f64; 3],
+    /// Spin seen from above (required).
+    pub spin: SpinFile,
+}
+
+/// A rotor's spin seen from above.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum SpinFile {
+    /// Clockwise: negative yaw torque.
+    Cw,
+    /// Counter-clockwise: positive yaw torque.
+    Ccw,
+}
+
+/// `vehicle.rotors.motor`: ω̇ = (ω_c − ω)/τ, τ the rise constant while the speed climbs,
+/// the fall one while it drops.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct MotorFile {
+    /// s (required; 0 is no lag).
+    #[schemars(transform = bound::non_negative)]
+    pub rise_s: f64,
+    /// s (required).
+    #[schemars(transform = bound::non_negative)]
+    pub fall_s: f64,
+}
+
+impl RotorsFile {
+    fn to_core(&self) -> RotorSet {
+        let rotors = match &self.layout {
+            LayoutFile::X(a) => Layout::X.rotors(a.arm_length_m).to_vec(),
+            LayoutFile::Plus(a) => Layout::Plus.rotors(a.arm_length_m).to_vec(),
+            LayoutFile::Custom(c) => c
+                .rotors
+                .iter()
+                .map(|r| Rotor {
+                    position_m: v3(&r.position_m),
+                    spin: match r.spin {
+                        SpinFile::Cw => Spin::Clockwise,
+                        SpinFile::Ccw => Spin::CounterClockwise,
+                    },
+                })
+                .collect(),
+        };
+        RotorSet {
+            params: RotorParams {
+                rotors,
+                thrust_coefficient_n_s2: self.thrust_coefficient_n_s2,
+                moment_coefficient_nm_s2: self.moment_coefficient_nm_s2,
+                speed_min_rad_s: self.speed_min_rad_s,
+                speed_max_rad_s: self.speed_max_rad_s,
+            },
+            motor: self.motor.as_ref().map(|m| MotorLag {
+                rise_s: m.rise_s,
+                fall_s: m.fall_s,
+            }),
+        }
+    }
 }
 
 // The vehicle's defaults are the report's course model, defined once in the core.
@@ -842,6 +970,7 @@ impl Default for VehicleFile {
             external_torque_nm: [0.0; 3],
             collision_radius_m: 0.0,
             drag: DragFile::default(),
+            rotors: None,
         }
     }
 }
@@ -1510,6 +1639,11 @@ pub enum IntegratorFile {
 
 tagged!(PlannerFile by "type" { Poly7(Poly7File) = "poly7", Apf(Box<ApfFile>) = "apf" });
 tagged!(FilterFile by "type" { Ema(EmaFile) = "ema" });
+tagged!(LayoutFile by "type" {
+    X(ArmFile) = "x",
+    Plus(ArmFile) = "plus",
+    Custom(CustomLayoutFile) = "custom",
+});
 tagged!(YawFile by "mode" {
     Constant(ConstantYawFile) = "constant",
     AlongVelocity(AlongVelocityYawFile) = "along_velocity",
@@ -1737,6 +1871,14 @@ fn vehicle_path(f: VehicleField) -> String {
         F::ThrustMin => "limits.thrust_min_n".into(),
         F::ThrustMax => "limits.thrust_max_n".into(),
         F::TorqueMax(i) => axis("limits.torque_max_nm", i),
+        F::Rotors => "rotors.layout".into(),
+        F::RotorPosition(i, a) => axis(&format!("rotors.layout.rotors[{i}].position_m"), a),
+        F::RotorThrustCoefficient => "rotors.thrust_coefficient_n_s2".into(),
+        F::RotorMomentCoefficient => "rotors.moment_coefficient_nm_s2".into(),
+        F::RotorSpeedMin => "rotors.speed_min_rad_s".into(),
+        F::RotorSpeedMax => "rotors.speed_max_rad_s".into(),
+        F::MotorRise => "rotors.motor.rise_s".into(),
+        F::MotorFall => "rotors.motor.fall_s".into(),
     };
     format!("vehicle.{rest}")
 }
@@ -2084,6 +2226,19 @@ impl ScenarioFile {
             let field = Field::Planner(PlannerField::Damping);
             found.push((rank(&field), Problem::new(path_of(field), &rule)));
         }
+        // An arm length places the rotors; the core sees only their positions, so the
+        // length itself is checked here, at its own path.
+        if let Some(RotorsFile {
+            layout: LayoutFile::X(a) | LayoutFile::Plus(a),
+            ..
+        }) = &self.vehicle.rotors
+            && let Err(rule) = quadsim_core::Positive::new(a.arm_length_m)
+        {
+            found.push((
+                rank(&Field::Vehicle(VehicleField::Rotors)),
+                Problem::new("vehicle.rotors.layout.arm_length_m", &rule),
+            ));
+        }
         // Likewise the continuous filter's time constant under the discrete law.
         if let PlannerFile::Apf(a) = &self.planner
             && a.filter.is_some()
@@ -2218,6 +2373,7 @@ impl ScenarioFile {
                 order: e.order,
                 c0_1_s: e.c0_1_s,
             }),
+            rotors: v.rotors.as_ref().map(RotorsFile::to_core),
         };
         (parts, found)
     }

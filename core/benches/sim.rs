@@ -1,6 +1,7 @@
 //! Benchmarks of `quadsim-core` (divan): each report scenario end to end (50 s at 1 kHz,
 //! samples at 100 Hz to a no-op observer), the bare step of each controller (control +
-//! RK4), the APF planner step, and a nearest-point query in a 10⁵-point cloud.
+//! RK4), the APF planner step, a nearest-point query in a 10⁵-point cloud, and the
+//! report's move under disturbances and through rotors with motor lag.
 //! Run with `cargo bench -p quadsim-core`; results are recorded in BENCHMARKS.md.
 
 use std::ops::ControlFlow;
@@ -56,21 +57,26 @@ const REPORT: &[&str] = &[
     "8-escape-tangential",
 ];
 
-/// One whole report run; divan's throughput counter reports steps per second.
-#[divan::bench(args = REPORT)]
-fn report_scenario(bencher: Bencher, name: &str) {
-    let scenario = Scenario::new(report(name), &ResourceLimits::default()).unwrap();
-    let steps = run(&scenario, &mut |_: &Sample| ControlFlow::Continue(()))
+/// Benches whole runs of `scenario`, counting its steps (divan then reports steps/s).
+fn whole_run(bencher: Bencher, scenario: &Scenario) {
+    let steps = run(scenario, &mut |_: &Sample| ControlFlow::Continue(()))
         .metrics
         .steps;
     bencher
         .counter(divan::counter::ItemsCount::new(steps))
         .bench(|| {
-            run(black_box(&scenario), &mut |s: &Sample| {
+            run(black_box(scenario), &mut |s: &Sample| {
                 black_box(s);
                 ControlFlow::Continue(())
             })
         });
+}
+
+/// One whole report run; divan's throughput counter reports steps per second.
+#[divan::bench(args = REPORT)]
+fn report_scenario(bencher: Bencher, name: &str) {
+    let scenario = Scenario::new(report(name), &ResourceLimits::default()).unwrap();
+    whole_run(bencher, &scenario);
 }
 
 /// The report's high-gain move (report-2) with every disturbance model on: Dryden
@@ -109,17 +115,31 @@ fn disturbed_scenario(bencher: Bencher, kind: &str) {
         Controller::Passivity(c) => c.gains.compensate_estimate = true,
     }
     let scenario = Scenario::new(s, &ResourceLimits::default()).unwrap();
-    let steps = run(&scenario, &mut |_: &Sample| ControlFlow::Continue(()))
-        .metrics
-        .steps;
-    bencher
-        .counter(divan::counter::ItemsCount::new(steps))
-        .bench(|| {
-            run(black_box(&scenario), &mut |s: &Sample| {
-                black_box(s);
-                ControlFlow::Continue(())
-            })
-        });
+    whole_run(bencher, &scenario);
+}
+
+/// The report's polynomial move (report-4's geometric and report-2's hierarchical) driven
+/// through four rotors (X, 0.2 m arms, hover at 542 rad/s) with first-order motor lag
+/// (rise 12.5 ms, fall 25 ms, RotorS's Firefly constants): the issue's ≥ 2 M steps/s case.
+#[divan::bench(args = ["2-hierarchical-high", "4-geometric"])]
+fn rotor_scenario(bencher: Bencher, name: &str) {
+    use quadsim_core::rotor::{Layout, MotorLag, RotorParams, RotorSet};
+    let mut s = report(name);
+    s.rotors = Some(RotorSet {
+        params: RotorParams {
+            rotors: Layout::X.rotors(0.2).to_vec(),
+            thrust_coefficient_n_s2: 1e-5,
+            moment_coefficient_nm_s2: 1.6e-7,
+            speed_min_rad_s: 0.0,
+            speed_max_rad_s: 1500.0,
+        },
+        motor: Some(MotorLag {
+            rise_s: 0.0125,
+            fall_s: 0.025,
+        }),
+    });
+    let scenario = Scenario::new(s, &ResourceLimits::default()).unwrap();
+    whole_run(bencher, &scenario);
 }
 
 fn moving_reference() -> (Vehicle, State, Reference) {

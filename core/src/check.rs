@@ -59,6 +59,14 @@ pub enum Rule {
     /// A maximum at or below its minimum.
     #[error("must be > {0}")]
     NotAbove(Other),
+    /// A rotor count outside 4 … the maximum.
+    #[error("must list 4 to {0} rotors")]
+    RotorCount(usize),
+    /// Rotors that cannot make thrust, roll, pitch and yaw independently.
+    #[error(
+        "must give thrust, roll, pitch and yaw independently: not every rotor on one line, not every rotor spinning the same way, each carrying part of the thrust"
+    )]
+    RotorLayout,
     /// An estimator order outside 1 … 4.
     #[error("must be between 1 and 4")]
     OrderOutOfRange,
@@ -139,6 +147,8 @@ pub enum Other {
     StepOn,
     /// The time a ramp starts.
     RampStart,
+    /// The lowest rotor speed.
+    MinimumSpeed,
 }
 
 impl fmt::Display for Other {
@@ -148,6 +158,7 @@ impl fmt::Display for Other {
             Other::MinimumCorner => "the smallest corner",
             Other::StepOn => "the time it comes on",
             Other::RampStart => "the ramp's start",
+            Other::MinimumSpeed => "the lowest rotor speed",
         })
     }
 }

@@ -77,7 +77,9 @@ pub mod bounds {
     /// (a subnormal one is a typo, and slow).
     pub const MIN_POSITIVE: f64 = f64::MIN_POSITIVE;
 }
-pub use sim::{Event, EventKind, MAX_EVENTS, Observer, Outcome, RunSummary, Sample, run};
+pub use sim::{
+    Event, EventKind, MAX_EVENTS, Observer, Outcome, RotorSample, RunSummary, Sample, run,
+};
 pub use state::{Command, State};
 pub use vehicle::Vehicle;
 

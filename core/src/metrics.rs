@@ -58,6 +58,9 @@ pub struct Metrics {
     pub estimate_force_error_rms_n: Option<f64>,
     /// RMS over the steps of ‖τ̂ − τ_ext‖, N·m; `None` without an estimator.
     pub estimate_torque_error_rms_nm: Option<f64>,
+    /// Time some rotor was at a speed limit (the allocation gave part of the demand up),
+    /// s; `None` without rotors.
+    pub rotor_saturation_time_s: Option<f64>,
 }
 
 /// Running accumulator behind [`Metrics`].
@@ -112,6 +115,7 @@ impl MetricsAccumulator {
                 singular_steps: 0,
                 estimate_force_error_rms_n: None,
                 estimate_torque_error_rms_nm: None,
+                rotor_saturation_time_s: None,
             },
             sum_sq_pos_err: 0.0,
             samples: 0,
@@ -192,6 +196,19 @@ impl MetricsAccumulator {
                     m.saturation.torque_s[i] += dt;
                 }
             }
+        }
+    }
+
+    /// Counts rotor saturation (from zero) for a run with rotors.
+    pub(crate) fn with_rotors(&mut self) {
+        self.m.rotor_saturation_time_s = Some(0.0);
+    }
+
+    /// Records whether the rotors were saturated over one integration interval.
+    #[inline]
+    pub(crate) fn rotor_interval(&mut self, saturated: bool) {
+        if let (true, Some(t)) = (saturated, &mut self.m.rotor_saturation_time_s) {
+            *t += self.dt_s;
         }
     }
 

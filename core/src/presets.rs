@@ -79,6 +79,7 @@ pub fn report_tracking() -> Parts {
         simulation: SimulationParams::report(),
         disturbances: Disturbances::default(),
         estimator: None,
+        rotors: None,
     }
 }
 

@@ -406,3 +406,87 @@ impl MotorLag {
         command_rad_s + (speed_rad_s - command_rad_s) * (-h_s / tau).exp()
     }
 }
+
+/// A vehicle's rotors as a scenario gives them: the set and, optionally, motor lag.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RotorSet {
+    /// Layout and coefficients.
+    pub params: RotorParams,
+    /// First-order motor lag; `None` is speeds that follow their commands at once.
+    pub motor: Option<MotorLag>,
+}
+
+/// The rotors as a run drives them: the mixer, the lag and the speeds now.
+#[derive(Clone, Debug)]
+pub(crate) struct RotorState {
+    pub(crate) mixer: Mixer,
+    motor: Option<MotorLag>,
+    /// e^{−h/τ} for (rise, fall) at the offsets an integrator asks for, h = dt/2 and dt:
+    /// the same numbers `exp` gives there, computed once (sixteen `exp` a step otherwise,
+    /// measured at half the run's time).
+    cached: [(u64, f64, f64); 2],
+    /// ω now, rad/s.
+    pub(crate) speeds_rad_s: [f64; MAX_ROTORS],
+}
+
+impl RotorState {
+    /// The rotors of a run stepped every `dt_s`; their speeds are set by
+    /// [`Self::spin_up`] at its first step.
+    pub(crate) fn new(mixer: Mixer, motor: Option<MotorLag>, dt_s: f64) -> RotorState {
+        let cached = [0.5 * dt_s, dt_s].map(|h| match &motor {
+            Some(m) => (h.to_bits(), decay(h, m.rise_s), decay(h, m.fall_s)),
+            None => (h.to_bits(), 0.0, 0.0),
+        });
+        RotorState {
+            mixer,
+            motor,
+            cached,
+            speeds_rad_s: [0.0; MAX_ROTORS],
+        }
+    }
+
+    /// Sets the speeds to `commands` (a run's first step: the motors start spun up, as
+    /// the rigid body starts in the state the scenario gives).
+    pub(crate) fn spin_up(&mut self, commands_rad_s: &[f64; MAX_ROTORS]) {
+        self.speeds_rad_s = *commands_rad_s;
+    }
+
+    /// The speeds `h_s` into a step under `commands_rad_s` ([`MotorLag::speed_after`]).
+    #[inline]
+    pub(crate) fn speeds_at(
+        &self,
+        commands_rad_s: &[f64; MAX_ROTORS],
+        h_s: f64,
+    ) -> [f64; MAX_ROTORS] {
+        let Some(lag) = &self.motor else {
+            return *commands_rad_s;
+        };
+        if h_s.to_bits() == 0 {
+            return self.speeds_rad_s;
+        }
+        match self.cached.iter().find(|(h, _, _)| *h == h_s.to_bits()) {
+            Some(&(_, rise, fall)) => std::array::from_fn(|i| {
+                let (w, c) = (self.speeds_rad_s[i], commands_rad_s[i]);
+                c + (w - c) * if c > w { rise } else { fall }
+            }),
+            None => std::array::from_fn(|i| {
+                lag.speed_after(self.speeds_rad_s[i], commands_rad_s[i], h_s)
+            }),
+        }
+    }
+
+    /// True when the speeds follow their commands at once.
+    #[inline]
+    pub(crate) fn is_ideal(&self) -> bool {
+        self.motor.is_none()
+    }
+}
+
+/// e^{−h/τ}, 0 for no lag (τ = 0), as [`MotorLag::speed_after`] computes it.
+fn decay(h_s: f64, tau_s: f64) -> f64 {
+    if tau_s <= 0.0 {
+        0.0
+    } else {
+        (-h_s / tau_s).exp()
+    }
+}

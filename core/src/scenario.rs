@@ -19,6 +19,7 @@ use crate::plan::{
     EscapeStrategy, Filter, ForceUse, Planner, PotentialField, PotentialFieldParams, RestToRest,
     YawMode,
 };
+use crate::rotor::{MAX_ROTORS, Mixer, MotorLag, RotorSet};
 use crate::state::State;
 use crate::vehicle::Vehicle;
 use crate::world::{Obstacle, Shape, World, sample_count, sample_surface};
@@ -125,6 +126,9 @@ pub struct Parts {
     pub disturbances: Disturbances,
     /// The wrench estimator, if any.
     pub estimator: Option<EstimatorParams>,
+    /// Rotors and motors between the controller and the rigid body; `None` is the
+    /// report's ideal wrench.
+    pub rotors: Option<RotorSet>,
 }
 
 /// Resource limits: set by whoever runs scenarios (CLI, service), never by the scenario.
@@ -206,6 +210,22 @@ pub enum VehicleField {
     ThrustMax,
     /// Torque limit, one axis.
     TorqueMax(usize),
+    /// The rotor list as a whole (count, layout).
+    Rotors,
+    /// One coordinate (axis) of one rotor's position.
+    RotorPosition(usize, usize),
+    /// k_f.
+    RotorThrustCoefficient,
+    /// k_m.
+    RotorMomentCoefficient,
+    /// ω_min.
+    RotorSpeedMin,
+    /// ω_max.
+    RotorSpeedMax,
+    /// The motors' rise time constant.
+    MotorRise,
+    /// The motors' fall time constant.
+    MotorFall,
 }
 
 /// A field of the initial state (with the axis).
@@ -451,6 +471,7 @@ pub struct Scenario {
     pub(crate) settings: RunSettings,
     pub(crate) disturbances: Disturbances,
     pub(crate) estimator: Option<EstimatorParams>,
+    pub(crate) rotors: Option<(Mixer, Option<MotorLag>)>,
     pub(crate) seed: u64,
 }
 
@@ -473,6 +494,7 @@ impl Scenario {
             simulation,
             disturbances,
             estimator,
+            rotors,
         } = parts;
         let mut world = World { obstacles };
         if ground {
@@ -558,6 +580,8 @@ impl Scenario {
             settings,
             disturbances,
             estimator,
+            // Checked by `rotor_problems`: the mixer exists.
+            rotors: rotors.and_then(|r| Mixer::new(&r.params).map(|m| (m, r.motor))),
             seed: simulation.seed,
         })
     }
@@ -603,6 +627,12 @@ impl Scenario {
     pub fn estimator(&self) -> Option<&EstimatorParams> {
         self.estimator.as_ref()
     }
+
+    /// The number of rotors (0 for the ideal wrench): samples then carry each one's
+    /// speed and command.
+    pub fn rotor_count(&self) -> usize {
+        self.rotors.as_ref().map_or(0, |(m, _)| m.rotor_count())
+    }
 }
 
 impl Parts {
@@ -645,8 +675,43 @@ impl Parts {
                 rule: Rule::NeedsEstimator,
             });
         }
+        if let Some(r) = &self.rotors {
+            problems.extend(lift(rotor_problems(r), Field::Vehicle));
+        }
         (problems, settings)
     }
+}
+
+/// Every rule a rotor set breaks: each parameter on its own, then (only when those hold)
+/// whether the layout can make thrust, roll, pitch and yaw at all.
+fn rotor_problems(r: &RotorSet) -> Vec<Invalid<VehicleField>> {
+    use VehicleField as F;
+    let p = &r.params;
+    let mut c = Checker::new();
+    if !(4..=MAX_ROTORS).contains(&p.rotors.len()) {
+        c.push(F::Rotors, Rule::RotorCount(MAX_ROTORS));
+    }
+    for (i, rotor) in p.rotors.iter().enumerate() {
+        c.coordinates(|axis| F::RotorPosition(i, axis), &rotor.position_m);
+    }
+    c.positive(F::RotorThrustCoefficient, p.thrust_coefficient_n_s2);
+    c.positive(F::RotorMomentCoefficient, p.moment_coefficient_nm_s2);
+    c.non_negative(F::RotorSpeedMin, p.speed_min_rad_s);
+    match crate::check::positive(p.speed_max_rad_s) {
+        Err(rule) => c.push(F::RotorSpeedMax, rule),
+        Ok(top) if top <= p.speed_min_rad_s => {
+            c.push(F::RotorSpeedMax, Rule::NotAbove(Other::MinimumSpeed));
+        }
+        Ok(_) => {}
+    }
+    if let Some(m) = &r.motor {
+        c.non_negative(F::MotorRise, m.rise_s);
+        c.non_negative(F::MotorFall, m.fall_s);
+    }
+    if c.is_clean() && Mixer::new(p).is_none() {
+        c.push(F::Rotors, Rule::RotorLayout);
+    }
+    c.problems
 }
 
 fn lift<F, G>(found: Vec<Invalid<F>>, wrap: impl Fn(F) -> G) -> Vec<Invalid<G>> {

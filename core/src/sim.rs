@@ -10,9 +10,12 @@ use crate::control::{Controller, Sensed, SingularityKind};
 use crate::disturbance::{Environment, External};
 use crate::estimator::{Estimator, Wrench};
 use crate::integrate::{calm, step};
-use crate::math::{Vec3, Vec4, euler_zyx_from_rotation, quaternion_from_rotation, unwrap_angle};
+use crate::math::{
+    E3, Vec3, Vec4, euler_zyx_from_rotation, quaternion_from_rotation, unwrap_angle,
+};
 use crate::metrics::{Metrics, MetricsAccumulator, Observation};
 use crate::plan::{Planner, PlannerEvent};
+use crate::rotor::{MAX_ROTORS, RotorState};
 use crate::scenario::Scenario;
 use crate::state::{Command, State};
 
@@ -62,6 +65,17 @@ pub struct Sample {
     pub external: Option<External>,
     /// The estimator's wrench; `None` without an estimator.
     pub estimate: Option<Wrench>,
+    /// The rotors' speeds and commands; `None` for the ideal wrench.
+    pub rotors: Option<RotorSample>,
+}
+
+/// The rotors at one sample (the first [`Scenario::rotor_count`] entries are used).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RotorSample {
+    /// ω_i now, rad/s.
+    pub speeds_rad_s: [f64; MAX_ROTORS],
+    /// The allocation's commands, rad/s.
+    pub commands_rad_s: [f64; MAX_ROTORS],
 }
 
 /// Receives a run's samples.
@@ -243,7 +257,15 @@ pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
         Environment::new(&scenario.disturbances, &vehicle.drag, dt, scenario.seed);
     let disturbed = scenario.is_disturbed();
     let mut estimator = scenario.estimator.as_ref().map(|p| Estimator::new(p, dt));
+    let mut rotors = scenario
+        .rotors
+        .as_ref()
+        .map(|(m, lag)| RotorState::new(m.clone(), *lag, dt));
+    let mut rotor_saturated = false;
     let mut metrics = MetricsAccumulator::new(dt);
+    if rotors.is_some() {
+        metrics.with_rotors();
+    }
     let mut log = EventLog {
         events: Vec::with_capacity(MAX_EVENTS),
         dropped: 0,
@@ -265,6 +287,25 @@ pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
         };
         let out = controller.compute(vehicle, &state, &reference, &sensed);
         let (thrust, torque, sat) = vehicle.limits.saturate(out.thrust_n, out.torque_body_nm);
+        // With rotors: the commanded speeds, the wrench the controller believes it asked
+        // for (the allocation's) and the one the rotors give now (their actual speeds).
+        let (thrust, torque, known, rotor_commands) = match &mut rotors {
+            None => (thrust, torque, (thrust, torque), None),
+            Some(r) => {
+                let a = r.mixer.allocate(thrust, &torque);
+                if n == 0 || r.is_ideal() {
+                    r.spin_up(&a.speeds_rad_s);
+                }
+                rotor_saturated = a.saturated;
+                let (t_now, tau_now) = r.mixer.wrench(&r.speeds_rad_s);
+                (
+                    t_now,
+                    tau_now,
+                    (a.thrust_n, a.torque_body_nm),
+                    Some(a.speeds_rad_s),
+                )
+            }
+        };
         let clearance = if has_obstacles {
             world
                 .clearance(&state.position_m)
@@ -353,6 +394,13 @@ pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
                 min_clearance_m: clearance.map(|(d, _)| d),
                 external: disturbed.then_some(external),
                 estimate,
+                rotors: rotors
+                    .as_ref()
+                    .zip(rotor_commands)
+                    .map(|(r, commands_rad_s)| RotorSample {
+                        speeds_rad_s: r.speeds_rad_s,
+                        commands_rad_s,
+                    }),
             }
         };
 
@@ -375,9 +423,33 @@ pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
             torque_body_nm: torque,
         };
         let env = &environment;
+        let lagging = rotors
+            .as_ref()
+            .filter(|r| !r.is_ideal())
+            .zip(rotor_commands.as_ref());
         // An idle environment takes the ideal model's step (bit for bit the same as a
         // zero wrench), monomorphised apart so that its four RK4 stages ask nothing.
-        let next = if env.is_idle() {
+        let next = if let Some((r, commands)) = lagging {
+            // Lagging motors: each stage sees the rotors' wrench at its own time (the
+            // exact motor solution), as the change from the step's start.
+            step(
+                settings.integrator,
+                vehicle,
+                &state,
+                &command,
+                dt,
+                |h, s| {
+                    let mut w = env.at(t + h, s).wrench();
+                    // At the step's start the speeds are the ones `command` came from.
+                    if h.to_bits() != 0 {
+                        let (t_h, tau_h) = r.mixer.wrench(&r.speeds_at(commands, h));
+                        w.force_world_n -= s.r_body_to_world * E3 * (t_h - thrust);
+                        w.torque_body_nm += tau_h - torque;
+                    }
+                    w
+                },
+            )
+        } else if env.is_idle() {
             step(settings.integrator, vehicle, &state, &command, dt, calm)
         } else {
             step(
@@ -399,6 +471,7 @@ pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
             break Outcome::Diverged;
         }
         metrics.interval(&torque, &sat, (next.position_m - state.position_m).norm());
+        metrics.rotor_interval(rotor_saturated);
         for event in planner.advance(t, dt).into_iter().flatten() {
             match event {
                 PlannerEvent::LocalMinimum { position_m } => {
@@ -414,9 +487,17 @@ pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
             }
         }
         if let Some(e) = &mut estimator {
-            e.update(vehicle, &state, &next, &command, dt);
+            // The estimator knows the commanded wrench, not the motors' lag.
+            let known = Command {
+                thrust_n: known.0,
+                torque_body_nm: known.1,
+            };
+            e.update(vehicle, &state, &next, &known, dt);
         }
         environment.advance();
+        if let (Some(r), Some(commands)) = (&mut rotors, &rotor_commands) {
+            r.speeds_rad_s = r.speeds_at(commands, dt);
+        }
         state = next;
         n += 1;
     };

@@ -1,12 +1,13 @@
 //! No heap allocation inside the step loop: a run allocates the same number of blocks
 //! whether it takes 1 000 or 100 000 steps (the setup clones the planner and controller
-//! and reserves the event log once). Counted with a global counting allocator, alone in
+//! and reserves the event log once), rotors and motor lag included. Counted with a global counting allocator, alone in
 //! this test binary (without libtest) so no other thread allocates meanwhile.
 
 use std::alloc::System;
 use std::ops::ControlFlow;
 
 use quadsim_core::plan::EscapeStrategy;
+use quadsim_core::rotor::{Layout, MotorLag, RotorParams, RotorSet};
 use quadsim_core::{Parts, ResourceLimits, Sample, Scenario, presets, run};
 use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
 
@@ -49,6 +50,23 @@ fn main() {
                 },
             ),
         ),
+        ("poly7 + rotors with motor lag", {
+            let mut s = presets::report_tracking();
+            s.rotors = Some(RotorSet {
+                params: RotorParams {
+                    rotors: Layout::X.rotors(0.2).to_vec(),
+                    thrust_coefficient_n_s2: 1e-5,
+                    moment_coefficient_nm_s2: 1.6e-7,
+                    speed_min_rad_s: 0.0,
+                    speed_max_rad_s: 1500.0,
+                },
+                motor: Some(MotorLag {
+                    rise_s: 0.01,
+                    fall_s: 0.02,
+                }),
+            });
+            s
+        }),
     ];
     for (name, spec) in cases {
         let short = allocations_for(spec.clone(), 1.0);

@@ -9,7 +9,7 @@
 
 use std::ops::ControlFlow;
 
-use quadsim_core::{External, Observer, Sample, Scenario, Wrench};
+use quadsim_core::{External, Observer, RotorSample, Sample, Scenario, Wrench};
 
 /// One output column.
 pub struct Column {
@@ -272,6 +272,98 @@ pub static ESTIMATE_COLUMNS: &[Column] = &[
     ),
 ];
 
+fn rotor(s: &Sample, f: impl Fn(&RotorSample) -> f64) -> f64 {
+    s.rotors.as_ref().map_or(f64::NAN, f)
+}
+
+/// The speed columns of a run with rotors: the first [`ColumnSet::rotors`] of them.
+pub static ROTOR_SPEED_COLUMNS: &[Column] = &[
+    col!("rotor_0_rad_s", "rad/s", "rotor 0 speed", |s| rotor(
+        s,
+        |r| r.speeds_rad_s[0]
+    )),
+    col!("rotor_1_rad_s", "rad/s", "rotor 1 speed", |s| rotor(
+        s,
+        |r| r.speeds_rad_s[1]
+    )),
+    col!("rotor_2_rad_s", "rad/s", "rotor 2 speed", |s| rotor(
+        s,
+        |r| r.speeds_rad_s[2]
+    )),
+    col!("rotor_3_rad_s", "rad/s", "rotor 3 speed", |s| rotor(
+        s,
+        |r| r.speeds_rad_s[3]
+    )),
+    col!("rotor_4_rad_s", "rad/s", "rotor 4 speed", |s| rotor(
+        s,
+        |r| r.speeds_rad_s[4]
+    )),
+    col!("rotor_5_rad_s", "rad/s", "rotor 5 speed", |s| rotor(
+        s,
+        |r| r.speeds_rad_s[5]
+    )),
+    col!("rotor_6_rad_s", "rad/s", "rotor 6 speed", |s| rotor(
+        s,
+        |r| r.speeds_rad_s[6]
+    )),
+    col!("rotor_7_rad_s", "rad/s", "rotor 7 speed", |s| rotor(
+        s,
+        |r| r.speeds_rad_s[7]
+    )),
+];
+
+/// The command columns of a run with rotors, likewise.
+pub static ROTOR_COMMAND_COLUMNS: &[Column] = &[
+    col!(
+        "rotor_0_cmd_rad_s",
+        "rad/s",
+        "rotor 0 commanded speed",
+        |s| rotor(s, |r| r.commands_rad_s[0])
+    ),
+    col!(
+        "rotor_1_cmd_rad_s",
+        "rad/s",
+        "rotor 1 commanded speed",
+        |s| rotor(s, |r| r.commands_rad_s[1])
+    ),
+    col!(
+        "rotor_2_cmd_rad_s",
+        "rad/s",
+        "rotor 2 commanded speed",
+        |s| rotor(s, |r| r.commands_rad_s[2])
+    ),
+    col!(
+        "rotor_3_cmd_rad_s",
+        "rad/s",
+        "rotor 3 commanded speed",
+        |s| rotor(s, |r| r.commands_rad_s[3])
+    ),
+    col!(
+        "rotor_4_cmd_rad_s",
+        "rad/s",
+        "rotor 4 commanded speed",
+        |s| rotor(s, |r| r.commands_rad_s[4])
+    ),
+    col!(
+        "rotor_5_cmd_rad_s",
+        "rad/s",
+        "rotor 5 commanded speed",
+        |s| rotor(s, |r| r.commands_rad_s[5])
+    ),
+    col!(
+        "rotor_6_cmd_rad_s",
+        "rad/s",
+        "rotor 6 commanded speed",
+        |s| rotor(s, |r| r.commands_rad_s[6])
+    ),
+    col!(
+        "rotor_7_cmd_rad_s",
+        "rad/s",
+        "rotor 7 commanded speed",
+        |s| rotor(s, |r| r.commands_rad_s[7])
+    ),
+];
+
 /// Which column groups a run has, beyond [`COLUMNS`].
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct ColumnSet {
@@ -279,6 +371,9 @@ pub struct ColumnSet {
     pub disturbed: bool,
     /// [`ESTIMATE_COLUMNS`].
     pub estimate: bool,
+    /// The rotors, 0 for the ideal wrench: so many of [`ROTOR_SPEED_COLUMNS`], then of
+    /// [`ROTOR_COMMAND_COLUMNS`].
+    pub rotors: usize,
 }
 
 impl ColumnSet {
@@ -287,6 +382,7 @@ impl ColumnSet {
         ColumnSet {
             disturbed: scenario.is_disturbed(),
             estimate: scenario.estimator().is_some(),
+            rotors: scenario.rotor_count(),
         }
     }
 
@@ -305,6 +401,8 @@ impl ColumnSet {
             } else {
                 none
             })
+            .chain(&ROTOR_SPEED_COLUMNS[..self.rotors])
+            .chain(&ROTOR_COMMAND_COLUMNS[..self.rotors])
     }
 }
 
@@ -314,6 +412,8 @@ pub fn every_column() -> impl Iterator<Item = &'static Column> {
         .iter()
         .chain(DISTURBANCE_COLUMNS)
         .chain(ESTIMATE_COLUMNS)
+        .chain(ROTOR_SPEED_COLUMNS)
+        .chain(ROTOR_COMMAND_COLUMNS)
 }
 
 /// The nullable last column.

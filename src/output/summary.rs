@@ -126,6 +126,9 @@ pub struct MetricsDoc {
     /// RMS over the steps of ‖τ̂ − τ_ext‖, N·m (with an estimator only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub estimate_torque_error_rms_nm: Option<f64>,
+    /// Time some rotor was at a speed limit, s (with rotors only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rotor_saturation_time_s: Option<f64>,
 }
 
 /// Time at each limit, s.
@@ -224,6 +227,7 @@ impl RunSummaryDoc {
                 singular_steps: m.singular_steps,
                 estimate_force_error_rms_n: m.estimate_force_error_rms_n.and_then(num),
                 estimate_torque_error_rms_nm: m.estimate_torque_error_rms_nm.and_then(num),
+                rotor_saturation_time_s: m.rotor_saturation_time_s.and_then(num),
             },
             events: s.events.iter().map(EventDoc::new).collect(),
             events_dropped: s.events_dropped,

@@ -454,6 +454,8 @@ const NOT_BOUNDS: &[&str] = &[
     "the time it comes on",
     "the ramp's start",
     "needs an estimator",
+    "the lowest rotor speed",
+    "independently",
 ];
 
 fn numeric_leaves(v: &Value, path: &mut Vec<Value>, out: &mut Vec<(Vec<Value>, f64)>) {
@@ -522,7 +524,10 @@ fn the_scenario_schema_states_the_validators_bounds_and_they_agree_at_each() {
         .collect();
     fixtures.push(json!({
         "initial": { "position_m": [0, 0, -2] },
-        "vehicle": { "limits": { "thrust_min_n": 1.0, "thrust_max_n": 30.0, "torque_max_nm": [1.0, 1.0, 0.5] } },
+        "vehicle": { "limits": { "thrust_min_n": 1.0, "thrust_max_n": 30.0, "torque_max_nm": [1.0, 1.0, 0.5] },
+                     "rotors": { "layout": { "type": "x", "arm_length_m": 0.2 },
+                                 "thrust_coefficient_n_s2": 1e-5, "moment_coefficient_nm_s2": 1.6e-7,
+                                 "speed_max_rad_s": 1500 } },
         "planner": { "type": "apf", "goal_m": [20, 0, -2], "force_use": "acceleration",
                      "yaw": { "mode": "along_velocity" }, "escape": { "strategy": "tangential" },
                      "filter": { "type": "ema", "alpha": 0.002 } },
@@ -540,7 +545,13 @@ fn the_scenario_schema_states_the_validators_bounds_and_they_agree_at_each() {
     // The disturbances, the wind and the controller variants no shipped file uses.
     fixtures.push(json!({
         "initial": { "position_m": [0, 0, -2] },
-        "vehicle": { "drag": { "linear_n_s_m": [0.1, 0.2, 0.3], "quadratic_n_s2_m2": [0.01, 0.02, 0.03] } },
+        "vehicle": { "drag": { "linear_n_s_m": [0.1, 0.2, 0.3], "quadratic_n_s2_m2": [0.01, 0.02, 0.03] },
+                     "rotors": { "layout": { "type": "custom", "rotors": [
+                         { "position_m": [0.2, 0.1, 0], "spin": "cw" }, { "position_m": [-0.2, -0.1, 0], "spin": "cw" },
+                         { "position_m": [0.1, -0.2, 0], "spin": "ccw" }, { "position_m": [-0.1, 0.2, 0], "spin": "ccw" } ] },
+                                 "thrust_coefficient_n_s2": 1e-5, "moment_coefficient_nm_s2": 1.6e-7,
+                                 "speed_min_rad_s": 10, "speed_max_rad_s": 1500,
+                                 "motor": { "rise_s": 0.01, "fall_s": 0.02 } } },
         "planner": { "type": "poly7", "goal_m": [1, 0, -2] },
         "disturbances": [
             { "type": "step", "force_n": [1, 0, 0], "on_s": 0.5, "off_s": 1.5 },
@@ -553,6 +564,14 @@ fn the_scenario_schema_states_the_validators_bounds_and_they_agree_at_each() {
         "controller": { "type": "passivity", "kp": 60, "kv": 8, "nu": 10, "d_o": 10, "k_o": 300,
                         "compensate_estimate": true },
         "simulation": { "duration_s": 2 }
+    }));
+    fixtures.push(json!({
+        "initial": { "position_m": [0, 0, -2] },
+        "planner": { "type": "poly7", "goal_m": [1, 0, -2] },
+        "vehicle": { "rotors": { "layout": { "type": "plus", "arm_length_m": 0.25 },
+                                 "thrust_coefficient_n_s2": 1e-5, "moment_coefficient_nm_s2": 1.6e-7,
+                                 "speed_max_rad_s": 1500 } },
+        "simulation": { "duration_s": 1 }
     }));
     let limits = ResourceLimits::default();
     let mut bounded = std::collections::BTreeSet::new();
@@ -854,5 +873,112 @@ fn the_reports_discrete_ema_is_a_planner_filter() {
         doc["planner"]["filter"] = filter.clone();
         let found = problems(&doc);
         assert!(found.iter().any(|(p, _)| p == path), "{filter}: {found:?}");
+    }
+}
+
+/// `vehicle.rotors`: the three layouts and the motor round-trip; a run with rotors has a
+/// speed and a command column per rotor and the rotor-saturation metric; each bad value
+/// is reported at its path, and a file without rotors keeps its canonical text.
+#[test]
+fn rotors_and_motors_are_a_vehicle_section() {
+    let rotors = |layout: Value| {
+        json!({ "layout": layout, "thrust_coefficient_n_s2": 1e-5,
+                "moment_coefficient_nm_s2": 1.6e-7, "speed_max_rad_s": 1500,
+                "motor": { "rise_s": 0.01, "fall_s": 0.02 } })
+    };
+    let custom = json!({ "type": "custom", "rotors": [
+        { "position_m": [0.2, 0, 0], "spin": "cw" }, { "position_m": [0, 0.2, 0], "spin": "ccw" },
+        { "position_m": [-0.2, 0, 0], "spin": "cw" }, { "position_m": [0, -0.2, 0], "spin": "ccw" },
+        { "position_m": [0.1, 0.1, 0], "spin": "cw" }, { "position_m": [-0.1, -0.1, 0], "spin": "ccw" } ] });
+    let limits = ResourceLimits::default();
+    for (layout, n) in [
+        (json!({ "type": "x", "arm_length_m": 0.2 }), 4),
+        (json!({ "type": "plus", "arm_length_m": 0.2 }), 4),
+        (custom, 6),
+    ] {
+        let mut doc = minimal();
+        doc["simulation"] = json!({ "duration_s": 1 });
+        doc["vehicle"] = json!({ "rotors": rotors(layout.clone()) });
+        let (file, scenario) =
+            parse(doc.to_string().as_bytes(), &limits).unwrap_or_else(|p| panic!("{layout}: {p}"));
+        assert_eq!(parse_file(file.canonical_json().as_bytes()).unwrap(), file);
+        assert_eq!(scenario.rotor_count(), n);
+        let set = quadsim::output::ColumnSet::of(&scenario);
+        let names: Vec<&str> = set.columns().map(|c| c.name).collect();
+        assert!(names.contains(&format!("rotor_{}_rad_s", n - 1).as_str()));
+        assert!(names.contains(&format!("rotor_{}_cmd_rad_s", n - 1).as_str()));
+        assert!(!names.contains(&format!("rotor_{n}_rad_s").as_str()));
+        let run =
+            quadsim::runner::run_collect(&file, &scenario, |_| std::ops::ControlFlow::Continue(()));
+        assert_eq!(run.summary.metrics.rotor_saturation_time_s, Some(0.0));
+        let summary = quadsim::output::summary_json(&run.meta, &run.summary);
+        assert_eq!(summary["metrics"]["rotor_saturation_time_s"], json!(0.0));
+    }
+    let (plain, _) = parse(minimal().to_string().as_bytes(), &limits).unwrap();
+    assert!(!plain.canonical_json().contains("rotors"));
+
+    let base = rotors(json!({ "type": "x", "arm_length_m": 0.2 }));
+    for (change, path) in [
+        (
+            json!({ "thrust_coefficient_n_s2": 0 }),
+            "vehicle.rotors.thrust_coefficient_n_s2",
+        ),
+        (
+            json!({ "moment_coefficient_nm_s2": -1 }),
+            "vehicle.rotors.moment_coefficient_nm_s2",
+        ),
+        (
+            json!({ "speed_min_rad_s": 2000 }),
+            "vehicle.rotors.speed_max_rad_s",
+        ),
+        (
+            json!({ "speed_min_rad_s": -1 }),
+            "vehicle.rotors.speed_min_rad_s",
+        ),
+        (
+            json!({ "motor": { "rise_s": -0.1, "fall_s": 0 } }),
+            "vehicle.rotors.motor.rise_s",
+        ),
+        (
+            json!({ "motor": { "rise_s": 0.1 } }),
+            "vehicle.rotors.motor",
+        ),
+        (
+            json!({ "layout": { "type": "x", "arm_length_m": 0 } }),
+            "vehicle.rotors.layout.arm_length_m",
+        ),
+        (
+            json!({ "layout": { "type": "hexa" } }),
+            "vehicle.rotors.layout.type",
+        ),
+        (
+            json!({ "layout": { "type": "custom", "rotors": [{ "position_m": [0.2, 0, 0], "spin": "cw" }] } }),
+            "vehicle.rotors.layout",
+        ),
+        (
+            json!({ "layout": { "type": "custom", "rotors": [
+            { "position_m": [0.2, 0, 0], "spin": "cw" }, { "position_m": [0.4, 0, 0], "spin": "ccw" },
+            { "position_m": [-0.2, 0, 0], "spin": "cw" }, { "position_m": [1e7, 0, 0], "spin": "ccw" } ] } }),
+            "vehicle.rotors.layout.rotors[3].position_m[0]",
+        ),
+        (
+            json!({ "layout": { "type": "custom", "rotors": [
+            { "position_m": [0.2, 0, 0], "spin": "cw" }, { "position_m": [0.4, 0, 0], "spin": "ccw" },
+            { "position_m": [-0.2, 0, 0], "spin": "cw" }, { "position_m": [-0.4, 0, 0], "spin": "ccw" } ] } }),
+            "vehicle.rotors.layout",
+        ),
+        (
+            json!({ "layout": { "type": "custom", "rotors": [{ "position_m": [0, 0, 0], "spin": "left" }] } }),
+            "vehicle.rotors.layout.rotors[0].spin",
+        ),
+    ] {
+        let mut r = base.clone();
+        for (k, v) in change.as_object().unwrap() {
+            r[k] = v.clone();
+        }
+        let mut doc = minimal();
+        doc["vehicle"] = json!({ "rotors": r });
+        let found = problems(&doc);
+        assert!(found.iter().any(|(p, _)| p == path), "{change}: {found:?}");
     }
 }

@@ -6,6 +6,7 @@
 mod source_files;
 mod support;
 
+mod actuators;
 mod controllers;
 mod disturbances;
 mod estimator;
