@@ -293,11 +293,15 @@ pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
             None => (thrust, torque, (thrust, torque), None),
             Some(r) => {
                 let a = r.mixer.allocate(thrust, &torque);
-                if n == 0 || r.is_ideal() {
-                    r.spin_up(&a.speeds_rad_s);
-                }
                 rotor_saturated = a.saturated;
-                let (t_now, tau_now) = r.mixer.wrench(&r.speeds_rad_s);
+                // Spun up to the command (the first step, or no lag): the allocation's
+                // own wrench is the rotors'.
+                let (t_now, tau_now) = if n == 0 || r.is_ideal() {
+                    r.spin_up(&a.speeds_rad_s);
+                    (a.thrust_n, a.torque_body_nm)
+                } else {
+                    r.mixer.wrench(&r.speeds_rad_s)
+                };
                 (
                     t_now,
                     tau_now,
