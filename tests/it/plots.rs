@@ -18,9 +18,18 @@ fn cli_plots(scenario_and_suffix: &str) -> std::path::PathBuf {
     let scenario = scenario_and_suffix
         .trim_end_matches("-Sqlite")
         .trim_end_matches("-Postgres");
+    quadsim_cli(
+        &["run", &format!("scenarios/{scenario}.json"), "--plots"],
+        &dir,
+    );
+    dir
+}
+
+/// Runs `quadsim ARGS LAST` from the repository root and asserts that it succeeded.
+fn quadsim_cli(args: &[&str], last: &std::path::Path) {
     let out = Command::new(env!("CARGO_BIN_EXE_quadsim"))
-        .args(["run", &format!("scenarios/{scenario}.json"), "--plots"])
-        .arg(&dir)
+        .args(args)
+        .arg(last)
         .current_dir(crate::support::root())
         .output()
         .unwrap();
@@ -29,7 +38,6 @@ fn cli_plots(scenario_and_suffix: &str) -> std::path::PathBuf {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    dir
 }
 
 fn read(dir: &std::path::Path, name: &str) -> String {
@@ -436,20 +444,13 @@ fn figures_are_deterministic() {
 fn compare_writes_the_side_by_side_report() {
     let dir = scratch("cli-compare-report");
     let page = dir.join("cmp.html");
-    let out = Command::new(env!("CARGO_BIN_EXE_quadsim"))
-        .args([
+    quadsim_cli(
+        &[
             "compare",
             "scenarios/report-5-apf-hierarchical.json",
             "--report",
-        ])
-        .arg(&page)
-        .current_dir(crate::support::root())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+        ],
+        &page,
     );
     let html = std::fs::read_to_string(&page).unwrap();
     assert!(html.contains("<th>hierarchical</th><th>geometric</th>"));
@@ -532,22 +533,15 @@ fn disturbance_figures_show_the_wind_the_drag_and_the_estimated_wrench() {
     assert_eq!(html.matches("<svg ").count(), 14);
 
     let page = dir.join("cmp.html");
-    let out = Command::new(env!("CARGO_BIN_EXE_quadsim"))
-        .args([
+    quadsim_cli(
+        &[
             "compare",
             "scenarios/gust-2-poly7-compensated.json",
             "--controllers",
             "hierarchical,geometric,passivity",
             "--report",
-        ])
-        .arg(&page)
-        .current_dir(crate::support::root())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+        ],
+        &page,
     );
     let html = std::fs::read_to_string(&page).unwrap();
     assert!(html.contains("<th>hierarchical</th><th>geometric</th><th>passivity</th>"));
