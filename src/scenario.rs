@@ -24,6 +24,7 @@ use quadsim_core::control::{
     PassivityController, PassivityGains,
 };
 use quadsim_core::disturbance::{DrydenParams, Gust};
+use quadsim_core::ground_effect::GroundEffect;
 use quadsim_core::plan::{
     EscapeStrategy, Filter, ForceUse, PotentialFieldParams, StuckDetection, YawMode,
 };
@@ -31,11 +32,11 @@ use quadsim_core::rotor::{Layout, MotorLag, Rotor, RotorParams, RotorSet, Spin};
 use quadsim_core::vehicle::ActuatorLimits;
 use quadsim_core::world::{Obstacle, Shape};
 use quadsim_core::{
-    CloudBudget, DisturbanceField, Disturbances, Drag, EstimatorField, EstimatorParams, Field,
-    Frame, InitialField, InitialState, Integrator, Invalid, Mat3, ObstacleField, Parts,
-    PlannerField, PlannerParams, Positive3, Profile, ResourceLimits, RestToRestParams, Scenario,
-    SimulationField, SimulationParams, SolidField, Vec3, Vehicle, VehicleField, Wind, WindField,
-    WrenchProfile, bounds, presets,
+    Airframe, AirframeParams, CloudBudget, DisturbanceField, Disturbances, Drag, EstimatorField,
+    EstimatorParams, Field, Frame, InitialField, InitialState, Integrator, Invalid, Mat3,
+    ObstacleField, Parts, PlannerField, PlannerParams, Positive3, Profile, ResourceLimits,
+    RestToRestParams, Scenario, SimulationField, SimulationParams, SolidField, Vec3, Vehicle,
+    VehicleField, Wind, WindField, WrenchProfile, bounds, presets,
 };
 
 // ---- Sections with exact paths ------------------------------------------------------
@@ -438,7 +439,7 @@ pub struct ScenarioFile {
     #[serde(default, skip_serializing_if = "String::is_empty")]
     pub description: String,
     /// The vehicle. Default: the report's course model.
-    #[serde(default, deserialize_with = "object")]
+    #[serde(default, deserialize_with = "vehicle_with_preset")]
     pub vehicle: VehicleFile,
     /// The initial state (its `position_m` is required).
     #[serde(deserialize_with = "object")]
@@ -781,10 +782,16 @@ impl From<Inertia> for [[f64; 3]; 3] {
     }
 }
 
-/// `vehicle`.
+/// `vehicle`: a field given replaces the preset's (a whole section, such as `rotors` or
+/// `limits`, replaces the preset's section; `"rotors": null` removes the preset's rotors).
+/// Without a preset the defaults are the report's course model's.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct VehicleFile {
+    /// A published vehicle to start from (`GET /v1/vehicles` lists each with its values).
+    /// Default none: the report's course model.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub preset: Option<PresetFile>,
     /// kg. Default 1.2.
     #[serde(default = "default_mass")]
     #[schemars(transform = bound::mass)]
@@ -848,6 +855,44 @@ pub struct RotorsFile {
     /// First-order motor lag. Default none: speeds follow their commands at once.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub motor: Option<MotorFile>,
+    /// More thrust near the ground (the plane z = 0), rotor by rotor. Default none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ground_effect: Option<GroundEffectFile>,
+}
+
+/// `vehicle.rotors.ground_effect`: T_IGE/T_OGE at each hub's height z, used between
+/// 0.5 R (held there below) and 2 R (1 above), at most 2.
+#[derive(Clone, Debug, PartialEq, Serialize, JsonSchema)]
+#[serde(tag = "type", rename_all = "snake_case")]
+pub enum GroundEffectFile {
+    /// Cheeseman & Bennett 1955: 1 / (1 − (R/4z)²).
+    SingleRotor(SingleRotorFile),
+    /// Sanchez-Cuevas et al. 2017: the images of the neighbours and of the opposite rotor
+    /// add to the own one's.
+    Multirotor(MultirotorFile),
+}
+
+/// `{"type": "single_rotor"}`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SingleRotorFile {
+    /// R, the rotor radius, m (required).
+    #[schemars(transform = bound::positive)]
+    pub radius_m: f64,
+}
+
+/// `{"type": "multirotor"}`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct MultirotorFile {
+    /// R, the rotor radius, m (required).
+    #[schemars(transform = bound::positive)]
+    pub radius_m: f64,
+    /// d, the distance between neighbouring rotors, m. Default the smallest distance
+    /// between two hubs of the layout.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = bound::positive)]
+    pub spacing_m: Option<f64>,
 }
 
 /// `vehicle.rotors.layout`.
@@ -933,7 +978,7 @@ impl RotorsFile {
         };
         RotorSet {
             params: RotorParams {
-                rotors,
+                rotors: rotors.clone(),
                 thrust_coefficient_n_s2: self.thrust_coefficient_n_s2,
                 moment_coefficient_nm_s2: self.moment_coefficient_nm_s2,
                 speed_min_rad_s: self.speed_min_rad_s,
@@ -943,8 +988,167 @@ impl RotorsFile {
                 rise_s: m.rise_s,
                 fall_s: m.fall_s,
             }),
+            ground_effect: self.ground_effect.as_ref().map(|g| match g {
+                GroundEffectFile::SingleRotor(s) => GroundEffect::SingleRotor {
+                    radius_m: s.radius_m,
+                },
+                GroundEffectFile::Multirotor(m) => GroundEffect::Multirotor {
+                    radius_m: m.radius_m,
+                    spacing_m: m.spacing_m.unwrap_or_else(|| nearest_hubs_m(&rotors)),
+                },
+            }),
         }
     }
+}
+
+/// `vehicle.preset`: the core's [`Airframe`]s by name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum PresetFile {
+    /// The report's 1.2 kg course model, ideal thrust and torque.
+    Report,
+    /// Bitcraze Crazyflie 2.x (RotorPy's parameters).
+    Crazyflie2,
+    /// AscTec Hummingbird (RotorPy's parameters).
+    Hummingbird,
+    /// AscTec Firefly hexarotor (RotorS's parameters).
+    Firefly,
+}
+
+impl PresetFile {
+    /// Every preset, in the core's order.
+    pub const ALL: [PresetFile; 4] = [
+        PresetFile::Report,
+        PresetFile::Crazyflie2,
+        PresetFile::Hummingbird,
+        PresetFile::Firefly,
+    ];
+
+    /// The core's airframe.
+    pub fn airframe(self) -> Airframe {
+        match self {
+            PresetFile::Report => Airframe::Report,
+            PresetFile::Crazyflie2 => Airframe::Crazyflie2,
+            PresetFile::Hummingbird => Airframe::Hummingbird,
+            PresetFile::Firefly => Airframe::Firefly,
+        }
+    }
+
+    /// Its name in a file (`crazyflie2`).
+    pub fn name(self) -> &'static str {
+        match self {
+            PresetFile::Report => "report",
+            PresetFile::Crazyflie2 => "crazyflie2",
+            PresetFile::Hummingbird => "hummingbird",
+            PresetFile::Firefly => "firefly",
+        }
+    }
+}
+
+impl VehicleFile {
+    /// A preset's every value as file fields (the `preset` field itself left out): what
+    /// `GET /v1/vehicles` shows and what a file's own fields are laid over.
+    pub fn of_preset(preset: PresetFile) -> VehicleFile {
+        let AirframeParams { vehicle: v, rotors } = preset.airframe().params();
+        let i = v.inertia_kg_m2;
+        let arr = |x: Vec3| [x.x, x.y, x.z];
+        VehicleFile {
+            preset: None,
+            mass_kg: v.mass_kg,
+            inertia_kg_m2: Inertia(std::array::from_fn(|r| std::array::from_fn(|c| i[(r, c)]))),
+            gravity_m_s2: v.gravity_m_s2,
+            limits: LimitsFile {
+                thrust_min_n: v.limits.thrust_min_n,
+                thrust_max_n: v.limits.thrust_max_n,
+                torque_max_nm: v.limits.torque_max_nm.map(|t| Gain3(arr(t))),
+            },
+            external_force_n: [0.0; 3],
+            external_torque_nm: [0.0; 3],
+            collision_radius_m: v.collision_radius_m,
+            drag: DragFile {
+                linear_n_s_m: arr(v.drag.linear_n_s_m),
+                quadratic_n_s2_m2: arr(v.drag.quadratic_n_s2_m2),
+            },
+            rotors: rotors.map(|r| RotorsFile {
+                layout: LayoutFile::Custom(CustomLayoutFile {
+                    rotors: r
+                        .params
+                        .rotors
+                        .iter()
+                        .map(|rotor| RotorFile {
+                            position_m: arr(rotor.position_m),
+                            spin: match rotor.spin {
+                                Spin::Clockwise => SpinFile::Cw,
+                                Spin::CounterClockwise => SpinFile::Ccw,
+                            },
+                        })
+                        .collect(),
+                }),
+                thrust_coefficient_n_s2: r.params.thrust_coefficient_n_s2,
+                moment_coefficient_nm_s2: r.params.moment_coefficient_nm_s2,
+                speed_min_rad_s: r.params.speed_min_rad_s,
+                speed_max_rad_s: r.params.speed_max_rad_s,
+                motor: r.motor.map(|m| MotorFile {
+                    rise_s: m.rise_s,
+                    fall_s: m.fall_s,
+                }),
+                ground_effect: r.ground_effect.map(|g| match g {
+                    GroundEffect::SingleRotor { radius_m } => {
+                        GroundEffectFile::SingleRotor(SingleRotorFile { radius_m })
+                    }
+                    GroundEffect::Multirotor {
+                        radius_m,
+                        spacing_m,
+                    } => GroundEffectFile::Multirotor(MultirotorFile {
+                        radius_m,
+                        spacing_m: Some(spacing_m),
+                    }),
+                }),
+            }),
+        }
+    }
+}
+
+/// `vehicle` read over its preset: the preset's fields, each replaced by the file's own
+/// where it gives one, then read as any `vehicle` (so a problem has its usual path). A
+/// file without a preset is read as it is, as before presets existed.
+fn vehicle_with_preset<'de, D: Deserializer<'de>>(d: D) -> Result<VehicleFile, D::Error> {
+    #[derive(Deserialize)]
+    struct Probe {
+        preset: Option<PresetFile>,
+    }
+    let given: serde_json::Map<String, Value> = object(d)?;
+    let preset = match given.get("preset") {
+        None => None,
+        Some(p) => {
+            let probe = serde_json::Map::from_iter([("preset".to_string(), p.clone())]);
+            body::<Probe, D::Error>(Value::Object(probe))?.preset
+        }
+    };
+    let merged = match preset {
+        None => given,
+        Some(p) => {
+            let Ok(Value::Object(mut base)) = serde_json::to_value(VehicleFile::of_preset(p))
+            else {
+                return Err(D::Error::custom("a preset could not be laid out"));
+            };
+            base.extend(given);
+            base
+        }
+    };
+    body(Value::Object(merged))
+}
+
+/// The smallest distance between two hubs, m (a layout has at least two rotors by the time
+/// it is used; infinity otherwise, which the core refuses as a spacing).
+fn nearest_hubs_m(rotors: &[Rotor]) -> f64 {
+    let mut nearest = f64::INFINITY;
+    for (i, a) in rotors.iter().enumerate() {
+        for b in &rotors[i + 1..] {
+            nearest = nearest.min((a.position_m - b.position_m).norm());
+        }
+    }
+    nearest
 }
 
 // The vehicle's defaults are the report's course model, defined once in the core.
@@ -960,18 +1164,9 @@ fn default_gravity() -> f64 {
 }
 
 impl Default for VehicleFile {
+    /// The report's course model (the `report` preset, unnamed).
     fn default() -> VehicleFile {
-        VehicleFile {
-            mass_kg: default_mass(),
-            inertia_kg_m2: default_inertia(),
-            gravity_m_s2: default_gravity(),
-            limits: LimitsFile::default(),
-            external_force_n: [0.0; 3],
-            external_torque_nm: [0.0; 3],
-            collision_radius_m: 0.0,
-            drag: DragFile::default(),
-            rotors: None,
-        }
+        VehicleFile::of_preset(PresetFile::Report)
     }
 }
 
@@ -1644,6 +1839,10 @@ tagged!(LayoutFile by "type" {
     Plus(ArmFile) = "plus",
     Custom(CustomLayoutFile) = "custom",
 });
+tagged!(GroundEffectFile by "type" {
+    SingleRotor(SingleRotorFile) = "single_rotor",
+    Multirotor(MultirotorFile) = "multirotor",
+});
 tagged!(YawFile by "mode" {
     Constant(ConstantYawFile) = "constant",
     AlongVelocity(AlongVelocityYawFile) = "along_velocity",
@@ -1879,6 +2078,8 @@ fn vehicle_path(f: VehicleField) -> String {
         F::RotorSpeedMax => "rotors.speed_max_rad_s".into(),
         F::MotorRise => "rotors.motor.rise_s".into(),
         F::MotorFall => "rotors.motor.fall_s".into(),
+        F::GroundEffectRadius => "rotors.ground_effect.radius_m".into(),
+        F::GroundEffectSpacing => "rotors.ground_effect.spacing_m".into(),
     };
     format!("vehicle.{rest}")
 }

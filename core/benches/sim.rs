@@ -137,6 +137,7 @@ fn rotor_scenario(bencher: Bencher, name: &str) {
             rise_s: 0.0125,
             fall_s: 0.025,
         }),
+        ground_effect: None,
     });
     let scenario = Scenario::new(s, &ResourceLimits::default()).unwrap();
     whole_run(bencher, &scenario);

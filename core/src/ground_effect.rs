@@ -1,5 +1,6 @@
 //! Ground effect: how much more thrust a rotor gives near the ground at the same speed
-//! (issue 15, the actuator layer; not yet part of a scenario).
+//! (issue 15, the actuator layer: a rotor set's optional `ground_effect`, acting on each rotor at
+//! its hub's height over the plane z = 0; the run loop adds it at every RK4 stage).
 //!
 //! - Single rotor, Cheeseman & Bennett 1955 ("The effect of the ground on a helicopter
 //!   rotor in forward flight", ARC R&M 3021), from the method of images at constant

@@ -28,6 +28,7 @@
 //! assert_eq!(rows, 5001);
 //! ```
 
+pub mod airframe;
 pub mod check;
 pub mod control;
 pub mod disturbance;
@@ -49,6 +50,7 @@ pub mod state;
 pub mod vehicle;
 pub mod world;
 
+pub use airframe::{Airframe, AirframeParams};
 pub use check::{Invalid, Positive, Positive3, Rule};
 pub use control::{AttitudeFeedforward, ControlOutput, Controller, Sensed, SingularityKind};
 pub use disturbance::{

@@ -148,6 +148,23 @@ pub fn unwrap_angle(previous_rad: f64, raw_rad: f64) -> f64 {
     previous_rad + wrap_angle(raw_rad - previous_rad)
 }
 
+/// The rotation matrix of a unit quaternion (w, x, y, z): the inverse of
+/// [`quaternion_from_rotation`] (for reading attitudes other tools write).
+pub fn rotation_from_quaternion(q: &Vec4) -> Mat3 {
+    let (w, x, y, z) = (q[0], q[1], q[2], q[3]);
+    Mat3::new(
+        1.0 - 2.0 * (y * y + z * z),
+        2.0 * (x * y - w * z),
+        2.0 * (x * z + w * y),
+        2.0 * (x * y + w * z),
+        1.0 - 2.0 * (x * x + z * z),
+        2.0 * (y * z - w * x),
+        2.0 * (x * z - w * y),
+        2.0 * (y * z + w * x),
+        1.0 - 2.0 * (x * x + y * y),
+    )
+}
+
 /// Unit quaternion (w, x, y, z) of a rotation matrix, with w ≥ 0 (Shepperd's method).
 pub fn quaternion_from_rotation(r: &Mat3) -> Vec4 {
     let trace = r.trace();

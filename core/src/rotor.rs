@@ -1,6 +1,6 @@
 //! Rotors: the mixer from rotor speeds to the body wrench, and the allocation from the
 //! controller's wrench back to rotor speeds, with saturation handled in a stated order
-//! (issue 15, the actuator layer; not yet part of a scenario).
+//! (issue 15, the actuator layer).
 //!
 //! Body frame FRD (x forward, y right, z down). Rotor i sits at r_i = (x_i, y_i, z_i) and
 //! spins clockwise or counter-clockwise seen from above. At speed ω_i it gives the thrust
@@ -35,6 +35,7 @@
 //! the step: ω(t₀ + h) = ω_c + (ω(t₀) − ω_c) e^{−h/τ} is the exact solution, and any stage
 //! of an integrator can read the speed at its own time off it instead of integrating it.
 
+use crate::ground_effect::GroundEffect;
 use crate::math::{Mat, Vec3};
 
 /// The most rotors a vehicle may have (an octocopter).
@@ -414,6 +415,9 @@ pub struct RotorSet {
     pub params: RotorParams,
     /// First-order motor lag; `None` is speeds that follow their commands at once.
     pub motor: Option<MotorLag>,
+    /// Ground effect on each rotor's thrust, over the plane z = 0 (whether or not the
+    /// scenario makes that plane an obstacle); `None`: none.
+    pub ground_effect: Option<GroundEffect>,
 }
 
 /// The rotors as a run drives them: the mixer, the lag and the speeds now.
@@ -427,6 +431,8 @@ pub(crate) struct RotorState {
     cached: [(u64, f64, f64); 2],
     /// ω now, rad/s.
     pub(crate) speeds_rad_s: [f64; MAX_ROTORS],
+    /// The ground effect and the hubs it is felt at (body frame, m).
+    ground: Option<(GroundEffect, [Vec3; MAX_ROTORS])>,
 }
 
 impl RotorState {
@@ -442,7 +448,56 @@ impl RotorState {
             motor,
             cached,
             speeds_rad_s: [0.0; MAX_ROTORS],
+            ground: None,
         }
+    }
+
+    /// The same rotors feeling `ground_effect` at the hubs of `rotors`.
+    pub(crate) fn with_ground(
+        mut self,
+        ground_effect: Option<GroundEffect>,
+        rotors: &[Rotor],
+    ) -> RotorState {
+        self.ground = ground_effect.map(|g| {
+            let mut hubs = [Vec3::zeros(); MAX_ROTORS];
+            for (h, r) in hubs.iter_mut().zip(rotors) {
+                *h = r.position_m;
+            }
+            (g, hubs)
+        });
+        self
+    }
+
+    /// True when the rotors feel the ground.
+    #[inline]
+    pub(crate) fn feels_ground(&self) -> bool {
+        self.ground.is_some()
+    }
+
+    /// What the ground adds to the rotors' wrench at `speeds_rad_s` in attitude `r` with
+    /// the centre at `position_m` (NED): each rotor's thrust k_f ω² times (factor − 1) at
+    /// its hub's height −(p + R r_i)_z, as thrust (N, along −b3) and body torque (N·m,
+    /// the mixer's τ_x = −Σ y_i f_i, τ_y = Σ x_i f_i). The drag moments are left as they
+    /// are: the models give thrust at constant power, not torque. `None` without ground
+    /// effect.
+    #[inline]
+    pub(crate) fn ground_extra(
+        &self,
+        speeds_rad_s: &[f64; MAX_ROTORS],
+        position_m: &Vec3,
+        r_body_to_world: &crate::math::Mat3,
+    ) -> Option<(f64, Vec3)> {
+        let (g, hubs) = self.ground.as_ref()?;
+        let mut thrust = 0.0;
+        let mut torque = Vec3::zeros();
+        for (hub, w) in hubs.iter().zip(speeds_rad_s).take(self.mixer.rotor_count()) {
+            let height = -(position_m + r_body_to_world * hub).z;
+            let extra = (g.factor(height) - 1.0) * self.mixer.k_f * w * w;
+            thrust += extra;
+            torque.x -= hub.y * extra;
+            torque.y += hub.x * extra;
+        }
+        Some((thrust, torque))
     }
 
     /// Sets the speeds to `commands` (a run's first step: the motors start spun up, as

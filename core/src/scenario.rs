@@ -13,13 +13,14 @@ use crate::check::{Blocker, Checker, Invalid, Other, Rule};
 use crate::control::Controller;
 use crate::disturbance::{Disturbances, Profile};
 use crate::estimator::{ESTIMATOR_ORDERS, EstimatorParams};
+use crate::ground_effect::GroundEffect;
 use crate::integrate::Integrator;
 use crate::math::{Mat3, Vec3};
 use crate::plan::{
     EscapeStrategy, Filter, ForceUse, Planner, PotentialField, PotentialFieldParams, RestToRest,
     YawMode,
 };
-use crate::rotor::{MAX_ROTORS, Mixer, MotorLag, RotorSet};
+use crate::rotor::{MAX_ROTORS, Mixer, RotorSet};
 use crate::state::State;
 use crate::vehicle::Vehicle;
 use crate::world::{Obstacle, Shape, World, sample_count, sample_surface};
@@ -226,6 +227,10 @@ pub enum VehicleField {
     MotorRise,
     /// The motors' fall time constant.
     MotorFall,
+    /// The ground effect's rotor radius.
+    GroundEffectRadius,
+    /// The ground effect's rotor spacing.
+    GroundEffectSpacing,
 }
 
 /// A field of the initial state (with the axis).
@@ -471,7 +476,7 @@ pub struct Scenario {
     pub(crate) settings: RunSettings,
     pub(crate) disturbances: Disturbances,
     pub(crate) estimator: Option<EstimatorParams>,
-    pub(crate) rotors: Option<(Mixer, Option<MotorLag>)>,
+    pub(crate) rotors: Option<(Mixer, RotorSet)>,
     pub(crate) seed: u64,
 }
 
@@ -581,7 +586,7 @@ impl Scenario {
             disturbances,
             estimator,
             // Checked by `rotor_problems`: the mixer exists.
-            rotors: rotors.and_then(|r| Mixer::new(&r.params).map(|m| (m, r.motor))),
+            rotors: rotors.and_then(|r| Mixer::new(&r.params).map(|m| (m, r))),
             seed: simulation.seed,
         })
     }
@@ -631,7 +636,7 @@ impl Scenario {
     /// The number of rotors (0 for the ideal wrench): samples then carry each one's
     /// speed and command.
     pub fn rotor_count(&self) -> usize {
-        self.rotors.as_ref().map_or(0, |(m, _)| m.rotor_count())
+        self.rotors.as_ref().map_or(0, |(m, ..)| m.rotor_count())
     }
 }
 
@@ -707,6 +712,19 @@ fn rotor_problems(r: &RotorSet) -> Vec<Invalid<VehicleField>> {
     if let Some(m) = &r.motor {
         c.non_negative(F::MotorRise, m.rise_s);
         c.non_negative(F::MotorFall, m.fall_s);
+    }
+    match r.ground_effect {
+        None => {}
+        Some(GroundEffect::SingleRotor { radius_m }) => {
+            c.positive(F::GroundEffectRadius, radius_m);
+        }
+        Some(GroundEffect::Multirotor {
+            radius_m,
+            spacing_m,
+        }) => {
+            c.positive(F::GroundEffectRadius, radius_m);
+            c.positive(F::GroundEffectSpacing, spacing_m);
+        }
     }
     if c.is_clean() && Mixer::new(p).is_none() {
         c.push(F::Rotors, Rule::RotorLayout);

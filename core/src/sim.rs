@@ -7,17 +7,18 @@
 use std::ops::ControlFlow;
 
 use crate::control::{Controller, Sensed, SingularityKind};
-use crate::disturbance::{Environment, External};
+use crate::disturbance::{Disturbances, Environment, External};
 use crate::estimator::{Estimator, Wrench};
-use crate::integrate::{calm, step};
+use crate::integrate::{Integrator, calm, step};
 use crate::math::{
     E3, Vec3, Vec4, euler_zyx_from_rotation, quaternion_from_rotation, unwrap_angle,
 };
 use crate::metrics::{Metrics, MetricsAccumulator, Observation};
 use crate::plan::{Planner, PlannerEvent};
-use crate::rotor::{MAX_ROTORS, RotorState};
+use crate::rotor::{MAX_ROTORS, Mixer, RotorSet, RotorState};
 use crate::scenario::Scenario;
 use crate::state::{Command, State};
+use crate::vehicle::Vehicle;
 
 /// One output row. Frames: world NED unless said; angles rad; SI units.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -240,6 +241,96 @@ fn divergence(s: &State) -> Option<&'static str> {
     }
 }
 
+/// Adds to `w` how the rotors' wrench `h` into a step differs from `command`, the wrench
+/// of their speeds at the step's start out of ground effect: the speeds climb or fall
+/// towards `commands` over the step ([`RotorState::speeds_at`]), and near the ground
+/// each rotor gives more thrust ([`RotorState::ground_extra`], at the stage's state).
+#[inline]
+fn add_rotor_change(
+    r: &RotorState,
+    commands: &[f64; MAX_ROTORS],
+    command: &Command,
+    h: f64,
+    s: &State,
+    w: &mut Wrench,
+) {
+    // At the step's start the speeds are the ones `command` came from.
+    let at_start = h.to_bits() == 0;
+    if at_start && !r.feels_ground() {
+        return;
+    }
+    let speeds = if at_start {
+        r.speeds_rad_s
+    } else {
+        r.speeds_at(commands, h)
+    };
+    let (mut thrust, mut torque) = if at_start {
+        (command.thrust_n, command.torque_body_nm)
+    } else {
+        r.mixer.wrench(&speeds)
+    };
+    if let Some((t_g, tau_g)) = r.ground_extra(&speeds, &s.position_m, &s.r_body_to_world) {
+        thrust += t_g;
+        torque += tau_g;
+    }
+    w.force_world_n -= s.r_body_to_world * E3 * (thrust - command.thrust_n);
+    w.torque_body_nm += torque - command.torque_body_nm;
+}
+
+/// Flies a vehicle open loop, with no planner or controller: the rotors get `commands`,
+/// one set a step (held over it, clipped to the speed limits), as a test stand drives
+/// motors and as the cross-check against RotorPy does (`tests/it/rotorpy.rs`).
+/// The plant is the run loop's: the same integrator, the same motor solution read at
+/// each stage, the same environment. `each` sees the state and the rotor speeds after
+/// every step. Inputs are trusted as a [`Scenario`]'s are (the caller checks them);
+/// `None` when the rotors make no mixer.
+#[allow(
+    clippy::too_many_arguments,
+    reason = "a test stand's every input, each used once"
+)]
+pub fn fly_open_loop(
+    vehicle: &Vehicle,
+    rotors: &RotorSet,
+    disturbances: &Disturbances,
+    integrator: Integrator,
+    initial: &State,
+    speeds_rad_s: &[f64; MAX_ROTORS],
+    dt_s: f64,
+    commands: impl IntoIterator<Item = [f64; MAX_ROTORS]>,
+    mut each: impl FnMut(&State, &[f64; MAX_ROTORS]),
+) -> Option<()> {
+    let mixer = Mixer::new(&rotors.params)?;
+    let (lo, hi) = (rotors.params.speed_min_rad_s, rotors.params.speed_max_rad_s);
+    let mut r = RotorState::new(mixer, rotors.motor, dt_s)
+        .with_ground(rotors.ground_effect, &rotors.params.rotors);
+    r.spin_up(speeds_rad_s);
+    let mut environment = Environment::new(disturbances, &vehicle.drag, dt_s, 0);
+    let mut state = *initial;
+    for (n, wanted) in commands.into_iter().enumerate() {
+        let t = n as f64 * dt_s;
+        let commands = wanted.map(|w| w.clamp(lo, hi));
+        if r.is_ideal() {
+            // No lag: the speeds are their commands from the step's start.
+            r.spin_up(&commands);
+        }
+        let (thrust_n, torque_body_nm) = r.mixer.wrench(&r.speeds_rad_s);
+        let command = Command {
+            thrust_n,
+            torque_body_nm,
+        };
+        let env = &environment;
+        state = step(integrator, vehicle, &state, &command, dt_s, |h, s| {
+            let mut w = env.at(t + h, s).wrench();
+            add_rotor_change(&r, &commands, &command, h, s, &mut w);
+            w
+        });
+        environment.advance();
+        r.speeds_rad_s = r.speeds_at(&commands, dt_s);
+        each(&state, &r.speeds_rad_s);
+    }
+    Some(())
+}
+
 /// Runs `scenario` from its initial state, reporting each sample to `observer`.
 pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
     let vehicle = &scenario.vehicle;
@@ -257,10 +348,9 @@ pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
         Environment::new(&scenario.disturbances, &vehicle.drag, dt, scenario.seed);
     let disturbed = scenario.is_disturbed();
     let mut estimator = scenario.estimator.as_ref().map(|p| Estimator::new(p, dt));
-    let mut rotors = scenario
-        .rotors
-        .as_ref()
-        .map(|(m, lag)| RotorState::new(m.clone(), *lag, dt));
+    let mut rotors = scenario.rotors.as_ref().map(|(m, set)| {
+        RotorState::new(m.clone(), set.motor, dt).with_ground(set.ground_effect, &set.params.rotors)
+    });
     let mut rotor_saturated = false;
     let mut metrics = MetricsAccumulator::new(dt);
     if rotors.is_some() {
@@ -429,13 +519,14 @@ pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
         let env = &environment;
         let lagging = rotors
             .as_ref()
-            .filter(|r| !r.is_ideal())
+            .filter(|r| !r.is_ideal() || r.feels_ground())
             .zip(rotor_commands.as_ref());
         // An idle environment takes the ideal model's step (bit for bit the same as a
         // zero wrench), monomorphised apart so that its four RK4 stages ask nothing.
         let next = if let Some((r, commands)) = lagging {
-            // Lagging motors: each stage sees the rotors' wrench at its own time (the
-            // exact motor solution), as the change from the step's start.
+            // Lagging motors or the ground: each stage sees the rotors' wrench at its own
+            // time (the exact motor solution) and state, as the change from the step's
+            // start.
             step(
                 settings.integrator,
                 vehicle,
@@ -444,12 +535,7 @@ pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
                 dt,
                 |h, s| {
                     let mut w = env.at(t + h, s).wrench();
-                    // At the step's start the speeds are the ones `command` came from.
-                    if h.to_bits() != 0 {
-                        let (t_h, tau_h) = r.mixer.wrench(&r.speeds_at(commands, h));
-                        w.force_world_n -= s.r_body_to_world * E3 * (t_h - thrust);
-                        w.torque_body_nm += tau_h - torque;
-                    }
+                    add_rotor_change(r, commands, &command, h, s, &mut w);
                     w
                 },
             )

@@ -64,6 +64,7 @@ fn main() {
                     rise_s: 0.01,
                     fall_s: 0.02,
                 }),
+                ground_effect: None,
             });
             s
         }),

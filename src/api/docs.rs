@@ -71,7 +71,7 @@ impl Schemas {
         }
     }
     /// A `$ref` to a schema written by hand under `name`.
-    fn written(&mut self, name: &str, schema: Value) -> Value {
+    pub(super) fn written(&mut self, name: &str, schema: Value) -> Value {
         self.written.insert(name.to_string(), schema);
         json!({ "$ref": format!("#/components/schemas/{name}") })
     }

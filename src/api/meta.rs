@@ -15,10 +15,22 @@ use crate::store::Fault;
 use super::extract::{JsonBody, parse_off_runtime};
 use super::problem::ApiError;
 use super::state::AppState;
-use super::views::{Health, ReadinessChecks, ScenarioEntry, ScenarioList, Validation, WorkerCheck};
+use super::views::{
+    Health, ReadinessChecks, ScenarioEntry, ScenarioList, Validation, VehicleEntry, VehicleList,
+    WorkerCheck,
+};
+use crate::scenario::{PresetFile, VehicleFile};
 
 /// The files of `scenarios/`, compiled in (a test checks none is missing).
 pub const EMBEDDED_SCENARIOS: &[(&str, &str)] = &[
+    (
+        "crazyflie-1-report-move-lag",
+        include_str!("../../scenarios/crazyflie-1-report-move-lag.json"),
+    ),
+    (
+        "crazyflie-2-saturation",
+        include_str!("../../scenarios/crazyflie-2-saturation.json"),
+    ),
     (
         "dryden-apf-seed-1",
         include_str!("../../scenarios/dryden-apf-seed-1.json"),
@@ -214,6 +226,20 @@ pub(super) async fn list_scenarios() -> Response {
         })
         .collect();
     (StatusCode::OK, Json(ScenarioList { scenarios })).into_response()
+}
+
+/// `GET /v1/vehicles`: the presets with every value they set.
+pub(super) async fn list_vehicles() -> Response {
+    let vehicles = PresetFile::ALL
+        .iter()
+        .map(|&p| VehicleEntry {
+            name: p.name(),
+            description: p.airframe().description(),
+            source: p.airframe().source(),
+            vehicle: VehicleFile::of_preset(p),
+        })
+        .collect();
+    (StatusCode::OK, Json(VehicleList { vehicles })).into_response()
 }
 
 /// `GET /v1/scenarios/{name}`: the file as shipped, ready to submit.

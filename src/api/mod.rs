@@ -48,7 +48,7 @@ pub use problem::{FieldProblem, Problem};
 pub use state::{ApiConfig, AppState, Caller};
 pub use views::{
     BriefLinks, Health, Job, JobBrief, JobLinks, JobPage, ReadinessChecks, ScenarioEntry,
-    ScenarioList, ScenarioRef, Validation, WorkerCheck,
+    ScenarioList, ScenarioRef, Validation, VehicleEntry, VehicleList, WorkerCheck,
 };
 pub use waiting::MAX_WAIT_S;
 
@@ -58,6 +58,36 @@ use crate::store::{JobKind, JobState};
 use docs::{Access, Operation, Schemas};
 use extract::limited;
 use views::{BATCH_PAGE, MAX_BATCH_PAGE};
+
+/// `GET /v1/vehicles`'s body, written out: its `vehicle` is the request schema of a
+/// scenario's `vehicle` (what the entry is for is being pasted into one), which a derived
+/// response schema would not be (it would require every field it always writes).
+fn vehicle_list_schema(s: &mut Schemas) -> Value {
+    let vehicle = s.request::<crate::scenario::VehicleFile>();
+    let names: Vec<&str> = crate::scenario::PresetFile::ALL
+        .iter()
+        .map(|p| p.name())
+        .collect();
+    let text = json!({ "type": "string" });
+    s.written(
+        "VehicleList",
+        json!({
+            "type": "object",
+            "description": "The vehicle presets a scenario's `vehicle.preset` names.",
+            "required": ["vehicles"],
+            "properties": { "vehicles": { "type": "array", "items": {
+                "type": "object",
+                "required": ["name", "description", "source", "vehicle"],
+                "properties": {
+                    "name": { "type": "string", "enum": names, "description": "The value of `vehicle.preset`." },
+                    "description": text,
+                    "source": { "type": "string", "description": "Where its values come from." },
+                    "vehicle": vehicle
+                }
+            } } }
+        }),
+    )
+}
 
 /// Every route: its handler and its description, declared together (see `docs`). The
 /// router and the OpenAPI document are both built from this list and from `config`.
@@ -344,6 +374,18 @@ fn operations(s: &mut Schemas, config: &ApiConfig) -> Vec<Operation> {
                 json!({ "200": json_response("Names and descriptions", s.response::<ScenarioList>()) }),
             ),
             get(meta::list_scenarios),
+        ),
+        key(
+            "get",
+            "/v1/vehicles",
+            op(
+                "list_vehicles",
+                "The vehicle presets (`vehicle.preset`) with every value each sets and its source",
+                vec![],
+                None,
+                json!({ "200": json_response("The presets", vehicle_list_schema(s)) }),
+            ),
+            get(meta::list_vehicles),
         ),
         key(
             "get",

@@ -256,6 +256,26 @@ pub struct ScenarioEntry {
     pub links: BTreeMap<&'static str, String>,
 }
 
+/// `GET /v1/vehicles` (its schema is written in `api::vehicle_list_schema`).
+#[derive(Debug, Serialize)]
+pub struct VehicleList {
+    /// The presets a scenario's `vehicle.preset` names.
+    pub vehicles: Vec<VehicleEntry>,
+}
+
+/// One vehicle preset.
+#[derive(Debug, Serialize)]
+pub struct VehicleEntry {
+    /// Its name (the value of `vehicle.preset`).
+    pub name: &'static str,
+    /// What it is.
+    pub description: &'static str,
+    /// Where its values come from.
+    pub source: &'static str,
+    /// Its every value, as a scenario's `vehicle` section would give them.
+    pub vehicle: crate::scenario::VehicleFile,
+}
+
 /// A typed body as the JSON value the handlers answer with (serialising these types
 /// cannot fail: no map has non-string keys).
 pub(super) fn to_json<T: Serialize>(body: &T) -> Value {

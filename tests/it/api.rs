@@ -751,6 +751,36 @@ async fn scenarios_are_embedded_and_validation_runs_nothing(backend: Backend) {
         names, files,
         "every file in scenarios/ must be embedded in src/api/meta.rs"
     );
+    // The vehicle presets, each with every value it sets: one pasted as a scenario's
+    // vehicle validates, and flies as its name does.
+    let vehicles = app.get("/v1/vehicles").await.json();
+    let entries = vehicles["vehicles"].as_array().unwrap();
+    let names: Vec<&str> = entries
+        .iter()
+        .map(|v| v["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["report", "crazyflie2", "hummingbird", "firefly"]);
+    let crazyflie = &entries[1];
+    assert_eq!(crazyflie["vehicle"]["mass_kg"], json!(0.03));
+    assert!(crazyflie["source"].as_str().unwrap().contains("RotorPy"));
+    assert_eq!(
+        crazyflie["vehicle"]["rotors"]["layout"]["rotors"]
+            .as_array()
+            .unwrap()
+            .len(),
+        4
+    );
+    assert_eq!(
+        entries[3]["vehicle"]["rotors"]["layout"]["rotors"]
+            .as_array()
+            .unwrap()
+            .len(),
+        6
+    );
+    let mut pasted = short_scenario("pasted");
+    pasted["vehicle"] = crazyflie["vehicle"].clone();
+    let verdict = app.post_json("/v1/scenarios/validate", &pasted, &[]).await;
+    assert_eq!(verdict.status, 200, "{:?}", verdict.json());
     let one = app.get("/v1/scenarios/report-7-local-minimum").await;
     assert_eq!(one.json(), scenario_json("report-7-local-minimum"));
     assert_eq!(app.get("/v1/scenarios/none").await.status, 404);
@@ -866,7 +896,7 @@ async fn openapi_document_matches_the_code_and_the_routes(backend: Backend) {
         }
     }
     documented.sort();
-    assert_eq!(documented.len(), 33, "{documented:?}");
+    assert_eq!(documented.len(), 34, "{documented:?}");
     // Each route exists in the router for its method (neither the 404 fallback nor 405).
     let app = test_app(
         backend,

@@ -573,6 +573,19 @@ fn the_scenario_schema_states_the_validators_bounds_and_they_agree_at_each() {
                                  "speed_max_rad_s": 1500 } },
         "simulation": { "duration_s": 1 }
     }));
+    for ground_effect in [
+        json!({ "type": "single_rotor", "radius_m": 0.1 }),
+        json!({ "type": "multirotor", "radius_m": 0.1, "spacing_m": 0.3 }),
+    ] {
+        fixtures.push(json!({
+            "initial": { "position_m": [0, 0, -2] },
+            "planner": { "type": "poly7", "goal_m": [1, 0, -2] },
+            "vehicle": { "rotors": { "layout": { "type": "x", "arm_length_m": 0.2 },
+                                     "thrust_coefficient_n_s2": 1e-5, "moment_coefficient_nm_s2": 1.6e-7,
+                                     "speed_max_rad_s": 1500, "ground_effect": ground_effect } },
+            "simulation": { "duration_s": 1 }
+        }));
+    }
     let limits = ResourceLimits::default();
     let mut bounded = std::collections::BTreeSet::new();
     let mut probed = std::collections::BTreeSet::new();
@@ -916,6 +929,14 @@ fn rotors_and_motors_are_a_vehicle_section() {
     }
     let (plain, _) = parse(minimal().to_string().as_bytes(), &limits).unwrap();
     assert!(!plain.canonical_json().contains("rotors"));
+    // Ground effect: the multirotor model's spacing defaults to the nearest hubs' distance
+    // (0.2 √2 for an X of 0.2 m arms); the file keeps it unsaid, and reads back the same.
+    let mut doc = minimal();
+    let mut r = rotors(json!({ "type": "x", "arm_length_m": 0.2 }));
+    r["ground_effect"] = json!({ "type": "multirotor", "radius_m": 0.1 });
+    doc["vehicle"] = json!({ "rotors": r });
+    let (file, _) = parse(doc.to_string().as_bytes(), &limits).unwrap();
+    assert_eq!(parse_file(file.canonical_json().as_bytes()).unwrap(), file);
 
     let base = rotors(json!({ "type": "x", "arm_length_m": 0.2 }));
     for (change, path) in [
@@ -952,6 +973,18 @@ fn rotors_and_motors_are_a_vehicle_section() {
             "vehicle.rotors.layout.type",
         ),
         (
+            json!({ "ground_effect": { "type": "single_rotor", "radius_m": 0 } }),
+            "vehicle.rotors.ground_effect.radius_m",
+        ),
+        (
+            json!({ "ground_effect": { "type": "multirotor", "radius_m": 0.1, "spacing_m": -1 } }),
+            "vehicle.rotors.ground_effect.spacing_m",
+        ),
+        (
+            json!({ "ground_effect": { "type": "image" } }),
+            "vehicle.rotors.ground_effect.type",
+        ),
+        (
             json!({ "layout": { "type": "custom", "rotors": [{ "position_m": [0.2, 0, 0], "spin": "cw" }] } }),
             "vehicle.rotors.layout",
         ),
@@ -980,5 +1013,82 @@ fn rotors_and_motors_are_a_vehicle_section() {
         doc["vehicle"] = json!({ "rotors": r });
         let found = problems(&doc);
         assert!(found.iter().any(|(p, _)| p == path), "{change}: {found:?}");
+    }
+}
+
+/// `vehicle.preset`: each preset gives the core's airframe exactly; a field given replaces
+/// the preset's (a section whole, `"rotors": null` removing them); a bad value keeps its
+/// path; a file without a preset reads and hashes as before; the canonical text of a
+/// preset file reads back to the same file.
+#[test]
+fn vehicle_presets_are_overridable_field_by_field() {
+    use quadsim::scenario::{PresetFile, VehicleFile};
+    let limits = ResourceLimits::default();
+    let with_vehicle = |vehicle: Value| {
+        let mut doc = minimal();
+        doc["simulation"] = json!({ "duration_s": 0.2 });
+        doc["vehicle"] = vehicle;
+        parse(doc.to_string().as_bytes(), &limits).unwrap_or_else(|p| panic!("{p}"))
+    };
+    for p in PresetFile::ALL {
+        let (file, scenario) = with_vehicle(json!({ "preset": p.name() }));
+        let core = p.airframe().params();
+        assert_eq!(scenario.vehicle().mass_kg, core.vehicle.mass_kg, "{p:?}");
+        assert_eq!(
+            scenario.vehicle().inertia_kg_m2,
+            core.vehicle.inertia_kg_m2,
+            "{p:?}"
+        );
+        assert_eq!(scenario.vehicle().drag, core.vehicle.drag, "{p:?}");
+        assert_eq!(
+            scenario.rotor_count(),
+            core.rotors.as_ref().map_or(0, |r| r.params.rotors.len()),
+            "{p:?}"
+        );
+        assert_eq!(file.vehicle.preset, Some(p));
+        assert_eq!(
+            parse_file(file.canonical_json().as_bytes()).unwrap(),
+            file,
+            "{p:?}"
+        );
+        // The file's fields are the preset's, the name aside.
+        let mut named = VehicleFile::of_preset(p);
+        named.preset = Some(p);
+        assert_eq!(file.vehicle, named);
+    }
+    // Without a preset, the report's model as before: the same canonical text.
+    let (plain, _) = parse(minimal().to_string().as_bytes(), &limits).unwrap();
+    assert!(!plain.canonical_json().contains("preset"));
+    assert_eq!(plain.vehicle, VehicleFile::of_preset(PresetFile::Report));
+
+    let (heavier, s) = with_vehicle(json!({ "preset": "crazyflie2", "mass_kg": 0.032 }));
+    assert_eq!(s.vehicle().mass_kg, 0.032);
+    assert_eq!(s.vehicle().inertia_kg_m2[(0, 0)], 1.43e-5);
+    assert_eq!(s.rotor_count(), 4);
+    assert!(heavier.vehicle.rotors.unwrap().motor.is_some());
+    let (ideal, s) = with_vehicle(json!({ "preset": "hummingbird", "rotors": null }));
+    assert_eq!((s.rotor_count(), ideal.vehicle.rotors), (0, None));
+    assert_eq!(s.vehicle().mass_kg, 0.5);
+    let (_, s) = with_vehicle(json!({ "preset": "firefly", "drag": {} }));
+    assert_eq!(s.rotor_count(), 6);
+
+    let mut doc = minimal();
+    for (vehicle, path) in [
+        (json!({ "preset": "mavic" }), "vehicle.preset"),
+        (
+            json!({ "preset": "crazyflie2", "mass_kg": -1 }),
+            "vehicle.mass_kg",
+        ),
+        (json!({ "preset": "firefly", "mass": 1 }), "vehicle.mass"),
+        (
+            json!({ "preset": "hummingbird", "rotors": { "speed_max_rad_s": 2000 } }),
+            "vehicle.rotors",
+        ),
+        (json!({ "preset": 3 }), "vehicle.preset"),
+        (json!([]), "vehicle"),
+    ] {
+        doc["vehicle"] = vehicle.clone();
+        let found = problems(&doc);
+        assert!(found.iter().any(|(p, _)| p == path), "{vehicle}: {found:?}");
     }
 }

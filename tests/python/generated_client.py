@@ -57,6 +57,8 @@ assert b"quadsim_jobs" in call("metrics").content
 assert json.loads(call("openapi").content)["openapi"] == "3.1.0"
 schema = json.loads(call("get_scenario_schema").content)
 assert schema["$defs"]["VehicleFile"]["properties"]["mass_kg"]["minimum"] > 0
+vehicles = {getattr(v.name, "value", v.name): v.vehicle for v in call("list_vehicles").parsed.vehicles}
+assert vehicles["crazyflie2"].mass_kg == 0.03, vehicles
 names = [s.name for s in call("list_scenarios").parsed.scenarios]
 assert "report-4-geometric" in names
 scenario = call("get_scenario", models.GetScenarioName("report-4-geometric")).parsed

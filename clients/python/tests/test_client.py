@@ -32,6 +32,9 @@ def test_service_documents(qs):
     assert schema["$defs"]["VehicleFile"]["properties"]["mass_kg"]["minimum"] > 0
     names = [s["name"] for s in qs.list_scenarios()]
     assert "report-4-geometric" in names
+    vehicles = {v["name"]: v["vehicle"] for v in qs.list_vehicles()}
+    assert vehicles["hummingbird"]["mass_kg"] == 0.5
+    assert len(vehicles["firefly"]["rotors"]["layout"]["rotors"]) == 6
 
 
 def test_a_run_gives_its_samples_with_units_and_its_figures(qs, short):

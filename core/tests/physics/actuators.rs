@@ -20,6 +20,7 @@ fn rotors(motor: Option<MotorLag>, speed_max_rad_s: f64) -> RotorSet {
             speed_max_rad_s,
         },
         motor,
+        ground_effect: None,
     }
 }
 

@@ -83,21 +83,6 @@ fn a_steady_wind_with_drag_settles_the_hover_at_the_analytic_tilt() {
     }
 }
 
-fn rotation_from_quaternion(q: &Vec4) -> Mat3 {
-    let (w, x, y, z) = (q[0], q[1], q[2], q[3]);
-    Mat3::new(
-        1.0 - 2.0 * (y * y + z * z),
-        2.0 * (x * y - w * z),
-        2.0 * (x * z + w * y),
-        2.0 * (x * y + w * z),
-        1.0 - 2.0 * (x * x + z * z),
-        2.0 * (y * z - w * x),
-        2.0 * (x * z - w * y),
-        2.0 * (y * z + w * x),
-        1.0 - 2.0 * (x * x + y * y),
-    )
-}
-
 /// With no thrust and no torque, drag only removes energy: E = ½ m v² + ½ ωᵀ I ω − m g z
 /// (NED: −z is the altitude) never grows, step by step, and falls in all.
 #[test]

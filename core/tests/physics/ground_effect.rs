@@ -88,3 +88,69 @@ proptest! {
         }
     }
 }
+
+/// The Hummingbird preset hovering 12 cm over the ground (hubs at the centre's height):
+/// the rotors' thrust out of ground effect settles at m g / factor, the factor at the
+/// height the vehicle settles at (the PD loops hold the extra thrust with a few mm of
+/// height error, (factor − 1) g / K_p); 2 m up the same hover takes m g.
+#[test]
+fn a_hover_near_the_ground_needs_less_thrust_by_the_factor() {
+    use quadsim_core::{
+        Airframe, InitialState, Parts, PlannerParams, RestToRestParams, Vec3, presets,
+    };
+    let hover = |height_m: f64, g: GroundEffect| {
+        let p = Airframe::Hummingbird.params();
+        let mut rotors = p.rotors.unwrap();
+        rotors.ground_effect = Some(g);
+        let start = Vec3::new(0.0, 0.0, -height_m);
+        let weight = p.vehicle.hover_thrust_n();
+        let mut parts = Parts {
+            name: "hover-over-ground".into(),
+            vehicle: p.vehicle,
+            initial: InitialState::at_rest(start),
+            planner: PlannerParams::RestToRest(RestToRestParams {
+                goal_m: start,
+                goal_yaw_rad: 0.0,
+                arrival_time_s: 1.0,
+                start_time_s: 0.0,
+            }),
+            rotors: Some(rotors),
+            controller: presets::hierarchical(60.0, 8.0, 60.0, 10.0),
+            ..presets::report_tracking()
+        };
+        parts.simulation.duration_s = 6.0;
+        let (_, samples) = crate::support::run_collect(&crate::support::scenario(parts));
+        let last = samples.last().unwrap();
+        let previous = &samples[samples.len() - 2];
+        assert!(
+            (last.position_m - previous.position_m).norm() < 1e-9,
+            "settled"
+        );
+        assert!(
+            (last.position_m - start).norm() < 2e-2,
+            "{}",
+            last.position_m
+        );
+        (last.thrust_n / weight, -last.position_m.z)
+    };
+    for g in [
+        GroundEffect::SingleRotor { radius_m: 0.1 },
+        GroundEffect::Multirotor {
+            radius_m: 0.1,
+            spacing_m: 0.17 * std::f64::consts::SQRT_2,
+        },
+    ] {
+        let (near, height) = hover(0.12, g);
+        let factor = g.factor(height);
+        assert!(factor > 1.01, "{g:?}: {factor}");
+        assert!(
+            (near * factor - 1.0).abs() < 1e-6,
+            "{g:?}: {near} vs 1/{factor}"
+        );
+        let (high, height) = hover(2.0, g);
+        assert!(
+            (high - 1.0).abs() < 1e-9 && (height - 2.0).abs() < 1e-9,
+            "{g:?}: {high}"
+        );
+    }
+}

@@ -7,6 +7,7 @@ mod source_files;
 mod support;
 
 mod actuators;
+mod airframes;
 mod controllers;
 mod disturbances;
 mod estimator;

@@ -125,6 +125,10 @@ def list_scenarios() -> Flow:
     return (yield Request("GET", "/v1/scenarios")).json()["scenarios"]
 
 
+def list_vehicles() -> Flow:
+    return (yield Request("GET", "/v1/vehicles")).json()["vehicles"]
+
+
 def get_scenario(name: str) -> Flow:
     return (yield Request("GET", f"/v1/scenarios/{name}")).json()
 

@@ -116,6 +116,10 @@ class Client:
     def list_scenarios(self) -> List[Dict[str, Any]]:
         return self._drive(f.list_scenarios())
 
+    def list_vehicles(self) -> List[Dict[str, Any]]:
+        """The vehicle presets (`vehicle.preset`), each with every value it sets."""
+        return self._drive(f.list_vehicles())
+
     def get_scenario(self, name: str) -> Dict[str, Any]:
         return self._drive(f.get_scenario(name))
 
@@ -357,6 +361,9 @@ class AsyncClient:
 
     async def list_scenarios(self) -> List[Dict[str, Any]]:
         return await self._drive(f.list_scenarios())
+
+    async def list_vehicles(self) -> List[Dict[str, Any]]:
+        return await self._drive(f.list_vehicles())
 
     async def get_scenario(self, name: str) -> Dict[str, Any]:
         return await self._drive(f.get_scenario(name))
