@@ -12,6 +12,7 @@ mod hardening;
 mod outputs;
 mod plots;
 mod replicas;
+mod rotorpy;
 mod scenario_format;
 mod service;
 mod store;
