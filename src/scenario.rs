@@ -25,6 +25,7 @@ use quadsim_core::control::{
 };
 use quadsim_core::disturbance::{DrydenParams, Gust};
 use quadsim_core::ground_effect::GroundEffect;
+use quadsim_core::plan::Waypoint;
 use quadsim_core::plan::{
     EscapeStrategy, Filter, ForceUse, PotentialFieldParams, StuckDetection, YawMode,
 };
@@ -36,7 +37,7 @@ use quadsim_core::{
     EstimatorParams, Field, Frame, InitialField, InitialState, Integrator, Invalid, Mat3,
     ObstacleField, Parts, PlannerField, PlannerParams, Positive3, Profile, ResourceLimits,
     RestToRestParams, Scenario, SimulationField, SimulationParams, SolidField, Vec3, Vehicle,
-    VehicleField, Wind, WindField, WrenchProfile, bounds, presets,
+    VehicleField, WaypointParams, Wind, WindField, WrenchProfile, bounds, presets,
 };
 
 // ---- Sections with exact paths ------------------------------------------------------
@@ -276,6 +277,22 @@ mod bound {
             items.insert("minimum".into(), json!(-b::MAX_COORDINATE_M));
             items.insert("maximum".into(), json!(b::MAX_COORDINATE_M));
         }
+    }
+    /// A list of points: at most [`b::MAX_WAYPOINTS`], each component within
+    /// ±[`b::MAX_COORDINATE_M`].
+    pub(super) fn waypoints(s: &mut Schema) {
+        s.insert("maxItems".into(), json!(b::MAX_WAYPOINTS));
+        if let Some(Value::Object(row)) = s.get_mut("items")
+            && let Some(Value::Object(items)) = row.get_mut("items")
+        {
+            items.insert("minimum".into(), json!(-b::MAX_COORDINATE_M));
+            items.insert("maximum".into(), json!(b::MAX_COORDINATE_M));
+        }
+    }
+    /// A non-empty list of at most [`b::MAX_WAYPOINTS`].
+    pub(super) fn waypoint_list(s: &mut Schema) {
+        s.insert("minItems".into(), json!(1));
+        s.insert("maxItems".into(), json!(b::MAX_WAYPOINTS));
     }
     /// Each component of a wind vector within ±[`b::WIND_SPEED_M_S`].
     pub(super) fn wind_vector(s: &mut Schema) {
@@ -1211,6 +1228,8 @@ pub struct InitialFile {
 pub enum PlannerFile {
     /// Rest-to-rest 7th-order polynomial.
     Poly7(Poly7File),
+    /// The polynomial through waypoints, at rest at each.
+    Poly7Waypoints(Poly7WaypointsFile),
     /// Artificial potential field.
     Apf(Box<ApfFile>),
 }
@@ -1239,6 +1258,44 @@ fn default_arrival() -> f64 {
     20.0
 }
 
+/// `{"type": "poly7_waypoints"}`: one rest-to-rest leg per waypoint, from the previous
+/// point (the start for the first), each starting when the previous ends; the last
+/// waypoint is the goal.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Poly7WaypointsFile {
+    /// 1 to 1000 points (required).
+    #[schemars(transform = bound::waypoint_list)]
+    pub waypoints: Vec<WaypointFile>,
+    /// The speed a leg without its own `duration_s` is flown at on average (its length
+    /// over this), m/s. Default none: every waypoint gives its `duration_s`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = bound::positive)]
+    pub mean_speed_m_s: Option<f64>,
+    /// When the first leg starts, s. Default 0.
+    #[serde(default)]
+    #[schemars(transform = bound::non_negative)]
+    pub start_time_s: f64,
+}
+
+/// One waypoint of `poly7_waypoints`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct WaypointFile {
+    /// NED, m (required).
+    #[schemars(transform = bound::coordinates)]
+    pub position_m: [f64; 3],
+    /// The heading there, rad. Default: the previous point's (the initial yaw for the
+    /// first).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub yaw_rad: Option<f64>,
+    /// How long the leg that ends here takes, s. Default: its length over
+    /// `mean_speed_m_s` (required without it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = bound::positive)]
+    pub duration_s: Option<f64>,
+}
+
 /// The APF planner's fields.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields)]
@@ -1246,6 +1303,15 @@ pub struct ApfFile {
     /// m (required).
     #[schemars(transform = bound::coordinates)]
     pub goal_m: [f64; 3],
+    /// Points the attraction pulls towards in turn before the goal, NED, m. Default none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    #[schemars(transform = bound::waypoints)]
+    pub waypoints: Vec<[f64; 3]>,
+    /// How near the planned point comes to a waypoint before the attraction moves on to
+    /// the next, m. Default 0.05 (as the course projects).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = bound::positive)]
+    pub switch_radius_m: Option<f64>,
     /// k_a. Default 0.8 (report §4).
     #[serde(default = "d_k_a")]
     #[schemars(transform = bound::positive)]
@@ -1832,7 +1898,11 @@ pub enum IntegratorFile {
     SemiImplicitEuler,
 }
 
-tagged!(PlannerFile by "type" { Poly7(Poly7File) = "poly7", Apf(Box<ApfFile>) = "apf" });
+tagged!(PlannerFile by "type" {
+    Poly7(Poly7File) = "poly7",
+    Poly7Waypoints(Poly7WaypointsFile) = "poly7_waypoints",
+    Apf(Box<ApfFile>) = "apf",
+});
 tagged!(FilterFile by "type" { Ema(EmaFile) = "ema" });
 tagged!(LayoutFile by "type" {
     X(ArmFile) = "x",
@@ -2121,6 +2191,12 @@ fn planner_path(f: PlannerField) -> String {
         F::EscapeSpeed => "escape.speed_m_s".into(),
         F::EscapeAttempts => "escape.max_attempts".into(),
         F::EscapeGain => "escape.gain".into(),
+        F::Waypoints => "waypoints".into(),
+        F::WaypointPosition(i, a) => axis(&format!("waypoints[{i}].position_m"), a).into(),
+        F::WaypointYaw(i) => format!("waypoints[{i}].yaw_rad").into(),
+        F::WaypointDuration(i) => format!("waypoints[{i}].duration_s").into(),
+        F::ApfWaypoint(i, a) => axis(&format!("waypoints[{i}]"), a).into(),
+        F::SwitchRadius => "switch_radius_m".into(),
     };
     format!("planner.{rest}")
 }
@@ -2373,8 +2449,56 @@ impl ScenarioFile {
                 arrival_time_s: p.arrival_time_s,
                 start_time_s: p.start_time_s,
             }),
+            PlannerFile::Poly7Waypoints(w) => {
+                // The mean speed is the format's (the core sees durations): checked here.
+                let speed = match w.mean_speed_m_s.map(quadsim_core::Positive::new) {
+                    Some(Err(rule)) => {
+                        found.push((
+                            rank(&Field::Planner(PlannerField::Waypoints)),
+                            Problem::new("planner.mean_speed_m_s", &rule),
+                        ));
+                        Some(1.0)
+                    }
+                    Some(Ok(v)) => Some(v.get()),
+                    None => None,
+                };
+                let (mut from, mut yaw) = (v3(&self.initial.position_m), initial_yaw);
+                let mut waypoints = Vec::with_capacity(w.waypoints.len());
+                for (i, p) in w.waypoints.iter().enumerate() {
+                    let to = v3(&p.position_m);
+                    let duration_s = match (p.duration_s, speed) {
+                        (Some(d), _) => d,
+                        (None, Some(speed)) => (to - from).norm() / speed,
+                        (None, None) => {
+                            found.push((
+                                rank(&Field::Planner(PlannerField::WaypointDuration(i))),
+                                Problem {
+                                    path: format!("planner.waypoints[{i}].duration_s"),
+                                    message: "is required without mean_speed_m_s".into(),
+                                },
+                            ));
+                            1.0
+                        }
+                    };
+                    yaw = p.yaw_rad.unwrap_or(yaw);
+                    waypoints.push(Waypoint {
+                        position_m: to,
+                        yaw_rad: yaw,
+                        duration_s,
+                    });
+                    from = to;
+                }
+                PlannerParams::Waypoints(WaypointParams {
+                    waypoints,
+                    start_time_s: w.start_time_s,
+                })
+            }
             PlannerFile::Apf(a) => PlannerParams::PotentialField(PotentialFieldParams {
                 goal_m: v3(&a.goal_m),
+                waypoints: a.waypoints.iter().map(v3).collect(),
+                switch_radius_m: a
+                    .switch_radius_m
+                    .unwrap_or(quadsim_core::plan::SWITCH_RADIUS_M),
                 k_attractive: a.k_attractive,
                 k_repulsive: a.k_repulsive,
                 influence_m: a.influence_m,

@@ -91,6 +91,9 @@ pub enum Rule {
     /// A cloud sampled from something that is not a solid.
     #[error("must be a cylinder, sphere or box")]
     NotSolid,
+    /// More waypoints than the limit.
+    #[error("at most {0} waypoints are allowed")]
+    TooManyWaypoints(usize),
     /// More obstacles than the limit.
     #[error("at most {0} obstacles are allowed")]
     TooManyObstacles(usize),

@@ -65,7 +65,7 @@ pub use scenario::{
     CloudBudget, DisturbanceField, EstimatorField, Field, InitialField, InitialState,
     ObstacleField, Parts, PlannerField, PlannerParams, ResourceLimits, RestToRestParams,
     RunSettings, Scenario, ScenarioError, SimulationField, SimulationParams, SolidField,
-    VehicleField, WindField,
+    VehicleField, WaypointParams, WindField,
 };
 /// The bounds a single value is checked against, for the file format's schema to state.
 pub mod bounds {
@@ -73,7 +73,7 @@ pub mod bounds {
     pub use crate::estimator::ESTIMATOR_ORDERS;
     pub use crate::scenario::{
         APF_GAMMAS, DT_S, EMA_ALPHA, ESCAPE_ATTEMPTS, ESTIMATOR_C0_1_S, GRAVITY_M_S2, MASS_KG,
-        NAME_MAX_CHARS, WIND_SPEED_M_S,
+        MAX_WAYPOINTS, NAME_MAX_CHARS, WIND_SPEED_M_S,
     };
     /// The smallest positive value a "positive" quantity takes: the smallest normal f64
     /// (a subnormal one is a typo, and slow).

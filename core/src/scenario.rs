@@ -18,7 +18,7 @@ use crate::integrate::Integrator;
 use crate::math::{Mat3, Vec3};
 use crate::plan::{
     EscapeStrategy, Filter, ForceUse, Planner, PotentialField, PotentialFieldParams, RestToRest,
-    YawMode,
+    Waypoint, Waypoints, YawMode,
 };
 use crate::rotor::{MAX_ROTORS, Mixer, RotorSet};
 use crate::state::State;
@@ -68,8 +68,19 @@ pub struct RestToRestParams {
 pub enum PlannerParams {
     /// The 7th-order rest-to-rest polynomial.
     RestToRest(RestToRestParams),
+    /// The polynomial through waypoints, stopping at each.
+    Waypoints(WaypointParams),
     /// The artificial potential field.
     PotentialField(PotentialFieldParams),
+}
+
+/// The polynomial through waypoints.
+#[derive(Clone, Debug, PartialEq)]
+pub struct WaypointParams {
+    /// 1 … [`MAX_WAYPOINTS`] points, the last the goal.
+    pub waypoints: Vec<Waypoint>,
+    /// When the first leg starts, s.
+    pub start_time_s: f64,
 }
 
 /// Simulation settings as a scenario gives them; [`RunSettings`] are derived from them.
@@ -295,6 +306,18 @@ pub enum PlannerField {
     EscapeAttempts,
     /// Escape: tangential gain.
     EscapeGain,
+    /// The waypoint list as a whole (its count).
+    Waypoints,
+    /// One waypoint's position, one axis (the polynomial's).
+    WaypointPosition(usize, usize),
+    /// One of the field's waypoints, one axis.
+    ApfWaypoint(usize, usize),
+    /// One waypoint's heading.
+    WaypointYaw(usize),
+    /// The duration of the leg that ends at one waypoint.
+    WaypointDuration(usize),
+    /// The distance to a field's waypoint at which it moves on to the next.
+    SwitchRadius,
 }
 
 /// A field of a solid shape (cylinder, sphere, box).
@@ -564,6 +587,12 @@ impl Scenario {
                 start_time_s: p.start_time_s,
                 arrival_time_s: p.arrival_time_s,
             }),
+            PlannerParams::Waypoints(p) => Planner::Waypoints(Waypoints::new(
+                initial.position_m,
+                initial.euler_rad.z,
+                p.start_time_s,
+                &p.waypoints,
+            )),
             PlannerParams::PotentialField(p) => {
                 Planner::PotentialField(Box::new(PotentialField::new(
                     p,
@@ -738,6 +767,9 @@ fn lift<F, G>(found: Vec<Invalid<F>>, wrap: impl Fn(F) -> G) -> Vec<Invalid<G>> 
 
 /// The longest scenario name, characters (it is a label in tables and figure legends).
 pub const NAME_MAX_CHARS: usize = 200;
+/// The most waypoints a planner takes: a path of a thousand stops is already a long
+/// survey, and the list is held in memory for the run.
+pub const MAX_WAYPOINTS: usize = 1000;
 /// The repulsive potential's exponents γ the report defines (§4).
 pub const APF_GAMMAS: [u8; 2] = [2, 3];
 /// Escape attempts before a run ends `stuck`: at least one, and few enough that a
@@ -937,8 +969,24 @@ impl PlannerParams {
                 c.positive(F::ArrivalTime, r.arrival_time_s);
                 c.non_negative(F::StartTime, r.start_time_s);
             }
+            PlannerParams::Waypoints(w) => {
+                waypoint_count(&mut c, w.waypoints.len(), true);
+                for (i, p) in w.waypoints.iter().enumerate() {
+                    c.coordinates(|axis| F::WaypointPosition(i, axis), &p.position_m);
+                    c.finite(F::WaypointYaw(i), p.yaw_rad);
+                    c.positive(F::WaypointDuration(i), p.duration_s);
+                }
+                c.non_negative(F::StartTime, w.start_time_s);
+            }
             PlannerParams::PotentialField(a) => {
                 c.coordinates(F::Goal, &a.goal_m);
+                waypoint_count(&mut c, a.waypoints.len(), false);
+                for (i, p) in a.waypoints.iter().enumerate() {
+                    c.coordinates(|axis| F::ApfWaypoint(i, axis), p);
+                }
+                if !a.waypoints.is_empty() {
+                    c.positive(F::SwitchRadius, a.switch_radius_m);
+                }
                 c.positive(F::KAttractive, a.k_attractive);
                 c.positive(F::KRepulsive, a.k_repulsive);
                 c.positive(F::Influence, a.influence_m);
@@ -988,6 +1036,19 @@ impl PlannerParams {
             }
         }
         c.problems
+    }
+}
+
+/// A waypoint list's size: at most [`MAX_WAYPOINTS`], and not empty where the list is the
+/// whole path.
+fn waypoint_count(c: &mut Checker<PlannerField>, n: usize, required: bool) {
+    if required && n == 0 {
+        c.push(PlannerField::Waypoints, Rule::Empty);
+    } else if n > MAX_WAYPOINTS {
+        c.push(
+            PlannerField::Waypoints,
+            Rule::TooManyWaypoints(MAX_WAYPOINTS),
+        );
     }
 }
 

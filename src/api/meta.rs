@@ -96,6 +96,14 @@ pub const EMBEDDED_SCENARIOS: &[(&str, &str)] = &[
         include_str!("../../scenarios/report-8-local-minimum-escape.json"),
     ),
     (
+        "waypoints-1-poly7-square",
+        include_str!("../../scenarios/waypoints-1-poly7-square.json"),
+    ),
+    (
+        "waypoints-2-apf-past-the-local-minimum",
+        include_str!("../../scenarios/waypoints-2-apf-past-the-local-minimum.json"),
+    ),
+    (
         "wrench-estimator-convergence",
         include_str!("../../scenarios/wrench-estimator-convergence.json"),
     ),

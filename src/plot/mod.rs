@@ -590,6 +590,7 @@ fn boxed(view: View, lo: [f64; 3], hi: [f64; 3]) -> Outline {
 fn goal_of(s: &ScenarioFile) -> [f64; 3] {
     match &s.planner {
         PlannerFile::Poly7(p) => p.goal_m,
+        PlannerFile::Poly7Waypoints(w) => w.waypoints.last().map_or([0.0; 3], |p| p.position_m),
         PlannerFile::Apf(a) => a.goal_m,
     }
 }

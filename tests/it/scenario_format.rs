@@ -90,7 +90,7 @@ fn type_errors_name_the_field() {
     assert!(
         problems(&doc)[0]
             .1
-            .starts_with("unknown type `rrt`, expected one of `poly7`, `apf`")
+            .starts_with("unknown type `rrt`, expected one of `poly7`, `poly7_waypoints`, `apf`")
     );
 }
 
@@ -571,6 +571,19 @@ fn the_scenario_schema_states_the_validators_bounds_and_they_agree_at_each() {
         "vehicle": { "rotors": { "layout": { "type": "plus", "arm_length_m": 0.25 },
                                  "thrust_coefficient_n_s2": 1e-5, "moment_coefficient_nm_s2": 1.6e-7,
                                  "speed_max_rad_s": 1500 } },
+        "simulation": { "duration_s": 1 }
+    }));
+    fixtures.push(json!({
+        "initial": { "position_m": [0, 0, -2] },
+        "planner": { "type": "poly7_waypoints", "mean_speed_m_s": 1.5, "start_time_s": 1,
+                     "waypoints": [{ "position_m": [1, 0, -2], "yaw_rad": 0.5, "duration_s": 2 },
+                                   { "position_m": [1, 1, -2] }] },
+        "simulation": { "duration_s": 1 }
+    }));
+    fixtures.push(json!({
+        "initial": { "position_m": [0, 0, -2] },
+        "planner": { "type": "apf", "goal_m": [3, 0, -2], "waypoints": [[1, 1, -2]],
+                     "switch_radius_m": 0.1 },
         "simulation": { "duration_s": 1 }
     }));
     for ground_effect in [
@@ -1090,5 +1103,88 @@ fn vehicle_presets_are_overridable_field_by_field() {
         doc["vehicle"] = vehicle.clone();
         let found = problems(&doc);
         assert!(found.iter().any(|(p, _)| p == path), "{vehicle}: {found:?}");
+    }
+}
+
+/// Waypoints: `poly7_waypoints` takes each leg's duration or its length over the mean
+/// speed and each heading or the previous one; the field takes a list of points and a
+/// switch radius; each bad value is reported at its path, and a file without waypoints
+/// keeps its canonical text.
+#[test]
+fn waypoints_for_both_planners() {
+    let limits = ResourceLimits::default();
+    let mut doc = minimal();
+    doc["simulation"] = json!({ "duration_s": 12 });
+    doc["planner"] = json!({ "type": "poly7_waypoints", "mean_speed_m_s": 0.5, "waypoints": [
+        { "position_m": [1, 0, -2], "yaw_rad": 1.0 }, { "position_m": [1, 2, -2], "duration_s": 3 },
+        { "position_m": [0, 2, -2] } ] });
+    let (file, scenario) = parse(doc.to_string().as_bytes(), &limits).unwrap();
+    assert_eq!(parse_file(file.canonical_json().as_bytes()).unwrap(), file);
+    let mut samples = Vec::new();
+    quadsim_core::run(&scenario, &mut |s: &quadsim_core::Sample| {
+        samples.push(*s);
+        std::ops::ControlFlow::Continue(())
+    });
+    // Legs of 1/0.5 = 2 s, 3 s and 1/0.5 = 2 s: at rest at each point at 2, 5 and 7 s.
+    for (t, p, yaw) in [
+        (2.0, [1.0, 0.0], 1.0),
+        (5.0, [1.0, 2.0], 1.0),
+        (7.0, [0.0, 2.0], 1.0),
+    ] {
+        let s = samples.iter().find(|s| (s.t_s - t).abs() < 1e-9).unwrap();
+        assert!(
+            (s.ref_position_m.x - p[0]).abs() < 1e-12 && (s.ref_position_m.y - p[1]).abs() < 1e-12,
+            "{t}"
+        );
+        assert!(
+            s.ref_velocity_m_s.norm() < 1e-12 && (s.ref_yaw_rad - yaw).abs() < 1e-12,
+            "{t}"
+        );
+    }
+
+    let mut apf = minimal();
+    apf["planner"] = json!({ "type": "apf", "goal_m": [3, 0, -2], "waypoints": [[1, 1, -2]] });
+    let (file, _) = parse(apf.to_string().as_bytes(), &limits).unwrap();
+    assert_eq!(parse_file(file.canonical_json().as_bytes()).unwrap(), file);
+    let mut plain = minimal();
+    plain["planner"] = json!({ "type": "apf", "goal_m": [3, 0, -2] });
+    let (file, _) = parse(plain.to_string().as_bytes(), &limits).unwrap();
+    assert!(!file.canonical_json().contains("waypoints"));
+    assert!(!file.canonical_json().contains("switch_radius_m"));
+
+    for (planner, path) in [
+        (
+            json!({ "type": "poly7_waypoints", "waypoints": [{ "position_m": [1, 0, -2] }] }),
+            "planner.waypoints[0].duration_s",
+        ),
+        (
+            json!({ "type": "poly7_waypoints", "waypoints": [{ "position_m": [1, 0, 1e9], "duration_s": 1 }] }),
+            "planner.waypoints[0].position_m[2]",
+        ),
+        (
+            json!({ "type": "poly7_waypoints", "waypoints": [{ "position_m": [1, 0, -2], "duration_s": 0 }] }),
+            "planner.waypoints[0].duration_s",
+        ),
+        (
+            json!({ "type": "poly7_waypoints", "waypoints": [] }),
+            "planner.waypoints",
+        ),
+        (
+            json!({ "type": "poly7_waypoints", "mean_speed_m_s": -1, "waypoints": [{ "position_m": [1, 0, -2] }] }),
+            "planner.mean_speed_m_s",
+        ),
+        (
+            json!({ "type": "apf", "goal_m": [3, 0, -2], "waypoints": [[1, 1e9, -2]] }),
+            "planner.waypoints[0][1]",
+        ),
+        (
+            json!({ "type": "apf", "goal_m": [3, 0, -2], "waypoints": [[1, 1, -2]], "switch_radius_m": 0 }),
+            "planner.switch_radius_m",
+        ),
+    ] {
+        let mut doc = minimal();
+        doc["planner"] = planner.clone();
+        let found = problems(&doc);
+        assert!(found.iter().any(|(p, _)| p == path), "{planner}: {found:?}");
     }
 }

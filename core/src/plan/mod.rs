@@ -1,5 +1,5 @@
 //! Planners: each turns the scenario's goal into a [`Reference`] per step.
-//! The two never depend on the controllers, nor on the vehicle's state: like the report's
+//! None depends on the controllers, nor on the vehicle's state: like the report's
 //! Simulink planners, they generate the trajectory open loop ("offline").
 
 mod potential_field;
@@ -7,10 +7,10 @@ mod rest_to_rest;
 
 pub use potential_field::{
     ApfForces, EscapeStrategy, Filter, ForceUse, PotentialField, PotentialFieldParams,
-    StuckDetection, YawMode, attractive_force, attractive_potential, repulsive_force,
-    repulsive_potential,
+    SWITCH_RADIUS_M, StuckDetection, YawMode, attractive_force, attractive_potential,
+    repulsive_force, repulsive_potential,
 };
-pub use rest_to_rest::{RestToRest, poly7_basis};
+pub use rest_to_rest::{RestToRest, Waypoint, Waypoints, poly7_basis};
 
 use crate::math::Vec3;
 use crate::reference::Reference;
@@ -45,6 +45,8 @@ pub enum PlannerEvent {
 pub enum Planner {
     /// 7th-order rest-to-rest polynomial.
     RestToRest(RestToRest),
+    /// The polynomial through waypoints, stopping at each.
+    Waypoints(Waypoints),
     /// Artificial potential field.
     PotentialField(Box<PotentialField>),
 }
@@ -55,6 +57,7 @@ impl Planner {
     pub fn reference(&self, t_s: f64) -> Reference {
         match self {
             Planner::RestToRest(p) => p.reference(t_s),
+            Planner::Waypoints(p) => p.reference(t_s),
             Planner::PotentialField(p) => p.reference(),
         }
     }
@@ -63,7 +66,7 @@ impl Planner {
     #[inline]
     pub fn advance(&mut self, t_s: f64, dt_s: f64) -> [Option<PlannerEvent>; 2] {
         match self {
-            Planner::RestToRest(_) => [None, None],
+            Planner::RestToRest(_) | Planner::Waypoints(_) => [None, None],
             Planner::PotentialField(p) => p.advance(t_s, dt_s),
         }
     }
@@ -72,7 +75,7 @@ impl Planner {
     #[inline]
     pub fn forces(&self) -> ApfForces {
         match self {
-            Planner::RestToRest(_) => ApfForces::default(),
+            Planner::RestToRest(_) | Planner::Waypoints(_) => ApfForces::default(),
             Planner::PotentialField(p) => p.forces(),
         }
     }
@@ -81,6 +84,7 @@ impl Planner {
     pub fn goal_m(&self) -> Vec3 {
         match self {
             Planner::RestToRest(p) => p.goal_m(),
+            Planner::Waypoints(p) => p.goal_m(),
             Planner::PotentialField(p) => p.goal_m(),
         }
     }

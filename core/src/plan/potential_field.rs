@@ -129,11 +129,22 @@ pub enum EscapeStrategy {
     },
 }
 
+/// The distance to a waypoint at which the field moves on to the next, m: the course
+/// projects' value (prior-art), small against the report's 3.5 m range of influence and
+/// the 0.05 m goal tolerance alike.
+pub const SWITCH_RADIUS_M: f64 = 0.05;
+
 /// Parameters of the field; validated with the scenario.
 #[derive(Clone, Debug, PartialEq)]
 pub struct PotentialFieldParams {
     /// Goal, m.
     pub goal_m: Vec3,
+    /// Points the attraction pulls towards in turn before the goal, m (none: the goal
+    /// from the start).
+    pub waypoints: Vec<Vec3>,
+    /// The planned point's distance to its waypoint at which the attraction moves on to
+    /// the next, m (> 0 with waypoints; the course projects use 0.05 m).
+    pub switch_radius_m: f64,
     /// Attractive gain k_a (> 0).
     pub k_attractive: f64,
     /// Default repulsive gain k_r (> 0).
@@ -161,6 +172,8 @@ impl PotentialFieldParams {
     pub fn report(goal_m: Vec3) -> PotentialFieldParams {
         PotentialFieldParams {
             goal_m,
+            waypoints: Vec::new(),
+            switch_radius_m: SWITCH_RADIUS_M,
             k_attractive: 0.8,
             k_repulsive: 0.6,
             influence_m: 3.5,
@@ -264,6 +277,8 @@ pub struct PotentialField {
     rng: SplitMix64,
     reference: Reference,
     forces: ApfForces,
+    /// The waypoint the attraction pulls towards (the goal once past the last).
+    target: usize,
 }
 
 /// The order-0 coefficients of jetted forces: the forces themselves.
@@ -312,7 +327,9 @@ impl PotentialField {
             rng: SplitMix64::new(seed),
             reference: Reference::hold(start_m, yaw_rad),
             forces: ApfForces::default(),
+            target: 0,
         };
+        p.pass_waypoints();
         p.refresh();
         p
     }
@@ -325,6 +342,24 @@ impl PotentialField {
     /// The goal, m.
     pub fn goal_m(&self) -> Vec3 {
         self.params.goal_m
+    }
+
+    /// Where the attraction pulls now: the waypoint under way, then the goal, m.
+    pub fn target_m(&self) -> Vec3 {
+        self.params
+            .waypoints
+            .get(self.target)
+            .copied()
+            .unwrap_or(self.params.goal_m)
+    }
+
+    /// Moves on past every waypoint the planned point is within the switch radius of.
+    fn pass_waypoints(&mut self) {
+        while self.target < self.params.waypoints.len()
+            && (self.params.waypoints[self.target] - self.q_m).norm() < self.params.switch_radius_m
+        {
+            self.target += 1;
+        }
     }
 
     /// The reference at the current state.
@@ -346,7 +381,7 @@ impl PotentialField {
 
     fn field<T: Real>(&self, q: V3<T>) -> Forces<T> {
         let p = &self.params;
-        let attractive = attractive_force(p.k_attractive, &p.goal_m, q);
+        let attractive = attractive_force(p.k_attractive, &self.target_m(), q);
         if let Mode::Walking { direction, .. } = self.mode {
             let walk = match p.escape {
                 EscapeStrategy::RandomWalk { speed_m_s, .. } => speed_m_s,
@@ -479,6 +514,7 @@ impl PotentialField {
                 }
             }
             self.q_m = q + self.v_m_s * dt_s;
+            self.pass_waypoints();
             self.refresh();
             return self.update_mode(t_s + dt_s);
         }
@@ -492,6 +528,7 @@ impl PotentialField {
         self.q_m = q + (k1.0 + (k2.0 + k3.0) * 2.0 + k4.0) * w;
         self.v_m_s = v + (k1.1 + (k2.1 + k3.1) * 2.0 + k4.1) * w;
         self.a_m_s2 = a + (k1.2 + (k2.2 + k3.2) * 2.0 + k4.2) * w;
+        self.pass_waypoints();
         self.refresh();
         self.update_mode(t_s + dt_s)
     }
@@ -525,7 +562,8 @@ impl PotentialField {
         if !s.enabled {
             return [None, None];
         }
-        let far = (self.params.goal_m - position_m).norm() > s.min_goal_distance_m;
+        // A waypoint is its leg's goal: a field resting at one is not stuck.
+        let far = (self.target_m() - position_m).norm() > s.min_goal_distance_m;
         if !(far && self.forces.total.norm() < s.force_threshold) {
             self.stuck_since = None;
             return [None, None];
@@ -565,8 +603,8 @@ impl PotentialField {
                 // minimum (the report's trap) the tie goes to +1, deterministically.
                 let f = self.forces.repulsive;
                 let turned = Vec3::new(-f.y, f.x, 0.0);
-                let side = turned.dot(&(self.params.goal_m - position_m));
-                let scale = f.norm() * (self.params.goal_m - position_m).norm();
+                let side = turned.dot(&(self.target_m() - position_m));
+                let scale = f.norm() * (self.target_m() - position_m).norm();
                 Mode::Circulating {
                     sign: if side < -1e-9 * scale { -1.0 } else { 1.0 },
                 }

@@ -78,3 +78,67 @@ impl RestToRest {
         self.goal_m
     }
 }
+
+/// One point a [`Waypoints`] trajectory stops at.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Waypoint {
+    /// Where, m (NED).
+    pub position_m: Vec3,
+    /// The heading there, rad.
+    pub yaw_rad: f64,
+    /// How long the leg that ends here takes, s (> 0).
+    pub duration_s: f64,
+}
+
+/// The rest-to-rest polynomial through waypoints: one [`RestToRest`] leg per waypoint,
+/// from the previous point (the start, for the first) at rest to the next at rest, each
+/// starting when the previous ends. Position and yaw and their first three derivatives
+/// are continuous (zero at every waypoint); the snap jumps there, as it does at the start
+/// and the end of one leg.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Waypoints {
+    /// The legs in time order (at least one).
+    legs: Vec<RestToRest>,
+}
+
+impl Waypoints {
+    /// From `start_m` with heading `start_yaw_rad`, moving at `start_time_s`, through
+    /// `points` (at least one, each with a positive duration: a scenario checks them).
+    pub fn new(
+        start_m: Vec3,
+        start_yaw_rad: f64,
+        start_time_s: f64,
+        points: &[Waypoint],
+    ) -> Waypoints {
+        let mut legs = Vec::with_capacity(points.len());
+        let (mut from, mut yaw, mut t) = (start_m, start_yaw_rad, start_time_s);
+        for p in points {
+            legs.push(RestToRest {
+                start_m: from,
+                goal_m: p.position_m,
+                start_yaw_rad: yaw,
+                goal_yaw_rad: p.yaw_rad,
+                start_time_s: t,
+                arrival_time_s: p.duration_s,
+            });
+            (from, yaw, t) = (p.position_m, p.yaw_rad, t + p.duration_s);
+        }
+        Waypoints { legs }
+    }
+
+    /// The reference at time `t_s`: the leg under way (the first before the start, the
+    /// last after the end; a leg's end is the next leg's start).
+    #[inline]
+    pub fn reference(&self, t_s: f64) -> Reference {
+        let i = self
+            .legs
+            .partition_point(|l| l.start_time_s + l.arrival_time_s <= t_s)
+            .min(self.legs.len() - 1);
+        self.legs[i].reference(t_s)
+    }
+
+    /// The last waypoint, m.
+    pub fn goal_m(&self) -> Vec3 {
+        self.legs.last().map_or(Vec3::zeros(), RestToRest::goal_m)
+    }
+}

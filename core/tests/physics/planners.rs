@@ -417,3 +417,128 @@ proptest! {
         }
     }
 }
+
+fn square() -> Vec<Waypoint> {
+    [
+        (5.0, 0.0, 0.0, 4.0),
+        (5.0, 5.0, 1.0, 5.0),
+        (0.0, 5.0, 2.0, 6.0),
+    ]
+    .iter()
+    .map(|&(x, y, yaw, d)| Waypoint {
+        position_m: Vec3::new(x, y, -5.0),
+        yaw_rad: yaw,
+        duration_s: d,
+    })
+    .collect()
+}
+
+/// Through waypoints: one waypoint is the single polynomial to the bit; at each waypoint's
+/// time the reference is there at rest (velocity, acceleration and jerk zero); either side
+/// of a leg's end the reference is continuous to first order in the gap, and after the
+/// last leg it holds the goal.
+#[test]
+fn poly7_waypoints_stop_at_each_point_and_join_smoothly() {
+    let one = rest_to_rest();
+    let single = Waypoints::new(
+        one.start_m,
+        one.start_yaw_rad,
+        one.start_time_s,
+        &[Waypoint {
+            position_m: one.goal_m,
+            yaw_rad: one.goal_yaw_rad,
+            duration_s: one.arrival_time_s,
+        }],
+    );
+    for t in [0.0, 2.0, 5.3, 12.0, 21.9, 22.0, 30.0] {
+        assert_eq!(single.reference(t), one.reference(t), "t = {t}");
+    }
+    let start = Vec3::new(0.0, 0.0, -5.0);
+    let points = square();
+    let path = Waypoints::new(start, 0.0, 1.0, &points);
+    let mut t_end = 1.0;
+    for p in &points {
+        t_end += p.duration_s;
+        let at = path.reference(t_end);
+        assert!((at.position_m - p.position_m).norm() < 1e-12, "{t_end}");
+        assert_eq!(at.yaw_rad, p.yaw_rad);
+        for d in [at.velocity_m_s, at.acceleration_m_s2, at.jerk_m_s3] {
+            assert!(d.norm() < 1e-12, "{t_end}: {d}");
+        }
+        let h = 1e-6;
+        let (before, after) = (path.reference(t_end - h), path.reference(t_end + h));
+        assert!((before.position_m - after.position_m).norm() < 1e-9);
+        assert!((before.velocity_m_s - after.velocity_m_s).norm() < 1e-9);
+    }
+    assert_eq!(path.goal_m(), points[2].position_m);
+    assert_eq!(path.reference(t_end + 5.0).position_m, points[2].position_m);
+    assert_eq!(path.reference(0.5).position_m, start);
+}
+
+/// The field through waypoints: the planned point comes within the switch radius of each
+/// in turn, and then reaches the goal; with no waypoints the field is the report's.
+#[test]
+fn the_field_visits_its_waypoints_in_order_then_the_goal() {
+    let goal = Vec3::new(10.0, 0.0, -5.0);
+    let waypoints = vec![Vec3::new(3.0, 3.0, -5.0), Vec3::new(6.0, -3.0, -4.0)];
+    let params = PotentialFieldParams {
+        waypoints: waypoints.clone(),
+        ..PotentialFieldParams::report(goal)
+    };
+    let dt = 1e-3;
+    let mut field = PotentialField::new(
+        params,
+        Arc::new(quadsim_core::world::World::default()),
+        Vec3::new(0.0, 0.0, -5.0),
+        0.0,
+        dt,
+        0,
+    );
+    let mut nearest = [f64::INFINITY; 2];
+    let mut first_near = [None; 2];
+    for n in 0..60_000 {
+        let q = field.reference().position_m;
+        for (i, w) in waypoints.iter().enumerate() {
+            let d = (q - w).norm();
+            nearest[i] = nearest[i].min(d);
+            if d < SWITCH_RADIUS_M && first_near[i].is_none() {
+                first_near[i] = Some(n);
+            }
+        }
+        field.advance(n as f64 * dt, dt);
+    }
+    assert!(nearest.iter().all(|d| *d < SWITCH_RADIUS_M), "{nearest:?}");
+    assert!(first_near[0] < first_near[1], "{first_near:?}");
+    assert_eq!(field.target_m(), goal);
+    assert!((field.reference().position_m - goal).norm() < 0.05);
+}
+
+/// In closed loop (the report's high hierarchical gains and its geometric gains) the
+/// vehicle passes within a centimetre of every waypoint and ends at the last.
+#[test]
+fn the_controllers_fly_through_the_waypoints() {
+    use quadsim_core::{InitialState, PlannerParams, WaypointParams};
+    for controller in [
+        presets::hierarchical(60.0, 8.0, 60.0, 10.0),
+        presets::geometric_report(),
+    ] {
+        let mut parts = presets::report_tracking();
+        parts.initial = InitialState::at_rest(Vec3::new(0.0, 0.0, -5.0));
+        parts.planner = PlannerParams::Waypoints(WaypointParams {
+            waypoints: square(),
+            start_time_s: 0.0,
+        });
+        parts.controller = controller;
+        parts.simulation.duration_s = 20.0;
+        let (_, samples) = crate::support::run_collect(&crate::support::scenario(parts));
+        for w in square() {
+            let nearest = samples
+                .iter()
+                .map(|s| (s.position_m - w.position_m).norm())
+                .fold(f64::INFINITY, f64::min);
+            assert!(nearest < 1e-2, "{nearest} m from {}", w.position_m);
+        }
+        let last = samples.last().unwrap();
+        assert!((last.position_m - square()[2].position_m).norm() < 1e-3);
+    }
+}
