@@ -875,6 +875,16 @@ pub struct RotorsFile {
     /// More thrust near the ground (the plane z = 0), rotor by rotor. Default none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ground_effect: Option<GroundEffectFile>,
+    /// Rotor drag (k_d, k_d, k_z) per body axis, N/((rad/s)·(m/s)): each rotor feels
+    /// −ω_i diag(k) v_i, v_i the air's velocity at its hub (RotorPy's rotor drag and
+    /// induced inflow). Default zero.
+    #[serde(default, skip_serializing_if = "is_zero3")]
+    #[schemars(transform = bound::non_negative_items)]
+    pub drag_n_s2_rad_m: [f64; 3],
+}
+
+fn is_zero3(v: &[f64; 3]) -> bool {
+    v.iter().all(|x| x.to_bits() == 0)
 }
 
 /// `vehicle.rotors.ground_effect`: T_IGE/T_OGE at each hub's height z, used between
@@ -1005,6 +1015,7 @@ impl RotorsFile {
                 rise_s: m.rise_s,
                 fall_s: m.fall_s,
             }),
+            drag_n_s2_rad_m: v3(&self.drag_n_s2_rad_m),
             ground_effect: self.ground_effect.as_ref().map(|g| match g {
                 GroundEffectFile::SingleRotor(s) => GroundEffect::SingleRotor {
                     radius_m: s.radius_m,
@@ -1109,6 +1120,11 @@ impl VehicleFile {
                     rise_s: m.rise_s,
                     fall_s: m.fall_s,
                 }),
+                drag_n_s2_rad_m: [
+                    r.drag_n_s2_rad_m.x,
+                    r.drag_n_s2_rad_m.y,
+                    r.drag_n_s2_rad_m.z,
+                ],
                 ground_effect: r.ground_effect.map(|g| match g {
                     GroundEffect::SingleRotor { radius_m } => {
                         GroundEffectFile::SingleRotor(SingleRotorFile { radius_m })
@@ -2149,6 +2165,7 @@ fn vehicle_path(f: VehicleField) -> String {
         F::MotorRise => "rotors.motor.rise_s".into(),
         F::MotorFall => "rotors.motor.fall_s".into(),
         F::GroundEffectRadius => "rotors.ground_effect.radius_m".into(),
+        F::RotorDrag(a) => axis("rotors.drag_n_s2_rad_m", a),
         F::GroundEffectSpacing => "rotors.ground_effect.spacing_m".into(),
     };
     format!("vehicle.{rest}")

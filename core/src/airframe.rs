@@ -93,7 +93,8 @@ impl Airframe {
             // d = 0.043 m at ±45° (an X: r1 front-left, r2 front-right, r3 back-right,
             // r4 back-left, directions [1, −1, 1, −1], the PX4 X after renumbering);
             // k_eta 2.3e-8 N/(rad/s)², k_m 7.8e-10 N·m/(rad/s)²; tau_m 0.072 s (one
-            // constant, rise and fall); 0 … 2500 rad/s; no parasitic drag (c_D = 0).
+            // constant, rise and fall); 0 … 2500 rad/s; no parasitic drag (c_D = 0); rotor
+            // drag k_d 10.2506e-7 and induced inflow k_z 7.553e-7 N/((rad/s)·(m/s)).
             Airframe::Crazyflie2 => AirframeParams {
                 vehicle: body(0.03, Vec3::new(1.43e-5, 1.43e-5, 2.89e-5), Drag::default()),
                 rotors: Some(RotorSet {
@@ -109,13 +110,15 @@ impl Airframe {
                         fall_s: 0.072,
                     }),
                     ground_effect: None,
+                    drag_n_s2_rad_m: Vec3::new(10.2506e-7, 10.2506e-7, 7.553e-7),
                 }),
             },
             // hummingbird_params.py: mass 0.5 kg; Ixx 3.65e-3, Iyy 3.68e-3, Izz 7.03e-3
             // kg·m²; d = 0.17 m, the same X as the Crazyflie's; k_eta 5.57e-6, k_m 1.36e-7;
             // tau_m 0.005 s; 0 … 1500 rad/s; parasitic drag c_D = (0.5e-2, 0.5e-2, 1e-2)
             // N/(m/s)², RotorPy's D = −‖v_b‖ diag(c_D) v_b, which is quadsim's quadratic
-            // drag. Its rotor drag (k_d, k_z) and translational lift (k_h) are not modelled.
+            // drag; rotor drag k_d 1.19e-4 and inflow k_z 2.32e-4. Its translational lift
+            // (k_h 3.39e-3) is not modelled.
             Airframe::Hummingbird => AirframeParams {
                 vehicle: body(
                     0.5,
@@ -138,6 +141,7 @@ impl Airframe {
                         fall_s: 0.005,
                     }),
                     ground_effect: None,
+                    drag_n_s2_rad_m: Vec3::new(1.19e-4, 1.19e-4, 2.32e-4),
                 }),
             },
             // firefly.xacro: base link 1.5 kg plus six 0.005 kg rotors; body inertia
@@ -146,7 +150,8 @@ impl Airframe {
             // 0.037 m above the centre, spinning ccw, cw, ccw, cw, ccw, cw; motor_constant
             // 8.54858e-6 N/(rad/s)², moment_constant 0.016 m (k_m = 0.016 k_f);
             // time_constant_up 0.0125 s, time_constant_down 0.025 s; max_rot_velocity
-            // 838 rad/s.
+            // 838 rad/s; rotor_drag_coefficient 8.06428e-5 (RotorS's air drag acts across
+            // the rotor axis only: k_z = 0; its rolling moment is not modelled).
             Airframe::Firefly => AirframeParams {
                 vehicle: body(
                     1.5 + 6.0 * 0.005,
@@ -166,6 +171,7 @@ impl Airframe {
                         fall_s: 0.025,
                     }),
                     ground_effect: None,
+                    drag_n_s2_rad_m: Vec3::new(8.06428e-5, 8.06428e-5, 0.0),
                 }),
             },
         }

@@ -418,6 +418,13 @@ pub struct RotorSet {
     /// Ground effect on each rotor's thrust, over the plane z = 0 (whether or not the
     /// scenario makes that plane an obstacle); `None`: none.
     pub ground_effect: Option<GroundEffect>,
+    /// Rotor drag K = diag(k_d, k_d, k_z) per body axis, N/((rad/s)·(m/s)) (≥ 0; zero:
+    /// none): each rotor feels H_i = −ω_i K v_i at its hub, v_i = Rᵀ(v − w) + Ω × r_i the
+    /// air's velocity there (RotorPy's rotor drag and induced inflow, `compute_body_wrench`
+    /// in `rotorpy/vehicles/multirotor.py`; RotorS's `rotor_drag_coefficient` is k_d with
+    /// k_z = 0). Linear in the rotor speed, as Kai et al. 2017 and Faessler et al. 2018
+    /// ("Differential flatness of quadrotor dynamics subject to rotor drag") model it.
+    pub drag_n_s2_rad_m: Vec3,
 }
 
 /// The rotors as a run drives them: the mixer, the lag and the speeds now.
@@ -431,8 +438,12 @@ pub(crate) struct RotorState {
     cached: [(u64, f64, f64); 2],
     /// ω now, rad/s.
     pub(crate) speeds_rad_s: [f64; MAX_ROTORS],
-    /// The ground effect and the hubs it is felt at (body frame, m).
-    ground: Option<(GroundEffect, [Vec3; MAX_ROTORS])>,
+    /// The ground effect, if any.
+    ground: Option<GroundEffect>,
+    /// The rotor drag K, if any.
+    drag: Option<Vec3>,
+    /// The hubs, body frame, m (what the ground and the drag are felt at).
+    hubs: [Vec3; MAX_ROTORS],
 }
 
 impl RotorState {
@@ -449,55 +460,67 @@ impl RotorState {
             cached,
             speeds_rad_s: [0.0; MAX_ROTORS],
             ground: None,
+            drag: None,
+            hubs: [Vec3::zeros(); MAX_ROTORS],
         }
     }
 
-    /// The same rotors feeling `ground_effect` at the hubs of `rotors`.
-    pub(crate) fn with_ground(
-        mut self,
-        ground_effect: Option<GroundEffect>,
-        rotors: &[Rotor],
-    ) -> RotorState {
-        self.ground = ground_effect.map(|g| {
-            let mut hubs = [Vec3::zeros(); MAX_ROTORS];
-            for (h, r) in hubs.iter_mut().zip(rotors) {
-                *h = r.position_m;
-            }
-            (g, hubs)
-        });
+    /// The same rotors feeling the ground and the air as `set` says, at its hubs.
+    pub(crate) fn with_aero(mut self, set: &RotorSet) -> RotorState {
+        for (h, r) in self.hubs.iter_mut().zip(&set.params.rotors) {
+            *h = r.position_m;
+        }
+        self.ground = set.ground_effect;
+        self.drag = (set.drag_n_s2_rad_m != Vec3::zeros()).then_some(set.drag_n_s2_rad_m);
         self
     }
 
-    /// True when the rotors feel the ground.
+    /// True when the rotors' wrench depends on the stage's state (the ground, the air),
+    /// not only on their speeds.
     #[inline]
-    pub(crate) fn feels_ground(&self) -> bool {
-        self.ground.is_some()
+    pub(crate) fn has_stage_terms(&self) -> bool {
+        self.ground.is_some() || self.drag.is_some()
     }
 
-    /// What the ground adds to the rotors' wrench at `speeds_rad_s` in attitude `r` with
-    /// the centre at `position_m` (NED): each rotor's thrust k_f ω² times (factor − 1) at
-    /// its hub's height −(p + R r_i)_z, as thrust (N, along −b3) and body torque (N·m,
-    /// the mixer's τ_x = −Σ y_i f_i, τ_y = Σ x_i f_i). The drag moments are left as they
-    /// are: the models give thrust at constant power, not torque. `None` without ground
-    /// effect.
+    /// What the ground and the air add to the rotors' wrench at `speeds_rad_s` in state
+    /// `s` under the wind `wind_m_s` (world): per rotor, the thrust k_f ω² times
+    /// (factor − 1) at its hub's height −(p + R r_i)_z along −b3, and the rotor drag
+    /// −ω_i K v_i; as a body force (N) and the body torque of both about the centre
+    /// (Σ r_i × f_i, N·m). The drag moments k_m ω² are left as they are: the ground-effect
+    /// models give thrust at constant power, not torque. `None` with neither.
     #[inline]
-    pub(crate) fn ground_extra(
+    pub(crate) fn aero_extra(
         &self,
         speeds_rad_s: &[f64; MAX_ROTORS],
-        position_m: &Vec3,
-        r_body_to_world: &crate::math::Mat3,
-    ) -> Option<(f64, Vec3)> {
-        let (g, hubs) = self.ground.as_ref()?;
-        let mut thrust = 0.0;
-        let mut torque = Vec3::zeros();
-        for (hub, w) in hubs.iter().zip(speeds_rad_s).take(self.mixer.rotor_count()) {
-            let height = -(position_m + r_body_to_world * hub).z;
-            let extra = (g.factor(height) - 1.0) * self.mixer.k_f * w * w;
-            thrust += extra;
-            torque.x -= hub.y * extra;
-            torque.y += hub.x * extra;
+        s: &crate::state::State,
+        wind_m_s: &Vec3,
+    ) -> Option<(Vec3, Vec3)> {
+        if !self.has_stage_terms() {
+            return None;
         }
-        Some((thrust, torque))
+        let r = &s.r_body_to_world;
+        let air_body = r.transpose() * (s.velocity_m_s - wind_m_s);
+        let mut force = Vec3::zeros();
+        let mut torque = Vec3::zeros();
+        for (hub, w) in self
+            .hubs
+            .iter()
+            .zip(speeds_rad_s)
+            .take(self.mixer.rotor_count())
+        {
+            let mut f = Vec3::zeros();
+            if let Some(g) = &self.ground {
+                let height = -(s.position_m + r * hub).z;
+                f.z -= (g.factor(height) - 1.0) * self.mixer.k_f * w * w;
+            }
+            if let Some(k) = &self.drag {
+                let local = air_body + s.omega_body_rad_s.cross(hub);
+                f -= k.component_mul(&local) * *w;
+            }
+            force += f;
+            torque += hub.cross(&f);
+        }
+        Some((force, torque))
     }
 
     /// Sets the speeds to `commands` (a run's first step: the motors start spun up, as

@@ -242,6 +242,8 @@ pub enum VehicleField {
     GroundEffectRadius,
     /// The ground effect's rotor spacing.
     GroundEffectSpacing,
+    /// Rotor drag, one body axis.
+    RotorDrag(usize),
 }
 
 /// A field of the initial state (with the axis).
@@ -741,6 +743,9 @@ fn rotor_problems(r: &RotorSet) -> Vec<Invalid<VehicleField>> {
     if let Some(m) = &r.motor {
         c.non_negative(F::MotorRise, m.rise_s);
         c.non_negative(F::MotorFall, m.fall_s);
+    }
+    for axis in 0..3 {
+        c.non_negative(F::RotorDrag(axis), r.drag_n_s2_rad_m[axis]);
     }
     match r.ground_effect {
         None => {}

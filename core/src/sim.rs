@@ -242,39 +242,37 @@ fn divergence(s: &State) -> Option<&'static str> {
 }
 
 /// Adds to `w` how the rotors' wrench `h` into a step differs from `command`, the wrench
-/// of their speeds at the step's start out of ground effect: the speeds climb or fall
-/// towards `commands` over the step ([`RotorState::speeds_at`]), and near the ground
-/// each rotor gives more thrust ([`RotorState::ground_extra`], at the stage's state).
+/// of their speeds at the step's start in still air out of ground effect: the speeds climb
+/// or fall towards `commands` over the step ([`RotorState::speeds_at`]), and the ground
+/// and the air (`wind_m_s`, world) add to each rotor's force at the stage's state
+/// ([`RotorState::aero_extra`]).
 #[inline]
 fn add_rotor_change(
     r: &RotorState,
     commands: &[f64; MAX_ROTORS],
     command: &Command,
-    h: f64,
-    s: &State,
+    (h, s): (f64, &State),
+    wind_m_s: &Vec3,
     w: &mut Wrench,
 ) {
     // At the step's start the speeds are the ones `command` came from.
     let at_start = h.to_bits() == 0;
-    if at_start && !r.feels_ground() {
+    if at_start && !r.has_stage_terms() {
         return;
     }
     let speeds = if at_start {
         r.speeds_rad_s
     } else {
-        r.speeds_at(commands, h)
+        let speeds = r.speeds_at(commands, h);
+        let (t_h, tau_h) = r.mixer.wrench(&speeds);
+        w.force_world_n -= s.r_body_to_world * E3 * (t_h - command.thrust_n);
+        w.torque_body_nm += tau_h - command.torque_body_nm;
+        speeds
     };
-    let (mut thrust, mut torque) = if at_start {
-        (command.thrust_n, command.torque_body_nm)
-    } else {
-        r.mixer.wrench(&speeds)
-    };
-    if let Some((t_g, tau_g)) = r.ground_extra(&speeds, &s.position_m, &s.r_body_to_world) {
-        thrust += t_g;
-        torque += tau_g;
+    if let Some((force_body, torque_body)) = r.aero_extra(&speeds, s, wind_m_s) {
+        w.force_world_n += s.r_body_to_world * force_body;
+        w.torque_body_nm += torque_body;
     }
-    w.force_world_n -= s.r_body_to_world * E3 * (thrust - command.thrust_n);
-    w.torque_body_nm += torque - command.torque_body_nm;
 }
 
 /// Flies a vehicle open loop, with no planner or controller: the rotors get `commands`,
@@ -301,8 +299,7 @@ pub fn fly_open_loop(
 ) -> Option<()> {
     let mixer = Mixer::new(&rotors.params)?;
     let (lo, hi) = (rotors.params.speed_min_rad_s, rotors.params.speed_max_rad_s);
-    let mut r = RotorState::new(mixer, rotors.motor, dt_s)
-        .with_ground(rotors.ground_effect, &rotors.params.rotors);
+    let mut r = RotorState::new(mixer, rotors.motor, dt_s).with_aero(rotors);
     r.spin_up(speeds_rad_s);
     let mut environment = Environment::new(disturbances, &vehicle.drag, dt_s, 0);
     let mut state = *initial;
@@ -320,8 +317,9 @@ pub fn fly_open_loop(
         };
         let env = &environment;
         state = step(integrator, vehicle, &state, &command, dt_s, |h, s| {
-            let mut w = env.at(t + h, s).wrench();
-            add_rotor_change(&r, &commands, &command, h, s, &mut w);
+            let e = env.at(t + h, s);
+            let mut w = e.wrench();
+            add_rotor_change(&r, &commands, &command, (h, s), &e.wind_m_s, &mut w);
             w
         });
         environment.advance();
@@ -348,9 +346,10 @@ pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
         Environment::new(&scenario.disturbances, &vehicle.drag, dt, scenario.seed);
     let disturbed = scenario.is_disturbed();
     let mut estimator = scenario.estimator.as_ref().map(|p| Estimator::new(p, dt));
-    let mut rotors = scenario.rotors.as_ref().map(|(m, set)| {
-        RotorState::new(m.clone(), set.motor, dt).with_ground(set.ground_effect, &set.params.rotors)
-    });
+    let mut rotors = scenario
+        .rotors
+        .as_ref()
+        .map(|(m, set)| RotorState::new(m.clone(), set.motor, dt).with_aero(set));
     let mut rotor_saturated = false;
     let mut metrics = MetricsAccumulator::new(dt);
     if rotors.is_some() {
@@ -519,14 +518,14 @@ pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
         let env = &environment;
         let lagging = rotors
             .as_ref()
-            .filter(|r| !r.is_ideal() || r.feels_ground())
+            .filter(|r| !r.is_ideal() || r.has_stage_terms())
             .zip(rotor_commands.as_ref());
         // An idle environment takes the ideal model's step (bit for bit the same as a
         // zero wrench), monomorphised apart so that its four RK4 stages ask nothing.
         let next = if let Some((r, commands)) = lagging {
-            // Lagging motors or the ground: each stage sees the rotors' wrench at its own
-            // time (the exact motor solution) and state, as the change from the step's
-            // start.
+            // Lagging motors, the ground or rotor drag: each stage sees the rotors' wrench
+            // at its own time (the exact motor solution) and state, as the change from the
+            // step's start.
             step(
                 settings.integrator,
                 vehicle,
@@ -534,8 +533,9 @@ pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
                 &command,
                 dt,
                 |h, s| {
-                    let mut w = env.at(t + h, s).wrench();
-                    add_rotor_change(r, commands, &command, h, s, &mut w);
+                    let e = env.at(t + h, s);
+                    let mut w = e.wrench();
+                    add_rotor_change(r, commands, &command, (h, s), &e.wind_m_s, &mut w);
                     w
                 },
             )

@@ -3,8 +3,9 @@
 //! `tests/python/rotorpy_crosscheck.py`, which wrote it) and quadsim's plant
 //! (`quadsim_core::sim::fly_open_loop`, the run loop's integrator and motor solution)
 //! flown open loop through the same commanded rotor speeds from the same state, for the
-//! Crazyflie and the Hummingbird presets, motors on, aerodynamics off and then RotorPy's
-//! parasitic drag on (quadsim's quadratic drag). CI regenerates the fixture with RotorPy
+//! Crazyflie and the Hummingbird presets, motors on, aerodynamics off and then on: RotorPy's
+//! rotor drag and induced inflow (quadsim's `vehicle.rotors.drag_n_s2_rad_m`) and parasitic
+//! drag (quadsim's quadratic drag), its translational lift left out (not modelled). CI regenerates the fixture with RotorPy
 //! from PyPI and runs this test on it (`QUADSIM_ROTORPY_FIXTURE`); without the variable
 //! the committed fixture is read.
 //!
@@ -14,9 +15,10 @@
 //! with RK45 at rtol 1e-10, quadsim with RK4 at 1 ms, ten steps per command and the
 //! motors' exact solution), so what is left is integration error; a wrong sign, frame,
 //! rotor order, coefficient or lag shows as centimetres within the first second.
-//! Measured against RotorPy 3.0.0: position 3.4e-10 (Crazyflie) and 5.7e-8 m
-//! (Hummingbird), velocity 3.9e-8 m/s, attitude 3.9e-9 rad, rates 1.5e-8 rad/s, rotor
-//! speeds 2.8e-8 rad/s at most.
+//! Measured against RotorPy 3.0.0, largest over the four cases: position 3.4e-10 m
+//! (Crazyflie) and 5.7e-8 m (Hummingbird), velocity 3.9e-8 m/s, attitude 3.9e-9 rad, rates
+//! 1.5e-8 rad/s, rotor speeds 2.8e-8 rad/s; with the rotor drag on, 1.8e-10 m and
+//! 1.4e-8 m.
 
 use quadsim_core::math::rotation_from_quaternion;
 use quadsim_core::rotor::MAX_ROTORS;
@@ -56,11 +58,14 @@ fn gaps(case: &Value, change: impl Fn(&mut quadsim_core::AirframeParams)) -> [f6
         other => panic!("no preset for {other}"),
     };
     let mut p = airframe.params();
+    let mut rotors = p.rotors.clone().expect("a preset with rotors");
     if !case["aero"].as_bool().unwrap() {
         p.vehicle.drag = Drag::default();
+        rotors.drag_n_s2_rad_m = Vec3::zeros();
     }
+    p.rotors = Some(rotors);
     change(&mut p);
-    let rotors = p.rotors.expect("a preset with rotors");
+    let rotors = p.rotors.clone().expect("a preset with rotors");
     let initial = &case["initial"];
     let state = State {
         position_m: v3(&initial["position_m"]),
@@ -129,7 +134,7 @@ fn quadsim_flies_as_rotorpy_does_open_loop() {
     });
     let doc: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
     let cases = doc["cases"].as_array().unwrap();
-    assert_eq!(cases.len(), 3, "{path}");
+    assert_eq!(cases.len(), 4, "{path}");
     let limits = [1e-6, 1e-6, 1e-7, 1e-6, 1e-6];
     for case in cases {
         let g = gaps(case, |_| {});
@@ -145,9 +150,9 @@ fn quadsim_flies_as_rotorpy_does_open_loop() {
     }
 }
 
-/// The comparison sees a small modelling change: 10 % more motor lag, or the rotor
-/// numbering of RotorPy taken as quadsim's, moves the Crazyflie by far more than the
-/// tolerances.
+/// The comparison sees a small modelling change: 10 % more motor lag, the rotor numbering
+/// of RotorPy taken as quadsim's, or the rotor drag left out, moves the Crazyflie by far
+/// more than the tolerances.
 #[test]
 fn the_cross_check_sees_a_wrong_lag_or_rotor_order() {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/rotorpy.json");
@@ -167,4 +172,8 @@ fn the_cross_check_sees_a_wrong_lag_or_rotor_order() {
         *r = vec![r[2], r[0], r[3], r[1]];
     });
     assert!(renumbered[0] > 1e-3, "{renumbered:?}");
+    let dragless = gaps(&doc["cases"][1], |p| {
+        p.rotors.as_mut().unwrap().drag_n_s2_rad_m = Vec3::zeros();
+    });
+    assert!(dragless[0] > 1e-2, "{dragless:?}");
 }

@@ -595,7 +595,8 @@ fn the_scenario_schema_states_the_validators_bounds_and_they_agree_at_each() {
             "planner": { "type": "poly7", "goal_m": [1, 0, -2] },
             "vehicle": { "rotors": { "layout": { "type": "x", "arm_length_m": 0.2 },
                                      "thrust_coefficient_n_s2": 1e-5, "moment_coefficient_nm_s2": 1.6e-7,
-                                     "speed_max_rad_s": 1500, "ground_effect": ground_effect } },
+                                     "speed_max_rad_s": 1500, "ground_effect": ground_effect,
+                                     "drag_n_s2_rad_m": [1e-4, 1e-4, 2e-4] } },
             "simulation": { "duration_s": 1 }
         }));
     }
@@ -996,6 +997,10 @@ fn rotors_and_motors_are_a_vehicle_section() {
         (
             json!({ "ground_effect": { "type": "image" } }),
             "vehicle.rotors.ground_effect.type",
+        ),
+        (
+            json!({ "drag_n_s2_rad_m": [1e-4, -1, 0] }),
+            "vehicle.rotors.drag_n_s2_rad_m[1]",
         ),
         (
             json!({ "layout": { "type": "custom", "rotors": [{ "position_m": [0.2, 0, 0], "spin": "cw" }] } }),

@@ -12,11 +12,12 @@ sinusoids around hover, the same on both sides.
 RotorPy's options, stated as the test states them:
 - `control_abstraction="cmd_motor_speeds"`: commands are rotor speeds, held over each step
   and clipped to the speed limits (RotorPy clips, quadsim's `fly_open_loop` too);
-- `aero=False` for the case "aerodynamics off"; `aero=True` for "parasitic drag on", with
-  the rotor drag, inflow, translational-lift and flapping coefficients (k_d, k_z, k_h,
-  k_flap) set to zero because quadsim models none of them: what stays is RotorPy's
-  parasitic drag D = -|v_b| diag(c_D) v_b, quadsim's quadratic drag (the Hummingbird's
-  c_D; the Crazyflie's is zero, so only the Hummingbird has that case);
+- `aero=False` for the case "aerodynamics off"; `aero=True` for "rotor drag on": RotorPy's
+  rotor drag and induced inflow H_i = -omega_i diag(k_d, k_d, k_z) v_i at each hub (quadsim's
+  `vehicle.rotors.drag_n_s2_rad_m`) and its parasitic drag D = -|v_b| diag(c_D) v_b
+  (quadsim's quadratic drag; zero for the Crazyflie), with the translational lift k_h set
+  to zero because quadsim does not model it (k_flap is zero in both parameter sets). For
+  the Crazyflie, whose k_h is zero, that is RotorPy's whole aerodynamic model;
 - `enable_ground=False`, `motor_noise_std=0`;
 - `integrator_kwargs={"method": "RK45", "rtol": 1e-10, "atol": 1e-12}`, tighter than its
   default so that RotorPy's own integration error is far below the tolerances compared.
@@ -81,8 +82,7 @@ def fly(name, params, aero):
     params = copy.deepcopy(params)
     params["motor_noise_std"] = 0.0
     if aero:
-        for k in ("k_d", "k_z", "k_h", "k_flap"):
-            params[k] = 0.0
+        params["k_h"] = 0.0
     hover = math.sqrt(params["mass"] * 9.81 / (4 * params["k_eta"]))
     # A state with something in every component: moving, tilted, turning.
     q0 = Rotation.from_euler("ZYX", [0.3, -0.1, 0.05]).as_quat()
@@ -127,6 +127,7 @@ def fly(name, params, aero):
 def main():
     cases = [
         fly("crazyflie2", crazyflie, False),
+        fly("crazyflie2", crazyflie, True),
         fly("hummingbird", hummingbird, False),
         fly("hummingbird", hummingbird, True),
     ]
