@@ -148,6 +148,10 @@ pub const FIGURES: &[(&str, &str)] = &[
         "external_torque",
         "the external torque acting (solid) and the estimator's (dashed), per axis",
     ),
+    (
+        "rotor_speeds",
+        "each rotor's speed (solid) and its command (dashed) (runs with rotors)",
+    ),
 ];
 
 /// The figures drawn only from the columns a disturbed or estimated run adds, with a
@@ -157,6 +161,7 @@ const OPTIONAL_FIGURES: &[(&str, &str)] = &[
     ("drag_force", "drag_x_n"),
     ("external_force", "f_hat_x_n"),
     ("external_torque", "tau_hat_x_nm"),
+    ("rotor_speeds", "rotor_0_rad_s"),
 ];
 
 /// True when figure `name` has something to draw for `runs` (every figure but the
@@ -389,11 +394,49 @@ pub fn figure(name: &str, runs: &[RunData]) -> Option<String> {
             ],
             ["x (roll)", "y (pitch)", "z (yaw)"],
         ),
+        "rotor_speeds" => rotor_speeds(name, &title_of("rotor speeds"), runs),
         "trajectory_top" => map(name, runs, View::Top, &title_of("path from above")),
         "trajectory_side" => map(name, runs, View::Side, &title_of("path from the side")),
         _ => return None,
     };
     Some(svg)
+}
+
+/// Rotor speeds: one run, each rotor's speed (solid) and command (dashed) in its own
+/// colour; several, each run's speeds in the run's colour (commands left out: four to
+/// eight rotors a run already make many lines).
+fn rotor_speeds(id: &str, title: &str, runs: &[RunData]) -> String {
+    let mut series = Vec::new();
+    let single = runs.len() == 1;
+    for (k, r) in runs.iter().enumerate() {
+        let rotors = (0..quadsim_core::rotor::MAX_ROTORS)
+            .take_while(|i| r.columns.contains_key(&format!("rotor_{i}_rad_s")));
+        for i in rotors {
+            let color = PALETTE[if single { i } else { k } % PALETTE.len()];
+            let prefix = if single {
+                String::new()
+            } else {
+                format!("{}: ", r.label)
+            };
+            series.push(Series {
+                label: format!("{prefix}rotor {i}"),
+                color: color.to_string(),
+                dashed: false,
+                xs: r.col("t_s").to_vec(),
+                ys: r.col(&format!("rotor_{i}_rad_s")).to_vec(),
+            });
+            if single {
+                series.push(Series {
+                    label: format!("rotor {i} command"),
+                    color: color.to_string(),
+                    dashed: true,
+                    xs: r.col("t_s").to_vec(),
+                    ys: r.col(&format!("rotor_{i}_cmd_rad_s")).to_vec(),
+                });
+            }
+        }
+    }
+    time_chart(id, title, "rotor speed (rad/s)", &series, false)
 }
 
 /// A wrench against its estimate: one run, per axis (acting solid, estimated dashed, one

@@ -566,3 +566,28 @@ fn disturbance_figures_show_the_wind_the_drag_and_the_estimated_wrench() {
         ]
     );
 }
+
+/// A run with rotors draws each rotor's speed and command; in the saturating Crazyflie
+/// move the speeds reach the 2 500 rad/s limit; its report holds the ten figures and this.
+#[test]
+fn rotor_speed_figure_shows_each_rotor_and_its_command_up_to_the_limit() {
+    let dir = cli_plots("crazyflie-2-saturation");
+    let text = read(&dir, "rotor_speeds.svg");
+    let doc = roxmltree::Document::parse(&text).unwrap();
+    let labels: Vec<&str> = by_class(&doc, "series")
+        .iter()
+        .map(|n| n.attribute("data-label").unwrap())
+        .collect();
+    let expected: Vec<String> = (0..4)
+        .flat_map(|i| [format!("rotor {i}"), format!("rotor {i} command")])
+        .collect();
+    assert_eq!(labels, expected);
+    assert_eq!(
+        text_of(&doc, "y-label"),
+        vec!["rotor speed (rad/s)".to_string()]
+    );
+    let plot = Plot::of(&doc);
+    assert!(plot.y.1 >= 2500.0 && plot.y.1 < 3000.0, "{:?}", plot.y);
+    let html = read(&dir, "report.html");
+    assert_eq!(html.matches("<svg ").count(), 11);
+}
