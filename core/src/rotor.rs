@@ -487,17 +487,14 @@ impl RotorState {
     /// (factor − 1) at its hub's height −(p + R r_i)_z along −b3, and the rotor drag
     /// −ω_i K v_i; as a body force (N) and the body torque of both about the centre
     /// (Σ r_i × f_i, N·m). The drag moments k_m ω² are left as they are: the ground-effect
-    /// models give thrust at constant power, not torque. `None` with neither.
-    #[inline]
+    /// models give thrust at constant power, not torque. Zero with neither.
+    #[inline(never)]
     pub(crate) fn aero_extra(
         &self,
         speeds_rad_s: &[f64; MAX_ROTORS],
         s: &crate::state::State,
         wind_m_s: &Vec3,
-    ) -> Option<(Vec3, Vec3)> {
-        if !self.has_stage_terms() {
-            return None;
-        }
+    ) -> (Vec3, Vec3) {
         let r = &s.r_body_to_world;
         let air_body = r.transpose() * (s.velocity_m_s - wind_m_s);
         let mut force = Vec3::zeros();
@@ -520,7 +517,7 @@ impl RotorState {
             force += f;
             torque += hub.cross(&f);
         }
-        Some((force, torque))
+        (force, torque)
     }
 
     /// Sets the speeds to `commands` (a run's first step: the motors start spun up, as

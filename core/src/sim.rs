@@ -246,7 +246,10 @@ fn divergence(s: &State) -> Option<&'static str> {
 /// or fall towards `commands` over the step ([`RotorState::speeds_at`]), and the ground
 /// and the air (`wind_m_s`, world) add to each rotor's force at the stage's state
 /// ([`RotorState::aero_extra`]).
-#[inline]
+// Inlined into each stage closure, with the ground and the air called out of line: as a
+// call, or with those inlined, the lagging step took 19 % more instructions (callgrind,
+// `rotor_scenario`), the mixer product then being a call with its arrays copied.
+#[inline(always)]
 fn add_rotor_change(
     r: &RotorState,
     commands: &[f64; MAX_ROTORS],
@@ -269,7 +272,8 @@ fn add_rotor_change(
         w.torque_body_nm += tau_h - command.torque_body_nm;
         speeds
     };
-    if let Some((force_body, torque_body)) = r.aero_extra(&speeds, s, wind_m_s) {
+    if r.has_stage_terms() {
+        let (force_body, torque_body) = r.aero_extra(&speeds, s, wind_m_s);
         w.force_world_n += s.r_body_to_world * force_body;
         w.torque_body_nm += torque_body;
     }

@@ -279,6 +279,8 @@ pub struct PotentialField {
     forces: ApfForces,
     /// The waypoint the attraction pulls towards (the goal once past the last).
     target: usize,
+    /// Where that is, m (kept with the index: the field reads it at every evaluation).
+    target_m: Vec3,
 }
 
 /// The order-0 coefficients of jetted forces: the forces themselves.
@@ -328,6 +330,7 @@ impl PotentialField {
             reference: Reference::hold(start_m, yaw_rad),
             forces: ApfForces::default(),
             target: 0,
+            target_m: Vec3::zeros(),
         };
         p.pass_waypoints();
         p.refresh();
@@ -346,11 +349,7 @@ impl PotentialField {
 
     /// Where the attraction pulls now: the waypoint under way, then the goal, m.
     pub fn target_m(&self) -> Vec3 {
-        self.params
-            .waypoints
-            .get(self.target)
-            .copied()
-            .unwrap_or(self.params.goal_m)
+        self.target_m
     }
 
     /// Moves on past every waypoint the planned point is within the switch radius of.
@@ -360,6 +359,12 @@ impl PotentialField {
         {
             self.target += 1;
         }
+        self.target_m = self
+            .params
+            .waypoints
+            .get(self.target)
+            .copied()
+            .unwrap_or(self.params.goal_m);
     }
 
     /// The reference at the current state.
@@ -381,7 +386,7 @@ impl PotentialField {
 
     fn field<T: Real>(&self, q: V3<T>) -> Forces<T> {
         let p = &self.params;
-        let attractive = attractive_force(p.k_attractive, &self.target_m(), q);
+        let attractive = attractive_force(p.k_attractive, &self.target_m, q);
         if let Mode::Walking { direction, .. } = self.mode {
             let walk = match p.escape {
                 EscapeStrategy::RandomWalk { speed_m_s, .. } => speed_m_s,
