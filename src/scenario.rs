@@ -2780,6 +2780,26 @@ impl ScenarioFile {
         Some(c)
     }
 
+    /// A comparison's controller entry (`{"type": …, …}`) laid over the gains of its kind
+    /// ([`Self::controller_of_kind`]): a kind alone takes them all, an entry naming one
+    /// gain or `compensate_estimate` changes only that. `None` for an unknown kind; the
+    /// error of the merged entry otherwise, at its path inside it.
+    pub fn controller_overlaid(
+        &self,
+        kind: &str,
+        entry: &Value,
+    ) -> Option<Result<ControllerFile, serde_path_to_error::Error<serde_json::Error>>> {
+        let base = self.controller_of_kind(kind)?;
+        let mut merged = match serde_json::to_value(&base) {
+            Ok(Value::Object(m)) => m,
+            _ => serde_json::Map::new(),
+        };
+        if let Some(given) = entry.as_object() {
+            merged.extend(given.clone());
+        }
+        Some(serde_path_to_error::deserialize(Value::Object(merged)))
+    }
+
     /// Canonical JSON (every default written out, keys sorted): the form that is hashed
     /// and stored with results.
     pub fn canonical_json(&self) -> String {

@@ -76,21 +76,24 @@ pub(super) async fn submit_comparison(
                 "missing controller `type`".into(),
             )
         })?;
-        let controller = if e.as_object().is_some_and(|o| o.len() == 1) {
-            file.controller_of_kind(kind).ok_or_else(|| {
-                problem_at(
+        let controller = match file.controller_overlaid(kind, e) {
+            None => {
+                return Err(problem_at(
                     format!("{pointer}/type"),
                     format!(
                         "unknown controller `{kind}`; expected one of {}",
                         ControllerFile::KINDS.join(", ")
                     ),
-                )
-            })?
-        } else {
-            serde_path_to_error::deserialize::<_, ControllerFile>(e.clone()).map_err(|err| {
+                ));
+            }
+            Some(Err(err)) => {
                 let p = structural(err).problems.remove(0);
-                problem_at(format!("{pointer}{}", json_pointer(&p.path)), p.message)
-            })?
+                return Err(problem_at(
+                    format!("{pointer}{}", json_pointer(&p.path)),
+                    p.message,
+                ));
+            }
+            Some(Ok(c)) => c,
         };
         // Only the gains differ from the validated scenario: check the controller alone.
         controller.to_core().map_err(|problems| {

@@ -531,6 +531,13 @@ async fn comparisons_run_each_controller_and_tabulate_them(backend: Backend) {
     assert_eq!(r.json()["errors"][0]["pointer"], "/controllers/1/kp/0");
     let r = app.post_json("/v1/comparisons", &json!({ "scenario": short_scenario("c"), "controllers": [{ "type": "pid" }, { "type": "geometric" }] }), &[]).await;
     assert_eq!(r.json()["errors"][0]["pointer"], "/controllers/0/type");
+    // An entry changes only what it names: the kind's gains (here the defaults) stay.
+    let partial = json!({ "scenario": short_scenario("c"), "controllers": [{ "type": "hierarchical" }, { "type": "geometric", "kp": 50 }] });
+    let r = app.post_json("/v1/comparisons", &partial, &[]).await;
+    assert_eq!(r.status, 202, "{:?}", r.json());
+    let unknown = json!({ "scenario": short_scenario("c"), "controllers": [{ "type": "hierarchical" }, { "type": "geometric", "gain": 50 }] });
+    let r = app.post_json("/v1/comparisons", &unknown, &[]).await;
+    assert_eq!(r.json()["errors"][0]["pointer"], "/controllers/1/gain");
 }
 
 async fn batches_expand_sweeps_and_tabulate_metrics(backend: Backend) {

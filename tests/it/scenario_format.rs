@@ -1193,3 +1193,46 @@ fn waypoints_for_both_planners() {
         assert!(found.iter().any(|(p, _)| p == path), "{planner}: {found:?}");
     }
 }
+
+/// A comparison's controller entry is laid over its kind's gains: the scenario's own when
+/// of that kind, else the defaults with the scenario's compensation; an entry changes only
+/// what it names.
+#[test]
+fn a_controller_entry_changes_only_what_it_names() {
+    use quadsim::scenario::ControllerFile;
+    let mut doc = minimal();
+    doc["estimator"] = json!({ "order": 2, "c0_1_s": 10 });
+    doc["controller"] =
+        json!({ "type": "hierarchical", "kp": 30, "kv": 5, "k_eta_p": 30, "k_eta_v": 7 });
+    let (file, _) = parse(doc.to_string().as_bytes(), &ResourceLimits::default()).unwrap();
+    let geometric = file
+        .controller_overlaid(
+            "geometric",
+            &json!({ "type": "geometric", "compensate_estimate": true }),
+        )
+        .unwrap()
+        .unwrap();
+    let mut expected = ControllerFile::default_for("geometric").unwrap();
+    if let ControllerFile::Geometric(g) = &mut expected {
+        g.compensate_estimate = true;
+    }
+    assert_eq!(geometric, expected);
+    let softer = file
+        .controller_overlaid("hierarchical", &json!({ "type": "hierarchical", "kv": 4 }))
+        .unwrap()
+        .unwrap();
+    let ControllerFile::Hierarchical(h) = softer else {
+        panic!("{softer:?}")
+    };
+    assert_eq!((h.kp.0, h.kv.0), ([30.0; 3], [4.0; 3]));
+    assert!(
+        file.controller_overlaid("pid", &json!({ "type": "pid" }))
+            .is_none()
+    );
+    let bad = file
+        .controller_overlaid("geometric", &json!({ "type": "geometric", "kp": "stiff" }))
+        .unwrap()
+        .unwrap_err();
+    let at = quadsim::scenario::structural(bad).problems.remove(0).path;
+    assert_eq!(at, "kp");
+}
