@@ -24,7 +24,7 @@ use quadsim_core::control::{
     PassivityController, PassivityGains,
 };
 use quadsim_core::disturbance::{DrydenParams, Gust};
-use quadsim_core::ground_effect::GroundEffect;
+use quadsim_core::ground_effect::{CeilingEffect, GroundEffect};
 use quadsim_core::plan::Waypoint;
 use quadsim_core::plan::{
     EscapeStrategy, Filter, ForceUse, PotentialFieldParams, StuckDetection, YawMode,
@@ -270,6 +270,10 @@ mod bound {
     }
     pub(super) fn dt(s: &mut Schema) {
         range(s, Some(b::DT_S.0), Some(b::DT_S.1));
+    }
+    /// Within ±[`b::MAX_COORDINATE_M`].
+    pub(super) fn coordinate(s: &mut Schema) {
+        range(s, Some(-b::MAX_COORDINATE_M), Some(b::MAX_COORDINATE_M));
     }
     /// Each component within ±[`b::MAX_COORDINATE_M`].
     pub(super) fn coordinates(s: &mut Schema) {
@@ -875,6 +879,10 @@ pub struct RotorsFile {
     /// More thrust near the ground (the plane z = 0), rotor by rotor. Default none.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub ground_effect: Option<GroundEffectFile>,
+    /// More thrust under a ceiling, rotor by rotor (course project F4's model; see
+    /// `quadsim_core::ground_effect`). Default none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ceiling_effect: Option<CeilingEffectFile>,
     /// Rotor drag (k_d, k_d, k_z) per body axis, N/((rad/s)·(m/s)): each rotor feels
     /// −ω_i diag(k) v_i, v_i the air's velocity at its hub (RotorPy's rotor drag and
     /// induced inflow). Default zero.
@@ -885,6 +893,19 @@ pub struct RotorsFile {
 
 fn is_zero3(v: &[f64; 3]) -> bool {
     v.iter().all(|x| x.to_bits() == 0)
+}
+
+/// `vehicle.rotors.ceiling_effect`: T_ICE/T_OCE = ½ + ½ √(1 + 1/(8 (h/R)²)) at each hub's
+/// distance h below the ceiling, used between 0.5 R (held there) and 2 R (1 beyond).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct CeilingEffectFile {
+    /// R, the rotor radius, m (required).
+    #[schemars(transform = bound::positive)]
+    pub radius_m: f64,
+    /// The ceiling plane's z, NED, m (required; above the vehicle, so smaller than its z).
+    #[schemars(transform = bound::coordinate)]
+    pub ceiling_z_m: f64,
 }
 
 /// `vehicle.rotors.ground_effect`: T_IGE/T_OGE at each hub's height z, used between
@@ -1016,6 +1037,10 @@ impl RotorsFile {
                 fall_s: m.fall_s,
             }),
             drag_n_s2_rad_m: v3(&self.drag_n_s2_rad_m),
+            ceiling_effect: self.ceiling_effect.as_ref().map(|c| CeilingEffect {
+                radius_m: c.radius_m,
+                ceiling_z_m: c.ceiling_z_m,
+            }),
             ground_effect: self.ground_effect.as_ref().map(|g| match g {
                 GroundEffectFile::SingleRotor(s) => GroundEffect::SingleRotor {
                     radius_m: s.radius_m,
@@ -1119,6 +1144,10 @@ impl VehicleFile {
                 motor: r.motor.map(|m| MotorFile {
                     rise_s: m.rise_s,
                     fall_s: m.fall_s,
+                }),
+                ceiling_effect: r.ceiling_effect.map(|c| CeilingEffectFile {
+                    radius_m: c.radius_m,
+                    ceiling_z_m: c.ceiling_z_m,
                 }),
                 drag_n_s2_rad_m: [
                     r.drag_n_s2_rad_m.x,
@@ -2166,6 +2195,8 @@ fn vehicle_path(f: VehicleField) -> String {
         F::MotorFall => "rotors.motor.fall_s".into(),
         F::GroundEffectRadius => "rotors.ground_effect.radius_m".into(),
         F::RotorDrag(a) => axis("rotors.drag_n_s2_rad_m", a),
+        F::CeilingRadius => "rotors.ceiling_effect.radius_m".into(),
+        F::CeilingZ => "rotors.ceiling_effect.ceiling_z_m".into(),
         F::GroundEffectSpacing => "rotors.ground_effect.spacing_m".into(),
     };
     format!("vehicle.{rest}")

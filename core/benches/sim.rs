@@ -138,6 +138,7 @@ fn rotor_scenario(bencher: Bencher, name: &str) {
             fall_s: 0.025,
         }),
         ground_effect: None,
+        ceiling_effect: None,
         drag_n_s2_rad_m: quadsim_core::Vec3::zeros(),
     });
     let scenario = Scenario::new(s, &ResourceLimits::default()).unwrap();

@@ -15,6 +15,14 @@
 //!   T_IGE / T_OGE = 1 / (1 − (R/4z)² − z R² / (d² + 4z²)^{3/2} − z R² / (2 (2d² + 4z²)^{3/2})),
 //!   the images of the two neighbours and of the opposite rotor adding to the own one.
 //!
+//! - Ceiling, as course project F4 of `prior-art.md` (§1.8) models it, with its rotor
+//!   radius R and the distance h from the hub up to the ceiling:
+//!   T_ICE / T_OCE = ½ + ½ √(1 + 1 / (8 (h/R)²)). The project names no source and none is
+//!   confirmed here: it tends to 1 far from the ceiling and grows like R/(4√2 h) near it,
+//!   the shape of the measured ceiling effect (thrust rising as the rotor nears a
+//!   ceiling), and it is offered as that project's model, not as a validated one. The
+//!   same guards hold (below 0.5 R held, 1 above 2 R, where it steps from 1.008).
+//!
 //! Domain and guards. Both formulas come from potential flow (the method of images) and
 //! break down close to the ground: at z = R/4 the single-rotor one has a pole, and the
 //! multirotor one reaches its pole higher up, the closer the rotors. Below
@@ -76,5 +84,29 @@ impl GroundEffect {
             }
         };
         (1.0 / denominator.max(1.0 / MAX_FACTOR)).min(MAX_FACTOR)
+    }
+}
+
+/// The ceiling effect (see the module doc): a ceiling at NED z = `ceiling_z_m` over rotors
+/// of radius `radius_m`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CeilingEffect {
+    /// R, m (> 0).
+    pub radius_m: f64,
+    /// The ceiling plane's z, NED, m (above the vehicle: smaller than its z).
+    pub ceiling_z_m: f64,
+}
+
+impl CeilingEffect {
+    /// T_ICE / T_OCE for a hub at NED z = `hub_z_m` (guarded as the module doc says; 1
+    /// beyond the domain and for a hub at or above the ceiling).
+    pub fn factor(&self, hub_z_m: f64) -> f64 {
+        let r = self.radius_m;
+        let below_m = hub_z_m - self.ceiling_z_m;
+        if below_m.is_nan() || below_m <= 0.0 || below_m > MAX_HEIGHT_RADII * r {
+            return 1.0;
+        }
+        let h = below_m.max(MIN_HEIGHT_RADII * r) / r;
+        (0.5 + 0.5 * (1.0 + 1.0 / (8.0 * h * h)).sqrt()).min(MAX_FACTOR)
     }
 }

@@ -35,7 +35,7 @@
 //! the step: ω(t₀ + h) = ω_c + (ω(t₀) − ω_c) e^{−h/τ} is the exact solution, and any stage
 //! of an integrator can read the speed at its own time off it instead of integrating it.
 
-use crate::ground_effect::GroundEffect;
+use crate::ground_effect::{CeilingEffect, GroundEffect};
 use crate::math::{Mat, Vec3};
 
 /// The most rotors a vehicle may have (an octocopter).
@@ -418,6 +418,8 @@ pub struct RotorSet {
     /// Ground effect on each rotor's thrust, over the plane z = 0 (whether or not the
     /// scenario makes that plane an obstacle); `None`: none.
     pub ground_effect: Option<GroundEffect>,
+    /// Ceiling effect on each rotor's thrust (multiplying the ground's); `None`: none.
+    pub ceiling_effect: Option<CeilingEffect>,
     /// Rotor drag K = diag(k_d, k_d, k_z) per body axis, N/((rad/s)·(m/s)) (≥ 0; zero:
     /// none): each rotor feels H_i = −ω_i K v_i at its hub, v_i = Rᵀ(v − w) + Ω × r_i the
     /// air's velocity there (RotorPy's rotor drag and induced inflow, `compute_body_wrench`
@@ -440,6 +442,8 @@ pub(crate) struct RotorState {
     pub(crate) speeds_rad_s: [f64; MAX_ROTORS],
     /// The ground effect, if any.
     ground: Option<GroundEffect>,
+    /// The ceiling effect, if any.
+    ceiling: Option<CeilingEffect>,
     /// The rotor drag K, if any.
     drag: Option<Vec3>,
     /// The hubs, body frame, m (what the ground and the drag are felt at).
@@ -460,6 +464,7 @@ impl RotorState {
             cached,
             speeds_rad_s: [0.0; MAX_ROTORS],
             ground: None,
+            ceiling: None,
             drag: None,
             hubs: [Vec3::zeros(); MAX_ROTORS],
         }
@@ -471,6 +476,7 @@ impl RotorState {
             *h = r.position_m;
         }
         self.ground = set.ground_effect;
+        self.ceiling = set.ceiling_effect;
         self.drag = (set.drag_n_s2_rad_m != Vec3::zeros()).then_some(set.drag_n_s2_rad_m);
         self
     }
@@ -479,7 +485,7 @@ impl RotorState {
     /// not only on their speeds.
     #[inline]
     pub(crate) fn has_stage_terms(&self) -> bool {
-        self.ground.is_some() || self.drag.is_some()
+        self.ground.is_some() || self.ceiling.is_some() || self.drag.is_some()
     }
 
     /// What the ground and the air add to the rotors' wrench at `speeds_rad_s` in state
@@ -506,9 +512,11 @@ impl RotorState {
             .take(self.mixer.rotor_count())
         {
             let mut f = Vec3::zeros();
-            if let Some(g) = &self.ground {
-                let height = -(s.position_m + r * hub).z;
-                f.z -= (g.factor(height) - 1.0) * self.mixer.k_f * w * w;
+            if self.ground.is_some() || self.ceiling.is_some() {
+                let hub_z = (s.position_m + r * hub).z;
+                let ground = self.ground.as_ref().map_or(1.0, |g| g.factor(-hub_z));
+                let ceiling = self.ceiling.as_ref().map_or(1.0, |c| c.factor(hub_z));
+                f.z -= (ground * ceiling - 1.0) * self.mixer.k_f * w * w;
             }
             if let Some(k) = &self.drag {
                 let local = air_body + s.omega_body_rad_s.cross(hub);

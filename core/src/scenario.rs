@@ -244,6 +244,10 @@ pub enum VehicleField {
     GroundEffectSpacing,
     /// Rotor drag, one body axis.
     RotorDrag(usize),
+    /// The ceiling effect's rotor radius.
+    CeilingRadius,
+    /// The ceiling's z.
+    CeilingZ,
 }
 
 /// A field of the initial state (with the axis).
@@ -746,6 +750,10 @@ fn rotor_problems(r: &RotorSet) -> Vec<Invalid<VehicleField>> {
     }
     for axis in 0..3 {
         c.non_negative(F::RotorDrag(axis), r.drag_n_s2_rad_m[axis]);
+    }
+    if let Some(ce) = &r.ceiling_effect {
+        c.positive(F::CeilingRadius, ce.radius_m);
+        c.coordinates(|_| F::CeilingZ, &Vec3::new(0.0, 0.0, ce.ceiling_z_m));
     }
     match r.ground_effect {
         None => {}

@@ -65,6 +65,7 @@ fn main() {
                     fall_s: 0.02,
                 }),
                 ground_effect: None,
+                ceiling_effect: None,
                 drag_n_s2_rad_m: quadsim_core::Vec3::zeros(),
             });
             s

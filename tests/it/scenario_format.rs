@@ -596,7 +596,8 @@ fn the_scenario_schema_states_the_validators_bounds_and_they_agree_at_each() {
             "vehicle": { "rotors": { "layout": { "type": "x", "arm_length_m": 0.2 },
                                      "thrust_coefficient_n_s2": 1e-5, "moment_coefficient_nm_s2": 1.6e-7,
                                      "speed_max_rad_s": 1500, "ground_effect": ground_effect,
-                                     "drag_n_s2_rad_m": [1e-4, 1e-4, 2e-4] } },
+                                     "drag_n_s2_rad_m": [1e-4, 1e-4, 2e-4],
+                                     "ceiling_effect": { "radius_m": 0.1, "ceiling_z_m": -10 } } },
             "simulation": { "duration_s": 1 }
         }));
     }
@@ -1001,6 +1002,14 @@ fn rotors_and_motors_are_a_vehicle_section() {
         (
             json!({ "drag_n_s2_rad_m": [1e-4, -1, 0] }),
             "vehicle.rotors.drag_n_s2_rad_m[1]",
+        ),
+        (
+            json!({ "ceiling_effect": { "radius_m": 0, "ceiling_z_m": -3 } }),
+            "vehicle.rotors.ceiling_effect.radius_m",
+        ),
+        (
+            json!({ "ceiling_effect": { "radius_m": 0.1, "ceiling_z_m": -1e9 } }),
+            "vehicle.rotors.ceiling_effect.ceiling_z_m",
         ),
         (
             json!({ "layout": { "type": "custom", "rotors": [{ "position_m": [0.2, 0, 0], "spin": "cw" }] } }),

@@ -21,6 +21,7 @@ fn rotors(motor: Option<MotorLag>, speed_max_rad_s: f64) -> RotorSet {
         },
         motor,
         ground_effect: None,
+        ceiling_effect: None,
         drag_n_s2_rad_m: quadsim_core::Vec3::zeros(),
     }
 }

@@ -154,3 +154,73 @@ fn a_hover_near_the_ground_needs_less_thrust_by_the_factor() {
         );
     }
 }
+
+/// The ceiling factor is its formula between 0.5 R and 2 R below the ceiling, held below
+/// 0.5 R, 1 beyond 2 R and at or above the ceiling, and falls with the distance.
+#[test]
+fn the_ceiling_factor_is_its_formula_inside_its_domain() {
+    use quadsim_core::ground_effect::CeilingEffect;
+    let c = CeilingEffect {
+        radius_m: R,
+        ceiling_z_m: -3.0,
+    };
+    let formula = |h_radii: f64| 0.5 + 0.5 * (1.0 + 1.0 / (8.0 * h_radii * h_radii)).sqrt();
+    for h in [0.5, 0.7, 1.0, 1.5, 1.99] {
+        let f = c.factor(-3.0 + h * R);
+        assert!((f - formula(h)).abs() < 1e-15, "{h}: {f}");
+    }
+    assert_eq!(c.factor(-3.0 + 0.2 * R).to_bits(), formula(0.5).to_bits());
+    for none in [-3.0 + 2.01 * R, -3.0, -3.5, f64::NAN] {
+        assert_eq!(c.factor(none).to_bits(), 1.0_f64.to_bits(), "{none}");
+    }
+    let mut last = f64::INFINITY;
+    for k in 0..=30 {
+        let f = c.factor(-3.0 + (0.5 + 0.05 * f64::from(k)) * R);
+        assert!(f <= last, "{k}");
+        last = f;
+    }
+}
+
+/// The Hummingbird hovering 12 cm under a ceiling: the rotors' thrust out of the effect
+/// settles at m g / factor at the distance it settles at.
+#[test]
+fn a_hover_under_a_ceiling_needs_less_thrust_by_the_factor() {
+    use quadsim_core::ground_effect::CeilingEffect;
+    use quadsim_core::{
+        Airframe, InitialState, Parts, PlannerParams, RestToRestParams, Vec3, presets,
+    };
+    let p = Airframe::Hummingbird.params();
+    let mut rotors = p.rotors.unwrap();
+    let ceiling = CeilingEffect {
+        radius_m: 0.1,
+        ceiling_z_m: -2.12,
+    };
+    rotors.ceiling_effect = Some(ceiling);
+    let start = Vec3::new(0.0, 0.0, -2.0);
+    let weight = p.vehicle.hover_thrust_n();
+    let mut parts = Parts {
+        name: "hover-under-ceiling".into(),
+        vehicle: p.vehicle,
+        initial: InitialState::at_rest(start),
+        planner: PlannerParams::RestToRest(RestToRestParams {
+            goal_m: start,
+            goal_yaw_rad: 0.0,
+            arrival_time_s: 1.0,
+            start_time_s: 0.0,
+        }),
+        rotors: Some(rotors),
+        controller: presets::hierarchical(60.0, 8.0, 60.0, 10.0),
+        ..presets::report_tracking()
+    };
+    parts.simulation.duration_s = 6.0;
+    let (_, samples) = crate::support::run_collect(&crate::support::scenario(parts));
+    let last = samples.last().unwrap();
+    assert!(
+        (last.position_m - start).norm() < 2e-2,
+        "{}",
+        last.position_m
+    );
+    let factor = ceiling.factor(last.position_m.z);
+    assert!(factor > 1.01, "{factor}");
+    assert!((last.thrust_n / weight * factor - 1.0).abs() < 1e-6);
+}
