@@ -284,8 +284,8 @@ fn add_rotor_change(
 /// motors and as the cross-check against RotorPy does (`tests/it/rotorpy.rs`).
 /// The plant is the run loop's: the same integrator, the same motor solution read at
 /// each stage, the same environment. `each` sees the state and the rotor speeds after
-/// every step. Inputs are trusted as a [`Scenario`]'s are (the caller checks them);
-/// `None` when the rotors make no mixer.
+/// every step (a turbulence in `disturbances` draws from seed 0). Inputs are trusted as a
+/// [`Scenario`]'s are (the caller checks them); `None` when the rotors make no mixer.
 #[allow(
     clippy::too_many_arguments,
     reason = "a test stand's every input, each used once"
