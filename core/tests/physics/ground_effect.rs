@@ -89,49 +89,60 @@ proptest! {
     }
 }
 
-/// The Hummingbird preset hovering 12 cm over the ground (hubs at the centre's height):
-/// the rotors' thrust out of ground effect settles at m g / factor, the factor at the
-/// height the vehicle settles at (the PD loops hold the extra thrust with a few mm of
-/// height error, (factor − 1) g / K_p); 2 m up the same hover takes m g.
-#[test]
-fn a_hover_near_the_ground_needs_less_thrust_by_the_factor() {
+/// The Hummingbird preset hovering at NED z `at_z_m` with its rotors changed by `change`,
+/// the report's high hierarchical gains, for 6 s: the rotors' thrust out of ground and
+/// ceiling effect over the weight once settled, and the z it settled at (within 2 cm of
+/// `at_z_m`: the PD loops hold the extra thrust with a small height error).
+fn hover_hummingbird(
+    at_z_m: f64,
+    change: impl FnOnce(&mut quadsim_core::rotor::RotorSet),
+) -> (f64, f64) {
     use quadsim_core::{
         Airframe, InitialState, Parts, PlannerParams, RestToRestParams, Vec3, presets,
     };
+    let p = Airframe::Hummingbird.params();
+    let mut rotors = p.rotors.unwrap();
+    change(&mut rotors);
+    let start = Vec3::new(0.0, 0.0, at_z_m);
+    let weight = p.vehicle.hover_thrust_n();
+    let mut parts = Parts {
+        name: "hover".into(),
+        vehicle: p.vehicle,
+        initial: InitialState::at_rest(start),
+        planner: PlannerParams::RestToRest(RestToRestParams {
+            goal_m: start,
+            goal_yaw_rad: 0.0,
+            arrival_time_s: 1.0,
+            start_time_s: 0.0,
+        }),
+        rotors: Some(rotors),
+        controller: presets::hierarchical(60.0, 8.0, 60.0, 10.0),
+        ..presets::report_tracking()
+    };
+    parts.simulation.duration_s = 6.0;
+    let (_, samples) = crate::support::run_collect(&crate::support::scenario(parts));
+    let last = samples.last().unwrap();
+    let previous = &samples[samples.len() - 2];
+    assert!(
+        (last.position_m - previous.position_m).norm() < 1e-9,
+        "settled"
+    );
+    assert!(
+        (last.position_m - start).norm() < 2e-2,
+        "{}",
+        last.position_m
+    );
+    (last.thrust_n / weight, last.position_m.z)
+}
+
+/// The Hummingbird preset hovering 12 cm over the ground (hubs at the centre's height):
+/// the rotors' thrust out of ground effect settles at m g / factor, the factor at the
+/// height the vehicle settles at; 2 m up the same hover takes m g.
+#[test]
+fn a_hover_near_the_ground_needs_less_thrust_by_the_factor() {
     let hover = |height_m: f64, g: GroundEffect| {
-        let p = Airframe::Hummingbird.params();
-        let mut rotors = p.rotors.unwrap();
-        rotors.ground_effect = Some(g);
-        let start = Vec3::new(0.0, 0.0, -height_m);
-        let weight = p.vehicle.hover_thrust_n();
-        let mut parts = Parts {
-            name: "hover-over-ground".into(),
-            vehicle: p.vehicle,
-            initial: InitialState::at_rest(start),
-            planner: PlannerParams::RestToRest(RestToRestParams {
-                goal_m: start,
-                goal_yaw_rad: 0.0,
-                arrival_time_s: 1.0,
-                start_time_s: 0.0,
-            }),
-            rotors: Some(rotors),
-            controller: presets::hierarchical(60.0, 8.0, 60.0, 10.0),
-            ..presets::report_tracking()
-        };
-        parts.simulation.duration_s = 6.0;
-        let (_, samples) = crate::support::run_collect(&crate::support::scenario(parts));
-        let last = samples.last().unwrap();
-        let previous = &samples[samples.len() - 2];
-        assert!(
-            (last.position_m - previous.position_m).norm() < 1e-9,
-            "settled"
-        );
-        assert!(
-            (last.position_m - start).norm() < 2e-2,
-            "{}",
-            last.position_m
-        );
-        (last.thrust_n / weight, -last.position_m.z)
+        let (thrust, z) = hover_hummingbird(-height_m, |r| r.ground_effect = Some(g));
+        (thrust, -z)
     };
     for g in [
         GroundEffect::SingleRotor { radius_m: 0.1 },
@@ -186,41 +197,12 @@ fn the_ceiling_factor_is_its_formula_inside_its_domain() {
 #[test]
 fn a_hover_under_a_ceiling_needs_less_thrust_by_the_factor() {
     use quadsim_core::ground_effect::CeilingEffect;
-    use quadsim_core::{
-        Airframe, InitialState, Parts, PlannerParams, RestToRestParams, Vec3, presets,
-    };
-    let p = Airframe::Hummingbird.params();
-    let mut rotors = p.rotors.unwrap();
     let ceiling = CeilingEffect {
         radius_m: 0.1,
         ceiling_z_m: -2.12,
     };
-    rotors.ceiling_effect = Some(ceiling);
-    let start = Vec3::new(0.0, 0.0, -2.0);
-    let weight = p.vehicle.hover_thrust_n();
-    let mut parts = Parts {
-        name: "hover-under-ceiling".into(),
-        vehicle: p.vehicle,
-        initial: InitialState::at_rest(start),
-        planner: PlannerParams::RestToRest(RestToRestParams {
-            goal_m: start,
-            goal_yaw_rad: 0.0,
-            arrival_time_s: 1.0,
-            start_time_s: 0.0,
-        }),
-        rotors: Some(rotors),
-        controller: presets::hierarchical(60.0, 8.0, 60.0, 10.0),
-        ..presets::report_tracking()
-    };
-    parts.simulation.duration_s = 6.0;
-    let (_, samples) = crate::support::run_collect(&crate::support::scenario(parts));
-    let last = samples.last().unwrap();
-    assert!(
-        (last.position_m - start).norm() < 2e-2,
-        "{}",
-        last.position_m
-    );
-    let factor = ceiling.factor(last.position_m.z);
+    let (thrust, z) = hover_hummingbird(-2.0, |r| r.ceiling_effect = Some(ceiling));
+    let factor = ceiling.factor(z);
     assert!(factor > 1.01, "{factor}");
-    assert!((last.thrust_n / weight * factor - 1.0).abs() < 1e-6);
+    assert!((thrust * factor - 1.0).abs() < 1e-6);
 }
