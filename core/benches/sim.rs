@@ -123,24 +123,12 @@ fn disturbed_scenario(bencher: Bencher, kind: &str) {
 /// (rise 12.5 ms, fall 25 ms, RotorS's Firefly constants): the issue's ≥ 2 M steps/s case.
 #[divan::bench(args = ["2-hierarchical-high", "4-geometric"])]
 fn rotor_scenario(bencher: Bencher, name: &str) {
-    use quadsim_core::rotor::{Layout, MotorLag, RotorParams, RotorSet};
+    use quadsim_core::rotor::MotorLag;
     let mut s = report(name);
-    s.rotors = Some(RotorSet {
-        params: RotorParams {
-            rotors: Layout::X.rotors(0.2).to_vec(),
-            thrust_coefficient_n_s2: 1e-5,
-            moment_coefficient_nm_s2: 1.6e-7,
-            speed_min_rad_s: 0.0,
-            speed_max_rad_s: 1500.0,
-        },
-        motor: Some(MotorLag {
-            rise_s: 0.0125,
-            fall_s: 0.025,
-        }),
-        ground_effect: None,
-        ceiling_effect: None,
-        drag_n_s2_rad_m: quadsim_core::Vec3::zeros(),
-    });
+    s.rotors = Some(presets::report_rotors(Some(MotorLag {
+        rise_s: 0.0125,
+        fall_s: 0.025,
+    })));
     let scenario = Scenario::new(s, &ResourceLimits::default()).unwrap();
     whole_run(bencher, &scenario);
 }

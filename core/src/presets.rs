@@ -10,6 +10,7 @@ use crate::control::{
 use crate::disturbance::Disturbances;
 use crate::math::Vec3;
 use crate::plan::{EscapeStrategy, PotentialFieldParams, StuckDetection};
+use crate::rotor::{Layout, MotorLag, RotorParams, RotorSet};
 use crate::scenario::{InitialState, Parts, PlannerParams, RestToRestParams, SimulationParams};
 use crate::vehicle::Vehicle;
 use crate::world::{Obstacle, Shape};
@@ -117,4 +118,24 @@ pub fn report_apf(cylinder_y_m: f64, escape: EscapeStrategy) -> Parts {
     parts.ground = true;
     parts.controller = hierarchical(30.0, 5.0, 30.0, 7.0);
     parts
+}
+
+/// Rotors for the report's 1.2 kg model, for tests and benchmarks (the report has none):
+/// an X of 0.2 m arms, k_f = 10⁻⁵ N/(rad/s)² (hover at 542 rad/s), k_m = 1.6·10⁻⁷ N·m/(rad/s)²,
+/// 0 … 1 500 rad/s (22.5 N a rotor; the report's moves ask at most about a third of that),
+/// with `motor`'s lag and no ground, ceiling or rotor drag.
+pub fn report_rotors(motor: Option<MotorLag>) -> RotorSet {
+    RotorSet {
+        params: RotorParams {
+            rotors: Layout::X.rotors(0.2).to_vec(),
+            thrust_coefficient_n_s2: 1e-5,
+            moment_coefficient_nm_s2: 1.6e-7,
+            speed_min_rad_s: 0.0,
+            speed_max_rad_s: 1500.0,
+        },
+        motor,
+        ground_effect: None,
+        ceiling_effect: None,
+        drag_n_s2_rad_m: Vec3::zeros(),
+    }
 }

@@ -7,7 +7,7 @@ use std::alloc::System;
 use std::ops::ControlFlow;
 
 use quadsim_core::plan::EscapeStrategy;
-use quadsim_core::rotor::{Layout, MotorLag, RotorParams, RotorSet};
+use quadsim_core::rotor::MotorLag;
 use quadsim_core::{Parts, ResourceLimits, Sample, Scenario, presets, run};
 use stats_alloc::{INSTRUMENTED_SYSTEM, Region, StatsAlloc};
 
@@ -52,22 +52,10 @@ fn main() {
         ),
         ("poly7 + rotors with motor lag", {
             let mut s = presets::report_tracking();
-            s.rotors = Some(RotorSet {
-                params: RotorParams {
-                    rotors: Layout::X.rotors(0.2).to_vec(),
-                    thrust_coefficient_n_s2: 1e-5,
-                    moment_coefficient_nm_s2: 1.6e-7,
-                    speed_min_rad_s: 0.0,
-                    speed_max_rad_s: 1500.0,
-                },
-                motor: Some(MotorLag {
-                    rise_s: 0.01,
-                    fall_s: 0.02,
-                }),
-                ground_effect: None,
-                ceiling_effect: None,
-                drag_n_s2_rad_m: quadsim_core::Vec3::zeros(),
-            });
+            s.rotors = Some(presets::report_rotors(Some(MotorLag {
+                rise_s: 0.01,
+                fall_s: 0.02,
+            })));
             s
         }),
     ];

@@ -3,27 +3,17 @@
 //! converges to the ideal model at first order as its time constants go to zero; speed
 //! limits that bite are timed as rotor saturation.
 
-use quadsim_core::rotor::{Layout, MotorLag, RotorParams, RotorSet};
+use quadsim_core::rotor::{MotorLag, RotorSet};
 use quadsim_core::{Parts, PlannerParams, RestToRestParams, presets};
 
 use crate::support::{run_collect, scenario};
 
-/// For the report's 1.2 kg model: 0.2 m arms, hover at 542 rad/s, 22.5 N a rotor at
-/// 1 500 rad/s (the report's moves never ask for more than about a third of that).
+/// The report's model's test rotors ([`presets::report_rotors`]) with `motor` and a speed
+/// limit.
 fn rotors(motor: Option<MotorLag>, speed_max_rad_s: f64) -> RotorSet {
-    RotorSet {
-        params: RotorParams {
-            rotors: Layout::X.rotors(0.2).to_vec(),
-            thrust_coefficient_n_s2: 1e-5,
-            moment_coefficient_nm_s2: 1.6e-7,
-            speed_min_rad_s: 0.0,
-            speed_max_rad_s,
-        },
-        motor,
-        ground_effect: None,
-        ceiling_effect: None,
-        drag_n_s2_rad_m: quadsim_core::Vec3::zeros(),
-    }
+    let mut r = presets::report_rotors(motor);
+    r.params.speed_max_rad_s = speed_max_rad_s;
+    r
 }
 
 fn with_rotors(mut parts: Parts, r: RotorSet) -> Parts {
