@@ -50,6 +50,14 @@ fn by_class<'a>(doc: &'a roxmltree::Document<'a>, class: &str) -> Vec<roxmltree:
         .collect()
 }
 
+/// The labels of a figure's series, in drawing order.
+fn series_labels<'a>(doc: &'a roxmltree::Document<'a>) -> Vec<&'a str> {
+    by_class(doc, "series")
+        .iter()
+        .map(|n| n.attribute("data-label").unwrap())
+        .collect()
+}
+
 fn text_of(doc: &roxmltree::Document<'_>, class: &str) -> Vec<String> {
     by_class(doc, class)
         .iter()
@@ -152,10 +160,7 @@ fn every_figure_parses_and_holds_its_series_labels_and_legend() {
         assert_eq!(doc.root_element().tag_name().name(), "svg");
         let title = text_of(&doc, "title");
         assert!(title[0].contains("report-5-apf-hierarchical"), "{title:?}");
-        let labels: Vec<&str> = by_class(&doc, "series")
-            .iter()
-            .map(|n| n.attribute("data-label").unwrap())
-            .collect();
+        let labels = series_labels(&doc);
         assert_eq!(&labels, series, "{name}");
         for s in by_class(&doc, "series") {
             let path = s.first_element_child().unwrap();
@@ -510,10 +515,7 @@ fn disturbance_figures_show_the_wind_the_drag_and_the_estimated_wrench() {
     for (name, series, y_label) in expected {
         let text = read(&dir, &format!("{name}.svg"));
         let doc = roxmltree::Document::parse(&text).unwrap();
-        let labels: Vec<&str> = by_class(&doc, "series")
-            .iter()
-            .map(|n| n.attribute("data-label").unwrap())
-            .collect();
+        let labels = series_labels(&doc);
         assert_eq!(&labels, series, "{name}");
         for s in by_class(&doc, "series") {
             let path = s.first_element_child().unwrap();
@@ -550,10 +552,7 @@ fn disturbance_figures_show_the_wind_the_drag_and_the_estimated_wrench() {
     let end = html[start..].find("</svg>").unwrap() + start + 6;
     let svg_start = html[start..].find("<svg ").unwrap() + start;
     let doc = roxmltree::Document::parse(&html[svg_start..end]).unwrap();
-    let labels: Vec<&str> = by_class(&doc, "series")
-        .iter()
-        .map(|n| n.attribute("data-label").unwrap())
-        .collect();
+    let labels = series_labels(&doc);
     assert_eq!(
         labels,
         [
@@ -574,10 +573,7 @@ fn rotor_speed_figure_shows_each_rotor_and_its_command_up_to_the_limit() {
     let dir = cli_plots("crazyflie-2-saturation");
     let text = read(&dir, "rotor_speeds.svg");
     let doc = roxmltree::Document::parse(&text).unwrap();
-    let labels: Vec<&str> = by_class(&doc, "series")
-        .iter()
-        .map(|n| n.attribute("data-label").unwrap())
-        .collect();
+    let labels = series_labels(&doc);
     let expected: Vec<String> = (0..4)
         .flat_map(|i| [format!("rotor {i}"), format!("rotor {i} command")])
         .collect();
