@@ -195,12 +195,9 @@ pub(super) async fn list(
     };
     let kind = match p.kind.as_deref() {
         None => None,
-        Some(k @ ("run" | "comparison" | "batch")) => Some(JobKind::parse(k)),
-        Some(k) => {
-            return Err(ApiError::bad_request(format!(
-                "kind={k}: expected run, comparison or batch"
-            )));
-        }
+        Some(k) => Some(JobKind::parse(k).ok_or_else(|| {
+            ApiError::bad_request(format!("kind={k}: expected run, comparison or batch"))
+        })?),
     };
     // A parent's state is derived from its children, not stored: the filter is for runs.
     let kind = match (job_state, kind) {

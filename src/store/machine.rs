@@ -254,14 +254,22 @@ macro_rules! state_machine {
                     None => None,
                 })
             };
-            let state: String = row.try_get("state")?;
-            let kind: String = row.try_get("kind")?;
+            let text = |column: &'static str| -> Result<String, StoreError> {
+                Ok(row.try_get(column)?)
+            };
+            let unknown = |column: &'static str, value: String| StoreError::Unknown { column, value };
+            let kind = text("kind")?;
+            let kind = JobKind::parse(&kind).ok_or_else(|| unknown("kind", kind))?;
+            let state = text("state")?;
+            let state = JobState::parse(&state).ok_or_else(|| unknown("state", state))?;
+            let keep = text("keep")?;
+            let keep = Keep::parse(&keep).ok_or_else(|| unknown("keep", keep))?;
             Ok(JobRecord {
                 id: row.try_get("id")?,
-                kind: JobKind::parse(&kind),
+                kind,
                 parent_id: row.try_get("parent_id")?,
                 owner: row.try_get("owner")?,
-                state: JobState::parse(&state).unwrap_or(JobState::Failed),
+                state,
                 name: row.try_get("name")?,
                 spec: row.try_get("spec")?,
                 spec_hash: row.try_get("spec_hash")?,
@@ -276,10 +284,7 @@ macro_rules! state_machine {
                 outcome: row.try_get("outcome")?,
                 summary: json("summary")?,
                 error: json("error")?,
-                keep: {
-                    let keep: String = row.try_get("keep")?;
-                    Keep::parse(&keep).unwrap_or(Keep::Samples)
-                },
+                keep,
             })
         }
 

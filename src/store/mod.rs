@@ -42,13 +42,11 @@ impl JobKind {
             JobKind::Batch => "batch",
         }
     }
-    /// From the stored name.
-    pub fn parse(s: &str) -> JobKind {
-        match s {
-            "comparison" => JobKind::Comparison,
-            "batch" => JobKind::Batch,
-            _ => JobKind::Run,
-        }
+    /// Every kind.
+    pub const ALL: [JobKind; 3] = [JobKind::Run, JobKind::Comparison, JobKind::Batch];
+    /// From the stored name; `None` for a name no kind has.
+    pub fn parse(s: &str) -> Option<JobKind> {
+        JobKind::ALL.into_iter().find(|k| k.as_str() == s)
     }
 }
 
@@ -258,6 +256,15 @@ pub enum StoreError {
     /// Stored JSON did not parse.
     #[error("stored JSON: {0}")]
     Json(#[from] serde_json::Error),
+    /// A stored value this build does not know (a kind, a state, a `keep`): a corrupt row,
+    /// or one written by another version; never read as some default.
+    #[error("stored {column} {value:?} is not one this build knows")]
+    Unknown {
+        /// The column.
+        column: &'static str,
+        /// What it holds.
+        value: String,
+    },
     /// Another process has the embedded store's directory open.
     #[error(
         "data directory {0} is in use by another quadsim process (the embedded store has one owner; share a queue through PostgreSQL with --database-url)"
@@ -282,8 +289,8 @@ impl StoreError {
     /// primary result code or PostgreSQL's SQLSTATE.
     pub fn fault(&self) -> Fault {
         let StoreError::Database(e) = self else {
-            // Stored JSON that does not parse is a corrupt row; a locked directory is a
-            // start-up refusal.
+            // Stored JSON that does not parse and an unknown stored value are a corrupt
+            // row; a locked directory is a start-up refusal.
             return Fault::Permanent;
         };
         match e {
