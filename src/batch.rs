@@ -21,7 +21,7 @@ use clap::Args;
 use quadsim_core::ResourceLimits;
 use serde_json::{Map, Value};
 
-use crate::cli::CliError;
+use crate::cli::error::CliError;
 use crate::output::{
     Aggregates, LabelColumn, MetricsWriter, StreamError, StudyRow, Table, spool_file, summary_json,
     write_table_json,

@@ -14,7 +14,8 @@ use quadsim_core::{ENGINE_VERSION, ResourceLimits, RunSummary, Scenario, run};
 
 use crate::hash::scenario_hash;
 use crate::output::{
-    ColumnSet, ParquetError, ParquetSink, ResultMeta, Trajectory, TrajectoryCollector,
+    Better, COMPARED_METRICS, ColumnSet, ParquetError, ParquetSink, ResultMeta, Trajectory,
+    TrajectoryCollector,
 };
 use crate::scenario::{ControllerFile, ScenarioFile, ScenarioProblems};
 
@@ -181,36 +182,6 @@ pub fn run_parquet<W: std::io::Write + Send>(
     let out = observer.sink.finish(&meta, &summary)?;
     Ok((meta, summary, out))
 }
-
-/// How a comparison ranks a metric.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Better {
-    /// Smaller is better.
-    Lower,
-    /// Larger is better.
-    Higher,
-    /// Informative only.
-    Neither,
-}
-
-/// The metrics shown in a comparison, with how each is ranked.
-pub const COMPARED_METRICS: &[(&str, Better)] = &[
-    ("position_error_max_m", Better::Lower),
-    ("position_error_rms_m", Better::Lower),
-    ("position_error_final_m", Better::Lower),
-    ("velocity_error_max_m_s", Better::Lower),
-    ("attitude_error_max_rad", Better::Lower),
-    ("settling_time_1e3_s", Better::Lower),
-    ("settling_time_1e5_s", Better::Lower),
-    ("thrust_min_n", Better::Neither),
-    ("thrust_max_n", Better::Neither),
-    ("control_effort", Better::Lower),
-    ("saturation_time_s", Better::Lower),
-    ("min_clearance_m", Better::Higher),
-    ("path_length_m", Better::Neither),
-    ("goal_reached_time_s", Better::Lower),
-    ("steps", Better::Neither),
-];
 
 /// The scenario files of a comparison: one per controller kind, same everything else;
 /// see [`ScenarioFile::controller_of_kind`] for the gains.

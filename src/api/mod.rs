@@ -316,7 +316,7 @@ fn operations(s: &mut Schemas, config: &ApiConfig) -> Vec<Operation> {
                 vec![
                     id(),
                     file_param(
-                        crate::runner::COMPARED_METRICS
+                        crate::output::COMPARED_METRICS
                             .iter()
                             .map(|(n, _)| format!("{n}.svg"))
                             .collect(),

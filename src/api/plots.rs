@@ -16,11 +16,11 @@ use super::state::{AppState, Caller};
 use super::views::label_text;
 use crate::hash::content_hash;
 use crate::output::Aggregates;
+use crate::output::COMPARED_METRICS;
 use crate::plot::report::{batch_report, comparison_report, run_report};
 use crate::plot::study::{self as study_figures, StudyPoint};
 use crate::plot::{FIGURES, RunData, figure};
 use crate::problem::ProblemKind;
-use crate::runner::COMPARED_METRICS;
 use crate::store::{JobKind, JobRecord};
 
 const SVG: &str = "image/svg+xml";

@@ -202,7 +202,7 @@ pub struct ColumnarDoc {
     pub meta: Option<Map<String, Value>>,
     /// A run's summary (a run's result only).
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub summary: Option<super::RunSummaryDoc>,
+    pub summary: Option<super::summary::RunSummaryDoc>,
 }
 
 /// One value of a column: a number, text, or null.

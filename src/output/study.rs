@@ -33,8 +33,8 @@ use serde_json::{Map, Value};
 use quadsim_core::Outcome;
 
 use super::stream::StreamError;
+use super::summary::COMPARED_METRICS;
 use super::tables::{ColumnData, Table, TableColumn, table_properties, table_schema, unit_field};
-use crate::runner::COMPARED_METRICS;
 
 /// One job of a study as the tables see it.
 #[derive(Clone, Copy, Debug)]

@@ -242,3 +242,33 @@ impl RunSummaryDoc {
 pub fn summary_json(meta: &ResultMeta, s: &RunSummary) -> Value {
     serde_json::to_value(RunSummaryDoc::new(meta, s)).unwrap_or(Value::Null)
 }
+
+/// How a comparison ranks a metric.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Better {
+    /// Smaller is better.
+    Lower,
+    /// Larger is better.
+    Higher,
+    /// Informative only.
+    Neither,
+}
+
+/// The metrics shown in a comparison, with how each is ranked.
+pub const COMPARED_METRICS: &[(&str, Better)] = &[
+    ("position_error_max_m", Better::Lower),
+    ("position_error_rms_m", Better::Lower),
+    ("position_error_final_m", Better::Lower),
+    ("velocity_error_max_m_s", Better::Lower),
+    ("attitude_error_max_rad", Better::Lower),
+    ("settling_time_1e3_s", Better::Lower),
+    ("settling_time_1e5_s", Better::Lower),
+    ("thrust_min_n", Better::Neither),
+    ("thrust_max_n", Better::Neither),
+    ("control_effort", Better::Lower),
+    ("saturation_time_s", Better::Lower),
+    ("min_clearance_m", Better::Higher),
+    ("path_length_m", Better::Neither),
+    ("goal_reached_time_s", Better::Lower),
+    ("steps", Better::Neither),
+];

@@ -9,8 +9,9 @@ use serde_json::Value;
 
 use super::svg::esc;
 use super::{FIGURES, RunData, figure, has_data};
+use crate::output::COMPARED_METRICS;
 use crate::output::{ColumnData, Table};
-use crate::runner::{COMPARED_METRICS, comparison_table};
+use crate::runner::comparison_table;
 
 const STYLE: &str = "body{font-family:sans-serif;margin:24px auto;max-width:860px;color:#222}\
 h1{font-size:22px}h2{font-size:17px;margin-top:28px;border-bottom:1px solid #ddd}\

@@ -21,6 +21,10 @@ use crate::runner::{
 };
 use crate::scenario::{ScenarioFile, ScenarioProblems, parse};
 
+pub mod error;
+
+pub use self::error::CliError;
+
 /// quadsim: quadrotor simulation for control and planning research (NED, SI units).
 #[derive(Debug, Parser)]
 #[command(name = "quadsim", version, about)]
@@ -94,27 +98,6 @@ pub struct CompareArgs {
 pub struct ValidateArgs {
     /// Scenario file (JSON).
     pub file: PathBuf,
-}
-
-/// A CLI failure and its exit code.
-#[derive(Debug, thiserror::Error)]
-pub enum CliError {
-    /// The input is wrong: exit 2.
-    #[error("{0}")]
-    Usage(String),
-    /// Something else failed: exit 1.
-    #[error("{0}")]
-    Failed(String),
-}
-
-impl CliError {
-    /// The process exit code.
-    pub fn exit_code(&self) -> u8 {
-        match self {
-            CliError::Usage(_) => 2,
-            CliError::Failed(_) => 1,
-        }
-    }
 }
 
 fn describe(file: &Path, p: &ScenarioProblems) -> String {
