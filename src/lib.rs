@@ -17,7 +17,6 @@ pub mod queue;
 pub mod runner;
 pub mod scenario;
 pub mod server;
-pub mod shape;
 pub mod store;
 pub mod study;
 pub mod telemetry;

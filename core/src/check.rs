@@ -344,3 +344,16 @@ impl std::ops::Deref for Positive3 {
         &self.0
     }
 }
+
+/// Gains with the same entry on every axis.
+///
+/// # Panics
+/// If a gain is not a finite number > 0: for literals in examples and tests.
+pub fn diagonal(x: f64) -> Positive3 {
+    Positive3::new(Vec3::repeat(x)).expect("a preset gain is a finite number > 0")
+}
+
+/// Gains per axis; panics as [`diagonal`] does.
+pub fn per_axis(x: f64, y: f64, z: f64) -> Positive3 {
+    Positive3::new(Vec3::new(x, y, z)).expect("a preset gain is a finite number > 0")
+}

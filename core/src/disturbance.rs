@@ -40,10 +40,9 @@
 //! scenario's seed; the filter starts from its stationary distribution, so the variance is
 //! σ² from t = 0. The turbulence is updated once per step and held over it.
 
-use crate::estimator::Wrench;
 use crate::math::{Mat, Mat2, Mat3, Vec2, Vec3, expm};
 use crate::rng::SplitMix64;
-use crate::state::State;
+use crate::state::{State, Wrench};
 
 /// The frame a wrench profile's vectors are given in.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

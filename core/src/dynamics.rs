@@ -6,9 +6,8 @@
 //! ω = Q(η) η̇, its time derivative, M(η) = Qᵀ I Q and C(η, η̇) = Qᵀ S(Qη̇) I Q + Qᵀ I Q̇
 //! (so that M η̈ = −C η̇ + Qᵀ τ). η = (φ, θ, ψ), ZYX.
 
-use crate::estimator::Wrench;
 use crate::math::{E3, Mat3, Vec3, hat};
-use crate::state::{Command, State, StateDerivative};
+use crate::state::{Command, State, StateDerivative, Wrench};
 use crate::vehicle::Vehicle;
 
 /// The state derivative of the coordinate-free model under a command and an external

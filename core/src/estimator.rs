@@ -24,7 +24,7 @@
 //! [Φ Γ; 0 1] = exp([A B; 0 0] dt), so the designed transfer function holds at any dt.
 
 use crate::math::{E3, Mat, Vec3};
-use crate::state::{Command, State};
+use crate::state::{Command, State, Wrench};
 use crate::vehicle::Vehicle;
 
 /// The estimator's parameters.
@@ -61,15 +61,6 @@ impl EstimatorParams {
             }
         })
     }
-}
-
-/// An external wrench: force in the world frame, torque in the body frame.
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
-pub struct Wrench {
-    /// N, world NED.
-    pub force_world_n: Vec3,
-    /// N·m, body FRD.
-    pub torque_body_nm: Vec3,
 }
 
 /// The estimator as it runs: four states (z, γ₂, …, γ_r, padded) per wrench component.

@@ -13,9 +13,8 @@
 //! the scheme's order.
 
 use crate::dynamics::derivative;
-use crate::estimator::Wrench;
 use crate::math::{exp_so3, reorthonormalize};
-use crate::state::{Command, State, StateDerivative};
+use crate::state::{Command, State, StateDerivative, Wrench};
 use crate::vehicle::Vehicle;
 
 /// The integration scheme of a run.

@@ -34,6 +34,7 @@ pub mod control;
 pub mod disturbance;
 pub mod dynamics;
 pub mod estimator;
+pub mod field;
 pub mod ground_effect;
 pub mod integrate;
 pub mod jet;
@@ -56,16 +57,18 @@ pub use control::{AttitudeFeedforward, ControlOutput, Controller, Sensed, Singul
 pub use disturbance::{
     Disturbances, Drag, Environment, External, Frame, Gust, Profile, Wind, WrenchProfile,
 };
-pub use estimator::{Estimator, EstimatorParams, Wrench};
+pub use estimator::{Estimator, EstimatorParams};
+pub use field::{
+    DisturbanceField, EstimatorField, Field, InitialField, ObstacleField, PlannerField,
+    SimulationField, SolidField, VehicleField, WindField,
+};
 pub use integrate::Integrator;
 pub use math::{Mat3, Vec3, Vec4};
 pub use metrics::Metrics;
 pub use reference::Reference;
 pub use scenario::{
-    CloudBudget, DisturbanceField, EstimatorField, Field, InitialField, InitialState,
-    ObstacleField, Parts, PlannerField, PlannerParams, ResourceLimits, RestToRestParams,
-    RunSettings, Scenario, ScenarioError, SimulationField, SimulationParams, SolidField,
-    VehicleField, WaypointParams, WindField,
+    CloudBudget, InitialState, Parts, PlannerParams, ResourceLimits, RestToRestParams, RunSettings,
+    Scenario, ScenarioError, SimulationParams, WaypointParams,
 };
 /// The bounds a single value is checked against, for the file format's schema to state.
 pub mod bounds {
@@ -82,7 +85,7 @@ pub mod bounds {
 pub use sim::{
     Event, EventKind, MAX_EVENTS, Observer, Outcome, RotorSample, RunSummary, Sample, run,
 };
-pub use state::{Command, State};
+pub use state::{Command, State, Wrench};
 pub use vehicle::Vehicle;
 
 /// The engine's version, for provenance in outputs.

@@ -3,30 +3,17 @@
 //! report's values that the scenario file format takes as its defaults (the course
 //! vehicle is [`Vehicle::report_course_model`]).
 
-use crate::check::Positive3;
+use crate::check::diagonal;
 use crate::control::{
     Controller, GeometricController, GeometricGains, HierarchicalController, HierarchicalGains,
 };
 use crate::disturbance::Disturbances;
 use crate::math::Vec3;
-use crate::plan::{EscapeStrategy, PotentialFieldParams, StuckDetection};
+use crate::plan::{EscapeStrategy, PotentialFieldParams};
 use crate::rotor::{Layout, MotorLag, RotorParams, RotorSet};
 use crate::scenario::{InitialState, Parts, PlannerParams, RestToRestParams, SimulationParams};
 use crate::vehicle::Vehicle;
 use crate::world::{Obstacle, Shape};
-
-/// Gains with the same entry on every axis.
-///
-/// # Panics
-/// If a gain is not a finite number > 0: for literals in examples and tests.
-pub fn diagonal(x: f64) -> Positive3 {
-    Positive3::new(Vec3::repeat(x)).expect("a preset gain is a finite number > 0")
-}
-
-/// Gains per axis; panics as [`diagonal`] does.
-pub fn per_axis(x: f64, y: f64, z: f64) -> Positive3 {
-    Positive3::new(Vec3::new(x, y, z)).expect("a preset gain is a finite number > 0")
-}
 
 /// The hierarchical controller with (K_p, K_v, K_ηp, K_ηv), each diagonal with equal
 /// entries; panics as [`diagonal`] does.
@@ -81,19 +68,6 @@ pub fn report_tracking() -> Parts {
         disturbances: Disturbances::default(),
         estimator: None,
         rotors: None,
-    }
-}
-
-/// Default local-minimum detector: 2 s dwell, ‖F‖ < 0.02, < 5 cm of progress, > 0.5 m
-/// from the goal. With k_a = 0.8 the field is ≥ 0.8 in free flight and ‖F‖ < 0.02 near the
-/// goal only within 2.5 cm of it, so the thresholds separate a minimum from arrival.
-pub fn default_stuck_detection() -> StuckDetection {
-    StuckDetection {
-        enabled: true,
-        dwell_s: 2.0,
-        force_threshold: 0.02,
-        progress_threshold_m: 0.05,
-        min_goal_distance_m: 0.5,
     }
 }
 

@@ -8,7 +8,7 @@ use std::ops::ControlFlow;
 
 use crate::control::{Controller, Sensed, SingularityKind};
 use crate::disturbance::{Disturbances, Environment, External};
-use crate::estimator::{Estimator, Wrench};
+use crate::estimator::Estimator;
 use crate::integrate::{Integrator, calm, step};
 use crate::math::{
     E3, Vec3, Vec4, euler_zyx_from_rotation, quaternion_from_rotation, unwrap_angle,
@@ -17,7 +17,7 @@ use crate::metrics::{Metrics, MetricsAccumulator, Observation};
 use crate::plan::{Planner, PlannerEvent};
 use crate::rotor::{MAX_ROTORS, Mixer, RotorSet, RotorState};
 use crate::scenario::Scenario;
-use crate::state::{Command, State};
+use crate::state::{Command, State, Wrench};
 use crate::vehicle::Vehicle;
 
 /// One output row. Frames: world NED unless said; angles rad; SI units.

@@ -1,4 +1,5 @@
-//! The rigid-body state of the vehicle and the command that drives it.
+//! The rigid-body state of the vehicle, the command that drives it and the external
+//! wrench that acts on it besides.
 //! Frames: world NED (z down); `r_body_to_world` maps body FRD vectors to the world.
 
 use crate::math::{self, Mat3, Vec3, Vec4};
@@ -57,6 +58,15 @@ pub struct StateDerivative {
     pub rotation_dot: Mat3,
     /// ω̇, rad/s².
     pub omega_dot: Vec3,
+}
+
+/// An external wrench (the environment's, or an estimate of it): force in the world frame, torque in the body frame.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Wrench {
+    /// N, world NED.
+    pub force_world_n: Vec3,
+    /// N·m, body FRD.
+    pub torque_body_nm: Vec3,
 }
 
 /// A command held constant over one integration step.

@@ -134,6 +134,54 @@ fn scalar_gains_and_diagonal_inertia_expand() {
     assert_eq!(parse_file(file.canonical_json().as_bytes()).unwrap(), file);
 }
 
+/// A controller section takes its kind's default for each gain it leaves out, field by
+/// field: the kind alone is the documented defaults, one gain given changes only that one,
+/// and a section without its kind is one problem, at the tag.
+#[test]
+fn a_controller_section_takes_its_kinds_defaults_field_by_field() {
+    use quadsim::scenario::ControllerFile;
+    let limits = ResourceLimits::default();
+    let controller_of = |section: Value| {
+        let mut doc = minimal();
+        doc["controller"] = section;
+        parse(doc.to_string().as_bytes(), &limits)
+            .unwrap()
+            .0
+            .controller
+    };
+    for kind in ControllerFile::KINDS {
+        assert_eq!(
+            controller_of(json!({ "type": kind })),
+            ControllerFile::default_for(kind).unwrap(),
+            "{kind}"
+        );
+    }
+    let ControllerFile::Geometric(g) = controller_of(json!({ "type": "geometric", "kv": 3 }))
+    else {
+        panic!("not geometric")
+    };
+    let ControllerFile::Geometric(d) = ControllerFile::default_for("geometric").unwrap() else {
+        panic!("not geometric")
+    };
+    assert_eq!(g.kv.0, [3.0; 3]);
+    assert_eq!((g.kp, g.kr, g.kw), (d.kp, d.kr, d.kw));
+    // The report's geometric gains are not the hierarchical ones: the defaults are the kind's.
+    assert_ne!(d.kp.0, [60.0; 3]);
+
+    // Only the kind is required: one problem, at its path, never a second at the section.
+    let mut doc = minimal();
+    doc["controller"] = json!({ "kp": 5 });
+    let p = problems(&doc);
+    assert_eq!(p.len(), 1, "{p:?}");
+    assert_eq!(p[0].0, "controller.type");
+    assert!(p[0].1.starts_with("missing field `type`"), "{p:?}");
+    // A bad gain beside defaults is one problem, at its axis.
+    doc["controller"] = json!({ "type": "passivity", "k_o": [1, -1, 1] });
+    let p = problems(&doc);
+    assert_eq!(p.len(), 1, "{p:?}");
+    assert_eq!(p[0].0, "controller.k_o[1]");
+}
+
 #[test]
 fn dotted_paths_become_json_pointers() {
     assert_eq!(json_pointer("controller.kp[1]"), "/controller/kp/1");
@@ -745,18 +793,6 @@ fn every_structural_problem_is_reported_at_once_in_the_files_terms() {
         (
             "controller.kp",
             "expected an array of 3 numbers, each > 0, not an array of 2",
-        ),
-        (
-            "controller.kr",
-            "missing field `kr`: a number, > 0 or an array of 3 numbers, each > 0",
-        ),
-        (
-            "controller.kv",
-            "missing field `kv`: a number, > 0 or an array of 3 numbers, each > 0",
-        ),
-        (
-            "controller.kw",
-            "missing field `kw`: a number, > 0 or an array of 3 numbers, each > 0",
         ),
         (
             "obstacles[0].height_m",

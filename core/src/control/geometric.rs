@@ -13,11 +13,10 @@
 //! With `compensate_estimate`, the estimated wrench (f̂, τ̂) is cancelled: A − f̂ in the
 //! position loop (then m ẍ = m ẍ_d − k_x e_x − k_v e_v + f_e − f̂) and M − τ̂.
 
-use crate::check::Positive3;
+use crate::check::{Positive3, diagonal, per_axis};
 use crate::control::hierarchical::cancelled_torque;
 use crate::control::{AttitudeFeedforward, ControlOutput, Sensed, SingularityKind};
 use crate::math::{E3, Mat3, Vec3, hat, unit_vector_derivatives, vee};
-use crate::presets::{diagonal, per_axis};
 use crate::reference::Reference;
 use crate::state::State;
 use crate::vehicle::Vehicle;

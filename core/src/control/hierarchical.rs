@@ -19,14 +19,13 @@
 //! §1.2–1.3): μ̄ = μ_d − f̂/m in the outer loop and τ_b − τ̂ (τ̂ is a body torque, the
 //! [`crate::estimator`]'s) in the inner one; f̂ is taken as constant in μ̄'s derivatives.
 
-use crate::check::Positive3;
+use crate::check::{Positive3, diagonal};
 use crate::control::{AttitudeFeedforward, ControlOutput, Sensed, SingularityKind};
 use crate::dynamics::{q_matrix, q_matrix_dot, q_matrix_inverse};
 use crate::math::{
     E3, Mat3, Vec3, euler_zyx_from_rotation, rotation_from_euler_zyx, unit_vector_derivatives,
     unwrap_angle, vee, wrap_angle,
 };
-use crate::presets::diagonal;
 use crate::reference::Reference;
 use crate::state::State;
 use crate::vehicle::Vehicle;

@@ -20,10 +20,9 @@ pub use hierarchical::{
 };
 pub use passivity::{PassivityController, PassivityGains, passivity_literal_torque};
 
-use crate::estimator::Wrench;
 use crate::math::Vec3;
 use crate::reference::Reference;
-use crate::state::State;
+use crate::state::{State, Wrench};
 use crate::vehicle::Vehicle;
 
 /// What a controller senses besides the state.

@@ -22,12 +22,11 @@
 //! Q⁻ᵀ, and near θ = ±π/2 the controller stabilises on SO(3) instead, as the hierarchical
 //! one does.
 
-use crate::check::Positive3;
+use crate::check::{Positive3, diagonal};
 use crate::control::hierarchical::{OuterLoop, PITCH_SINGULAR_COS, cancelled_torque, measured_eta};
 use crate::control::{AttitudeFeedforward, ControlOutput, Sensed, SingularityKind};
 use crate::dynamics::{q_matrix, q_matrix_dot, q_matrix_inverse};
 use crate::math::{Mat3, Vec3, rotation_from_euler_zyx, vee, wrap_angle};
-use crate::presets::diagonal;
 use crate::reference::Reference;
 use crate::state::State;
 use crate::vehicle::Vehicle;

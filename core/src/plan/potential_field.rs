@@ -106,6 +106,21 @@ pub struct StuckDetection {
     pub min_goal_distance_m: f64,
 }
 
+impl StuckDetection {
+    /// The default detector: 2 s dwell, ‖F‖ < 0.02, < 5 cm of progress, > 0.5 m from the
+    /// goal. With k_a = 0.8 the field is ≥ 0.8 in free flight and ‖F‖ < 0.02 near the goal
+    /// only within 2.5 cm of it, so the thresholds separate a minimum from arrival.
+    pub fn report() -> StuckDetection {
+        StuckDetection {
+            enabled: true,
+            dwell_s: 2.0,
+            force_threshold: 0.02,
+            progress_threshold_m: 0.05,
+            min_goal_distance_m: 0.5,
+        }
+    }
+}
+
 /// What to do in a local minimum.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum EscapeStrategy {
@@ -168,7 +183,8 @@ pub struct PotentialFieldParams {
 impl PotentialFieldParams {
     /// The report's field (§4) towards `goal_m`: k_a 0.8, k_r 0.6, η0 3.5 m, γ 2, the force
     /// as the desired velocity through τ_f = 0.5 s (a start at k_a/τ_f = 1.6 m/s², about 9°
-    /// of tilt, not a step), a constant heading 0, the default detector ([`crate::presets::default_stuck_detection`]) and no escape.
+    /// of tilt, not a step), a constant heading 0, the default detector
+    /// ([`StuckDetection::report`]) and no escape.
     pub fn report(goal_m: Vec3) -> PotentialFieldParams {
         PotentialFieldParams {
             goal_m,
@@ -183,7 +199,7 @@ impl PotentialFieldParams {
                 time_constant_s: 0.5,
             },
             yaw: YawMode::Constant(0.0),
-            stuck: crate::presets::default_stuck_detection(),
+            stuck: StuckDetection::report(),
             escape: EscapeStrategy::None,
         }
     }

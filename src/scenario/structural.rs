@@ -10,7 +10,7 @@
 
 use serde_json::{Map, Value};
 
-use crate::scenario::Problem;
+use crate::scenario::problem::Problem;
 
 /// The structural problems of `doc` against `schema` (a root with `$defs`), in the
 /// document's order.

@@ -1,0 +1,549 @@
+//! A whole scenario file: the document's type, reading it (one pass, and every structural
+//! problem at once when that fails), its JSON Schema, and its conversion into the core's
+//! parts and then a validated [`Scenario`], every problem of the core's mapped back to its
+//! path.
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Deserializer, Serialize};
+use serde_json::{Value, json};
+
+use quadsim_core::disturbance::{DrydenParams, Gust};
+use quadsim_core::plan::Waypoint;
+use quadsim_core::plan::{
+    EscapeStrategy, Filter, ForceUse, PotentialFieldParams, StuckDetection, YawMode,
+};
+use quadsim_core::vehicle::ActuatorLimits;
+use quadsim_core::{
+    CloudBudget, DisturbanceField, Disturbances, Drag, EstimatorParams, Field, Frame, InitialState,
+    Integrator, Mat3, Parts, PlannerField, PlannerParams, ResourceLimits, RestToRestParams,
+    Scenario, SimulationParams, Vec3, Vehicle, VehicleField, WaypointParams, Wind, WrenchProfile,
+    presets,
+};
+
+use crate::scenario::paths::{
+    CONTROLLER_RANK, Rank, axis, join_path, object, path_of, rank, some_object, strip_position,
+    unmark,
+};
+use crate::scenario::problem::{Problem, ScenarioProblems};
+use crate::scenario::schema::{bound, title_variants};
+use crate::scenario::wire::controller::{ControllerFile, default_controller};
+use crate::scenario::wire::obstacles::{ObstacleFile, placeholder};
+use crate::scenario::wire::planner::{EscapeFile, FilterFile, ForceUseFile, PlannerFile, YawFile};
+use crate::scenario::wire::simulation::{InitialFile, IntegratorFile, SimulationFile};
+use crate::scenario::wire::v3;
+use crate::scenario::wire::vehicle::{LayoutFile, RotorsFile, VehicleFile, vehicle_with_preset};
+use crate::scenario::wire::wind::{DisturbanceFile, EstimatorFile, WindFile};
+
+/// A whole scenario file.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioFile {
+    /// The JSON Schema the file follows, for editors: accepted and dropped, so it is no
+    /// part of the scenario, its canonical text or its hash.
+    #[serde(rename = "$schema", default, skip_serializing)]
+    pub schema: Option<String>,
+    /// Name shown in outputs. Default `"unnamed"`.
+    #[serde(default = "default_name")]
+    #[schemars(transform = bound::name)]
+    pub name: String,
+    /// Free text for readers. Default empty.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub description: String,
+    /// The vehicle. Default: the report's course model.
+    #[serde(default, deserialize_with = "vehicle_with_preset")]
+    pub vehicle: VehicleFile,
+    /// The initial state (its `position_m` is required).
+    #[serde(deserialize_with = "object")]
+    pub initial: InitialFile,
+    /// The planner (required).
+    pub planner: PlannerFile,
+    /// Obstacles. Default none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub obstacles: Vec<ObstacleFile>,
+    /// The ground z = 0 as an obstacle (APF repulsion and collision). Default false.
+    #[serde(default)]
+    pub ground: bool,
+    /// The controller. Default: hierarchical with the report's high gains (60, 8, 60, 10).
+    #[serde(default = "default_controller")]
+    pub controller: ControllerFile,
+    /// Simulation settings. Defaults: dt 0.001 s, 50 s, RK4, 100 Hz, seed 0, tolerance 0.05 m.
+    #[serde(default, deserialize_with = "object")]
+    pub simulation: SimulationFile,
+    /// External wrenches in time, summed. Default none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub disturbances: Vec<DisturbanceFile>,
+    /// The wind; it acts through `vehicle.drag`. Default still air.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "some_object"
+    )]
+    pub wind: Option<WindFile>,
+    /// The momentum-based wrench estimator. Default none.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "some_object"
+    )]
+    pub estimator: Option<EstimatorFile>,
+}
+
+fn default_name() -> String {
+    "unnamed".into()
+}
+
+/// The first structural problem of a deserialisation (of bytes or of a parsed value), at
+/// its exact path.
+pub fn structural(e: serde_path_to_error::Error<serde_json::Error>) -> ScenarioProblems {
+    let outer = e.path().to_string();
+    let inner = e.into_inner();
+    if inner.is_syntax() || inner.is_eof() || inner.is_io() {
+        let mut p = ScenarioProblems::one("", inner.to_string());
+        p.syntax = true;
+        return p;
+    }
+    let message = inner.to_string();
+    let (deeper, message) = unmark(&message);
+    ScenarioProblems::one(join_path(&outer, deeper), strip_position(message))
+}
+
+/// Parses JSON bytes into a [`ScenarioFile`] in one pass; when that fails, reports every
+/// structural problem of the document at once (see [`crate::scenario::structural`]).
+pub fn parse_file(bytes: &[u8]) -> Result<ScenarioFile, ScenarioProblems> {
+    let de = &mut serde_json::Deserializer::from_slice(bytes);
+    let Root(file) = serde_path_to_error::deserialize(&mut *de).map_err(|e| {
+        let first = structural(e);
+        match serde_json::from_slice::<Value>(bytes) {
+            Ok(doc) if !first.syntax => every_structural(&doc, first),
+            _ => first,
+        }
+    })?;
+    de.end().map_err(|e| {
+        let mut p = ScenarioProblems::one("", e.to_string());
+        p.syntax = true;
+        p
+    })?;
+    Ok(file)
+}
+
+/// Reads a [`ScenarioFile`] from a JSON value already parsed (a section of a comparison
+/// or a batch), reporting every structural problem when it is not one.
+pub fn file_from_value(value: Value) -> Result<ScenarioFile, ScenarioProblems> {
+    match serde_path_to_error::deserialize(&value) {
+        Ok(Root(file)) => Ok(file),
+        Err(e) => Err(every_structural(&value, structural(e))),
+    }
+}
+
+/// Every structural problem of `doc`, serde's `first` among them (kept should the
+/// schema's walk miss it: serde is the one that refuses).
+fn every_structural(doc: &Value, first: ScenarioProblems) -> ScenarioProblems {
+    let mut problems = crate::scenario::structural::problems(&SCHEMA, doc);
+    for p in first.problems {
+        if !problems.iter().any(|q| q.path == p.path) {
+            problems.push(p);
+        }
+    }
+    ScenarioProblems {
+        problems,
+        syntax: false,
+    }
+}
+
+/// Parses and validates: JSON bytes to a runnable [`Scenario`].
+pub fn parse(
+    bytes: &[u8],
+    limits: &ResourceLimits,
+) -> Result<(ScenarioFile, Scenario), ScenarioProblems> {
+    let file = parse_file(bytes)?;
+    let scenario = file.to_scenario(limits)?;
+    Ok((file, scenario))
+}
+
+/// The whole document: an object.
+pub(crate) struct Root(pub(crate) ScenarioFile);
+
+impl<'de> Deserialize<'de> for Root {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Root, D::Error> {
+        object(d).map(Root)
+    }
+}
+
+/// The JSON Schema (2020-12) of a scenario file, standalone (`$defs`): what editors
+/// validate against (a file names it in `$schema`), with the bounds the validator checks
+/// one value against. Served at `/v1/schemas/scenario.json`, committed as
+/// `openapi/scenario.schema.json`.
+pub fn scenario_schema() -> Value {
+    SCHEMA.clone()
+}
+
+/// Generated once: the structural check reads it on every refused file.
+pub(crate) static SCHEMA: std::sync::LazyLock<Value> = std::sync::LazyLock::new(|| {
+    let mut generator = schemars::generate::SchemaSettings::draft2020_12().into_generator();
+    let mut root = generator.root_schema_for::<ScenarioFile>().to_value();
+    if let Some(Value::Object(defs)) = root.get_mut("$defs") {
+        for (name, schema) in defs.iter_mut() {
+            title_variants(name, schema);
+        }
+    }
+    root["$id"] = json!("https://quadsim.dev/schemas/scenario.json");
+    root
+});
+
+impl ScenarioFile {
+    /// The core's parts: a field-by-field mapping, with the defaults that depend on
+    /// other fields (the initial yaw) filled in, gains checked and clouds built. The
+    /// problems found on the way are returned with the parts (whose failed pieces are
+    /// stand-ins, so the core can still check the rest).
+    fn to_parts(&self, limits: &ResourceLimits) -> (Parts, Vec<(Rank, Problem)>) {
+        let v = &self.vehicle;
+        let initial_yaw = self.initial.euler_rad[2];
+        let mut found = Vec::new();
+        let planner = match &self.planner {
+            PlannerFile::Poly7(p) => PlannerParams::RestToRest(RestToRestParams {
+                goal_m: v3(&p.goal_m),
+                goal_yaw_rad: p.goal_yaw_rad.unwrap_or(initial_yaw),
+                arrival_time_s: p.arrival_time_s,
+                start_time_s: p.start_time_s,
+            }),
+            PlannerFile::Poly7Waypoints(w) => {
+                // The mean speed is the format's (the core sees durations): checked here.
+                let speed = match w.mean_speed_m_s.map(quadsim_core::Positive::new) {
+                    Some(Err(rule)) => {
+                        found.push((
+                            rank(&Field::Planner(PlannerField::Waypoints)),
+                            Problem::new("planner.mean_speed_m_s", &rule),
+                        ));
+                        Some(1.0)
+                    }
+                    Some(Ok(v)) => Some(v.get()),
+                    None => None,
+                };
+                let (mut from, mut yaw) = (v3(&self.initial.position_m), initial_yaw);
+                let mut waypoints = Vec::with_capacity(w.waypoints.len());
+                for (i, p) in w.waypoints.iter().enumerate() {
+                    let to = v3(&p.position_m);
+                    let duration_s = match (p.duration_s, speed) {
+                        (Some(d), _) => d,
+                        (None, Some(speed)) => (to - from).norm() / speed,
+                        (None, None) => {
+                            found.push((
+                                rank(&Field::Planner(PlannerField::WaypointDuration(i))),
+                                Problem {
+                                    path: format!("planner.waypoints[{i}].duration_s"),
+                                    message: "is required without mean_speed_m_s".into(),
+                                },
+                            ));
+                            1.0
+                        }
+                    };
+                    yaw = p.yaw_rad.unwrap_or(yaw);
+                    waypoints.push(Waypoint {
+                        position_m: to,
+                        yaw_rad: yaw,
+                        duration_s,
+                    });
+                    from = to;
+                }
+                PlannerParams::Waypoints(WaypointParams {
+                    waypoints,
+                    start_time_s: w.start_time_s,
+                })
+            }
+            PlannerFile::Apf(a) => PlannerParams::PotentialField(PotentialFieldParams {
+                goal_m: v3(&a.goal_m),
+                waypoints: a.waypoints.iter().map(v3).collect(),
+                switch_radius_m: a
+                    .switch_radius_m
+                    .unwrap_or(quadsim_core::plan::SWITCH_RADIUS_M),
+                k_attractive: a.k_attractive,
+                k_repulsive: a.k_repulsive,
+                influence_m: a.influence_m,
+                gamma: a.gamma,
+                force_use: match a.force_use {
+                    ForceUseFile::Velocity => ForceUse::Velocity,
+                    ForceUseFile::Acceleration => ForceUse::Acceleration {
+                        damping_1_s: a.damping_1_s,
+                    },
+                },
+                filter: match &a.filter {
+                    None => Filter::Continuous {
+                        time_constant_s: a.filter_time_constant_s,
+                    },
+                    Some(FilterFile::Ema(e)) => Filter::Ema { alpha: e.alpha },
+                },
+                yaw: match &a.yaw {
+                    YawFile::Constant(y) => YawMode::Constant(y.yaw_rad.unwrap_or(initial_yaw)),
+                    YawFile::AlongVelocity(y) => YawMode::AlongVelocity {
+                        min_speed_m_s: y.min_speed_m_s,
+                    },
+                },
+                stuck: StuckDetection {
+                    enabled: a.stuck.enabled,
+                    dwell_s: a.stuck.dwell_s,
+                    force_threshold: a.stuck.force_threshold,
+                    progress_threshold_m: a.stuck.progress_threshold_m,
+                    min_goal_distance_m: a.stuck.min_goal_distance_m,
+                },
+                escape: match &a.escape {
+                    EscapeFile::None => EscapeStrategy::None,
+                    EscapeFile::RandomWalk(w) => EscapeStrategy::RandomWalk {
+                        duration_s: w.duration_s,
+                        speed_m_s: w.speed_m_s,
+                        max_attempts: w.max_attempts,
+                    },
+                    EscapeFile::Tangential(t) => EscapeStrategy::Tangential {
+                        gain: t.gain,
+                        max_attempts: t.max_attempts,
+                    },
+                },
+            }),
+        };
+        // The damping is the core's only in acceleration use; a file's value is still
+        // checked (the schema bounds it whatever the use), so no bad number passes unseen.
+        if let PlannerFile::Apf(a) = &self.planner
+            && a.force_use == ForceUseFile::Velocity
+            && let Err(rule) = quadsim_core::Positive::new(a.damping_1_s)
+        {
+            let field = Field::Planner(PlannerField::Damping);
+            found.push((rank(&field), Problem::new(path_of(field), &rule)));
+        }
+        // An arm length places the rotors; the core sees only their positions, so the
+        // length itself is checked here, at its own path.
+        if let Some(RotorsFile {
+            layout: LayoutFile::X(a) | LayoutFile::Plus(a),
+            ..
+        }) = &self.vehicle.rotors
+            && let Err(rule) = quadsim_core::Positive::new(a.arm_length_m)
+        {
+            found.push((
+                rank(&Field::Vehicle(VehicleField::Rotors)),
+                Problem::new("vehicle.rotors.layout.arm_length_m", &rule),
+            ));
+        }
+        // Likewise the continuous filter's time constant under the discrete law.
+        if let PlannerFile::Apf(a) = &self.planner
+            && a.filter.is_some()
+            && let Err(rule) = quadsim_core::Positive::new(a.filter_time_constant_s)
+        {
+            let field = Field::Planner(PlannerField::FilterTimeConstant);
+            found.push((rank(&field), Problem::new(path_of(field), &rule)));
+        }
+        let controller = match self.controller.to_core() {
+            Ok(c) => c,
+            Err(problems) => {
+                found.extend(problems.into_iter().map(|p| {
+                    (
+                        CONTROLLER_RANK,
+                        Problem {
+                            path: join_path("controller", &p.path),
+                            message: p.message,
+                        },
+                    )
+                }));
+                // A stand-in, so the core checks the rest; the problems above stand.
+                presets::hierarchical(1.0, 1.0, 1.0, 1.0)
+            }
+        };
+        let mut budget = CloudBudget::new(limits);
+        let obstacles = if limits.admits_obstacles(self.obstacles.len()) {
+            self.obstacles
+                .iter()
+                .enumerate()
+                .map(|(i, o)| match o.to_core(&mut budget) {
+                    Ok(o) => o,
+                    Err(problems) => {
+                        found.extend(problems.into_iter().map(|p| {
+                            let field = Field::Obstacle(i, p.field);
+                            (rank(&field), Problem::new(path_of(field), &p.rule))
+                        }));
+                        placeholder()
+                    }
+                })
+                .collect()
+        } else {
+            // Over the limit: the core says so once; nothing is built.
+            vec![placeholder(); self.obstacles.len()]
+        };
+        let mut wrenches: Vec<WrenchProfile> = self
+            .disturbances
+            .iter()
+            .map(DisturbanceFile::to_core)
+            .collect();
+        // The vehicle's constant wrench of older files: the same as `constant` entries, after
+        // the list (a force adds nothing to the torque, so the sums are the old ones, bit for bit).
+        if v.external_force_n.iter().any(|&x| x != 0.0) {
+            wrenches.push(WrenchProfile::constant(
+                Frame::World,
+                v3(&v.external_force_n),
+                Vec3::zeros(),
+            ));
+        }
+        if v.external_torque_nm.iter().any(|&x| x != 0.0) {
+            wrenches.push(WrenchProfile::constant(
+                Frame::Body,
+                Vec3::zeros(),
+                v3(&v.external_torque_nm),
+            ));
+        }
+        let wind = self
+            .wind
+            .as_ref()
+            .map(|w| Wind {
+                mean_m_s: v3(&w.mean_m_s),
+                gusts: w
+                    .gusts
+                    .iter()
+                    .map(|g| Gust {
+                        start_s: g.start_s,
+                        length_s: g.length_s,
+                        amplitude_m_s: v3(&g.amplitude_m_s),
+                    })
+                    .collect(),
+                turbulence: w.turbulence.as_ref().map(|t| DrydenParams {
+                    w20_m_s: t.w20_m_s,
+                    // Default: where the vehicle starts (NED: altitude −z), within the model's domain.
+                    altitude_m: t.altitude_m.unwrap_or(
+                        (-self.initial.position_m[2])
+                            .max(quadsim_core::disturbance::DRYDEN_ALTITUDE_M.0),
+                    ),
+                    airspeed_m_s: t.airspeed_m_s,
+                }),
+            })
+            .unwrap_or_default();
+        let parts = Parts {
+            name: self.name.clone(),
+            vehicle: Vehicle {
+                mass_kg: v.mass_kg,
+                inertia_kg_m2: Mat3::from_fn(|i, j| v.inertia_kg_m2.0[i][j]),
+                inertia_inv_kg_m2: Mat3::identity(),
+                gravity_m_s2: v.gravity_m_s2,
+                limits: ActuatorLimits {
+                    thrust_min_n: v.limits.thrust_min_n,
+                    thrust_max_n: v.limits.thrust_max_n,
+                    torque_max_nm: v.limits.torque_max_nm.map(|g| v3(&g.0)),
+                },
+                drag: Drag {
+                    linear_n_s_m: v3(&v.drag.linear_n_s_m),
+                    quadratic_n_s2_m2: v3(&v.drag.quadratic_n_s2_m2),
+                },
+                collision_radius_m: v.collision_radius_m,
+            },
+            initial: InitialState {
+                position_m: v3(&self.initial.position_m),
+                velocity_m_s: v3(&self.initial.velocity_m_s),
+                euler_rad: v3(&self.initial.euler_rad),
+                omega_rad_s: v3(&self.initial.omega_rad_s),
+            },
+            planner,
+            obstacles,
+            ground: self.ground,
+            controller,
+            simulation: SimulationParams {
+                dt_s: self.simulation.dt_s,
+                duration_s: self.simulation.duration_s,
+                integrator: match self.simulation.integrator {
+                    IntegratorFile::Rk4 => Integrator::Rk4,
+                    IntegratorFile::SemiImplicitEuler => Integrator::SemiImplicitEuler,
+                },
+                output_rate_hz: self.simulation.output_rate_hz,
+                seed: self.simulation.seed,
+                goal_tolerance_m: self.simulation.goal_tolerance_m,
+            },
+            disturbances: Disturbances { wrenches, wind },
+            estimator: self.estimator.as_ref().map(|e| EstimatorParams {
+                order: e.order,
+                c0_1_s: e.c0_1_s,
+            }),
+            rotors: v.rotors.as_ref().map(RotorsFile::to_core),
+        };
+        (parts, found)
+    }
+
+    /// Validates into a runnable scenario, reporting every problem at its path.
+    pub fn to_scenario(&self, limits: &ResourceLimits) -> Result<Scenario, ScenarioProblems> {
+        let (parts, found) = self.to_parts(limits);
+        let core = if found.is_empty() {
+            match Scenario::new(parts, limits) {
+                Ok(s) => return Ok(s),
+                Err(e) => e.problems,
+            }
+        } else {
+            // Some parts are stand-ins: the rules that need the whole world are left out.
+            parts.problems(limits)
+        };
+        let listed = self.disturbances.len();
+        let at = |f: Field| match f {
+            // The vehicle's own constant wrench, converted after the list.
+            Field::Disturbance(i, DisturbanceField::Force(a)) if i >= listed => {
+                axis("vehicle.external_force_n", a)
+            }
+            Field::Disturbance(i, DisturbanceField::Torque(a)) if i >= listed => {
+                axis("vehicle.external_torque_nm", a)
+            }
+            f => path_of(f),
+        };
+        let mut all: Vec<(Rank, Problem)> = found;
+        all.extend(
+            core.into_iter()
+                .map(|p| (rank(&p.field), Problem::new(at(p.field), &p.rule))),
+        );
+        all.sort_by_key(|(rank, _)| *rank);
+        Err(ScenarioProblems {
+            problems: all.into_iter().map(|(_, p)| p).collect(),
+            syntax: false,
+        })
+    }
+
+    /// The same scenario with another controller.
+    pub fn with_controller(&self, controller: ControllerFile) -> ScenarioFile {
+        let mut f = self.clone();
+        f.controller = controller;
+        f
+    }
+
+    /// The controller of `kind` a comparison runs: this file's own when it is of that
+    /// kind, else the kind's documented defaults, compensating the estimate when this
+    /// file's controller does (the comparison is then of controllers that all use it);
+    /// `None` for an unknown kind.
+    pub fn controller_of_kind(&self, kind: &str) -> Option<ControllerFile> {
+        if self.controller.kind() == kind {
+            return Some(self.controller.clone());
+        }
+        let mut c = ControllerFile::default_for(kind)?;
+        let compensate = self.controller.compensates_estimate();
+        match &mut c {
+            ControllerFile::Hierarchical(g) => g.compensate_estimate = compensate,
+            ControllerFile::Geometric(g) => g.compensate_estimate = compensate,
+            ControllerFile::Passivity(g) => g.compensate_estimate = compensate,
+        }
+        Some(c)
+    }
+
+    /// A comparison's controller entry (`{"type": …, …}`) laid over the gains of its kind
+    /// ([`Self::controller_of_kind`]): a kind alone takes them all, an entry naming one
+    /// gain or `compensate_estimate` changes only that. `None` for an unknown kind; the
+    /// error of the merged entry otherwise, at its path inside it.
+    pub fn controller_overlaid(
+        &self,
+        kind: &str,
+        entry: &Value,
+    ) -> Option<Result<ControllerFile, serde_path_to_error::Error<serde_json::Error>>> {
+        let base = self.controller_of_kind(kind)?;
+        let mut merged = match serde_json::to_value(&base) {
+            Ok(Value::Object(m)) => m,
+            _ => serde_json::Map::new(),
+        };
+        if let Some(given) = entry.as_object() {
+            merged.extend(given.clone());
+        }
+        Some(serde_path_to_error::deserialize(Value::Object(merged)))
+    }
+
+    /// Canonical JSON (every default written out, keys sorted): the form that is hashed
+    /// and stored with results.
+    pub fn canonical_json(&self) -> String {
+        let value = serde_json::to_value(self).unwrap_or(Value::Null);
+        value.to_string()
+    }
+}
