@@ -6,19 +6,20 @@
 
 use std::ops::ControlFlow;
 
-use crate::control::{Controller, Sensed, SingularityKind};
+use crate::control::{ControlOutput, Controller, Sensed, SingularityKind};
 use crate::disturbance::{Disturbances, Environment, External};
 use crate::estimator::Estimator;
-use crate::integrate::{Integrator, calm, step};
+use crate::integrate::{Integrator, step};
 use crate::math::{
     E3, Vec3, Vec4, euler_zyx_from_rotation, quaternion_from_rotation, unwrap_angle,
 };
 use crate::metrics::{Metrics, MetricsAccumulator, Observation};
 use crate::plan::{Planner, PlannerEvent};
+use crate::reference::Reference;
 use crate::rotor::{MAX_ROTORS, Mixer, RotorSet, RotorState};
 use crate::scenario::Scenario;
 use crate::state::{Command, State, Wrench};
-use crate::vehicle::Vehicle;
+use crate::vehicle::{SaturationFlags, Vehicle};
 
 /// One output row. Frames: world NED unless said; angles rad; SI units.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -320,11 +321,9 @@ pub fn fly_open_loop(
             torque_body_nm,
         };
         let env = &environment;
+        let rotors = Some((&r, &commands, &command));
         state = step(integrator, vehicle, &state, &command, dt_s, |h, s| {
-            let e = env.at(t + h, s);
-            let mut w = e.wrench();
-            add_rotor_change(&r, &commands, &command, (h, s), &e.wind_m_s, &mut w);
-            w
+            stage_wrench(env, t, (h, s), rotors)
         });
         environment.advance();
         r.speeds_rad_s = r.speeds_at(&commands, dt_s);
@@ -335,121 +334,257 @@ pub fn fly_open_loop(
 
 /// Runs `scenario` from its initial state, reporting each sample to `observer`.
 pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
-    let vehicle = &scenario.vehicle;
-    let world = &*scenario.world;
-    let settings = scenario.settings;
-    let dt = settings.dt_s;
-    let mut planner: Planner = scenario.planner.clone();
-    let mut controller: Controller = scenario.controller.clone();
-    let goal = planner.goal_m();
-    let has_obstacles = !world.obstacles.is_empty();
-    let radius = vehicle.collision_radius_m;
-
-    let mut state = scenario.initial;
-    let mut environment =
-        Environment::new(&scenario.disturbances, &vehicle.drag, dt, scenario.seed);
-    let disturbed = scenario.is_disturbed();
-    let mut estimator = scenario.estimator.as_ref().map(|p| Estimator::new(p, dt));
-    let mut rotors = scenario
-        .rotors
-        .as_ref()
-        .map(|(m, set)| RotorState::new(m.clone(), set.motor, dt).with_aero(set));
-    let mut rotor_saturated = false;
-    let mut metrics = MetricsAccumulator::new(dt);
-    if rotors.is_some() {
-        metrics.with_rotors();
-    }
-    let mut log = EventLog {
-        events: Vec::with_capacity(MAX_EVENTS),
-        dropped: 0,
-    };
-    let mut last_singularity: Option<SingularityKind> = None;
-    let mut yaw_unwrapped = state.euler_zyx_rad().z;
-    let mut reached = false;
-    let mut pending: Option<Outcome> = None;
-    let mut n: u64 = 0;
-
+    let mut run = Stepper::new(scenario);
     let outcome = loop {
-        let t = n as f64 * dt;
-        let reference = planner.reference(t);
-        let external = environment.at(t, &state);
-        let estimate = estimator.as_ref().map(Estimator::estimate);
+        if let ControlFlow::Break(outcome) = run.step(observer) {
+            break outcome;
+        }
+    };
+    run.finish(outcome)
+}
+
+/// What the vehicle decided in one step, handed from stage to stage of [`Stepper::step`].
+struct Tick {
+    /// The step's start, s.
+    t_s: f64,
+    reference: Reference,
+    external: External,
+    estimate: Option<Wrench>,
+    out: ControlOutput,
+    /// What the plant gets over the step (saturated; with rotors, their wrench now).
+    command: Command,
+    sat: SaturationFlags,
+    /// The wrench the controller believes it asked for (with rotors, the allocation's).
+    known: Command,
+    /// The rotors' commanded speeds, rad/s.
+    rotor_commands: Option<[f64; MAX_ROTORS]>,
+    /// (clearance − radius, obstacle), m; `None` without obstacles.
+    clearance: Option<(f64, usize)>,
+    /// p − p_d, m.
+    e_p: Vec3,
+    /// v − v_d, m/s.
+    e_v: Vec3,
+}
+
+/// One run in progress: the loop's state, advanced by [`Stepper::step`] through named
+/// stages (sense, actuate, observe, report, integrate, advance). A new part of the loop is
+/// a new stage or a field here, not an edit inside a long loop.
+struct Stepper<'s> {
+    scenario: &'s Scenario,
+    planner: Planner,
+    controller: Controller,
+    state: State,
+    environment: Environment,
+    estimator: Option<Estimator>,
+    rotors: Option<RotorState>,
+    rotor_saturated: bool,
+    metrics: MetricsAccumulator,
+    log: EventLog,
+    last_singularity: Option<SingularityKind>,
+    /// ψ unwrapped over the samples written so far, rad.
+    yaw_unwrapped: f64,
+    goal_m: Vec3,
+    /// [`Scenario::is_disturbed`], asked once.
+    disturbed: bool,
+    reached: bool,
+    /// An outcome the planner decided in the last step, taken at the next.
+    pending: Option<Outcome>,
+    /// Steps taken.
+    n: u64,
+}
+
+impl<'s> Stepper<'s> {
+    fn new(scenario: &'s Scenario) -> Stepper<'s> {
+        let dt = scenario.settings.dt_s;
+        let rotors = scenario
+            .rotors
+            .as_ref()
+            .map(|(m, set)| RotorState::new(m.clone(), set.motor, dt).with_aero(set));
+        let mut metrics = MetricsAccumulator::new(dt);
+        if rotors.is_some() {
+            metrics.with_rotors();
+        }
+        let planner = scenario.planner.clone();
+        Stepper {
+            scenario,
+            goal_m: planner.goal_m(),
+            disturbed: scenario.is_disturbed(),
+            planner,
+            controller: scenario.controller.clone(),
+            state: scenario.initial,
+            environment: Environment::new(
+                &scenario.disturbances,
+                &scenario.vehicle.drag,
+                dt,
+                scenario.seed,
+            ),
+            estimator: scenario.estimator.as_ref().map(|p| Estimator::new(p, dt)),
+            rotors,
+            rotor_saturated: false,
+            metrics,
+            log: EventLog {
+                events: Vec::with_capacity(MAX_EVENTS),
+                dropped: 0,
+            },
+            last_singularity: None,
+            yaw_unwrapped: scenario.initial.euler_zyx_rad().z,
+            reached: false,
+            pending: None,
+            n: 0,
+        }
+    }
+
+    /// One step: every stage in order; `Break` with the outcome when the run ends.
+    #[inline]
+    fn step(&mut self, observer: &mut impl Observer) -> ControlFlow<Outcome> {
+        let t = self.n as f64 * self.scenario.settings.dt_s;
+        let tick = self.sense(t);
+        let mut tick = self.actuate(tick);
+        let terminal = self.observe(&mut tick);
+        let due = self.report(observer, &tick, terminal)?;
+        let next = self.integrate(&tick);
+        if let Some(reason) = divergence(&next) {
+            self.log
+                .push(t + self.scenario.settings.dt_s, EventKind::Diverged(reason));
+            if !due {
+                // The run ends anyway; a stop request changes nothing.
+                let _ = self.write(observer, &tick);
+            }
+            return ControlFlow::Break(Outcome::Diverged);
+        }
+        self.advance(&tick, next);
+        ControlFlow::Continue(())
+    }
+
+    /// The reference, the environment, what the controller is told, and its output.
+    #[inline(always)]
+    fn sense(&mut self, t_s: f64) -> Tick {
+        let reference = self.planner.reference(t_s);
+        let external = self.environment.at(t_s, &self.state);
+        let estimate = self.estimator.as_ref().map(Estimator::estimate);
         let sensed = Sensed {
             external_force_n: external.force_world_n,
             estimate,
         };
-        let out = controller.compute(vehicle, &state, &reference, &sensed);
-        let (thrust, torque, sat) = vehicle.limits.saturate(out.thrust_n, out.torque_body_nm);
-        // With rotors: the commanded speeds, the wrench the controller believes it asked
-        // for (the allocation's) and the one the rotors give now (their actual speeds).
-        let (thrust, torque, known, rotor_commands) = match &mut rotors {
-            None => (thrust, torque, (thrust, torque), None),
-            Some(r) => {
-                let a = r.mixer.allocate(thrust, &torque);
-                rotor_saturated = a.saturated;
-                // Spun up to the command (the first step, or no lag): the allocation's
-                // own wrench is the rotors'.
-                let (t_now, tau_now) = if n == 0 || r.is_ideal() {
-                    r.spin_up(&a.speeds_rad_s);
-                    (a.thrust_n, a.torque_body_nm)
-                } else {
-                    r.mixer.wrench(&r.speeds_rad_s)
-                };
-                (
-                    t_now,
-                    tau_now,
-                    (a.thrust_n, a.torque_body_nm),
-                    Some(a.speeds_rad_s),
-                )
-            }
+        let out = self
+            .controller
+            .compute(&self.scenario.vehicle, &self.state, &reference, &sensed);
+        Tick {
+            t_s,
+            reference,
+            external,
+            estimate,
+            out,
+            command: Command {
+                thrust_n: out.thrust_n,
+                torque_body_nm: out.torque_body_nm,
+            },
+            sat: SaturationFlags::default(),
+            known: Command {
+                thrust_n: out.thrust_n,
+                torque_body_nm: out.torque_body_nm,
+            },
+            rotor_commands: None,
+            clearance: None,
+            e_p: self.state.position_m - reference.position_m,
+            e_v: self.state.velocity_m_s - reference.velocity_m_s,
+        }
+    }
+
+    /// The actuator limits, then the rotors: the speeds commanded, the wrench the
+    /// controller believes it asked for (the allocation's) and the one the rotors give now
+    /// (their actual speeds).
+    #[inline(always)]
+    fn actuate(&mut self, mut tick: Tick) -> Tick {
+        let (thrust, torque, sat) = self
+            .scenario
+            .vehicle
+            .limits
+            .saturate(tick.out.thrust_n, tick.out.torque_body_nm);
+        tick.sat = sat;
+        tick.command = Command {
+            thrust_n: thrust,
+            torque_body_nm: torque,
         };
-        let clearance = if has_obstacles {
-            world
+        tick.known = tick.command;
+        if let Some(r) = &mut self.rotors {
+            let a = r.mixer.allocate(thrust, &torque);
+            self.rotor_saturated = a.saturated;
+            // Spun up to the command (the first step, or no lag): the allocation's own
+            // wrench is the rotors'.
+            let (t_now, tau_now) = if self.n == 0 || r.is_ideal() {
+                r.spin_up(&a.speeds_rad_s);
+                (a.thrust_n, a.torque_body_nm)
+            } else {
+                r.mixer.wrench(&r.speeds_rad_s)
+            };
+            tick.command = Command {
+                thrust_n: t_now,
+                torque_body_nm: tau_now,
+            };
+            tick.known = Command {
+                thrust_n: a.thrust_n,
+                torque_body_nm: a.torque_body_nm,
+            };
+            tick.rotor_commands = Some(a.speeds_rad_s);
+        }
+        tick
+    }
+
+    /// Clearance, events and metrics of the step's start; the outcome if the run ends here.
+    #[inline(always)]
+    fn observe(&mut self, tick: &mut Tick) -> Option<Outcome> {
+        let t = tick.t_s;
+        let state = &self.state;
+        let settings = &self.scenario.settings;
+        let clearance = if self.scenario.world.obstacles.is_empty() {
+            None
+        } else {
+            let radius = self.scenario.vehicle.collision_radius_m;
+            self.scenario
+                .world
                 .clearance(&state.position_m)
                 .map(|(d, i)| (d - radius, i))
-        } else {
-            None
         };
-
-        if out.singularity != last_singularity {
+        let out = &tick.out;
+        if out.singularity != self.last_singularity {
             if let Some(kind) = out.singularity {
-                log.push(t, EventKind::Singularity(kind));
+                self.log.push(t, EventKind::Singularity(kind));
             }
-            last_singularity = out.singularity;
+            self.last_singularity = out.singularity;
         }
-        let e_p = state.position_m - reference.position_m;
-        let e_v = state.velocity_m_s - reference.velocity_m_s;
-        let first_reach = metrics.observe(
+        let first_reach = self.metrics.observe(
             &Observation {
                 t_s: t,
-                position_error_m: e_p.norm(),
-                velocity_error_m_s: e_v.norm(),
+                position_error_m: tick.e_p.norm(),
+                velocity_error_m_s: tick.e_v.norm(),
                 attitude_error_rad: out.attitude_error.norm(),
-                thrust_n: thrust,
-                torque_nm: torque,
+                thrust_n: tick.command.thrust_n,
+                torque_nm: tick.command.torque_body_nm,
                 clearance_m: clearance.map(|(d, _)| d),
-                goal_distance_m: (state.position_m - goal).norm(),
+                goal_distance_m: (state.position_m - self.goal_m).norm(),
                 singular: out.singularity.is_some(),
             },
             settings.goal_tolerance_m,
         );
-        if let Some(w) = &estimate {
-            metrics.estimate(
-                &(w.force_world_n - external.force_world_n),
-                &(w.torque_body_nm - external.torque_body_nm),
+        if let Some(w) = &tick.estimate {
+            self.metrics.estimate(
+                &(w.force_world_n - tick.external.force_world_n),
+                &(w.torque_body_nm - tick.external.torque_body_nm),
             );
         }
         if first_reach {
-            reached = true;
-            log.push(t, EventKind::GoalReached(state.position_m));
+            self.reached = true;
+            self.log.push(t, EventKind::GoalReached(state.position_m));
         }
+        tick.clearance = clearance;
 
-        let mut terminal = pending.take();
+        let mut terminal = self.pending.take();
         if terminal.is_none()
             && let Some((d, i)) = clearance
             && d < 0.0
         {
-            log.push(
+            self.log.push(
                 t,
                 EventKind::Collision {
                     position_m: state.position_m,
@@ -458,149 +593,175 @@ pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
             );
             terminal = Some(Outcome::Collided);
         }
-        if terminal.is_none() && n == settings.steps {
-            terminal = Some(match (&planner, reached) {
+        if terminal.is_none() && self.n == settings.steps {
+            terminal = Some(match (&self.planner, self.reached) {
                 (Planner::PotentialField(_), true) => Outcome::GoalReached,
                 _ => Outcome::Completed,
             });
         }
+        terminal
+    }
 
-        let emit = |state: &State, yaw: f64| {
-            let mut euler = euler_zyx_from_rotation(&state.r_body_to_world);
-            euler.z = yaw;
-            let forces = planner.forces();
-            Sample {
-                t_s: t,
-                position_m: state.position_m,
-                velocity_m_s: state.velocity_m_s,
-                euler_rad: euler,
-                quaternion_wxyz: quaternion_from_rotation(&state.r_body_to_world),
-                omega_rad_s: state.omega_body_rad_s,
-                ref_position_m: reference.position_m,
-                ref_velocity_m_s: reference.velocity_m_s,
-                ref_acceleration_m_s2: reference.acceleration_m_s2,
-                ref_yaw_rad: reference.yaw_rad,
-                position_error_m: e_p,
-                velocity_error_m_s: e_v,
-                attitude_error_rad: out.attitude_error,
-                rate_error_rad_s: out.rate_error,
-                thrust_n: thrust,
-                torque_nm: torque,
-                apf_attractive: forces.attractive,
-                apf_repulsive: forces.repulsive,
-                min_clearance_m: clearance.map(|(d, _)| d),
-                external: disturbed.then_some(external),
-                estimate,
-                rotors: rotors
-                    .as_ref()
-                    .zip(rotor_commands)
-                    .map(|(r, commands_rad_s)| RotorSample {
-                        speeds_rad_s: r.speeds_rad_s,
-                        commands_rad_s,
-                    }),
-            }
-        };
-
-        let due = n.is_multiple_of(settings.output_every);
-        if due || terminal.is_some() {
-            yaw_unwrapped = unwrap_angle(yaw_unwrapped, state.euler_zyx_rad().z);
-            if observer.on_sample(&emit(&state, yaw_unwrapped)).is_break() {
-                break terminal.unwrap_or(Outcome::Stopped);
-            }
+    /// Writes the step's sample when it is due or the run ends here; `Break` when the run
+    /// ends (its outcome, or `stopped` by the observer), else whether a sample was written.
+    #[inline(always)]
+    fn report(
+        &mut self,
+        observer: &mut impl Observer,
+        tick: &Tick,
+        terminal: Option<Outcome>,
+    ) -> ControlFlow<Outcome, bool> {
+        let due = self.n.is_multiple_of(self.scenario.settings.output_every);
+        if (due || terminal.is_some()) && self.write(observer, tick).is_break() {
+            return ControlFlow::Break(terminal.unwrap_or(Outcome::Stopped));
         }
         if let Some(o) = terminal {
-            break o;
+            return ControlFlow::Break(o);
         }
-        if n.is_multiple_of(POLL_EVERY_STEPS) && n > 0 && observer.poll(t).is_break() {
-            break Outcome::Stopped;
+        if self.n.is_multiple_of(POLL_EVERY_STEPS)
+            && self.n > 0
+            && observer.poll(tick.t_s).is_break()
+        {
+            return ControlFlow::Break(Outcome::Stopped);
         }
+        ControlFlow::Continue(due)
+    }
 
-        let command = Command {
-            thrust_n: thrust,
-            torque_body_nm: torque,
-        };
-        let env = &environment;
-        let lagging = rotors
+    /// Hands the sample of the step's start to the observer.
+    fn write(&mut self, observer: &mut impl Observer, tick: &Tick) -> ControlFlow<()> {
+        let state = &self.state;
+        self.yaw_unwrapped = unwrap_angle(self.yaw_unwrapped, state.euler_zyx_rad().z);
+        let mut euler = euler_zyx_from_rotation(&state.r_body_to_world);
+        euler.z = self.yaw_unwrapped;
+        let forces = self.planner.forces();
+        let reference = &tick.reference;
+        observer.on_sample(&Sample {
+            t_s: tick.t_s,
+            position_m: state.position_m,
+            velocity_m_s: state.velocity_m_s,
+            euler_rad: euler,
+            quaternion_wxyz: quaternion_from_rotation(&state.r_body_to_world),
+            omega_rad_s: state.omega_body_rad_s,
+            ref_position_m: reference.position_m,
+            ref_velocity_m_s: reference.velocity_m_s,
+            ref_acceleration_m_s2: reference.acceleration_m_s2,
+            ref_yaw_rad: reference.yaw_rad,
+            position_error_m: tick.e_p,
+            velocity_error_m_s: tick.e_v,
+            attitude_error_rad: tick.out.attitude_error,
+            rate_error_rad_s: tick.out.rate_error,
+            thrust_n: tick.command.thrust_n,
+            torque_nm: tick.command.torque_body_nm,
+            apf_attractive: forces.attractive,
+            apf_repulsive: forces.repulsive,
+            min_clearance_m: tick.clearance.map(|(d, _)| d),
+            external: self.disturbed.then_some(tick.external),
+            estimate: tick.estimate,
+            rotors: self
+                .rotors
+                .as_ref()
+                .zip(tick.rotor_commands)
+                .map(|(r, commands_rad_s)| RotorSample {
+                    speeds_rad_s: r.speeds_rad_s,
+                    commands_rad_s,
+                }),
+        })
+    }
+
+    /// The plant over one step under the tick's command and the environment.
+    #[inline(always)]
+    fn integrate(&self, tick: &Tick) -> State {
+        let settings = &self.scenario.settings;
+        let lagging = self
+            .rotors
             .as_ref()
             .filter(|r| !r.is_ideal() || r.has_stage_terms())
-            .zip(rotor_commands.as_ref());
-        // An idle environment takes the ideal model's step (bit for bit the same as a
-        // zero wrench), monomorphised apart so that its four RK4 stages ask nothing.
-        let next = if let Some((r, commands)) = lagging {
-            // Lagging motors, the ground or rotor drag: each stage sees the rotors' wrench
-            // at its own time (the exact motor solution) and state, as the change from the
-            // step's start.
-            step(
-                settings.integrator,
-                vehicle,
-                &state,
-                &command,
-                dt,
-                |h, s| {
-                    let e = env.at(t + h, s);
-                    let mut w = e.wrench();
-                    add_rotor_change(r, commands, &command, (h, s), &e.wind_m_s, &mut w);
-                    w
-                },
-            )
-        } else if env.is_idle() {
-            step(settings.integrator, vehicle, &state, &command, dt, calm)
-        } else {
-            step(
-                settings.integrator,
-                vehicle,
-                &state,
-                &command,
-                dt,
-                |h, s| env.at(t + h, s).wrench(),
-            )
-        };
-        if let Some(reason) = divergence(&next) {
-            log.push(t + dt, EventKind::Diverged(reason));
-            if !due {
-                yaw_unwrapped = unwrap_angle(yaw_unwrapped, state.euler_zyx_rad().z);
-                // The run ends anyway; a stop request changes nothing.
-                let _ = observer.on_sample(&emit(&state, yaw_unwrapped));
-            }
-            break Outcome::Diverged;
-        }
-        metrics.interval(&torque, &sat, (next.position_m - state.position_m).norm());
-        metrics.rotor_interval(rotor_saturated);
-        for event in planner.advance(t, dt).into_iter().flatten() {
+            .zip(tick.rotor_commands.as_ref())
+            .map(|(r, commands)| (r, commands, &tick.command));
+        let (env, t) = (&self.environment, tick.t_s);
+        let idle = lagging.is_none() && env.is_idle();
+        step(
+            settings.integrator,
+            &self.scenario.vehicle,
+            &self.state,
+            &tick.command,
+            settings.dt_s,
+            // An idle environment's stages ask it nothing (bit for bit the zero wrench).
+            |h, s| {
+                if idle {
+                    Wrench::default()
+                } else {
+                    stage_wrench(env, t, (h, s), lagging)
+                }
+            },
+        )
+    }
+
+    /// Everything that moves on to the next step: the interval's metrics, the planner
+    /// (and its events), the estimator, the environment, the rotors, the state.
+    #[inline(always)]
+    fn advance(&mut self, tick: &Tick, next: State) {
+        let t = tick.t_s;
+        let dt = self.scenario.settings.dt_s;
+        self.metrics.interval(
+            &tick.command.torque_body_nm,
+            &tick.sat,
+            (next.position_m - self.state.position_m).norm(),
+        );
+        self.metrics.rotor_interval(self.rotor_saturated);
+        for event in self.planner.advance(t, dt).into_iter().flatten() {
             match event {
                 PlannerEvent::LocalMinimum { position_m } => {
-                    log.push(t + dt, EventKind::LocalMinimum(position_m));
+                    self.log.push(t + dt, EventKind::LocalMinimum(position_m));
                 }
                 PlannerEvent::EscapeStarted { position_m } => {
-                    log.push(t + dt, EventKind::EscapeStarted(position_m));
+                    self.log.push(t + dt, EventKind::EscapeStarted(position_m));
                 }
                 PlannerEvent::EscapeEnded { position_m } => {
-                    log.push(t + dt, EventKind::EscapeEnded(position_m));
+                    self.log.push(t + dt, EventKind::EscapeEnded(position_m));
                 }
-                PlannerEvent::GaveUp { .. } => pending = Some(Outcome::Stuck),
+                PlannerEvent::GaveUp { .. } => self.pending = Some(Outcome::Stuck),
             }
         }
-        if let Some(e) = &mut estimator {
+        if let Some(e) = &mut self.estimator {
             // The estimator knows the commanded wrench, not the motors' lag.
-            let known = Command {
-                thrust_n: known.0,
-                torque_body_nm: known.1,
-            };
-            e.update(vehicle, &state, &next, &known, dt);
+            e.update(&self.scenario.vehicle, &self.state, &next, &tick.known, dt);
         }
-        environment.advance();
-        if let (Some(r), Some(commands)) = (&mut rotors, &rotor_commands) {
+        self.environment.advance();
+        if let (Some(r), Some(commands)) = (&mut self.rotors, &tick.rotor_commands) {
             r.speeds_rad_s = r.speeds_at(commands, dt);
         }
-        state = next;
-        n += 1;
-    };
-
-    RunSummary {
-        outcome,
-        end_time_s: n as f64 * dt,
-        metrics: metrics.finish(),
-        events: log.events,
-        events_dropped: log.dropped,
+        self.state = next;
+        self.n += 1;
     }
+
+    fn finish(self, outcome: Outcome) -> RunSummary {
+        RunSummary {
+            outcome,
+            end_time_s: self.n as f64 * self.scenario.settings.dt_s,
+            metrics: self.metrics.finish(),
+            events: self.log.events,
+            events_dropped: self.log.dropped,
+        }
+    }
+}
+
+/// The external wrench at offset `h` into the step that starts at `t_s`, at the stage's
+/// state `s`: the environment's, and with `rotors` (their state, commanded speeds, and the
+/// step's command) the change of the rotors' own wrench over the step
+/// ([`add_rotor_change`]). The one wrench every RK4 stage of the run loop and of
+/// [`fly_open_loop`] asks for.
+#[inline(always)]
+fn stage_wrench(
+    env: &Environment,
+    t_s: f64,
+    (h, s): (f64, &State),
+    rotors: Option<(&RotorState, &[f64; MAX_ROTORS], &Command)>,
+) -> Wrench {
+    let e = env.at(t_s + h, s);
+    let mut w = e.wrench();
+    if let Some((r, commands, command)) = rotors {
+        add_rotor_change(r, commands, command, (h, s), &e.wind_m_s, &mut w);
+    }
+    w
 }
