@@ -1,13 +1,14 @@
 //! Architecture rules of the package as a test (as `core/tests/physics/tidy.rs` is for the
 //! core): the API's helper modules import no handler module and handler modules import no
-//! other handler, so `api/` is acyclic; every source file says what it is for; problem
+//! other handler, so `api/` is acyclic; no file imports, through any chain, a file that
+//! imports it back; every source file says what it is for; problem
 //! kinds are spelled only in their table.
 
 use std::path::Path;
 
 #[path = "../../core/tests/physics/source_files.rs"]
 mod source_files;
-use source_files::{assert_documented_and_nothing_hidden, rust_files};
+use source_files::{assert_documented_and_nothing_hidden, import_circles, rust_files};
 
 const HANDLERS: &[&str] = &["jobs", "groups", "plots", "meta"];
 
@@ -75,6 +76,52 @@ fn package_sources_carry_a_module_doc_hide_no_test_and_spell_no_problem_type() {
                 "{} spells a problem type: use ProblemKind",
                 f.display()
             );
+        }
+    }
+}
+
+/// The package's file-level import graph has no circle (as the core's, in its own tidy
+/// test): a file names the module that defines what it uses, not a parent's re-export of
+/// it, and two modules that need each other's items share a third instead.
+#[test]
+fn the_package_has_no_import_circle() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let circles = import_circles(&src);
+    assert!(
+        circles.is_empty(),
+        "import circles (each a set of files that reach each other): {circles:#?}"
+    );
+}
+
+/// The core spells no path of the file format, under any section the scenario schema has
+/// (so a section added later is covered with no edit here): it names fields with enums.
+#[test]
+fn the_core_spells_no_path_under_any_section_of_the_format() {
+    let schema = quadsim::scenario::scenario_schema();
+    let sections: Vec<&str> = schema["properties"]
+        .as_object()
+        .unwrap()
+        .keys()
+        .map(String::as_str)
+        .filter(|k| *k != "$schema")
+        .collect();
+    assert!(sections.len() >= 10, "{sections:?}");
+    let mut files = Vec::new();
+    rust_files(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("core/src"),
+        &mut files,
+    );
+    for f in &files {
+        let text = std::fs::read_to_string(f).unwrap();
+        for section in &sections {
+            for after in ['.', '['] {
+                let path = format!("\"{section}{after}");
+                assert!(
+                    !text.contains(&path),
+                    "{} spells the path {path}…: name fields with an enum",
+                    f.display()
+                );
+            }
         }
     }
 }

@@ -1,11 +1,12 @@
 //! Architecture rules as a test (rust-analyzer's `tidy.rs`, rapier's grep deny-list):
 //! `quadsim-core` does no I/O, reads no clock or environment, spawns no thread and knows
-//! no wire format (not even its field paths); every source file says what it is for; no
-//! test hides behind `should_panic` or `ignore`.
+//! no wire format (not even its field paths); no file imports, through any chain, a file
+//! that imports it back; every source file says what it is for; no test hides behind
+//! `should_panic` or `ignore`.
 
 use std::path::Path;
 
-use crate::source_files::{assert_documented_and_nothing_hidden, rust_files};
+use crate::source_files::{assert_documented_and_nothing_hidden, import_circles, rust_files};
 
 #[test]
 fn core_sources_do_no_io() {
@@ -35,7 +36,8 @@ fn core_sources_do_no_io() {
             assert!(!text.contains(word), "{} mentions `{word}`", f.display());
         }
         // The core names no field of any file format: a problem names its field with a
-        // typed enum, and the wire layer maps it to a JSON path.
+        // typed enum, and the wire layer maps it to a JSON path. (The package's tidy test
+        // holds the core to every section its schema has, later ones included.)
         for section in [
             "name",
             "vehicle",
@@ -44,6 +46,9 @@ fn core_sources_do_no_io() {
             "obstacles",
             "controller",
             "simulation",
+            "disturbances",
+            "wind",
+            "estimator",
         ] {
             for after in ['.', '['] {
                 let path = format!("\"{section}{after}");
@@ -80,4 +85,13 @@ fn sources_and_tests_say_what_they_are_for_and_hide_no_test() {
     rust_files(&root.join("src"), &mut files);
     rust_files(&root.join("benches"), &mut files);
     assert_documented_and_nothing_hidden(&files);
+}
+
+/// The core's file-level import graph has no circle (the package's tidy test holds `src/`
+/// to the same rule).
+#[test]
+fn the_core_has_no_import_circle() {
+    let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+    let circles = import_circles(&src);
+    assert!(circles.is_empty(), "import circles: {circles:#?}");
 }
