@@ -6,7 +6,7 @@
 use crate::math::Vec3;
 
 /// Desired flat output and its derivatives at one instant.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Reference {
     /// p_d, m.
     pub position_m: Vec3,

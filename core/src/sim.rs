@@ -9,7 +9,7 @@ use std::ops::ControlFlow;
 use crate::control::{ControlOutput, Controller, Sensed, SingularityKind};
 use crate::disturbance::{Disturbances, Environment, External};
 use crate::estimator::Estimator;
-use crate::integrate::{Integrator, step};
+use crate::integrate::{Integrator, calm, step};
 use crate::math::{
     E3, Vec3, Vec4, euler_zyx_from_rotation, quaternion_from_rotation, unwrap_angle,
 };
@@ -343,11 +343,13 @@ pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
     run.finish(outcome)
 }
 
-/// What the vehicle decided in one step, handed from stage to stage of [`Stepper::step`].
+/// What the vehicle decided in one step, written and read in place by the stages of
+/// [`Stepper::step`] (a field of the stepper, not a value passed between them: moving it
+/// cost three copies of ~0.5 kB a step, +4 % instructions, measured with callgrind).
+#[derive(Default)]
 struct Tick {
     /// The step's start, s.
     t_s: f64,
-    reference: Reference,
     external: External,
     estimate: Option<Wrench>,
     out: ControlOutput,
@@ -391,6 +393,8 @@ struct Stepper<'s> {
     pending: Option<Outcome>,
     /// Steps taken.
     n: u64,
+    /// The step under way.
+    tick: Tick,
 }
 
 impl<'s> Stepper<'s> {
@@ -431,6 +435,7 @@ impl<'s> Stepper<'s> {
             reached: false,
             pending: None,
             n: 0,
+            tick: Tick::default(),
         }
     }
 
@@ -438,64 +443,51 @@ impl<'s> Stepper<'s> {
     #[inline]
     fn step(&mut self, observer: &mut impl Observer) -> ControlFlow<Outcome> {
         let t = self.n as f64 * self.scenario.settings.dt_s;
-        let tick = self.sense(t);
-        let mut tick = self.actuate(tick);
-        let terminal = self.observe(&mut tick);
-        let due = self.report(observer, &tick, terminal)?;
-        let next = self.integrate(&tick);
+        // A local, not a field of the tick: written in place (a field took a copy).
+        let reference = self.planner.reference(t);
+        self.sense(t, &reference);
+        self.actuate();
+        let terminal = self.observe();
+        let due = self.report(observer, &reference, terminal)?;
+        let next = self.integrate();
         if let Some(reason) = divergence(&next) {
             self.log
                 .push(t + self.scenario.settings.dt_s, EventKind::Diverged(reason));
             if !due {
                 // The run ends anyway; a stop request changes nothing.
-                let _ = self.write(observer, &tick);
+                let _ = self.write(observer, &reference);
             }
             return ControlFlow::Break(Outcome::Diverged);
         }
-        self.advance(&tick, next);
+        self.advance(&next);
         ControlFlow::Continue(())
     }
 
     /// The reference, the environment, what the controller is told, and its output.
     #[inline(always)]
-    fn sense(&mut self, t_s: f64) -> Tick {
-        let reference = self.planner.reference(t_s);
-        let external = self.environment.at(t_s, &self.state);
-        let estimate = self.estimator.as_ref().map(Estimator::estimate);
+    fn sense(&mut self, t_s: f64, reference: &Reference) {
+        let tick = &mut self.tick;
+        tick.t_s = t_s;
+        tick.external = self.environment.at(t_s, &self.state);
+        tick.estimate = self.estimator.as_ref().map(Estimator::estimate);
         let sensed = Sensed {
-            external_force_n: external.force_world_n,
-            estimate,
+            external_force_n: tick.external.force_world_n,
+            estimate: tick.estimate,
         };
-        let out = self
+        tick.out = self
             .controller
-            .compute(&self.scenario.vehicle, &self.state, &reference, &sensed);
-        Tick {
-            t_s,
-            reference,
-            external,
-            estimate,
-            out,
-            command: Command {
-                thrust_n: out.thrust_n,
-                torque_body_nm: out.torque_body_nm,
-            },
-            sat: SaturationFlags::default(),
-            known: Command {
-                thrust_n: out.thrust_n,
-                torque_body_nm: out.torque_body_nm,
-            },
-            rotor_commands: None,
-            clearance: None,
-            e_p: self.state.position_m - reference.position_m,
-            e_v: self.state.velocity_m_s - reference.velocity_m_s,
-        }
+            .compute(&self.scenario.vehicle, &self.state, reference, &sensed);
+        tick.rotor_commands = None;
+        tick.e_p = self.state.position_m - reference.position_m;
+        tick.e_v = self.state.velocity_m_s - reference.velocity_m_s;
     }
 
     /// The actuator limits, then the rotors: the speeds commanded, the wrench the
     /// controller believes it asked for (the allocation's) and the one the rotors give now
     /// (their actual speeds).
     #[inline(always)]
-    fn actuate(&mut self, mut tick: Tick) -> Tick {
+    fn actuate(&mut self) {
+        let tick = &mut self.tick;
         let (thrust, torque, sat) = self
             .scenario
             .vehicle
@@ -528,12 +520,12 @@ impl<'s> Stepper<'s> {
             };
             tick.rotor_commands = Some(a.speeds_rad_s);
         }
-        tick
     }
 
     /// Clearance, events and metrics of the step's start; the outcome if the run ends here.
     #[inline(always)]
-    fn observe(&mut self, tick: &mut Tick) -> Option<Outcome> {
+    fn observe(&mut self) -> Option<Outcome> {
+        let tick = &mut self.tick;
         let t = tick.t_s;
         let state = &self.state;
         let settings = &self.scenario.settings;
@@ -608,11 +600,11 @@ impl<'s> Stepper<'s> {
     fn report(
         &mut self,
         observer: &mut impl Observer,
-        tick: &Tick,
+        reference: &Reference,
         terminal: Option<Outcome>,
     ) -> ControlFlow<Outcome, bool> {
         let due = self.n.is_multiple_of(self.scenario.settings.output_every);
-        if (due || terminal.is_some()) && self.write(observer, tick).is_break() {
+        if (due || terminal.is_some()) && self.write(observer, reference).is_break() {
             return ControlFlow::Break(terminal.unwrap_or(Outcome::Stopped));
         }
         if let Some(o) = terminal {
@@ -620,7 +612,7 @@ impl<'s> Stepper<'s> {
         }
         if self.n.is_multiple_of(POLL_EVERY_STEPS)
             && self.n > 0
-            && observer.poll(tick.t_s).is_break()
+            && observer.poll(self.tick.t_s).is_break()
         {
             return ControlFlow::Break(Outcome::Stopped);
         }
@@ -628,13 +620,13 @@ impl<'s> Stepper<'s> {
     }
 
     /// Hands the sample of the step's start to the observer.
-    fn write(&mut self, observer: &mut impl Observer, tick: &Tick) -> ControlFlow<()> {
+    fn write(&mut self, observer: &mut impl Observer, reference: &Reference) -> ControlFlow<()> {
+        let tick = &self.tick;
         let state = &self.state;
         self.yaw_unwrapped = unwrap_angle(self.yaw_unwrapped, state.euler_zyx_rad().z);
         let mut euler = euler_zyx_from_rotation(&state.r_body_to_world);
         euler.z = self.yaw_unwrapped;
         let forces = self.planner.forces();
-        let reference = &tick.reference;
         observer.on_sample(&Sample {
             t_s: tick.t_s,
             position_m: state.position_m,
@@ -670,8 +662,8 @@ impl<'s> Stepper<'s> {
 
     /// The plant over one step under the tick's command and the environment.
     #[inline(always)]
-    fn integrate(&self, tick: &Tick) -> State {
-        let settings = &self.scenario.settings;
+    fn integrate(&self) -> State {
+        let tick = &self.tick;
         let lagging = self
             .rotors
             .as_ref()
@@ -679,28 +671,36 @@ impl<'s> Stepper<'s> {
             .zip(tick.rotor_commands.as_ref())
             .map(|(r, commands)| (r, commands, &tick.command));
         let (env, t) = (&self.environment, tick.t_s);
-        let idle = lagging.is_none() && env.is_idle();
+        // Each case monomorphised apart, the rotors' presence a constant inside its
+        // closure: one closure testing it at each of RK4's four stages took 4 % more
+        // instructions undisturbed and 3 % more disturbed (callgrind, BENCHMARKS.md).
+        match lagging {
+            Some(rotors) => self.integrate_with(|h, s| stage_wrench(env, t, (h, s), Some(rotors))),
+            // An idle environment's stages ask it nothing (bit for bit the zero wrench).
+            None if env.is_idle() => self.integrate_with(calm),
+            None => self.integrate_with(|h, s| stage_wrench(env, t, (h, s), None)),
+        }
+    }
+
+    /// One step of the integrator under the tick's command and `wrench` at each stage.
+    #[inline(always)]
+    fn integrate_with(&self, wrench: impl Fn(f64, &State) -> Wrench) -> State {
+        let settings = &self.scenario.settings;
         step(
             settings.integrator,
             &self.scenario.vehicle,
             &self.state,
-            &tick.command,
+            &self.tick.command,
             settings.dt_s,
-            // An idle environment's stages ask it nothing (bit for bit the zero wrench).
-            |h, s| {
-                if idle {
-                    Wrench::default()
-                } else {
-                    stage_wrench(env, t, (h, s), lagging)
-                }
-            },
+            wrench,
         )
     }
 
     /// Everything that moves on to the next step: the interval's metrics, the planner
     /// (and its events), the estimator, the environment, the rotors, the state.
     #[inline(always)]
-    fn advance(&mut self, tick: &Tick, next: State) {
+    fn advance(&mut self, next: &State) {
+        let tick = &self.tick;
         let t = tick.t_s;
         let dt = self.scenario.settings.dt_s;
         self.metrics.interval(
@@ -725,13 +725,13 @@ impl<'s> Stepper<'s> {
         }
         if let Some(e) = &mut self.estimator {
             // The estimator knows the commanded wrench, not the motors' lag.
-            e.update(&self.scenario.vehicle, &self.state, &next, &tick.known, dt);
+            e.update(&self.scenario.vehicle, &self.state, next, &tick.known, dt);
         }
         self.environment.advance();
         if let (Some(r), Some(commands)) = (&mut self.rotors, &tick.rotor_commands) {
             r.speeds_rad_s = r.speeds_at(commands, dt);
         }
-        self.state = next;
+        self.state = *next;
         self.n += 1;
     }
 

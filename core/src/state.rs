@@ -70,7 +70,7 @@ pub struct Wrench {
 }
 
 /// A command held constant over one integration step.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Command {
     /// Collective thrust u_T along −b3, N.
     pub thrust_n: f64,

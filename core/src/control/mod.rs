@@ -80,7 +80,7 @@ impl SingularityKind {
 }
 
 /// What a controller computes in one call.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ControlOutput {
     /// Collective thrust, N (before saturation).
     pub thrust_n: f64,
