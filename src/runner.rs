@@ -14,8 +14,8 @@ use quadsim_core::{ENGINE_VERSION, ResourceLimits, RunSummary, Scenario, run};
 
 use crate::hash::scenario_hash;
 use crate::output::{
-    Better, COMPARED_METRICS, ColumnSet, ParquetError, ParquetSink, ResultMeta, Trajectory,
-    TrajectoryCollector,
+    Better, BodyDoc, COMPARED_METRICS, ColumnSet, ModelDoc, ParquetError, ParquetSink, ResultMeta,
+    Trajectory, TrajectoryCollector,
 };
 use crate::scenario::{ControllerFile, ScenarioFile, ScenarioProblems};
 
@@ -45,6 +45,10 @@ pub fn meta_for(file: &ScenarioFile, scenario: &Scenario, canonical: String) -> 
         scenario_hash: hash,
         mass_kg: v.mass_kg,
         inertia_kg_m2: std::array::from_fn(|i| std::array::from_fn(|j| v.inertia_kg_m2[(i, j)])),
+        model: file.controller.model().map(|_| ModelDoc {
+            believed: BodyDoc::of(scenario.model()),
+            plant: BodyDoc::of(v),
+        }),
     }
 }
 

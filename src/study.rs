@@ -178,11 +178,22 @@ pub fn unit(seed: u64, i: u64, path: &str) -> f64 {
     ((h >> 11) as f64 + 0.5) / (1u64 << 53) as f64
 }
 
+/// How a drawn value x stands to the base's own value b at its path (`"relative"`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Relative {
+    /// b × (1 + x): "±10 % of the mass" is a normal of std 0.1.
+    Scale(f64),
+    /// b + x: "within 0.5 m of the file's start" is a uniform on [−0.5, 0.5].
+    Offset(f64),
+}
+
 /// One drawn scalar: a path (a vector's component has its index appended) and its law.
 #[derive(Clone, Debug)]
 struct Parameter {
     path: String,
     law: Distribution,
+    /// Drawn about the base's value rather than in place of it.
+    relative: Option<Relative>,
     /// Latin hypercube: the stratum of each draw.
     strata: Vec<u32>,
 }
@@ -210,7 +221,13 @@ impl Draws {
                     Method::Random => v,
                     Method::LatinHypercube => (f64::from(p.strata[i]) + v) / self.count as f64,
                 };
-                (p.path.as_str(), p.law.at(u))
+                let x = p.law.at(u);
+                let value = match (p.relative, x.as_f64()) {
+                    (Some(Relative::Scale(b)), Some(x)) => json!(b * (1.0 + x)),
+                    (Some(Relative::Offset(b)), Some(x)) => json!(b + x),
+                    _ => x,
+                };
+                (p.path.as_str(), value)
             })
             .collect()
     }
@@ -344,8 +361,17 @@ impl Study {
                         format!("the study has {total} jobs; at most {cap} are allowed"),
                     ));
                 }
+                let varied: Vec<&str> = axes
+                    .iter()
+                    .map(|(p, _)| p.as_str())
+                    .chain(
+                        draws
+                            .iter()
+                            .flat_map(|d| d.parameters.iter().map(|p| p.path.as_str())),
+                    )
+                    .collect();
                 let source = Source::Design {
-                    base: base.clone(),
+                    base: pin_model(base, varied.into_iter()),
                     axes,
                     draws,
                 };
@@ -725,6 +751,120 @@ fn vector_len(base: &Value, path: &str) -> Option<usize> {
     canonical.pointer(&pointer).and_then(len)
 }
 
+/// A distribution without its `relative` key, and that key (`"scale"` or `"offset"`).
+fn relative_law(v: &Value, at: &str) -> Result<(Value, Option<&'static str>), StudyProblem> {
+    let Some(obj) = v.as_object() else {
+        return Ok((v.clone(), None));
+    };
+    let mut law = obj.clone();
+    let relative = match law.remove("relative") {
+        None => None,
+        Some(Value::String(r)) if r == "scale" => Some("scale"),
+        Some(Value::String(r)) if r == "offset" => Some("offset"),
+        Some(_) => {
+            return Err(problem(
+                format!("{at}/relative"),
+                "must be \"scale\" (value × (1 + x)) or \"offset\" (value + x)",
+            ));
+        }
+    };
+    Ok((Value::Object(law), relative))
+}
+
+/// The number at the dotted `path` (`vehicle.mass_kg`, `initial.position_m.0`) of the
+/// base, or of its canonical form (where every default is written out).
+fn base_number(base: &Value, path: &str) -> Option<f64> {
+    let pointer = json_pointer(path);
+    let pointer = pointer_of_components(&pointer);
+    if let Some(x) = base.pointer(&pointer).and_then(Value::as_f64) {
+        return Some(x);
+    }
+    let canonical: Value = file_from_value(base.clone())
+        .ok()
+        .and_then(|f| serde_json::from_str(&f.canonical_json()).ok())?;
+    canonical.pointer(&pointer).and_then(Value::as_f64)
+}
+
+/// A pointer with a vector's component (`/initial/position_m.0`, as a drawn path names
+/// it) as an index (`/initial/position_m/0`).
+fn pointer_of_components(pointer: &str) -> String {
+    match pointer.rsplit_once('.') {
+        Some((head, i)) if !i.is_empty() && i.bytes().all(|b| b.is_ascii_digit()) => {
+            format!("{head}/{i}")
+        }
+        _ => pointer.to_string(),
+    }
+}
+
+/// The model values that follow each plant path a study may vary: drawing or sweeping
+/// the plant's mass moves the truth, and the controller keeps the base's mass as its
+/// model (`controller.model.mass_kg`), so the study measures robustness, not a
+/// controller that is told every drawn value.
+const MODEL_OF_PLANT: &[(&str, &[&str])] = &[
+    ("vehicle.mass_kg", &["mass_kg"]),
+    ("vehicle.inertia_kg_m2", &["inertia_kg_m2"]),
+    ("vehicle.gravity_m_s2", &["gravity_m_s2"]),
+    (
+        "vehicle.rotors.thrust_coefficient_n_s2",
+        &["thrust_coefficient_n_s2"],
+    ),
+    (
+        "vehicle.rotors.moment_coefficient_nm_s2",
+        &["moment_coefficient_nm_s2"],
+    ),
+];
+
+/// The base with `controller.model` pinned to the base's own plant for every model value
+/// whose plant path the study varies (a path at or under one of [`MODEL_OF_PLANT`], a
+/// whole `vehicle` or `vehicle.rotors` that holds it, or `vehicle.preset`); values the base's
+/// model already states stay. The base unchanged when the study varies no such path, or
+/// when it is not a valid scenario (its children then fail with its problems).
+fn pin_model<'a>(base: &Value, varied: impl Iterator<Item = &'a str>) -> Value {
+    let under = |path: &str, prefix: &str| {
+        path == prefix
+            || path
+                .strip_prefix(prefix)
+                .is_some_and(|rest| rest.starts_with(['.', '[']))
+    };
+    let mut fields: Vec<(&str, &str)> = Vec::new();
+    for path in varied {
+        for (plant, model) in MODEL_OF_PLANT {
+            if under(path, plant) || under(plant, path) || path == "vehicle.preset" {
+                for m in *model {
+                    if !fields.iter().any(|(f, _)| f == m) {
+                        fields.push((m, plant));
+                    }
+                }
+            }
+        }
+    }
+    if fields.is_empty() {
+        return base.clone();
+    }
+    let Some(canonical) = file_from_value(base.clone())
+        .ok()
+        .and_then(|f| serde_json::from_str::<Value>(&f.canonical_json()).ok())
+    else {
+        return base.clone();
+    };
+    let mut pinned = base.clone();
+    if pinned.get("controller").is_none() {
+        pinned["controller"] = canonical["controller"].clone();
+    }
+    for (model, plant) in fields {
+        let given = pinned
+            .pointer(&format!("/controller/model/{model}"))
+            .is_some();
+        if let Some(v) = canonical.pointer(&json_pointer(plant))
+            && !given
+        {
+            // The controller's section exists (a base without one took the canonical's).
+            let _ = set_path(&mut pinned, &format!("controller.model.{model}"), v.clone());
+        }
+    }
+    pinned
+}
+
 /// Largest draw count per study is the batch cap; a stratum index is a u32.
 fn read_draws(v: &Value, base: &Value, cap: usize) -> Result<Draws, StudyProblem> {
     let at = "/draws";
@@ -771,16 +911,42 @@ fn read_draws(v: &Value, base: &Value, cap: usize) -> Result<Draws, StudyProblem
     let mut parameters = Vec::new();
     for (path, law) in given {
         let at = format!("/draws/parameters/{}", escape(path));
-        let law = distribution(law, &at)?;
+        let (law, relative) = relative_law(law, &at)?;
+        let law = distribution(&law, &at)?;
+        if relative.is_some() && matches!(law, Distribution::Choice(_)) {
+            return Err(problem(
+                format!("{at}/relative"),
+                "a choice is drawn in place of the value, not about it: leave `relative` out",
+            ));
+        }
         // A vector (a position, a force, a per-axis gain) is drawn component by
         // component, each under its own path.
-        match vector_len(base, path) {
-            Some(n) => parameters.extend((0..n).map(|i| (format!("{path}.{i}"), law.clone()))),
-            None => parameters.push((path.clone(), law)),
+        let paths: Vec<String> = match vector_len(base, path) {
+            Some(n) => (0..n).map(|i| format!("{path}.{i}")).collect(),
+            None => vec![path.clone()],
+        };
+        for p in paths {
+            let relative = match relative {
+                None => None,
+                Some(kind) => {
+                    let b = base_number(base, &p).ok_or_else(|| {
+                        problem(
+                            format!("{at}/relative"),
+                            format!("the base scenario has no number at `{p}` to draw about"),
+                        )
+                    })?;
+                    Some(if kind == "scale" {
+                        Relative::Scale(b)
+                    } else {
+                        Relative::Offset(b)
+                    })
+                }
+            };
+            parameters.push((p, law.clone(), relative));
         }
     }
     let mut seen = BTreeMap::new();
-    for (p, _) in &parameters {
+    for (p, _, _) in &parameters {
         if seen.insert(p.clone(), ()).is_some() {
             return Err(problem(
                 "/draws/parameters",
@@ -790,12 +956,17 @@ fn read_draws(v: &Value, base: &Value, cap: usize) -> Result<Draws, StudyProblem
     }
     let parameters = parameters
         .into_iter()
-        .map(|(path, law)| {
+        .map(|(path, law, relative)| {
             let strata = match method {
                 Method::Random => Vec::new(),
                 Method::LatinHypercube => permutation(count, seed, &path),
             };
-            Parameter { path, law, strata }
+            Parameter {
+                path,
+                law,
+                relative,
+                strata,
+            }
         })
         .collect();
     Ok(Draws {
@@ -894,6 +1065,107 @@ fn dotted(parts: &[&str]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The values child `k` of a study document holds at `pointers`.
+    fn child_values(doc: &Value, k: usize, pointers: &[&str]) -> Vec<Value> {
+        let study = Study::parse(doc, 1000).unwrap();
+        let child = study.child(k).unwrap().doc;
+        pointers
+            .iter()
+            .map(|p| child.pointer(p).cloned().unwrap_or(Value::Null))
+            .collect()
+    }
+
+    /// `"relative": "scale"` draws b × (1 + x) and `"offset"` b + x, x being the very draw
+    /// the same law gives without `relative`; the base's value is its canonical one where
+    /// the file leaves it out (the report's 1.2 kg).
+    #[test]
+    fn a_relative_draw_is_about_the_bases_value() {
+        let base = json!({ "initial": { "position_m": [1.0, 2.0, -3.0] },
+                           "planner": { "type": "poly7", "goal_m": [1.0, 2.0, -4.0] } });
+        let study = |relative: bool| {
+            let mut mass = json!({ "type": "normal", "mean": 0.0, "std": 0.1 });
+            let mut start = json!({ "type": "uniform", "low": -0.5, "high": 0.5 });
+            if relative {
+                mass["relative"] = json!("scale");
+                start["relative"] = json!("offset");
+            }
+            json!({ "base": base, "draws": { "count": 4, "seed": 3, "parameters": {
+                "vehicle.mass_kg": mass, "initial.position_m": start } } })
+        };
+        let at = [
+            "/vehicle/mass_kg",
+            "/initial/position_m/0",
+            "/initial/position_m/2",
+        ];
+        for k in 0..4 {
+            let x: Vec<f64> = child_values(&study(false), k, &at)
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
+            let y: Vec<f64> = child_values(&study(true), k, &at)
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
+            // The same arithmetic on the same draw: equal to the bit.
+            assert_eq!(y[0].to_bits(), (1.2 * (1.0 + x[0])).to_bits(), "draw {k}");
+            assert_eq!(y[1].to_bits(), (1.0 + x[1]).to_bits(), "draw {k}");
+            assert_eq!(y[2].to_bits(), (-3.0 + x[2]).to_bits(), "draw {k}");
+            assert!(x[0].abs() < 1.0 && x[0] != 0.0);
+        }
+        let choice = json!({ "base": base, "draws": { "count": 2, "parameters": {
+            "vehicle.mass_kg": { "type": "choice", "values": [1, 2], "relative": "scale" } } } });
+        let e = Study::parse(&choice, 10).unwrap_err();
+        assert_eq!(e.pointer, "/draws/parameters/vehicle.mass_kg/relative");
+        let bad = json!({ "base": base, "draws": { "count": 2, "parameters": {
+            "vehicle.mass_kg": { "type": "uniform", "low": 0, "high": 1, "relative": "times" } } } });
+        assert_eq!(
+            Study::parse(&bad, 10).unwrap_err().pointer,
+            "/draws/parameters/vehicle.mass_kg/relative"
+        );
+    }
+
+    /// Drawing the plant's mass pins the base's mass as the controller's model: the
+    /// truth moves, the belief stays nominal; a model value the base states stays; a study
+    /// that varies no plant value leaves the controller alone.
+    #[test]
+    fn a_drawn_plant_keeps_the_bases_vehicle_as_the_controllers_model() {
+        let base = json!({ "initial": { "position_m": [0.0, 0.0, -1.0] },
+                           "planner": { "type": "poly7", "goal_m": [1.0, 0.0, -1.0] } });
+        let drawn = json!({ "base": base, "draws": { "count": 2, "parameters": {
+            "vehicle.mass_kg": { "type": "uniform", "low": 1.0, "high": 2.0 } } } });
+        let v = child_values(
+            &drawn,
+            1,
+            &[
+                "/vehicle/mass_kg",
+                "/controller/model/mass_kg",
+                "/controller/type",
+                "/controller/kp",
+            ],
+        );
+        assert_ne!(v[0], json!(1.2));
+        assert_eq!(v[1], json!(1.2));
+        assert_eq!(v[2], json!("hierarchical"));
+        assert_eq!(v[3], json!([60.0, 60.0, 60.0]));
+        // The child is a valid scenario whose controller believes 1.2 kg.
+        let study = Study::parse(&drawn, 10).unwrap();
+        let file = Study::scenario(&study.child(1).unwrap(), &ResourceLimits::default()).unwrap();
+        assert_eq!(file.controller.model().unwrap().mass_kg, Some(1.2));
+
+        let mut stated = drawn.clone();
+        stated["base"]["controller"] = json!({ "type": "geometric", "model": { "mass_kg": 1.5 } });
+        let v = child_values(
+            &stated,
+            0,
+            &["/controller/model/mass_kg", "/controller/type"],
+        );
+        assert_eq!(v, [json!(1.5), json!("geometric")]);
+
+        let gains = json!({ "base": base, "sweep": { "controller.kv": [2, 8] } });
+        let v = child_values(&gains, 0, &["/controller/model"]);
+        assert_eq!(v, [Value::Null]);
+    }
 
     #[test]
     fn a_path_into_a_list_the_base_lacks_is_refused_in_the_studys_terms() {

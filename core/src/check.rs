@@ -70,6 +70,9 @@ pub enum Rule {
     /// An estimator order outside 1 … 4.
     #[error("must be between 1 and 4")]
     OrderOutOfRange,
+    /// A rotor coefficient believed of a vehicle without rotors.
+    #[error("needs vehicle.rotors (the allocation it is a coefficient of)")]
+    NeedsRotors,
     /// Compensation asked of a scenario without an estimator.
     #[error("needs an estimator to compensate")]
     NeedsEstimator,

@@ -227,6 +227,21 @@ pub enum SimulationField {
     GoalTolerance,
 }
 
+/// A field of the controller's model of the vehicle.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ModelField {
+    /// Mass.
+    Mass,
+    /// Inertia matrix.
+    Inertia,
+    /// Gravity.
+    Gravity,
+    /// The allocation's thrust coefficient.
+    ThrustCoefficient,
+    /// The allocation's drag-moment coefficient.
+    MomentCoefficient,
+}
+
 /// The field a problem is about, anywhere in a scenario.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Field {
@@ -252,4 +267,6 @@ pub enum Field {
     Estimator(EstimatorField),
     /// The controller's compensation switch (a cross-part rule: it needs an estimator).
     Compensation,
+    /// The controller's model of the vehicle.
+    Model(ModelField),
 }

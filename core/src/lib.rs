@@ -59,7 +59,7 @@ pub use disturbance::{
 };
 pub use estimator::{Estimator, EstimatorParams};
 pub use field::{
-    DisturbanceField, EstimatorField, Field, InitialField, ObstacleField, PlannerField,
+    DisturbanceField, EstimatorField, Field, InitialField, ModelField, ObstacleField, PlannerField,
     SimulationField, SolidField, VehicleField, WindField,
 };
 pub use integrate::Integrator;
@@ -86,7 +86,7 @@ pub use sim::{
     Event, EventKind, MAX_EVENTS, Observer, Outcome, RotorSample, RunSummary, Sample, run,
 };
 pub use state::{Command, State, Wrench};
-pub use vehicle::Vehicle;
+pub use vehicle::{ModelParams, Vehicle};
 
 /// The engine's version, for provenance in outputs.
 pub const ENGINE_VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -12,7 +12,7 @@ use crate::math::Vec3;
 use crate::plan::{EscapeStrategy, PotentialFieldParams};
 use crate::rotor::{Layout, MotorLag, RotorParams, RotorSet};
 use crate::scenario::{InitialState, Parts, PlannerParams, RestToRestParams, SimulationParams};
-use crate::vehicle::Vehicle;
+use crate::vehicle::{ModelParams, Vehicle};
 use crate::world::{Obstacle, Shape};
 
 /// The hierarchical controller with (K_p, K_v, K_ηp, K_ηv), each diagonal with equal
@@ -68,6 +68,7 @@ pub fn report_tracking() -> Parts {
         disturbances: Disturbances::default(),
         estimator: None,
         rotors: None,
+        model: ModelParams::default(),
     }
 }
 

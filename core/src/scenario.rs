@@ -14,7 +14,7 @@ use crate::control::Controller;
 use crate::disturbance::{Disturbances, Profile};
 use crate::estimator::{ESTIMATOR_ORDERS, EstimatorParams};
 use crate::field::{
-    DisturbanceField, EstimatorField, Field, InitialField, ObstacleField, PlannerField,
+    DisturbanceField, EstimatorField, Field, InitialField, ModelField, ObstacleField, PlannerField,
     SimulationField, SolidField, VehicleField, WindField,
 };
 use crate::ground_effect::GroundEffect;
@@ -24,9 +24,9 @@ use crate::plan::{
     EscapeStrategy, Filter, ForceUse, Planner, PotentialField, PotentialFieldParams, RestToRest,
     Waypoint, Waypoints, YawMode,
 };
-use crate::rotor::{MAX_ROTORS, Mixer, RotorSet};
+use crate::rotor::{MAX_ROTORS, Mixer, RotorParams, RotorSet};
 use crate::state::State;
-use crate::vehicle::Vehicle;
+use crate::vehicle::{ModelParams, Vehicle};
 use crate::world::{Obstacle, Shape, World, sample_count, sample_surface};
 
 /// The initial state as a scenario gives it.
@@ -145,6 +145,8 @@ pub struct Parts {
     /// Rotors and motors between the controller and the rigid body; `None` is the
     /// report's ideal wrench.
     pub rotors: Option<RotorSet>,
+    /// What the controller believes of the vehicle (default: the plant itself).
+    pub model: ModelParams,
 }
 
 /// Resource limits: set by whoever runs scenarios (CLI, service), never by the scenario.
@@ -249,7 +251,14 @@ impl RunSettings {
 #[derive(Clone, Debug)]
 pub struct Scenario {
     name: String,
+    /// The plant: what the rigid body integrates.
     pub(crate) vehicle: Vehicle,
+    /// The controller's model: what the controllers and the estimator compute with (the
+    /// plant's own values where the scenario believes nothing else).
+    pub(crate) model: Vehicle,
+    /// The allocation's mixer when the model believes other rotor coefficients; `None`:
+    /// the plant's mixer allocates.
+    pub(crate) model_mixer: Option<Mixer>,
     pub(crate) initial: State,
     pub(crate) world: Arc<World>,
     pub(crate) planner: Planner,
@@ -281,6 +290,7 @@ impl Scenario {
             disturbances,
             estimator,
             rotors,
+            model,
         } = parts;
         let mut world = World { obstacles };
         if ground {
@@ -362,8 +372,14 @@ impl Scenario {
                 )))
             }
         };
+        let model_mixer = rotors
+            .as_ref()
+            .filter(|_| model.has_rotor_terms())
+            .and_then(|r| Mixer::new(&believed_rotors(&r.params, &model)));
         Ok(Scenario {
             name,
+            model: vehicle.believed(&model),
+            model_mixer,
             vehicle,
             initial: state,
             world,
@@ -383,9 +399,15 @@ impl Scenario {
         &self.name
     }
 
-    /// The vehicle, exactly as the scenario gave it.
+    /// The vehicle, exactly as the scenario gave it: the plant.
     pub fn vehicle(&self) -> &Vehicle {
         &self.vehicle
+    }
+
+    /// The vehicle as the controller believes it (the plant's own values where the
+    /// scenario's model states nothing else).
+    pub fn model(&self) -> &Vehicle {
+        &self.model
     }
 
     /// The world (obstacles, ground last when enabled).
@@ -470,8 +492,62 @@ impl Parts {
         if let Some(r) = &self.rotors {
             problems.extend(lift(rotor_problems(r), Field::Vehicle));
         }
+        problems.extend(lift(self.model_problems(), Field::Model));
         (problems, settings)
     }
+}
+
+impl Parts {
+    /// Every rule the controller's model breaks: the vehicle's own rules for each value it
+    /// believes, and rotor coefficients only of a vehicle with rotors.
+    fn model_problems(&self) -> Vec<Invalid<ModelField>> {
+        let m = &self.model;
+        let believed = self.vehicle.believed(m);
+        let mut found: Vec<Invalid<ModelField>> = believed
+            .problems()
+            .into_iter()
+            .filter_map(|p| {
+                let field = match p.field {
+                    VehicleField::Mass if m.mass_kg.is_some() => ModelField::Mass,
+                    VehicleField::Inertia if m.inertia_kg_m2.is_some() => ModelField::Inertia,
+                    VehicleField::Gravity if m.gravity_m_s2.is_some() => ModelField::Gravity,
+                    _ => return None,
+                };
+                Some(Invalid {
+                    field,
+                    rule: p.rule,
+                })
+            })
+            .collect();
+        let mut c = Checker::new();
+        for (field, value) in [
+            (ModelField::ThrustCoefficient, m.thrust_coefficient_n_s2),
+            (ModelField::MomentCoefficient, m.moment_coefficient_nm_s2),
+        ] {
+            if let Some(v) = value {
+                if self.rotors.is_none() {
+                    c.push(field, Rule::NeedsRotors);
+                } else {
+                    c.positive(field, v);
+                }
+            }
+        }
+        found.extend(c.problems);
+        found
+    }
+}
+
+/// The rotor parameters the allocation believes: the plant's, with the model's
+/// coefficients laid over.
+fn believed_rotors(plant: &RotorParams, model: &ModelParams) -> RotorParams {
+    let mut p = plant.clone();
+    if let Some(k) = model.thrust_coefficient_n_s2 {
+        p.thrust_coefficient_n_s2 = k;
+    }
+    if let Some(k) = model.moment_coefficient_nm_s2 {
+        p.moment_coefficient_nm_s2 = k;
+    }
+    p
 }
 
 /// Every rule a rotor set breaks: each parameter on its own, then (only when those hold)

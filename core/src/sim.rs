@@ -476,7 +476,7 @@ impl<'s> Stepper<'s> {
         };
         tick.out = self
             .controller
-            .compute(&self.scenario.vehicle, &self.state, reference, &sensed);
+            .compute(&self.scenario.model, &self.state, reference, &sensed);
         tick.rotor_commands = None;
         tick.e_p = self.state.position_m - reference.position_m;
         tick.e_v = self.state.velocity_m_s - reference.velocity_m_s;
@@ -500,13 +500,19 @@ impl<'s> Stepper<'s> {
         };
         tick.known = tick.command;
         if let Some(r) = &mut self.rotors {
-            let a = r.mixer.allocate(thrust, &torque);
+            // The model's mixer allocates when it believes other coefficients; the
+            // plant's rotors then give their own wrench at those speeds.
+            let believed = self.scenario.model_mixer.as_ref();
+            let a = believed.unwrap_or(&r.mixer).allocate(thrust, &torque);
             self.rotor_saturated = a.saturated;
             // Spun up to the command (the first step, or no lag): the allocation's own
-            // wrench is the rotors'.
+            // wrench is the rotors' (when the allocation's mixer is theirs).
             let (t_now, tau_now) = if self.n == 0 || r.is_ideal() {
                 r.spin_up(&a.speeds_rad_s);
-                (a.thrust_n, a.torque_body_nm)
+                match believed {
+                    None => (a.thrust_n, a.torque_body_nm),
+                    Some(_) => r.mixer.wrench(&r.speeds_rad_s),
+                }
             } else {
                 r.mixer.wrench(&r.speeds_rad_s)
             };
@@ -725,7 +731,7 @@ impl<'s> Stepper<'s> {
         }
         if let Some(e) = &mut self.estimator {
             // The estimator knows the commanded wrench, not the motors' lag.
-            e.update(&self.scenario.vehicle, &self.state, next, &tick.known, dt);
+            e.update(&self.scenario.model, &self.state, next, &tick.known, dt);
         }
         self.environment.advance();
         if let (Some(r), Some(commands)) = (&mut self.rotors, &tick.rotor_commands) {

@@ -108,3 +108,53 @@ impl ActuatorLimits {
         (thrust, torque, flags)
     }
 }
+
+/// What the controller believes of the vehicle where it differs from the plant: each
+/// `None` is the plant's value. The plant (`Parts::vehicle`) is the truth the rigid body
+/// integrates; the model is what every controller, the rotors' allocation and the wrench
+/// estimator compute with (as RotorPy hands its controller its own `quad_params`, and
+/// PX4's parameters stand beside the simulated airframe). The default is the plant itself.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct ModelParams {
+    /// m̂, kg.
+    pub mass_kg: Option<f64>,
+    /// Ĵ, kg·m² (symmetric positive definite).
+    pub inertia_kg_m2: Option<Mat3>,
+    /// ĝ, m/s².
+    pub gravity_m_s2: Option<f64>,
+    /// k̂_f, N/(rad/s)²: the allocation's thrust coefficient (needs rotors).
+    pub thrust_coefficient_n_s2: Option<f64>,
+    /// k̂_m, N·m/(rad/s)²: the allocation's drag-moment coefficient (needs rotors).
+    pub moment_coefficient_nm_s2: Option<f64>,
+}
+
+impl ModelParams {
+    /// True when the model is the plant's own (nothing believed otherwise).
+    pub fn is_plant(&self) -> bool {
+        *self == ModelParams::default()
+    }
+
+    /// True when the allocation believes other rotor coefficients than the plant's.
+    pub fn has_rotor_terms(&self) -> bool {
+        self.thrust_coefficient_n_s2.is_some() || self.moment_coefficient_nm_s2.is_some()
+    }
+}
+
+impl Vehicle {
+    /// The vehicle as `model` believes it: this one, with the model's values laid over
+    /// (the inverse inertia follows the believed inertia).
+    pub fn believed(&self, model: &ModelParams) -> Vehicle {
+        let mut v = self.clone();
+        if let Some(m) = model.mass_kg {
+            v.mass_kg = m;
+        }
+        if let Some(g) = model.gravity_m_s2 {
+            v.gravity_m_s2 = g;
+        }
+        if let Some(j) = model.inertia_kg_m2 {
+            v.inertia_kg_m2 = j;
+            v.inertia_inv_kg_m2 = j.try_inverse().unwrap_or_else(Mat3::identity);
+        }
+        v
+    }
+}

@@ -23,7 +23,9 @@ pub use self::stream::{
 pub use self::study::{
     Aggregates, LabelColumn, MetricsWriter, StudyRow, quantile, unit_of_metric, wilson_95,
 };
-pub use self::summary::{Better, COMPARED_METRICS, ResultMeta, RunSummaryDoc, summary_json};
+pub use self::summary::{
+    Better, BodyDoc, COMPARED_METRICS, ModelDoc, ResultMeta, RunSummaryDoc, summary_json,
+};
 pub use self::tables::{
     ColumnData, Table, TableColumn, column_names, is_text, read_text_column, run_table, stack_runs,
 };

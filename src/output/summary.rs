@@ -26,6 +26,42 @@ pub struct ResultMeta {
     pub mass_kg: f64,
     /// Vehicle inertia as used, kg·m², row-major.
     pub inertia_kg_m2: [[f64; 3]; 3],
+    /// What the controller believed beside what the plant was, for a scenario with a
+    /// `controller.model`; `None`: the controller knew the plant.
+    pub model: Option<ModelDoc>,
+}
+
+/// The values the controller's model and the plant hold, side by side.
+#[derive(Clone, Debug, PartialEq, Serialize, JsonSchema)]
+pub struct ModelDoc {
+    /// What the controller computed with.
+    pub believed: BodyDoc,
+    /// What the rigid body was.
+    pub plant: BodyDoc,
+}
+
+/// A body's mass, inertia and gravity.
+#[derive(Clone, Debug, PartialEq, Serialize, JsonSchema)]
+pub struct BodyDoc {
+    /// kg.
+    pub mass_kg: f64,
+    /// kg·m², row-major.
+    pub inertia_kg_m2: [[f64; 3]; 3],
+    /// m/s².
+    pub gravity_m_s2: f64,
+}
+
+impl BodyDoc {
+    /// The values of a core vehicle.
+    pub fn of(v: &quadsim_core::Vehicle) -> BodyDoc {
+        BodyDoc {
+            mass_kg: v.mass_kg,
+            inertia_kg_m2: std::array::from_fn(|i| {
+                std::array::from_fn(|j| v.inertia_kg_m2[(i, j)])
+            }),
+            gravity_m_s2: v.gravity_m_s2,
+        }
+    }
 }
 
 /// A finite number, or `None` (null): metrics are finite by construction; this is the
@@ -63,6 +99,10 @@ pub struct RunSummaryDoc {
     pub seed: u64,
     /// Hash of the canonical scenario and the engine version.
     pub scenario_hash: String,
+    /// The controller's model beside the plant, for a scenario whose controller believes
+    /// other values (`controller.model`); absent when it knew the plant.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub model: Option<ModelDoc>,
 }
 
 /// The outcome names of the core's [`Outcome`](quadsim_core::Outcome).
@@ -234,6 +274,7 @@ impl RunSummaryDoc {
             engine_version: meta.engine_version.clone(),
             seed: meta.seed,
             scenario_hash: meta.scenario_hash.clone(),
+            model: meta.model.clone(),
         }
     }
 }

@@ -26,7 +26,7 @@ use crate::scenario::paths::{
 };
 use crate::scenario::problem::{Problem, ScenarioProblems};
 use crate::scenario::schema::{bound, title_variants};
-use crate::scenario::wire::controller::{ControllerFile, default_controller};
+use crate::scenario::wire::controller::{ControllerFile, ModelFile, default_controller};
 use crate::scenario::wire::obstacles::{ObstacleFile, placeholder};
 use crate::scenario::wire::planner::{EscapeFile, FilterFile, ForceUseFile, PlannerFile, YawFile};
 use crate::scenario::wire::simulation::{InitialFile, IntegratorFile, SimulationFile};
@@ -108,7 +108,7 @@ pub fn structural(e: serde_path_to_error::Error<serde_json::Error>) -> ScenarioP
 }
 
 /// Parses JSON bytes into a [`ScenarioFile`] in one pass; when that fails, reports every
-/// structural problem of the document at once (see [`crate::scenario::structural`]).
+/// structural problem of the document at once (see [`mod@crate::scenario::structural`]).
 pub fn parse_file(bytes: &[u8]) -> Result<ScenarioFile, ScenarioProblems> {
     let de = &mut serde_json::Deserializer::from_slice(bytes);
     let Root(file) = serde_path_to_error::deserialize(&mut *de).map_err(|e| {
@@ -456,6 +456,11 @@ impl ScenarioFile {
                 c0_1_s: e.c0_1_s,
             }),
             rotors: v.rotors.as_ref().map(RotorsFile::to_core),
+            model: self
+                .controller
+                .model()
+                .map(ModelFile::to_core)
+                .unwrap_or_default(),
         };
         (parts, found)
     }
@@ -510,14 +515,7 @@ impl ScenarioFile {
         if self.controller.kind() == kind {
             return Some(self.controller.clone());
         }
-        let mut c = ControllerFile::default_for(kind)?;
-        let compensate = self.controller.compensates_estimate();
-        match &mut c {
-            ControllerFile::Hierarchical(g) => g.compensate_estimate = compensate,
-            ControllerFile::Geometric(g) => g.compensate_estimate = compensate,
-            ControllerFile::Passivity(g) => g.compensate_estimate = compensate,
-        }
-        Some(c)
+        Some(ControllerFile::default_for(kind)?.sharing(&self.controller))
     }
 
     /// A comparison's controller entry (`{"type": …, …}`) laid over the gains of its kind

@@ -33,5 +33,6 @@ pub use self::wire::controller::*;
 pub use self::wire::obstacles::*;
 pub use self::wire::planner::*;
 pub use self::wire::simulation::*;
+pub use self::wire::values::*;
 pub use self::wire::vehicle::*;
 pub use self::wire::wind::*;

@@ -11,7 +11,7 @@ use serde::{Deserialize, Deserializer};
 use serde_json::Value;
 
 use quadsim_core::{
-    DisturbanceField, EstimatorField, Field, InitialField, ObstacleField, PlannerField,
+    DisturbanceField, EstimatorField, Field, InitialField, ModelField, ObstacleField, PlannerField,
     SimulationField, SolidField, VehicleField, WindField,
 };
 
@@ -361,6 +361,16 @@ pub(crate) fn path_of(f: Field) -> String {
         Field::Estimator(EstimatorField::Order) => "estimator.order".into(),
         Field::Estimator(EstimatorField::C0) => "estimator.c0_1_s".into(),
         Field::Compensation => "controller.compensate_estimate".into(),
+        Field::Model(m) => format!(
+            "controller.model.{}",
+            match m {
+                ModelField::Mass => "mass_kg",
+                ModelField::Inertia => "inertia_kg_m2",
+                ModelField::Gravity => "gravity_m_s2",
+                ModelField::ThrustCoefficient => "thrust_coefficient_n_s2",
+                ModelField::MomentCoefficient => "moment_coefficient_nm_s2",
+            }
+        ),
         Field::Name => "name".into(),
         Field::Vehicle(v) => vehicle_path(v),
         Field::Initial(i) => initial_path(i),
@@ -386,7 +396,7 @@ pub(crate) fn rank(f: &Field) -> Rank {
         Field::Obstacles => (6, 0, 0),
         Field::Obstacle(i, ObstacleField::KRepulsive | ObstacleField::Influence) => (7, *i, 0),
         Field::Obstacle(i, _) => (7, *i, 1),
-        Field::Compensation => CONTROLLER_RANK,
+        Field::Compensation | Field::Model(_) => CONTROLLER_RANK,
         Field::Disturbance(i, _) => (10, *i, 0),
         Field::Wind(_) => (11, 0, 0),
         Field::Estimator(_) => (12, 0, 0),

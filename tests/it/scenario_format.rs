@@ -587,7 +587,9 @@ fn the_scenario_schema_states_the_validators_bounds_and_they_agree_at_each() {
             { "type": "cylinder", "center_xy_m": [-5, 9], "radius_m": 0.5, "height_m": 2, "k_repulsive": 0.5, "influence_m": 2 },
             { "type": "points", "points_m": [[-9, -9, -1]], "k_repulsive": 0.5, "influence_m": 2 }
         ],
-        "controller": { "type": "geometric", "kp": 16, "kv": 5.6, "kr": 8.81, "kw": 2.54 },
+        "controller": { "type": "geometric", "kp": 16, "kv": 5.6, "kr": 8.81, "kw": 2.54,
+                        "model": { "mass_kg": 1.1, "gravity_m_s2": 9.8, "inertia_kg_m2": [1.2, 1.2, 2.4],
+                                   "thrust_coefficient_n_s2": 1.1e-5, "moment_coefficient_nm_s2": 1.5e-7 } },
         "simulation": { "duration_s": 2 }
     }));
     // The disturbances, the wind and the controller variants no shipped file uses.
@@ -1280,4 +1282,51 @@ fn a_controller_entry_changes_only_what_it_names() {
         .unwrap_err();
     let at = quadsim::scenario::structural(bad).problems.remove(0).path;
     assert_eq!(at, "kp");
+}
+
+/// `controller.model`: checked as the vehicle is, each problem at its own path; a rotor
+/// coefficient needs rotors; a file with a model states it beside the plant in its
+/// summary, and one without keeps the summary it always had; a comparison's controllers
+/// share the scenario's model.
+#[test]
+fn a_controller_model_is_checked_at_its_paths_and_stated_in_the_summary() {
+    let mut doc = minimal();
+    doc["controller"] = json!({ "type": "geometric",
+        "model": { "mass_kg": 0, "gravity_m_s2": 9.81, "thrust_coefficient_n_s2": 1e-5 } });
+    let p = problems(&doc);
+    let paths: Vec<&str> = p.iter().map(|(a, _)| a.as_str()).collect();
+    assert_eq!(
+        paths,
+        [
+            "controller.model.mass_kg",
+            "controller.model.thrust_coefficient_n_s2"
+        ],
+        "{p:?}"
+    );
+    assert!(p[1].1.contains("needs vehicle.rotors"), "{p:?}");
+    doc["controller"]["model"] = json!({ "mass_kg": 1.1, "masss_kg": 1 });
+    assert_eq!(problems(&doc)[0].0, "controller.model.masss_kg");
+
+    let limits = ResourceLimits::default();
+    let summary_of = |doc: &Value| {
+        let (file, scenario) = parse(doc.to_string().as_bytes(), &limits).unwrap();
+        let meta = quadsim::runner::meta_for(&file, &scenario, file.canonical_json());
+        let summary = quadsim_core::run(&scenario, &mut |_: &quadsim_core::Sample| {
+            std::ops::ControlFlow::Continue(())
+        });
+        quadsim::output::summary_json(&meta, &summary)
+    };
+    let mut doc = minimal();
+    doc["simulation"] = json!({ "duration_s": 0.1 });
+    let plain = summary_of(&doc);
+    assert!(plain.get("model").is_none(), "{plain}");
+    doc["controller"] = json!({ "type": "hierarchical", "model": { "mass_kg": 1.0 } });
+    let with = summary_of(&doc);
+    assert_eq!(with["model"]["believed"]["mass_kg"], json!(1.0));
+    assert_eq!(with["model"]["plant"]["mass_kg"], json!(1.2));
+    assert_eq!(with["model"]["believed"]["gravity_m_s2"], json!(9.81));
+
+    let (file, _) = parse(doc.to_string().as_bytes(), &limits).unwrap();
+    let geometric = file.controller_of_kind("geometric").unwrap();
+    assert_eq!(geometric.model().unwrap().mass_kg, Some(1.0));
 }

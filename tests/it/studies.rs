@@ -362,7 +362,14 @@ async fn a_study_has_its_figures_and_report(backend: Backend) {
     let m = app.get(&format!("{location}/metrics")).await.json();
     let states = m["columns"]["state"].as_array().unwrap().clone();
     let failed = states.iter().filter(|s| **s == "failed").count();
-    let succeeded = states.len() - failed;
+    // Only runs that ended well set a scale: the controller keeps the base's mass as its
+    // model, so a plant drawn far from it may end `diverged` (a marker, not a point).
+    let succeeded = m["columns"]["outcome"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|o| **o == "completed" || **o == "goal_reached")
+        .count();
     assert!(failed > 0 && succeeded > 0);
     let svg = |query: &'static str| {
         let (app, batch) = (&app, batch.clone());

@@ -13,6 +13,7 @@ mod disturbances;
 mod estimator;
 mod ground_effect;
 mod invariants;
+mod model;
 mod planners;
 mod report;
 mod robustness;

@@ -1,19 +1,18 @@
 //! `controller`: the three controllers' gains as the file spells them, each gain defaulting
 //! to its kind's, and their conversion to the core's with a path per gain.
 
-use std::borrow::Cow;
-
-use schemars::{JsonSchema, Schema, SchemaGenerator, json_schema};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
-use serde_json::Value;
 
-use crate::scenario::paths::is_false;
+use crate::scenario::paths::{is_false, some_object};
 use crate::scenario::problem::Problem;
+use crate::scenario::schema::bound;
+use crate::scenario::wire::values::{Gain3, Inertia};
 use quadsim_core::control::{
     Controller, GeometricController, GeometricGains, HierarchicalController, HierarchicalGains,
     PassivityController, PassivityGains,
 };
-use quadsim_core::{Positive3, Vec3, bounds, presets};
+use quadsim_core::{Mat3, ModelParams, Positive3, Vec3, presets};
 
 // ---- Conversion to the core ---------------------------------------------------------
 
@@ -101,6 +100,14 @@ macro_rules! gains {
         #[serde(deny_unknown_fields, default)]
         pub struct $file {
             $($(#[$fdoc])* pub $field: $wire,)*
+            /// What the controller believes of the vehicle; each value it leaves out is
+            /// the plant's (`vehicle`). Default: the plant itself.
+            #[serde(
+                default,
+                skip_serializing_if = "Option::is_none",
+                deserialize_with = "some_object"
+            )]
+            pub model: Option<ModelFile>,
         }
 
         impl Default for $file {
@@ -118,57 +125,10 @@ macro_rules! gains {
 
             /// The file form of the core's parameters.
             pub fn from_core(g: &$core) -> $file {
-                $file { $($field: Param::from_core(&g.$field),)* }
+                $file { $($field: Param::from_core(&g.$field),)* model: None }
             }
         }
     };
-}
-
-/// Three gains, one per axis; a single number means the same on every axis.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(try_from = "Value", into = "[f64; 3]")]
-pub struct Gain3(pub [f64; 3]);
-
-impl TryFrom<Value> for Gain3 {
-    type Error = String;
-    fn try_from(v: Value) -> Result<Gain3, String> {
-        const RULE: &str = "expected a number or an array of 3 numbers";
-        match &v {
-            Value::Number(n) => n
-                .as_f64()
-                .map(|x| Gain3([x; 3]))
-                .ok_or_else(|| RULE.to_string()),
-            Value::Array(a) if a.len() == 3 => {
-                let mut out = [0.0; 3];
-                for (i, x) in a.iter().enumerate() {
-                    out[i] = x.as_f64().ok_or_else(|| RULE.to_string())?;
-                }
-                Ok(Gain3(out))
-            }
-            _ => Err(RULE.to_string()),
-        }
-    }
-}
-
-impl JsonSchema for Gain3 {
-    fn schema_name() -> Cow<'static, str> {
-        "Gain3".into()
-    }
-    fn json_schema(_: &mut SchemaGenerator) -> Schema {
-        json_schema!({
-            "description": "One gain per axis (x, y, z); a single number means the same on every axis.",
-            "oneOf": [
-                { "type": "number", "minimum": bounds::MIN_POSITIVE },
-                { "type": "array", "items": { "type": "number", "minimum": bounds::MIN_POSITIVE }, "minItems": 3, "maxItems": 3 }
-            ]
-        })
-    }
-}
-
-impl From<Gain3> for [f64; 3] {
-    fn from(g: Gain3) -> [f64; 3] {
-        g.0
-    }
 }
 
 /// `controller`.
@@ -267,10 +227,38 @@ impl ControllerFile {
 
     /// True when the controller cancels the estimator's wrench.
     pub fn compensates_estimate(&self) -> bool {
+        *self.shared().0
+    }
+
+    /// The controller's model of the vehicle, when it believes anything but the plant.
+    pub fn model(&self) -> Option<&ModelFile> {
+        self.shared().1.as_ref()
+    }
+
+    /// This controller with another kind's settings that every kind has: the
+    /// compensation switch and the model (a comparison's controllers share both).
+    pub fn sharing(mut self, other: &ControllerFile) -> ControllerFile {
+        let (compensate, model) = other.shared();
+        let (c, m) = self.shared_mut();
+        *c = *compensate;
+        m.clone_from(model);
+        self
+    }
+
+    /// The settings every kind has: the compensation switch and the model.
+    fn shared(&self) -> (&bool, &Option<ModelFile>) {
         match self {
-            ControllerFile::Hierarchical(g) => g.compensate_estimate,
-            ControllerFile::Geometric(g) => g.compensate_estimate,
-            ControllerFile::Passivity(g) => g.compensate_estimate,
+            ControllerFile::Hierarchical(g) => (&g.compensate_estimate, &g.model),
+            ControllerFile::Geometric(g) => (&g.compensate_estimate, &g.model),
+            ControllerFile::Passivity(g) => (&g.compensate_estimate, &g.model),
+        }
+    }
+
+    fn shared_mut(&mut self) -> (&mut bool, &mut Option<ModelFile>) {
+        match self {
+            ControllerFile::Hierarchical(g) => (&mut g.compensate_estimate, &mut g.model),
+            ControllerFile::Geometric(g) => (&mut g.compensate_estimate, &mut g.model),
+            ControllerFile::Passivity(g) => (&mut g.compensate_estimate, &mut g.model),
         }
     }
 
@@ -301,3 +289,46 @@ tagged!(ControllerFile by "type" {
     Geometric(GeometricFile) = "geometric",
     Passivity(PassivityFile) = "passivity",
 });
+
+/// `controller.model`: what the controller believes of the vehicle (its mass, inertia and
+/// gravity; with rotors, the coefficients its allocation uses). Each field left out is the
+/// plant's value from `vehicle`, so a file without a model flies as before: the controller
+/// knows the plant exactly.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ModelFile {
+    /// m̂, kg. Default: `vehicle.mass_kg`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = bound::mass)]
+    pub mass_kg: Option<f64>,
+    /// Ĵ, kg·m²: [Ixx, Iyy, Izz] or a symmetric 3×3 matrix. Default: `vehicle.inertia_kg_m2`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub inertia_kg_m2: Option<Inertia>,
+    /// ĝ, m/s². Default: `vehicle.gravity_m_s2`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = bound::gravity)]
+    pub gravity_m_s2: Option<f64>,
+    /// k̂_f, N/(rad/s)²: the allocation's thrust coefficient (needs `vehicle.rotors`).
+    /// Default: the rotors' own.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = bound::positive)]
+    pub thrust_coefficient_n_s2: Option<f64>,
+    /// k̂_m, N·m/(rad/s)²: the allocation's drag-moment coefficient (needs
+    /// `vehicle.rotors`). Default: the rotors' own.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = bound::positive)]
+    pub moment_coefficient_nm_s2: Option<f64>,
+}
+
+impl ModelFile {
+    /// The core's model (its checks are the core's).
+    pub(crate) fn to_core(&self) -> ModelParams {
+        ModelParams {
+            mass_kg: self.mass_kg,
+            inertia_kg_m2: self.inertia_kg_m2.map(|i| Mat3::from_fn(|r, c| i.0[r][c])),
+            gravity_m_s2: self.gravity_m_s2,
+            thrust_coefficient_n_s2: self.thrust_coefficient_n_s2,
+            moment_coefficient_nm_s2: self.moment_coefficient_nm_s2,
+        }
+    }
+}

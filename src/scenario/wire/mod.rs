@@ -8,6 +8,7 @@ pub(crate) mod controller;
 pub(crate) mod obstacles;
 pub(crate) mod planner;
 pub(crate) mod simulation;
+pub(crate) mod values;
 pub(crate) mod vehicle;
 pub(crate) mod wind;
 

@@ -1,17 +1,15 @@
 //! `vehicle`: mass, inertia, limits, drag, rotors and motors, and the presets a file's
 //! fields are laid over.
 
-use std::borrow::Cow;
-
-use schemars::{JsonSchema, Schema, SchemaGenerator, json_schema};
+use schemars::JsonSchema;
 use serde::de::Error as _;
 use serde::{Deserialize, Deserializer, Serialize};
-use serde_json::{Value, json};
+use serde_json::Value;
 
 use crate::scenario::paths::{body, object};
 use crate::scenario::schema::bound;
-use crate::scenario::wire::controller::Gain3;
 use crate::scenario::wire::v3;
+use crate::scenario::wire::values::{Gain3, Inertia};
 use quadsim_core::ground_effect::{CeilingEffect, GroundEffect};
 use quadsim_core::rotor::{Layout, MotorLag, Rotor, RotorParams, RotorSet, Spin};
 use quadsim_core::{Airframe, AirframeParams, Vec3, Vehicle};
@@ -33,68 +31,6 @@ pub struct DragFile {
 impl DragFile {
     pub(crate) fn is_zero(&self) -> bool {
         *self == DragFile::default()
-    }
-}
-
-/// Inertia: `[Ixx, Iyy, Izz]` (principal axes) or a full symmetric 3×3 matrix, kg·m².
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(try_from = "Value", into = "[[f64; 3]; 3]")]
-pub struct Inertia(pub [[f64; 3]; 3]);
-
-impl TryFrom<Value> for Inertia {
-    type Error = String;
-    fn try_from(v: Value) -> Result<Inertia, String> {
-        const RULE: &str = "expected [Ixx, Iyy, Izz] or a 3x3 array of numbers";
-        let Value::Array(rows) = &v else {
-            return Err(RULE.into());
-        };
-        if rows.len() != 3 {
-            return Err(RULE.into());
-        }
-        if rows.iter().all(Value::is_number) {
-            let d: Vec<f64> = rows.iter().filter_map(Value::as_f64).collect();
-            return Ok(Inertia([
-                [d[0], 0.0, 0.0],
-                [0.0, d[1], 0.0],
-                [0.0, 0.0, d[2]],
-            ]));
-        }
-        let mut m = [[0.0; 3]; 3];
-        for (i, row) in rows.iter().enumerate() {
-            let Value::Array(r) = row else {
-                return Err(RULE.into());
-            };
-            if r.len() != 3 {
-                return Err(RULE.into());
-            }
-            for (j, x) in r.iter().enumerate() {
-                m[i][j] = x.as_f64().ok_or_else(|| RULE.to_string())?;
-            }
-        }
-        Ok(Inertia(m))
-    }
-}
-
-impl JsonSchema for Inertia {
-    fn schema_name() -> Cow<'static, str> {
-        "Inertia".into()
-    }
-    fn json_schema(_: &mut SchemaGenerator) -> Schema {
-        let row =
-            json!({ "type": "array", "items": { "type": "number" }, "minItems": 3, "maxItems": 3 });
-        json_schema!({
-            "description": "Inertia about the centre of mass in body axes, kg m^2: [Ixx, Iyy, Izz] or a symmetric 3x3 matrix.",
-            "oneOf": [
-                row.clone(),
-                { "type": "array", "items": row, "minItems": 3, "maxItems": 3 }
-            ]
-        })
-    }
-}
-
-impl From<Inertia> for [[f64; 3]; 3] {
-    fn from(i: Inertia) -> [[f64; 3]; 3] {
-        i.0
     }
 }
 
