@@ -8,7 +8,9 @@ use std::path::Path;
 
 #[path = "../../core/tests/physics/source_files.rs"]
 mod source_files;
-use source_files::{assert_documented_and_nothing_hidden, import_circles, rust_files};
+use source_files::{
+    assert_documented_and_nothing_hidden, assert_spells_no_path_under, import_circles, rust_files,
+};
 
 const HANDLERS: &[&str] = &["jobs", "groups", "plots", "meta"];
 
@@ -111,17 +113,5 @@ fn the_core_spells_no_path_under_any_section_of_the_format() {
         &Path::new(env!("CARGO_MANIFEST_DIR")).join("core/src"),
         &mut files,
     );
-    for f in &files {
-        let text = std::fs::read_to_string(f).unwrap();
-        for section in &sections {
-            for after in ['.', '['] {
-                let path = format!("\"{section}{after}");
-                assert!(
-                    !text.contains(&path),
-                    "{} spells the path {path}…: name fields with an enum",
-                    f.display()
-                );
-            }
-        }
-    }
+    assert_spells_no_path_under(&files, &sections);
 }

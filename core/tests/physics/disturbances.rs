@@ -10,7 +10,7 @@ use quadsim_core::math::*;
 use quadsim_core::presets;
 use quadsim_core::*;
 
-use crate::support::{run_collect, scenario};
+use crate::support::{hover_at_start, run_collect, scenario};
 
 fn random_rotation(a: [f64; 3]) -> Mat3 {
     exp_so3(&Vec3::from(a))
@@ -46,14 +46,7 @@ fn a_steady_wind_with_drag_settles_the_hover_at_the_analytic_tilt() {
         presets::hierarchical(60.0, 8.0, 60.0, 10.0),
         presets::geometric_report(),
     ] {
-        let mut spec = presets::report_tracking();
-        spec.planner = PlannerParams::RestToRest(RestToRestParams {
-            goal_m: spec.initial.position_m,
-            goal_yaw_rad: 0.0,
-            arrival_time_s: 1.0,
-            start_time_s: 0.0,
-        });
-        spec.controller = controller;
+        let mut spec = hover_at_start(controller);
         spec.vehicle.drag.linear_n_s_m = Vec3::repeat(d);
         spec.disturbances.wind.mean_m_s = wind;
         spec.simulation.duration_s = 20.0;

@@ -8,19 +8,12 @@ use quadsim_core::math::*;
 use quadsim_core::presets;
 use quadsim_core::*;
 
-use crate::support::{run_collect, scenario};
+use crate::support::{hover_at_start, run_collect, scenario};
 
 /// A hover at the report's start with a constant wrench from t = 0, force in the world and
 /// torque in the body, estimated with order `order` and c₀ = 10.
 fn hover_with_wrench(order: u8, controller: Controller) -> Parts {
-    let mut spec = presets::report_tracking();
-    spec.planner = PlannerParams::RestToRest(RestToRestParams {
-        goal_m: spec.initial.position_m,
-        goal_yaw_rad: 0.0,
-        arrival_time_s: 1.0,
-        start_time_s: 0.0,
-    });
-    spec.controller = controller;
+    let mut spec = hover_at_start(controller);
     spec.disturbances.wrenches = vec![
         WrenchProfile::constant(Frame::World, Vec3::new(1.0, 1.0, -1.0), Vec3::zeros()),
         WrenchProfile::constant(Frame::Body, Vec3::zeros(), Vec3::new(0.0, 0.0, -0.8)),

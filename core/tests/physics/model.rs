@@ -8,20 +8,13 @@ use quadsim_core::math::*;
 use quadsim_core::presets;
 use quadsim_core::*;
 
-use crate::support::{run_collect, scenario};
+use crate::support::{hover_at_start, run_collect, scenario};
 
 /// A hover at the report's start, for 30 s (the slowest closed-loop pole of the report's
 /// gains, about −1 s⁻¹ for K_v = 8 and K_p = 60 … −8, has decayed by 1e-13 by then), the
 /// plant 10 % heavier than the controller believes.
 fn hover(controller: Controller, plant_mass_kg: f64, model_mass_kg: Option<f64>) -> Parts {
-    let mut spec = presets::report_tracking();
-    spec.planner = PlannerParams::RestToRest(RestToRestParams {
-        goal_m: spec.initial.position_m,
-        goal_yaw_rad: 0.0,
-        arrival_time_s: 1.0,
-        start_time_s: 0.0,
-    });
-    spec.controller = controller;
+    let mut spec = hover_at_start(controller);
     spec.vehicle.mass_kg = plant_mass_kg;
     spec.model.mass_kg = model_mass_kg;
     spec.simulation.duration_s = 30.0;

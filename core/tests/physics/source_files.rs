@@ -33,6 +33,24 @@ pub(crate) fn assert_documented_and_nothing_hidden(files: &[PathBuf]) {
     }
 }
 
+/// No file spells a JSON path under any of `sections` (`"vehicle.…`, `"obstacles[…`): the
+/// core names a problem's field with a typed enum, and the wire layer maps it to a path.
+pub(crate) fn assert_spells_no_path_under(files: &[PathBuf], sections: &[&str]) {
+    for f in files {
+        let text = std::fs::read_to_string(f).unwrap();
+        for section in sections {
+            for after in ['.', '['] {
+                let path = format!("\"{section}{after}");
+                assert!(
+                    !text.contains(&path),
+                    "{} spells the path {path}…: name fields with an enum",
+                    f.display()
+                );
+            }
+        }
+    }
+}
+
 /// The module a file is, as a path from the crate root (`["scenario", "wire", "vehicle"]`;
 /// a folder's `mod.rs` is the folder; the root's `lib.rs` is `[]`).
 fn module_of(src: &Path, file: &Path) -> Vec<String> {

@@ -2,7 +2,11 @@
 
 use std::ops::ControlFlow;
 
-use quadsim_core::{Parts, ResourceLimits, RunSummary, Sample, Scenario, run};
+use quadsim_core::control::Controller;
+use quadsim_core::presets;
+use quadsim_core::{
+    Parts, PlannerParams, ResourceLimits, RestToRestParams, RunSummary, Sample, Scenario, run,
+};
 
 /// Builds a scenario from a spec that must be valid.
 pub(crate) fn scenario(spec: Parts) -> Scenario {
@@ -10,6 +14,19 @@ pub(crate) fn scenario(spec: Parts) -> Scenario {
         Ok(s) => s,
         Err(e) => panic!("test spec rejected: {e}"),
     }
+}
+
+/// A hover at the report's start (the reference holds the start) under `controller`.
+pub(crate) fn hover_at_start(controller: Controller) -> Parts {
+    let mut spec = presets::report_tracking();
+    spec.planner = PlannerParams::RestToRest(RestToRestParams {
+        goal_m: spec.initial.position_m,
+        goal_yaw_rad: 0.0,
+        arrival_time_s: 1.0,
+        start_time_s: 0.0,
+    });
+    spec.controller = controller;
+    spec
 }
 
 /// Runs and collects every sample.

@@ -6,7 +6,9 @@
 
 use std::path::Path;
 
-use crate::source_files::{assert_documented_and_nothing_hidden, import_circles, rust_files};
+use crate::source_files::{
+    assert_documented_and_nothing_hidden, assert_spells_no_path_under, import_circles, rust_files,
+};
 
 #[test]
 fn core_sources_do_no_io() {
@@ -35,10 +37,12 @@ fn core_sources_do_no_io() {
         for word in forbidden {
             assert!(!text.contains(word), "{} mentions `{word}`", f.display());
         }
-        // The core names no field of any file format: a problem names its field with a
-        // typed enum, and the wire layer maps it to a JSON path. (The package's tidy test
-        // holds the core to every section its schema has, later ones included.)
-        for section in [
+    }
+    // The core names no field of any file format (the package's tidy test holds the core
+    // to every section its schema has, later ones included).
+    assert_spells_no_path_under(
+        &files,
+        &[
             "name",
             "vehicle",
             "initial",
@@ -49,17 +53,8 @@ fn core_sources_do_no_io() {
             "disturbances",
             "wind",
             "estimator",
-        ] {
-            for after in ['.', '['] {
-                let path = format!("\"{section}{after}");
-                assert!(
-                    !text.contains(&path),
-                    "{} spells the path {path}…: name fields with an enum",
-                    f.display()
-                );
-            }
-        }
-    }
+        ],
+    );
     let manifest = std::fs::read_to_string(root.join("Cargo.toml")).unwrap();
     let deps = manifest
         .split("[dependencies]")
