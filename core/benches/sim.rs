@@ -133,6 +133,34 @@ fn rotor_scenario(bencher: Bencher, name: &str) {
     whole_run(bencher, &scenario);
 }
 
+/// The report's high-gain move (report-2) as the controllers see it through sensors: an
+/// IMU at 1 kHz (the ADIS16448's noise), motion capture at 100 Hz with a 20 ms latency, and
+/// the error-state filter the controllers run on (the issue's ≥ 1 M steps/s case), beside
+/// the same move on the truth (`perfect`) in one run of the bench.
+#[divan::bench(args = ["perfect", "eskf", "eskf-latency"])]
+fn sensed_scenario(bencher: Bencher, case: &str) {
+    use quadsim_core::StateEstimatorParams;
+    use quadsim_core::navigation::EskfParams;
+    use quadsim_core::sensor::{ImuParams, PositionSensorParams, SensorParams};
+    let mut s = report("2-hierarchical-high");
+    if case != "perfect" {
+        let imu = ImuParams::adis16448(1000.0);
+        let position = PositionSensorParams {
+            latency_s: if case == "eskf-latency" { 0.02 } else { 0.0 },
+            ..PositionSensorParams::motion_capture()
+        };
+        s.state_estimator = Some(StateEstimatorParams::Eskf(EskfParams::defaults(
+            &imu, &position,
+        )));
+        s.sensors = SensorParams {
+            imu: Some(imu),
+            position: Some(position),
+        };
+    }
+    let scenario = Scenario::new(s, &ResourceLimits::default()).unwrap();
+    whole_run(bencher, &scenario);
+}
+
 fn moving_reference() -> (Vehicle, State, Reference) {
     let v = Vehicle::report_course_model();
     let mut s = State::at_rest(Vec3::new(1.0, -1.0, -5.0), Vec3::new(0.02, -0.01, 0.3));

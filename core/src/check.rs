@@ -76,6 +76,18 @@ pub enum Rule {
     /// Compensation asked of a scenario without an estimator.
     #[error("needs an estimator to compensate")]
     NeedsEstimator,
+    /// A state estimator without the sensors it fuses.
+    #[error("needs sensors.imu and sensors.position (the sensors it fuses)")]
+    NeedsSensors,
+    /// A duration that is not a whole number of steps.
+    #[error("must be a whole number of steps of simulation.dt_s")]
+    NotMultipleOfStep,
+    /// A probability outside [0, 1).
+    #[error("must be >= 0 and < 1")]
+    NotProbability,
+    /// A latency at or beyond the run's end.
+    #[error("must be below simulation.duration_s")]
+    LatencyBeyondRun,
     /// γ other than 2 or 3.
     #[error("must be 2 or 3")]
     NotTwoOrThree,
@@ -240,10 +252,22 @@ impl<F: Copy> Checker<F> {
             self.push(field, Rule::Negative);
         }
     }
-    pub(crate) fn within(&mut self, field: F, x: f64, (lo, hi): (f64, f64), unit: &'static str) {
-        if self.finite(field, x) && !(lo..=hi).contains(&x) {
-            self.push(field, Rule::Between { lo, hi, unit });
+    /// Whether `x` is within [lo, hi] (pushing the problem when not).
+    pub(crate) fn within(
+        &mut self,
+        field: F,
+        x: f64,
+        (lo, hi): (f64, f64),
+        unit: &'static str,
+    ) -> bool {
+        if !self.finite(field, x) {
+            return false;
         }
+        if !(lo..=hi).contains(&x) {
+            self.push(field, Rule::Between { lo, hi, unit });
+            return false;
+        }
+        true
     }
     /// Every component finite; `at(i)` names component i.
     pub(crate) fn vec_finite(&mut self, at: impl Fn(usize) -> F, v: &Vec3) {

@@ -242,6 +242,54 @@ pub enum ModelField {
     MomentCoefficient,
 }
 
+/// A field of the sensors.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SensorField {
+    /// The IMU's rate.
+    ImuRate,
+    /// The gyroscope's noise density.
+    GyroNoise,
+    /// The gyroscope's bias random walk.
+    GyroWalk,
+    /// The gyroscope's initial bias, one axis.
+    GyroBias(usize),
+    /// The accelerometer's noise density.
+    AccelNoise,
+    /// The accelerometer's bias random walk.
+    AccelWalk,
+    /// The accelerometer's initial bias, one axis.
+    AccelBias(usize),
+    /// The position sensor's rate.
+    PositionRate,
+    /// The position sensor's noise.
+    PositionNoise,
+    /// The position sensor's attitude noise.
+    AttitudeNoise,
+    /// The position sensor's latency.
+    Latency,
+    /// The position sensor's dropout probability.
+    Dropout,
+}
+
+/// A field of the state estimator.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum StateEstimatorField {
+    /// Its kind (a cross-part rule: the sensors it needs).
+    Kind,
+    /// The prior's position σ.
+    InitialPosition,
+    /// The prior's velocity σ.
+    InitialVelocity,
+    /// The prior's attitude σ.
+    InitialAttitude,
+    /// The prior's accelerometer bias σ.
+    InitialAccelBias,
+    /// The prior's gyroscope bias σ.
+    InitialGyroBias,
+    /// The scale on the sensors' noise.
+    NoiseScale,
+}
+
 /// The field a problem is about, anywhere in a scenario.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Field {
@@ -269,4 +317,8 @@ pub enum Field {
     Compensation,
     /// The controller's model of the vehicle.
     Model(ModelField),
+    /// The sensors.
+    Sensor(SensorField),
+    /// The state estimator.
+    StateEstimator(StateEstimatorField),
 }

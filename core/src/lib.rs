@@ -40,12 +40,14 @@ pub mod integrate;
 pub mod jet;
 pub mod math;
 pub mod metrics;
+pub mod navigation;
 pub mod plan;
 pub mod presets;
 pub mod reference;
 pub mod rng;
 pub mod rotor;
 pub mod scenario;
+pub mod sensor;
 pub mod sim;
 pub mod state;
 pub mod vehicle;
@@ -60,16 +62,18 @@ pub use disturbance::{
 pub use estimator::{Estimator, EstimatorParams};
 pub use field::{
     DisturbanceField, EstimatorField, Field, InitialField, ModelField, ObstacleField, PlannerField,
-    SimulationField, SolidField, VehicleField, WindField,
+    SensorField, SimulationField, SolidField, StateEstimatorField, VehicleField, WindField,
 };
 pub use integrate::Integrator;
 pub use math::{Mat3, Vec3, Vec4};
-pub use metrics::Metrics;
+pub use metrics::{Metrics, NavigationMetrics};
+pub use navigation::{Assessment, EskfParams, StateEstimatorParams};
 pub use reference::Reference;
 pub use scenario::{
     CloudBudget, InitialState, Parts, PlannerParams, ResourceLimits, RestToRestParams, RunSettings,
     Scenario, ScenarioError, SimulationParams, WaypointParams,
 };
+pub use sensor::{ImuParams, ImuSample, PositionSensorParams, SensorParams};
 /// The bounds a single value is checked against, for the file format's schema to state.
 pub mod bounds {
     pub use crate::check::MAX_COORDINATE_M;
@@ -78,12 +82,14 @@ pub mod bounds {
         APF_GAMMAS, DT_S, EMA_ALPHA, ESCAPE_ATTEMPTS, ESTIMATOR_C0_1_S, GRAVITY_M_S2, MASS_KG,
         MAX_WAYPOINTS, NAME_MAX_CHARS, WIND_SPEED_M_S,
     };
+    pub use crate::sensor::MAX_LATENCY_S;
     /// The smallest positive value a "positive" quantity takes: the smallest normal f64
     /// (a subnormal one is a typo, and slow).
     pub const MIN_POSITIVE: f64 = f64::MIN_POSITIVE;
 }
 pub use sim::{
-    Event, EventKind, MAX_EVENTS, Observer, Outcome, RotorSample, RunSummary, Sample, run,
+    Event, EventKind, MAX_EVENTS, Observer, Outcome, RotorSample, RunSummary, Sample,
+    SensingSample, run,
 };
 pub use state::{Command, State, Wrench};
 pub use vehicle::{ModelParams, Vehicle};

@@ -61,6 +61,30 @@ pub struct Metrics {
     /// Time some rotor was at a speed limit (the allocation gave part of the demand up),
     /// s; `None` without rotors.
     pub rotor_saturation_time_s: Option<f64>,
+    /// The state estimator's accuracy; `None` when the controllers get the truth.
+    pub navigation: Option<NavigationMetrics>,
+}
+
+/// How well the state estimator knew the state, over the steps (errors are estimate −
+/// truth; the attitude's is the rotation vector Log(Rᵀ R̂)).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct NavigationMetrics {
+    /// RMS of ‖p̂ − p‖, m.
+    pub position_error_rms_m: f64,
+    /// max ‖p̂ − p‖, m.
+    pub position_error_max_m: f64,
+    /// RMS of ‖v̂ − v‖, m/s.
+    pub velocity_error_rms_m_s: f64,
+    /// max ‖v̂ − v‖, m/s.
+    pub velocity_error_max_m_s: f64,
+    /// RMS of ‖Log(Rᵀ R̂)‖, rad.
+    pub attitude_error_rms_rad: f64,
+    /// max ‖Log(Rᵀ R̂)‖, rad.
+    pub attitude_error_max_rad: f64,
+    /// The normalised estimation error squared of (δp, δv, δθ) just after each fix,
+    /// averaged over the fixes: 9 for a consistent filter (a χ² of 9 degrees of freedom at
+    /// each); NaN before the first fix.
+    pub nees_mean: f64,
 }
 
 /// Running accumulator behind [`Metrics`].
@@ -76,6 +100,12 @@ pub(crate) struct MetricsAccumulator {
     sum_sq_force_est_err: f64,
     sum_sq_torque_est_err: f64,
     estimates: u64,
+    /// Σ‖e‖² of position, velocity and attitude over `assessed` steps.
+    nav_sums: [f64; 3],
+    assessed: u64,
+    /// Σ NEES over `fixes` fixes.
+    nees_sum: f64,
+    fixes: u64,
 }
 
 /// What one control instant contributes.
@@ -116,6 +146,7 @@ impl MetricsAccumulator {
                 estimate_force_error_rms_n: None,
                 estimate_torque_error_rms_nm: None,
                 rotor_saturation_time_s: None,
+                navigation: None,
             },
             sum_sq_pos_err: 0.0,
             samples: 0,
@@ -126,6 +157,10 @@ impl MetricsAccumulator {
             sum_sq_force_est_err: 0.0,
             sum_sq_torque_est_err: 0.0,
             estimates: 0,
+            nav_sums: [0.0; 3],
+            assessed: 0,
+            nees_sum: 0.0,
+            fixes: 0,
         }
     }
 
@@ -168,6 +203,30 @@ impl MetricsAccumulator {
         self.sum_sq_force_est_err += force_error_n.norm_squared();
         self.sum_sq_torque_est_err += torque_error_nm.norm_squared();
         self.estimates += 1;
+    }
+
+    /// Records the state estimate's errors (position, velocity, attitude) at one control
+    /// instant.
+    #[inline]
+    pub(crate) fn navigation(&mut self, errors: &[Vec3; 3]) {
+        let n = self
+            .m
+            .navigation
+            .get_or_insert_with(NavigationMetrics::default);
+        let [p, v, t] = errors.map(|e| e.norm());
+        n.position_error_max_m = n.position_error_max_m.max(p);
+        n.velocity_error_max_m_s = n.velocity_error_max_m_s.max(v);
+        n.attitude_error_max_rad = n.attitude_error_max_rad.max(t);
+        for (sum, x) in self.nav_sums.iter_mut().zip([p * p, v * v, t * t]) {
+            *sum += x;
+        }
+        self.assessed += 1;
+    }
+
+    /// Records the filter's NEES after a fix.
+    pub(crate) fn nees(&mut self, nees: f64) {
+        self.nees_sum += nees;
+        self.fixes += 1;
     }
 
     /// Records one integration interval of length dt under the applied command.
@@ -233,6 +292,18 @@ impl MetricsAccumulator {
             let n = self.estimates as f64;
             m.estimate_force_error_rms_n = Some((self.sum_sq_force_est_err / n).sqrt());
             m.estimate_torque_error_rms_nm = Some((self.sum_sq_torque_est_err / n).sqrt());
+        }
+        if let (Some(n), true) = (&mut m.navigation, self.assessed > 0) {
+            let k = self.assessed as f64;
+            let [p, v, t] = self.nav_sums.map(|s| s / k);
+            n.position_error_rms_m = p.sqrt();
+            n.velocity_error_rms_m_s = v.sqrt();
+            n.attitude_error_rms_rad = t.sqrt();
+            n.nees_mean = if self.fixes > 0 {
+                self.nees_sum / self.fixes as f64
+            } else {
+                f64::NAN
+            };
         }
         if !m.thrust_min_n.is_finite() {
             m.thrust_min_n = 0.0;

@@ -69,6 +69,8 @@ pub fn report_tracking() -> Parts {
         estimator: None,
         rotors: None,
         model: ModelParams::default(),
+        sensors: crate::sensor::SensorParams::default(),
+        state_estimator: None,
     }
 }
 

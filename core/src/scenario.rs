@@ -15,16 +15,18 @@ use crate::disturbance::{Disturbances, Profile};
 use crate::estimator::{ESTIMATOR_ORDERS, EstimatorParams};
 use crate::field::{
     DisturbanceField, EstimatorField, Field, InitialField, ModelField, ObstacleField, PlannerField,
-    SimulationField, SolidField, VehicleField, WindField,
+    SensorField, SimulationField, SolidField, StateEstimatorField, VehicleField, WindField,
 };
 use crate::ground_effect::GroundEffect;
 use crate::integrate::Integrator;
 use crate::math::{Mat3, Vec3};
+use crate::navigation::StateEstimatorParams;
 use crate::plan::{
     EscapeStrategy, Filter, ForceUse, Planner, PotentialField, PotentialFieldParams, RestToRest,
     Waypoint, Waypoints, YawMode,
 };
 use crate::rotor::{MAX_ROTORS, Mixer, RotorParams, RotorSet};
+use crate::sensor::{MAX_LATENCY_S, SensorParams};
 use crate::state::State;
 use crate::vehicle::{ModelParams, Vehicle};
 use crate::world::{Obstacle, Shape, World, sample_count, sample_surface};
@@ -147,6 +149,10 @@ pub struct Parts {
     pub rotors: Option<RotorSet>,
     /// What the controller believes of the vehicle (default: the plant itself).
     pub model: ModelParams,
+    /// The sensors (default none: perfect sensing).
+    pub sensors: SensorParams,
+    /// The estimator the controllers run on; `None`: the truth.
+    pub state_estimator: Option<StateEstimatorParams>,
 }
 
 /// Resource limits: set by whoever runs scenarios (CLI, service), never by the scenario.
@@ -267,6 +273,8 @@ pub struct Scenario {
     pub(crate) disturbances: Disturbances,
     pub(crate) estimator: Option<EstimatorParams>,
     pub(crate) rotors: Option<(Mixer, RotorSet)>,
+    pub(crate) sensors: SensorParams,
+    pub(crate) state_estimator: Option<StateEstimatorParams>,
     pub(crate) seed: u64,
 }
 
@@ -291,6 +299,8 @@ impl Scenario {
             estimator,
             rotors,
             model,
+            sensors,
+            state_estimator,
         } = parts;
         let mut world = World { obstacles };
         if ground {
@@ -390,6 +400,8 @@ impl Scenario {
             estimator,
             // Checked by `rotor_problems`: the mixer exists.
             rotors: rotors.and_then(|r| Mixer::new(&r.params).map(|m| (m, r))),
+            sensors,
+            state_estimator,
             seed: simulation.seed,
         })
     }
@@ -440,6 +452,16 @@ impl Scenario {
     /// The estimator, if any: its samples then carry the estimate.
     pub fn estimator(&self) -> Option<&EstimatorParams> {
         self.estimator.as_ref()
+    }
+
+    /// The sensors (empty: perfect sensing).
+    pub fn sensors(&self) -> &SensorParams {
+        &self.sensors
+    }
+
+    /// The estimator the controllers run on; `None`: they get the truth.
+    pub fn state_estimator(&self) -> Option<&StateEstimatorParams> {
+        self.state_estimator.as_ref()
     }
 
     /// The number of rotors (0 for the ideal wrench): samples then carry each one's
@@ -493,6 +515,8 @@ impl Parts {
             problems.extend(lift(rotor_problems(r), Field::Vehicle));
         }
         problems.extend(lift(self.model_problems(), Field::Model));
+        problems.extend(lift(self.sensor_problems(), Field::Sensor));
+        problems.extend(lift(self.state_estimator_problems(), Field::StateEstimator));
         (problems, settings)
     }
 }
@@ -534,6 +558,76 @@ impl Parts {
         }
         found.extend(c.problems);
         found
+    }
+}
+
+impl Parts {
+    /// Every rule the sensors break: rates positive and at most one sample a step, noise
+    /// non-negative, a latency a whole number of steps below the run (and at most
+    /// [`MAX_LATENCY_S`]), a dropout probability in [0, 1).
+    fn sensor_problems(&self) -> Vec<Invalid<SensorField>> {
+        use SensorField as F;
+        let mut c = Checker::new();
+        let dt = self.simulation.dt_s;
+        let rate = |c: &mut Checker<F>, f: F, hz: f64| {
+            if let Ok(hz) = crate::check::positive(hz) {
+                if dt.is_finite() && dt > 0.0 && hz * dt > 1.0 + 1e-9 {
+                    c.push(f, Rule::RateAboveStep);
+                }
+            } else {
+                c.positive(f, hz);
+            }
+        };
+        if let Some(i) = &self.sensors.imu {
+            rate(&mut c, F::ImuRate, i.rate_hz);
+            c.non_negative(F::GyroNoise, i.gyro_noise_density_rad_s_sqrt_hz);
+            c.non_negative(F::GyroWalk, i.gyro_bias_walk_rad_s2_sqrt_hz);
+            c.vec_finite(F::GyroBias, &i.gyro_bias_rad_s);
+            c.non_negative(F::AccelNoise, i.accel_noise_density_m_s2_sqrt_hz);
+            c.non_negative(F::AccelWalk, i.accel_bias_walk_m_s3_sqrt_hz);
+            c.vec_finite(F::AccelBias, &i.accel_bias_m_s2);
+        }
+        if let Some(p) = &self.sensors.position {
+            rate(&mut c, F::PositionRate, p.rate_hz);
+            c.non_negative(F::PositionNoise, p.noise_m);
+            if let Some(s) = p.attitude_noise_rad {
+                c.non_negative(F::AttitudeNoise, s);
+            }
+            let l = p.latency_s;
+            if c.within(F::Latency, l, (0.0, MAX_LATENCY_S), "s") {
+                let steps = l / dt;
+                if l >= self.simulation.duration_s {
+                    c.push(F::Latency, Rule::LatencyBeyondRun);
+                } else if dt > 0.0 && (steps - steps.round()).abs() > 1e-6 * steps.max(1.0) {
+                    c.push(F::Latency, Rule::NotMultipleOfStep);
+                }
+            }
+            let d = p.dropout_probability;
+            if !(d.is_finite() && (0.0..1.0).contains(&d)) {
+                c.push(F::Dropout, Rule::NotProbability);
+            }
+        }
+        c.problems
+    }
+
+    /// Every rule the state estimator breaks: its prior's σ and the noise scale positive,
+    /// and the sensors it fuses present.
+    fn state_estimator_problems(&self) -> Vec<Invalid<StateEstimatorField>> {
+        use StateEstimatorField as F;
+        let mut c = Checker::new();
+        let Some(StateEstimatorParams::Eskf(e)) = &self.state_estimator else {
+            return c.problems;
+        };
+        if self.sensors.imu.is_none() || self.sensors.position.is_none() {
+            c.push(F::Kind, Rule::NeedsSensors);
+        }
+        c.positive(F::InitialPosition, e.initial_position_sigma_m);
+        c.positive(F::InitialVelocity, e.initial_velocity_sigma_m_s);
+        c.positive(F::InitialAttitude, e.initial_attitude_sigma_rad);
+        c.positive(F::InitialAccelBias, e.initial_accel_bias_sigma_m_s2);
+        c.positive(F::InitialGyroBias, e.initial_gyro_bias_sigma_rad_s);
+        c.positive(F::NoiseScale, e.noise_scale);
+        c.problems
     }
 }
 
@@ -838,7 +932,9 @@ impl PlannerParams {
                     Filter::Continuous { time_constant_s } => {
                         c.positive(F::FilterTimeConstant, time_constant_s);
                     }
-                    Filter::Ema { alpha } => c.within(F::FilterAlpha, alpha, EMA_ALPHA, ""),
+                    Filter::Ema { alpha } => {
+                        c.within(F::FilterAlpha, alpha, EMA_ALPHA, "");
+                    }
                 }
                 if let ForceUse::Acceleration { damping_1_s } = a.force_use {
                     c.positive(F::Damping, damping_1_s);

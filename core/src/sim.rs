@@ -14,10 +14,12 @@ use crate::math::{
     E3, Vec3, Vec4, euler_zyx_from_rotation, quaternion_from_rotation, unwrap_angle,
 };
 use crate::metrics::{Metrics, MetricsAccumulator, Observation};
+use crate::navigation::{Assessment, Eskf, StateEstimatorParams};
 use crate::plan::{Planner, PlannerEvent};
 use crate::reference::Reference;
 use crate::rotor::{MAX_ROTORS, Mixer, RotorSet, RotorState};
 use crate::scenario::Scenario;
+use crate::sensor::{Imu, ImuSample, PositionSensor};
 use crate::state::{Command, State, Wrench};
 use crate::vehicle::{SaturationFlags, Vehicle};
 
@@ -69,6 +71,20 @@ pub struct Sample {
     pub estimate: Option<Wrench>,
     /// The rotors' speeds and commands; `None` for the ideal wrench.
     pub rotors: Option<RotorSample>,
+    /// The sensors' newest readings and the state estimate; `None` without sensors.
+    pub sensing: Option<SensingSample>,
+}
+
+/// What the sensors read and the estimator believes at one sample.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SensingSample {
+    /// The IMU's newest sample (held between samples); `None` without an IMU.
+    pub imu: Option<ImuSample>,
+    /// The newest fix delivered, m (world NED; held until the next; the initial position
+    /// before the first); `None` without a position sensor.
+    pub fix_position_m: Option<Vec3>,
+    /// The estimate against the truth; `None` when the controllers get the truth.
+    pub estimate: Option<Assessment>,
 }
 
 /// The rotors at one sample (the first [`Scenario::rotor_count`] entries are used).
@@ -378,6 +394,9 @@ struct Stepper<'s> {
     state: State,
     environment: Environment,
     estimator: Option<Estimator>,
+    sensing: Option<Sensing>,
+    /// The estimate at the step's start (kept for the wrench estimator, with a filter).
+    sensing_before: State,
     rotors: Option<RotorState>,
     rotor_saturated: bool,
     metrics: MetricsAccumulator,
@@ -423,6 +442,8 @@ impl<'s> Stepper<'s> {
                 scenario.seed,
             ),
             estimator: scenario.estimator.as_ref().map(|p| Estimator::new(p, dt)),
+            sensing: Sensing::new(scenario),
+            sensing_before: scenario.initial,
             rotors,
             rotor_saturated: false,
             metrics,
@@ -450,7 +471,9 @@ impl<'s> Stepper<'s> {
         let terminal = self.observe();
         let due = self.report(observer, &reference, terminal)?;
         let next = self.integrate();
-        if let Some(reason) = divergence(&next) {
+        // The sensors read the step's end, and the estimator takes what they read.
+        let fault = self.navigate(&next);
+        if let Some(reason) = divergence(&next).or(fault) {
             self.log
                 .push(t + self.scenario.settings.dt_s, EventKind::Diverged(reason));
             if !due {
@@ -474,9 +497,14 @@ impl<'s> Stepper<'s> {
             external_force_n: tick.external.force_world_n,
             estimate: tick.estimate,
         };
+        // The controllers run on the estimate when there is one, else on the truth.
+        let believed = self
+            .sensing
+            .as_ref()
+            .map_or(&self.state, |s| s.believed(&self.state));
         tick.out = self
             .controller
-            .compute(&self.scenario.model, &self.state, reference, &sensed);
+            .compute(&self.scenario.model, believed, reference, &sensed);
         tick.rotor_commands = None;
         tick.e_p = self.state.position_m - reference.position_m;
         tick.e_v = self.state.velocity_m_s - reference.velocity_m_s;
@@ -565,6 +593,9 @@ impl<'s> Stepper<'s> {
             },
             settings.goal_tolerance_m,
         );
+        if let Some(e) = self.sensing.as_ref().and_then(Sensing::filter) {
+            self.metrics.navigation(&e.errors(state));
+        }
         if let Some(w) = &tick.estimate {
             self.metrics.estimate(
                 &(w.force_world_n - tick.external.force_world_n),
@@ -663,6 +694,11 @@ impl<'s> Stepper<'s> {
                     speeds_rad_s: r.speeds_rad_s,
                     commands_rad_s,
                 }),
+            sensing: self.sensing.as_ref().map(|s| SensingSample {
+                imu: s.last_imu,
+                fix_position_m: s.last_fix_m,
+                estimate: s.assess(state),
+            }),
         })
     }
 
@@ -702,6 +738,64 @@ impl<'s> Stepper<'s> {
         )
     }
 
+    /// The sensors at the step's end (`next`), and the state estimator on what they
+    /// read; the filter's fault, if it fails.
+    #[inline(always)]
+    fn navigate(&mut self, next: &State) -> Option<&'static str> {
+        let sensing = self.sensing.as_mut()?;
+        let step = self.n + 1;
+        if let Some(f) = sensing.filter() {
+            self.sensing_before = *f.believed();
+        }
+        // The specific force only when the IMU samples (the end wrench costs a stage).
+        let specific_force = match &sensing.imu {
+            Some(imu) if step.is_multiple_of(imu.period_steps) => {
+                let w = Self::end_wrench(
+                    self.scenario,
+                    &self.environment,
+                    self.rotors.as_ref(),
+                    &self.tick,
+                    next,
+                );
+                let m = self.scenario.vehicle.mass_kg;
+                Some(
+                    (next.r_body_to_world.transpose() * w.force_world_n
+                        - E3 * self.tick.command.thrust_n)
+                        / m,
+                )
+            }
+            _ => None,
+        };
+        let sensing = self.sensing.as_mut()?;
+        let read = sensing.read(step, next, specific_force.as_ref());
+        if let (Ok(true), Some(f)) = (read, sensing.filter()) {
+            // The NEES after each fix (the posterior), not at every step: a 9×9
+            // factorisation a step was a third of the filter's cost (callgrind).
+            self.metrics.nees(f.nees(next));
+        }
+        read.err().map(|fault| fault.reason())
+    }
+
+    /// The external wrench (with the rotors' change over the step) at the step's end in
+    /// `next`: what the last of the integrator's stages asked for.
+    fn end_wrench(
+        scenario: &Scenario,
+        env: &Environment,
+        rotors: Option<&RotorState>,
+        tick: &Tick,
+        next: &State,
+    ) -> Wrench {
+        let dt = scenario.settings.dt_s;
+        let lagging = rotors
+            .filter(|r| !r.is_ideal() || r.has_stage_terms())
+            .zip(tick.rotor_commands.as_ref())
+            .map(|(r, commands)| (r, commands, &tick.command));
+        if lagging.is_none() && env.is_idle() {
+            return Wrench::default();
+        }
+        stage_wrench(env, tick.t_s, (dt, next), lagging)
+    }
+
     /// Everything that moves on to the next step: the interval's metrics, the planner
     /// (and its events), the estimator, the environment, the rotors, the state.
     #[inline(always)]
@@ -730,8 +824,13 @@ impl<'s> Stepper<'s> {
             }
         }
         if let Some(e) = &mut self.estimator {
-            // The estimator knows the commanded wrench, not the motors' lag.
-            e.update(&self.scenario.model, &self.state, next, &tick.known, dt);
+            // The estimator knows the commanded wrench, not the motors' lag, and the
+            // state the controllers get (the estimate's, with a state estimator).
+            let (from, to) = match self.sensing.as_ref().and_then(Sensing::filter) {
+                Some(f) => (&self.sensing_before, f.believed()),
+                None => (&self.state, next),
+            };
+            e.update(&self.scenario.model, from, to, &tick.known, dt);
         }
         self.environment.advance();
         if let (Some(r), Some(commands)) = (&mut self.rotors, &tick.rotor_commands) {
@@ -749,6 +848,105 @@ impl<'s> Stepper<'s> {
             events: self.log.events,
             events_dropped: self.log.dropped,
         }
+    }
+}
+
+/// The sensors and the state estimator as they run.
+struct Sensing {
+    imu: Option<Imu>,
+    position: Option<PositionSensor>,
+    filter: Option<Eskf>,
+    /// The IMU's newest sample.
+    last_imu: Option<ImuSample>,
+    /// The newest fix delivered (the initial position before the first).
+    last_fix_m: Option<Vec3>,
+}
+
+impl Sensing {
+    /// The sensors of `scenario` and its estimator; `None` without sensors.
+    fn new(scenario: &Scenario) -> Option<Sensing> {
+        let s = &scenario.sensors;
+        if s.is_empty() {
+            return None;
+        }
+        let (dt, seed) = (scenario.settings.dt_s, scenario.seed);
+        let imu = s.imu.as_ref().map(|p| Imu::new(p, dt, seed));
+        let position = s
+            .position
+            .as_ref()
+            .map(|p| PositionSensor::new(p, dt, seed));
+        let filter = match (&scenario.state_estimator, &s.imu, &s.position) {
+            (Some(StateEstimatorParams::Eskf(tuning)), Some(i), Some(p)) => Some(Eskf::new(
+                tuning,
+                i,
+                p,
+                &scenario.initial,
+                scenario.model.gravity_m_s2,
+                dt,
+                imu.as_ref().map_or(1, |i| i.period_steps),
+                position.as_ref().map_or(0, |p| p.latency_steps),
+            )),
+            _ => None,
+        };
+        Some(Sensing {
+            last_fix_m: position.as_ref().map(|_| scenario.initial.position_m),
+            imu,
+            position,
+            filter,
+            last_imu: None,
+        })
+    }
+
+    fn filter(&self) -> Option<&Eskf> {
+        self.filter.as_ref()
+    }
+
+    /// The state the controllers get: the filter's, or the truth without one.
+    #[inline]
+    fn believed<'a>(&'a self, truth: &'a State) -> &'a State {
+        self.filter.as_ref().map_or(truth, Eskf::believed)
+    }
+
+    /// The filter's estimate against `truth`.
+    fn assess(&self, truth: &State) -> Option<Assessment> {
+        let f = self.filter.as_ref()?;
+        let biases = self
+            .imu
+            .as_ref()
+            .map_or((Vec3::zeros(), Vec3::zeros()), |i| {
+                (i.accel_bias_m_s2(), i.gyro_bias_rad_s())
+            });
+        Some(f.assess(truth, biases))
+    }
+
+    /// Reads the sensors at the end of step `step` in `state` (the IMU when due, with the
+    /// true `specific_force`), then the filter propagates and fuses what came in; whether
+    /// it fused a fix.
+    fn read(
+        &mut self,
+        step: u64,
+        state: &State,
+        specific_force: Option<&Vec3>,
+    ) -> Result<bool, crate::navigation::FilterFault> {
+        let mut fused = false;
+        if let (Some(imu), Some(f)) = (&mut self.imu, specific_force) {
+            let m = imu.measure(&state.omega_body_rad_s, f);
+            self.last_imu = Some(m);
+            if let Some(filter) = &mut self.filter {
+                filter.propagate(step, &m)?;
+            }
+        }
+        if let Some(p) = &mut self.position {
+            p.take(step, state);
+            while let Some(fix) = p.deliver(step) {
+                self.last_fix_m = Some(fix.position_m);
+                if let Some(filter) = &mut self.filter {
+                    filter.fuse(&fix)?;
+                    fused = true;
+                }
+            }
+        }
+        Ok(fused)
     }
 }
 

@@ -58,6 +58,29 @@ fn main() {
             })));
             s
         }),
+        (
+            "poly7 + IMU, delayed motion capture with dropouts, error-state filter",
+            {
+                use quadsim_core::navigation::EskfParams;
+                use quadsim_core::sensor::{ImuParams, PositionSensorParams, SensorParams};
+                let mut s = presets::report_tracking();
+                let imu = ImuParams::adis16448(1000.0);
+                let position = PositionSensorParams {
+                    latency_s: 0.02,
+                    dropout_probability: 0.1,
+                    attitude_noise_rad: Some(0.01),
+                    ..PositionSensorParams::motion_capture()
+                };
+                s.state_estimator = Some(quadsim_core::StateEstimatorParams::Eskf(
+                    EskfParams::defaults(&imu, &position),
+                ));
+                s.sensors = SensorParams {
+                    imu: Some(imu),
+                    position: Some(position),
+                };
+                s
+            },
+        ),
     ];
     for (name, spec) in cases {
         let short = allocations_for(spec.clone(), 1.0);

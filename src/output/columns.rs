@@ -9,7 +9,10 @@
 
 use std::ops::ControlFlow;
 
-use quadsim_core::{External, Observer, RotorSample, Sample, Scenario, Wrench};
+use quadsim_core::math::{euler_zyx_from_rotation, wrap_angle};
+use quadsim_core::{
+    Assessment, External, ImuSample, Observer, RotorSample, Sample, Scenario, Wrench,
+};
 
 /// One output column.
 pub struct Column {
@@ -272,6 +275,281 @@ pub static ESTIMATE_COLUMNS: &[Column] = &[
     ),
 ];
 
+fn imu(s: &Sample, f: impl Fn(&ImuSample) -> f64) -> f64 {
+    s.sensing.and_then(|x| x.imu).as_ref().map_or(f64::NAN, f)
+}
+
+fn fix(s: &Sample, axis: usize) -> f64 {
+    s.sensing
+        .and_then(|x| x.fix_position_m)
+        .map_or(f64::NAN, |p| p[axis])
+}
+
+fn nav(s: &Sample, f: impl Fn(&Assessment) -> f64) -> f64 {
+    s.sensing
+        .and_then(|x| x.estimate)
+        .as_ref()
+        .map_or(f64::NAN, f)
+}
+
+/// The columns of a run with an IMU: its newest sample (held between samples; NaN before
+/// the first, at t = 0).
+pub static IMU_COLUMNS: &[Column] = &[
+    col!(
+        "gyro_x_rad_s",
+        "rad/s",
+        "measured body rate x (gyroscope, FRD)",
+        |s| imu(s, |m| m.gyro_rad_s[0])
+    ),
+    col!(
+        "gyro_y_rad_s",
+        "rad/s",
+        "measured body rate y (gyroscope, FRD)",
+        |s| imu(s, |m| m.gyro_rad_s[1])
+    ),
+    col!(
+        "gyro_z_rad_s",
+        "rad/s",
+        "measured body rate z (gyroscope, FRD)",
+        |s| imu(s, |m| m.gyro_rad_s[2])
+    ),
+    col!(
+        "accel_x_m_s2",
+        "m/s^2",
+        "measured specific force x (accelerometer, FRD; -g on z at rest)",
+        |s| imu(s, |m| m.accel_m_s2[0])
+    ),
+    col!(
+        "accel_y_m_s2",
+        "m/s^2",
+        "measured specific force y (accelerometer, FRD; -g on z at rest)",
+        |s| imu(s, |m| m.accel_m_s2[1])
+    ),
+    col!(
+        "accel_z_m_s2",
+        "m/s^2",
+        "measured specific force z (accelerometer, FRD; -g on z at rest)",
+        |s| imu(s, |m| m.accel_m_s2[2])
+    ),
+];
+
+/// The columns of a run with a position sensor: the newest fix delivered (the initial
+/// position before the first).
+pub static FIX_COLUMNS: &[Column] = &[
+    col!(
+        "fix_x_m",
+        "m",
+        "newest position fix delivered, north",
+        |s| fix(s, 0)
+    ),
+    col!("fix_y_m", "m", "newest position fix delivered, east", |s| {
+        fix(s, 1)
+    }),
+    col!("fix_z_m", "m", "newest position fix delivered, down", |s| {
+        fix(s, 2)
+    }),
+];
+
+/// The columns of a run with a state estimator: the estimate, its error against the
+/// truth, the filter's 3σ bounds and the NEES.
+pub static NAVIGATION_COLUMNS: &[Column] = &[
+    col!("est_x_m", "m", "estimated position, north", |s| nav(
+        s,
+        |e| e.position_m[0]
+    )),
+    col!("est_y_m", "m", "estimated position, east", |s| nav(
+        s,
+        |e| e.position_m[1]
+    )),
+    col!("est_z_m", "m", "estimated position, down", |s| nav(
+        s,
+        |e| e.position_m[2]
+    )),
+    col!("est_vx_m_s", "m/s", "estimated velocity, north", |s| nav(
+        s,
+        |e| e.velocity_m_s[0]
+    )),
+    col!("est_vy_m_s", "m/s", "estimated velocity, east", |s| nav(
+        s,
+        |e| e.velocity_m_s[1]
+    )),
+    col!("est_vz_m_s", "m/s", "estimated velocity, down", |s| nav(
+        s,
+        |e| e.velocity_m_s[2]
+    )),
+    col!(
+        "est_roll_rad",
+        "rad",
+        "estimated roll phi (ZYX Euler)",
+        |s| nav(s, |e| euler_zyx_from_rotation(&e.r_body_to_world)[0])
+    ),
+    col!(
+        "est_pitch_rad",
+        "rad",
+        "estimated pitch theta (ZYX Euler)",
+        |s| nav(s, |e| euler_zyx_from_rotation(&e.r_body_to_world)[1])
+    ),
+    col!(
+        "est_yaw_rad",
+        "rad",
+        "estimated yaw psi (ZYX Euler, continuous with yaw_rad)",
+        |s| nav(s, |e| s.euler_rad.z
+            + wrap_angle(
+                euler_zyx_from_rotation(&e.r_body_to_world).z - s.euler_rad.z
+            ))
+    ),
+    col!(
+        "est_err_x_m",
+        "m",
+        "position estimate error p_hat - p, north",
+        |s| nav(s, |e| e.position_error_m[0])
+    ),
+    col!(
+        "est_err_y_m",
+        "m",
+        "position estimate error p_hat - p, east",
+        |s| nav(s, |e| e.position_error_m[1])
+    ),
+    col!(
+        "est_err_z_m",
+        "m",
+        "position estimate error p_hat - p, down",
+        |s| nav(s, |e| e.position_error_m[2])
+    ),
+    col!(
+        "est_err_vx_m_s",
+        "m/s",
+        "velocity estimate error, north",
+        |s| nav(s, |e| e.velocity_error_m_s[0])
+    ),
+    col!(
+        "est_err_vy_m_s",
+        "m/s",
+        "velocity estimate error, east",
+        |s| nav(s, |e| e.velocity_error_m_s[1])
+    ),
+    col!(
+        "est_err_vz_m_s",
+        "m/s",
+        "velocity estimate error, down",
+        |s| nav(s, |e| e.velocity_error_m_s[2])
+    ),
+    col!(
+        "est_err_att_x_rad",
+        "rad",
+        "attitude estimate error Log(R^T R_hat), body x",
+        |s| nav(s, |e| e.attitude_error_rad[0])
+    ),
+    col!(
+        "est_err_att_y_rad",
+        "rad",
+        "attitude estimate error Log(R^T R_hat), body y",
+        |s| nav(s, |e| e.attitude_error_rad[1])
+    ),
+    col!(
+        "est_err_att_z_rad",
+        "rad",
+        "attitude estimate error Log(R^T R_hat), body z",
+        |s| nav(s, |e| e.attitude_error_rad[2])
+    ),
+    col!(
+        "est_3sigma_x_m",
+        "m",
+        "filter's 3-sigma bound of the position, north",
+        |s| nav(s, |e| e.position_3sigma_m[0])
+    ),
+    col!(
+        "est_3sigma_y_m",
+        "m",
+        "filter's 3-sigma bound of the position, east",
+        |s| nav(s, |e| e.position_3sigma_m[1])
+    ),
+    col!(
+        "est_3sigma_z_m",
+        "m",
+        "filter's 3-sigma bound of the position, down",
+        |s| nav(s, |e| e.position_3sigma_m[2])
+    ),
+    col!(
+        "est_3sigma_vx_m_s",
+        "m/s",
+        "filter's 3-sigma bound of the velocity, north",
+        |s| nav(s, |e| e.velocity_3sigma_m_s[0])
+    ),
+    col!(
+        "est_3sigma_vy_m_s",
+        "m/s",
+        "filter's 3-sigma bound of the velocity, east",
+        |s| nav(s, |e| e.velocity_3sigma_m_s[1])
+    ),
+    col!(
+        "est_3sigma_vz_m_s",
+        "m/s",
+        "filter's 3-sigma bound of the velocity, down",
+        |s| nav(s, |e| e.velocity_3sigma_m_s[2])
+    ),
+    col!(
+        "est_3sigma_att_x_rad",
+        "rad",
+        "filter's 3-sigma bound of the attitude, body x",
+        |s| nav(s, |e| e.attitude_3sigma_rad[0])
+    ),
+    col!(
+        "est_3sigma_att_y_rad",
+        "rad",
+        "filter's 3-sigma bound of the attitude, body y",
+        |s| nav(s, |e| e.attitude_3sigma_rad[1])
+    ),
+    col!(
+        "est_3sigma_att_z_rad",
+        "rad",
+        "filter's 3-sigma bound of the attitude, body z",
+        |s| nav(s, |e| e.attitude_3sigma_rad[2])
+    ),
+    col!(
+        "est_nees",
+        "1",
+        "normalised estimation error squared of position, velocity and attitude (chi-square, 9 degrees of freedom)",
+        |s| nav(s, |e| e.nees)
+    ),
+    col!(
+        "est_accel_bias_x_m_s2",
+        "m/s^2",
+        "estimated accelerometer bias, body x",
+        |s| nav(s, |e| e.accel_bias_m_s2[0])
+    ),
+    col!(
+        "est_accel_bias_y_m_s2",
+        "m/s^2",
+        "estimated accelerometer bias, body y",
+        |s| nav(s, |e| e.accel_bias_m_s2[1])
+    ),
+    col!(
+        "est_accel_bias_z_m_s2",
+        "m/s^2",
+        "estimated accelerometer bias, body z",
+        |s| nav(s, |e| e.accel_bias_m_s2[2])
+    ),
+    col!(
+        "est_gyro_bias_x_rad_s",
+        "rad/s",
+        "estimated gyroscope bias, body x",
+        |s| nav(s, |e| e.gyro_bias_rad_s[0])
+    ),
+    col!(
+        "est_gyro_bias_y_rad_s",
+        "rad/s",
+        "estimated gyroscope bias, body y",
+        |s| nav(s, |e| e.gyro_bias_rad_s[1])
+    ),
+    col!(
+        "est_gyro_bias_z_rad_s",
+        "rad/s",
+        "estimated gyroscope bias, body z",
+        |s| nav(s, |e| e.gyro_bias_rad_s[2])
+    ),
+];
+
 fn rotor(s: &Sample, f: impl Fn(&RotorSample) -> f64) -> f64 {
     s.rotors.as_ref().map_or(f64::NAN, f)
 }
@@ -371,6 +649,12 @@ pub struct ColumnSet {
     pub disturbed: bool,
     /// [`ESTIMATE_COLUMNS`].
     pub estimate: bool,
+    /// [`IMU_COLUMNS`].
+    pub imu: bool,
+    /// [`FIX_COLUMNS`].
+    pub fix: bool,
+    /// [`NAVIGATION_COLUMNS`].
+    pub navigation: bool,
     /// The rotors, 0 for the ideal wrench: so many of [`ROTOR_SPEED_COLUMNS`], then of
     /// [`ROTOR_COMMAND_COLUMNS`].
     pub rotors: usize,
@@ -382,6 +666,9 @@ impl ColumnSet {
         ColumnSet {
             disturbed: scenario.is_disturbed(),
             estimate: scenario.estimator().is_some(),
+            imu: scenario.sensors().imu.is_some(),
+            fix: scenario.sensors().position.is_some(),
+            navigation: scenario.state_estimator().is_some(),
             rotors: scenario.rotor_count(),
         }
     }
@@ -403,6 +690,13 @@ impl ColumnSet {
             })
             .chain(&ROTOR_SPEED_COLUMNS[..self.rotors])
             .chain(&ROTOR_COMMAND_COLUMNS[..self.rotors])
+            .chain(if self.imu { IMU_COLUMNS } else { none })
+            .chain(if self.fix { FIX_COLUMNS } else { none })
+            .chain(if self.navigation {
+                NAVIGATION_COLUMNS
+            } else {
+                none
+            })
     }
 }
 
@@ -414,6 +708,9 @@ pub fn every_column() -> impl Iterator<Item = &'static Column> {
         .chain(ESTIMATE_COLUMNS)
         .chain(ROTOR_SPEED_COLUMNS)
         .chain(ROTOR_COMMAND_COLUMNS)
+        .chain(IMU_COLUMNS)
+        .chain(FIX_COLUMNS)
+        .chain(NAVIGATION_COLUMNS)
 }
 
 /// The nullable last column.

@@ -169,6 +169,28 @@ pub struct MetricsDoc {
     /// Time some rotor was at a speed limit, s (with rotors only).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rotor_saturation_time_s: Option<f64>,
+    /// RMS over the steps of ‖p̂ − p‖, m (with a state estimator only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub nav_position_error_rms_m: Option<f64>,
+    /// max ‖p̂ − p‖, m (with a state estimator only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub nav_position_error_max_m: Option<f64>,
+    /// RMS over the steps of ‖v̂ − v‖, m/s (with a state estimator only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub nav_velocity_error_rms_m_s: Option<f64>,
+    /// max ‖v̂ − v‖, m/s (with a state estimator only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub nav_velocity_error_max_m_s: Option<f64>,
+    /// RMS over the steps of ‖Log(Rᵀ R̂)‖, rad (with a state estimator only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub nav_attitude_error_rms_rad: Option<f64>,
+    /// max ‖Log(Rᵀ R̂)‖, rad (with a state estimator only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub nav_attitude_error_max_rad: Option<f64>,
+    /// The NEES of position, velocity and attitude averaged over the steps: 9 for a
+    /// consistent filter, below for a cautious one (with a state estimator only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub nav_nees_mean: Option<f64>,
 }
 
 /// Time at each limit, s.
@@ -237,6 +259,7 @@ impl RunSummaryDoc {
     /// The summary of a run.
     pub fn new(meta: &ResultMeta, s: &RunSummary) -> RunSummaryDoc {
         let m = &s.metrics;
+        let nav = m.navigation.as_ref();
         RunSummaryDoc {
             scenario: meta.scenario_name.clone(),
             controller: meta.controller.clone(),
@@ -268,6 +291,13 @@ impl RunSummaryDoc {
                 estimate_force_error_rms_n: m.estimate_force_error_rms_n.and_then(num),
                 estimate_torque_error_rms_nm: m.estimate_torque_error_rms_nm.and_then(num),
                 rotor_saturation_time_s: m.rotor_saturation_time_s.and_then(num),
+                nav_position_error_rms_m: nav.and_then(|n| num(n.position_error_rms_m)),
+                nav_position_error_max_m: nav.and_then(|n| num(n.position_error_max_m)),
+                nav_velocity_error_rms_m_s: nav.and_then(|n| num(n.velocity_error_rms_m_s)),
+                nav_velocity_error_max_m_s: nav.and_then(|n| num(n.velocity_error_max_m_s)),
+                nav_attitude_error_rms_rad: nav.and_then(|n| num(n.attitude_error_rms_rad)),
+                nav_attitude_error_max_rad: nav.and_then(|n| num(n.attitude_error_max_rad)),
+                nav_nees_mean: nav.and_then(|n| num(n.nees_mean)),
             },
             events: s.events.iter().map(EventDoc::new).collect(),
             events_dropped: s.events_dropped,
@@ -312,4 +342,9 @@ pub const COMPARED_METRICS: &[(&str, Better)] = &[
     ("path_length_m", Better::Neither),
     ("goal_reached_time_s", Better::Lower),
     ("steps", Better::Neither),
+    ("nav_position_error_rms_m", Better::Lower),
+    ("nav_position_error_max_m", Better::Lower),
+    ("nav_velocity_error_rms_m_s", Better::Lower),
+    ("nav_attitude_error_rms_rad", Better::Lower),
+    ("nav_nees_mean", Better::Neither),
 ];

@@ -29,6 +29,7 @@ use crate::scenario::schema::{bound, title_variants};
 use crate::scenario::wire::controller::{ControllerFile, ModelFile, default_controller};
 use crate::scenario::wire::obstacles::{ObstacleFile, placeholder};
 use crate::scenario::wire::planner::{EscapeFile, FilterFile, ForceUseFile, PlannerFile, YawFile};
+use crate::scenario::wire::sensors::{SensorsFile, StateEstimatorFile};
 use crate::scenario::wire::simulation::{InitialFile, IntegratorFile, SimulationFile};
 use crate::scenario::wire::v3;
 use crate::scenario::wire::vehicle::{LayoutFile, RotorsFile, VehicleFile, vehicle_with_preset};
@@ -86,6 +87,16 @@ pub struct ScenarioFile {
         deserialize_with = "some_object"
     )]
     pub estimator: Option<EstimatorFile>,
+    /// What the vehicle measures. Default none: the controllers get the true state.
+    #[serde(
+        default,
+        skip_serializing_if = "Option::is_none",
+        deserialize_with = "some_object"
+    )]
+    pub sensors: Option<SensorsFile>,
+    /// The estimator the controllers run on. Default `{"type": "truth"}`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub state_estimator: Option<StateEstimatorFile>,
 }
 
 fn default_name() -> String {
@@ -411,6 +422,15 @@ impl ScenarioFile {
                 }),
             })
             .unwrap_or_default();
+        let sensors = self
+            .sensors
+            .as_ref()
+            .map(|s| s.to_core(self.simulation.dt_s))
+            .unwrap_or_default();
+        let state_estimator = self
+            .state_estimator
+            .as_ref()
+            .and_then(|e| e.to_core(&sensors));
         let parts = Parts {
             name: self.name.clone(),
             vehicle: Vehicle {
@@ -461,6 +481,8 @@ impl ScenarioFile {
                 .model()
                 .map(ModelFile::to_core)
                 .unwrap_or_default(),
+            sensors,
+            state_estimator,
         };
         (parts, found)
     }

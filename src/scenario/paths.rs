@@ -12,7 +12,7 @@ use serde_json::Value;
 
 use quadsim_core::{
     DisturbanceField, EstimatorField, Field, InitialField, ModelField, ObstacleField, PlannerField,
-    SimulationField, SolidField, VehicleField, WindField,
+    SensorField, SimulationField, SolidField, StateEstimatorField, VehicleField, WindField,
 };
 
 // ---- Sections with exact paths ------------------------------------------------------
@@ -378,7 +378,42 @@ pub(crate) fn path_of(f: Field) -> String {
         Field::Obstacles => "obstacles".into(),
         Field::Obstacle(i, o) => obstacle_path(i, o),
         Field::Simulation(s) => simulation_path(s),
+        Field::Sensor(s) => sensor_path(s),
+        Field::StateEstimator(e) => state_estimator_path(e),
     }
+}
+
+pub(crate) fn sensor_path(f: SensorField) -> String {
+    use SensorField as F;
+    let rest = match f {
+        F::ImuRate => "imu.rate_hz".into(),
+        F::GyroNoise => "imu.gyro_noise_density_rad_s_sqrt_hz".into(),
+        F::GyroWalk => "imu.gyro_bias_walk_rad_s2_sqrt_hz".into(),
+        F::GyroBias(a) => axis("imu.gyro_bias_rad_s", a),
+        F::AccelNoise => "imu.accel_noise_density_m_s2_sqrt_hz".into(),
+        F::AccelWalk => "imu.accel_bias_walk_m_s3_sqrt_hz".into(),
+        F::AccelBias(a) => axis("imu.accel_bias_m_s2", a),
+        F::PositionRate => "position.rate_hz".into(),
+        F::PositionNoise => "position.noise_m".into(),
+        F::AttitudeNoise => "position.attitude_noise_rad".into(),
+        F::Latency => "position.latency_s".into(),
+        F::Dropout => "position.dropout_probability".into(),
+    };
+    format!("sensors.{rest}")
+}
+
+pub(crate) fn state_estimator_path(f: StateEstimatorField) -> String {
+    use StateEstimatorField as F;
+    let rest = match f {
+        F::Kind => "type",
+        F::InitialPosition => "initial_position_sigma_m",
+        F::InitialVelocity => "initial_velocity_sigma_m_s",
+        F::InitialAttitude => "initial_attitude_sigma_rad",
+        F::InitialAccelBias => "initial_accel_bias_sigma_m_s2",
+        F::InitialGyroBias => "initial_gyro_bias_sigma_rad_s",
+        F::NoiseScale => "noise_scale",
+    };
+    format!("state_estimator.{rest}")
 }
 
 /// Where a problem sorts: sections in the file's order, then obstacles by index with
@@ -400,6 +435,8 @@ pub(crate) fn rank(f: &Field) -> Rank {
         Field::Disturbance(i, _) => (10, *i, 0),
         Field::Wind(_) => (11, 0, 0),
         Field::Estimator(_) => (12, 0, 0),
+        Field::Sensor(_) => (13, 0, 0),
+        Field::StateEstimator(_) => (14, 0, 0),
     }
 }
 

@@ -111,6 +111,15 @@ pub(crate) mod bound {
             items.insert("minimum".into(), json!(0.0));
         }
     }
+    /// A latency: 0 to [`b::MAX_LATENCY_S`].
+    pub(crate) fn latency(s: &mut Schema) {
+        range(s, Some(0.0), Some(b::MAX_LATENCY_S));
+    }
+    /// A probability in [0, 1): the largest f64 below 1 is the maximum (the schema has
+    /// no exclusive bound the validator's agreement test reads).
+    pub(crate) fn probability(s: &mut Schema) {
+        range(s, Some(0.0), Some(f64::from_bits(1.0f64.to_bits() - 1)));
+    }
     pub(crate) fn estimator_order(s: &mut Schema) {
         s.insert("minimum".into(), json!(b::ESTIMATOR_ORDERS.0));
         s.insert("maximum".into(), json!(b::ESTIMATOR_ORDERS.1));

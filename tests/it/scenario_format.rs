@@ -502,6 +502,8 @@ const NOT_BOUNDS: &[&str] = &[
     "the time it comes on",
     "the ramp's start",
     "needs an estimator",
+    "whole number of steps",
+    "below simulation.duration_s",
     "the lowest rotor speed",
     "independently",
 ];
@@ -635,6 +637,24 @@ fn the_scenario_schema_states_the_validators_bounds_and_they_agree_at_each() {
         "planner": { "type": "apf", "goal_m": [3, 0, -2], "waypoints": [[1, 1, -2]],
                      "switch_radius_m": 0.1 },
         "simulation": { "duration_s": 1 }
+    }));
+    // The sensors and the state estimator, every field written.
+    fixtures.push(json!({
+        "initial": { "position_m": [0, 0, -2] },
+        "planner": { "type": "poly7", "goal_m": [1, 0, -2] },
+        "sensors": {
+            "imu": { "rate_hz": 500, "gyro_noise_density_rad_s_sqrt_hz": 1e-3,
+                     "gyro_bias_walk_rad_s2_sqrt_hz": 1e-4, "gyro_bias_rad_s": [0.01, 0, 0],
+                     "accel_noise_density_m_s2_sqrt_hz": 2e-3, "accel_bias_walk_m_s3_sqrt_hz": 3e-3,
+                     "accel_bias_m_s2": [0, 0.05, 0] },
+            "position": { "rate_hz": 100, "noise_m": 0.01, "attitude_noise_rad": 0.01,
+                          "latency_s": 0.02, "dropout_probability": 0.1 }
+        },
+        "state_estimator": { "type": "eskf", "initial_position_sigma_m": 0.01,
+                             "initial_velocity_sigma_m_s": 0.01, "initial_attitude_sigma_rad": 0.01,
+                             "initial_accel_bias_sigma_m_s2": 0.1, "initial_gyro_bias_sigma_rad_s": 0.01,
+                             "noise_scale": 1.5 },
+        "simulation": { "duration_s": 2 }
     }));
     for ground_effect in [
         json!({ "type": "single_rotor", "radius_m": 0.1 }),

@@ -19,4 +19,5 @@ mod report;
 mod robustness;
 mod rotations;
 mod rotors;
+mod sensing;
 mod tidy;

@@ -7,6 +7,7 @@ use quadsim_core::Vec3;
 pub(crate) mod controller;
 pub(crate) mod obstacles;
 pub(crate) mod planner;
+pub(crate) mod sensors;
 pub(crate) mod simulation;
 pub(crate) mod values;
 pub(crate) mod vehicle;

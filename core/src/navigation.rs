@@ -1,0 +1,591 @@
+//! The state estimator the controllers run on when the vehicle has sensors: an
+//! error-state Kalman filter on SO(3) (Solà 2017, "Quaternion kinematics for the
+//! error-state Kalman filter", §5–7, with a rotation matrix for the quaternion and the
+//! local error R = R̂ Exp(δθ)).
+//!
+//! Nominal state x = (p, v, R, a_b, ω_b) (world NED, body FRD biases), propagated by each
+//! IMU sample (a_m, ω_m) over its interval Δt (§5.4.1, with g = g e3 in NED):
+//!
+//!   p ← p + v Δt + ½ (R (a_m − a_b) + g) Δt²,  v ← v + (R (a_m − a_b) + g) Δt,
+//!   R ← R Exp((ω_m − ω_b) Δt),  a_b, ω_b unchanged;
+//!
+//! error state δx = (δp, δv, δθ, δa_b, δω_b) ∈ ℝ¹⁵ with P ← F P Fᵀ + Q (§5.4.3, eq. 269–270):
+//! F has the blocks ∂δp'/∂δv = I Δt, ∂δv'/∂δθ = −R [a_m − a_b]× Δt, ∂δv'/∂δa_b = −R Δt,
+//! ∂δθ'/∂δθ = Exp((ω_m − ω_b) Δt)ᵀ, ∂δθ'/∂δω_b = −I Δt; Q = diag(0, σ_a² Δt, σ_g² Δt,
+//! σ_ba² Δt, σ_bg² Δt) from the IMU's densities (σ² Δt = the per-sample variance σ²/Δt
+//! times Δt², as Solà's V_i, Θ_i). F P Fᵀ is formed block by block: F is sparse, and the
+//! dense 15×15 product would be most of a step's cost.
+//!
+//! A fix (position, and attitude when the sensor has one) updates by §6: residuals
+//! z − p̂ and Log(R̂ᵀ R_m), H selecting δp (and δθ), K = P Hᵀ (H P Hᵀ + V)⁻¹, P ← P − K S Kᵀ
+//! for P, injection of δx into the nominal state and the reset P ← G P Gᵀ with
+//! G = diag(I, I, I − ½[δθ]×, I, I) (§6.3). A fix taken `latency` steps ago is applied to
+//! the state kept at its time, and the IMU samples since are propagated again
+//! (a fixed ring of one state per IMU sample of the latency, built once).
+//!
+//! With the sensors' noise zero the filter's measurement noise is floored
+//! ([`MIN_POSITION_SIGMA_M`], [`MIN_ATTITUDE_SIGMA_RAD`]) so that the innovation's
+//! covariance stays invertible; a filter whose state or covariance stops being finite,
+//! or whose innovation covariance is not positive definite, has diverged (the run ends
+//! `diverged`, the event naming the filter).
+
+use crate::math::{Mat, Mat3, Vec3, exp_so3, hat, log_so3, reorthonormalize};
+use crate::sensor::{Fix, ImuParams, ImuSample, PositionSensorParams};
+use crate::state::State;
+
+/// A 15-vector (the error state).
+type Vec15 = nalgebra::SVector<f64, 15>;
+/// The error state's covariance as one matrix (for the updates).
+type Mat15 = Mat<15, 15>;
+/// The error state's covariance by 3×3 blocks ([row][column], in the error state's order):
+/// how it is kept, so that the propagation reads and writes blocks without gathering
+/// them (gathered from a 15×15 matrix, the propagation took ~3 200 instructions, measured
+/// with callgrind).
+type Blocks = [[Mat3; 5]; 5];
+
+fn to_matrix(b: &Blocks) -> Mat15 {
+    let mut m = Mat15::zeros();
+    for (i, row) in b.iter().enumerate() {
+        for (j, x) in row.iter().enumerate() {
+            m.fixed_view_mut::<3, 3>(3 * i, 3 * j).copy_from(x);
+        }
+    }
+    m
+}
+
+fn to_blocks(m: &Mat15) -> Blocks {
+    std::array::from_fn(|i| {
+        std::array::from_fn(|j| m.fixed_view::<3, 3>(3 * i, 3 * j).into_owned())
+    })
+}
+
+/// The smallest position noise the filter assumes, m: below it (a perfect sensor) the
+/// innovation covariance of a converged filter would be singular.
+pub const MIN_POSITION_SIGMA_M: f64 = 1e-6;
+/// The smallest attitude noise the filter assumes, rad (see [`MIN_POSITION_SIGMA_M`]).
+pub const MIN_ATTITUDE_SIGMA_RAD: f64 = 1e-6;
+
+/// The error-state filter's tuning: its prior at the start (the state itself starts at
+/// the true initial state: the vehicle is placed where the scenario says) and a scale on
+/// the sensors' declared noise.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EskfParams {
+    /// σ of each position axis at the start, m.
+    pub initial_position_sigma_m: f64,
+    /// σ of each velocity axis at the start, m/s.
+    pub initial_velocity_sigma_m_s: f64,
+    /// σ of each attitude axis at the start, rad.
+    pub initial_attitude_sigma_rad: f64,
+    /// σ of each accelerometer bias axis at the start, m/s².
+    pub initial_accel_bias_sigma_m_s2: f64,
+    /// σ of each gyroscope bias axis at the start, rad/s.
+    pub initial_gyro_bias_sigma_rad_s: f64,
+    /// The filter's noise is the sensors' declared noise times this (σ, not σ²): 1 is a
+    /// filter tuned to the truth, above 1 a cautious one.
+    pub noise_scale: f64,
+}
+
+impl EskfParams {
+    /// The defaults for `imu` and `position`: the position sensor's own noise for the
+    /// position, 0.01 m/s and 0.01 rad for a vehicle placed at rest, and for each bias the
+    /// declared constant bias's largest axis (what a datasheet's turn-on bias is), at
+    /// least 0.1 m/s² and 0.01 rad/s.
+    pub fn defaults(imu: &ImuParams, position: &PositionSensorParams) -> EskfParams {
+        EskfParams {
+            initial_position_sigma_m: position.noise_m.max(MIN_POSITION_SIGMA_M),
+            initial_velocity_sigma_m_s: 0.01,
+            initial_attitude_sigma_rad: 0.01,
+            initial_accel_bias_sigma_m_s2: imu.accel_bias_m_s2.amax().max(0.1),
+            initial_gyro_bias_sigma_rad_s: imu.gyro_bias_rad_s.amax().max(0.01),
+            noise_scale: 1.0,
+        }
+    }
+}
+
+/// Which estimator gives the controllers their state.
+#[derive(Clone, Debug, PartialEq)]
+pub enum StateEstimatorParams {
+    /// The error-state Kalman filter (needs an IMU and a position sensor).
+    Eskf(EskfParams),
+}
+
+/// Why a filter stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FilterFault {
+    /// Its state or covariance is no longer finite.
+    NonFinite,
+    /// An innovation covariance that is not positive definite.
+    CovarianceNotPositive,
+}
+
+impl FilterFault {
+    /// The reason named in the run's `diverged` event.
+    pub fn reason(self) -> &'static str {
+        match self {
+            FilterFault::NonFinite => "state_estimator_eskf_non_finite",
+            FilterFault::CovarianceNotPositive => "state_estimator_eskf_covariance_not_positive",
+        }
+    }
+}
+
+/// The nominal state.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Nominal {
+    p: Vec3,
+    v: Vec3,
+    r: Mat3,
+    accel_bias: Vec3,
+    gyro_bias: Vec3,
+}
+
+/// A nominal state and its error covariance.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Belief {
+    x: Nominal,
+    p: Blocks,
+}
+
+/// One IMU interval's outcome kept for re-propagation: the step it ends at, the sample
+/// that propagated into it, and the belief after it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Entry {
+    step: u64,
+    imu: ImuSample,
+    belief: Belief,
+}
+
+/// The filter's process and measurement noise.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Noise {
+    /// Per-interval variances: velocity, attitude, accelerometer bias, gyroscope bias.
+    q: [f64; 4],
+    position_var: f64,
+    attitude_var: Option<f64>,
+}
+
+/// The error-state Kalman filter as it runs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Eskf {
+    /// A ring of the last [`Entry`]s, oldest at `head`; the newest is the belief now.
+    ring: Vec<Entry>,
+    head: usize,
+    len: usize,
+    interval_s: f64,
+    gravity_m_s2: f64,
+    noise: Noise,
+    /// The newest gyroscope sample, rad/s: the controllers' body rates are it less the
+    /// estimated bias.
+    gyro_rad_s: Vec3,
+    /// The state the controllers get, rebuilt after every change of the belief.
+    believed: State,
+}
+
+impl Eskf {
+    /// A filter starting at `initial` with `tuning`, for an IMU sampled every
+    /// `imu_period` steps of `dt_s` and fixes `latency_steps` old when delivered, in a
+    /// world of gravity `gravity_m_s2` (the controller's model's).
+    #[allow(
+        clippy::too_many_arguments,
+        reason = "the filter's every input, each used once at construction"
+    )]
+    pub fn new(
+        tuning: &EskfParams,
+        imu: &ImuParams,
+        position: &PositionSensorParams,
+        initial: &State,
+        gravity_m_s2: f64,
+        dt_s: f64,
+        imu_period: u64,
+        latency_steps: u64,
+    ) -> Eskf {
+        let interval = imu_period as f64 * dt_s;
+        let s2 = tuning.noise_scale * tuning.noise_scale;
+        let noise = Noise {
+            q: [
+                s2 * imu.accel_noise_density_m_s2_sqrt_hz.powi(2) * interval,
+                s2 * imu.gyro_noise_density_rad_s_sqrt_hz.powi(2) * interval,
+                s2 * imu.accel_bias_walk_m_s3_sqrt_hz.powi(2) * interval,
+                s2 * imu.gyro_bias_walk_rad_s2_sqrt_hz.powi(2) * interval,
+            ],
+            position_var: (tuning.noise_scale * position.noise_m)
+                .max(MIN_POSITION_SIGMA_M)
+                .powi(2),
+            attitude_var: position
+                .attitude_noise_rad
+                .map(|s| (tuning.noise_scale * s).max(MIN_ATTITUDE_SIGMA_RAD).powi(2)),
+        };
+        let mut p: Blocks = [[Mat3::zeros(); 5]; 5];
+        for (block, sigma) in [
+            tuning.initial_position_sigma_m,
+            tuning.initial_velocity_sigma_m_s,
+            tuning.initial_attitude_sigma_rad,
+            tuning.initial_accel_bias_sigma_m_s2,
+            tuning.initial_gyro_bias_sigma_rad_s,
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            p[block][block] = Mat3::identity() * (sigma * sigma);
+        }
+        let belief = Belief {
+            x: Nominal {
+                p: initial.position_m,
+                v: initial.velocity_m_s,
+                r: initial.r_body_to_world,
+                accel_bias: Vec3::zeros(),
+                gyro_bias: Vec3::zeros(),
+            },
+            p,
+        };
+        // One entry for now and one per IMU sample a delayed fix may reach back over (one
+        // entry without latency: the belief is then propagated in place, not copied).
+        let capacity = (latency_steps / imu_period + 1) as usize;
+        let first = Entry {
+            step: 0,
+            imu: ImuSample::default(),
+            belief,
+        };
+        Eskf {
+            ring: vec![first; capacity],
+            head: 0,
+            len: 1,
+            interval_s: interval,
+            gravity_m_s2,
+            noise,
+            gyro_rad_s: initial.omega_body_rad_s,
+            believed: *initial,
+        }
+    }
+
+    /// The state the controllers get: the estimate, with the newest gyroscope sample less
+    /// the estimated bias for the body rates.
+    #[inline]
+    pub fn believed(&self) -> &State {
+        &self.believed
+    }
+
+    /// Propagates the belief by an IMU sample that ends at `step`.
+    pub fn propagate(&mut self, step: u64, imu: &ImuSample) -> Result<(), FilterFault> {
+        // The slot after the newest (the oldest's, when the ring is full; the newest's
+        // own when it keeps only now): the newest belief is copied there once and
+        // propagated in place.
+        let c = self.ring.len();
+        let from = (self.head + self.len - 1) % c;
+        let to = (self.head + self.len) % c;
+        if self.len < c {
+            self.len += 1;
+        } else {
+            self.head = (self.head + 1) % c;
+        }
+        if from != to {
+            self.ring[to].belief = self.ring[from].belief;
+        }
+        let (dt, g, noise) = (self.interval_s, self.gravity_m_s2, self.noise);
+        let e = &mut self.ring[to];
+        e.step = step;
+        e.imu = *imu;
+        propagate(&mut e.belief, imu, dt, g, &noise);
+        self.gyro_rad_s = imu.gyro_rad_s;
+        self.settle()
+    }
+
+    /// Fuses a fix: at the newest kept state taken at or before it, then the IMU samples
+    /// since are propagated again. A fix older than every kept state is ignored (the ring
+    /// covers the sensor's latency, so none is).
+    pub fn fuse(&mut self, fix: &Fix) -> Result<(), FilterFault> {
+        let Some(at) = (0..self.len)
+            .rev()
+            .find(|&i| self.entry(i).step <= fix.taken_step)
+        else {
+            return Ok(());
+        };
+        let noise = self.noise;
+        update(&mut self.entry_mut(at).belief, fix, &noise)?;
+        let c = self.ring.len();
+        for i in at + 1..self.len {
+            let (from, to) = ((self.head + i - 1) % c, (self.head + i) % c);
+            self.ring[to].belief = self.ring[from].belief;
+            let e = &mut self.ring[to];
+            propagate(
+                &mut e.belief,
+                &e.imu,
+                self.interval_s,
+                self.gravity_m_s2,
+                &noise,
+            );
+        }
+        self.settle()
+    }
+
+    /// The newest estimate's error against `truth`: p̂ − p, v̂ − v and Log(Rᵀ R̂) (with
+    /// R = R̂ Exp(δθ), this is −δθ to first order).
+    #[inline]
+    pub fn errors(&self, truth: &State) -> [Vec3; 3] {
+        let x = &self.entry(self.len - 1).belief.x;
+        [
+            x.p - truth.position_m,
+            x.v - truth.velocity_m_s,
+            log_so3(&(truth.r_body_to_world.transpose() * x.r)),
+        ]
+    }
+
+    /// The normalised estimation error squared of (δp, δv, δθ) against `truth`: χ² with 9
+    /// degrees of freedom for a consistent filter.
+    pub fn nees(&self, truth: &State) -> f64 {
+        nees(&self.entry(self.len - 1).belief.p, &self.errors(truth))
+    }
+
+    /// The newest estimate against `truth`: its errors, 3σ bounds per axis and NEES; the
+    /// biases are estimated against the IMU's own `biases` (accelerometer, gyroscope).
+    pub fn assess(&self, truth: &State, biases: (Vec3, Vec3)) -> Assessment {
+        let b = &self.entry(self.len - 1).belief;
+        let x = &b.x;
+        let error = self.errors(truth);
+        let sigma3 = |k: usize| Vec3::from_fn(|i, _| 3.0 * b.p[k][k][(i, i)].max(0.0).sqrt());
+        Assessment {
+            position_m: x.p,
+            velocity_m_s: x.v,
+            r_body_to_world: x.r,
+            accel_bias_m_s2: x.accel_bias,
+            gyro_bias_rad_s: x.gyro_bias,
+            position_error_m: error[0],
+            velocity_error_m_s: error[1],
+            attitude_error_rad: error[2],
+            accel_bias_error_m_s2: x.accel_bias - biases.0,
+            gyro_bias_error_rad_s: x.gyro_bias - biases.1,
+            position_3sigma_m: sigma3(0),
+            velocity_3sigma_m_s: sigma3(1),
+            attitude_3sigma_rad: sigma3(2),
+            nees: nees(&b.p, &error),
+        }
+    }
+
+    fn entry(&self, i: usize) -> &Entry {
+        &self.ring[(self.head + i) % self.ring.len()]
+    }
+
+    fn entry_mut(&mut self, i: usize) -> &mut Entry {
+        let n = self.ring.len();
+        &mut self.ring[(self.head + i) % n]
+    }
+
+    /// Rebuilds the state the controllers get, and checks the newest belief: its state,
+    /// and the covariance's diagonal (a non-finite entry anywhere reaches the diagonal at
+    /// the next propagation; checking all 225 took a third of the filter's time).
+    fn settle(&mut self) -> Result<(), FilterFault> {
+        let b = &self.entry(self.len - 1).belief;
+        let finite = (0..5).all(|k| (0..3).all(|i| b.p[k][k][(i, i)].is_finite()))
+            && [b.x.p, b.x.v, b.x.accel_bias, b.x.gyro_bias]
+                .iter()
+                .all(|v| v.iter().all(|x| x.is_finite()))
+            && b.x.r.iter().all(|x| x.is_finite());
+        if !finite {
+            return Err(FilterFault::NonFinite);
+        }
+        let believed = State {
+            position_m: b.x.p,
+            velocity_m_s: b.x.v,
+            r_body_to_world: b.x.r,
+            omega_body_rad_s: self.gyro_rad_s - b.x.gyro_bias,
+        };
+        self.believed = believed;
+        Ok(())
+    }
+}
+
+/// The estimate against the truth at one instant, for outputs and metrics.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Assessment {
+    /// p̂, m.
+    pub position_m: Vec3,
+    /// v̂, m/s.
+    pub velocity_m_s: Vec3,
+    /// R̂.
+    pub r_body_to_world: Mat3,
+    /// â_b, m/s².
+    pub accel_bias_m_s2: Vec3,
+    /// ω̂_b, rad/s.
+    pub gyro_bias_rad_s: Vec3,
+    /// p̂ − p, m.
+    pub position_error_m: Vec3,
+    /// v̂ − v, m/s.
+    pub velocity_error_m_s: Vec3,
+    /// Log(Rᵀ R̂): the estimate's attitude error in the body frame, rad.
+    pub attitude_error_rad: Vec3,
+    /// â_b − a_b, m/s².
+    pub accel_bias_error_m_s2: Vec3,
+    /// ω̂_b − ω_b, rad/s.
+    pub gyro_bias_error_rad_s: Vec3,
+    /// 3σ of each position axis, m.
+    pub position_3sigma_m: Vec3,
+    /// 3σ of each velocity axis, m/s.
+    pub velocity_3sigma_m_s: Vec3,
+    /// 3σ of each attitude axis, rad.
+    pub attitude_3sigma_rad: Vec3,
+    /// eᵀ P⁻¹ e over (δp, δv, δθ): χ² with 9 degrees of freedom for a consistent filter.
+    pub nees: f64,
+}
+
+/// eᵀ P⁻¹ e over the first three blocks of `p` (δp, δv, δθ) for `error` in that order: the
+/// squared norm of L⁻¹ e with L the Cholesky factor, written out for the fixed 9×9 (the
+/// generic factorisation took 2 100 instructions a step; callgrind). NaN when that
+/// covariance is not positive definite.
+fn nees(p: &Blocks, error: &[Vec3; 3]) -> f64 {
+    let mut l = [[0.0_f64; 9]; 9];
+    for (bi, row) in p.iter().take(3).enumerate() {
+        for (bj, m) in row.iter().take(3).enumerate() {
+            for r in 0..3 {
+                for c in 0..3 {
+                    l[3 * bi + r][3 * bj + c] = m[(r, c)];
+                }
+            }
+        }
+    }
+    // In place: the lower triangle becomes L (row by row, each from the rows above).
+    for i in 0..9 {
+        let (above, rest) = l.split_at_mut(i);
+        let li = &mut rest[0];
+        for (j, lj) in above.iter().enumerate() {
+            let dot: f64 = li[..j].iter().zip(&lj[..j]).map(|(a, b)| a * b).sum();
+            li[j] = (li[j] - dot) / lj[j];
+        }
+        let d = li[i] - li[..i].iter().map(|x| x * x).sum::<f64>();
+        if d <= 0.0 || !d.is_finite() {
+            return f64::NAN;
+        }
+        li[i] = d.sqrt();
+    }
+    let mut y = [0.0_f64; 9];
+    for i in 0..9 {
+        let dot: f64 = l[i][..i].iter().zip(&y[..i]).map(|(a, b)| a * b).sum();
+        y[i] = (error[i / 3][i % 3] - dot) / l[i][i];
+    }
+    y.iter().map(|v| v * v).sum()
+}
+
+/// Propagates `b` by one IMU sample over `dt` (Solà §5.4): the nominal state, then
+/// P ← F P Fᵀ + Q by blocks.
+#[inline]
+fn propagate(b: &mut Belief, imu: &ImuSample, dt: f64, gravity_m_s2: f64, noise: &Noise) {
+    let x = &mut b.x;
+    let a_body = imu.accel_m_s2 - x.accel_bias;
+    let w = imu.gyro_rad_s - x.gyro_bias;
+    let r = x.r;
+    let a_world = r * a_body + Vec3::new(0.0, 0.0, gravity_m_s2);
+    let turn = exp_so3(&(w * dt));
+    x.p += x.v * dt + a_world * (0.5 * dt * dt);
+    x.v += a_world * dt;
+    x.r = r * turn;
+
+    // F's non-identity blocks.
+    let fa = -(r * hat(&a_body)) * dt; // ∂δv/∂δθ
+    let fb = -r * dt; // ∂δv/∂δa_b
+    let fc = turn.transpose(); // ∂δθ/∂δθ
+    // ∂δθ/∂δω_b = −I dt; ∂δp/∂δv = I dt; the rest of F is I.
+    // G = F P, by block rows (rows 3 and 4 are P's own). Plain loops: `array::from_fn`
+    // closures were not inlined and took 0.55 of the propagation (callgrind).
+    let p = &mut b.p;
+    let mut g = [[Mat3::zeros(); 5]; 3];
+    for j in 0..5 {
+        g[0][j] = p[0][j] + p[1][j] * dt;
+        g[1][j] = p[1][j] + fa * p[2][j] + fb * p[3][j];
+        g[2][j] = fc * p[2][j] - p[4][j] * dt;
+    }
+    // P' = G Fᵀ, in place: its upper triangle from G for block rows 0–2; rows 3 and 4 of
+    // the upper triangle are P's own (F is I there); the lower triangle mirrors it.
+    let (fat, fbt, fct) = (fa.transpose(), fb.transpose(), fc.transpose());
+    for (i, gi) in g.iter().enumerate() {
+        for j in i..5 {
+            p[i][j] = match j {
+                0 => gi[0] + gi[1] * dt,
+                1 => gi[1] + gi[2] * fat + gi[3] * fbt,
+                2 => gi[2] * fct - gi[4] * dt,
+                _ => gi[j],
+            };
+        }
+    }
+    for i in 1..5 {
+        for j in 0..i {
+            p[i][j] = p[j][i].transpose();
+        }
+    }
+    for (k, q) in noise.q.iter().enumerate() {
+        for i in 0..3 {
+            p[k + 1][k + 1][(i, i)] += q;
+        }
+    }
+}
+
+/// Fuses `fix` into `b` (Solà §6): the position, and the attitude when the fix has one.
+fn update(b: &mut Belief, fix: &Fix, noise: &Noise) -> Result<(), FilterFault> {
+    let y_p = fix.position_m - b.x.p;
+    let mut p = to_matrix(&b.p);
+    let dx = match (fix.attitude, noise.attitude_var) {
+        (Some(r_m), Some(var)) => {
+            let y_t = log_so3(&(b.x.r.transpose() * r_m));
+            let y = nalgebra::SVector::<f64, 6>::new(y_p.x, y_p.y, y_p.z, y_t.x, y_t.y, y_t.z);
+            let mut h = Mat::<6, 15>::zeros();
+            for i in 0..3 {
+                h[(i, i)] = 1.0;
+                h[(3 + i, 6 + i)] = 1.0;
+            }
+            let v = Mat::<6, 6>::from_diagonal(&nalgebra::SVector::<f64, 6>::new(
+                noise.position_var,
+                noise.position_var,
+                noise.position_var,
+                var,
+                var,
+                var,
+            ));
+            kalman(&mut p, &h, &v, &y)?
+        }
+        _ => {
+            let mut h = Mat::<3, 15>::zeros();
+            for i in 0..3 {
+                h[(i, i)] = 1.0;
+            }
+            kalman(&mut p, &h, &(Mat3::identity() * noise.position_var), &y_p)?
+        }
+    };
+    // Injection (§6.2) and reset (§6.3).
+    let d = |k: usize| Vec3::new(dx[3 * k], dx[3 * k + 1], dx[3 * k + 2]);
+    let dtheta = d(2);
+    b.x.p += d(0);
+    b.x.v += d(1);
+    b.x.r = reorthonormalize(&(b.x.r * exp_so3(&dtheta)));
+    b.x.accel_bias += d(3);
+    b.x.gyro_bias += d(4);
+    // G P Gᵀ with G = I but for block (2, 2) = A: block row 2 by A, block column 2 by Aᵀ.
+    let a = Mat3::identity() - hat(&dtheta) * 0.5;
+    let mut blocks = to_blocks(&p);
+    for j in 0..5 {
+        blocks[2][j] = a * blocks[2][j];
+    }
+    for row in blocks.iter_mut() {
+        row[2] *= a.transpose();
+    }
+    b.p = blocks;
+    Ok(())
+}
+
+/// One Kalman update of the covariance `p` by a measurement of matrix `h`, noise `v` and
+/// residual `y`; returns the error-state correction K y. P ← P − K S Kᵀ (= P − K H P for
+/// the optimal gain; the measurement noise is floored, so S is well conditioned), then
+/// symmetrised.
+fn kalman<const N: usize>(
+    p: &mut Mat15,
+    h: &Mat<N, 15>,
+    v: &Mat<N, N>,
+    y: &nalgebra::SVector<f64, N>,
+) -> Result<Vec15, FilterFault> {
+    let pht = *p * h.transpose();
+    let s = h * pht + v;
+    let Some(chol) = s.cholesky() else {
+        return Err(FilterFault::CovarianceNotPositive);
+    };
+    // K = P Hᵀ S⁻¹, as (S⁻¹ H P)ᵀ (S symmetric).
+    let k: Mat<15, N> = chol.solve(&pht.transpose()).transpose();
+    let updated = *p - k * pht.transpose();
+    *p = (updated + updated.transpose()) * 0.5;
+    Ok(k * y)
+}
