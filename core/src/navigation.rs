@@ -482,31 +482,36 @@ fn propagate(b: &mut Belief, imu: &ImuSample, dt: f64, gravity_m_s2: f64, noise:
     let fb = -r * dt; // ∂δv/∂δa_b
     let fc = turn.transpose(); // ∂δθ/∂δθ
     // ∂δθ/∂δω_b = −I dt; ∂δp/∂δv = I dt; the rest of F is I.
-    // G = F P, by block rows (rows 3 and 4 are P's own). Plain loops: `array::from_fn`
-    // closures were not inlined and took 0.55 of the propagation (callgrind).
+    // G = F P, by block rows (rows 3 and 4 are P's own), only the blocks the upper
+    // triangle of P' reads (G's (1, 0), (2, 0), (2, 1) feed only its lower triangle).
     let p = &mut b.p;
     let mut g = [[Mat3::zeros(); 5]; 3];
     for j in 0..5 {
         g[0][j] = p[0][j] + p[1][j] * dt;
+    }
+    for j in 1..5 {
         g[1][j] = p[1][j] + fa * p[2][j] + fb * p[3][j];
+    }
+    for j in 2..5 {
         g[2][j] = fc * p[2][j] - p[4][j] * dt;
     }
-    // P' = G Fᵀ, in place: its upper triangle from G for block rows 0–2; rows 3 and 4 of
-    // the upper triangle are P's own (F is I there); the lower triangle mirrors it.
+    // P' = G Fᵀ, in place: its upper triangle from G for block rows 0–2 (columns 0, 1, 2
+    // by F's blocks, 3 and 4 are G's own); rows 3 and 4 of the upper triangle are P's own
+    // (F is I there); the lower triangle mirrors it.
     let (fat, fbt, fct) = (fa.transpose(), fb.transpose(), fc.transpose());
+    p[0][0] = g[0][0] + g[0][1] * dt;
+    for i in 0..2 {
+        p[i][1] = g[i][1] + g[i][2] * fat + g[i][3] * fbt;
+    }
     for (i, gi) in g.iter().enumerate() {
-        for j in i..5 {
-            p[i][j] = match j {
-                0 => gi[0] + gi[1] * dt,
-                1 => gi[1] + gi[2] * fat + gi[3] * fbt,
-                2 => gi[2] * fct - gi[4] * dt,
-                _ => gi[j],
-            };
-        }
+        p[i][2] = gi[2] * fct - gi[4] * dt;
+        p[i][3] = gi[3];
+        p[i][4] = gi[4];
     }
     for i in 1..5 {
-        for j in 0..i {
-            p[i][j] = p[j][i].transpose();
+        let (upper, lower) = p.split_at_mut(i);
+        for (j, row) in upper.iter().enumerate() {
+            lower[0][j] = row[i].transpose();
         }
     }
     for (k, q) in noise.q.iter().enumerate() {
@@ -558,8 +563,8 @@ fn update(b: &mut Belief, fix: &Fix, noise: &Noise) -> Result<(), FilterFault> {
     // G P Gᵀ with G = I but for block (2, 2) = A: block row 2 by A, block column 2 by Aᵀ.
     let a = Mat3::identity() - hat(&dtheta) * 0.5;
     let mut blocks = to_blocks(&p);
-    for j in 0..5 {
-        blocks[2][j] = a * blocks[2][j];
+    for b in &mut blocks[2] {
+        *b = a * *b;
     }
     for row in blocks.iter_mut() {
         row[2] *= a.transpose();

@@ -152,6 +152,18 @@ pub const FIGURES: &[(&str, &str)] = &[
         "rotor_speeds",
         "each rotor's speed (solid) and its command (dashed) (runs with rotors)",
     ),
+    (
+        "estimate_position_error",
+        "the state estimate's position error per axis (solid) inside the filter's ±3σ (dashed) (runs with a state estimator)",
+    ),
+    (
+        "estimate_velocity_error",
+        "the state estimate's velocity error per axis (solid) inside the filter's ±3σ (dashed) (runs with a state estimator)",
+    ),
+    (
+        "estimate_attitude_error",
+        "the state estimate's attitude error per body axis (solid) inside the filter's ±3σ (dashed) (runs with a state estimator)",
+    ),
 ];
 
 /// The figures drawn only from the columns a disturbed or estimated run adds, with a
@@ -162,6 +174,9 @@ const OPTIONAL_FIGURES: &[(&str, &str)] = &[
     ("external_force", "f_hat_x_n"),
     ("external_torque", "tau_hat_x_nm"),
     ("rotor_speeds", "rotor_0_rad_s"),
+    ("estimate_position_error", "est_err_x_m"),
+    ("estimate_velocity_error", "est_err_vx_m_s"),
+    ("estimate_attitude_error", "est_err_att_x_rad"),
 ];
 
 /// True when figure `name` has something to draw for `runs` (every figure but the
@@ -395,6 +410,45 @@ pub fn figure(name: &str, runs: &[RunData]) -> Option<String> {
             ["x (roll)", "y (pitch)", "z (yaw)"],
         ),
         "rotor_speeds" => rotor_speeds(name, &title_of("rotor speeds"), runs),
+        "estimate_position_error" => error_within_bounds(
+            name,
+            &title_of("position estimate error and its ±3σ"),
+            "p̂ − p (m, NED)",
+            runs,
+            ["est_err_x_m", "est_err_y_m", "est_err_z_m"],
+            ["est_3sigma_x_m", "est_3sigma_y_m", "est_3sigma_z_m"],
+            ["x (north)", "y (east)", "z (down)"],
+        ),
+        "estimate_velocity_error" => error_within_bounds(
+            name,
+            &title_of("velocity estimate error and its ±3σ"),
+            "v̂ − v (m/s, NED)",
+            runs,
+            ["est_err_vx_m_s", "est_err_vy_m_s", "est_err_vz_m_s"],
+            [
+                "est_3sigma_vx_m_s",
+                "est_3sigma_vy_m_s",
+                "est_3sigma_vz_m_s",
+            ],
+            ["x (north)", "y (east)", "z (down)"],
+        ),
+        "estimate_attitude_error" => error_within_bounds(
+            name,
+            &title_of("attitude estimate error and its ±3σ"),
+            "Log(Rᵀ R̂) (rad, body FRD)",
+            runs,
+            [
+                "est_err_att_x_rad",
+                "est_err_att_y_rad",
+                "est_err_att_z_rad",
+            ],
+            [
+                "est_3sigma_att_x_rad",
+                "est_3sigma_att_y_rad",
+                "est_3sigma_att_z_rad",
+            ],
+            ["x (roll)", "y (pitch)", "z (yaw)"],
+        ),
         "trajectory_top" => map(name, runs, View::Top, &title_of("path from above")),
         "trajectory_side" => map(name, runs, View::Side, &title_of("path from the side")),
         _ => return None,
@@ -437,6 +491,63 @@ fn rotor_speeds(id: &str, title: &str, runs: &[RunData]) -> String {
         }
     }
     time_chart(id, title, "rotor speed (rad/s)", &series, false)
+}
+
+/// An estimate's error against the filter's own bounds: one run, per axis (the error
+/// solid, ±3σ dashed, one colour per axis); several, each run's error norm and its 3σ
+/// norm (one colour per run).
+fn error_within_bounds(
+    id: &str,
+    title: &str,
+    y_label: &str,
+    runs: &[RunData],
+    error: [&str; 3],
+    sigma3: [&str; 3],
+    axis_names: [&str; 3],
+) -> String {
+    let mut series = Vec::new();
+    let mut push = |label: String, color: &str, dashed: bool, r: &RunData, ys: Vec<f64>| {
+        if !ys.is_empty() {
+            series.push(Series {
+                label,
+                color: color.to_string(),
+                dashed,
+                xs: r.col("t_s").to_vec(),
+                ys,
+            });
+        }
+    };
+    if let [r] = runs {
+        for (k, axis) in axis_names.iter().enumerate() {
+            push(
+                axis.to_string(),
+                PALETTE[k],
+                false,
+                r,
+                r.col(error[k]).to_vec(),
+            );
+            let bound = r.col(sigma3[k]).to_vec();
+            let below = bound.iter().map(|b| -b).collect();
+            push(format!("{axis} ±3σ"), PALETTE[k], true, r, bound);
+            push(String::new(), PALETTE[k], true, r, below);
+        }
+    } else {
+        for (i, r) in runs.iter().enumerate() {
+            if r.col(error[0]).is_empty() {
+                continue;
+            }
+            let color = PALETTE[i % PALETTE.len()];
+            push(
+                format!("{}: ‖error‖", r.label),
+                color,
+                false,
+                r,
+                r.norm(error),
+            );
+            push(format!("{}: ‖3σ‖", r.label), color, true, r, r.norm(sigma3));
+        }
+    }
+    time_chart(id, title, y_label, &series, false)
 }
 
 /// A wrench against its estimate: one run, per axis (acting solid, estimated dashed, one
@@ -542,9 +653,11 @@ fn time_chart(id: &str, title: &str, y_label: &str, series: &[Series], log_y: bo
     if series.iter().all(|s| s.ys.iter().all(|v| !v.is_finite())) {
         svg.note("no data");
     }
+    // A series without a label (the lower half of a ±3σ pair) has no legend entry.
     svg.legend(
         &series
             .iter()
+            .filter(|s| !s.label.is_empty())
             .map(|s| (s.label.clone(), s.color.clone(), s.dashed))
             .collect::<Vec<_>>(),
     );

@@ -491,7 +491,7 @@ impl Study {
                 for (path, values) in axes.iter().rev() {
                     let v = values[rest % values.len()].clone();
                     rest /= values.len();
-                    set_path(&mut doc, path, v.clone()).map_err(|e| {
+                    set_path(&mut doc, path, carry_model(base, path, &v)).map_err(|e| {
                         problem(format!("/sweep/{}", escape(path)), format!("{path}: {e}"))
                     })?;
                     label.insert(path.clone(), v);
@@ -863,6 +863,21 @@ fn pin_model<'a>(base: &Value, varied: impl Iterator<Item = &'a str>) -> Value {
         }
     }
     pinned
+}
+
+/// A swept value for `path`: a whole controller that states no model of its own keeps the
+/// base's (`controller.model`, pinned by [`pin_model`] when the study varies the plant),
+/// so a study over controllers compares controllers that all believe the nominal vehicle
+/// rather than ones told each drawn value.
+fn carry_model(base: &Value, path: &str, value: &Value) -> Value {
+    let mut v = value.clone();
+    if path == "controller"
+        && let (Some(obj), Some(model)) = (v.as_object_mut(), base.pointer("/controller/model"))
+        && !obj.contains_key("model")
+    {
+        obj.insert("model".into(), model.clone());
+    }
+    v
 }
 
 /// Largest draw count per study is the batch cap; a stratum index is a u32.

@@ -102,6 +102,28 @@ fn a_drawn_plant_keeps_the_bases_vehicle_as_the_controllers_model() {
     let gains = json!({ "base": base, "sweep": { "controller.kv": [2, 8] } });
     let v = child_values(&gains, 0, &["/controller/model"]);
     assert_eq!(v, [Value::Null]);
+
+    // A sweep over whole controllers keeps the pinned model in each (a controller that
+    // states its own model keeps that), and the label is the value as swept.
+    let over = json!({ "base": base,
+        "sweep": { "controller": [{ "type": "geometric" },
+                                  { "type": "passivity", "model": { "mass_kg": 1.4 } }] },
+        "draws": { "count": 2, "parameters": {
+            "vehicle.mass_kg": { "type": "uniform", "low": 1.0, "high": 2.0 } } } });
+    let at = ["/controller/type", "/controller/model/mass_kg"];
+    assert_eq!(
+        child_values(&over, 1, &at),
+        [json!("geometric"), json!(1.2)]
+    );
+    assert_eq!(
+        child_values(&over, 3, &at),
+        [json!("passivity"), json!(1.4)]
+    );
+    let study = Study::parse(&over, 10).unwrap();
+    assert_eq!(
+        study.child(0).unwrap().label["controller"],
+        json!({ "type": "geometric" })
+    );
 }
 
 #[test]

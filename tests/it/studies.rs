@@ -610,6 +610,153 @@ async fn a_metrics_table_of_many_row_groups_streams_whole(backend: Backend) {
     );
 }
 
+/// The shipped robustness study (`studies/robustness-1-mass-inertia-sensors.json`: three
+/// controllers believing the nominal vehicle, a plant drawn within ±20 % in mass and ±10 %
+/// in inertia, an IMU and motion capture through the error-state filter) through
+/// `POST /v1/batches`: its aggregates are its golden ones (numbers within 1e-9 relative;
+/// `QUADSIM_BLESS=1` rewrites `tests/golden/studies/`), they move from the omniscient
+/// study's (the same controllers on the true state of the nominal plant hold the
+/// reference), and each run's final error is the hover offset its controller's law
+/// predicts for its drawn mass (derived in `core/tests/physics/model.rs`), to the
+/// estimate's noise. `quadsim batch` writes the same metrics table.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_shipped_robustness_study_keeps_its_golden_aggregates_and_moves_as_the_offsets_predict()
+{
+    let name = "robustness-1-mass-inertia-sensors";
+    let file = crate::support::root().join(format!("studies/{name}.json"));
+    let doc: Value = serde_json::from_slice(&std::fs::read(&file).unwrap()).unwrap();
+    let app = test_app(Backend::Sqlite, "robustness", 2, |_| {}, None).await;
+    let run = |body: Value| {
+        let app = &app;
+        async move {
+            let r = app.post_json("/v1/batches", &body, &[]).await;
+            assert_eq!(r.status, 202, "{}", String::from_utf8_lossy(&r.body));
+            let location = r.header("location").unwrap().to_string();
+            let b = app.wait(&location).await;
+            assert_eq!(b["state"], "succeeded", "{b}");
+            (
+                app.get(&format!("{location}/metrics")).await.json(),
+                app.get(&format!("{location}/summary")).await.json(),
+            )
+        }
+    };
+    let (m, summary) = run(doc.clone()).await;
+
+    let golden = crate::support::root().join(format!("tests/golden/studies/{name}.json"));
+    if std::env::var_os("QUADSIM_BLESS").is_some() {
+        std::fs::create_dir_all(golden.parent().unwrap()).unwrap();
+        let text = serde_json::to_string_pretty(&summary["columns"]).unwrap();
+        std::fs::write(&golden, text + "\n").unwrap();
+    }
+    let expected: Value = serde_json::from_slice(&std::fs::read(&golden).unwrap()).unwrap();
+    for (column, want) in expected.as_object().unwrap() {
+        let got = &summary["columns"][column];
+        for (i, (w, g)) in want
+            .as_array()
+            .unwrap()
+            .iter()
+            .zip(got.as_array().unwrap())
+            .enumerate()
+        {
+            match (w.as_f64(), g.as_f64()) {
+                (Some(w), Some(g)) => assert!(
+                    (w - g).abs() <= 1e-9 * w.abs().max(1e-12),
+                    "{column}[{i}]: {g} against the golden {w}"
+                ),
+                _ => assert_eq!(w, g, "{column}[{i}]"),
+            }
+        }
+    }
+
+    // The omniscient study: the same controllers on the true state of the nominal plant.
+    let mut omniscient = doc.clone();
+    let base = omniscient["base"].as_object_mut().unwrap();
+    base.remove("sensors");
+    base.remove("state_estimator");
+    omniscient.as_object_mut().unwrap().remove("draws");
+    let (_, knowing) = run(omniscient).await;
+    let col = |t: &Value, c: &str| -> Vec<f64> {
+        t["columns"][c]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap_or(f64::NAN))
+            .collect()
+    };
+    for (cell, (uncertain, exact)) in col(&summary, "position_error_final_m_mean")
+        .into_iter()
+        .zip(col(&knowing, "position_error_final_m_mean"))
+        .enumerate()
+    {
+        assert!(
+            exact < 1e-6,
+            "cell {cell}: the omniscient hover holds ({exact} m)"
+        );
+        assert!(uncertain > 5e-3, "cell {cell}: {uncertain} m");
+    }
+
+    // Each run's final error against its controller's offset for its drawn mass:
+    // e = g (m/m̂ − 1)/K_p (hierarchical, passivity: K_p = 60), e = (m − m̂) g/k_x
+    // (geometric).
+    let (g, nominal) = (9.81, 1.2);
+    let k_x = quadsim_core::presets::report_geometric_gains().kp.x;
+    let rows = m["columns"]["state"].as_array().unwrap().len();
+    assert_eq!(rows, 120);
+    for kind in ["hierarchical", "geometric", "passivity"] {
+        let (mut predicted, mut got) = (Vec::new(), Vec::new());
+        for i in 0..rows {
+            // A swept object is its JSON text in the table.
+            let swept = m["columns"]["controller"][i].as_str().unwrap();
+            if serde_json::from_str::<Value>(swept).unwrap()["type"] != kind {
+                continue;
+            }
+            assert_eq!(m["columns"]["outcome"][i], "completed");
+            let mass = m["columns"]["vehicle.mass_kg"][i].as_f64().unwrap();
+            predicted.push(match kind {
+                "geometric" => (mass - nominal).abs() * g / k_x,
+                _ => (g * (mass / nominal - 1.0) / 60.0).abs(),
+            });
+            got.push(m["columns"]["position_error_final_m"][i].as_f64().unwrap());
+        }
+        assert_eq!(predicted.len(), 40, "{kind}");
+        let slope = predicted.iter().zip(&got).map(|(p, e)| p * e).sum::<f64>()
+            / predicted.iter().map(|p| p * p).sum::<f64>();
+        let off = predicted
+            .iter()
+            .zip(&got)
+            .map(|(p, e)| (e - p).abs())
+            .sum::<f64>()
+            / predicted.len() as f64;
+        assert!(
+            (0.9..1.15).contains(&slope) && off < 6e-3,
+            "{kind}: slope {slope}, mean |e − predicted| {off} m"
+        );
+    }
+
+    // `quadsim batch` writes the same metrics table (but for job ids).
+    let dir = crate::support::scratch("robustness-cli");
+    let out_m = dir.join("metrics.json");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_quadsim"))
+        .arg("batch")
+        .arg(&file)
+        .args(["--workers", "2", "--metrics"])
+        .arg(&out_m)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let local: Value = serde_json::from_slice(&std::fs::read(&out_m).unwrap()).unwrap();
+    for name in m["column_order"].as_array().unwrap() {
+        let name = name.as_str().unwrap();
+        if name != "job_id" {
+            assert_eq!(local["columns"][name], m["columns"][name], "{name}");
+        }
+    }
+}
+
 on_both_stores!(
     a_stopped_worker_leaves_no_child_running,
     a_metrics_table_of_many_row_groups_streams_whole,

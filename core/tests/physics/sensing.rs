@@ -95,7 +95,7 @@ fn the_imus_allan_deviation_is_its_white_noise_then_its_bias_walk() {
     let n = 2_000_000;
     for seed in [0, 1, 2] {
         let mut imu = Imu::new(&p, dt, seed);
-        let mut axes = vec![Vec::with_capacity(n); 6];
+        let mut axes: Vec<Vec<f64>> = (0..6).map(|_| Vec::with_capacity(n)).collect();
         for _ in 0..n {
             let m = imu.measure(&Vec3::zeros(), &Vec3::zeros());
             for a in 0..3 {
@@ -266,7 +266,7 @@ fn sensing_alone_changes_no_flight_and_each_sensor_has_its_own_stream() {
     assert_eq!(a.len(), base.len());
     for (x, y) in a.iter().zip(&base) {
         assert_eq!(x.position_m, y.position_m);
-        assert_eq!(x.thrust_n, y.thrust_n);
+        assert_eq!(x.thrust_n.to_bits(), y.thrust_n.to_bits());
     }
     assert_eq!(imu_readings(&a), imu_readings(&with(0, all.clone())));
     assert_ne!(imu_readings(&a), imu_readings(&with(1, all)));
