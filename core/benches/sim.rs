@@ -135,9 +135,11 @@ fn rotor_scenario(bencher: Bencher, name: &str) {
 
 /// The report's high-gain move (report-2) as the controllers see it through sensors: an
 /// IMU at 1 kHz (the ADIS16448's noise), motion capture at 100 Hz with a 20 ms latency, and
-/// the error-state filter the controllers run on (the issue's ≥ 1 M steps/s case), beside
-/// the same move on the truth (`perfect`) in one run of the bench.
-#[divan::bench(args = ["perfect", "eskf", "eskf-latency"])]
+/// the error-state filter the controllers run on (the issue's ≥ 1 M steps/s case; its
+/// covariance at the default 250 Hz, and at every IMU sample), and the complementary filter
+/// on motion capture with attitude, beside the same move on the truth (`perfect`) in one
+/// run of the bench.
+#[divan::bench(args = ["perfect", "eskf", "eskf-latency", "eskf-1khz-prediction", "complementary"])]
 fn sensed_scenario(bencher: Bencher, case: &str) {
     use quadsim_core::StateEstimatorParams;
     use quadsim_core::navigation::EskfParams;
@@ -147,11 +149,20 @@ fn sensed_scenario(bencher: Bencher, case: &str) {
         let imu = ImuParams::adis16448(1000.0);
         let position = PositionSensorParams {
             latency_s: if case == "eskf-latency" { 0.02 } else { 0.0 },
+            // The complementary filter corrects towards attitude fixes.
+            attitude_noise_rad: (case == "complementary").then_some(0.005),
             ..PositionSensorParams::motion_capture()
         };
-        s.state_estimator = Some(StateEstimatorParams::Eskf(EskfParams::defaults(
-            &imu, &position,
-        )));
+        let mut tuning = EskfParams::defaults(&imu, &position);
+        if case == "eskf-1khz-prediction" {
+            // The covariance at every IMU sample, as before the prediction rate existed.
+            tuning.prediction_rate_hz = 1000.0;
+        }
+        s.state_estimator = Some(if case == "complementary" {
+            StateEstimatorParams::Complementary(quadsim_core::ComplementaryParams::defaults())
+        } else {
+            StateEstimatorParams::Eskf(tuning)
+        });
         s.sensors = SensorParams {
             imu: Some(imu),
             position: Some(position),

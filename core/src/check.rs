@@ -79,6 +79,14 @@ pub enum Rule {
     /// A state estimator without the sensors it fuses.
     #[error("needs sensors.imu and sensors.position (the sensors it fuses)")]
     NeedsSensors,
+    /// A complementary filter without attitude fixes.
+    #[error(
+        "needs sensors.imu and sensors.position with attitude_noise_rad (the attitude it corrects towards)"
+    )]
+    NeedsAttitudeFixes,
+    /// A filter's rate above its IMU's.
+    #[error("must be at most sensors.imu.rate_hz")]
+    AboveImuRate,
     /// A duration that is not a whole number of steps.
     #[error("must be a whole number of steps of simulation.dt_s")]
     NotMultipleOfStep,

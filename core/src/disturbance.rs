@@ -359,14 +359,31 @@ impl Normal {
         if let Some(s) = self.spare.take() {
             return s;
         }
+        let (a, b) = self.polar();
+        self.spare = Some(b);
+        a
+    }
+
+    /// The next two standard normal numbers: the same two [`Normal::draw`] would give in
+    /// turn, without the spare's bookkeeping (an IMU draws twelve a sample).
+    #[inline]
+    pub fn draw_pair(&mut self) -> (f64, f64) {
+        match self.spare.take() {
+            Some(s) => (s, self.draw()),
+            None => self.polar(),
+        }
+    }
+
+    /// One pair of Marsaglia's polar method.
+    #[inline]
+    fn polar(&mut self) -> (f64, f64) {
         loop {
             let u = 2.0 * self.rng.next_f64() - 1.0;
             let v = 2.0 * self.rng.next_f64() - 1.0;
             let s = u * u + v * v;
             if s > 0.0 && s < 1.0 {
                 let k = (-2.0 * s.ln() / s).sqrt();
-                self.spare = Some(v * k);
-                return u * k;
+                return (u * k, v * k);
             }
         }
     }

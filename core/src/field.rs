@@ -288,6 +288,14 @@ pub enum StateEstimatorField {
     InitialGyroBias,
     /// The scale on the sensors' noise.
     NoiseScale,
+    /// The covariance's propagation rate.
+    PredictionRate,
+    /// The complementary filter's k_P.
+    AttitudeGain,
+    /// The complementary filter's k_I.
+    BiasGain,
+    /// The complementary filter's position bandwidth.
+    PositionBandwidth,
 }
 
 /// The field a problem is about, anywhere in a scenario.

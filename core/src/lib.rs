@@ -30,6 +30,7 @@
 
 pub mod airframe;
 pub mod check;
+pub mod complementary;
 pub mod control;
 pub mod disturbance;
 pub mod dynamics;
@@ -55,6 +56,7 @@ pub mod world;
 
 pub use airframe::{Airframe, AirframeParams};
 pub use check::{Invalid, Positive, Positive3, Rule};
+pub use complementary::ComplementaryParams;
 pub use control::{AttitudeFeedforward, ControlOutput, Controller, Sensed, SingularityKind};
 pub use disturbance::{
     Disturbances, Drag, Environment, External, Frame, Gust, Profile, Wind, WrenchProfile,
@@ -67,7 +69,7 @@ pub use field::{
 pub use integrate::Integrator;
 pub use math::{Mat3, Vec3, Vec4};
 pub use metrics::{Metrics, NavigationMetrics};
-pub use navigation::{Assessment, EskfParams, StateEstimatorParams};
+pub use navigation::{Assessment, Bounds, EskfParams, StateEstimatorParams};
 pub use reference::Reference;
 pub use scenario::{
     CloudBudget, InitialState, Parts, PlannerParams, ResourceLimits, RestToRestParams, RunSettings,

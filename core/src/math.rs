@@ -77,6 +77,17 @@ pub fn log_so3(r: &Mat3) -> Vec3 {
 /// Projects a nearly orthogonal matrix back onto SO(3) with one Newton–Schulz step of the
 /// polar decomposition, R ← R (3I − RᵀR) / 2. If ‖RᵀR − I‖ = ε the result is off by O(ε²),
 /// so applied after each RK4 step (where ε ≈ the local truncation error) it keeps R on
+/// The angle of the rotation between `a` and `b` (of aᵀ b), rad in [0, π]: ‖Log(aᵀ b)‖,
+/// from atan2(sin, cos) of the trace and the antisymmetric part (accurate at small angles,
+/// and a tenth of `log_so3`'s cost: the error metrics take it every step).
+#[inline]
+pub fn rotation_angle_between(a: &Mat3, b: &Mat3) -> f64 {
+    let m = a.transpose() * b;
+    let cos = 0.5 * (m.trace() - 1.0);
+    let sin = vee(&m).norm();
+    sin.atan2(cos)
+}
+
 /// SO(3) to rounding without disturbing the integrator's order.
 #[inline]
 pub fn reorthonormalize(r: &Mat3) -> Mat3 {

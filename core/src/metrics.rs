@@ -205,15 +205,14 @@ impl MetricsAccumulator {
         self.estimates += 1;
     }
 
-    /// Records the state estimate's errors (position, velocity, attitude) at one control
-    /// instant.
+    /// Records the norms of the state estimate's errors (position, velocity, attitude) at
+    /// one control instant.
     #[inline]
-    pub(crate) fn navigation(&mut self, errors: &[Vec3; 3]) {
+    pub(crate) fn navigation(&mut self, [p, v, t]: [f64; 3]) {
         let n = self
             .m
             .navigation
             .get_or_insert_with(NavigationMetrics::default);
-        let [p, v, t] = errors.map(|e| e.norm());
         n.position_error_max_m = n.position_error_max_m.max(p);
         n.velocity_error_max_m_s = n.velocity_error_max_m_s.max(v);
         n.attitude_error_max_rad = n.attitude_error_max_rad.max(t);

@@ -29,7 +29,10 @@
 //! or whose innovation covariance is not positive definite, has diverged (the run ends
 //! `diverged`, the event naming the filter).
 
-use crate::math::{Mat, Mat3, Vec3, exp_so3, hat, log_so3, reorthonormalize};
+use crate::complementary::{Complementary, ComplementaryParams};
+use crate::math::{
+    Mat, Mat3, Vec3, exp_so3, hat, log_so3, reorthonormalize, rotation_angle_between,
+};
 use crate::sensor::{Fix, ImuParams, ImuSample, PositionSensorParams};
 use crate::state::State;
 
@@ -65,6 +68,12 @@ pub const MIN_POSITION_SIGMA_M: f64 = 1e-6;
 /// The smallest attitude noise the filter assumes, rad (see [`MIN_POSITION_SIGMA_M`]).
 pub const MIN_ATTITUDE_SIGMA_RAD: f64 = 1e-6;
 
+/// The covariance's default propagation rate, Hz: PX4's EKF2 predicts its covariance at
+/// 100–250 Hz from a faster IMU; at 250 Hz the covariance's discretisation error (second
+/// order in its 4 ms interval) is far below the process noise of any IMU here, and the
+/// filter costs a quarter of a propagation per IMU sample at 1 kHz (BENCHMARKS.md).
+pub const DEFAULT_PREDICTION_RATE_HZ: f64 = 250.0;
+
 /// The error-state filter's tuning: its prior at the start (the state itself starts at
 /// the true initial state: the vehicle is placed where the scenario says) and a scale on
 /// the sensors' declared noise.
@@ -83,13 +92,19 @@ pub struct EskfParams {
     /// The filter's noise is the sensors' declared noise times this (σ, not σ²): 1 is a
     /// filter tuned to the truth, above 1 a cautious one.
     pub noise_scale: f64,
+    /// How often the covariance is propagated, Hz (at most the IMU's rate; the nearest
+    /// whole number of IMU samples, and also at each fix's time). The nominal state takes
+    /// every IMU sample whatever this is (their increments are summed, exactly, between
+    /// two propagations).
+    pub prediction_rate_hz: f64,
 }
 
 impl EskfParams {
     /// The defaults for `imu` and `position`: the position sensor's own noise for the
     /// position, 0.01 m/s and 0.01 rad for a vehicle placed at rest, and for each bias the
     /// declared constant bias's largest axis (what a datasheet's turn-on bias is), at
-    /// least 0.1 m/s² and 0.01 rad/s.
+    /// least 0.1 m/s² and 0.01 rad/s; the covariance propagated at
+    /// [`DEFAULT_PREDICTION_RATE_HZ`] (or the IMU's rate when it is slower).
     pub fn defaults(imu: &ImuParams, position: &PositionSensorParams) -> EskfParams {
         EskfParams {
             initial_position_sigma_m: position.noise_m.max(MIN_POSITION_SIGMA_M),
@@ -98,6 +113,7 @@ impl EskfParams {
             initial_accel_bias_sigma_m_s2: imu.accel_bias_m_s2.amax().max(0.1),
             initial_gyro_bias_sigma_rad_s: imu.gyro_bias_rad_s.amax().max(0.01),
             noise_scale: 1.0,
+            prediction_rate_hz: DEFAULT_PREDICTION_RATE_HZ.min(imu.rate_hz),
         }
     }
 }
@@ -107,6 +123,103 @@ impl EskfParams {
 pub enum StateEstimatorParams {
     /// The error-state Kalman filter (needs an IMU and a position sensor).
     Eskf(EskfParams),
+    /// The complementary filter (needs an IMU and a position sensor with attitude).
+    Complementary(ComplementaryParams),
+}
+
+/// A state estimator as it runs.
+#[derive(Clone, Debug, PartialEq)]
+pub enum StateEstimator {
+    /// The error-state Kalman filter.
+    Eskf(Eskf),
+    /// The complementary filter.
+    Complementary(Complementary),
+}
+
+impl StateEstimator {
+    /// The state the controllers get.
+    #[inline]
+    pub fn believed(&self) -> &State {
+        match self {
+            StateEstimator::Eskf(f) => f.believed(),
+            StateEstimator::Complementary(f) => f.believed(),
+        }
+    }
+
+    /// Takes an IMU sample that ends at `step`.
+    #[inline]
+    pub fn propagate(&mut self, step: u64, imu: &ImuSample) -> Result<(), FilterFault> {
+        match self {
+            StateEstimator::Eskf(f) => f.propagate(step, imu),
+            StateEstimator::Complementary(f) => f
+                .propagate(step, imu)
+                .then_some(())
+                .ok_or(FilterFault::ComplementaryNonFinite),
+        }
+    }
+
+    /// Fuses a fix.
+    pub fn fuse(&mut self, fix: &Fix) -> Result<(), FilterFault> {
+        match self {
+            StateEstimator::Eskf(f) => f.fuse(fix),
+            StateEstimator::Complementary(f) => f
+                .fuse(fix)
+                .then_some(())
+                .ok_or(FilterFault::ComplementaryNonFinite),
+        }
+    }
+
+    /// The norms of the estimate's position, velocity and attitude errors against `truth`.
+    #[inline]
+    pub fn error_norms(&self, truth: &State) -> [f64; 3] {
+        let x = self.believed();
+        [
+            (x.position_m - truth.position_m).norm(),
+            (x.velocity_m_s - truth.velocity_m_s).norm(),
+            rotation_angle_between(&truth.r_body_to_world, &x.r_body_to_world),
+        ]
+    }
+
+    /// The NEES against `truth`, for a filter that keeps a covariance.
+    pub fn nees(&self, truth: &State) -> Option<f64> {
+        match self {
+            StateEstimator::Eskf(f) => Some(f.nees(truth)),
+            StateEstimator::Complementary(_) => None,
+        }
+    }
+
+    /// The estimate against `truth` (the IMU's true `biases`: accelerometer, gyroscope).
+    pub fn assess(&self, truth: &State, biases: (Vec3, Vec3)) -> Assessment {
+        match self {
+            StateEstimator::Eskf(f) => f.assess(truth, biases),
+            StateEstimator::Complementary(f) => {
+                let x = f.believed();
+                let error = errors_of(x, truth);
+                Assessment {
+                    position_m: x.position_m,
+                    velocity_m_s: x.velocity_m_s,
+                    r_body_to_world: x.r_body_to_world,
+                    accel_bias_m_s2: Vec3::zeros(),
+                    gyro_bias_rad_s: f.gyro_bias_rad_s(),
+                    position_error_m: error[0],
+                    velocity_error_m_s: error[1],
+                    attitude_error_rad: error[2],
+                    accel_bias_error_m_s2: -biases.0,
+                    gyro_bias_error_rad_s: f.gyro_bias_rad_s() - biases.1,
+                    bounds: None,
+                }
+            }
+        }
+    }
+}
+
+/// p̂ − p, v̂ − v and Log(Rᵀ R̂) of the estimate `x` against `truth`.
+fn errors_of(x: &State, truth: &State) -> [Vec3; 3] {
+    [
+        x.position_m - truth.position_m,
+        x.velocity_m_s - truth.velocity_m_s,
+        log_so3(&(truth.r_body_to_world.transpose() * x.r_body_to_world)),
+    ]
 }
 
 /// Why a filter stopped.
@@ -116,6 +229,8 @@ pub enum FilterFault {
     NonFinite,
     /// An innovation covariance that is not positive definite.
     CovarianceNotPositive,
+    /// The complementary filter's state is no longer finite.
+    ComplementaryNonFinite,
 }
 
 impl FilterFault {
@@ -124,6 +239,7 @@ impl FilterFault {
         match self {
             FilterFault::NonFinite => "state_estimator_eskf_non_finite",
             FilterFault::CovarianceNotPositive => "state_estimator_eskf_covariance_not_positive",
+            FilterFault::ComplementaryNonFinite => "state_estimator_complementary_non_finite",
         }
     }
 }
@@ -145,19 +261,62 @@ struct Belief {
     p: Blocks,
 }
 
-/// One IMU interval's outcome kept for re-propagation: the step it ends at, the sample
-/// that propagated into it, and the belief after it.
+/// The IMU samples since a propagation, summed in the body frame at its start (Forster et
+/// al. 2017's preintegration, biases held at the estimate's): the rotation ΔR, the velocity
+/// and position increments Δv, Δp, over `t_s`. Applied to a nominal state they give what
+/// one Euler propagation per sample gives (`apply`), so the nominal state takes every
+/// sample however seldom the covariance is propagated.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Interval {
+    dr: Mat3,
+    dv: Vec3,
+    dp: Vec3,
+    t_s: f64,
+}
+
+impl Interval {
+    const EMPTY: Interval = Interval {
+        dr: Mat3::new(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0),
+        dv: Vec3::new(0.0, 0.0, 0.0),
+        dp: Vec3::new(0.0, 0.0, 0.0),
+        t_s: 0.0,
+    };
+
+    /// Adds one sample of specific force `a` and rate `w` (bias-corrected, body) over `dt`.
+    #[inline]
+    fn add(&mut self, a: &Vec3, w: &Vec3, dt: f64) {
+        let a_start = self.dr * a;
+        self.dp += self.dv * dt + a_start * (0.5 * dt * dt);
+        self.dv += a_start * dt;
+        self.dr *= exp_so3(&(w * dt));
+        self.t_s += dt;
+    }
+
+    /// The nominal state `x` moved over the interval in gravity `g` (NED, +z).
+    #[inline]
+    fn apply(&self, x: &mut Nominal, g: f64) {
+        let t = self.t_s;
+        let gravity = Vec3::new(0.0, 0.0, g);
+        x.p += x.v * t + gravity * (0.5 * t * t) + x.r * self.dp;
+        x.v += gravity * t + x.r * self.dv;
+        x.r *= self.dr;
+    }
+}
+
+/// One propagation kept for re-propagation: the step it ends at, the interval that
+/// propagated into it, and the belief after it.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Entry {
     step: u64,
-    imu: ImuSample,
+    interval: Interval,
     belief: Belief,
 }
 
 /// The filter's process and measurement noise.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Noise {
-    /// Per-interval variances: velocity, attitude, accelerometer bias, gyroscope bias.
+    /// Process noise per second (σ² of each density): velocity, attitude, accelerometer
+    /// bias, gyroscope bias; an interval of T adds q T.
     q: [f64; 4],
     position_var: f64,
     attitude_var: Option<f64>,
@@ -170,7 +329,15 @@ pub struct Eskf {
     ring: Vec<Entry>,
     head: usize,
     len: usize,
-    interval_s: f64,
+    /// The IMU's sample interval, s.
+    imu_dt_s: f64,
+    /// The samples since the newest entry.
+    pending: Interval,
+    /// The covariance is propagated at steps that are multiples of this …
+    predict_steps: u64,
+    /// … and of this (the position sensor's period: a fix finds a kept belief at its
+    /// own step).
+    fix_steps: u64,
     gravity_m_s2: f64,
     noise: Noise,
     /// The newest gyroscope sample, rad/s: the controllers' body rates are it less the
@@ -182,8 +349,9 @@ pub struct Eskf {
 
 impl Eskf {
     /// A filter starting at `initial` with `tuning`, for an IMU sampled every
-    /// `imu_period` steps of `dt_s` and fixes `latency_steps` old when delivered, in a
-    /// world of gravity `gravity_m_s2` (the controller's model's).
+    /// `imu_period` steps of `dt_s` and fixes taken every `fix_period` steps and
+    /// `latency_steps` old when delivered, in a world of gravity `gravity_m_s2` (the
+    /// controller's model's).
     #[allow(
         clippy::too_many_arguments,
         reason = "the filter's every input, each used once at construction"
@@ -195,17 +363,16 @@ impl Eskf {
         initial: &State,
         gravity_m_s2: f64,
         dt_s: f64,
-        imu_period: u64,
-        latency_steps: u64,
+        (imu_period, fix_period, latency_steps): (u64, u64, u64),
     ) -> Eskf {
-        let interval = imu_period as f64 * dt_s;
+        let imu_dt = imu_period as f64 * dt_s;
         let s2 = tuning.noise_scale * tuning.noise_scale;
         let noise = Noise {
             q: [
-                s2 * imu.accel_noise_density_m_s2_sqrt_hz.powi(2) * interval,
-                s2 * imu.gyro_noise_density_rad_s_sqrt_hz.powi(2) * interval,
-                s2 * imu.accel_bias_walk_m_s3_sqrt_hz.powi(2) * interval,
-                s2 * imu.gyro_bias_walk_rad_s2_sqrt_hz.powi(2) * interval,
+                s2 * imu.accel_noise_density_m_s2_sqrt_hz.powi(2),
+                s2 * imu.gyro_noise_density_rad_s_sqrt_hz.powi(2),
+                s2 * imu.accel_bias_walk_m_s3_sqrt_hz.powi(2),
+                s2 * imu.gyro_bias_walk_rad_s2_sqrt_hz.powi(2),
             ],
             position_var: (tuning.noise_scale * position.noise_m)
                 .max(MIN_POSITION_SIGMA_M)
@@ -237,19 +404,25 @@ impl Eskf {
             },
             p,
         };
-        // One entry for now and one per IMU sample a delayed fix may reach back over (one
+        let every = ((imu.rate_hz / tuning.prediction_rate_hz).round() as u64).max(1);
+        let predict_steps = every * imu_period;
+        // One entry for now and one per propagation a delayed fix may reach back over (one
         // entry without latency: the belief is then propagated in place, not copied).
-        let capacity = (latency_steps / imu_period + 1) as usize;
+        let capacity =
+            (latency_steps / predict_steps + latency_steps / fix_period.max(1) + 1) as usize;
         let first = Entry {
             step: 0,
-            imu: ImuSample::default(),
+            interval: Interval::EMPTY,
             belief,
         };
         Eskf {
             ring: vec![first; capacity],
             head: 0,
             len: 1,
-            interval_s: interval,
+            imu_dt_s: imu_dt,
+            pending: Interval::EMPTY,
+            predict_steps,
+            fix_steps: fix_period.max(1),
             gravity_m_s2,
             noise,
             gyro_rad_s: initial.omega_body_rad_s,
@@ -264,8 +437,21 @@ impl Eskf {
         &self.believed
     }
 
-    /// Propagates the belief by an IMU sample that ends at `step`.
+    /// Takes an IMU sample that ends at `step`: its increments join the interval since the
+    /// last propagation, and the covariance is propagated when `step` is due.
     pub fn propagate(&mut self, step: u64, imu: &ImuSample) -> Result<(), FilterFault> {
+        let x = &self.entry(self.len - 1).belief.x;
+        let (a, w) = (imu.accel_m_s2 - x.accel_bias, imu.gyro_rad_s - x.gyro_bias);
+        self.pending.add(&a, &w, self.imu_dt_s);
+        self.gyro_rad_s = imu.gyro_rad_s;
+        if step.is_multiple_of(self.predict_steps) || step.is_multiple_of(self.fix_steps) {
+            self.flush(step);
+        }
+        self.settle()
+    }
+
+    /// Propagates the newest belief over the pending interval into a new entry at `step`.
+    fn flush(&mut self, step: u64) {
         // The slot after the newest (the oldest's, when the ring is full; the newest's
         // own when it keeps only now): the newest belief is copied there once and
         // propagated in place.
@@ -280,17 +466,17 @@ impl Eskf {
         if from != to {
             self.ring[to].belief = self.ring[from].belief;
         }
-        let (dt, g, noise) = (self.interval_s, self.gravity_m_s2, self.noise);
+        let (g, noise, interval) = (self.gravity_m_s2, self.noise, self.pending);
         let e = &mut self.ring[to];
         e.step = step;
-        e.imu = *imu;
-        propagate(&mut e.belief, imu, dt, g, &noise);
-        self.gyro_rad_s = imu.gyro_rad_s;
-        self.settle()
+        e.interval = interval;
+        propagate(&mut e.belief, &interval, g, &noise);
+        self.pending = Interval::EMPTY;
     }
 
-    /// Fuses a fix: at the newest kept state taken at or before it, then the IMU samples
-    /// since are propagated again. A fix older than every kept state is ignored (the ring
+    /// Fuses a fix: at the newest kept state taken at or before it (at its own step: the
+    /// covariance is propagated at each fix's time), then the intervals since are
+    /// propagated again (each with the biases it was summed with). A fix older than every kept state is ignored (the ring
     /// covers the sensor's latency, so none is).
     pub fn fuse(&mut self, fix: &Fix) -> Result<(), FilterFault> {
         let Some(at) = (0..self.len)
@@ -306,27 +492,17 @@ impl Eskf {
             let (from, to) = ((self.head + i - 1) % c, (self.head + i) % c);
             self.ring[to].belief = self.ring[from].belief;
             let e = &mut self.ring[to];
-            propagate(
-                &mut e.belief,
-                &e.imu,
-                self.interval_s,
-                self.gravity_m_s2,
-                &noise,
-            );
+            propagate(&mut e.belief, &e.interval, self.gravity_m_s2, &noise);
         }
         self.settle()
     }
 
-    /// The newest estimate's error against `truth`: p̂ − p, v̂ − v and Log(Rᵀ R̂) (with
-    /// R = R̂ Exp(δθ), this is −δθ to first order).
+    /// The estimate's error now against `truth`: p̂ − p, v̂ − v and Log(Rᵀ R̂) (with
+    /// R = R̂ Exp(δθ), this is −δθ to first order). Its covariance is the newest
+    /// propagation's, at most one prediction interval old.
     #[inline]
     pub fn errors(&self, truth: &State) -> [Vec3; 3] {
-        let x = &self.entry(self.len - 1).belief.x;
-        [
-            x.p - truth.position_m,
-            x.v - truth.velocity_m_s,
-            log_so3(&(truth.r_body_to_world.transpose() * x.r)),
-        ]
+        errors_of(&self.believed, truth)
     }
 
     /// The normalised estimation error squared of (δp, δv, δθ) against `truth`: χ² with 9
@@ -339,13 +515,13 @@ impl Eskf {
     /// biases are estimated against the IMU's own `biases` (accelerometer, gyroscope).
     pub fn assess(&self, truth: &State, biases: (Vec3, Vec3)) -> Assessment {
         let b = &self.entry(self.len - 1).belief;
-        let x = &b.x;
+        let (x, now) = (&b.x, &self.believed);
         let error = self.errors(truth);
         let sigma3 = |k: usize| Vec3::from_fn(|i, _| 3.0 * b.p[k][k][(i, i)].max(0.0).sqrt());
         Assessment {
-            position_m: x.p,
-            velocity_m_s: x.v,
-            r_body_to_world: x.r,
+            position_m: now.position_m,
+            velocity_m_s: now.velocity_m_s,
+            r_body_to_world: now.r_body_to_world,
             accel_bias_m_s2: x.accel_bias,
             gyro_bias_rad_s: x.gyro_bias,
             position_error_m: error[0],
@@ -353,10 +529,12 @@ impl Eskf {
             attitude_error_rad: error[2],
             accel_bias_error_m_s2: x.accel_bias - biases.0,
             gyro_bias_error_rad_s: x.gyro_bias - biases.1,
-            position_3sigma_m: sigma3(0),
-            velocity_3sigma_m_s: sigma3(1),
-            attitude_3sigma_rad: sigma3(2),
-            nees: nees(&b.p, &error),
+            bounds: Some(Bounds {
+                position_3sigma_m: sigma3(0),
+                velocity_3sigma_m_s: sigma3(1),
+                attitude_3sigma_rad: sigma3(2),
+                nees: nees(&b.p, &error),
+            }),
         }
     }
 
@@ -374,21 +552,22 @@ impl Eskf {
     /// the next propagation; checking all 225 took a third of the filter's time).
     fn settle(&mut self) -> Result<(), FilterFault> {
         let b = &self.entry(self.len - 1).belief;
+        let mut x = b.x;
+        self.pending.apply(&mut x, self.gravity_m_s2);
         let finite = (0..5).all(|k| (0..3).all(|i| b.p[k][k][(i, i)].is_finite()))
-            && [b.x.p, b.x.v, b.x.accel_bias, b.x.gyro_bias]
+            && [x.p, x.v, x.accel_bias, x.gyro_bias]
                 .iter()
                 .all(|v| v.iter().all(|x| x.is_finite()))
-            && b.x.r.iter().all(|x| x.is_finite());
+            && x.r.iter().all(|x| x.is_finite());
         if !finite {
             return Err(FilterFault::NonFinite);
         }
-        let believed = State {
-            position_m: b.x.p,
-            velocity_m_s: b.x.v,
-            r_body_to_world: b.x.r,
-            omega_body_rad_s: self.gyro_rad_s - b.x.gyro_bias,
+        self.believed = State {
+            position_m: x.p,
+            velocity_m_s: x.v,
+            r_body_to_world: x.r,
+            omega_body_rad_s: self.gyro_rad_s - x.gyro_bias,
         };
-        self.believed = believed;
         Ok(())
     }
 }
@@ -416,6 +595,13 @@ pub struct Assessment {
     pub accel_bias_error_m_s2: Vec3,
     /// ω̂_b − ω_b, rad/s.
     pub gyro_bias_error_rad_s: Vec3,
+    /// The filter's own bounds; `None` for a filter that keeps no covariance.
+    pub bounds: Option<Bounds>,
+}
+
+/// A covariance's view of its estimate's errors.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Bounds {
     /// 3σ of each position axis, m.
     pub position_3sigma_m: Vec3,
     /// 3σ of each velocity axis, m/s.
@@ -463,19 +649,19 @@ fn nees(p: &Blocks, error: &[Vec3; 3]) -> f64 {
     y.iter().map(|v| v * v).sum()
 }
 
-/// Propagates `b` by one IMU sample over `dt` (Solà §5.4): the nominal state, then
-/// P ← F P Fᵀ + Q by blocks.
+/// Propagates `b` over `interval` (Solà §5.4, with the interval's totals for one sample):
+/// the nominal state by the summed increments, then P ← F P Fᵀ + Q by blocks, F built from
+/// the interval's mean specific force Δv/T and its rotation ΔR.
 #[inline]
-fn propagate(b: &mut Belief, imu: &ImuSample, dt: f64, gravity_m_s2: f64, noise: &Noise) {
-    let x = &mut b.x;
-    let a_body = imu.accel_m_s2 - x.accel_bias;
-    let w = imu.gyro_rad_s - x.gyro_bias;
-    let r = x.r;
-    let a_world = r * a_body + Vec3::new(0.0, 0.0, gravity_m_s2);
-    let turn = exp_so3(&(w * dt));
-    x.p += x.v * dt + a_world * (0.5 * dt * dt);
-    x.v += a_world * dt;
-    x.r = r * turn;
+fn propagate(b: &mut Belief, interval: &Interval, gravity_m_s2: f64, noise: &Noise) {
+    let dt = interval.t_s;
+    if dt <= 0.0 {
+        return;
+    }
+    let r = b.x.r;
+    let a_body = interval.dv / dt;
+    let turn = interval.dr;
+    interval.apply(&mut b.x, gravity_m_s2);
 
     // F's non-identity blocks.
     let fa = -(r * hat(&a_body)) * dt; // ∂δv/∂δθ
@@ -516,7 +702,7 @@ fn propagate(b: &mut Belief, imu: &ImuSample, dt: f64, gravity_m_s2: f64, noise:
     }
     for (k, q) in noise.q.iter().enumerate() {
         for i in 0..3 {
-            p[k + 1][k + 1][(i, i)] += q;
+            p[k + 1][k + 1][(i, i)] += q * dt;
         }
     }
 }

@@ -611,12 +611,28 @@ impl Parts {
     }
 
     /// Every rule the state estimator breaks: its prior's σ and the noise scale positive,
-    /// and the sensors it fuses present.
+    /// its prediction rate positive and at most the IMU's, and the sensors it fuses
+    /// present.
     fn state_estimator_problems(&self) -> Vec<Invalid<StateEstimatorField>> {
         use StateEstimatorField as F;
         let mut c = Checker::new();
-        let Some(StateEstimatorParams::Eskf(e)) = &self.state_estimator else {
-            return c.problems;
+        let e = match &self.state_estimator {
+            None => return c.problems,
+            Some(StateEstimatorParams::Complementary(g)) => {
+                let attitude = self
+                    .sensors
+                    .position
+                    .as_ref()
+                    .is_some_and(|p| p.attitude_noise_rad.is_some());
+                if self.sensors.imu.is_none() || !attitude {
+                    c.push(F::Kind, Rule::NeedsAttitudeFixes);
+                }
+                c.positive(F::AttitudeGain, g.attitude_gain_1_s);
+                c.non_negative(F::BiasGain, g.bias_gain_1_s2);
+                c.positive(F::PositionBandwidth, g.position_bandwidth_rad_s);
+                return c.problems;
+            }
+            Some(StateEstimatorParams::Eskf(e)) => e,
         };
         if self.sensors.imu.is_none() || self.sensors.position.is_none() {
             c.push(F::Kind, Rule::NeedsSensors);
@@ -627,6 +643,16 @@ impl Parts {
         c.positive(F::InitialAccelBias, e.initial_accel_bias_sigma_m_s2);
         c.positive(F::InitialGyroBias, e.initial_gyro_bias_sigma_rad_s);
         c.positive(F::NoiseScale, e.noise_scale);
+        match (
+            crate::check::positive(e.prediction_rate_hz),
+            &self.sensors.imu,
+        ) {
+            (Err(rule), _) => c.push(F::PredictionRate, rule),
+            (Ok(hz), Some(imu)) if hz > imu.rate_hz => {
+                c.push(F::PredictionRate, Rule::AboveImuRate)
+            }
+            _ => {}
+        }
         c.problems
     }
 }

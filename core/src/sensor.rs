@@ -142,6 +142,18 @@ pub fn latency_steps(latency_s: f64, dt_s: f64) -> u64 {
     (latency_s / dt_s).round() as u64
 }
 
+/// The specific force an accelerometer at the centre of mass reads, body FRD, m/s²:
+/// f = Rᵀ (a − g e3), with a the acceleration in the world frame (NED: gravity is +g e3, so
+/// at rest it reads −g on body z, "up").
+#[inline]
+pub fn specific_force_body(
+    r_body_to_world: &Mat3,
+    acceleration_world_m_s2: &Vec3,
+    gravity_m_s2: f64,
+) -> Vec3 {
+    r_body_to_world.transpose() * (acceleration_world_m_s2 - Vec3::new(0.0, 0.0, gravity_m_s2))
+}
+
 /// One IMU sample (body FRD).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ImuSample {
@@ -191,13 +203,16 @@ impl Imu {
         omega_body_rad_s: &Vec3,
         specific_force_body_m_s2: &Vec3,
     ) -> ImuSample {
-        let gyro = omega_body_rad_s + self.gyro_bias_rad_s + self.draw3() * self.gyro_sigma;
-        let accel =
-            specific_force_body_m_s2 + self.accel_bias_m_s2 + self.draw3() * self.accel_sigma;
-        let gyro_step = self.draw3() * self.gyro_walk;
-        let accel_step = self.draw3() * self.accel_walk;
-        self.gyro_bias_rad_s += gyro_step;
-        self.accel_bias_m_s2 += accel_step;
+        // Twelve draws in pairs, in the order one at a time would give them.
+        let mut n = [0.0; 12];
+        for k in 0..6 {
+            (n[2 * k], n[2 * k + 1]) = self.noise.draw_pair();
+        }
+        let v = |i: usize| Vec3::new(n[i], n[i + 1], n[i + 2]);
+        let gyro = omega_body_rad_s + self.gyro_bias_rad_s + v(0) * self.gyro_sigma;
+        let accel = specific_force_body_m_s2 + self.accel_bias_m_s2 + v(3) * self.accel_sigma;
+        self.gyro_bias_rad_s += v(6) * self.gyro_walk;
+        self.accel_bias_m_s2 += v(9) * self.accel_walk;
         ImuSample {
             gyro_rad_s: gyro,
             accel_m_s2: accel,
@@ -212,14 +227,6 @@ impl Imu {
     /// The accelerometer's bias now, m/s².
     pub fn accel_bias_m_s2(&self) -> Vec3 {
         self.accel_bias_m_s2
-    }
-
-    #[inline]
-    fn draw3(&mut self) -> Vec3 {
-        let x = self.noise.draw();
-        let y = self.noise.draw();
-        let z = self.noise.draw();
-        Vec3::new(x, y, z)
     }
 }
 

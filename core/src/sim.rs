@@ -6,6 +6,7 @@
 
 use std::ops::ControlFlow;
 
+use crate::complementary::Complementary;
 use crate::control::{ControlOutput, Controller, Sensed, SingularityKind};
 use crate::disturbance::{Disturbances, Environment, External};
 use crate::estimator::Estimator;
@@ -14,12 +15,12 @@ use crate::math::{
     E3, Vec3, Vec4, euler_zyx_from_rotation, quaternion_from_rotation, unwrap_angle,
 };
 use crate::metrics::{Metrics, MetricsAccumulator, Observation};
-use crate::navigation::{Assessment, Eskf, StateEstimatorParams};
+use crate::navigation::{Assessment, Eskf, StateEstimator, StateEstimatorParams};
 use crate::plan::{Planner, PlannerEvent};
 use crate::reference::Reference;
 use crate::rotor::{MAX_ROTORS, Mixer, RotorSet, RotorState};
 use crate::scenario::Scenario;
-use crate::sensor::{Imu, ImuSample, PositionSensor};
+use crate::sensor::{Imu, ImuSample, PositionSensor, specific_force_body};
 use crate::state::{Command, State, Wrench};
 use crate::vehicle::{SaturationFlags, Vehicle};
 
@@ -350,7 +351,20 @@ pub fn fly_open_loop(
 
 /// Runs `scenario` from its initial state, reporting each sample to `observer`.
 pub fn run(scenario: &Scenario, observer: &mut impl Observer) -> RunSummary {
-    let mut run = Stepper::new(scenario);
+    // Two loops, monomorphised apart: without sensors none of their stage is compiled in
+    // (tested at each step, they cost 0.4–1.0 % more instructions on the report's runs,
+    // callgrind, BENCHMARKS.md).
+    if scenario.sensors.is_empty() {
+        drive(Stepper::<false>::new(scenario), observer)
+    } else {
+        drive(Stepper::<true>::new(scenario), observer)
+    }
+}
+
+fn drive<const SENSED: bool>(
+    mut run: Stepper<'_, SENSED>,
+    observer: &mut impl Observer,
+) -> RunSummary {
     let outcome = loop {
         if let ControlFlow::Break(outcome) = run.step(observer) {
             break outcome;
@@ -387,7 +401,9 @@ struct Tick {
 /// One run in progress: the loop's state, advanced by [`Stepper::step`] through named
 /// stages (sense, actuate, observe, report, integrate, advance). A new part of the loop is
 /// a new stage or a field here, not an edit inside a long loop.
-struct Stepper<'s> {
+/// `SENSED`: the scenario has sensors (`sensing` is then `Some`); without, every sensing
+/// stage is compiled out.
+struct Stepper<'s, const SENSED: bool> {
     scenario: &'s Scenario,
     planner: Planner,
     controller: Controller,
@@ -416,8 +432,8 @@ struct Stepper<'s> {
     tick: Tick,
 }
 
-impl<'s> Stepper<'s> {
-    fn new(scenario: &'s Scenario) -> Stepper<'s> {
+impl<'s, const SENSED: bool> Stepper<'s, SENSED> {
+    fn new(scenario: &'s Scenario) -> Stepper<'s, SENSED> {
         let dt = scenario.settings.dt_s;
         let rotors = scenario
             .rotors
@@ -498,10 +514,10 @@ impl<'s> Stepper<'s> {
             estimate: tick.estimate,
         };
         // The controllers run on the estimate when there is one, else on the truth.
-        let believed = self
-            .sensing
-            .as_ref()
-            .map_or(&self.state, |s| s.believed(&self.state));
+        let believed = match &self.sensing {
+            Some(s) if SENSED => s.believed(&self.state),
+            _ => &self.state,
+        };
         tick.out = self
             .controller
             .compute(&self.scenario.model, believed, reference, &sensed);
@@ -593,8 +609,8 @@ impl<'s> Stepper<'s> {
             },
             settings.goal_tolerance_m,
         );
-        if let Some(e) = self.sensing.as_ref().and_then(Sensing::filter) {
-            self.metrics.navigation(&e.errors(state));
+        if SENSED && let Some(e) = self.sensing.as_ref().and_then(Sensing::filter) {
+            self.metrics.navigation(e.error_norms(state));
         }
         if let Some(w) = &tick.estimate {
             self.metrics.estimate(
@@ -694,11 +710,15 @@ impl<'s> Stepper<'s> {
                     speeds_rad_s: r.speeds_rad_s,
                     commands_rad_s,
                 }),
-            sensing: self.sensing.as_ref().map(|s| SensingSample {
-                imu: s.last_imu,
-                fix_position_m: s.last_fix_m,
-                estimate: s.assess(state),
-            }),
+            sensing: self
+                .sensing
+                .as_ref()
+                .filter(|_| SENSED)
+                .map(|s| SensingSample {
+                    imu: s.last_imu,
+                    fix_position_m: s.last_fix_m,
+                    estimate: s.assess(state),
+                }),
         })
     }
 
@@ -742,6 +762,9 @@ impl<'s> Stepper<'s> {
     /// read; the filter's fault, if it fails.
     #[inline(always)]
     fn navigate(&mut self, next: &State) -> Option<&'static str> {
+        if !SENSED {
+            return None;
+        }
         let sensing = self.sensing.as_mut()?;
         let step = self.n + 1;
         if let Some(f) = sensing.filter() {
@@ -757,21 +780,28 @@ impl<'s> Stepper<'s> {
                     &self.tick,
                     next,
                 );
-                let m = self.scenario.vehicle.mass_kg;
-                Some(
-                    (next.r_body_to_world.transpose() * w.force_world_n
-                        - E3 * self.tick.command.thrust_n)
-                        / m,
-                )
+                // The plant's acceleration at the step's end: gravity, the thrust held
+                // over the step, the external wrench (with the rotors' change).
+                let v = &self.scenario.vehicle;
+                let a = E3 * v.gravity_m_s2
+                    + (w.force_world_n - next.r_body_to_world * E3 * self.tick.command.thrust_n)
+                        / v.mass_kg;
+                Some(specific_force_body(
+                    &next.r_body_to_world,
+                    &a,
+                    v.gravity_m_s2,
+                ))
             }
             _ => None,
         };
         let sensing = self.sensing.as_mut()?;
         let read = sensing.read(step, next, specific_force.as_ref());
-        if let (Ok(true), Some(f)) = (read, sensing.filter()) {
+        if read == Ok(true)
+            && let Some(nees) = sensing.filter().and_then(|f| f.nees(next))
+        {
             // The NEES after each fix (the posterior), not at every step: a 9×9
             // factorisation a step was a third of the filter's cost (callgrind).
-            self.metrics.nees(f.nees(next));
+            self.metrics.nees(nees);
         }
         read.err().map(|fault| fault.reason())
     }
@@ -827,8 +857,8 @@ impl<'s> Stepper<'s> {
             // The estimator knows the commanded wrench, not the motors' lag, and the
             // state the controllers get (the estimate's, with a state estimator).
             let (from, to) = match self.sensing.as_ref().and_then(Sensing::filter) {
-                Some(f) => (&self.sensing_before, f.believed()),
-                None => (&self.state, next),
+                Some(f) if SENSED => (&self.sensing_before, f.believed()),
+                _ => (&self.state, next),
             };
             e.update(&self.scenario.model, from, to, &tick.known, dt);
         }
@@ -855,7 +885,7 @@ impl<'s> Stepper<'s> {
 struct Sensing {
     imu: Option<Imu>,
     position: Option<PositionSensor>,
-    filter: Option<Eskf>,
+    filter: Option<StateEstimator>,
     /// The IMU's newest sample.
     last_imu: Option<ImuSample>,
     /// The newest fix delivered (the initial position before the first).
@@ -875,17 +905,32 @@ impl Sensing {
             .position
             .as_ref()
             .map(|p| PositionSensor::new(p, dt, seed));
+        let imu_period = imu.as_ref().map_or(1, |i| i.period_steps);
+        let (fix_period, latency) = position
+            .as_ref()
+            .map_or((1, 0), |p| (p.period_steps, p.latency_steps));
+        let gravity = scenario.model.gravity_m_s2;
         let filter = match (&scenario.state_estimator, &s.imu, &s.position) {
-            (Some(StateEstimatorParams::Eskf(tuning)), Some(i), Some(p)) => Some(Eskf::new(
-                tuning,
-                i,
-                p,
-                &scenario.initial,
-                scenario.model.gravity_m_s2,
-                dt,
-                imu.as_ref().map_or(1, |i| i.period_steps),
-                position.as_ref().map_or(0, |p| p.latency_steps),
-            )),
+            (Some(StateEstimatorParams::Eskf(tuning)), Some(i), Some(p)) => {
+                Some(StateEstimator::Eskf(Eskf::new(
+                    tuning,
+                    i,
+                    p,
+                    &scenario.initial,
+                    gravity,
+                    dt,
+                    (imu_period, fix_period, latency),
+                )))
+            }
+            (Some(StateEstimatorParams::Complementary(gains)), Some(_), Some(_)) => {
+                Some(StateEstimator::Complementary(Complementary::new(
+                    gains,
+                    &scenario.initial,
+                    gravity,
+                    (imu_period as f64 * dt, fix_period as f64 * dt),
+                    (imu_period, latency),
+                )))
+            }
             _ => None,
         };
         Some(Sensing {
@@ -897,14 +942,14 @@ impl Sensing {
         })
     }
 
-    fn filter(&self) -> Option<&Eskf> {
+    fn filter(&self) -> Option<&StateEstimator> {
         self.filter.as_ref()
     }
 
     /// The state the controllers get: the filter's, or the truth without one.
     #[inline]
     fn believed<'a>(&'a self, truth: &'a State) -> &'a State {
-        self.filter.as_ref().map_or(truth, Eskf::believed)
+        self.filter.as_ref().map_or(truth, StateEstimator::believed)
     }
 
     /// The filter's estimate against `truth`.

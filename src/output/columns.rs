@@ -11,7 +11,8 @@ use std::ops::ControlFlow;
 
 use quadsim_core::math::{euler_zyx_from_rotation, wrap_angle};
 use quadsim_core::{
-    Assessment, External, ImuSample, Observer, RotorSample, Sample, Scenario, Wrench,
+    Assessment, Bounds, External, ImuSample, Observer, RotorSample, Sample, Scenario,
+    StateEstimatorParams, Wrench,
 };
 
 /// One output column.
@@ -292,6 +293,14 @@ fn nav(s: &Sample, f: impl Fn(&Assessment) -> f64) -> f64 {
         .map_or(f64::NAN, f)
 }
 
+fn bound(s: &Sample, f: impl Fn(&Bounds) -> f64) -> f64 {
+    s.sensing
+        .and_then(|x| x.estimate)
+        .and_then(|e| e.bounds)
+        .as_ref()
+        .map_or(f64::NAN, f)
+}
+
 /// The columns of a run with an IMU: its newest sample (held between samples; NaN before
 /// the first, at t = 0).
 pub static IMU_COLUMNS: &[Column] = &[
@@ -351,7 +360,7 @@ pub static FIX_COLUMNS: &[Column] = &[
 ];
 
 /// The columns of a run with a state estimator: the estimate, its error against the
-/// truth, the filter's 3σ bounds and the NEES.
+/// truth, the estimated biases.
 pub static NAVIGATION_COLUMNS: &[Column] = &[
     col!("est_x_m", "m", "estimated position, north", |s| nav(
         s,
@@ -453,66 +462,6 @@ pub static NAVIGATION_COLUMNS: &[Column] = &[
         |s| nav(s, |e| e.attitude_error_rad[2])
     ),
     col!(
-        "est_3sigma_x_m",
-        "m",
-        "filter's 3-sigma bound of the position, north",
-        |s| nav(s, |e| e.position_3sigma_m[0])
-    ),
-    col!(
-        "est_3sigma_y_m",
-        "m",
-        "filter's 3-sigma bound of the position, east",
-        |s| nav(s, |e| e.position_3sigma_m[1])
-    ),
-    col!(
-        "est_3sigma_z_m",
-        "m",
-        "filter's 3-sigma bound of the position, down",
-        |s| nav(s, |e| e.position_3sigma_m[2])
-    ),
-    col!(
-        "est_3sigma_vx_m_s",
-        "m/s",
-        "filter's 3-sigma bound of the velocity, north",
-        |s| nav(s, |e| e.velocity_3sigma_m_s[0])
-    ),
-    col!(
-        "est_3sigma_vy_m_s",
-        "m/s",
-        "filter's 3-sigma bound of the velocity, east",
-        |s| nav(s, |e| e.velocity_3sigma_m_s[1])
-    ),
-    col!(
-        "est_3sigma_vz_m_s",
-        "m/s",
-        "filter's 3-sigma bound of the velocity, down",
-        |s| nav(s, |e| e.velocity_3sigma_m_s[2])
-    ),
-    col!(
-        "est_3sigma_att_x_rad",
-        "rad",
-        "filter's 3-sigma bound of the attitude, body x",
-        |s| nav(s, |e| e.attitude_3sigma_rad[0])
-    ),
-    col!(
-        "est_3sigma_att_y_rad",
-        "rad",
-        "filter's 3-sigma bound of the attitude, body y",
-        |s| nav(s, |e| e.attitude_3sigma_rad[1])
-    ),
-    col!(
-        "est_3sigma_att_z_rad",
-        "rad",
-        "filter's 3-sigma bound of the attitude, body z",
-        |s| nav(s, |e| e.attitude_3sigma_rad[2])
-    ),
-    col!(
-        "est_nees",
-        "1",
-        "normalised estimation error squared of position, velocity and attitude (chi-square, 9 degrees of freedom)",
-        |s| nav(s, |e| e.nees)
-    ),
-    col!(
         "est_accel_bias_x_m_s2",
         "m/s^2",
         "estimated accelerometer bias, body x",
@@ -547,6 +496,71 @@ pub static NAVIGATION_COLUMNS: &[Column] = &[
         "rad/s",
         "estimated gyroscope bias, body z",
         |s| nav(s, |e| e.gyro_bias_rad_s[2])
+    ),
+];
+
+/// The columns of a run whose state estimator keeps a covariance (the error-state
+/// filter): its 3σ bounds and the NEES.
+pub static BOUND_COLUMNS: &[Column] = &[
+    col!(
+        "est_3sigma_x_m",
+        "m",
+        "filter's 3-sigma bound of the position, north",
+        |s| bound(s, |b| b.position_3sigma_m[0])
+    ),
+    col!(
+        "est_3sigma_y_m",
+        "m",
+        "filter's 3-sigma bound of the position, east",
+        |s| bound(s, |b| b.position_3sigma_m[1])
+    ),
+    col!(
+        "est_3sigma_z_m",
+        "m",
+        "filter's 3-sigma bound of the position, down",
+        |s| bound(s, |b| b.position_3sigma_m[2])
+    ),
+    col!(
+        "est_3sigma_vx_m_s",
+        "m/s",
+        "filter's 3-sigma bound of the velocity, north",
+        |s| bound(s, |b| b.velocity_3sigma_m_s[0])
+    ),
+    col!(
+        "est_3sigma_vy_m_s",
+        "m/s",
+        "filter's 3-sigma bound of the velocity, east",
+        |s| bound(s, |b| b.velocity_3sigma_m_s[1])
+    ),
+    col!(
+        "est_3sigma_vz_m_s",
+        "m/s",
+        "filter's 3-sigma bound of the velocity, down",
+        |s| bound(s, |b| b.velocity_3sigma_m_s[2])
+    ),
+    col!(
+        "est_3sigma_att_x_rad",
+        "rad",
+        "filter's 3-sigma bound of the attitude, body x",
+        |s| bound(s, |b| b.attitude_3sigma_rad[0])
+    ),
+    col!(
+        "est_3sigma_att_y_rad",
+        "rad",
+        "filter's 3-sigma bound of the attitude, body y",
+        |s| bound(s, |b| b.attitude_3sigma_rad[1])
+    ),
+    col!(
+        "est_3sigma_att_z_rad",
+        "rad",
+        "filter's 3-sigma bound of the attitude, body z",
+        |s| bound(s, |b| b.attitude_3sigma_rad[2])
+    ),
+    col!(
+        "est_nees",
+        "1",
+        "normalised estimation error squared of position, velocity and attitude (chi-square, 9 degrees of freedom)",
+        |s| bound(s, |b| b.nees)
     ),
 ];
 
@@ -655,6 +669,8 @@ pub struct ColumnSet {
     pub fix: bool,
     /// [`NAVIGATION_COLUMNS`].
     pub navigation: bool,
+    /// [`BOUND_COLUMNS`].
+    pub bounds: bool,
     /// The rotors, 0 for the ideal wrench: so many of [`ROTOR_SPEED_COLUMNS`], then of
     /// [`ROTOR_COMMAND_COLUMNS`].
     pub rotors: usize,
@@ -669,6 +685,10 @@ impl ColumnSet {
             imu: scenario.sensors().imu.is_some(),
             fix: scenario.sensors().position.is_some(),
             navigation: scenario.state_estimator().is_some(),
+            bounds: matches!(
+                scenario.state_estimator(),
+                Some(StateEstimatorParams::Eskf(_))
+            ),
             rotors: scenario.rotor_count(),
         }
     }
@@ -697,6 +717,7 @@ impl ColumnSet {
             } else {
                 none
             })
+            .chain(if self.bounds { BOUND_COLUMNS } else { none })
     }
 }
 
@@ -711,6 +732,7 @@ pub fn every_column() -> impl Iterator<Item = &'static Column> {
         .chain(IMU_COLUMNS)
         .chain(FIX_COLUMNS)
         .chain(NAVIGATION_COLUMNS)
+        .chain(BOUND_COLUMNS)
 }
 
 /// The nullable last column.

@@ -10,9 +10,9 @@ mod summary;
 mod tables;
 
 pub use self::columns::{
-    CLEARANCE_COLUMN, COLUMNS, Column, ColumnSet, DISTURBANCE_COLUMNS, ESTIMATE_COLUMNS,
-    FIX_COLUMNS, IMU_COLUMNS, NAVIGATION_COLUMNS, ROTOR_COMMAND_COLUMNS, ROTOR_SPEED_COLUMNS,
-    Trajectory, TrajectoryCollector, every_column,
+    BOUND_COLUMNS, CLEARANCE_COLUMN, COLUMNS, Column, ColumnSet, DISTURBANCE_COLUMNS,
+    ESTIMATE_COLUMNS, FIX_COLUMNS, IMU_COLUMNS, NAVIGATION_COLUMNS, ROTOR_COMMAND_COLUMNS,
+    ROTOR_SPEED_COLUMNS, Trajectory, TrajectoryCollector, every_column,
 };
 pub use self::parquet::{
     NamedColumns, ParquetError, ParquetSink, read_parquet_columns, write_parquet,

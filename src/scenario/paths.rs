@@ -412,6 +412,10 @@ pub(crate) fn state_estimator_path(f: StateEstimatorField) -> String {
         F::InitialAccelBias => "initial_accel_bias_sigma_m_s2",
         F::InitialGyroBias => "initial_gyro_bias_sigma_rad_s",
         F::NoiseScale => "noise_scale",
+        F::PredictionRate => "prediction_rate_hz",
+        F::AttitudeGain => "attitude_gain_1_s",
+        F::BiasGain => "bias_gain_1_s2",
+        F::PositionBandwidth => "position_bandwidth_rad_s",
     };
     format!("state_estimator.{rest}")
 }

@@ -1,4 +1,5 @@
-//! Cross-check against an independent implementation: RotorPy's `Multirotor` (PyPI
+//! Cross-checks against an independent implementation, RotorPy (PyPI), of the plant and
+//! of the IMU (`an_imu_reads_what_rotorpys_reads`, below). The plant: RotorPy's `Multirotor` (PyPI
 //! `rotorpy`; the version and options are in `tests/fixtures/rotorpy.json` and in
 //! `tests/python/rotorpy_crosscheck.py`, which wrote it) and quadsim's plant
 //! (`quadsim_core::sim::fly_open_loop`, the run loop's integrator and motor solution)
@@ -176,4 +177,131 @@ fn the_cross_check_sees_a_wrong_lag_or_rotor_order() {
         p.rotors.as_mut().unwrap().drag_n_s2_rad_m = Vec3::zeros();
     });
     assert!(dragless[0] > 1e-2, "{dragless:?}");
+}
+
+/// quadsim's IMU against RotorPy's `Imu` (`tests/python/rotorpy_imu_crosscheck.py` wrote
+/// `tests/fixtures/rotorpy_imu.json`; CI regenerates it from PyPI into
+/// `QUADSIM_ROTORPY_IMU_FIXTURE`). The two discretise one model with different
+/// bandwidths: RotorPy's white noise is σ √(f/2) a sample and its bias step σ_b / √(f/2),
+/// Kalibr's (quadsim's) σ √f and σ_b / √f; with RotorPy's densities converted by that √2,
+/// quadsim's per-sample spread and bias steps match RotorPy's within 2 % over 200 000
+/// samples at 1 kHz each (the sampling error of a standard deviation is 0.16 %), the
+/// accelerometer's mean at rest is gravity "up" in both (FLU +g z, FRD −g z), and at random
+/// attitudes and accelerations the noise-free specific force agrees to 1e-12 once the
+/// frames are converted (T = diag(1, −1, −1): R_ned = T R T, a_ned = T a, f_frd = T f_flu).
+#[test]
+fn an_imu_reads_what_rotorpys_reads() {
+    use quadsim_core::sensor::{Imu, ImuParams, specific_force_body};
+    let path = std::env::var("QUADSIM_ROTORPY_IMU_FIXTURE").unwrap_or_else(|_| {
+        concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/fixtures/rotorpy_imu.json"
+        )
+        .to_string()
+    });
+    let doc: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    let rate = doc["rate_hz"].as_f64().unwrap();
+    let n = doc["samples"].as_u64().unwrap() as usize;
+    let g = doc["gravity_m_s2"].as_f64().unwrap();
+    let dt = 1.0 / rate;
+    let half = std::f64::consts::SQRT_2;
+    let std = |xs: &[f64]| {
+        let m = xs.iter().sum::<f64>() / xs.len() as f64;
+        (xs.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (xs.len() - 1) as f64).sqrt()
+    };
+    let close = |what: &str, ours: f64, theirs: f64| {
+        assert!(
+            (ours / theirs - 1.0).abs() < 0.02,
+            "{what}: quadsim {ours:e}, RotorPy {theirs:e}"
+        );
+    };
+    let at_rest = |p: &ImuParams| {
+        let mut imu = Imu::new(p, dt, 5);
+        let f = specific_force_body(&Mat3::identity(), &Vec3::zeros(), g);
+        (0..n)
+            .map(|_| imu.measure(&Vec3::zeros(), &f))
+            .collect::<Vec<_>>()
+    };
+    let quiet = ImuParams {
+        rate_hz: rate,
+        gyro_noise_density_rad_s_sqrt_hz: 0.0,
+        gyro_bias_walk_rad_s2_sqrt_hz: 0.0,
+        gyro_bias_rad_s: Vec3::zeros(),
+        accel_noise_density_m_s2_sqrt_hz: 0.0,
+        accel_bias_walk_m_s3_sqrt_hz: 0.0,
+        accel_bias_m_s2: Vec3::zeros(),
+    };
+
+    let white = &doc["white"];
+    let samples = at_rest(&ImuParams {
+        gyro_noise_density_rad_s_sqrt_hz: white["gyro_noise"].as_f64().unwrap() / half,
+        accel_noise_density_m_s2_sqrt_hz: white["accel_noise"].as_f64().unwrap() / half,
+        ..quiet.clone()
+    });
+    for axis in 0..3 {
+        let accel: Vec<f64> = samples.iter().map(|m| m.accel_m_s2[axis]).collect();
+        let gyro: Vec<f64> = samples.iter().map(|m| m.gyro_rad_s[axis]).collect();
+        close(
+            "accel σ",
+            std(&accel),
+            white["accel_std"][axis].as_f64().unwrap(),
+        );
+        close(
+            "gyro σ",
+            std(&gyro),
+            white["gyro_std"][axis].as_f64().unwrap(),
+        );
+        // The mean at rest: gravity up, FLU's +z being FRD's −z.
+        let mean = accel.iter().sum::<f64>() / n as f64;
+        let theirs = [1.0, -1.0, -1.0][axis] * white["accel_mean"][axis].as_f64().unwrap();
+        let sigma_mean = white["accel_std"][axis].as_f64().unwrap() / (n as f64).sqrt();
+        assert!(
+            (mean - theirs).abs() < 8.0 * sigma_mean,
+            "axis {axis}: {mean} against {theirs}"
+        );
+    }
+
+    let walk = &doc["walk"];
+    let samples = at_rest(&ImuParams {
+        gyro_bias_walk_rad_s2_sqrt_hz: walk["gyro_walk"].as_f64().unwrap() * half,
+        accel_bias_walk_m_s3_sqrt_hz: walk["accel_walk"].as_f64().unwrap() * half,
+        ..quiet.clone()
+    });
+    for axis in 0..3 {
+        let steps = |f: &dyn Fn(&quadsim_core::ImuSample) -> f64| {
+            samples
+                .windows(2)
+                .map(|w| f(&w[1]) - f(&w[0]))
+                .collect::<Vec<f64>>()
+        };
+        close(
+            "accel bias step",
+            std(&steps(&|m| m.accel_m_s2[axis])),
+            walk["accel_step_std"][axis].as_f64().unwrap(),
+        );
+        close(
+            "gyro bias step",
+            std(&steps(&|m| m.gyro_rad_s[axis])),
+            walk["gyro_step_std"][axis].as_f64().unwrap(),
+        );
+    }
+
+    let t = Mat3::from_diagonal(&Vec3::new(1.0, -1.0, -1.0));
+    for (i, case) in doc["cases"].as_array().unwrap().iter().enumerate() {
+        let q = &case["q_xyzw"];
+        let wxyz = Vec4::new(
+            q[3].as_f64().unwrap(),
+            q[0].as_f64().unwrap(),
+            q[1].as_f64().unwrap(),
+            q[2].as_f64().unwrap(),
+        );
+        let r_ned = t * rotation_from_quaternion(&wxyz) * t;
+        let a_ned = t * v3(&case["vdot_m_s2"]);
+        let ours = specific_force_body(&r_ned, &a_ned, g);
+        let theirs = t * v3(&case["accel_m_s2"]);
+        assert!(
+            (ours - theirs).amax() < 1e-12,
+            "case {i}: {ours:?} against {theirs:?}"
+        );
+    }
 }

@@ -503,6 +503,7 @@ const NOT_BOUNDS: &[&str] = &[
     "the ramp's start",
     "needs an estimator",
     "whole number of steps",
+    "at most sensors.imu.rate_hz",
     "below simulation.duration_s",
     "the lowest rotor speed",
     "independently",
@@ -653,8 +654,16 @@ fn the_scenario_schema_states_the_validators_bounds_and_they_agree_at_each() {
         "state_estimator": { "type": "eskf", "initial_position_sigma_m": 0.01,
                              "initial_velocity_sigma_m_s": 0.01, "initial_attitude_sigma_rad": 0.01,
                              "initial_accel_bias_sigma_m_s2": 0.1, "initial_gyro_bias_sigma_rad_s": 0.01,
-                             "noise_scale": 1.5 },
+                             "noise_scale": 1.5, "prediction_rate_hz": 250 },
         "simulation": { "duration_s": 2 }
+    }));
+    fixtures.push(json!({
+        "initial": { "position_m": [0, 0, -2] },
+        "planner": { "type": "poly7", "goal_m": [1, 0, -2] },
+        "sensors": { "imu": {}, "position": { "attitude_noise_rad": 0.005 } },
+        "state_estimator": { "type": "complementary", "attitude_gain_1_s": 2,
+                             "bias_gain_1_s2": 0.5, "position_bandwidth_rad_s": 5 },
+        "simulation": { "duration_s": 1 }
     }));
     for ground_effect in [
         json!({ "type": "single_rotor", "radius_m": 0.1 }),
@@ -1349,4 +1358,93 @@ fn a_controller_model_is_checked_at_its_paths_and_stated_in_the_summary() {
     let (file, _) = parse(doc.to_string().as_bytes(), &limits).unwrap();
     let geometric = file.controller_of_kind("geometric").unwrap();
     assert_eq!(geometric.model().unwrap().mass_kg, Some(1.0));
+}
+
+/// `sensors` and `state_estimator`: each problem at its own path (a filter without the
+/// sensors it fuses at `state_estimator.type`, the complementary one without attitude
+/// fixes, a latency that is not a whole number of
+/// steps, a dropout probability of 1, a prediction faster than the IMU, an unknown kind
+/// with the kinds it may be); a file with them runs with their columns, and one without
+/// keeps the columns it always had.
+#[test]
+fn sensors_and_the_state_estimator_are_checked_at_their_paths_and_add_their_columns() {
+    let mut doc = minimal();
+    doc["state_estimator"] = json!({ "type": "eskf" });
+    assert_eq!(
+        problems(&doc),
+        [(
+            "state_estimator.type".to_string(),
+            "needs sensors.imu and sensors.position (the sensors it fuses)".to_string()
+        )]
+    );
+    doc["sensors"] = json!({ "imu": { "rate_hz": 500 },
+                             "position": { "latency_s": 0.0105, "dropout_probability": 1 } });
+    doc["state_estimator"] = json!({ "type": "eskf", "prediction_rate_hz": 1000 });
+    let paths: Vec<String> = problems(&doc).into_iter().map(|(p, _)| p).collect();
+    assert_eq!(
+        paths,
+        [
+            "sensors.position.latency_s",
+            "sensors.position.dropout_probability",
+            "state_estimator.prediction_rate_hz"
+        ]
+    );
+    doc["state_estimator"] = json!({ "type": "kalman" });
+    let p = problems(&doc);
+    assert_eq!(p[0].0, "state_estimator.type", "{p:?}");
+    assert!(
+        p[0].1.contains("truth") && p[0].1.contains("complementary"),
+        "{p:?}"
+    );
+    // The complementary filter needs attitude fixes.
+    doc["sensors"] = json!({ "imu": {}, "position": {} });
+    doc["state_estimator"] = json!({ "type": "complementary" });
+    let p = problems(&doc);
+    assert_eq!(p.len(), 1, "{p:?}");
+    assert_eq!(p[0].0, "state_estimator.type");
+    assert!(p[0].1.contains("attitude_noise_rad"), "{p:?}");
+
+    let limits = ResourceLimits::default();
+    let mut doc = minimal();
+    doc["simulation"] = json!({ "duration_s": 0.2 });
+    let (_, plain) = parse(doc.to_string().as_bytes(), &limits).unwrap();
+    let plain = quadsim::output::ColumnSet::of(&plain);
+    assert!(
+        !plain
+            .columns()
+            .any(|c| c.name.starts_with("est_") || c.name.starts_with("gyro_"))
+    );
+    doc["sensors"] = json!({ "imu": {}, "position": {} });
+    doc["state_estimator"] = json!({ "type": "eskf" });
+    let (_, sensed) = parse(doc.to_string().as_bytes(), &limits).unwrap();
+    let names: Vec<&str> = quadsim::output::ColumnSet::of(&sensed)
+        .columns()
+        .map(|c| c.name)
+        .collect();
+    for name in [
+        "gyro_x_rad_s",
+        "accel_z_m_s2",
+        "fix_x_m",
+        "est_x_m",
+        "est_err_att_z_rad",
+        "est_3sigma_vx_m_s",
+        "est_nees",
+    ] {
+        assert!(names.contains(&name), "{name} not in {names:?}");
+    }
+    assert_eq!(
+        names.len(),
+        plain.columns().count() + 6 + 3 + 24 + 10,
+        "{names:?}"
+    );
+    // The complementary filter keeps no covariance: no bound columns.
+    doc["sensors"]["position"]["attitude_noise_rad"] = json!(0.005);
+    doc["state_estimator"] = json!({ "type": "complementary" });
+    let (_, complementary) = parse(doc.to_string().as_bytes(), &limits).unwrap();
+    let set = quadsim::output::ColumnSet::of(&complementary);
+    assert!(set.columns().any(|c| c.name == "est_err_x_m"));
+    assert!(
+        !set.columns()
+            .any(|c| c.name.starts_with("est_3sigma") || c.name == "est_nees")
+    );
 }

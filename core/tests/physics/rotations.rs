@@ -21,6 +21,20 @@ proptest! {
     }
 
     #[test]
+    fn the_angle_between_two_rotations_is_the_norm_of_the_log(a in angles(), b in angles()) {
+        let (ra, rb) = (rotation_from_euler_zyx(&a), rotation_from_euler_zyx(&b));
+        let log = log_so3(&(ra.transpose() * rb)).norm();
+        // Within 0.1 rad of π the log's own axis extraction loses digits (its branch
+        // there), not the angle: the comparison holds to 1e-6 there, 1e-9 elsewhere.
+        let tolerance = if log < 3.0 { 1e-9 } else { 1e-6 };
+        prop_assert!((rotation_angle_between(&ra, &rb) - log).abs() < tolerance);
+        // And at small angles, where an arccos of the trace alone would lose half the digits.
+        let tiny = Vec3::new(3e-9, -2e-9, 1e-9);
+        let rc = ra * exp_so3(&tiny);
+        prop_assert!((rotation_angle_between(&ra, &rc) - tiny.norm()).abs() < 1e-15);
+    }
+
+    #[test]
     fn rotations_are_orthonormal_with_det_one(eta in angles()) {
         let r = rotation_from_euler_zyx(&eta);
         prop_assert!(orthonormality_error(&r) < 1e-14);

@@ -335,7 +335,8 @@ fn chi2_quantile(dof: f64, z: f64) -> f64 {
 }
 
 /// Over 24 seeded hovers on the filter (the ADIS16448 at 1 kHz, motion capture at 100 Hz,
-/// with and without a 20 ms latency), the NEES of (δp, δv, δθ) averaged over the runs lies
+/// with and without a 20 ms latency, the covariance propagated at 250 Hz and at every IMU
+/// sample), the NEES of (δp, δv, δθ) averaged over the runs lies
 /// in the two-sided 95 % interval χ²(24·9)/24 at ≥ 90 % of the instants after the first
 /// second, and its mean over them is within 10 % of 9 (Bar-Shalom et al. 2001, §5.4).
 /// Consistency asks the truth to be drawn from the filter's prior: each run's turn-on
@@ -345,7 +346,7 @@ fn the_filter_is_consistent_over_seeded_runs() {
     let runs = 24;
     let (accel_sigma, gyro_sigma) = (0.05, 0.005);
     let mut draws = quadsim_core::disturbance::Normal::new(99);
-    for latency_s in [0.0, 0.02] {
+    for (latency_s, prediction_rate_hz) in [(0.0, 250.0), (0.02, 250.0), (0.0, 1000.0)] {
         let mut sums: Vec<f64> = Vec::new();
         for seed in 0..runs {
             let mut imu = ImuParams::adis16448(1000.0);
@@ -367,13 +368,14 @@ fn the_filter_is_consistent_over_seeded_runs() {
                 initial_accel_bias_sigma_m_s2: accel_sigma,
                 initial_gyro_bias_sigma_rad_s: gyro_sigma,
                 noise_scale: 1.0,
+                prediction_rate_hz,
             }));
             let (summary, samples) = run_collect(&scenario(parts));
             assert_eq!(summary.outcome, Outcome::Completed);
             let nees: Vec<f64> = samples
                 .iter()
                 .filter(|s| s.t_s >= 1.0)
-                .map(|s| s.sensing.unwrap().estimate.unwrap().nees)
+                .map(|s| s.sensing.unwrap().estimate.unwrap().bounds.unwrap().nees)
                 .collect();
             if sums.is_empty() {
                 sums = vec![0.0; nees.len()];
@@ -394,7 +396,7 @@ fn the_filter_is_consistent_over_seeded_runs() {
         let mean = averages.iter().sum::<f64>() / averages.len() as f64;
         assert!(
             inside >= 0.9 && (mean / 9.0 - 1.0).abs() < 0.1,
-            "latency {latency_s} s: {inside:.3} inside [{lo:.2}, {hi:.2}], mean {mean:.2}"
+            "latency {latency_s} s, prediction at {prediction_rate_hz} Hz: {inside:.3} inside [{lo:.2}, {hi:.2}], mean {mean:.2}"
         );
     }
 }
@@ -488,5 +490,136 @@ fn sensor_and_estimator_fields_are_checked() {
             .iter()
             .any(|(f, _)| *f == Field::Sensor(SensorField::Latency)),
         "{found:?}"
+    );
+    let mut parts = sensed_hover(
+        both(
+            ImuParams::adis16448(500.0),
+            PositionSensorParams::motion_capture(),
+        ),
+        true,
+        0,
+        1.0,
+    );
+    if let Some(StateEstimatorParams::Eskf(e)) = &mut parts.state_estimator {
+        e.prediction_rate_hz = 1000.0;
+    }
+    assert_eq!(
+        problems(parts),
+        [(
+            Field::StateEstimator(StateEstimatorField::PredictionRate),
+            Rule::AboveImuRate
+        )]
+    );
+}
+
+/// Yaw is barely observable at a hover from position fixes alone (only through the
+/// vehicle's small tilts): with a gyroscope bias on body z the filter says so, its 3σ on
+/// yaw growing past 0.1 rad, while a sensor that measures the attitude too pins yaw and
+/// that bias down. Dropouts of half the fixes leave the filter tracking.
+#[test]
+fn attitude_fixes_hold_the_heading_that_position_fixes_cannot() {
+    let run = |attitude_noise_rad: Option<f64>, dropout_probability: f64| {
+        let mut imu = ImuParams::adis16448(1000.0);
+        imu.gyro_bias_rad_s = Vec3::new(0.0, 0.0, 0.02);
+        let position = PositionSensorParams {
+            attitude_noise_rad,
+            dropout_probability,
+            ..PositionSensorParams::motion_capture()
+        };
+        let mut parts = sensed_hover(both(imu, position), true, 3, 20.0);
+        parts.simulation.output_rate_hz = 10.0;
+        let (summary, samples) = run_collect(&scenario(parts));
+        assert_eq!(summary.outcome, Outcome::Completed);
+        let last = samples.last().unwrap().sensing.unwrap().estimate.unwrap();
+        (summary.metrics.navigation.unwrap(), last)
+    };
+    let (_, blind_last) = run(None, 0.0);
+    let (seeing, seeing_last) = run(Some(0.005), 0.0);
+    assert!(
+        blind_last.bounds.unwrap().attitude_3sigma_rad.z > 0.1,
+        "{blind_last:?}"
+    );
+    assert!(
+        blind_last.bounds.unwrap().attitude_3sigma_rad.z > blind_last.attitude_error_rad.z.abs()
+    );
+    assert!(seeing.attitude_error_max_rad < 0.02, "{seeing:?}");
+    assert!(
+        seeing_last.bounds.unwrap().attitude_3sigma_rad.z < 0.02,
+        "{seeing_last:?}"
+    );
+    assert!(
+        seeing_last.gyro_bias_error_rad_s.z.abs() < 2e-3,
+        "{:?}",
+        seeing_last.gyro_bias_error_rad_s
+    );
+    let (dropping, _) = run(Some(0.005), 0.5);
+    assert!(
+        dropping.position_error_rms_m < 2.0 * seeing.position_error_rms_m,
+        "{dropping:?} against {seeing:?}"
+    );
+}
+
+/// The complementary filter (Mahony et al. 2008 towards attitude fixes): with no noise
+/// it holds a hover's truth to 1e-9; with the ADIS16448 and motion capture (5 mm, 5 mrad)
+/// it tracks the hover to the sensors' noise and learns a gyroscope bias of 0.02 rad/s on
+/// z within 20 s; it needs the attitude fixes; it keeps no covariance (no bounds).
+#[test]
+fn the_complementary_filter_tracks_a_hover_and_learns_the_gyroscope_bias() {
+    use quadsim_core::ComplementaryParams;
+    let run = |imu: ImuParams, position: PositionSensorParams, seconds: f64| {
+        let mut parts = sensed_hover(both(imu, position), false, 1, seconds);
+        parts.simulation.output_rate_hz = 10.0;
+        parts.state_estimator = Some(StateEstimatorParams::Complementary(
+            ComplementaryParams::defaults(),
+        ));
+        let (summary, samples) = run_collect(&scenario(parts));
+        assert_eq!(summary.outcome, Outcome::Completed);
+        let last = samples.last().unwrap().sensing.unwrap().estimate.unwrap();
+        assert!(last.bounds.is_none());
+        (summary, last)
+    };
+    let quiet_attitude = PositionSensorParams {
+        attitude_noise_rad: Some(0.0),
+        ..quiet_position()
+    };
+    let (summary, _) = run(quiet_imu(), quiet_attitude, 5.0);
+    let nav = summary.metrics.navigation.unwrap();
+    assert!(
+        nav.position_error_max_m < 1e-9 && nav.attitude_error_max_rad < 1e-9,
+        "{nav:?}"
+    );
+    assert!(nav.nees_mean.is_nan(), "no covariance, no NEES");
+
+    let mut imu = ImuParams::adis16448(1000.0);
+    imu.gyro_bias_rad_s = Vec3::new(0.0, 0.0, 0.02);
+    let mocap = PositionSensorParams {
+        attitude_noise_rad: Some(0.005),
+        ..PositionSensorParams::motion_capture()
+    };
+    let (summary, last) = run(imu.clone(), mocap, 20.0);
+    let nav = summary.metrics.navigation.unwrap();
+    assert!(nav.position_error_rms_m < 0.01, "{nav:?}");
+    assert!(nav.attitude_error_rms_rad < 0.02, "{nav:?}");
+    assert!(last.gyro_bias_error_rad_s.z.abs() < 2e-3, "{last:?}");
+
+    let mut parts = sensed_hover(
+        both(imu, PositionSensorParams::motion_capture()),
+        false,
+        1,
+        1.0,
+    );
+    parts.state_estimator = Some(StateEstimatorParams::Complementary(
+        ComplementaryParams::defaults(),
+    ));
+    let e = Scenario::new(parts, &ResourceLimits::default()).unwrap_err();
+    assert_eq!(
+        e.problems
+            .iter()
+            .map(|p| (p.field, p.rule.clone()))
+            .collect::<Vec<_>>(),
+        [(
+            Field::StateEstimator(StateEstimatorField::Kind),
+            Rule::NeedsAttitudeFixes
+        )]
     );
 }

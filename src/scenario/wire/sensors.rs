@@ -8,9 +8,9 @@ use serde::{Deserialize, Serialize};
 use crate::scenario::paths::some_object;
 use crate::scenario::schema::bound;
 use crate::scenario::wire::v3;
-use quadsim_core::StateEstimatorParams;
 use quadsim_core::navigation::EskfParams;
 use quadsim_core::sensor::{ImuParams, PositionSensorParams, SensorParams};
+use quadsim_core::{ComplementaryParams, StateEstimatorParams};
 
 /// `sensors`: each sensor at its own rate, each drawing its noise from its own stream of
 /// `simulation.seed` (adding one changes no other's noise).
@@ -120,7 +120,7 @@ pub struct PositionFile {
 }
 
 /// `state_estimator`: `{"type": "truth"}` (the controllers get the true state; the
-/// default) or `{"type": "eskf", …}`.
+/// default), `{"type": "eskf", …}` or `{"type": "complementary", …}`.
 #[derive(Clone, Debug, PartialEq, Serialize, JsonSchema)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum StateEstimatorFile {
@@ -129,6 +129,39 @@ pub enum StateEstimatorFile {
     /// An error-state Kalman filter on SO(3) (Solà 2017) fusing the IMU and the position
     /// sensor: needs both.
     Eskf(EskfFile),
+    /// Mahony et al.'s complementary filter on SO(3) towards attitude fixes, and a
+    /// second-order observer of position and velocity: needs the IMU and a position
+    /// sensor with `attitude_noise_rad`. Cheaper, and no covariance.
+    Complementary(ComplementaryFile),
+}
+
+/// `{"type": "complementary"}`: its gains.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ComplementaryFile {
+    /// k_P, 1/s: how fast attitude fixes pull the attitude. Default 2.
+    #[serde(default = "d_attitude_gain")]
+    #[schemars(transform = bound::positive)]
+    pub attitude_gain_1_s: f64,
+    /// k_I, 1/s²: how fast they pull the gyroscope's bias (0: no bias estimate). Default 0.5.
+    #[serde(default = "d_bias_gain")]
+    #[schemars(transform = bound::non_negative)]
+    pub bias_gain_1_s2: f64,
+    /// ω, rad/s: the position and velocity observer's bandwidth. Default 5.
+    #[serde(default = "d_position_bandwidth")]
+    #[schemars(transform = bound::positive)]
+    pub position_bandwidth_rad_s: f64,
+}
+
+// The complementary filter's defaults are the core's.
+fn d_attitude_gain() -> f64 {
+    ComplementaryParams::defaults().attitude_gain_1_s
+}
+fn d_bias_gain() -> f64 {
+    ComplementaryParams::defaults().bias_gain_1_s2
+}
+fn d_position_bandwidth() -> f64 {
+    ComplementaryParams::defaults().position_bandwidth_rad_s
 }
 
 /// `{"type": "truth"}`: nothing else.
@@ -168,6 +201,12 @@ pub struct EskfFile {
     #[serde(default = "d_noise_scale")]
     #[schemars(transform = bound::positive)]
     pub noise_scale: f64,
+    /// How often the covariance is propagated, Hz, at most `sensors.imu.rate_hz` (the
+    /// nominal state takes every IMU sample whatever this is). Default: 250, or the IMU's
+    /// rate when it is slower.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = bound::positive)]
+    pub prediction_rate_hz: Option<f64>,
 }
 
 fn d_noise_scale() -> f64 {
@@ -177,6 +216,7 @@ fn d_noise_scale() -> f64 {
 tagged!(StateEstimatorFile by "type" {
     Truth(TruthFile) = "truth",
     Eskf(EskfFile) = "eskf",
+    Complementary(ComplementaryFile) = "complementary",
 });
 
 impl SensorsFile {
@@ -210,8 +250,16 @@ impl StateEstimatorFile {
     /// sensors' defaults where one is missing: the core then reports the missing sensor);
     /// `None` for the truth.
     pub(crate) fn to_core(&self, sensors: &SensorParams) -> Option<StateEstimatorParams> {
-        let StateEstimatorFile::Eskf(e) = self else {
-            return None;
+        let e = match self {
+            StateEstimatorFile::Truth(_) => return None,
+            StateEstimatorFile::Complementary(c) => {
+                return Some(StateEstimatorParams::Complementary(ComplementaryParams {
+                    attitude_gain_1_s: c.attitude_gain_1_s,
+                    bias_gain_1_s2: c.bias_gain_1_s2,
+                    position_bandwidth_rad_s: c.position_bandwidth_rad_s,
+                }));
+            }
+            StateEstimatorFile::Eskf(e) => e,
         };
         let imu = sensors
             .imu
@@ -239,6 +287,7 @@ impl StateEstimatorFile {
                 .initial_gyro_bias_sigma_rad_s
                 .unwrap_or(d.initial_gyro_bias_sigma_rad_s),
             noise_scale: e.noise_scale,
+            prediction_rate_hz: e.prediction_rate_hz.unwrap_or(d.prediction_rate_hz),
         }))
     }
 }
