@@ -3,7 +3,7 @@
 //! filters on the special orthogonal group", eq. 32 with a direct attitude measurement),
 //! corrected towards the position sensor's attitude fixes:
 //!
-//!   Ṙ̂ = R̂ [ω_m − b̂ + k_P ω_mes]×,   ḃ = −k_I ω_mes,   ω_mes = vex(P_a(R̂ᵀ R_m)),
+//!   Ṙ̂ = R̂ \[ω_m − b̂ + k_P ω_mes\]×,   ḃ = −k_I ω_mes,   ω_mes = vex(P_a(R̂ᵀ R_m)),
 //!
 //! each fix's correction applied over the fix interval T (R̂ ← R̂ Exp(k_P T ω_mes),
 //! b̂ ← b̂ − k_I T ω_mes). Position and velocity: the IMU's specific force rotated by R̂

@@ -10,7 +10,7 @@
 //!   R ← R Exp((ω_m − ω_b) Δt),  a_b, ω_b unchanged;
 //!
 //! error state δx = (δp, δv, δθ, δa_b, δω_b) ∈ ℝ¹⁵ with P ← F P Fᵀ + Q (§5.4.3, eq. 269–270):
-//! F has the blocks ∂δp'/∂δv = I Δt, ∂δv'/∂δθ = −R [a_m − a_b]× Δt, ∂δv'/∂δa_b = −R Δt,
+//! F has the blocks ∂δp'/∂δv = I Δt, ∂δv'/∂δθ = −R \[a_m − a_b\]× Δt, ∂δv'/∂δa_b = −R Δt,
 //! ∂δθ'/∂δθ = Exp((ω_m − ω_b) Δt)ᵀ, ∂δθ'/∂δω_b = −I Δt; Q = diag(0, σ_a² Δt, σ_g² Δt,
 //! σ_ba² Δt, σ_bg² Δt) from the IMU's densities (σ² Δt = the per-sample variance σ²/Δt
 //! times Δt², as Solà's V_i, Θ_i). F P Fᵀ is formed block by block: F is sparse, and the
@@ -19,7 +19,7 @@
 //! A fix (position, and attitude when the sensor has one) updates by §6: residuals
 //! z − p̂ and Log(R̂ᵀ R_m), H selecting δp (and δθ), K = P Hᵀ (H P Hᵀ + V)⁻¹, P ← P − K S Kᵀ
 //! for P, injection of δx into the nominal state and the reset P ← G P Gᵀ with
-//! G = diag(I, I, I − ½[δθ]×, I, I) (§6.3). A fix taken `latency` steps ago is applied to
+//! G = diag(I, I, I − ½\[δθ\]×, I, I) (§6.3). A fix taken `latency` steps ago is applied to
 //! the state kept at its time, and the IMU samples since are propagated again
 //! (a fixed ring of one state per IMU sample of the latency, built once).
 //!

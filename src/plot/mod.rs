@@ -493,6 +493,27 @@ fn rotor_speeds(id: &str, title: &str, runs: &[RunData]) -> String {
     time_chart(id, title, "rotor speed (rad/s)", &series, false)
 }
 
+/// Adds `ys` against `r`'s time as a series, unless the run has no such column (`ys`
+/// empty).
+fn push_in_time(
+    series: &mut Vec<Series>,
+    label: String,
+    color: &str,
+    dashed: bool,
+    r: &RunData,
+    ys: Vec<f64>,
+) {
+    if !ys.is_empty() {
+        series.push(Series {
+            label,
+            color: color.to_string(),
+            dashed,
+            xs: r.col("t_s").to_vec(),
+            ys,
+        });
+    }
+}
+
 /// An estimate's error against the filter's own bounds: one run, per axis (the error
 /// solid, ±3σ dashed, one colour per axis); several, each run's error norm and its 3σ
 /// norm (one colour per run).
@@ -507,15 +528,7 @@ fn error_within_bounds(
 ) -> String {
     let mut series = Vec::new();
     let mut push = |label: String, color: &str, dashed: bool, r: &RunData, ys: Vec<f64>| {
-        if !ys.is_empty() {
-            series.push(Series {
-                label,
-                color: color.to_string(),
-                dashed,
-                xs: r.col("t_s").to_vec(),
-                ys,
-            });
-        }
+        push_in_time(&mut series, label, color, dashed, r, ys);
     };
     if let [r] = runs {
         for (k, axis) in axis_names.iter().enumerate() {
@@ -563,15 +576,7 @@ fn acting_and_estimated(
 ) -> String {
     let mut series = Vec::new();
     let mut push = |label: String, color: &str, dashed: bool, r: &RunData, ys: Vec<f64>| {
-        if !ys.is_empty() {
-            series.push(Series {
-                label,
-                color: color.to_string(),
-                dashed,
-                xs: r.col("t_s").to_vec(),
-                ys,
-            });
-        }
+        push_in_time(&mut series, label, color, dashed, r, ys);
     };
     if let [r] = runs {
         for (k, axis) in axis_names.iter().enumerate() {
