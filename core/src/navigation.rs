@@ -29,11 +29,13 @@
 //! or whose innovation covariance is not positive definite, has diverged (the run ends
 //! `diverged`, the event naming the filter).
 
+use crate::check::{Checker, Invalid, Rule, positive};
 use crate::complementary::{Complementary, ComplementaryParams};
+use crate::field::StateEstimatorField;
 use crate::math::{
     Mat, Mat3, Vec3, exp_so3, hat, log_so3, reorthonormalize, rotation_angle_between,
 };
-use crate::sensor::{Fix, ImuParams, ImuSample, PositionSensorParams};
+use crate::sensor::{Fix, ImuParams, ImuSample, PositionSensorParams, SensorParams};
 use crate::state::State;
 
 /// A 15-vector (the error state).
@@ -125,6 +127,49 @@ pub enum StateEstimatorParams {
     Eskf(EskfParams),
     /// The complementary filter (needs an IMU and a position sensor with attitude).
     Complementary(ComplementaryParams),
+}
+
+impl StateEstimatorParams {
+    /// Every rule the state estimator breaks: its prior's σ and the noise scale positive,
+    /// its prediction rate positive and at most the IMU's, and the sensors it fuses
+    /// present.
+    pub fn problems(&self, sensors: &SensorParams) -> Vec<Invalid<StateEstimatorField>> {
+        use StateEstimatorField as F;
+        let mut c = Checker::new();
+        let e = match self {
+            StateEstimatorParams::Complementary(g) => {
+                let attitude = sensors
+                    .position
+                    .as_ref()
+                    .is_some_and(|p| p.attitude_noise_rad.is_some());
+                if sensors.imu.is_none() || !attitude {
+                    c.push(F::Kind, Rule::NeedsAttitudeFixes);
+                }
+                c.positive(F::AttitudeGain, g.attitude_gain_1_s);
+                c.non_negative(F::BiasGain, g.bias_gain_1_s2);
+                c.positive(F::PositionBandwidth, g.position_bandwidth_rad_s);
+                return c.problems;
+            }
+            StateEstimatorParams::Eskf(e) => e,
+        };
+        if sensors.imu.is_none() || sensors.position.is_none() {
+            c.push(F::Kind, Rule::NeedsSensors);
+        }
+        c.positive(F::InitialPosition, e.initial_position_sigma_m);
+        c.positive(F::InitialVelocity, e.initial_velocity_sigma_m_s);
+        c.positive(F::InitialAttitude, e.initial_attitude_sigma_rad);
+        c.positive(F::InitialAccelBias, e.initial_accel_bias_sigma_m_s2);
+        c.positive(F::InitialGyroBias, e.initial_gyro_bias_sigma_rad_s);
+        c.positive(F::NoiseScale, e.noise_scale);
+        match (positive(e.prediction_rate_hz), &sensors.imu) {
+            (Err(rule), _) => c.push(F::PredictionRate, rule),
+            (Ok(hz), Some(imu)) if hz > imu.rate_hz => {
+                c.push(F::PredictionRate, Rule::AboveImuRate)
+            }
+            _ => {}
+        }
+        c.problems
+    }
 }
 
 /// A state estimator as it runs.

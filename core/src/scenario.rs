@@ -15,7 +15,7 @@ use crate::disturbance::{Disturbances, Profile};
 use crate::estimator::{ESTIMATOR_ORDERS, EstimatorParams};
 use crate::field::{
     DisturbanceField, EstimatorField, Field, InitialField, ModelField, ObstacleField, PlannerField,
-    SensorField, SimulationField, SolidField, StateEstimatorField, VehicleField, WindField,
+    SimulationField, SolidField, VehicleField, WindField,
 };
 use crate::ground_effect::GroundEffect;
 use crate::integrate::Integrator;
@@ -26,7 +26,7 @@ use crate::plan::{
     Waypoint, Waypoints, YawMode,
 };
 use crate::rotor::{MAX_ROTORS, Mixer, RotorParams, RotorSet};
-use crate::sensor::{MAX_LATENCY_S, SensorParams};
+use crate::sensor::SensorParams;
 use crate::state::State;
 use crate::vehicle::{ModelParams, Vehicle};
 use crate::world::{Obstacle, Shape, World, sample_count, sample_surface};
@@ -515,8 +515,14 @@ impl Parts {
             problems.extend(lift(rotor_problems(r), Field::Vehicle));
         }
         problems.extend(lift(self.model_problems(), Field::Model));
-        problems.extend(lift(self.sensor_problems(), Field::Sensor));
-        problems.extend(lift(self.state_estimator_problems(), Field::StateEstimator));
+        problems.extend(lift(
+            self.sensors
+                .problems(self.simulation.dt_s, self.simulation.duration_s),
+            Field::Sensor,
+        ));
+        if let Some(e) = &self.state_estimator {
+            problems.extend(lift(e.problems(&self.sensors), Field::StateEstimator));
+        }
         (problems, settings)
     }
 }
@@ -558,102 +564,6 @@ impl Parts {
         }
         found.extend(c.problems);
         found
-    }
-}
-
-impl Parts {
-    /// Every rule the sensors break: rates positive and at most one sample a step, noise
-    /// non-negative, a latency a whole number of steps below the run (and at most
-    /// [`MAX_LATENCY_S`]), a dropout probability in [0, 1).
-    fn sensor_problems(&self) -> Vec<Invalid<SensorField>> {
-        use SensorField as F;
-        let mut c = Checker::new();
-        let dt = self.simulation.dt_s;
-        let rate = |c: &mut Checker<F>, f: F, hz: f64| {
-            if let Ok(hz) = crate::check::positive(hz) {
-                if dt.is_finite() && dt > 0.0 && hz * dt > 1.0 + 1e-9 {
-                    c.push(f, Rule::RateAboveStep);
-                }
-            } else {
-                c.positive(f, hz);
-            }
-        };
-        if let Some(i) = &self.sensors.imu {
-            rate(&mut c, F::ImuRate, i.rate_hz);
-            c.non_negative(F::GyroNoise, i.gyro_noise_density_rad_s_sqrt_hz);
-            c.non_negative(F::GyroWalk, i.gyro_bias_walk_rad_s2_sqrt_hz);
-            c.vec_finite(F::GyroBias, &i.gyro_bias_rad_s);
-            c.non_negative(F::AccelNoise, i.accel_noise_density_m_s2_sqrt_hz);
-            c.non_negative(F::AccelWalk, i.accel_bias_walk_m_s3_sqrt_hz);
-            c.vec_finite(F::AccelBias, &i.accel_bias_m_s2);
-        }
-        if let Some(p) = &self.sensors.position {
-            rate(&mut c, F::PositionRate, p.rate_hz);
-            c.non_negative(F::PositionNoise, p.noise_m);
-            if let Some(s) = p.attitude_noise_rad {
-                c.non_negative(F::AttitudeNoise, s);
-            }
-            let l = p.latency_s;
-            if c.within(F::Latency, l, (0.0, MAX_LATENCY_S), "s") {
-                let steps = l / dt;
-                if l >= self.simulation.duration_s {
-                    c.push(F::Latency, Rule::LatencyBeyondRun);
-                } else if dt > 0.0 && (steps - steps.round()).abs() > 1e-6 * steps.max(1.0) {
-                    c.push(F::Latency, Rule::NotMultipleOfStep);
-                }
-            }
-            let d = p.dropout_probability;
-            if !(d.is_finite() && (0.0..1.0).contains(&d)) {
-                c.push(F::Dropout, Rule::NotProbability);
-            }
-        }
-        c.problems
-    }
-
-    /// Every rule the state estimator breaks: its prior's σ and the noise scale positive,
-    /// its prediction rate positive and at most the IMU's, and the sensors it fuses
-    /// present.
-    fn state_estimator_problems(&self) -> Vec<Invalid<StateEstimatorField>> {
-        use StateEstimatorField as F;
-        let mut c = Checker::new();
-        let e = match &self.state_estimator {
-            None => return c.problems,
-            Some(StateEstimatorParams::Complementary(g)) => {
-                let attitude = self
-                    .sensors
-                    .position
-                    .as_ref()
-                    .is_some_and(|p| p.attitude_noise_rad.is_some());
-                if self.sensors.imu.is_none() || !attitude {
-                    c.push(F::Kind, Rule::NeedsAttitudeFixes);
-                }
-                c.positive(F::AttitudeGain, g.attitude_gain_1_s);
-                c.non_negative(F::BiasGain, g.bias_gain_1_s2);
-                c.positive(F::PositionBandwidth, g.position_bandwidth_rad_s);
-                return c.problems;
-            }
-            Some(StateEstimatorParams::Eskf(e)) => e,
-        };
-        if self.sensors.imu.is_none() || self.sensors.position.is_none() {
-            c.push(F::Kind, Rule::NeedsSensors);
-        }
-        c.positive(F::InitialPosition, e.initial_position_sigma_m);
-        c.positive(F::InitialVelocity, e.initial_velocity_sigma_m_s);
-        c.positive(F::InitialAttitude, e.initial_attitude_sigma_rad);
-        c.positive(F::InitialAccelBias, e.initial_accel_bias_sigma_m_s2);
-        c.positive(F::InitialGyroBias, e.initial_gyro_bias_sigma_rad_s);
-        c.positive(F::NoiseScale, e.noise_scale);
-        match (
-            crate::check::positive(e.prediction_rate_hz),
-            &self.sensors.imu,
-        ) {
-            (Err(rule), _) => c.push(F::PredictionRate, rule),
-            (Ok(hz), Some(imu)) if hz > imu.rate_hz => {
-                c.push(F::PredictionRate, Rule::AboveImuRate)
-            }
-            _ => {}
-        }
-        c.problems
     }
 }
 

@@ -25,7 +25,9 @@
 
 use std::collections::VecDeque;
 
+use crate::check::{Checker, Invalid, Rule, positive};
 use crate::disturbance::Normal;
+use crate::field::SensorField;
 use crate::math::{Mat3, Vec3, exp_so3};
 use crate::rng::SplitMix64;
 use crate::state::State;
@@ -129,6 +131,54 @@ impl SensorParams {
     /// True without any sensor.
     pub fn is_empty(&self) -> bool {
         self.imu.is_none() && self.position.is_none()
+    }
+
+    /// Every rule the sensors break: rates positive and at most one sample a step, noise
+    /// non-negative, a latency a whole number of steps below the run (and at most
+    /// [`MAX_LATENCY_S`]), a dropout probability in [0, 1).
+    pub fn problems(&self, dt_s: f64, duration_s: f64) -> Vec<Invalid<SensorField>> {
+        use SensorField as F;
+        let mut c = Checker::new();
+        let dt = dt_s;
+        let rate = |c: &mut Checker<F>, f: F, hz: f64| {
+            if let Ok(hz) = positive(hz) {
+                if dt.is_finite() && dt > 0.0 && hz * dt > 1.0 + 1e-9 {
+                    c.push(f, Rule::RateAboveStep);
+                }
+            } else {
+                c.positive(f, hz);
+            }
+        };
+        if let Some(i) = &self.imu {
+            rate(&mut c, F::ImuRate, i.rate_hz);
+            c.non_negative(F::GyroNoise, i.gyro_noise_density_rad_s_sqrt_hz);
+            c.non_negative(F::GyroWalk, i.gyro_bias_walk_rad_s2_sqrt_hz);
+            c.vec_finite(F::GyroBias, &i.gyro_bias_rad_s);
+            c.non_negative(F::AccelNoise, i.accel_noise_density_m_s2_sqrt_hz);
+            c.non_negative(F::AccelWalk, i.accel_bias_walk_m_s3_sqrt_hz);
+            c.vec_finite(F::AccelBias, &i.accel_bias_m_s2);
+        }
+        if let Some(p) = &self.position {
+            rate(&mut c, F::PositionRate, p.rate_hz);
+            c.non_negative(F::PositionNoise, p.noise_m);
+            if let Some(s) = p.attitude_noise_rad {
+                c.non_negative(F::AttitudeNoise, s);
+            }
+            let l = p.latency_s;
+            if c.within(F::Latency, l, (0.0, MAX_LATENCY_S), "s") {
+                let steps = l / dt;
+                if l >= duration_s {
+                    c.push(F::Latency, Rule::LatencyBeyondRun);
+                } else if dt > 0.0 && (steps - steps.round()).abs() > 1e-6 * steps.max(1.0) {
+                    c.push(F::Latency, Rule::NotMultipleOfStep);
+                }
+            }
+            let d = p.dropout_probability;
+            if !(d.is_finite() && (0.0..1.0).contains(&d)) {
+                c.push(F::Dropout, Rule::NotProbability);
+            }
+        }
+        c.problems
     }
 }
 
