@@ -28,7 +28,7 @@ use crate::output::{
 };
 use crate::runner::{meta_for, run_parquet, run_summary};
 use crate::scenario::ScenarioFile;
-use crate::study::{Keep, Study};
+use crate::study::{Keep, Refusal, Study, Verdict};
 
 /// `quadsim batch`.
 #[derive(Debug, Args)]
@@ -85,27 +85,31 @@ pub fn cmd_batch(args: &BatchArgs) -> Result<(), CliError> {
         std::fs::create_dir_all(dir)
             .map_err(|e| CliError::Failed(format!("{}: {e}", dir.display())))?;
     }
-    // Every child is checked before any runs: a listed or swept one that is invalid
-    // refuses the batch (exit 2), as the service's 422 does; a drawn one fails alone.
+    // Every child is checked before any runs, by the service's expansion: a listed or
+    // swept one that is invalid refuses the batch (exit 2), as the service's 422 does; an
+    // invalid draw refuses it too, fails alone or is skipped, as `on_invalid` says.
     let limits = ResourceLimits::default();
     let mut labels: Vec<Map<String, Value>> = Vec::with_capacity(study.len());
-    let mut files: Vec<Option<ScenarioFile>> = Vec::with_capacity(study.len());
-    for k in 0..study.len() {
-        let child = study
-            .child(k)
-            .map_err(|p| usage(format!("{}: {}", p.pointer, p.detail)))?;
-        match Study::scenario(&child, &limits) {
-            Ok(f) => files.push(Some(f)),
-            Err(_) if study.has_draws() => files.push(None),
-            Err(p) => {
-                let mut m = format!("{} (child {k}) is invalid", study.pointer(k));
-                for problem in &p.problems {
-                    m.push_str(&format!("\n  {}: {}", problem.path, problem.message));
-                }
-                return Err(usage(m));
-            }
-        }
-        labels.push(child.label);
+    let mut files: Vec<(usize, Option<ScenarioFile>)> = Vec::with_capacity(study.len());
+    let expansion = study
+        .expand(&limits, |k, child, verdict| {
+            files.push((
+                k,
+                match verdict {
+                    Verdict::Run(f) => Some(*f),
+                    Verdict::Fail(_) => None,
+                },
+            ));
+            labels.push(child.label);
+        })
+        .map_err(|r| usage(refusal_text(&r)))?;
+    if expansion.skipped > 0 {
+        let _ = writeln!(
+            std::io::stderr().lock(),
+            "{} invalid draw{} skipped (on_invalid: skip)",
+            expansion.skipped,
+            if expansion.skipped == 1 { "" } else { "s" }
+        );
     }
     let threads = args
         .workers
@@ -143,9 +147,30 @@ pub fn cmd_batch(args: &BatchArgs) -> Result<(), CliError> {
     Ok(())
 }
 
+/// A refused study as the CLI says it: the pointer, the cell or draw, each problem.
+fn refusal_text(r: &Refusal) -> String {
+    match r {
+        Refusal::Document(p) => format!("{}: {}", p.pointer, p.detail),
+        Refusal::Scenario {
+            pointer,
+            context,
+            problems,
+        } => {
+            let mut m = format!("{pointer} is invalid");
+            if !context.is_empty() {
+                m = format!("{pointer}, {context}");
+            }
+            for problem in &problems.problems {
+                m.push_str(&format!("\n  {}: {}", problem.path, problem.message));
+            }
+            m
+        }
+    }
+}
+
 /// Runs every valid child on `threads` threads; the ends in the study's order.
 fn run_all(
-    files: &[Option<ScenarioFile>],
+    files: &[(usize, Option<ScenarioFile>)],
     keep: Keep,
     samples_dir: Option<&Path>,
     threads: usize,
@@ -162,14 +187,16 @@ fn run_all(
             scope.spawn(move || {
                 loop {
                     let k = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(file) = files.get(k) else { return };
+                    let Some((index, file)) = files.get(k) else {
+                        return;
+                    };
                     let end = match file {
                         None => Ok(Ended {
                             state: "failed",
                             outcome: None,
                             summary: None,
                         }),
-                        Some(f) => run_one(f, limits, keep, samples_dir, k),
+                        Some(f) => run_one(f, limits, keep, samples_dir, *index),
                     };
                     match end {
                         Ok(e) => {

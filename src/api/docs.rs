@@ -318,6 +318,8 @@ pub(super) fn batch_request(schemas: &mut Schemas, config: &ApiConfig) -> Value 
         "description": "What each job keeps: every sample (a Parquet result), or its summary, metrics and events only (about 1 KB); a summary-only job's samples, figures and report are simulated again when asked for (same bytes), or 410 after an engine upgrade." });
     let number = json!({ "type": "number" });
     let positive = json!({ "type": "number", "exclusiveMinimum": 0 });
+    let relative = json!({ "type": "string", "enum": ["scale", "offset"],
+        "description": "Drawn about the base's value b: `scale` gives b × (1 + x), `offset` b + x (absent: x replaces b)." });
     let law = |name: &str, required: &[&str], props: Value| {
         let mut p = props;
         p["type"] = json!({ "const": name });
@@ -328,9 +330,9 @@ pub(super) fn batch_request(schemas: &mut Schemas, config: &ApiConfig) -> Value 
     let distribution = schemas.written("Distribution", json!({
         "description": "The law of one drawn scalar (a vector path is drawn component by component), sampled by its inverse CDF.",
         "oneOf": [
-            law("uniform", &["low", "high"], json!({ "low": number, "high": number })),
-            law("normal", &["mean", "std"], json!({ "mean": number, "std": positive, "low": number, "high": number })),
-            law("lognormal", &["mu", "sigma"], json!({ "mu": number, "sigma": positive })),
+            law("uniform", &["low", "high"], json!({ "low": number, "high": number, "relative": relative })),
+            law("normal", &["mean", "std"], json!({ "mean": number, "std": positive, "low": number, "high": number, "relative": relative })),
+            law("lognormal", &["mu", "sigma"], json!({ "mu": number, "sigma": positive, "relative": relative })),
             law("choice", &["values"], json!({ "values": { "type": "array", "minItems": 1, "items": {} } })),
         ]
     }));
@@ -342,7 +344,7 @@ pub(super) fn batch_request(schemas: &mut Schemas, config: &ApiConfig) -> Value 
             "seed": { "type": "integer", "minimum": 0, "maximum": u64::MAX, "default": 0 },
             "method": { "type": "string", "enum": ["random", "latin_hypercube"], "default": "random" },
             "parameters": { "type": "object", "minProperties": 1, "additionalProperties": distribution,
-                            "description": "Dotted JSON paths (`vehicle.mass_kg`, `initial.position_m.0`, `controller.kp`) to distributions." }
+                            "description": "Dotted JSON paths (`vehicle.mass_kg`, `initial.position_m.0`, `controller.kp`) to distributions; each must name a number of the base scenario (its defaults included), or any field for a `choice` (422 with the nearest names otherwise)." }
         }
     }));
     let list = schemas.written("BatchList", json!({
@@ -360,6 +362,8 @@ pub(super) fn batch_request(schemas: &mut Schemas, config: &ApiConfig) -> Value 
             "name": { "type": "string" },
             "keep": keep,
             "base": scenario,
+            "on_invalid": { "type": "string", "enum": crate::study::OnInvalid::NAMES, "default": "refuse",
+                            "description": "With draws, what becomes of a drawn scenario that is invalid: the batch is refused (422, with the draw's index), the draw is queued as a failed job, or it is skipped (no job; `counts.skipped`). Every child is checked at submission; a swept cell invalid without any draw always refuses the batch." },
             "sweep": { "type": "object", "minProperties": 1, "additionalProperties": { "type": "array", "minItems": 1, "items": {} },
                        "description": format!("Dotted JSON paths (`controller.kv`, `obstacles[0].radius_m`) to lists of values, expanded as a grid (paths sorted, the last fastest); grid × draws at most {cap} jobs on this server (`--max-batch-jobs`).") },
             "draws": draws }

@@ -31,7 +31,7 @@ use crate::output::{
 };
 use crate::scenario::{ControllerFile, ScenarioProblems, json_pointer, structural};
 use crate::store::{JobKind, Store, StoreError};
-use crate::study::Study;
+use crate::study::{Refusal, Study, Verdict};
 
 /// `POST /v1/comparisons`: `{"scenario": {...}, "controllers": [{"type": "geometric"}, ...]}`.
 /// A controller given by its type alone takes the scenario's gains when the scenario's
@@ -255,8 +255,10 @@ pub(super) async fn submit_batch(
     State(state): State<AppState>,
     Extension(caller): Extension<Caller>,
     headers: HeaderMap,
+    ApiQuery(q): ApiQuery<SubmitBatchQuery>,
     JsonBody(body): JsonBody,
 ) -> Result<Response, ApiError> {
+    let dry_run = q.dry_run.unwrap_or(false);
     let body = json_value(&body)?;
     let study = Study::parse(&body, state.config.max_batch_jobs)
         .map_err(|p| problem_at(p.pointer, p.detail))?;
@@ -266,57 +268,149 @@ pub(super) async fn submit_batch(
     // Each child becomes its row at once (its scenario document and parsed file are
     // dropped), so the submission holds the rows only: measured, keeping every child's
     // document and file until the end took 1.5 GB at 10⁵ children.
-    let (name, rows) = tokio::task::block_in_place(|| -> Result<_, ApiError> {
+    let expanded = tokio::task::block_in_place(|| -> Result<_, ApiError> {
         let parent = new_id();
         let mut rows = Vec::with_capacity(study.len() + 1);
         let mut first_name = None;
-        for k in 0..study.len() {
-            let child = study
-                .child(k)
-                .map_err(|p| problem_at(p.pointer, p.detail))?;
-            let label = Some(Value::Object(child.label.clone()).to_string());
-            let mut row = match Study::scenario(&child, &limits) {
-                Ok(file) => {
-                    first_name.get_or_insert_with(|| file.name.clone());
-                    let mut row = run_row(&file, &owner, Some(&parent), label, k as i64);
-                    if study.rebuilds_children() {
-                        // Rebuilt from the parent's document when run (its hash stays).
-                        row.spec = String::new();
+        let mut labels = Vec::new();
+        let expansion = study
+            .expand(&limits, |k, child, verdict| {
+                if dry_run {
+                    if labels.len() < DRY_RUN_LABELS {
+                        labels.push(Value::Object(child.label));
                     }
-                    row
+                    return;
                 }
-                Err(p) if study.has_draws() => {
-                    let problem = ApiError::invalid(&p, "").body();
-                    let fallback = study.name.as_deref().unwrap_or("batch");
-                    failed_row(&child.doc, fallback, &owner, &parent, label, k, problem)
-                }
-                Err(p) => {
-                    let mut e = ApiError::invalid(&p, &study.pointer(k));
-                    if !study.grid_paths().is_empty() {
-                        e.detail = format!("with {}: {}", Value::Object(child.label), e.detail);
+                let label = Some(Value::Object(child.label.clone()).to_string());
+                let mut row = match verdict {
+                    Verdict::Run(file) => {
+                        first_name.get_or_insert_with(|| file.name.clone());
+                        let mut row = run_row(&file, &owner, Some(&parent), label, k as i64);
+                        if study.rebuilds_children() {
+                            // Rebuilt from the parent's document when run (its hash stays).
+                            row.spec = String::new();
+                        }
+                        row
                     }
-                    return Err(e);
-                }
-            };
-            row.keep = study.keep;
-            rows.push(row);
+                    Verdict::Fail(p) => {
+                        let problem = ApiError::invalid(&p, "").body();
+                        let fallback = study.name.as_deref().unwrap_or("batch");
+                        failed_row(&child.doc, fallback, &owner, &parent, label, k, problem)
+                    }
+                };
+                row.keep = study.keep;
+                rows.push(row);
+            })
+            .map_err(refused)?;
+        if dry_run {
+            return Ok(Err(dry_run_view(&study, &expansion, labels)));
         }
         let name = study
             .name
             .clone()
             .or(first_name)
             .unwrap_or_else(|| "batch".to_string());
-        let spec = study.spec(&name, content_hash(body.to_string().as_bytes()), &body);
+        let mut spec = study.spec(&name, content_hash(body.to_string().as_bytes()), &body);
+        spec["jobs"] = json!(expansion.jobs);
+        spec["skipped"] = json!(expansion.skipped);
         let mut top = parent_row(JobKind::Batch, &owner, name.clone(), &spec);
         top.id = parent;
         rows.insert(0, top);
-        Ok((name, rows))
+        Ok(Ok((name, rows)))
     })?;
+    let (name, rows) = match expanded {
+        Ok(submission) => submission,
+        // Nothing is stored, so neither the idempotency key nor admission applies.
+        Err(dry) => return Ok((StatusCode::OK, axum::Json(dry)).into_response()),
+    };
     tracing::debug!(batch = %name, jobs = rows.len() - 1, "batch expanded");
     let idem = idempotency(&headers, "/v1/batches", &body.to_string())?;
     admit(&state)?;
     let (id, replayed) = insert(&state, &rows, idem.as_ref()).await?;
     submitted(&state, &headers, id, replayed, JobKind::Batch).await
+}
+
+/// `POST /v1/batches`' query.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct SubmitBatchQuery {
+    /// Check and expand the study, queue nothing, and answer what would be queued.
+    dry_run: Option<bool>,
+}
+
+/// Children whose labels a dry run shows.
+const DRY_RUN_LABELS: usize = 10;
+
+/// A dry run's answer: what submitting the study would queue.
+#[derive(Debug, serde::Serialize, schemars::JsonSchema)]
+pub(super) struct BatchDryRun {
+    /// Always true: nothing was queued.
+    pub dry_run: bool,
+    /// Jobs the study would queue (valid children, and invalid draws under `on_invalid: "fail"`).
+    pub jobs: usize,
+    /// Grid cells (1 without a sweep; the scenarios of a list).
+    pub cells: usize,
+    /// Invalid draws that would be queued as failed jobs.
+    pub failed: usize,
+    /// Invalid draws that would be left out (`on_invalid: "skip"`).
+    pub skipped: usize,
+    /// The first invalid draw: its index, its values and its problem.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub first_invalid: Option<DryRunInvalid>,
+    /// The swept and drawn values of the first queued children, in index order.
+    #[schemars(with = "Vec<serde_json::Map<String, Value>>")]
+    pub children: Vec<Value>,
+}
+
+/// The first invalid draw of a dry run.
+#[derive(Debug, serde::Serialize, schemars::JsonSchema)]
+pub(super) struct DryRunInvalid {
+    /// The child's index in the study.
+    pub index: usize,
+    /// Its swept and drawn values.
+    pub label: Value,
+    /// Its problems, as a failed job would carry them.
+    #[schemars(with = "crate::problem::Problem")]
+    pub error: Value,
+}
+
+fn dry_run_view(
+    study: &Study,
+    expansion: &crate::study::Expansion,
+    children: Vec<Value>,
+) -> BatchDryRun {
+    BatchDryRun {
+        dry_run: true,
+        jobs: expansion.jobs,
+        cells: study.cells(),
+        failed: expansion.failed,
+        skipped: expansion.skipped,
+        first_invalid: expansion.first_invalid.as_ref().map(|f| DryRunInvalid {
+            index: f.index,
+            label: Value::Object(f.label.clone()),
+            error: ApiError::invalid(&f.problems, "/base").body(),
+        }),
+        children,
+    }
+}
+
+/// A study refused as a whole: 422 at the document's pointer, or a scenario's problems
+/// under its pointer with the cell or draw that made it.
+fn refused(r: Refusal) -> ApiError {
+    match r {
+        Refusal::Document(p) => problem_at(p.pointer, p.detail),
+        Refusal::Scenario {
+            pointer,
+            context,
+            problems,
+        } => {
+            let mut e = ApiError::invalid(&problems, &pointer);
+            if !context.is_empty() {
+                e.detail = format!("{context}: {}", e.detail);
+            }
+            e
+        }
+    }
 }
 
 /// `GET /v1/batches/{id}`: counts by state and the jobs.

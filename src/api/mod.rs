@@ -269,6 +269,7 @@ fn operations(s: &mut Schemas, config: &ApiConfig) -> Vec<Operation> {
         ),
     ]);
     let batch = batch_request(s, config);
+    let dry = s.response::<groups::BatchDryRun>();
     ops.extend([
         Operation {
             body_limit: Some(batch_body),
@@ -277,15 +278,25 @@ fn operations(s: &mut Schemas, config: &ApiConfig) -> Vec<Operation> {
                 "/v1/batches",
                 op(
                     "submit_batch",
-                    "A list of scenarios, or a base with a sweep grid and Monte Carlo draws",
-                    submission_headers(),
+                    "A list of scenarios, or a base with a sweep grid and Monte Carlo draws; every child is checked before any is queued (`?dry_run=true`: checked and answered, nothing queued)",
+                    {
+                        let mut params = submission_headers();
+                        params.push(json!({ "name": "dry_run", "in": "query", "required": false, "schema": { "type": "boolean", "default": false },
+                                            "description": "Check and expand the study, queue nothing: 200 with the jobs it would queue, its first children's values and its first invalid draw; 422 where the submission would be refused." }));
+                        params
+                    },
                     Some(json_body(batch, "Scenarios, or a base with a sweep and draws", batch_body)),
                     with_errors(
                         s,
-                        accepted(
-                            job.clone(),
-                            &["get_batch", "get_batch_metrics", "get_batch_summary", "cancel_batch"],
-                        ),
+                        {
+                            let mut answers = accepted(
+                                job.clone(),
+                                &["get_batch", "get_batch_metrics", "get_batch_summary", "cancel_batch"],
+                            );
+                            answers["200"]["description"] = json!("Finished within `Prefer: wait=N`, or a dry run's answer (`?dry_run=true`)");
+                            answers["200"]["content"]["application/json"]["schema"] = json!({ "anyOf": [job.clone(), dry] });
+                            answers
+                        },
                         submit_errors,
                     ),
                 ),

@@ -100,7 +100,8 @@ pub struct Job {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schemars(with = "Option<Problem>")]
     pub error: Option<Value>,
-    /// A parent's runs by state (every state present).
+    /// A parent's runs by state (every state present), and for a batch that skipped
+    /// invalid draws, `skipped`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub counts: Option<BTreeMap<&'static str, i64>>,
     /// A comparison's runs, or a page of a batch's (`links.next` leads on).
@@ -341,6 +342,19 @@ pub(super) fn parent_view(p: &JobRecord, t: &GroupTally) -> Value {
     to_json(&parent_job(p, t))
 }
 
+/// A batch's invalid draws left out at submission (`on_invalid: "skip"`), when any: they
+/// have no row, so the parent's spec keeps their count.
+fn skipped(p: &JobRecord) -> Option<i64> {
+    if p.kind != JobKind::Batch {
+        return None;
+    }
+    serde_json::from_str::<Value>(&p.spec)
+        .ok()?
+        .get("skipped")?
+        .as_i64()
+        .filter(|n| *n > 0)
+}
+
 fn parent_job(p: &JobRecord, t: &GroupTally) -> Job {
     let base = format!("/v1/{}/{}", path_for(p.kind), p.id);
     let state = t.state();
@@ -365,7 +379,14 @@ fn parent_job(p: &JobRecord, t: &GroupTally) -> Job {
         outcome: None,
         summary: None,
         error: None,
-        counts: Some(t.counts.iter().map(|(s, n)| (s.as_str(), *n)).collect()),
+        counts: Some({
+            let mut counts: BTreeMap<&'static str, i64> =
+                t.counts.iter().map(|(s, n)| (s.as_str(), *n)).collect();
+            if let Some(n) = skipped(p) {
+                counts.insert("skipped", n);
+            }
+            counts
+        }),
         jobs: None,
         controllers: None,
         table: None,

@@ -33,6 +33,9 @@ pub const DEFAULT_MAX_BATCH_JOBS: usize = 100_000;
 
 pub use crate::store::Keep;
 
+mod check;
+pub use check::{Expansion, Invalid, OnInvalid, Refusal, Verdict};
+
 /// How draws are placed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Method {
@@ -271,6 +274,8 @@ pub struct Study {
     pub name: Option<String>,
     /// What each child keeps.
     pub keep: Keep,
+    /// What becomes of an invalid draw.
+    pub on_invalid: OnInvalid,
     source: Source,
     len: usize,
 }
@@ -292,7 +297,15 @@ const INDEX_LABEL: &str = "index";
 const DRAW_LABEL: &str = "draw";
 
 /// The keys of a batch document.
-pub const BATCH_KEYS: &[&str] = &["name", "scenarios", "base", "sweep", "draws", "keep"];
+pub const BATCH_KEYS: &[&str] = &[
+    "name",
+    "scenarios",
+    "base",
+    "sweep",
+    "draws",
+    "keep",
+    "on_invalid",
+];
 
 impl Study {
     /// Reads a batch document; at most `cap` children. Scenario problems are not found
@@ -384,9 +397,29 @@ impl Study {
                 ));
             }
         };
+        let on_invalid = match map.get("on_invalid") {
+            None => OnInvalid::default(),
+            Some(v) => v.as_str().and_then(OnInvalid::parse).ok_or_else(|| {
+                problem(
+                    "/on_invalid",
+                    format!("must be one of {:?}", OnInvalid::NAMES),
+                )
+            })?,
+        };
+        let drawn = matches!(source, Source::Design { draws: Some(_), .. });
+        // `refuse` is what happens to any invalid child without draws: saying so is fine.
+        if (on_invalid != OnInvalid::Refuse && !drawn)
+            || matches!(source, Source::List(_)) && map.contains_key("on_invalid")
+        {
+            return Err(problem(
+                "/on_invalid",
+                "applies to draws only: a listed or swept scenario that is invalid refuses the batch",
+            ));
+        }
         let study = Study {
             name,
             keep,
+            on_invalid,
             source,
             len,
         };
@@ -476,16 +509,16 @@ impl Study {
         }
     }
 
-    /// Child `k` (< `len`).
-    pub fn child(&self, k: usize) -> Result<Child, StudyProblem> {
+    /// Grid cell `c` (< [`Study::cells`]): the base with the cell's swept values, no draw
+    /// applied; a listed scenario for a list.
+    pub fn cell(&self, c: usize) -> Result<Child, StudyProblem> {
         match &self.source {
             Source::List(list) => Ok(Child {
-                doc: list[k].clone(),
-                label: Map::from_iter([(INDEX_LABEL.to_string(), json!(k))]),
+                doc: list[c].clone(),
+                label: Map::from_iter([(INDEX_LABEL.to_string(), json!(c))]),
             }),
-            Source::Design { base, axes, draws } => {
-                let count = draws.as_ref().map_or(1, |d| d.count);
-                let (mut rest, draw) = (k / count, k % count);
+            Source::Design { base, axes, .. } => {
+                let mut rest = c;
                 let mut doc = base.clone();
                 let mut label = Map::new();
                 for (path, values) in axes.iter().rev() {
@@ -496,21 +529,29 @@ impl Study {
                     })?;
                     label.insert(path.clone(), v);
                 }
-                if let Some(d) = draws {
-                    for (path, v) in d.values(draw) {
-                        set_path(&mut doc, path, v.clone()).map_err(|e| {
-                            problem(
-                                format!("/draws/parameters/{}", escape(path)),
-                                format!("{path}: {e}"),
-                            )
-                        })?;
-                        label.insert(path.to_string(), v);
-                    }
-                    label.insert(DRAW_LABEL.to_string(), json!(draw));
-                }
                 Ok(Child { doc, label })
             }
         }
+    }
+
+    /// Child `k` (< `len`): cell `k / count` with draw `k % count`.
+    pub fn child(&self, k: usize) -> Result<Child, StudyProblem> {
+        let Source::Design { draws: Some(d), .. } = &self.source else {
+            return self.cell(k);
+        };
+        let mut child = self.cell(k / d.count)?;
+        let draw = k % d.count;
+        for (path, v) in d.values(draw) {
+            set_path(&mut child.doc, path, v.clone()).map_err(|e| {
+                problem(
+                    format!("/draws/parameters/{}", escape(path)),
+                    format!("{path}: {e}"),
+                )
+            })?;
+            child.label.insert(path.to_string(), v);
+        }
+        child.label.insert(DRAW_LABEL.to_string(), json!(draw));
+        Ok(child)
     }
 
     /// The scenario of a child, checked as a submitted job's is.
@@ -733,22 +774,59 @@ fn distribution(v: &Value, at: &str) -> Result<Distribution, StudyProblem> {
     }
 }
 
-/// The length of the numeric vector at `path` in `doc` (or in the base's canonical form,
-/// where defaults are written out), if it is one.
-fn vector_len(base: &Value, path: &str) -> Option<usize> {
-    let pointer = json_pointer(path);
-    let len = |v: &Value| {
-        v.as_array()
+/// The base scenario as a draw reads it: its own values, else its canonical form's
+/// (where every default is written out), so a draw may name a default the file leaves out.
+struct BaseView<'a> {
+    base: &'a Value,
+    /// `None` when the base is not a valid scenario file (its cells then refuse the study
+    /// with its own problems).
+    canonical: Option<Value>,
+}
+
+impl<'a> BaseView<'a> {
+    fn new(base: &'a Value) -> BaseView<'a> {
+        let canonical = file_from_value(base.clone())
+            .ok()
+            .and_then(|f| serde_json::from_str(&f.canonical_json()).ok());
+        BaseView { base, canonical }
+    }
+
+    /// The value at the dotted `path` (`vehicle.mass_kg`, `initial.position_m.0`).
+    fn get(&self, path: &str) -> Option<&Value> {
+        let pointer = pointer_of_components(&json_pointer(path));
+        self.base
+            .pointer(&pointer)
+            .or_else(|| self.canonical.as_ref()?.pointer(&pointer))
+    }
+
+    /// The length of the numeric vector at `path`, if it is one.
+    fn vector_len(&self, path: &str) -> Option<usize> {
+        self.get(path)?
+            .as_array()
             .filter(|a| a.iter().all(Value::is_number))
             .map(Vec::len)
-    };
-    if let Some(v) = base.pointer(&pointer) {
-        return len(v);
     }
-    let canonical: Value = file_from_value(base.clone())
-        .ok()
-        .and_then(|f| serde_json::from_str(&f.canonical_json()).ok())?;
-    canonical.pointer(&pointer).and_then(len)
+
+    /// That a draw of `law` may set `path`: a number there (any value for a choice),
+    /// else the problem, with the nearest paths that would do.
+    fn check_drawn(&self, path: &str, law: &Distribution, at: &str) -> Result<(), StudyProblem> {
+        let Some(canonical) = &self.canonical else {
+            return Ok(());
+        };
+        let choice = matches!(law, Distribution::Choice(_));
+        match self.get(path) {
+            Some(v) if choice || v.is_number() => Ok(()),
+            found => {
+                let what = if found.is_some() {
+                    "holds no number"
+                } else {
+                    "is not a field of the base scenario"
+                };
+                let hint = check::nearest(path, &check::leaf_paths(canonical, !choice));
+                Err(problem(at, format!("`{path}` {what}{hint}")))
+            }
+        }
+    }
 }
 
 /// A distribution without its `relative` key, and that key (`"scale"` or `"offset"`).
@@ -769,20 +847,6 @@ fn relative_law(v: &Value, at: &str) -> Result<(Value, Option<&'static str>), St
         }
     };
     Ok((Value::Object(law), relative))
-}
-
-/// The number at the dotted `path` (`vehicle.mass_kg`, `initial.position_m.0`) of the
-/// base, or of its canonical form (where every default is written out).
-fn base_number(base: &Value, path: &str) -> Option<f64> {
-    let pointer = json_pointer(path);
-    let pointer = pointer_of_components(&pointer);
-    if let Some(x) = base.pointer(&pointer).and_then(Value::as_f64) {
-        return Some(x);
-    }
-    let canonical: Value = file_from_value(base.clone())
-        .ok()
-        .and_then(|f| serde_json::from_str(&f.canonical_json()).ok())?;
-    canonical.pointer(&pointer).and_then(Value::as_f64)
 }
 
 /// A pointer with a vector's component (`/initial/position_m.0`, as a drawn path names
@@ -923,6 +987,7 @@ fn read_draws(v: &Value, base: &Value, cap: usize) -> Result<Draws, StudyProblem
                 "must be a non-empty object of path → distribution",
             )
         })?;
+    let view = BaseView::new(base);
     let mut parameters = Vec::new();
     for (path, law) in given {
         let at = format!("/draws/parameters/{}", escape(path));
@@ -936,15 +1001,16 @@ fn read_draws(v: &Value, base: &Value, cap: usize) -> Result<Draws, StudyProblem
         }
         // A vector (a position, a force, a per-axis gain) is drawn component by
         // component, each under its own path.
-        let paths: Vec<String> = match vector_len(base, path) {
+        let paths: Vec<String> = match view.vector_len(path) {
             Some(n) => (0..n).map(|i| format!("{path}.{i}")).collect(),
             None => vec![path.clone()],
         };
         for p in paths {
+            view.check_drawn(&p, &law, &at)?;
             let relative = match relative {
                 None => None,
                 Some(kind) => {
-                    let b = base_number(base, &p).ok_or_else(|| {
+                    let b = view.get(&p).and_then(Value::as_f64).ok_or_else(|| {
                         problem(
                             format!("{at}/relative"),
                             format!("the base scenario has no number at `{p}` to draw about"),

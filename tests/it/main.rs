@@ -5,6 +5,7 @@
 mod support;
 
 mod api;
+mod checked_studies;
 mod cli;
 mod full_disk;
 mod golden;

@@ -8,11 +8,13 @@ use crate::support::{Backend, TestApp, chunked_study, on_both_stores, short_scen
 
 /// A Monte Carlo study: the report's gains under a mass drawn from N(1.2, 0.9²) (some
 /// draws ≤ 0, which no vehicle has) and a start drawn per axis.
-fn monte_carlo(count: usize) -> Value {
+pub(crate) fn monte_carlo(count: usize) -> Value {
     json!({
         "name": "mc",
         "base": short_scenario("mc"),
         "keep": "summary",
+        // The impossible masses run as failed jobs (the default refuses the batch).
+        "on_invalid": "fail",
         "draws": { "count": count, "seed": 11, "parameters": {
             "vehicle.mass_kg": { "type": "normal", "mean": 1.2, "std": 0.9 },
             "initial.position_m": { "type": "uniform", "low": -0.5, "high": 0.5 },

@@ -92,6 +92,21 @@ def test_a_study_waits_and_reads_its_tables(qs, short):
     assert qs.get_batch(study.id, limit=2).raw["jobs"].__len__() == 2
 
 
+def test_a_dry_run_says_what_a_study_would_queue_and_a_refusal_is_an_exception(qs, short):
+    from quadsim_client._flows import study_document
+
+    draws = {"count": 20, "seed": 3, "parameters": {"vehicle.mass_kg": {"type": "uniform", "low": -1.0, "high": 2.0}}}
+    refused = study_document(short, draws=draws, keep="summary")
+    with pytest.raises(ProblemError) as e:
+        qs.dry_run_batch(refused)
+    assert e.value.status == 422 and "child" in e.value.detail
+    skipped = study_document(short, draws=draws, keep="summary", on_invalid="skip")
+    dry = qs.dry_run_batch(skipped)
+    assert dry["dry_run"] is True and dry["skipped"] > 0 and dry["jobs"] + dry["skipped"] == 20
+    assert all(c["vehicle.mass_kg"] > 0 for c in dry["children"])
+    assert dry["first_invalid"]["error"]["errors"][0]["pointer"] == "/base/vehicle/mass_kg"
+
+
 def test_jobs_pages_keep_their_filters(qs, short):
     for _ in range(3):
         qs.run(short)

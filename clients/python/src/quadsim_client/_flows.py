@@ -262,9 +262,11 @@ def study_document(
     draws: Optional[Mapping[str, Any]] = None,
     keep: Optional[str] = None,
     name: Optional[str] = None,
+    on_invalid: Optional[str] = None,
 ) -> Dict[str, Any]:
     """The batch document: a list of `scenarios`, or a `base` with a grid `sweep`
-    (`{path: [values]}`) and/or Monte Carlo `draws`."""
+    (`{path: [values]}`) and/or Monte Carlo `draws`; `on_invalid` ("refuse", "fail" or
+    "skip") says what becomes of an invalid draw."""
     if (base is None) == (scenarios is None):
         raise ValueError("give either base (with sweep and/or draws) or scenarios")
     doc: Dict[str, Any] = {}
@@ -276,6 +278,8 @@ def study_document(
             doc["sweep"] = {k: list(v) for k, v in sweep.items()}
         if draws is not None:
             doc["draws"] = dict(draws)
+        if on_invalid is not None:
+            doc["on_invalid"] = on_invalid
     if keep is not None:
         doc["keep"] = keep
     if name is not None:
@@ -286,6 +290,13 @@ def study_document(
 def submit_batch(document: Mapping[str, Any], idempotency_key: Optional[str] = None) -> Flow:
     r = yield Request("POST", "/v1/batches", json=document, headers=_submit_headers(idempotency_key))
     return _job(r)
+
+
+def dry_run_batch(document: Mapping[str, Any]) -> Flow:
+    """What submitting `document` would queue, queueing nothing: `jobs`, `cells`, `failed`
+    and `skipped` draws, `first_invalid` and the first `children`'s values; raises the
+    error the submission would."""
+    return (yield Request("POST", "/v1/batches", json=document, params={"dry_run": "true"})).json()
 
 
 def get_batch(id: str, wait: Optional[int] = None, after: Optional[int] = None, limit: Optional[int] = None) -> Flow:

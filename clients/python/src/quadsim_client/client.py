@@ -180,6 +180,10 @@ class Client:
     def submit_batch(self, document: Mapping[str, Any], idempotency_key: Optional[str] = None) -> Job:
         return self._drive(f.submit_batch(document, idempotency_key))
 
+    def dry_run_batch(self, document: Mapping[str, Any]) -> Dict[str, Any]:
+        """What `submit_batch(document)` would queue; nothing is."""
+        return self._drive(f.dry_run_batch(document))
+
     def get_batch(self, id: str, wait: Optional[int] = None, after: Optional[int] = None, limit: Optional[int] = None) -> Job:
         return self._drive(f.get_batch(id, wait, after, limit))
 
@@ -424,6 +428,10 @@ class AsyncClient:
 
     async def submit_batch(self, document: Mapping[str, Any], idempotency_key: Optional[str] = None) -> Job:
         return await self._drive(f.submit_batch(document, idempotency_key))
+
+    async def dry_run_batch(self, document: Mapping[str, Any]) -> Dict[str, Any]:
+        """What `submit_batch(document)` would queue; nothing is."""
+        return await self._drive(f.dry_run_batch(document))
 
     async def get_batch(self, id: str, wait: Optional[int] = None, after: Optional[int] = None, limit: Optional[int] = None) -> Job:
         return await self._drive(f.get_batch(id, wait, after, limit))
