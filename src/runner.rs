@@ -14,8 +14,8 @@ use quadsim_core::{ENGINE_VERSION, ResourceLimits, RunSummary, Scenario, run};
 
 use crate::hash::scenario_hash;
 use crate::output::{
-    Better, BodyDoc, COMPARED_METRICS, ColumnSet, ModelDoc, ParquetError, ParquetSink, ResultMeta,
-    Trajectory, TrajectoryCollector,
+    Better, BodyDoc, ColumnSet, ModelDoc, ParquetError, ParquetSink, ResultMeta, Trajectory,
+    TrajectoryCollector,
 };
 use crate::scenario::{ControllerFile, ScenarioFile, ScenarioProblems};
 
@@ -268,12 +268,11 @@ pub struct TableRow {
 
 /// The side-by-side table: one row per metric, one value per controller, the best marked.
 pub fn comparison_table(labels: &[String], summaries: &[Value]) -> Value {
-    let rows: Vec<TableRow> = COMPARED_METRICS
-        .iter()
+    let rows: Vec<TableRow> = crate::output::table_metrics()
         .map(|(name, better)| {
             let values: Vec<Value> = summaries
                 .iter()
-                .map(|s| s["metrics"][*name].clone())
+                .map(|s| crate::output::metric_value(&s["metrics"], name))
                 .collect();
             let numeric: Vec<Option<f64>> = values.iter().map(Value::as_f64).collect();
             let best = match better {
@@ -283,7 +282,7 @@ pub fn comparison_table(labels: &[String], summaries: &[Value]) -> Value {
                         .iter()
                         .enumerate()
                         .filter_map(|(i, v)| v.map(|x| (i, x)));
-                    let best = if *better == Better::Lower {
+                    let best = if better == Better::Lower {
                         pick.min_by(|a, b| a.1.total_cmp(&b.1))
                     } else {
                         pick.max_by(|a, b| a.1.total_cmp(&b.1))

@@ -8,7 +8,7 @@ use std::collections::HashMap;
 use std::io::Write;
 use std::sync::Arc;
 
-use arrow_array::{Array, ArrayRef, Float64Array, RecordBatch};
+use arrow_array::{Array, ArrayRef, Float64Array, Int64Array, RecordBatch};
 use arrow_schema::{DataType, Field, Schema};
 use parquet::arrow::ArrowWriter;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
@@ -228,6 +228,15 @@ pub fn read_parquet_columns(
                 out[i]
                     .1
                     .extend((0..a.len()).map(|k| if a.is_null(k) { f64::NAN } else { a.value(k) }));
+            } else if let Some(a) = col.as_any().downcast_ref::<Int64Array>() {
+                // Counts and indices: exact in f64 below 2⁵³.
+                out[i].1.extend((0..a.len()).map(|k| {
+                    if a.is_null(k) {
+                        f64::NAN
+                    } else {
+                        a.value(k) as f64
+                    }
+                }));
             }
         }
     }

@@ -12,7 +12,7 @@ use std::collections::HashMap;
 use std::io::Write;
 use std::sync::Arc;
 
-use arrow_array::{Array, ArrayRef, Float64Array, RecordBatch, StringArray};
+use arrow_array::{Array, ArrayRef, Float64Array, Int64Array, RecordBatch, StringArray};
 use arrow_schema::{DataType, Field};
 use bytes::Bytes;
 use parquet::arrow::ArrowWriter;
@@ -24,7 +24,7 @@ use parquet::file::reader::ChunkReader;
 use serde_json::{Map, Value, json};
 
 use super::parquet::{ParquetError, key_values};
-use super::tables::{table_properties, table_schema, unit_field, unit_of};
+use super::tables::{ENCODING_KEY, table_properties, table_schema, unit_field, unit_of};
 
 /// Rows decoded at a time: 8 192 rows of one Float64 column are 64 KiB.
 const BATCH_ROWS: usize = 8192;
@@ -149,6 +149,15 @@ fn write_column_values<R: ParquetSource>(
             for k in 0..a.len() {
                 sep(out)?;
                 write_number(out, (!a.is_null(k)).then(|| a.value(k)))?;
+            }
+        } else if let Some(a) = col.as_any().downcast_ref::<Int64Array>() {
+            for k in 0..a.len() {
+                sep(out)?;
+                if a.is_null(k) {
+                    out.write_all(b"null")?;
+                } else {
+                    write!(out, "{}", a.value(k))?;
+                }
             }
         } else if let Some(a) = col.as_any().downcast_ref::<StringArray>() {
             for k in 0..a.len() {
@@ -352,7 +361,20 @@ pub fn write_table_json(
         let field = schema.field_with_name(name).ok()?;
         field.metadata().get("unit").cloned()
     };
-    write_columnar(out, std::slice::from_ref(&part), None, Map::new(), &unit)
+    // Text columns that hold JSON say so, as their Parquet fields do.
+    let encodings: Map<String, Value> = schema
+        .fields()
+        .iter()
+        .filter_map(|f| {
+            let e = f.metadata().get(ENCODING_KEY)?;
+            Some((f.name().clone(), json!(e)))
+        })
+        .collect();
+    let mut tail = Map::new();
+    if !encodings.is_empty() {
+        tail.insert("encodings".into(), Value::Object(encodings));
+    }
+    write_columnar(out, std::slice::from_ref(&part), None, tail, &unit)
 }
 
 /// Several runs stacked in long format (a comparison): a leading `controller` column

@@ -25,7 +25,7 @@ use std::collections::BTreeMap;
 use std::io::Write;
 use std::sync::Arc;
 
-use arrow_array::{ArrayRef, Float64Array, RecordBatch, StringArray};
+use arrow_array::{ArrayRef, Float64Array, Int64Array, RecordBatch, StringArray};
 use arrow_schema::{DataType, Field, SchemaRef};
 use parquet::arrow::ArrowWriter;
 use serde_json::{Map, Value};
@@ -33,8 +33,10 @@ use serde_json::{Map, Value};
 use quadsim_core::Outcome;
 
 use super::stream::StreamError;
-use super::summary::COMPARED_METRICS;
-use super::tables::{ColumnData, Table, TableColumn, table_properties, table_schema, unit_field};
+use super::summary::{metric_value, table_metrics};
+use super::tables::{
+    ColumnData, Table, TableColumn, json_field, table_properties, table_schema, unit_field,
+};
 
 /// One job of a study as the tables see it.
 #[derive(Clone, Copy, Debug)]
@@ -51,80 +53,143 @@ pub struct StudyRow<'a> {
     pub summary: Option<&'a Value>,
 }
 
-/// Names of the per-axis torque columns, from the summary's `torque_max_nm`.
-const TORQUE_COLUMNS: [&str; 3] = ["torque_max_x_nm", "torque_max_y_nm", "torque_max_z_nm"];
-
-/// The metrics of a row: every compared metric, then the three torque maxima.
+/// The metrics of a row, in [`metric_names`]' order.
 fn metric_values(summary: Option<&Value>) -> Vec<Option<f64>> {
     let m = summary.map(|s| &s["metrics"]);
-    COMPARED_METRICS
-        .iter()
-        .map(|(name, _)| m.and_then(|m| m[*name].as_f64()))
-        .chain((0..3).map(|axis| m.and_then(|m| m["torque_max_nm"][axis].as_f64())))
+    metric_names()
+        .map(|name| m.and_then(|m| metric_value(m, name).as_f64()))
         .collect()
 }
 
-/// The metric column names, in [`metric_values`]' order.
+/// The metric column names: every table metric.
 fn metric_names() -> impl Iterator<Item = &'static str> {
-    COMPARED_METRICS
-        .iter()
-        .map(|(n, _)| *n)
-        .chain(TORQUE_COLUMNS)
+    table_metrics().map(|(n, _)| n)
 }
+
+/// Units by name suffix, the longest first (`_m_s2` before `_m_s` before `_s`): this
+/// project spells a quantity's unit at the end of its name.
+const UNIT_SUFFIXES: &[(&str, &str)] = &[
+    ("_kg_m2", "kg m^2"),
+    ("_nm_s2", "N m s^2"),
+    ("_n_s2", "N s^2"),
+    ("_rad_s2", "rad/s^2"),
+    ("_m_s2", "m/s^2"),
+    ("_rad_s", "rad/s"),
+    ("_m_s", "m/s"),
+    ("_nm", "N m"),
+    ("_kg", "kg"),
+    ("_hz", "Hz"),
+    ("_rad", "rad"),
+    ("_m", "m"),
+    ("_s", "s"),
+    ("_n", "N"),
+];
 
 /// The unit of a metric, from its name's suffix.
 pub fn unit_of_metric(name: &str) -> Option<String> {
-    let u = if name.ends_with("_m_s") {
-        "m/s"
-    } else if name.ends_with("_nm") {
-        "N m"
-    } else if name.ends_with("_m") {
-        "m"
-    } else if name.ends_with("_s") {
-        "s"
-    } else if name.ends_with("_rad") {
-        "rad"
-    } else if name.ends_with("_n") {
-        "N"
-    } else if name == "control_effort" {
-        "N^2 m^2 s"
-    } else {
-        return None;
-    };
-    Some(u.to_string())
+    if name == "control_effort" {
+        return Some("N^2 m^2 s".to_string());
+    }
+    UNIT_SUFFIXES
+        .iter()
+        .find(|(suffix, _)| name.ends_with(suffix))
+        .map(|(_, unit)| unit.to_string())
 }
 
-/// A label's values as one column: numbers when every value is a number (or missing),
-/// else the values' JSON text.
+/// The unit of a swept or drawn path, from its last field's name (`vehicle.mass_kg`: kg;
+/// `initial.position_m.0`, a component: m; `controller.kp`: none).
+pub fn unit_of_path(path: &str) -> Option<String> {
+    let path = match path.rsplit_once('.') {
+        Some((head, i)) if !i.is_empty() && i.bytes().all(|b| b.is_ascii_digit()) => head,
+        _ => path,
+    };
+    let field = path.rsplit(['.', ']']).next().unwrap_or(path);
+    unit_of_metric(field)
+}
+
+/// Metrics that count (steps): Int64 columns of the metrics table.
+fn counts(name: &str) -> bool {
+    name.ends_with("steps")
+}
+
+/// A label's values as one column, of the kind that holds them all.
 fn value_column(name: &str, values: Vec<Option<Value>>) -> TableColumn {
-    let numeric = values
-        .iter()
-        .all(|v| v.as_ref().is_none_or(Value::is_number));
+    let kind = LabelKind::of(values.iter().flatten());
     TableColumn {
         name: name.to_string(),
-        unit: None,
-        data: label_data(numeric, values.iter().map(Option::as_ref)),
+        unit: unit_of_path(name),
+        data: label_data(kind, values.iter().map(Option::as_ref)),
+        json_text: kind == LabelKind::Json,
     }
 }
 
-/// Label values as numbers, or as their JSON text.
-fn label_data<'a>(numeric: bool, values: impl Iterator<Item = Option<&'a Value>>) -> ColumnData {
-    if numeric {
-        ColumnData::Number(values.map(|v| v.and_then(Value::as_f64)).collect())
-    } else {
-        ColumnData::Text(values.map(|v| v.map(Value::to_string)).collect())
+/// Label values as a column of `kind`.
+fn label_data<'a>(kind: LabelKind, values: impl Iterator<Item = Option<&'a Value>>) -> ColumnData {
+    match kind {
+        LabelKind::Integer => {
+            ColumnData::Integer(values.map(|v| v.and_then(Value::as_i64)).collect())
+        }
+        LabelKind::Number => {
+            ColumnData::Number(values.map(|v| v.and_then(Value::as_f64)).collect())
+        }
+        LabelKind::Text => ColumnData::Text(
+            values
+                .map(|v| v.and_then(Value::as_str).map(str::to_string))
+                .collect(),
+        ),
+        LabelKind::Json => ColumnData::Text(values.map(|v| v.map(Value::to_string)).collect()),
+    }
+}
+
+/// What a label column of the metrics table holds, known before any row from the
+/// values it can take.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LabelKind {
+    /// An index (`draw`, `index`): Int64.
+    Integer,
+    /// Numbers (a swept gain, a drawn mass): Float64, whatever the JSON's spelling.
+    Number,
+    /// Strings (a swept controller type): Utf8, the strings themselves.
+    Text,
+    /// Anything else (a swept whole controller, a mixed list): Utf8 of each value's JSON,
+    /// the field marked `quadsim.encoding: json` (the JSON table's `encodings`).
+    Json,
+}
+
+impl LabelKind {
+    /// The kind that holds every one of `values` (none: numbers).
+    pub fn of<'a>(values: impl IntoIterator<Item = &'a Value>) -> LabelKind {
+        let (mut numbers, mut strings) = (true, true);
+        for v in values {
+            numbers &= v.is_number();
+            strings &= v.is_string();
+        }
+        if numbers {
+            LabelKind::Number
+        } else if strings {
+            LabelKind::Text
+        } else {
+            LabelKind::Json
+        }
+    }
+
+    fn data_type(self) -> DataType {
+        match self {
+            LabelKind::Integer => DataType::Int64,
+            LabelKind::Number => DataType::Float64,
+            LabelKind::Text | LabelKind::Json => DataType::Utf8,
+        }
     }
 }
 
 /// A label column of the metrics table, known before any row: a swept or drawn path (or
-/// `draw`, `index`), and whether every value it can take is a number (a Float64 column)
-/// or not (a text column of the values' JSON).
+/// `draw`, `index`), and what it holds.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub struct LabelColumn {
     /// The path, or `draw`, `index`.
     pub path: String,
-    /// Whether the column is numeric.
-    pub numeric: bool,
+    /// What its values are.
+    pub kind: LabelKind,
 }
 
 /// Rows per record batch and row group of the metrics table: 8 192 rows of a 10-path
@@ -162,20 +227,20 @@ impl<W: Write + Send> MetricsWriter<W> {
             Field::new("outcome", DataType::Utf8, true),
         ];
         for l in &labels {
-            let ty = if l.numeric {
-                DataType::Float64
+            let field = unit_field(&l.path, l.kind.data_type(), true, unit_of_path(&l.path));
+            fields.push(if l.kind == LabelKind::Json {
+                json_field(field)
             } else {
-                DataType::Utf8
-            };
-            fields.push(Field::new(&l.path, ty, true));
+                field
+            });
         }
         for name in metric_names() {
-            fields.push(unit_field(
-                name,
-                DataType::Float64,
-                true,
-                unit_of_metric(name),
-            ));
+            let ty = if counts(name) {
+                DataType::Int64
+            } else {
+                DataType::Float64
+            };
+            fields.push(unit_field(name, ty, true, unit_of_metric(name)));
         }
         let schema = table_schema(fields, metadata);
         let props = table_properties(metadata)
@@ -222,15 +287,18 @@ impl<W: Write + Send> MetricsWriter<W> {
         ];
         for (l, values) in self.labels.iter().zip(&mut self.label_values) {
             let values = std::mem::take(values);
-            arrays.push(
-                match label_data(l.numeric, values.iter().map(Option::as_ref)) {
-                    ColumnData::Number(v) => Arc::new(Float64Array::from(v)),
-                    ColumnData::Text(v) => Arc::new(StringArray::from(v)),
-                },
-            );
+            arrays.push(label_data(l.kind, values.iter().map(Option::as_ref)).to_array());
         }
-        for column in &mut self.metrics {
-            arrays.push(Arc::new(Float64Array::from(std::mem::take(column))));
+        for (column, name) in self.metrics.iter_mut().zip(metric_names()) {
+            let column = std::mem::take(column);
+            arrays.push(if counts(name) {
+                // A count is exact in f64 (it is below 2⁵³) and comes back so.
+                Arc::new(Int64Array::from_iter(
+                    column.into_iter().map(|x| x.map(|x| x as i64)),
+                ))
+            } else {
+                Arc::new(Float64Array::from(column))
+            });
         }
         let batch = RecordBatch::try_new(Arc::clone(&self.schema), arrays)?;
         self.writer.write(&batch)?;
@@ -387,7 +455,8 @@ impl Aggregates {
         let count = |name: String, f: &dyn Fn(&Cell) -> u64| TableColumn {
             name,
             unit: None,
-            data: ColumnData::Number(cells.iter().map(|c| Some(f(c) as f64)).collect()),
+            data: ColumnData::Integer(cells.iter().map(|c| i64::try_from(f(c)).ok()).collect()),
+            json_text: false,
         };
         columns.push(count("jobs".into(), &|c| c.jobs));
         columns.push(count("unfinished".into(), &|c| c.unfinished));
@@ -411,6 +480,7 @@ impl Aggregates {
             name: name.to_string(),
             unit: None,
             data: ColumnData::Number(v),
+            json_text: false,
         };
         let rates: Vec<Option<f64>> = cells
             .iter()
@@ -435,6 +505,7 @@ impl Aggregates {
             .collect();
         for (m, name) in metric_names().enumerate() {
             for (s, stat) in STATS.iter().enumerate() {
+                let values = per_cell.iter_mut().map(|c| c[m][s]);
                 columns.push(TableColumn {
                     name: format!("{name}_{stat}"),
                     unit: if *stat == "count" {
@@ -442,7 +513,12 @@ impl Aggregates {
                     } else {
                         unit_of_metric(name)
                     },
-                    data: ColumnData::Number(per_cell.iter_mut().map(|c| c[m][s]).collect()),
+                    data: if *stat == "count" {
+                        ColumnData::Integer(values.map(|x| x.map(|x| x as i64)).collect())
+                    } else {
+                        ColumnData::Number(values.collect())
+                    },
+                    json_text: false,
                 });
             }
         }
@@ -460,11 +536,19 @@ mod tests {
         let labels = vec![
             LabelColumn {
                 path: "vehicle.mass_kg".into(),
-                numeric: true,
+                kind: LabelKind::Number,
             },
             LabelColumn {
                 path: "controller.type".into(),
-                numeric: false,
+                kind: LabelKind::Text,
+            },
+            LabelColumn {
+                path: "controller".into(),
+                kind: LabelKind::Json,
+            },
+            LabelColumn {
+                path: "draw".into(),
+                kind: LabelKind::Integer,
             },
         ];
         let meta = [("quadsim.batch".to_string(), "b".to_string())];
@@ -480,6 +564,11 @@ mod tests {
                     "controller.type".to_string(),
                     serde_json::json!("geometric"),
                 ),
+                (
+                    "controller".to_string(),
+                    serde_json::json!({"type": "geometric", "kx": [i, 1, 1]}),
+                ),
+                ("draw".to_string(), serde_json::json!(i)),
             ]);
             let summary =
                 serde_json::json!({"metrics": {"steps": i, "torque_max_nm": [1.0, 2.0, i]}});
@@ -517,12 +606,14 @@ mod tests {
             .map(|v| v.as_str().unwrap())
             .collect();
         assert_eq!(
-            order[..5],
+            order[..7],
             [
                 "job_id",
                 "state",
                 "outcome",
+                "controller",
                 "controller.type",
+                "draw",
                 "vehicle.mass_kg"
             ]
         );
@@ -537,17 +628,36 @@ mod tests {
         for i in [0, 1, METRICS_BATCH_ROWS, n - 1] {
             assert_eq!(ids[i], format!("j{i}"));
             assert_eq!(mass[i].as_f64(), Some(i as f64 * 0.5));
-            // A text label is the value's JSON.
-            assert_eq!(kind[i], "\"geometric\"");
+            // A string is itself; an object its JSON, marked as such; an index an integer.
+            assert_eq!(kind[i], "geometric");
+            let controller: Value =
+                serde_json::from_str(col("controller")[i].as_str().unwrap()).unwrap();
+            assert_eq!(controller["kx"][0], i);
+            assert_eq!(col("draw")[i], serde_json::json!(i));
             if i % 3 == 0 {
                 assert!(steps[i].is_null() && tz[i].is_null());
             } else {
-                assert_eq!(steps[i].as_f64(), Some(i as f64));
+                assert_eq!(steps[i], serde_json::json!(i));
                 assert_eq!(tz[i].as_f64(), Some(i as f64));
             }
         }
         assert_eq!(doc["units"]["torque_max_z_nm"], "N m");
-        assert!(doc["units"].get("vehicle.mass_kg").is_none());
+        assert_eq!(doc["units"]["vehicle.mass_kg"], "kg");
+        assert_eq!(doc["encodings"], serde_json::json!({"controller": "json"}));
+    }
+
+    #[test]
+    fn a_path_has_the_unit_its_last_field_names() {
+        assert_eq!(unit_of_path("vehicle.mass_kg").as_deref(), Some("kg"));
+        assert_eq!(unit_of_path("initial.position_m.0").as_deref(), Some("m"));
+        assert_eq!(unit_of_path("obstacles[0].radius_m").as_deref(), Some("m"));
+        assert_eq!(
+            unit_of_path("vehicle.inertia_kg_m2.2").as_deref(),
+            Some("kg m^2")
+        );
+        assert_eq!(unit_of_path("wind.mean_m_s.1").as_deref(), Some("m/s"));
+        assert_eq!(unit_of_path("controller.kp"), None);
+        assert_eq!(unit_of_path("draw"), None);
     }
 
     #[test]

@@ -347,4 +347,31 @@ pub const COMPARED_METRICS: &[(&str, Better)] = &[
     ("nav_velocity_error_rms_m_s", Better::Lower),
     ("nav_attitude_error_rms_rad", Better::Lower),
     ("nav_nees_mean", Better::Neither),
+    ("nav_velocity_error_max_m_s", Better::Lower),
+    ("nav_attitude_error_max_rad", Better::Lower),
+    ("estimate_force_error_rms_n", Better::Lower),
+    ("estimate_torque_error_rms_nm", Better::Lower),
+    ("rotor_saturation_time_s", Better::Lower),
+    ("singular_steps", Better::Lower),
 ];
+
+/// The per-axis torque maxima (the summary's `torque_max_nm` vector), as table columns.
+pub const TORQUE_COLUMNS: [&str; 3] = ["torque_max_x_nm", "torque_max_y_nm", "torque_max_z_nm"];
+
+/// Every metric a table shows (the comparison's rows, the study's columns): the compared
+/// metrics, then the torque maxima by axis (ranked by none: a smaller peak torque is not
+/// a better controller by itself).
+pub fn table_metrics() -> impl Iterator<Item = (&'static str, Better)> {
+    COMPARED_METRICS
+        .iter()
+        .copied()
+        .chain(TORQUE_COLUMNS.iter().map(|n| (*n, Better::Neither)))
+}
+
+/// The value of table metric `name` in a summary's `metrics` (null when absent).
+pub fn metric_value(metrics: &Value, name: &str) -> Value {
+    match TORQUE_COLUMNS.iter().position(|t| *t == name) {
+        Some(axis) => metrics["torque_max_nm"][axis].clone(),
+        None => metrics[name].clone(),
+    }
+}

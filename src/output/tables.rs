@@ -6,7 +6,7 @@
 use std::collections::HashMap;
 use std::sync::Arc;
 
-use arrow_array::{Array, ArrayRef, Float64Array, RecordBatch, StringArray};
+use arrow_array::{Array, ArrayRef, Float64Array, Int64Array, RecordBatch, StringArray};
 use arrow_schema::{DataType, Field, Schema, SchemaRef};
 use parquet::arrow::ArrowWriter;
 use parquet::basic::Compression;
@@ -22,6 +22,8 @@ use super::parquet::{ParquetError, read_parquet_columns};
 pub enum ColumnData {
     /// Numbers; `None` is null.
     Number(Vec<Option<f64>>),
+    /// Counts and indices (Int64 in Parquet, integers in JSON); `None` is null.
+    Integer(Vec<Option<i64>>),
     /// Text; `None` is null.
     Text(Vec<Option<String>>),
 }
@@ -30,7 +32,43 @@ impl ColumnData {
     fn len(&self) -> usize {
         match self {
             ColumnData::Number(v) => v.len(),
+            ColumnData::Integer(v) => v.len(),
             ColumnData::Text(v) => v.len(),
+        }
+    }
+
+    /// Row `k` as JSON (null for a missing or non-finite value).
+    pub fn json_at(&self, k: usize) -> Value {
+        match self {
+            ColumnData::Number(v) => num(v[k]),
+            ColumnData::Integer(v) => v[k].map_or(Value::Null, |x| json!(x)),
+            ColumnData::Text(v) => v[k].clone().map_or(Value::Null, Value::String),
+        }
+    }
+
+    /// The Arrow type of the column.
+    pub(super) fn data_type(&self) -> DataType {
+        match self {
+            ColumnData::Number(_) => DataType::Float64,
+            ColumnData::Integer(_) => DataType::Int64,
+            ColumnData::Text(_) => DataType::Utf8,
+        }
+    }
+
+    fn has_null(&self) -> bool {
+        match self {
+            ColumnData::Number(v) => v.iter().any(Option::is_none),
+            ColumnData::Integer(v) => v.iter().any(Option::is_none),
+            ColumnData::Text(v) => v.iter().any(Option::is_none),
+        }
+    }
+
+    /// The column as an Arrow array.
+    pub(super) fn to_array(&self) -> ArrayRef {
+        match self {
+            ColumnData::Number(v) => Arc::new(Float64Array::from(v.clone())),
+            ColumnData::Integer(v) => Arc::new(Int64Array::from(v.clone())),
+            ColumnData::Text(v) => Arc::new(StringArray::from(v.clone())),
         }
     }
 }
@@ -44,6 +82,9 @@ pub struct TableColumn {
     pub unit: Option<String>,
     /// Values.
     pub data: ColumnData,
+    /// Text that is JSON (a swept object, a mixed list of values): Parquet's field
+    /// metadata and the JSON table's `encodings` say so (`"json"`).
+    pub json_text: bool,
 }
 
 /// A table plus file-level metadata.
@@ -72,22 +113,24 @@ impl Table {
     pub fn to_json(&self) -> Value {
         let mut columns = Map::new();
         let mut units = Map::new();
+        let mut encodings = Map::new();
         let mut order = Vec::new();
         for c in &self.columns {
             order.push(json!(c.name));
             if let Some(u) = &c.unit {
                 units.insert(c.name.clone(), json!(u));
             }
-            let values = match &c.data {
-                ColumnData::Number(v) => v.iter().map(|x| num(*x)).collect(),
-                ColumnData::Text(v) => v
-                    .iter()
-                    .map(|x| x.as_ref().map_or(Value::Null, |s| json!(s)))
-                    .collect(),
-            };
+            let values = (0..c.data.len()).map(|k| c.data.json_at(k)).collect();
+            if c.json_text {
+                encodings.insert(c.name.clone(), json!(JSON_ENCODING));
+            }
             columns.insert(c.name.clone(), Value::Array(values));
         }
-        json!({ "rows": self.rows(), "column_order": order, "units": units, "columns": columns })
+        let mut doc = json!({ "rows": self.rows(), "column_order": order, "units": units, "columns": columns });
+        if !encodings.is_empty() {
+            doc["encodings"] = Value::Object(encodings);
+        }
+        doc
     }
 
     /// Snappy Parquet, units in each field's metadata.
@@ -96,22 +139,21 @@ impl Table {
             .columns
             .iter()
             .map(|c| {
-                let (ty, nullable) = match &c.data {
-                    ColumnData::Number(v) => (DataType::Float64, v.iter().any(Option::is_none)),
-                    ColumnData::Text(v) => (DataType::Utf8, v.iter().any(Option::is_none)),
-                };
-                unit_field(&c.name, ty, nullable, c.unit.clone())
+                let field = unit_field(
+                    &c.name,
+                    c.data.data_type(),
+                    c.data.has_null(),
+                    c.unit.clone(),
+                );
+                if c.json_text {
+                    json_field(field)
+                } else {
+                    field
+                }
             })
             .collect();
         let schema = table_schema(fields, &self.metadata);
-        let arrays: Vec<ArrayRef> = self
-            .columns
-            .iter()
-            .map(|c| match &c.data {
-                ColumnData::Number(v) => Arc::new(Float64Array::from(v.clone())) as ArrayRef,
-                ColumnData::Text(v) => Arc::new(StringArray::from(v.clone())) as ArrayRef,
-            })
-            .collect();
+        let arrays: Vec<ArrayRef> = self.columns.iter().map(|c| c.data.to_array()).collect();
         let batch = RecordBatch::try_new(Arc::clone(&schema), arrays)?;
         let props = table_properties(&self.metadata).build();
         let mut writer = ArrowWriter::try_new(Vec::new(), schema, Some(props))?;
@@ -148,6 +190,18 @@ pub(super) fn unit_field(name: &str, ty: DataType, nullable: bool, unit: Option<
     Field::new(name, ty, nullable).with_metadata(meta)
 }
 
+/// The field metadata key that marks a text column holding JSON, and its value.
+pub const ENCODING_KEY: &str = "quadsim.encoding";
+/// See [`ENCODING_KEY`].
+pub const JSON_ENCODING: &str = "json";
+
+/// `field` marked as holding JSON text.
+pub(super) fn json_field(field: Field) -> Field {
+    let mut meta = field.metadata().clone();
+    meta.insert(ENCODING_KEY.to_string(), JSON_ENCODING.to_string());
+    field.with_metadata(meta)
+}
+
 /// The unit of a result column, from the column table.
 pub(super) fn unit_of(name: &str) -> Option<String> {
     every_column()
@@ -172,6 +226,7 @@ pub fn run_table(parquet: Vec<u8>) -> Result<Table, ParquetError> {
                         .map(|x| if x.is_nan() { None } else { Some(x) })
                         .collect(),
                 ),
+                json_text: false,
                 name,
             })
             .collect(),
@@ -185,6 +240,7 @@ pub fn stack_runs(runs: Vec<(String, Table)>, metadata: Vec<(String, String)>) -
         name: "controller".into(),
         unit: None,
         data: ColumnData::Text(Vec::new()),
+        json_text: false,
     }];
     for (label, table) in runs {
         let n = table.rows();
@@ -201,6 +257,7 @@ pub fn stack_runs(runs: Vec<(String, Table)>, metadata: Vec<(String, String)>) -
                         name: col.name.clone(),
                         unit: col.unit.clone(),
                         data: ColumnData::Number(vec![None; earlier]),
+                        json_text: false,
                     });
                     out.len() - 1
                 }

@@ -10,7 +10,7 @@ use serde_json::Value;
 use super::svg::esc;
 use super::{FIGURES, RunData, figure, has_data};
 use crate::output::COMPARED_METRICS;
-use crate::output::{ColumnData, Table};
+use crate::output::Table;
 use crate::runner::comparison_table;
 
 const STYLE: &str = "body{font-family:sans-serif;margin:24px auto;max-width:860px;color:#222}\
@@ -219,11 +219,7 @@ pub fn batch_report(name: &str, aggregates: &Table, figures: &[(String, String)]
     for row in 0..aggregates.rows() {
         out.push_str("<tr>");
         for c in &shown {
-            let cell = match &c.data {
-                ColumnData::Number(v) => v[row].map_or(Value::Null, |x| serde_json::json!(x)),
-                ColumnData::Text(v) => v[row].clone().map_or(Value::Null, Value::String),
-            };
-            let _ = write!(out, "<td>{}</td>", esc(&fmt(&cell)));
+            let _ = write!(out, "<td>{}</td>", esc(&fmt(&c.data.json_at(row))));
         }
         out.push_str("</tr>");
     }

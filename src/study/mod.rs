@@ -23,7 +23,7 @@ use std::collections::BTreeMap;
 use serde_json::{Map, Value, json};
 
 use crate::hash::fnv1a64;
-use crate::output::LabelColumn;
+use crate::output::{LabelColumn, LabelKind};
 use crate::scenario::{ScenarioFile, ScenarioProblems, file_from_value, json_pointer};
 use quadsim_core::ResourceLimits;
 
@@ -466,26 +466,26 @@ impl Study {
     /// `index` for a list; the swept paths, the drawn paths and `draw` for a design. A
     /// column is numeric when every value it can take is a number.
     pub fn label_columns(&self) -> Vec<LabelColumn> {
-        let column = |path: &str, numeric: bool| LabelColumn {
+        let column = |path: &str, kind: LabelKind| LabelColumn {
             path: path.to_string(),
-            numeric,
+            kind,
         };
         match &self.source {
             Source::List(_) => Study::list_label_columns(),
             Source::Design { axes, draws, .. } => {
                 let mut out: Vec<LabelColumn> = axes
                     .iter()
-                    .map(|(path, values)| column(path, values.iter().all(Value::is_number)))
+                    .map(|(path, values)| column(path, LabelKind::of(values)))
                     .collect();
                 if let Some(d) = draws {
                     out.extend(d.parameters.iter().map(|p| {
-                        let numeric = match &p.law {
-                            Distribution::Choice(values) => values.iter().all(Value::is_number),
-                            _ => true,
+                        let kind = match &p.law {
+                            Distribution::Choice(values) => LabelKind::of(values),
+                            _ => LabelKind::Number,
                         };
-                        column(&p.path, numeric)
+                        column(&p.path, kind)
                     }));
-                    out.push(column(DRAW_LABEL, true));
+                    out.push(column(DRAW_LABEL, LabelKind::Integer));
                 }
                 out
             }
@@ -497,7 +497,7 @@ impl Study {
     pub fn list_label_columns() -> Vec<LabelColumn> {
         vec![LabelColumn {
             path: INDEX_LABEL.to_string(),
-            numeric: true,
+            kind: LabelKind::Integer,
         }]
     }
 

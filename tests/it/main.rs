@@ -18,4 +18,5 @@ mod scenario_format;
 mod service;
 mod store;
 mod studies;
+mod study_tables;
 mod tidy;

@@ -600,7 +600,11 @@ async fn a_metrics_table_of_many_row_groups_streams_whole(backend: Backend) {
     assert_eq!(m["rows"], n);
     let states = m["columns"]["state"].as_array().unwrap();
     assert!(states.iter().all(|s| s == "failed"));
-    assert_eq!(m["columns"]["draw"][n - 1], json!((n - 1) as f64));
+    assert_eq!(
+        m["columns"]["draw"][n - 1],
+        json!(n - 1),
+        "an index is an integer"
+    );
     let pq = app.get(&format!("{location}/metrics?format=parquet")).await;
     let (cols, _) = quadsim::output::read_parquet_columns(pq.body).unwrap();
     let draw = &cols.iter().find(|(name, _)| name == "draw").unwrap().1;

@@ -1,0 +1,108 @@
+//! A study's tables read clean: a swept string is a string, a swept object its JSON
+//! marked as such, an index and a count are integers, a drawn path carries its unit, and
+//! every metric a child has is a column (Parquet types and field metadata as pyarrow and
+//! polars see them, and the same values in the JSON tables).
+
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use serde_json::{Value, json};
+
+use crate::support::short_scenario;
+
+#[test]
+fn swept_strings_objects_counts_and_drawn_units_have_their_types() {
+    let dir = crate::support::scratch("study-tables");
+    let body = json!({
+        "base": short_scenario("typed"),
+        "keep": "summary",
+        "sweep": {
+            "name": ["first", "second"],
+            "controller": [{ "type": "geometric" }, { "type": "hierarchical" }],
+        },
+        "draws": { "count": 2, "seed": 4, "parameters": {
+            "vehicle.mass_kg": { "type": "uniform", "low": 1.0, "high": 1.2 },
+        } },
+    });
+    let doc = dir.join("study.json");
+    std::fs::write(&doc, body.to_string()).unwrap();
+    let batch = |metrics: &str, summary: &str| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_quadsim"))
+            .arg("batch")
+            .arg(&doc)
+            .args(["--workers", "2", "--metrics"])
+            .arg(dir.join(metrics))
+            .arg("--summary")
+            .arg(dir.join(summary))
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    batch("metrics.json", "summary.json");
+    batch("metrics.parquet", "summary.parquet");
+    let read = |name: &str| -> Value {
+        serde_json::from_slice(&std::fs::read(dir.join(name)).unwrap()).unwrap()
+    };
+
+    let m = read("metrics.json");
+    assert_eq!(m["rows"], 8);
+    let col = |name: &str| m["columns"][name].as_array().unwrap().clone();
+    assert_eq!(
+        col("name")[0],
+        "first",
+        "a swept string is itself, not its JSON"
+    );
+    let controller: Value = serde_json::from_str(col("controller")[0].as_str().unwrap()).unwrap();
+    assert_eq!(controller["type"], "geometric");
+    assert_eq!(m["encodings"], json!({ "controller": "json" }));
+    assert_eq!(m["units"]["vehicle.mass_kg"], "kg");
+    assert!(col("draw").iter().all(|d| d.is_u64()), "{:?}", col("draw"));
+    assert!(
+        col("steps").iter().all(|s| s.is_u64()),
+        "{:?}",
+        col("steps")
+    );
+    for metric in [
+        "singular_steps",
+        "rotor_saturation_time_s",
+        "torque_max_z_nm",
+        "nav_attitude_error_max_rad",
+    ] {
+        assert!(m["columns"].get(metric).is_some(), "no column {metric}");
+    }
+
+    let s = read("summary.json");
+    let scol = |name: &str| s["columns"][name].as_array().unwrap().clone();
+    assert_eq!(scol("jobs"), vec![json!(2); 4], "counts are integers");
+    assert!(scol("steps_count").iter().all(Value::is_u64));
+    assert_eq!(scol("name")[0], "first");
+    assert_eq!(s["encodings"], json!({ "controller": "json" }));
+
+    let schema = |name: &str| {
+        let bytes = bytes::Bytes::from(std::fs::read(dir.join(name)).unwrap());
+        ParquetRecordBatchReaderBuilder::try_new(bytes)
+            .unwrap()
+            .schema()
+            .clone()
+    };
+    use arrow_schema::DataType;
+    let metrics = schema("metrics.parquet");
+    let field = |n: &str| metrics.field_with_name(n).unwrap().clone();
+    assert_eq!(field("draw").data_type(), &DataType::Int64);
+    assert_eq!(field("steps").data_type(), &DataType::Int64);
+    assert_eq!(field("name").data_type(), &DataType::Utf8);
+    assert_eq!(field("vehicle.mass_kg").data_type(), &DataType::Float64);
+    assert_eq!(field("vehicle.mass_kg").metadata()["unit"], "kg");
+    assert_eq!(field("controller").metadata()["quadsim.encoding"], "json");
+    let summary = schema("summary.parquet");
+    assert_eq!(
+        summary.field_with_name("jobs").unwrap().data_type(),
+        &DataType::Int64
+    );
+    assert_eq!(
+        summary.field_with_name("success_rate").unwrap().data_type(),
+        &DataType::Float64
+    );
+}
