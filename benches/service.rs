@@ -1173,6 +1173,7 @@ fn study(server_rt: &tokio::runtime::Runtime, client_rt: &tokio::runtime::Runtim
     std::fs::write(&doc, serde_json::to_vec(&body).expect("json")).expect("write");
     let t0 = Instant::now();
     quadsim::batch::cmd_batch(&quadsim::batch::BatchArgs {
+        summary_long: None,
         file: doc,
         workers: Some(2),
         metrics: Some(local_dir.join("metrics.parquet")),

@@ -23,8 +23,8 @@ use serde_json::{Map, Value};
 
 use crate::cli::error::CliError;
 use crate::output::{
-    Aggregates, LabelColumn, MetricsWriter, StreamError, StudyRow, Table, spool_file, summary_json,
-    write_table_json,
+    Aggregates, LabelColumn, MetricsWriter, StreamError, StudyRow, Table, long_form, spool_file,
+    summary_json, write_table_json,
 };
 use crate::runner::{meta_for, run_parquet, run_summary};
 use crate::scenario::ScenarioFile;
@@ -42,9 +42,13 @@ pub struct BatchArgs {
     #[arg(long, value_name = "FILE")]
     pub metrics: Option<PathBuf>,
     /// Write the aggregates (one row per grid cell) here: `.parquet` or `.json`. Without
-    /// `--metrics` or `--summary` the aggregates are printed as JSON.
+    /// an output file a compact table of the cells is printed.
     #[arg(long, value_name = "FILE")]
     pub summary: Option<PathBuf>,
+    /// Write the aggregates in long form (one row per cell and statistic: `cell`, the
+    /// swept values, `metric`, `stat`, `value`, `unit`) here: `.parquet` or `.json`.
+    #[arg(long, value_name = "FILE")]
+    pub summary_long: Option<PathBuf>,
     /// What each job keeps (default: the document's `keep`); `samples` needs
     /// `--samples-dir`.
     #[arg(long, value_parser = ["samples", "summary"])]
@@ -136,15 +140,90 @@ pub fn cmd_batch(args: &BatchArgs) -> Result<(), CliError> {
         write_metrics(path, study.label_columns(), &meta, rows())?;
     }
     let summary = aggregates.into_table(meta);
-    match &args.summary {
-        Some(path) => write_table(summary, path)?,
-        None if args.metrics.is_none() => {
-            let mut stdout = std::io::stdout().lock();
-            let _ = writeln!(stdout, "{}", summary.to_json());
-        }
-        None => {}
+    if let Some(path) = &args.summary_long {
+        write_table(long_form(&summary), path)?;
+    }
+    if args.metrics.is_none() && args.summary.is_none() && args.summary_long.is_none() {
+        let mut stdout = std::io::stdout().lock();
+        let _ = write!(stdout, "{}", render_cells(&summary));
+    }
+    if let Some(path) = &args.summary {
+        write_table(summary, path)?;
     }
     Ok(())
+}
+
+/// The headline metrics of the cells' table, shown when any cell has a value.
+const HEADLINE: [&str; 5] = [
+    "position_error_max_m",
+    "position_error_rms_m",
+    "settling_time_1e3_s",
+    "goal_reached_time_s",
+    "nav_position_error_rms_m",
+];
+
+/// The aggregates as aligned text, a line per cell: its swept values, jobs, failed, the
+/// success rate with its 95 % interval, and each headline metric's median and p95 over
+/// the successful runs (`quadsim compare`'s table, for a study).
+fn render_cells(summary: &Table) -> String {
+    let column = |name: &str| summary.columns.iter().find(|c| c.name == name);
+    let grid: Vec<&crate::output::TableColumn> = summary
+        .columns
+        .iter()
+        .take_while(|c| c.name != "jobs")
+        .collect();
+    let metrics: Vec<&str> = HEADLINE
+        .into_iter()
+        .filter(|m| {
+            column(&format!("{m}_p50"))
+                .is_some_and(|c| (0..summary.rows()).any(|r| !c.data.json_at(r).is_null()))
+        })
+        .collect();
+    let mut header: Vec<String> = grid.iter().map(|c| c.name.clone()).collect();
+    header.extend(["jobs", "failed", "success", "95% CI"].map(String::from));
+    for m in &metrics {
+        header.push(format!("{m} p50"));
+        header.push("p95".into());
+    }
+    let at = |name: &str, row: usize| column(name).map_or(Value::Null, |c| c.data.json_at(row));
+    let text = |v: Value| crate::output::cell_text(&v);
+    let mut lines = vec![header];
+    for row in 0..summary.rows() {
+        let mut line: Vec<String> = grid.iter().map(|c| text(c.data.json_at(row))).collect();
+        line.push(text(at("jobs", row)));
+        line.push(text(at("failed", row)));
+        line.push(text(at("success_rate", row)));
+        line.push(format!(
+            "[{}, {}]",
+            text(at("success_rate_ci95_low", row)),
+            text(at("success_rate_ci95_high", row))
+        ));
+        for m in &metrics {
+            line.push(text(at(&format!("{m}_p50"), row)));
+            line.push(text(at(&format!("{m}_p95"), row)));
+        }
+        lines.push(line);
+    }
+    let widths: Vec<usize> = (0..lines[0].len())
+        .map(|c| {
+            lines
+                .iter()
+                .map(|l| l[c].chars().count())
+                .max()
+                .unwrap_or(0)
+        })
+        .collect();
+    let mut out = String::new();
+    for line in &lines {
+        let cells: Vec<String> = line
+            .iter()
+            .zip(&widths)
+            .map(|(cell, w)| format!("{cell:<w$}"))
+            .collect();
+        out.push_str(cells.join("  ").trim_end());
+        out.push('\n');
+    }
+    out
 }
 
 /// A refused study as the CLI says it: the pointer, the cell or draw, each problem.
@@ -179,7 +258,7 @@ fn run_all(
     let next = AtomicUsize::new(0);
     let slots: Mutex<Vec<Option<Ended>>> = Mutex::new(vec![None; files.len()]);
     let failure: Mutex<Option<CliError>> = Mutex::new(None);
-    let (done, ticks) = mpsc::channel::<()>();
+    let (done, ticks) = mpsc::channel::<Tick>();
     std::thread::scope(|scope| {
         for _ in 0..threads {
             let done = done.clone();
@@ -198,11 +277,13 @@ fn run_all(
                         }),
                         Some(f) => run_one(f, limits, keep, samples_dir, *index),
                     };
-                    match end {
+                    let tick = match end {
                         Ok(e) => {
+                            let tick = Tick::of(&e);
                             if let Ok(mut s) = slots.lock() {
                                 s[k] = Some(e);
                             }
+                            tick
                         }
                         Err(e) => {
                             if let Ok(mut f) = failure.lock() {
@@ -210,9 +291,10 @@ fn run_all(
                             }
                             // Stop handing out work: the batch has failed.
                             next.store(usize::MAX / 2, Ordering::Relaxed);
+                            Tick::Failed
                         }
-                    }
-                    let _ = done.send(());
+                    };
+                    let _ = done.send(tick);
                 }
             });
         }
@@ -270,32 +352,94 @@ fn run_one(
     })
 }
 
-/// Jobs done, rate and time left on stderr, when it is a terminal, until every thread
-/// has hung up.
-fn report_progress(ticks: &mpsc::Receiver<()>, total: usize) {
+/// How a child ended, as the progress line counts it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Tick {
+    /// Ran and ended `completed` or `goal_reached`.
+    Success,
+    /// Ran and ended otherwise (`diverged`, `collided`, …).
+    Unsuccessful,
+    /// Did not run (an invalid draw, a run error).
+    Failed,
+}
+
+impl Tick {
+    fn of(e: &Ended) -> Tick {
+        match (e.state, e.outcome.as_deref()) {
+            ("succeeded", Some("completed" | "goal_reached")) => Tick::Success,
+            ("succeeded", _) => Tick::Unsuccessful,
+            _ => Tick::Failed,
+        }
+    }
+}
+
+/// The progress of a study's run: children ended, by how.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+struct Progress {
+    success: usize,
+    unsuccessful: usize,
+    failed: usize,
+}
+
+impl Progress {
+    fn add(&mut self, t: Tick) {
+        match t {
+            Tick::Success => self.success += 1,
+            Tick::Unsuccessful => self.unsuccessful += 1,
+            Tick::Failed => self.failed += 1,
+        }
+    }
+
+    fn done(&self) -> usize {
+        self.success + self.unsuccessful + self.failed
+    }
+
+    /// The progress line: jobs done, how they ended, the rate and the time left.
+    fn line(&self, total: usize, elapsed_s: f64) -> String {
+        let done = self.done();
+        let rate = done as f64 / elapsed_s.max(1e-9);
+        let eta = (total - done.min(total)) as f64 / rate.max(1e-9);
+        format!(
+            "{done}/{total} jobs ({} unsuccessful, {} failed)  {rate:.0} jobs/s  {eta:.0} s left",
+            self.unsuccessful, self.failed
+        )
+    }
+
+    /// The last line: how many ran, how they ended, how long it took.
+    fn summary(&self, elapsed_s: f64) -> String {
+        let done = self.done();
+        format!(
+            "{done} jobs in {elapsed_s:.1} s ({:.0} jobs/s): {} successful, {} unsuccessful, {} failed",
+            done as f64 / elapsed_s.max(1e-9),
+            self.success,
+            self.unsuccessful,
+            self.failed
+        )
+    }
+}
+
+/// Jobs done (and how they ended), rate and time left on stderr, when it is a terminal,
+/// until every thread has hung up; then a summary line.
+fn report_progress(ticks: &mpsc::Receiver<Tick>, total: usize) {
     let tty = std::io::stderr().is_terminal();
     let started = Instant::now();
-    let mut done = 0usize;
+    let mut progress = Progress::default();
     let mut shown = Instant::now();
     loop {
         match ticks.recv_timeout(Duration::from_millis(200)) {
-            Ok(()) => done += 1,
+            Ok(t) => progress.add(t),
             Err(mpsc::RecvTimeoutError::Timeout) => {}
             Err(mpsc::RecvTimeoutError::Disconnected) => break,
         }
-        if tty && (shown.elapsed() >= Duration::from_millis(200) || done == total) {
+        if tty && (shown.elapsed() >= Duration::from_millis(200) || progress.done() == total) {
             shown = Instant::now();
-            let rate = done as f64 / started.elapsed().as_secs_f64().max(1e-9);
-            let eta = (total - done.min(total)) as f64 / rate.max(1e-9);
-            let mut err = std::io::stderr().lock();
-            let _ = write!(
-                err,
-                "\r{done}/{total} jobs  {rate:.0} jobs/s  {eta:.0} s left   "
-            );
+            let line = progress.line(total, started.elapsed().as_secs_f64());
+            let _ = write!(std::io::stderr().lock(), "\r{line}   ");
         }
     }
     if tty {
-        let _ = writeln!(std::io::stderr().lock());
+        let summary = progress.summary(started.elapsed().as_secs_f64());
+        let _ = writeln!(std::io::stderr().lock(), "\n{summary}");
     }
 }
 
@@ -360,5 +504,63 @@ fn write_metrics<'a>(
             write_table_json(spool, &mut out).map_err(|e| fail(&e))?;
             out.flush().map_err(|e| fail(&e))
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_progress_line_counts_how_children_ended_and_the_last_line_sums_them() {
+        let mut p = Progress::default();
+        for t in [
+            Tick::Success,
+            Tick::Success,
+            Tick::Unsuccessful,
+            Tick::Failed,
+        ] {
+            p.add(t);
+        }
+        assert_eq!(
+            p.line(8, 2.0),
+            "4/8 jobs (1 unsuccessful, 1 failed)  2 jobs/s  2 s left"
+        );
+        assert_eq!(
+            p.summary(2.0),
+            "4 jobs in 2.0 s (2 jobs/s): 2 successful, 1 unsuccessful, 1 failed"
+        );
+    }
+
+    #[test]
+    fn the_cells_table_has_a_line_per_cell_with_its_success_rate_and_headline_metrics() {
+        let mut a = Aggregates::new(vec!["controller.kp".into()]);
+        for (kp, outcome) in [(4.0, "completed"), (4.0, "diverged"), (16.0, "completed")] {
+            let label = Map::from_iter([("controller.kp".to_string(), serde_json::json!(kp))]);
+            let summary = serde_json::json!({"metrics": {"position_error_max_m": 0.25}});
+            a.push(StudyRow {
+                job_id: None,
+                state: "succeeded",
+                outcome: Some(outcome),
+                label: &label,
+                summary: Some(&summary),
+            });
+        }
+        let text = render_cells(&a.into_table(Vec::new()));
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines.len(), 3, "{text}");
+        assert!(
+            lines[0].starts_with("controller.kp  jobs  failed  success  95% CI"),
+            "{text}"
+        );
+        assert!(lines[0].contains("position_error_max_m p50  p95"), "{text}");
+        assert!(
+            !lines[0].contains("settling"),
+            "a metric no cell has is left out: {text}"
+        );
+        assert!(
+            lines[1].starts_with("4.0000         2     0       0.5000"),
+            "{text}"
+        );
     }
 }

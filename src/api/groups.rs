@@ -26,7 +26,7 @@ use super::views::{BATCH_PAGE, MAX_BATCH_PAGE, batch_view, group_view, label_tex
 use super::waiting::WaitQuery;
 use crate::hash::content_hash;
 use crate::output::{
-    Aggregates, LabelColumn, MetricsWriter, StreamError, spool_file, write_stacked_json,
+    Aggregates, LabelColumn, MetricsWriter, StreamError, long_form, spool_file, write_stacked_json,
     write_stacked_parquet, write_table_json,
 };
 use crate::scenario::{ControllerFile, ScenarioProblems, json_pointer, structural};
@@ -330,6 +330,14 @@ pub(super) async fn submit_batch(
     submitted(&state, &headers, id, replayed, JobKind::Batch).await
 }
 
+/// `GET /v1/batches/{id}/summary`'s query.
+#[derive(Debug, Deserialize)]
+pub(super) struct SummaryQuery {
+    format: Option<String>,
+    /// `wide` (one row per cell, the default) or `long` (one row per cell and statistic).
+    form: Option<String>,
+}
+
 /// `POST /v1/batches`' query.
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -535,10 +543,19 @@ pub(super) async fn batch_summary(
     State(state): State<AppState>,
     Extension(caller): Extension<Caller>,
     Path(id): Path<String>,
-    ApiQuery(q): ApiQuery<FormatQuery>,
+    ApiQuery(q): ApiQuery<SummaryQuery>,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
-    let format = negotiate(q.format_str(), &headers)?;
+    let format = negotiate(q.format.as_deref(), &headers)?;
+    let long = match q.form.as_deref() {
+        None | Some("wide") => false,
+        Some("long") => true,
+        Some(other) => {
+            return Err(ApiError::bad_request(format!(
+                "form={other}: expected wide or long"
+            )));
+        }
+    };
     let parent = owned(&state, &caller, &id, Some(JobKind::Batch), "batch").await?;
     let mut table = Aggregates::new(grid_paths(&parent));
     let finished = each_child(&state.shared.store, &id, |row| {
@@ -546,8 +563,11 @@ pub(super) async fn batch_summary(
         Ok::<_, ApiError>(())
     })
     .await?;
-    let table = table.into_table(vec![("quadsim.batch".into(), id.to_string())]);
-    // One row per cell: small, written whole.
+    let mut table = table.into_table(vec![("quadsim.batch".into(), id.to_string())]);
+    if long {
+        table = long_form(&table);
+    }
+    // One row per cell (a few hundred per cell in long form): small, written whole.
     let body = match format {
         Format::Json => serde_json::to_vec(&table.to_json()).map_err(ApiError::internal)?,
         Format::Parquet => table.to_parquet().map_err(ApiError::internal)?,

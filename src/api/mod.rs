@@ -468,6 +468,7 @@ fn operations(s: &mut Schemas, config: &ApiConfig) -> Vec<Operation> {
         "Samples and summary",
         true,
         result_errors,
+        vec![],
         get(jobs::result),
     ));
     ops.extend(table_operations(
@@ -480,6 +481,7 @@ fn operations(s: &mut Schemas, config: &ApiConfig) -> Vec<Operation> {
         "Every controller's samples with a controller column",
         true,
         result_errors,
+        vec![],
         get(groups::comparison_result),
     ));
     ops.extend(table_operations(
@@ -496,6 +498,7 @@ fn operations(s: &mut Schemas, config: &ApiConfig) -> Vec<Operation> {
             ("404", "No such batch (or not yours)"),
             ("406", "Not acceptable"),
         ],
+        vec![],
         get(groups::batch_metrics),
     ));
     ops.extend(table_operations(
@@ -509,6 +512,8 @@ fn operations(s: &mut Schemas, config: &ApiConfig) -> Vec<Operation> {
                     ("404", "No such batch (or not yours)"),
                     ("406", "Not acceptable"),
                 ],
+        vec![json!({ "name": "form", "in": "query", "required": false, "schema": { "type": "string", "enum": ["wide", "long"], "default": "wide" },
+                     "description": "`wide`: one row per cell, a column per metric and statistic; `long`: one row per cell and statistic (`cell`, the swept values, `metric`, `stat`, `value`, `unit`)." })],
         get(groups::batch_summary),
         ));
     ops.extend(drawing_operations(
@@ -715,6 +720,7 @@ fn cancel_operation(
 
 /// A table's two operations: columnar JSON at `paths[0]`, and the same as a Parquet file
 /// at `paths[1]` (one media type per operation: generated clients read one per answer).
+#[allow(clippy::too_many_arguments)]
 fn table_operations(
     s: &mut Schemas,
     paths: [&'static str; 2],
@@ -722,6 +728,7 @@ fn table_operations(
     summary: &str,
     immutable: bool,
     errors: &[(&str, &str)],
+    params: Vec<Value>,
     route: axum::routing::MethodRouter<AppState>,
 ) -> [Operation; 2] {
     use docs::{id_param, op, table_response, with_errors};
@@ -736,7 +743,9 @@ fn table_operations(
     let json = op(
         id,
         &format!("{summary}, as columnar JSON (the Parquet file: `{file}`)"),
-        vec![id_param()],
+        std::iter::once(id_param())
+            .chain(params.iter().cloned())
+            .collect(),
         None,
         with_errors(
             s,
@@ -749,7 +758,7 @@ fn table_operations(
     let parquet = op(
         &format!("{id}_parquet"),
         &format!("{summary}, as a Parquet file (units and provenance in its metadata)"),
-        vec![id_param()],
+        std::iter::once(id_param()).chain(params).collect(),
         None,
         with_errors(
             s,
@@ -780,8 +789,18 @@ fn table_operations(
 /// A `.parquet` route's request, as its JSON route's handler reads one that asks for Parquet.
 async fn as_parquet(mut req: Request) -> Request {
     let path = req.uri().path().to_string();
+    // The other parameters stay (`summary.parquet?form=long`); a `format` is overruled.
+    let mut query: Vec<&str> = req
+        .uri()
+        .query()
+        .unwrap_or("")
+        .split('&')
+        .filter(|kv| !kv.is_empty() && !kv.starts_with("format="))
+        .collect();
+    query.push("format=parquet");
+    let query = query.join("&");
     let mut parts = req.uri().clone().into_parts();
-    parts.path_and_query = format!("{path}?format=parquet").parse().ok();
+    parts.path_and_query = format!("{path}?{query}").parse().ok();
     if let Ok(uri) = axum::http::Uri::from_parts(parts) {
         *req.uri_mut() = uri;
     }

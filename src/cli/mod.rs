@@ -297,19 +297,6 @@ pub fn cmd_run(args: &RunArgs) -> Result<(), CliError> {
     out(&serde_json::to_string_pretty(&summary_json(&meta, &summary)).unwrap_or_default())
 }
 
-fn fmt_value(v: &Value) -> String {
-    match v {
-        Value::Null => "-".into(),
-        Value::Number(n) => match n.as_f64() {
-            Some(x) if n.is_u64() => format!("{x:.0}"),
-            Some(x) if x != 0.0 && (x.abs() < 1e-3 || x.abs() >= 1e6) => format!("{x:.3e}"),
-            Some(x) => format!("{x:.4}"),
-            None => n.to_string(),
-        },
-        other => other.to_string(),
-    }
-}
-
 /// Renders a comparison table as aligned text, the best value of each row starred.
 pub fn render_table(table: &Value) -> String {
     let labels: Vec<String> = table["controllers"]
@@ -338,7 +325,7 @@ pub fn render_table(table: &Value) -> String {
         let best = row["best"].as_str();
         let mut line = vec![row["metric"].as_str().unwrap_or("?").to_string()];
         for l in &labels {
-            let mut cell = fmt_value(&row["values"][l]);
+            let mut cell = crate::output::cell_text(&row["values"][l]);
             if best == Some(l.as_str()) {
                 cell.push_str(" *");
             }

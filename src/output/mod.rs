@@ -22,14 +22,14 @@ pub use self::stream::{
     write_stacked_parquet, write_table_json,
 };
 pub use self::study::{
-    Aggregates, LabelColumn, LabelKind, MetricsWriter, StudyRow, quantile, unit_of_metric,
-    unit_of_path, wilson_95,
+    Aggregates, LabelColumn, LabelKind, MetricsWriter, StudyRow, long_form, quantile,
+    unit_of_metric, unit_of_path, wilson_95,
 };
 pub use self::summary::{
     Better, BodyDoc, COMPARED_METRICS, ModelDoc, ResultMeta, RunSummaryDoc, TORQUE_COLUMNS,
     metric_value, summary_json, table_metrics,
 };
 pub use self::tables::{
-    ColumnData, ENCODING_KEY, JSON_ENCODING, Table, TableColumn, column_names, is_text,
+    ColumnData, ENCODING_KEY, JSON_ENCODING, Table, TableColumn, cell_text, column_names, is_text,
     read_text_column, run_table, stack_runs,
 };

@@ -526,6 +526,80 @@ impl Aggregates {
     }
 }
 
+/// The aggregates in long form: one row per cell and statistic (`cell`, the swept values,
+/// `metric`, `stat`, `value`, `unit`), what `pandas.melt` would make of the wide table,
+/// so a plot over metrics or a join on (`metric`, `stat`) needs no column-name parsing.
+/// A metric's statistic is (`position_error_max_m`, `p95`); a count or a rate is itself
+/// with `stat` `value` (`jobs`, `success_rate_ci95_low`).
+pub fn long_form(wide: &Table) -> Table {
+    let grid: Vec<&TableColumn> = wide
+        .columns
+        .iter()
+        .take_while(|c| c.name != "jobs")
+        .collect();
+    let rest = &wide.columns[grid.len()..];
+    let split = |name: &str| -> (String, &'static str) {
+        for stat in STATS {
+            if let Some(metric) = name.strip_suffix(stat).and_then(|m| m.strip_suffix('_'))
+                && metric_names().any(|n| n == metric)
+            {
+                return (metric.to_string(), stat);
+            }
+        }
+        (name.to_string(), "value")
+    };
+    let named: Vec<(String, &'static str)> = rest.iter().map(|c| split(&c.name)).collect();
+    let (mut cell, mut metric, mut stat, mut value, mut unit) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut grid_values: Vec<Vec<Value>> = vec![Vec::new(); grid.len()];
+    for row in 0..wide.rows() {
+        for (c, (m, st)) in rest.iter().zip(&named) {
+            cell.push(Some(row as i64));
+            for (g, values) in grid.iter().zip(&mut grid_values) {
+                values.push(g.data.json_at(row));
+            }
+            metric.push(Some(m.clone()));
+            stat.push(Some(st.to_string()));
+            value.push(c.data.json_at(row).as_f64());
+            unit.push(c.unit.clone());
+        }
+    }
+    let mut columns = vec![TableColumn {
+        name: "cell".into(),
+        unit: None,
+        data: ColumnData::Integer(cell),
+        json_text: false,
+    }];
+    for (g, values) in grid.iter().zip(grid_values) {
+        let kind = LabelKind::of(values.iter().filter(|v| !v.is_null()));
+        columns.push(TableColumn {
+            name: g.name.clone(),
+            unit: g.unit.clone(),
+            data: label_data(kind, values.iter().map(|v| (!v.is_null()).then_some(v))),
+            json_text: g.json_text,
+        });
+    }
+    let text = |name: &str, v: Vec<Option<String>>| TableColumn {
+        name: name.into(),
+        unit: None,
+        data: ColumnData::Text(v),
+        json_text: false,
+    };
+    columns.push(text("metric", metric));
+    columns.push(text("stat", stat));
+    columns.push(TableColumn {
+        name: "value".into(),
+        unit: None,
+        data: ColumnData::Number(value),
+        json_text: false,
+    });
+    columns.push(text("unit", unit));
+    Table {
+        columns,
+        metadata: wide.metadata.clone(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -644,6 +718,50 @@ mod tests {
         assert_eq!(doc["units"]["torque_max_z_nm"], "N m");
         assert_eq!(doc["units"]["vehicle.mass_kg"], "kg");
         assert_eq!(doc["encodings"], serde_json::json!({"controller": "json"}));
+    }
+
+    #[test]
+    fn the_long_form_holds_every_value_of_the_wide_table_once() {
+        let mut a = Aggregates::new(vec!["controller.kp".into()]);
+        for (kp, err) in [(4.0, 0.5), (4.0, 0.25), (16.0, 0.125)] {
+            let label = Map::from_iter([("controller.kp".to_string(), serde_json::json!(kp))]);
+            let summary =
+                serde_json::json!({"metrics": {"position_error_max_m": err, "steps": 10}});
+            a.push(StudyRow {
+                job_id: None,
+                state: "succeeded",
+                outcome: Some("completed"),
+                label: &label,
+                summary: Some(&summary),
+            });
+        }
+        let wide = a.into_table(Vec::new());
+        let long = long_form(&wide).to_json();
+        let per_cell = wide.columns.len() - 1;
+        assert_eq!(long["rows"], 2 * per_cell);
+        let col = |n: &str| long["columns"][n].as_array().unwrap().clone();
+        let at = |kp: f64, metric: &str, stat: &str| {
+            let rows: Vec<usize> = (0..2 * per_cell)
+                .filter(|&i| {
+                    col("controller.kp")[i].as_f64() == Some(kp)
+                        && col("metric")[i] == metric
+                        && col("stat")[i] == stat
+                })
+                .collect();
+            assert_eq!(rows.len(), 1, "{kp} {metric} {stat}");
+            (col("value")[rows[0]].clone(), col("unit")[rows[0]].clone())
+        };
+        assert_eq!(
+            at(4.0, "position_error_max_m", "max"),
+            (serde_json::json!(0.5), serde_json::json!("m"))
+        );
+        assert_eq!(
+            at(4.0, "position_error_max_m", "count").0,
+            serde_json::json!(2.0)
+        );
+        assert_eq!(at(16.0, "jobs", "value").0, serde_json::json!(1.0));
+        assert_eq!(at(16.0, "success_rate", "value").0, serde_json::json!(1.0));
+        assert_eq!(col("cell")[0], 0);
     }
 
     #[test]

@@ -190,6 +190,23 @@ pub(super) fn unit_field(name: &str, ty: DataType, nullable: bool, unit: Option<
     Field::new(name, ty, nullable).with_metadata(meta)
 }
 
+/// A table cell as text for a terminal: `-` for null, a count whole, a number to four
+/// decimals (or three significant digits in exponent form when tiny or huge), a string
+/// itself, anything else its JSON.
+pub fn cell_text(v: &Value) -> String {
+    match v {
+        Value::Null => "-".into(),
+        Value::Number(n) => match n.as_f64() {
+            Some(x) if n.is_u64() || n.is_i64() => format!("{x:.0}"),
+            Some(x) if x != 0.0 && (x.abs() < 1e-3 || x.abs() >= 1e6) => format!("{x:.3e}"),
+            Some(x) => format!("{x:.4}"),
+            None => n.to_string(),
+        },
+        Value::String(s) => s.clone(),
+        other => other.to_string(),
+    }
+}
+
 /// The field metadata key that marks a text column holding JSON, and its value.
 pub const ENCODING_KEY: &str = "quadsim.encoding";
 /// See [`ENCODING_KEY`].

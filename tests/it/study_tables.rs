@@ -6,7 +6,7 @@
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use serde_json::{Value, json};
 
-use crate::support::short_scenario;
+use crate::support::{Backend, short_scenario, test_app};
 
 #[test]
 fn swept_strings_objects_counts_and_drawn_units_have_their_types() {
@@ -41,6 +41,32 @@ fn swept_strings_objects_counts_and_drawn_units_have_their_types() {
         );
     };
     batch("metrics.json", "summary.json");
+    // With no output file, a line per cell.
+    let printed = std::process::Command::new(env!("CARGO_BIN_EXE_quadsim"))
+        .arg("batch")
+        .arg(&doc)
+        .output()
+        .unwrap();
+    let text = String::from_utf8(printed.stdout).unwrap();
+    assert_eq!(text.lines().count(), 5, "a header and four cells: {text}");
+    let header: Vec<&str> = text.lines().next().unwrap().split_whitespace().collect();
+    assert_eq!(
+        header[..7],
+        [
+            "controller",
+            "name",
+            "jobs",
+            "failed",
+            "success",
+            "95%",
+            "CI"
+        ],
+        "{text}"
+    );
+    assert!(
+        text.contains("{\"type\":\"geometric\"}  "),
+        "a swept object is its JSON: {text}"
+    );
     batch("metrics.parquet", "summary.parquet");
     let read = |name: &str| -> Value {
         serde_json::from_slice(&std::fs::read(dir.join(name)).unwrap()).unwrap()
@@ -104,5 +130,64 @@ fn swept_strings_objects_counts_and_drawn_units_have_their_types() {
     assert_eq!(
         summary.field_with_name("success_rate").unwrap().data_type(),
         &DataType::Float64
+    );
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_summary_has_a_long_form_with_a_row_per_cell_and_statistic() {
+    let app = test_app(Backend::Sqlite, "study-long", 2, |_| {}, None).await;
+    let body = json!({
+        "base": short_scenario("long"),
+        "keep": "summary",
+        "sweep": { "controller.kp": [4.0, 16.0] },
+    });
+    let r = app.post_json("/v1/batches", &body, &[]).await;
+    assert_eq!(r.status, 202, "{}", String::from_utf8_lossy(&r.body));
+    let location = r.header("location").unwrap().to_string();
+    app.wait(&location).await;
+    let wide = app.get(&format!("{location}/summary")).await.json();
+    let long = app
+        .get(&format!("{location}/summary?form=long"))
+        .await
+        .json();
+    let columns = wide["column_order"].as_array().unwrap().len();
+    assert_eq!(
+        long["rows"],
+        2 * (columns - 1),
+        "every value but the swept one, per cell"
+    );
+    assert_eq!(
+        long["column_order"],
+        json!(["cell", "controller.kp", "metric", "stat", "value", "unit"])
+    );
+    let col = |n: &str| long["columns"][n].as_array().unwrap().clone();
+    let row = (0..col("cell").len())
+        .find(|&i| {
+            col("cell")[i] == 1
+                && col("metric")[i] == "position_error_max_m"
+                && col("stat")[i] == "p50"
+        })
+        .unwrap();
+    assert_eq!(
+        col("value")[row],
+        wide["columns"]["position_error_max_m_p50"][1]
+    );
+    assert_eq!(col("unit")[row], "m");
+    assert_eq!(col("controller.kp")[row], 16.0);
+    // The Parquet path keeps the form; an unknown form is a bad request.
+    let pq = app
+        .get(&format!("{location}/summary.parquet?form=long"))
+        .await;
+    assert_eq!(pq.status, 200);
+    let (cols, _) = quadsim::output::read_parquet_columns(pq.body).unwrap();
+    assert_eq!(
+        cols.iter().find(|(n, _)| n == "value").unwrap().1.len(),
+        col("value").len()
+    );
+    assert_eq!(
+        app.get(&format!("{location}/summary?form=tall"))
+            .await
+            .status,
+        400
     );
 }
