@@ -290,10 +290,23 @@ pub(super) fn document(
     })
 }
 
+/// The longest label of a compared controller, in characters.
+pub(super) const MAX_LABEL_CHARS: usize = 64;
+
 /// `POST /v1/comparisons`' body.
 pub(super) fn comparison_request(schemas: &mut Schemas) -> Value {
     let scenario = schemas.request::<ScenarioFile>();
-    let controller = schemas.request::<ControllerFile>();
+    let label = json!({ "type": "string", "minLength": 1, "maxLength": MAX_LABEL_CHARS,
+        "description": "The controller's name in the results (default: its type, `type#N` for a second one of a type); unique in the comparison, no control characters." });
+    // A controller with its gains, and a label: each variant of the scenario's controller
+    // schema with one more property (they refuse unknown ones).
+    let mut controller = ControllerFile::json_schema(&mut schemas.requests).to_value();
+    for variant in controller["oneOf"].as_array_mut().into_iter().flatten() {
+        variant["properties"]["label"] = label.clone();
+    }
+    controller["description"] =
+        json!("A controller with its gains (the scenario's `controller`), and a `label`.");
+    let controller = schemas.written("ComparedController", controller);
     let kinds: Vec<&str> = ControllerFile::KINDS.to_vec();
     let allowed = crate::runner::COMPARED_CONTROLLERS;
     schemas.written("ComparisonRequest", json!({
@@ -302,8 +315,8 @@ pub(super) fn comparison_request(schemas: &mut Schemas) -> Value {
             "scenario": scenario,
             "controllers": { "type": "array", "minItems": allowed.start(), "maxItems": allowed.end(),
                 "description": "Each controller by its type alone (the scenario's gains when the scenario's controller is of that type, else the defaults), or with its gains. Default: hierarchical and geometric.",
-                "items": { "oneOf": [
-                    { "title": "ControllerByType", "type": "object", "required": ["type"], "additionalProperties": false, "properties": { "type": { "type": "string", "enum": kinds } } },
+                "items": { "anyOf": [
+                    { "title": "ControllerByType", "type": "object", "required": ["type"], "additionalProperties": false, "properties": { "type": { "type": "string", "enum": kinds }, "label": label } },
                     controller
                 ] } }
         }

@@ -68,8 +68,10 @@ pub(super) async fn submit_comparison(
     }
     let mut files = Vec::new();
     let mut labels: Vec<String> = Vec::new();
-    for (i, e) in entries.iter().enumerate() {
+    for (i, entry) in entries.iter().enumerate() {
         let pointer = format!("/controllers/{i}");
+        let (e, given) = entry_label(entry, &pointer)?;
+        let e = &e;
         let kind = e.get("type").and_then(Value::as_str).ok_or_else(|| {
             problem_at(
                 format!("{pointer}/type"),
@@ -106,11 +108,17 @@ pub(super) async fn submit_comparison(
             )
         })?;
         let candidate = file.with_controller(controller);
-        let label = if labels.iter().any(|l| l == kind) {
-            format!("{kind}#{}", i + 1)
-        } else {
-            kind.to_string()
+        let label = match given {
+            Some(l) => l,
+            None if labels.iter().any(|l| l == kind) => format!("{kind}#{}", i + 1),
+            None => kind.to_string(),
         };
+        if let Some(j) = labels.iter().position(|l| *l == label) {
+            return Err(problem_at(
+                format!("{pointer}/label"),
+                format!("`{label}` names controller {j} already: give each a label of its own"),
+            ));
+        }
         labels.push(label);
         files.push(candidate);
     }
@@ -328,6 +336,29 @@ pub(super) async fn submit_batch(
     admit(&state)?;
     let (id, replayed) = insert(&state, &rows, idem.as_ref()).await?;
     submitted(&state, &headers, id, replayed, JobKind::Batch).await
+}
+
+/// A compared controller's entry without its `label`, and the label, checked.
+fn entry_label(entry: &Value, pointer: &str) -> Result<(Value, Option<String>), ApiError> {
+    let mut e = entry.clone();
+    let Some(label) = e.as_object_mut().and_then(|m| m.remove("label")) else {
+        return Ok((e, None));
+    };
+    let at = format!("{pointer}/label");
+    let text = label
+        .as_str()
+        .ok_or_else(|| problem_at(at.clone(), "must be a string".into()))?;
+    let chars = text.chars().count();
+    if !(1..=super::docs::MAX_LABEL_CHARS).contains(&chars) {
+        return Err(problem_at(
+            at,
+            format!("must be 1 to {} characters", super::docs::MAX_LABEL_CHARS),
+        ));
+    }
+    if text.chars().any(char::is_control) {
+        return Err(problem_at(at, "must not contain control characters".into()));
+    }
+    Ok((e, Some(text.to_string())))
 }
 
 /// `GET /v1/batches/{id}/summary`'s query.

@@ -7,6 +7,7 @@ mod support;
 mod api;
 mod checked_studies;
 mod cli;
+mod comparisons;
 mod full_disk;
 mod golden;
 mod hardening;
