@@ -1174,7 +1174,9 @@ fn study(server_rt: &tokio::runtime::Runtime, client_rt: &tokio::runtime::Runtim
     let t0 = Instant::now();
     quadsim::batch::cmd_batch(&quadsim::batch::BatchArgs {
         summary_long: None,
-        file: doc,
+        command: None,
+        shard: None,
+        file: Some(doc),
         workers: Some(2),
         metrics: Some(local_dir.join("metrics.parquet")),
         summary: None,

@@ -333,25 +333,7 @@ pub fn render_table(table: &Value) -> String {
         }
         lines.push(line);
     }
-    let widths: Vec<usize> = (0..=labels.len())
-        .map(|c| {
-            lines
-                .iter()
-                .map(|l| l[c].chars().count())
-                .max()
-                .unwrap_or(0)
-        })
-        .collect();
-    let mut s = String::new();
-    for line in &lines {
-        let cells: Vec<String> = line
-            .iter()
-            .zip(&widths)
-            .map(|(cell, w)| format!("{cell:<w$}"))
-            .collect();
-        s.push_str(cells.join("  ").trim_end());
-        s.push('\n');
-    }
+    let mut s = crate::output::aligned(&lines);
     s.push_str("(* = better)");
     s
 }

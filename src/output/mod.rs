@@ -30,6 +30,6 @@ pub use self::summary::{
     metric_value, summary_json, table_metrics,
 };
 pub use self::tables::{
-    ColumnData, ENCODING_KEY, JSON_ENCODING, Table, TableColumn, cell_text, column_names, is_text,
-    read_text_column, run_table, stack_runs,
+    ColumnData, ENCODING_KEY, JSON_ENCODING, Table, TableColumn, aligned, cell_text, column_names,
+    is_text, read_text_column, run_table, stack_runs,
 };

@@ -207,6 +207,33 @@ pub fn cell_text(v: &Value) -> String {
     }
 }
 
+/// Rows of cells as aligned text: each column as wide as its widest cell, two spaces
+/// between columns, a line per row (trailing spaces trimmed).
+pub fn aligned(lines: &[Vec<String>]) -> String {
+    let columns = lines.iter().map(Vec::len).max().unwrap_or(0);
+    let widths: Vec<usize> = (0..columns)
+        .map(|c| {
+            lines
+                .iter()
+                .filter_map(|l| l.get(c))
+                .map(|cell| cell.chars().count())
+                .max()
+                .unwrap_or(0)
+        })
+        .collect();
+    let mut out = String::new();
+    for line in lines {
+        let cells: Vec<String> = line
+            .iter()
+            .zip(&widths)
+            .map(|(cell, w)| format!("{cell:<w$}"))
+            .collect();
+        out.push_str(cells.join("  ").trim_end());
+        out.push('\n');
+    }
+    out
+}
+
 /// The field metadata key that marks a text column holding JSON, and its value.
 pub const ENCODING_KEY: &str = "quadsim.encoding";
 /// See [`ENCODING_KEY`].

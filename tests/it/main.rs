@@ -17,6 +17,7 @@ mod replicas;
 mod rotorpy;
 mod scenario_format;
 mod service;
+mod shards;
 mod store;
 mod studies;
 mod study_tables;

@@ -22,19 +22,33 @@ use quadsim_core::ResourceLimits;
 use serde_json::{Map, Value};
 
 use crate::cli::error::CliError;
-use crate::output::{
-    Aggregates, LabelColumn, MetricsWriter, StreamError, StudyRow, Table, long_form, spool_file,
-    summary_json, write_table_json,
-};
+use crate::output::{Aggregates, StudyRow, long_form, summary_json};
 use crate::runner::{meta_for, run_parquet, run_summary};
 use crate::scenario::ScenarioFile;
 use crate::study::{Keep, Refusal, Study, Verdict};
 
+mod merge;
+mod tables;
+pub use merge::{MergeArgs, Shard, cmd_merge};
+use tables::{render_cells, write_metrics, write_table};
+
 /// `quadsim batch`.
 #[derive(Debug, Args)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
 pub struct BatchArgs {
+    /// `merge`: the summary (and metrics) of a sharded study from its parts.
+    #[command(subcommand)]
+    pub command: Option<BatchCommand>,
     /// Batch document (JSON): the body of `POST /v1/batches`.
-    pub file: PathBuf,
+    #[arg(required = true)]
+    pub file: Option<PathBuf>,
+    /// Run one deterministic slice of the study, `K/N` (0 ≤ K < N): children
+    /// ⌊K·n/N⌋ to ⌊(K+1)·n/N⌋ − 1, in a process (or machine) of its own; every shard still
+    /// checks the whole study, so all of them refuse what one would. Its `--metrics` part
+    /// carries the shard in its metadata, and `quadsim batch merge` makes the study's
+    /// summary from the parts.
+    #[arg(long, value_name = "K/N", value_parser = Shard::parse)]
+    pub shard: Option<Shard>,
     /// Simulation threads (default: one per core).
     #[arg(long)]
     pub workers: Option<usize>,
@@ -58,6 +72,13 @@ pub struct BatchArgs {
     pub samples_dir: Option<PathBuf>,
 }
 
+/// What `quadsim batch` does besides running a study.
+#[derive(Debug, clap::Subcommand)]
+pub enum BatchCommand {
+    /// The summary (and the whole metrics table) of a sharded study from its parts.
+    Merge(MergeArgs),
+}
+
 /// A child's end: its state, outcome and summary (a failed one has neither).
 #[derive(Clone, Debug)]
 struct Ended {
@@ -69,10 +90,15 @@ struct Ended {
 /// The largest batch the CLI takes: its rows are kept until the tables are written.
 const MAX_JOBS: usize = 1_000_000;
 
-/// Runs the batch document at `args.file`.
+/// Runs the batch document at `args.file` (or the subcommand).
 pub fn cmd_batch(args: &BatchArgs) -> Result<(), CliError> {
-    let usage = |m: String| CliError::Usage(format!("{}: {m}", args.file.display()));
-    let text = std::fs::read(&args.file).map_err(|e| usage(format!("cannot read: {e}")))?;
+    let file = match (&args.command, &args.file) {
+        (Some(BatchCommand::Merge(m)), _) => return cmd_merge(m),
+        (None, Some(file)) => file,
+        (None, None) => return Err(CliError::Usage("give the batch document".into())),
+    };
+    let usage = |m: String| CliError::Usage(format!("{}: {m}", file.display()));
+    let text = std::fs::read(file).map_err(|e| usage(format!("cannot read: {e}")))?;
     let body: Value = serde_json::from_slice(&text).map_err(|e| usage(format!("not JSON: {e}")))?;
     let study =
         Study::parse(&body, MAX_JOBS).map_err(|p| usage(format!("{}: {}", p.pointer, p.detail)))?;
@@ -95,8 +121,14 @@ pub fn cmd_batch(args: &BatchArgs) -> Result<(), CliError> {
     let limits = ResourceLimits::default();
     let mut labels: Vec<Map<String, Value>> = Vec::with_capacity(study.len());
     let mut files: Vec<(usize, Option<ScenarioFile>)> = Vec::with_capacity(study.len());
+    let slice = args
+        .shard
+        .map_or(0..study.len(), |shard| shard.range(study.len()));
     let expansion = study
         .expand(&limits, |k, child, verdict| {
+            if !slice.contains(&k) {
+                return;
+            }
             files.push((
                 k,
                 match verdict {
@@ -132,10 +164,20 @@ pub fn cmd_batch(args: &BatchArgs) -> Result<(), CliError> {
         })
     };
     rows().for_each(|row| aggregates.push(row));
-    let meta = vec![(
-        "quadsim.batch".to_string(),
-        study.name.clone().unwrap_or_default(),
-    )];
+    let mut meta = vec![
+        (
+            "quadsim.batch".to_string(),
+            study.name.clone().unwrap_or_default(),
+        ),
+        // What `quadsim batch merge` needs of the study to aggregate its parts.
+        (
+            merge::GRID_KEY.to_string(),
+            Value::from(study.grid_paths()).to_string(),
+        ),
+    ];
+    if let Some(shard) = args.shard {
+        meta.push((merge::SHARD_KEY.to_string(), shard.to_string()));
+    }
     if let Some(path) = &args.metrics {
         write_metrics(path, study.label_columns(), &meta, rows())?;
     }
@@ -151,79 +193,6 @@ pub fn cmd_batch(args: &BatchArgs) -> Result<(), CliError> {
         write_table(summary, path)?;
     }
     Ok(())
-}
-
-/// The headline metrics of the cells' table, shown when any cell has a value.
-const HEADLINE: [&str; 5] = [
-    "position_error_max_m",
-    "position_error_rms_m",
-    "settling_time_1e3_s",
-    "goal_reached_time_s",
-    "nav_position_error_rms_m",
-];
-
-/// The aggregates as aligned text, a line per cell: its swept values, jobs, failed, the
-/// success rate with its 95 % interval, and each headline metric's median and p95 over
-/// the successful runs (`quadsim compare`'s table, for a study).
-fn render_cells(summary: &Table) -> String {
-    let column = |name: &str| summary.columns.iter().find(|c| c.name == name);
-    let grid: Vec<&crate::output::TableColumn> = summary
-        .columns
-        .iter()
-        .take_while(|c| c.name != "jobs")
-        .collect();
-    let metrics: Vec<&str> = HEADLINE
-        .into_iter()
-        .filter(|m| {
-            column(&format!("{m}_p50"))
-                .is_some_and(|c| (0..summary.rows()).any(|r| !c.data.json_at(r).is_null()))
-        })
-        .collect();
-    let mut header: Vec<String> = grid.iter().map(|c| c.name.clone()).collect();
-    header.extend(["jobs", "failed", "success", "95% CI"].map(String::from));
-    for m in &metrics {
-        header.push(format!("{m} p50"));
-        header.push("p95".into());
-    }
-    let at = |name: &str, row: usize| column(name).map_or(Value::Null, |c| c.data.json_at(row));
-    let text = |v: Value| crate::output::cell_text(&v);
-    let mut lines = vec![header];
-    for row in 0..summary.rows() {
-        let mut line: Vec<String> = grid.iter().map(|c| text(c.data.json_at(row))).collect();
-        line.push(text(at("jobs", row)));
-        line.push(text(at("failed", row)));
-        line.push(text(at("success_rate", row)));
-        line.push(format!(
-            "[{}, {}]",
-            text(at("success_rate_ci95_low", row)),
-            text(at("success_rate_ci95_high", row))
-        ));
-        for m in &metrics {
-            line.push(text(at(&format!("{m}_p50"), row)));
-            line.push(text(at(&format!("{m}_p95"), row)));
-        }
-        lines.push(line);
-    }
-    let widths: Vec<usize> = (0..lines[0].len())
-        .map(|c| {
-            lines
-                .iter()
-                .map(|l| l[c].chars().count())
-                .max()
-                .unwrap_or(0)
-        })
-        .collect();
-    let mut out = String::new();
-    for line in &lines {
-        let cells: Vec<String> = line
-            .iter()
-            .zip(&widths)
-            .map(|(cell, w)| format!("{cell:<w$}"))
-            .collect();
-        out.push_str(cells.join("  ").trim_end());
-        out.push('\n');
-    }
-    out
 }
 
 /// A refused study as the CLI says it: the pointer, the cell or draw, each problem.
@@ -440,70 +409,6 @@ fn report_progress(ticks: &mpsc::Receiver<Tick>, total: usize) {
     if tty {
         let summary = progress.summary(started.elapsed().as_secs_f64());
         let _ = writeln!(std::io::stderr().lock(), "\n{summary}");
-    }
-}
-
-/// A table file's format, by its extension.
-fn table_format(path: &Path) -> Result<TableFormat, CliError> {
-    match path
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(str::to_ascii_lowercase)
-        .as_deref()
-    {
-        Some("parquet") => Ok(TableFormat::Parquet),
-        Some("json") => Ok(TableFormat::Json),
-        _ => Err(CliError::Usage(format!(
-            "{}: must end in .json or .parquet",
-            path.display()
-        ))),
-    }
-}
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-enum TableFormat {
-    Parquet,
-    Json,
-}
-
-fn failed(path: &Path) -> impl Fn(&dyn std::fmt::Display) -> CliError + '_ {
-    move |e| CliError::Failed(format!("{}: {e}", path.display()))
-}
-
-/// Writes a table as `.parquet` or `.json` (by the extension).
-fn write_table(table: Table, path: &Path) -> Result<(), CliError> {
-    let bytes = match table_format(path)? {
-        TableFormat::Parquet => table.to_parquet().map_err(|e| failed(path)(&e))?,
-        TableFormat::Json => serde_json::to_vec(&table.to_json()).map_err(|e| failed(path)(&e))?,
-    };
-    std::fs::write(path, bytes).map_err(|e| failed(path)(&e))
-}
-
-/// Writes the metrics table by the writer the service streams with: the same bytes.
-fn write_metrics<'a>(
-    path: &Path,
-    labels: Vec<LabelColumn>,
-    meta: &[(String, String)],
-    rows: impl Iterator<Item = StudyRow<'a>>,
-) -> Result<(), CliError> {
-    let format = table_format(path)?;
-    let fail = failed(path);
-    let parquet = |out: std::fs::File| -> Result<std::fs::File, StreamError> {
-        let mut table = MetricsWriter::new(out, labels, meta)?;
-        for row in rows {
-            table.push(row)?;
-        }
-        table.finish()
-    };
-    let file = std::fs::File::create(path).map_err(|e| fail(&e))?;
-    match format {
-        TableFormat::Parquet => parquet(file).map(drop).map_err(|e| fail(&e)),
-        TableFormat::Json => {
-            let spool = parquet(spool_file().map_err(|e| fail(&e))?).map_err(|e| fail(&e))?;
-            let mut out = std::io::BufWriter::new(file);
-            write_table_json(spool, &mut out).map_err(|e| fail(&e))?;
-            out.flush().map_err(|e| fail(&e))
-        }
     }
 }
 
