@@ -1176,6 +1176,7 @@ fn study(server_rt: &tokio::runtime::Runtime, client_rt: &tokio::runtime::Runtim
         summary_long: None,
         command: None,
         shard: None,
+        dry_run: false,
         file: Some(doc),
         workers: Some(2),
         metrics: Some(local_dir.join("metrics.parquet")),

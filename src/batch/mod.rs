@@ -49,6 +49,11 @@ pub struct BatchArgs {
     /// summary from the parts.
     #[arg(long, value_name = "K/N", value_parser = Shard::parse)]
     pub shard: Option<Shard>,
+    /// Check and expand the study, run nothing, and print what would run (as
+    /// `POST /v1/batches?dry_run=true` answers): jobs, cells, failed and skipped draws,
+    /// the first invalid draw.
+    #[arg(long)]
+    pub dry_run: bool,
     /// Simulation threads (default: one per core).
     #[arg(long)]
     pub workers: Option<usize>,
@@ -139,6 +144,27 @@ pub fn cmd_batch(args: &BatchArgs) -> Result<(), CliError> {
             labels.push(child.label);
         })
         .map_err(|r| usage(refusal_text(&r)))?;
+    if args.dry_run {
+        let first = expansion.first_invalid.as_ref().map(|f| {
+            let problems: Vec<Value> = f
+                .problems
+                .problems
+                .iter()
+                .map(|p| serde_json::json!({ "path": p.path, "detail": p.message }))
+                .collect();
+            serde_json::json!({ "index": f.index, "label": f.label, "problems": problems })
+        });
+        let answer = serde_json::json!({
+            "dry_run": true,
+            "jobs": expansion.jobs,
+            "cells": study.cells(),
+            "failed": expansion.failed,
+            "skipped": expansion.skipped,
+            "first_invalid": first,
+        });
+        let _ = writeln!(std::io::stdout().lock(), "{answer}");
+        return Ok(());
+    }
     if expansion.skipped > 0 {
         let _ = writeln!(
             std::io::stderr().lock(),

@@ -245,6 +245,24 @@ fn quadsim_batch_refuses_and_skips_the_draws_the_service_does() {
     assert!(err.contains("vehicle.mass_kg"), "{err}");
 
     body["on_invalid"] = json!("skip");
+    // A dry run says what would run, and runs nothing.
+    std::fs::write(&doc, body.to_string()).unwrap();
+    let dry = std::process::Command::new(env!("CARGO_BIN_EXE_quadsim"))
+        .arg("batch")
+        .arg(&doc)
+        .arg("--dry-run")
+        .output()
+        .unwrap();
+    assert!(
+        dry.status.success(),
+        "{}",
+        String::from_utf8_lossy(&dry.stderr)
+    );
+    let d: Value = serde_json::from_slice(&dry.stdout).unwrap();
+    assert_eq!(d["jobs"], n - bad.len());
+    assert_eq!(d["skipped"], bad.len());
+    assert_eq!(d["first_invalid"]["index"], bad[0]);
+    assert_eq!(d["first_invalid"]["problems"][0]["path"], "vehicle.mass_kg");
     let skipped = run(&body);
     assert!(
         skipped.status.success(),
