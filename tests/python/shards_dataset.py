@@ -1,6 +1,7 @@
 """A study run in shards reads as one dataset: two `quadsim batch --shard K/2` parts of
-the metrics table opened with pyarrow.dataset give the whole study's rows, typed as the
-whole run types them, and `quadsim batch merge` gives the whole run's summary.
+the metrics table opened with pyarrow.dataset, polars and DuckDB give the whole study's
+rows, typed as the whole run types them, and `quadsim batch merge` gives the whole run's
+summary.
 
 Usage: python tests/python/shards_dataset.py PATH/TO/quadsim
 """
@@ -11,6 +12,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+import duckdb
+import polars as pl
 import pyarrow as pa
 import pyarrow.dataset as ds
 import pyarrow.parquet as pq
@@ -40,6 +43,13 @@ with tempfile.TemporaryDirectory() as d:
     assert parts.schema.field("vehicle.mass_kg").metadata[b"unit"] == b"kg"
     order = lambda t: t.sort_by([("controller.kp", "ascending"), ("draw", "ascending")]).drop_columns(["job_id"])
     assert order(parts).equals(order(whole)), "the parts hold the whole study's rows"
+    glob = str(d / "parts" / "*.parquet")
+    lazy = pl.scan_parquet(glob).collect()
+    assert lazy.height == 12 and lazy.schema["draw"] == pl.Int64, lazy.schema
+    assert sorted(lazy["vehicle.mass_kg"].to_list()) == sorted(whole.column("vehicle.mass_kg").to_pylist())
+    ok = duckdb.sql(f"SELECT count(*), sum(steps), count(DISTINCT \"controller.kp\") FROM read_parquet('{glob}')").fetchall()[0]
+    assert ok[0] == 12 and ok[2] == 2, ok
+    assert ok[1] == sum(x for x in whole.column("steps").to_pylist() if x is not None), ok
     run("merge", *sorted((d / "parts").iterdir()), "--summary", d / "merged-summary.parquet")
     assert pq.read_table(d / "merged-summary.parquet").equals(pq.read_table(d / "whole-summary.parquet"))
-print("shards: 12 rows in 2 parts read as one dataset; the merged summary is the whole run's")
+print("shards: 12 rows in 2 parts read as one dataset (pyarrow, polars, DuckDB); the merged summary is the whole run's")
