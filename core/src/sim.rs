@@ -246,6 +246,19 @@ impl EventLog {
 }
 
 fn divergence(s: &State) -> Option<&'static str> {
+    // Every step asks this, and nearly always of a state well inside its bounds: one pass
+    // of comparisons without branches says so (|x| ≤ bound is false for NaN and ±∞, and
+    // for R finite is the bound), and only a state outside takes the named tests below.
+    // The four tests in turn took ~215 instructions a step, 5 % of a report run
+    // (callgrind, BENCHMARKS.md).
+    let within = |v: &[f64], bound: f64| v.iter().fold(true, |ok, x| ok & (x.abs() <= bound));
+    if within(s.position_m.as_slice(), MAX_POSITION_M)
+        & within(s.velocity_m_s.as_slice(), MAX_SPEED_M_S)
+        & within(s.omega_body_rad_s.as_slice(), MAX_RATE_RAD_S)
+        & within(s.r_body_to_world.as_slice(), f64::MAX)
+    {
+        return None;
+    }
     if !s.is_finite() {
         Some("non_finite_state")
     } else if s.position_m.amax() > MAX_POSITION_M {
@@ -259,24 +272,76 @@ fn divergence(s: &State) -> Option<&'static str> {
     }
 }
 
-/// Adds to `w` how the rotors' wrench `h` into a step differs from `command`, the wrench
-/// of their speeds at the step's start in still air out of ground effect: the speeds climb
-/// or fall towards `commands` over the step ([`RotorState::speeds_at`]), and the ground
-/// and the air (`wind_m_s`, world) add to each rotor's force at the stage's state
-/// ([`RotorState::aero_extra`]).
+/// The rotors over one step: their state, commanded speeds and the step's command, with
+/// their speeds and wrench at the two offsets RK4's stages ask for (half the step, twice,
+/// and the whole step) worked out once.
+// Once a step, not at each stage: with the stage closure a call (the Stepper), each stage
+// worked out its speeds and mixer product again, three times a step where the inlined
+// loop before it had shared the two half-step stages; that was most of the rotor path's
+// +21 % instructions (callgrind, `rotor_scenario`, BENCHMARKS.md).
+struct StagedRotors<'a> {
+    r: &'a RotorState,
+    commands: &'a [f64; MAX_ROTORS],
+    command: &'a Command,
+    /// (offset's bits, speeds, thrust, torque) at half the step and at its end; an offset
+    /// of NaN's bits (never asked for) when the integrator takes no such stage.
+    staged: [(u64, [f64; MAX_ROTORS], f64, Vec3); 2],
+}
+
+impl<'a> StagedRotors<'a> {
+    #[inline(always)]
+    fn new(
+        r: &'a RotorState,
+        commands: &'a [f64; MAX_ROTORS],
+        command: &'a Command,
+        integrator: Integrator,
+        dt_s: f64,
+    ) -> StagedRotors<'a> {
+        let at = |h: f64| {
+            let speeds = r.speeds_at(commands, h);
+            let (t, tau) = r.mixer.wrench(&speeds);
+            (h.to_bits(), speeds, t, tau)
+        };
+        let none = (f64::NAN.to_bits(), [0.0; MAX_ROTORS], 0.0, Vec3::zeros());
+        let staged = match integrator {
+            // The offsets `integrate::step` asks for, computed as it computes them.
+            Integrator::Rk4 => [at(0.5 * dt_s), at(dt_s)],
+            Integrator::SemiImplicitEuler => [none, none],
+        };
+        StagedRotors {
+            r,
+            commands,
+            command,
+            staged,
+        }
+    }
+
+    /// The speeds, thrust and torque `h_s` into the step.
+    #[inline(always)]
+    fn at(&self, h_s: f64) -> ([f64; MAX_ROTORS], f64, Vec3) {
+        match self.staged.iter().find(|x| x.0 == h_s.to_bits()) {
+            Some(&(_, speeds, t, tau)) => (speeds, t, tau),
+            None => {
+                let speeds = self.r.speeds_at(self.commands, h_s);
+                let (t, tau) = self.r.mixer.wrench(&speeds);
+                (speeds, t, tau)
+            }
+        }
+    }
+}
+
+/// Adds to `w` how the rotors' wrench `h` into a step differs from their command, the
+/// wrench of their speeds at the step's start in still air out of ground effect: the
+/// speeds climb or fall towards their commands over the step ([`RotorState::speeds_at`]),
+/// and the ground and the air (`wind_m_s`, world) add to each rotor's force at the stage's
+/// state ([`RotorState::aero_extra`]).
 // Inlined into each stage closure, with the ground and the air called out of line: as a
 // call, or with those inlined, the lagging step took 19 % more instructions (callgrind,
 // `rotor_scenario`), the mixer product then being a call with its arrays copied.
 #[inline(always)]
-fn add_rotor_change(
-    r: &RotorState,
-    commands: &[f64; MAX_ROTORS],
-    command: &Command,
-    (h, s): (f64, &State),
-    wind_m_s: &Vec3,
-    w: &mut Wrench,
-) {
-    // At the step's start the speeds are the ones `command` came from.
+fn add_rotor_change(rotors: &StagedRotors, (h, s): (f64, &State), wind_m_s: &Vec3, w: &mut Wrench) {
+    let r = rotors.r;
+    // At the step's start the speeds are the ones the command came from.
     let at_start = h.to_bits() == 0;
     if at_start && !r.has_stage_terms() {
         return;
@@ -284,10 +349,9 @@ fn add_rotor_change(
     let speeds = if at_start {
         r.speeds_rad_s
     } else {
-        let speeds = r.speeds_at(commands, h);
-        let (t_h, tau_h) = r.mixer.wrench(&speeds);
-        w.force_world_n -= s.r_body_to_world * E3 * (t_h - command.thrust_n);
-        w.torque_body_nm += tau_h - command.torque_body_nm;
+        let (speeds, t_h, tau_h) = rotors.at(h);
+        w.force_world_n -= s.r_body_to_world * E3 * (t_h - rotors.command.thrust_n);
+        w.torque_body_nm += tau_h - rotors.command.torque_body_nm;
         speeds
     };
     if r.has_stage_terms() {
@@ -338,9 +402,9 @@ pub fn fly_open_loop(
             torque_body_nm,
         };
         let env = &environment;
-        let rotors = Some((&r, &commands, &command));
+        let rotors = StagedRotors::new(&r, &commands, &command, integrator, dt_s);
         state = step(integrator, vehicle, &state, &command, dt_s, |h, s| {
-            stage_wrench(env, t, (h, s), rotors)
+            stage_wrench(env, t, (h, s), Some(&rotors))
         });
         environment.advance();
         r.speeds_rad_s = r.speeds_at(&commands, dt_s);
@@ -726,18 +790,27 @@ impl<'s, const SENSED: bool> Stepper<'s, SENSED> {
     #[inline(always)]
     fn integrate(&self) -> State {
         let tick = &self.tick;
+        let settings = &self.scenario.settings;
         let lagging = self
             .rotors
             .as_ref()
             .filter(|r| !r.is_ideal() || r.has_stage_terms())
             .zip(tick.rotor_commands.as_ref())
-            .map(|(r, commands)| (r, commands, &tick.command));
+            .map(|(r, commands)| {
+                StagedRotors::new(
+                    r,
+                    commands,
+                    &tick.command,
+                    settings.integrator,
+                    settings.dt_s,
+                )
+            });
         let (env, t) = (&self.environment, tick.t_s);
         // Each case monomorphised apart, the rotors' presence a constant inside its
         // closure: one closure testing it at each of RK4's four stages took 4 % more
         // instructions undisturbed and 3 % more disturbed (callgrind, BENCHMARKS.md).
         match lagging {
-            Some(rotors) => self.integrate_with(|h, s| stage_wrench(env, t, (h, s), Some(rotors))),
+            Some(rotors) => self.integrate_with(|h, s| stage_wrench(env, t, (h, s), Some(&rotors))),
             // An idle environment's stages ask it nothing (bit for bit the zero wrench).
             None if env.is_idle() => self.integrate_with(calm),
             None => self.integrate_with(|h, s| stage_wrench(env, t, (h, s), None)),
@@ -819,11 +892,20 @@ impl<'s, const SENSED: bool> Stepper<'s, SENSED> {
         let lagging = rotors
             .filter(|r| !r.is_ideal() || r.has_stage_terms())
             .zip(tick.rotor_commands.as_ref())
-            .map(|(r, commands)| (r, commands, &tick.command));
+            .map(|(r, commands)| {
+                // One stage asked for: nothing staged ahead.
+                StagedRotors::new(
+                    r,
+                    commands,
+                    &tick.command,
+                    Integrator::SemiImplicitEuler,
+                    dt,
+                )
+            });
         if lagging.is_none() && env.is_idle() {
             return Wrench::default();
         }
-        stage_wrench(env, tick.t_s, (dt, next), lagging)
+        stage_wrench(env, tick.t_s, (dt, next), lagging.as_ref())
     }
 
     /// Everything that moves on to the next step: the interval's metrics, the planner
@@ -1005,12 +1087,12 @@ fn stage_wrench(
     env: &Environment,
     t_s: f64,
     (h, s): (f64, &State),
-    rotors: Option<(&RotorState, &[f64; MAX_ROTORS], &Command)>,
+    rotors: Option<&StagedRotors>,
 ) -> Wrench {
     let e = env.at(t_s + h, s);
     let mut w = e.wrench();
-    if let Some((r, commands, command)) = rotors {
-        add_rotor_change(r, commands, command, (h, s), &e.wind_m_s, &mut w);
+    if let Some(rotors) = rotors {
+        add_rotor_change(rotors, (h, s), &e.wind_m_s, &mut w);
     }
     w
 }
