@@ -46,8 +46,8 @@ pub fn meta_for(file: &ScenarioFile, scenario: &Scenario, canonical: String) -> 
         mass_kg: v.mass_kg,
         inertia_kg_m2: std::array::from_fn(|i| std::array::from_fn(|j| v.inertia_kg_m2[(i, j)])),
         model: file.controller.model().map(|_| ModelDoc {
-            believed: BodyDoc::of(scenario.model()),
-            plant: BodyDoc::of(v),
+            believed: BodyDoc::of(scenario.model(), scenario.model_rotors()),
+            plant: BodyDoc::of(v, scenario.rotors()),
         }),
     }
 }

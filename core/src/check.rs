@@ -70,6 +70,9 @@ pub enum Rule {
     /// An estimator order outside 1 … 4.
     #[error("must be between 1 and 4")]
     OrderOutOfRange,
+    /// A believed layout whose rotor count is not the plant's.
+    #[error("must list as many rotors as vehicle.rotors ({0})")]
+    RotorCountOfPlant(usize),
     /// A rotor coefficient believed of a vehicle without rotors.
     #[error("needs vehicle.rotors (the allocation it is a coefficient of)")]
     NeedsRotors,

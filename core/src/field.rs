@@ -240,6 +240,10 @@ pub enum ModelField {
     ThrustCoefficient,
     /// The allocation's drag-moment coefficient.
     MomentCoefficient,
+    /// The allocation's rotor layout as a whole.
+    Layout,
+    /// A believed hub position's axis (rotor index, axis 0–2).
+    RotorPosition(usize, usize),
 }
 
 /// A field of the sensors.

@@ -262,9 +262,12 @@ pub struct Scenario {
     /// The controller's model: what the controllers and the estimator compute with (the
     /// plant's own values where the scenario believes nothing else).
     pub(crate) model: Vehicle,
-    /// The allocation's mixer when the model believes other rotor coefficients; `None`:
-    /// the plant's mixer allocates.
+    /// The allocation's mixer when the model believes other rotor coefficients or another
+    /// layout; `None`: the plant's mixer allocates.
     pub(crate) model_mixer: Option<Mixer>,
+    /// The rotors as the model believes them (the plant's where it believes nothing else);
+    /// `None` without rotors.
+    model_rotors: Option<RotorParams>,
     pub(crate) initial: State,
     pub(crate) world: Arc<World>,
     pub(crate) planner: Planner,
@@ -382,14 +385,16 @@ impl Scenario {
                 )))
             }
         };
-        let model_mixer = rotors
+        let model_rotors = rotors.as_ref().map(|r| believed_rotors(&r.params, &model));
+        let model_mixer = model_rotors
             .as_ref()
             .filter(|_| model.has_rotor_terms())
-            .and_then(|r| Mixer::new(&believed_rotors(&r.params, &model)));
+            .and_then(Mixer::new);
         Ok(Scenario {
             name,
             model: vehicle.believed(&model),
             model_mixer,
+            model_rotors,
             vehicle,
             initial: state,
             world,
@@ -420,6 +425,17 @@ impl Scenario {
     /// scenario's model states nothing else).
     pub fn model(&self) -> &Vehicle {
         &self.model
+    }
+
+    /// The plant's rotors, when it has them.
+    pub fn rotors(&self) -> Option<&RotorParams> {
+        self.rotors.as_ref().map(|(_, set)| &set.params)
+    }
+
+    /// The rotors as the controller's allocation believes them (the plant's own values
+    /// where the scenario believes nothing else); `None` without rotors.
+    pub fn model_rotors(&self) -> Option<&RotorParams> {
+        self.model_rotors.as_ref()
     }
 
     /// The world (obstacles, ground last when enabled).
@@ -562,6 +578,28 @@ impl Parts {
                 }
             }
         }
+        if let Some(layout) = &m.rotors {
+            match &self.rotors {
+                None => c.push(ModelField::Layout, Rule::NeedsRotors),
+                Some(r) if layout.len() != r.params.rotors.len() => c.push(
+                    ModelField::Layout,
+                    Rule::RotorCountOfPlant(r.params.rotors.len()),
+                ),
+                Some(r) => {
+                    for (i, rotor) in layout.iter().enumerate() {
+                        c.coordinates(|a| ModelField::RotorPosition(i, a), &rotor.position_m);
+                    }
+                    // The plant's own rotor rules are the vehicle's problems; a believed
+                    // layout that cannot allocate is the model's.
+                    if c.is_clean()
+                        && rotor_problems(r).is_empty()
+                        && Mixer::new(&believed_rotors(&r.params, m)).is_none()
+                    {
+                        c.push(ModelField::Layout, Rule::RotorLayout);
+                    }
+                }
+            }
+        }
         found.extend(c.problems);
         found
     }
@@ -576,6 +614,9 @@ fn believed_rotors(plant: &RotorParams, model: &ModelParams) -> RotorParams {
     }
     if let Some(k) = model.moment_coefficient_nm_s2 {
         p.moment_coefficient_nm_s2 = k;
+    }
+    if let Some(rotors) = &model.rotors {
+        p.rotors.clone_from(rotors);
     }
     p
 }

@@ -5,6 +5,7 @@
 
 use crate::disturbance::Drag;
 use crate::math::{Mat3, Vec3};
+use crate::rotor::Rotor;
 
 /// Mass properties and limits of one quadrotor. [`crate::Scenario::new`] checks every
 /// field ([`Vehicle::problems`]) and computes `inertia_inv_kg_m2`, so inside a scenario
@@ -126,6 +127,10 @@ pub struct ModelParams {
     pub thrust_coefficient_n_s2: Option<f64>,
     /// k̂_m, N·m/(rad/s)²: the allocation's drag-moment coefficient (needs rotors).
     pub moment_coefficient_nm_s2: Option<f64>,
+    /// The allocation's rotor layout: hub positions (body FRD, m) and spins, one per
+    /// rotor of the plant and in its order (needs rotors). An arm believed longer than
+    /// it is makes the allocation ask too little differential thrust for a torque.
+    pub rotors: Option<Vec<Rotor>>,
 }
 
 impl ModelParams {
@@ -134,9 +139,12 @@ impl ModelParams {
         *self == ModelParams::default()
     }
 
-    /// True when the allocation believes other rotor coefficients than the plant's.
+    /// True when the allocation believes other rotor coefficients or another layout
+    /// than the plant's.
     pub fn has_rotor_terms(&self) -> bool {
-        self.thrust_coefficient_n_s2.is_some() || self.moment_coefficient_nm_s2.is_some()
+        self.thrust_coefficient_n_s2.is_some()
+            || self.moment_coefficient_nm_s2.is_some()
+            || self.rotors.is_some()
     }
 }
 

@@ -5,6 +5,7 @@ use schemars::JsonSchema;
 use serde::Serialize;
 use serde_json::Value;
 
+use quadsim_core::rotor::RotorParams;
 use quadsim_core::{EventKind, RunSummary, Vec3};
 
 /// Provenance written beside every result.
@@ -40,7 +41,7 @@ pub struct ModelDoc {
     pub plant: BodyDoc,
 }
 
-/// A body's mass, inertia and gravity.
+/// A body's mass, inertia and gravity, and its rotors' coefficients and hubs.
 #[derive(Clone, Debug, PartialEq, Serialize, JsonSchema)]
 pub struct BodyDoc {
     /// kg.
@@ -49,17 +50,36 @@ pub struct BodyDoc {
     pub inertia_kg_m2: [[f64; 3]; 3],
     /// m/s².
     pub gravity_m_s2: f64,
+    /// The rotors (absent for a vehicle without them).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub rotors: Option<RotorsDoc>,
+}
+
+/// What an allocation computes with: the rotors' coefficients and where their hubs are.
+#[derive(Clone, Debug, PartialEq, Serialize, JsonSchema)]
+pub struct RotorsDoc {
+    /// k_f, N/(rad/s)².
+    pub thrust_coefficient_n_s2: f64,
+    /// k_m, N·m/(rad/s)².
+    pub moment_coefficient_nm_s2: f64,
+    /// Each hub's position, body FRD, m, in the rotors' order.
+    pub hub_positions_m: Vec<[f64; 3]>,
 }
 
 impl BodyDoc {
-    /// The values of a core vehicle.
-    pub fn of(v: &quadsim_core::Vehicle) -> BodyDoc {
+    /// The values of a core vehicle and its rotors.
+    pub fn of(v: &quadsim_core::Vehicle, rotors: Option<&RotorParams>) -> BodyDoc {
         BodyDoc {
             mass_kg: v.mass_kg,
             inertia_kg_m2: std::array::from_fn(|i| {
                 std::array::from_fn(|j| v.inertia_kg_m2[(i, j)])
             }),
             gravity_m_s2: v.gravity_m_s2,
+            rotors: rotors.map(|r| RotorsDoc {
+                thrust_coefficient_n_s2: r.thrust_coefficient_n_s2,
+                moment_coefficient_nm_s2: r.moment_coefficient_nm_s2,
+                hub_positions_m: r.rotors.iter().map(|h| h.position_m.into()).collect(),
+            }),
         }
     }
 }

@@ -320,17 +320,25 @@ impl ScenarioFile {
             found.push((rank(&field), Problem::new(path_of(field), &rule)));
         }
         // An arm length places the rotors; the core sees only their positions, so the
-        // length itself is checked here, at its own path.
-        if let Some(RotorsFile {
-            layout: LayoutFile::X(a) | LayoutFile::Plus(a),
-            ..
-        }) = &self.vehicle.rotors
-            && let Err(rule) = quadsim_core::Positive::new(a.arm_length_m)
-        {
-            found.push((
+        // length itself is checked here, at its own path (the plant's and the model's).
+        let layouts = [
+            (
+                self.vehicle.rotors.as_ref().map(|r| &r.layout),
+                "vehicle.rotors.layout",
                 rank(&Field::Vehicle(VehicleField::Rotors)),
-                Problem::new("vehicle.rotors.layout.arm_length_m", &rule),
-            ));
+            ),
+            (
+                self.controller.model().and_then(|m| m.layout.as_ref()),
+                "controller.model.layout",
+                CONTROLLER_RANK,
+            ),
+        ];
+        for (layout, at, rank) in layouts {
+            if let Some(LayoutFile::X(a) | LayoutFile::Plus(a)) = layout
+                && let Err(rule) = quadsim_core::Positive::new(a.arm_length_m)
+            {
+                found.push((rank, Problem::new(format!("{at}.arm_length_m"), &rule)));
+            }
         }
         // Likewise the continuous filter's time constant under the discrete law.
         if let PlannerFile::Apf(a) = &self.planner

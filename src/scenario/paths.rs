@@ -364,11 +364,14 @@ pub(crate) fn path_of(f: Field) -> String {
         Field::Model(m) => format!(
             "controller.model.{}",
             match m {
-                ModelField::Mass => "mass_kg",
-                ModelField::Inertia => "inertia_kg_m2",
-                ModelField::Gravity => "gravity_m_s2",
-                ModelField::ThrustCoefficient => "thrust_coefficient_n_s2",
-                ModelField::MomentCoefficient => "moment_coefficient_nm_s2",
+                ModelField::Mass => "mass_kg".into(),
+                ModelField::Inertia => "inertia_kg_m2".into(),
+                ModelField::Gravity => "gravity_m_s2".into(),
+                ModelField::ThrustCoefficient => "thrust_coefficient_n_s2".into(),
+                ModelField::MomentCoefficient => "moment_coefficient_nm_s2".into(),
+                ModelField::Layout => "layout".into(),
+                ModelField::RotorPosition(i, a) =>
+                    axis(&format!("layout.rotors[{i}].position_m"), a),
             }
         ),
         Field::Name => "name".into(),

@@ -876,6 +876,7 @@ const MODEL_OF_PLANT: &[(&str, &[&str])] = &[
         "vehicle.rotors.moment_coefficient_nm_s2",
         &["moment_coefficient_nm_s2"],
     ),
+    ("vehicle.rotors.layout", &["layout"]),
 ];
 
 /// The base with `controller.model` pinned to the base's own plant for every model value

@@ -126,6 +126,28 @@ fn a_drawn_plant_keeps_the_bases_vehicle_as_the_controllers_model() {
     );
 }
 
+/// Sweeping the plant's arm pins the base's layout as the allocation's: each child flies
+/// its own arm and allocates with the nominal one.
+#[test]
+fn a_swept_arm_keeps_the_bases_layout_as_the_allocations() {
+    let layout = json!({ "type": "x", "arm_length_m": 0.2 });
+    let base = json!({ "initial": { "position_m": [0.0, 0.0, -1.0] },
+                       "planner": { "type": "poly7", "goal_m": [1.0, 0.0, -1.0] },
+                       "vehicle": { "rotors": { "layout": layout,
+                           "thrust_coefficient_n_s2": 1e-5, "moment_coefficient_nm_s2": 1.6e-7,
+                           "speed_max_rad_s": 1500 } } });
+    let swept = json!({ "base": base,
+        "sweep": { "vehicle.rotors.layout.arm_length_m": [0.18, 0.22] } });
+    let at = [
+        "/vehicle/rotors/layout/arm_length_m",
+        "/controller/model/layout",
+    ];
+    assert_eq!(child_values(&swept, 1, &at), [json!(0.22), layout.clone()]);
+    let study = Study::parse(&swept, 10).unwrap();
+    let file = Study::scenario(&study.child(0).unwrap(), &ResourceLimits::default()).unwrap();
+    assert!(file.controller.model().unwrap().layout.is_some());
+}
+
 #[test]
 fn a_path_into_a_list_the_base_lacks_is_refused_in_the_studys_terms() {
     let mut base = json!({ "planner": { "type": "apf" } });

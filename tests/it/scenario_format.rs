@@ -592,7 +592,8 @@ fn the_scenario_schema_states_the_validators_bounds_and_they_agree_at_each() {
         ],
         "controller": { "type": "geometric", "kp": 16, "kv": 5.6, "kr": 8.81, "kw": 2.54,
                         "model": { "mass_kg": 1.1, "gravity_m_s2": 9.8, "inertia_kg_m2": [1.2, 1.2, 2.4],
-                                   "thrust_coefficient_n_s2": 1.1e-5, "moment_coefficient_nm_s2": 1.5e-7 } },
+                                   "thrust_coefficient_n_s2": 1.1e-5, "moment_coefficient_nm_s2": 1.5e-7,
+                                   "layout": { "type": "x", "arm_length_m": 0.25 } } },
         "simulation": { "duration_s": 2 }
     }));
     // The disturbances, the wind and the controller variants no shipped file uses.
@@ -615,7 +616,10 @@ fn the_scenario_schema_states_the_validators_bounds_and_they_agree_at_each() {
                   "turbulence": { "w20_m_s": 7.7, "altitude_m": 10, "airspeed_m_s": 4 } },
         "estimator": { "order": 3, "c0_1_s": 20 },
         "controller": { "type": "passivity", "kp": 60, "kv": 8, "nu": 10, "d_o": 10, "k_o": 300,
-                        "compensate_estimate": true },
+                        "compensate_estimate": true,
+                        "model": { "layout": { "type": "custom", "rotors": [
+                            { "position_m": [0.22, 0.1, 0], "spin": "cw" }, { "position_m": [-0.2, -0.1, 0], "spin": "cw" },
+                            { "position_m": [0.1, -0.2, 0], "spin": "ccw" }, { "position_m": [-0.1, 0.2, 0], "spin": "ccw" } ] } } },
         "simulation": { "duration_s": 2 }
     }));
     fixtures.push(json!({
@@ -1358,6 +1362,71 @@ fn a_controller_model_is_checked_at_its_paths_and_stated_in_the_summary() {
     let (file, _) = parse(doc.to_string().as_bytes(), &limits).unwrap();
     let geometric = file.controller_of_kind("geometric").unwrap();
     assert_eq!(geometric.model().unwrap().mass_kg, Some(1.0));
+}
+
+/// `controller.model.layout`: the rotor layout the allocation believes, in the vehicle's
+/// own format; checked at its paths (it needs rotors, as many as the vehicle's, a positive
+/// arm, finite hubs); stated beside the plant's hubs in the summary.
+#[test]
+fn a_believed_rotor_layout_is_checked_at_its_paths_and_stated_in_the_summary() {
+    let mut doc = minimal();
+    doc["controller"] = json!({ "type": "hierarchical",
+        "model": { "layout": { "type": "x", "arm_length_m": 0.25 } } });
+    let p = problems(&doc);
+    assert_eq!(p.len(), 1, "{p:?}");
+    assert_eq!(p[0].0, "controller.model.layout");
+    assert!(p[0].1.contains("needs vehicle.rotors"), "{p:?}");
+
+    doc["vehicle"] = json!({ "rotors": { "layout": { "type": "x", "arm_length_m": 0.2 },
+        "thrust_coefficient_n_s2": 1e-5, "moment_coefficient_nm_s2": 1.6e-7, "speed_max_rad_s": 1500 } });
+    doc["controller"]["model"]["layout"]["arm_length_m"] = json!(-0.25);
+    assert_eq!(
+        problems(&doc),
+        [(
+            "controller.model.layout.arm_length_m".to_string(),
+            "must be > 0".to_string()
+        )]
+    );
+    let hub = |x: f64, y: f64, spin: &str| json!({ "position_m": [x, y, 0], "spin": spin });
+    doc["controller"]["model"]["layout"] = json!({ "type": "custom",
+        "rotors": [hub(0.2, 0.2, "ccw"), hub(-0.2, -0.2, "ccw"), hub(0.2, -0.2, "cw")] });
+    let p = problems(&doc);
+    assert_eq!(p[0].0, "controller.model.layout", "{p:?}");
+    assert!(
+        p[0].1.contains("as many rotors as vehicle.rotors (4)"),
+        "{p:?}"
+    );
+    doc["controller"]["model"]["layout"]["rotors"] = json!([
+        hub(0.2, 0.2, "ccw"),
+        hub(-0.2, -0.2, "ccw"),
+        hub(0.2, -0.2, "cw"),
+        hub(-0.2, 1e300, "cw")
+    ]);
+    assert_eq!(
+        problems(&doc)[0].0,
+        "controller.model.layout.rotors[3].position_m[1]"
+    );
+
+    doc["controller"]["model"]["layout"] = json!({ "type": "x", "arm_length_m": 0.25 });
+    doc["simulation"] = json!({ "duration_s": 0.1 });
+    let limits = ResourceLimits::default();
+    let (file, scenario) = parse(doc.to_string().as_bytes(), &limits).unwrap();
+    let meta = quadsim::runner::meta_for(&file, &scenario, file.canonical_json());
+    let summary = quadsim_core::run(&scenario, &mut |_: &quadsim_core::Sample| {
+        std::ops::ControlFlow::Continue(())
+    });
+    let summary = quadsim::output::summary_json(&meta, &summary);
+    let hubs = |who: &str| summary["model"][who]["rotors"]["hub_positions_m"][0].clone();
+    let s = 0.25 / 2f64.sqrt();
+    let p = 0.2 / 2f64.sqrt();
+    for (who, want) in [("believed", s), ("plant", p)] {
+        let h = hubs(who);
+        assert!((h[0].as_f64().unwrap() - want).abs() < 1e-15, "{who}: {h}");
+    }
+    assert_eq!(
+        summary["model"]["believed"]["rotors"]["thrust_coefficient_n_s2"],
+        json!(1e-5)
+    );
 }
 
 /// `sensors` and `state_estimator`: each problem at its own path (a filter without the

@@ -1,7 +1,8 @@
 //! The controller's model apart from the plant (`Parts::model`): a controller that
 //! believes the wrong mass hovers off its reference by exactly the offset its own law
 //! predicts (derived below for each controller), a model equal to the plant changes
-//! nothing to the bit, and a believed rotor coefficient moves the allocation only.
+//! nothing to the bit, and a believed rotor coefficient or arm layout moves the
+//! allocation only.
 
 use quadsim_core::control::*;
 use quadsim_core::math::*;
@@ -98,6 +99,7 @@ fn a_model_equal_to_the_plant_changes_nothing() {
         gravity_m_s2: Some(with.vehicle.gravity_m_s2),
         thrust_coefficient_n_s2: None,
         moment_coefficient_nm_s2: None,
+        rotors: None,
     };
     let (a, sa) = run_collect(&scenario(with));
     let (b, sb) = run_collect(&scenario(without));
@@ -137,6 +139,7 @@ fn a_model_is_checked_as_the_vehicle_is() {
         gravity_m_s2: Some(f64::NAN),
         thrust_coefficient_n_s2: Some(1e-5),
         moment_coefficient_nm_s2: None,
+        rotors: None,
     };
     let Err(e) = Scenario::new(spec, &ResourceLimits::default()) else {
         panic!("an impossible model was accepted")
@@ -152,4 +155,116 @@ fn a_model_is_checked_as_the_vehicle_is() {
         ]
     );
     assert!(e.problems.iter().any(|p| p.rule == Rule::NeedsRotors));
+}
+
+/// The steady attitude error (rad, roll) of a hover with rotors against a constant body
+/// roll torque, the allocation believing the X layout's arm `model_arm_m` (the plant's is
+/// 0.2 m), and the roll torque the rotors then give (N·m).
+fn steady_roll_error(controller: Controller, model_arm_m: Option<f64>) -> (f64, f64) {
+    let mut spec = hover_at_start(controller);
+    spec.rotors = Some(presets::report_rotors(None));
+    spec.model.rotors = model_arm_m.map(|l| rotor::Layout::X.rotors(l).to_vec());
+    spec.disturbances.wrenches = vec![WrenchProfile::constant(
+        Frame::Body,
+        Vec3::zeros(),
+        Vec3::new(DISTURBING_ROLL_NM, 0.0, 0.0),
+    )];
+    spec.simulation.duration_s = 30.0;
+    let (summary, samples) = run_collect(&scenario(spec));
+    assert_eq!(summary.outcome, Outcome::Completed);
+    let last = samples.last().unwrap();
+    let earlier = samples.iter().find(|s| s.t_s >= last.t_s - 2.0).unwrap();
+    assert!(
+        (last.attitude_error_rad.x - earlier.attitude_error_rad.x).abs() < 1e-12,
+        "not settled"
+    );
+    (last.attitude_error_rad.x, last.torque_nm.x)
+}
+
+const DISTURBING_ROLL_NM: f64 = 0.05;
+
+/// An arm believed longer than it is: for a demanded torque τ the allocation asks for the
+/// differential thrust of τ/l̂, and an X layout's rotors at arm l give τ l/l̂ (the roll and
+/// pitch rows of its mixer scale with the arm; thrust and yaw do not). At rest the rotors
+/// must cancel the disturbing torque d, so the controller demands d l̂/l, and since each
+/// controller's torque at rest is proportional to its attitude error (hierarchical:
+/// J K_ηp e_η; geometric: k_R e_R; passivity likewise), the steady error grows by l̂/l
+/// exactly. The torque the plant's rotors give stays −d either way.
+#[test]
+fn a_believed_arm_length_scales_the_steady_attitude_error_by_its_ratio() {
+    let ratio = 1.25;
+    for c in [
+        presets::hierarchical(60.0, 8.0, 60.0, 10.0),
+        presets::geometric_report(),
+        Controller::Passivity(PassivityController::new(PassivityGains::course())),
+    ] {
+        let name = c.name();
+        let (e_true, tau_true) = steady_roll_error(c.clone(), None);
+        let (e_same, _) = steady_roll_error(c.clone(), Some(0.2));
+        let (e_long, tau_long) = steady_roll_error(c, Some(0.2 * ratio));
+        assert!(
+            e_true.abs() > 1e-4,
+            "{name}: no steady error ({e_true} rad)"
+        );
+        // The plant's own layout believed: the same allocation (to rounding).
+        assert!(
+            (e_same - e_true).abs() < 1e-12,
+            "{name}: {e_same} vs {e_true}"
+        );
+        assert!(
+            (e_long / e_true - ratio).abs() < 1e-6,
+            "{name}: error ratio {} (predicted {ratio})",
+            e_long / e_true
+        );
+        for tau in [tau_true, tau_long] {
+            assert!(
+                (tau + DISTURBING_ROLL_NM).abs() < 1e-9,
+                "{name}: rotors' roll torque {tau} N·m"
+            );
+        }
+    }
+}
+
+/// A believed layout is the model's to check: it needs rotors, as many as the plant's,
+/// finite hubs, and a mixer it can invert (every hub on one line cannot roll).
+#[test]
+fn a_believed_layout_is_checked_at_the_model() {
+    let problems = |rotors: Option<rotor::RotorSet>, layout: Vec<rotor::Rotor>| {
+        let mut spec = presets::report_tracking();
+        spec.rotors = rotors;
+        spec.model.rotors = Some(layout);
+        match Scenario::new(spec, &ResourceLimits::default()) {
+            Ok(_) => vec![],
+            Err(e) => e
+                .problems
+                .into_iter()
+                .map(|p| (p.field, p.rule))
+                .collect::<Vec<_>>(),
+        }
+    };
+    let x = || rotor::Layout::X.rotors(0.2).to_vec();
+    assert_eq!(
+        problems(None, x()),
+        vec![(Field::Model(ModelField::Layout), Rule::NeedsRotors)]
+    );
+    let rotors = Some(presets::report_rotors(None));
+    assert_eq!(
+        problems(rotors.clone(), x()[..3].to_vec()),
+        vec![(Field::Model(ModelField::Layout), Rule::RotorCountOfPlant(4))]
+    );
+    let mut far = x();
+    far[2].position_m.y = f64::INFINITY;
+    assert_eq!(
+        problems(rotors.clone(), far)[0].0,
+        Field::Model(ModelField::RotorPosition(2, 1))
+    );
+    let mut in_line = x();
+    for r in &mut in_line {
+        r.position_m.y = 0.0;
+    }
+    assert_eq!(
+        problems(rotors.clone(), in_line),
+        vec![(Field::Model(ModelField::Layout), Rule::RotorLayout)]
+    );
+    assert!(problems(rotors, x()).is_empty());
 }

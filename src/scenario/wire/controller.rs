@@ -8,6 +8,7 @@ use crate::scenario::paths::{is_false, some_object};
 use crate::scenario::problem::Problem;
 use crate::scenario::schema::bound;
 use crate::scenario::wire::values::{Gain3, Inertia};
+use crate::scenario::wire::vehicle::LayoutFile;
 use quadsim_core::control::{
     Controller, GeometricController, GeometricGains, HierarchicalController, HierarchicalGains,
     PassivityController, PassivityGains,
@@ -318,6 +319,11 @@ pub struct ModelFile {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schemars(transform = bound::positive)]
     pub moment_coefficient_nm_s2: Option<f64>,
+    /// The rotor layout the allocation believes (as `vehicle.rotors.layout`: `x` or
+    /// `plus` with an arm length, or `custom` rotors), one rotor per rotor of the vehicle
+    /// in its order (needs `vehicle.rotors`). Default: the rotors' own.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub layout: Option<LayoutFile>,
 }
 
 impl ModelFile {
@@ -329,6 +335,7 @@ impl ModelFile {
             gravity_m_s2: self.gravity_m_s2,
             thrust_coefficient_n_s2: self.thrust_coefficient_n_s2,
             moment_coefficient_nm_s2: self.moment_coefficient_nm_s2,
+            rotors: self.layout.as_ref().map(LayoutFile::rotors),
         }
     }
 }

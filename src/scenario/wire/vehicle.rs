@@ -238,9 +238,10 @@ pub struct MotorFile {
     pub fall_s: f64,
 }
 
-impl RotorsFile {
-    pub(crate) fn to_core(&self) -> RotorSet {
-        let rotors = match &self.layout {
+impl LayoutFile {
+    /// The core's rotors, in the layout's order (its checks are the core's).
+    pub(crate) fn rotors(&self) -> Vec<Rotor> {
+        match self {
             LayoutFile::X(a) => Layout::X.rotors(a.arm_length_m).to_vec(),
             LayoutFile::Plus(a) => Layout::Plus.rotors(a.arm_length_m).to_vec(),
             LayoutFile::Custom(c) => c
@@ -254,7 +255,13 @@ impl RotorsFile {
                     },
                 })
                 .collect(),
-        };
+        }
+    }
+}
+
+impl RotorsFile {
+    pub(crate) fn to_core(&self) -> RotorSet {
+        let rotors = self.layout.rotors();
         RotorSet {
             params: RotorParams {
                 rotors: rotors.clone(),
