@@ -1,8 +1,11 @@
-//! Ground effect: each factor is its formula inside the domain, 1 outside it, held below
-//! the lowest height, capped, and falling with height.
+//! Ground effect: each factor is its formula inside the domain, faded out continuously
+//! (with its slope) above it to 1, held below the lowest height, capped, and falling with
+//! height; a hover where the fade begins is steady.
 
 use proptest::prelude::*;
-use quadsim_core::ground_effect::{GroundEffect, MAX_FACTOR, MAX_HEIGHT_RADII, MIN_HEIGHT_RADII};
+use quadsim_core::ground_effect::{
+    CeilingEffect, FADE_END_RADII, GroundEffect, MAX_FACTOR, MAX_HEIGHT_RADII, MIN_HEIGHT_RADII,
+};
 
 const R: f64 = 0.1;
 const D: f64 = 0.24;
@@ -51,10 +54,7 @@ fn each_factor_is_its_formula_inside_the_domain() {
 #[test]
 fn outside_the_domain_there_is_no_ground_effect() {
     for g in [single(), multi(D)] {
-        assert_eq!(
-            g.factor(MAX_HEIGHT_RADII * R * 1.0001).to_bits(),
-            1.0f64.to_bits()
-        );
+        assert_eq!(g.factor(FADE_END_RADII * R).to_bits(), 1.0f64.to_bits());
         assert_eq!(g.factor(5.0).to_bits(), 1.0f64.to_bits());
         assert_eq!(g.factor(0.0).to_bits(), 1.0f64.to_bits());
         assert_eq!(g.factor(-1.0).to_bits(), 1.0f64.to_bits());
@@ -166,11 +166,60 @@ fn a_hover_near_the_ground_needs_less_thrust_by_the_factor() {
     }
 }
 
+/// Each factor (ground, one rotor or several, and ceiling) is continuous in height and so
+/// is its slope: no step where the formula's domain ends (at 2 R Cheeseman–Bennett is
+/// still 1.016), a smooth fade to exactly 1 at 3 R. Checked by one-sided differences at
+/// both ends of the fade, and no jump anywhere on a fine grid beyond what the slope allows.
+#[test]
+fn the_factor_and_its_slope_are_continuous_in_height() {
+    let ceiling = CeilingEffect {
+        radius_m: R,
+        ceiling_z_m: 0.0,
+    };
+    // Every factor as a function of the distance to its plane, m.
+    type Factor = Box<dyn Fn(f64) -> f64>;
+    let factors: [(&str, Factor); 3] = [
+        ("single", Box::new(|z| single().factor(z))),
+        ("multi", Box::new(|z| multi(D).factor(z))),
+        ("ceiling", Box::new(move |h| ceiling.factor(h))),
+    ];
+    let h = 1e-7;
+    for (name, f) in &factors {
+        // At 2 R the factor is the formula's, slope and all.
+        let at = MAX_HEIGHT_RADII * R;
+        assert!(f(at) > 1.005, "{name}: {}", f(at));
+        for end in [MAX_HEIGHT_RADII * R, FADE_END_RADII * R] {
+            let below = (f(end) - f(end - h)) / h;
+            let above = (f(end + h) - f(end)) / h;
+            assert!(
+                (f(end + h) - f(end - h)).abs() < 1e-6,
+                "{name}: a step at {end} m"
+            );
+            assert!(
+                (below - above).abs() < 1e-3 * below.abs().max(1e-3),
+                "{name}: slope {below} then {above} at {end} m"
+            );
+        }
+        assert_eq!(f(FADE_END_RADII * R).to_bits(), 1.0f64.to_bits());
+        // Nowhere between 0.6 R and 4 R a jump larger than the steepest slope allows
+        // (Cheeseman–Bennett's at 0.6 R: F² 2 (R/4z)²/z ≈ 8.5 /m; the image model's with
+        // its neighbours under 20 /m).
+        let dz = 1e-5;
+        let mut z = 0.6 * R;
+        while z < 4.0 * R {
+            assert!(
+                (f(z + dz) - f(z)).abs() < 20.0 * dz,
+                "{name}: a jump at {z} m"
+            );
+            z += dz;
+        }
+    }
+}
+
 /// The ceiling factor is its formula between 0.5 R and 2 R below the ceiling, held below
-/// 0.5 R, 1 beyond 2 R and at or above the ceiling, and falls with the distance.
+/// 0.5 R, fading to 1 by 3 R, 1 at or above the ceiling, and falls with the distance.
 #[test]
 fn the_ceiling_factor_is_its_formula_inside_its_domain() {
-    use quadsim_core::ground_effect::CeilingEffect;
     let c = CeilingEffect {
         radius_m: R,
         ceiling_z_m: -3.0,
@@ -181,7 +230,7 @@ fn the_ceiling_factor_is_its_formula_inside_its_domain() {
         assert!((f - formula(h)).abs() < 1e-15, "{h}: {f}");
     }
     assert_eq!(c.factor(-3.0 + 0.2 * R).to_bits(), formula(0.5).to_bits());
-    for none in [-3.0 + 2.01 * R, -3.0, -3.5, f64::NAN] {
+    for none in [-3.0 + 3.0 * R, -3.0, -3.5, f64::NAN] {
         assert_eq!(c.factor(none).to_bits(), 1.0_f64.to_bits(), "{none}");
     }
     let mut last = f64::INFINITY;
@@ -192,11 +241,25 @@ fn the_ceiling_factor_is_its_formula_inside_its_domain() {
     }
 }
 
+/// A hover with the hubs where the formula's domain ends (2 R over the ground), where
+/// the factor used to step from 1.016 to 1: it settles (the helper's 1e-9 m between the
+/// last samples), at the thrust the factor there asks for.
+#[test]
+fn a_hover_where_the_fade_begins_is_steady() {
+    let g = GroundEffect::SingleRotor { radius_m: 0.1 };
+    let (thrust, z) = hover_hummingbird(-MAX_HEIGHT_RADII * 0.1, |r| r.ground_effect = Some(g));
+    let factor = g.factor(-z);
+    assert!(factor > 1.005, "{factor}");
+    assert!(
+        (thrust * factor - 1.0).abs() < 1e-6,
+        "{thrust} vs 1/{factor}"
+    );
+}
+
 /// The Hummingbird hovering 12 cm under a ceiling: the rotors' thrust out of the effect
 /// settles at m g / factor at the distance it settles at.
 #[test]
 fn a_hover_under_a_ceiling_needs_less_thrust_by_the_factor() {
-    use quadsim_core::ground_effect::CeilingEffect;
     let ceiling = CeilingEffect {
         radius_m: 0.1,
         ceiling_z_m: -2.12,
