@@ -9,7 +9,7 @@ use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 use serde_json::{Value, json};
 
-use super::caching::{FormatQuery, immutable, is_fresh};
+use super::caching::{FormatQuery, attachment, immutable, is_fresh};
 use super::extract::{ApiQuery, Format, JsonBody, PARQUET_MEDIA_TYPE, json_value, negotiate};
 use super::lookup::{
     all_results, cancel_ids, each_child, each_child_blocking, grid_paths, group, label_columns,
@@ -20,7 +20,7 @@ use super::render;
 use super::state::{AppState, Caller};
 use super::submit::{
     admit, failed_row, idempotency, insert, new_id, object, parent_row, parse_scenario, problem_at,
-    reject_unknown, run_row, submitted,
+    reject_unknown, replayed, run_row, submitted,
 };
 use super::views::{BATCH_PAGE, MAX_BATCH_PAGE, batch_view, group_view, label_text, parent_view};
 use super::waiting::WaitQuery;
@@ -268,6 +268,12 @@ pub(super) async fn submit_batch(
 ) -> Result<Response, ApiError> {
     let dry_run = q.dry_run.unwrap_or(false);
     let body = json_value(&body)?;
+    // A replay is answered before the study is expanded (seconds and tens of MB at 10⁵
+    // children); a dry run stores nothing, so no key applies to it.
+    let idem = idempotency(&headers, "/v1/batches", &body.to_string())?;
+    if !dry_run && let Some((id, replayed)) = replayed(&state, &caller.0, idem.as_ref()).await? {
+        return submitted(&state, &headers, id, replayed, JobKind::Batch).await;
+    }
     let study = Study::parse(&body, state.config.max_batch_jobs)
         .map_err(|p| problem_at(p.pointer, p.detail))?;
     let limits = state.config.limits;
@@ -332,7 +338,6 @@ pub(super) async fn submit_batch(
         Err(dry) => return Ok((StatusCode::OK, axum::Json(dry)).into_response()),
     };
     tracing::debug!(batch = %name, jobs = rows.len() - 1, "batch expanded");
-    let idem = idempotency(&headers, "/v1/batches", &body.to_string())?;
     admit(&state)?;
     let (id, replayed) = insert(&state, &rows, idem.as_ref()).await?;
     submitted(&state, &headers, id, replayed, JobKind::Batch).await
@@ -488,9 +493,10 @@ pub(super) struct BatchQuery {
     limit: Option<i64>,
 }
 
-/// A batch table's response: its body, headers, and `Retry-After` while jobs are
-/// unfinished (the tables are readable at any time, unfinished jobs counted as such).
-fn table_response(body: axum::body::Body, format: Format, finished: bool) -> Response {
+/// A batch table's response: its body, headers, `Retry-After` while jobs are unfinished
+/// (the tables are readable at any time, unfinished jobs counted as such), and as Parquet
+/// an attachment named `{name}.parquet` (as a run's result is).
+fn table_response(body: axum::body::Body, format: Format, finished: bool, name: &str) -> Response {
     let ct = match format {
         Format::Json => "application/json",
         Format::Parquet => PARQUET_MEDIA_TYPE,
@@ -499,6 +505,11 @@ fn table_response(body: axum::body::Body, format: Format, finished: bool) -> Res
     let h = res.headers_mut();
     h.insert(header::CONTENT_TYPE, HeaderValue::from_static(ct));
     h.insert(header::CACHE_CONTROL, HeaderValue::from_static("no-store"));
+    if format == Format::Parquet
+        && let Ok(v) = HeaderValue::from_str(&attachment(&format!("{name}.parquet")))
+    {
+        h.insert(header::CONTENT_DISPOSITION, v);
+    }
     if !finished {
         h.insert(header::RETRY_AFTER, HeaderValue::from_static("1"));
     }
@@ -536,6 +547,7 @@ pub(super) async fn batch_metrics(
     let slot = state.render_slot().await?;
     let store = state.shared.store.clone();
     let runtime = tokio::runtime::Handle::current();
+    let name = format!("{id}-metrics");
     let body = render::streamed(slot, move |mut out| -> Result<(), TableError> {
         // On the blocking pool: the store's pages are awaited here, rows encoded here.
         match format {
@@ -547,7 +559,7 @@ pub(super) async fn batch_metrics(
             }
         }
     });
-    Ok(table_response(body, format, finished))
+    Ok(table_response(body, format, finished, &name))
 }
 
 /// Batch `id`'s metrics table as Parquet to `out`, read from the store a page at a time.
@@ -595,13 +607,15 @@ pub(super) async fn batch_summary(
     })
     .await?;
     let mut table = table.into_table(vec![("quadsim.batch".into(), id.to_string())]);
+    let mut name = format!("{id}-summary");
     if long {
         table = long_form(&table);
+        name.push_str("-long");
     }
     // One row per cell (a few hundred per cell in long form): small, written whole.
     let body = match format {
         Format::Json => serde_json::to_vec(&table.to_json()).map_err(ApiError::internal)?,
         Format::Parquet => table.to_parquet().map_err(ApiError::internal)?,
     };
-    Ok(table_response(body.into(), format, finished))
+    Ok(table_response(body.into(), format, finished, &name))
 }

@@ -130,18 +130,41 @@ pub(super) async fn insert(
     idem: Option<&Idempotency>,
 ) -> Result<(String, bool), ApiError> {
     let limit = state.config.max_queued_jobs;
-    match state.shared.store.insert(rows, idem, limit).await? {
-        Inserted::Created(id) => {
-            state
-                .shared
-                .metrics
-                .submitted(rows.iter().filter(|r| r.kind == JobKind::Run).count() as u64);
-            state.shared.work_available.notify_waiters();
-            // A worker that was between its claim and its wait misses notify_waiters;
-            // notify_one stores a permit for it.
-            state.shared.work_available.notify_one();
-            Ok((id, false))
-        }
+    let inserted = state.shared.store.insert(rows, idem, limit).await?;
+    if let Inserted::Created(_) = &inserted {
+        state
+            .shared
+            .metrics
+            .submitted(rows.iter().filter(|r| r.kind == JobKind::Run).count() as u64);
+        state.shared.work_available.notify_waiters();
+        // A worker that was between its claim and its wait misses notify_waiters;
+        // notify_one stores a permit for it.
+        state.shared.work_available.notify_one();
+    }
+    answer(state, inserted)
+}
+
+/// A key already used, read before a costly submission is built (a batch's expansion):
+/// `Some` answer as [`insert`] would give it, `None` when the key is new (or absent).
+pub(super) async fn replayed(
+    state: &AppState,
+    owner: &Option<String>,
+    idem: Option<&Idempotency>,
+) -> Result<Option<(String, bool)>, ApiError> {
+    let Some(idem) = idem else {
+        return Ok(None);
+    };
+    match state.shared.store.find_key(owner, idem).await? {
+        None => Ok(None),
+        Some(found) => answer(state, found).map(Some),
+    }
+}
+
+/// What an insert's outcome answers: (job id, replayed), or the problem.
+fn answer(state: &AppState, inserted: Inserted) -> Result<(String, bool), ApiError> {
+    let limit = state.config.max_queued_jobs;
+    match inserted {
+        Inserted::Created(id) => Ok((id, false)),
         Inserted::Replayed(id) => Ok((id, true)),
         Inserted::KeyReused => Err(ApiError::new(
             ProblemKind::IdempotencyKeyReused,

@@ -340,7 +340,6 @@ macro_rules! state_machine {
                 owner: &Option<String>,
                 idem: Option<&Idempotency>,
             ) -> Result<Option<Inserted>, StoreError> {
-                use sqlx::Row;
                 let Some(idem) = idem else {
                     return Ok(None);
                 };
@@ -349,6 +348,15 @@ macro_rules! state_machine {
                     .bind(&idem.key)
                     .fetch_optional(&mut **tx)
                     .await?;
+                Self::keyed(existing, idem)
+            }
+
+            /// What a stored key's row says of a request with `idem`.
+            fn keyed(
+                existing: Option<<$db as sqlx::Database>::Row>,
+                idem: &Idempotency,
+            ) -> Result<Option<Inserted>, StoreError> {
+                use sqlx::Row;
                 let Some(row) = existing else {
                     return Ok(None);
                 };
@@ -359,6 +367,22 @@ macro_rules! state_machine {
                 } else {
                     Inserted::KeyReused
                 }))
+            }
+
+            /// What an idempotency key already names, read outside any insert: a
+            /// submission asks first, so that a replay is answered without its expansion
+            /// (the insert checks again in its own transaction, where it is exact).
+            pub(super) async fn find_key(
+                &self,
+                owner: &Option<String>,
+                idem: &Idempotency,
+            ) -> Result<Option<Inserted>, StoreError> {
+                let existing = sqlx::query(Self::SQL.find_key)
+                    .bind(owner)
+                    .bind(&idem.key)
+                    .fetch_optional(&self.pool)
+                    .await?;
+                Self::keyed(existing, idem)
             }
 
             /// Writes the rows of one insert (the key on the first), all at one time.

@@ -653,6 +653,16 @@ impl Store {
     ) -> Result<Inserted, StoreError> {
         dispatch!(self, write, s => s.insert(jobs, idempotency, max_queued).await)
     }
+    /// What an idempotency key of `owner` already names: `Replayed` (the same request),
+    /// `KeyReused` (another one), or `None` (unused). A hint read before a costly
+    /// submission is built; [`Store::insert`] decides exactly.
+    pub async fn find_key(
+        &self,
+        owner: &Option<String>,
+        idempotency: &Idempotency,
+    ) -> Result<Option<Inserted>, StoreError> {
+        dispatch!(self, s => s.find_key(owner, idempotency).await)
+    }
     /// One job.
     pub async fn get(&self, id: &str) -> Result<Option<JobRecord>, StoreError> {
         dispatch!(self, s => s.get(id).await)

@@ -242,6 +242,24 @@ async fn idempotency_keys_replay_or_refuse(backend: Backend) {
         422,
         "idempotency-key-reused",
     );
+    // A batch replay is answered from the key, before its study is expanded; the same key
+    // with another study is refused.
+    let study = json!({ "base": short_scenario("idem"), "sweep": { "controller.kv": [2, 8] } });
+    let app_ref = &app;
+    let keyed = |b: Value| async move {
+        app_ref
+            .post_json("/v1/batches", &b, &[("idempotency-key", "batch-k")])
+            .await
+    };
+    let first = keyed(study.clone()).await;
+    assert_eq!(first.status, 202);
+    let again = keyed(study.clone()).await;
+    assert_eq!(again.status, 202);
+    assert_eq!(first.json()["id"], again.json()["id"]);
+    assert_eq!(again.header("idempotent-replayed"), Some("true"));
+    let mut other = study.clone();
+    other["sweep"]["controller.kv"] = json!([3]);
+    assert_problem(&keyed(other).await, 422, "idempotency-key-reused");
     // Without a key the same body is a new job.
     assert_ne!(
         app.post_json("/v1/jobs", &body, &[]).await.json()["id"],
@@ -564,6 +582,31 @@ async fn batches_expand_sweeps_and_tabulate_metrics(backend: Backend) {
             .all(|v| v.as_f64().unwrap() > 0.0)
     );
     let pq = app.get(&format!("{location}/metrics.parquet")).await;
+    // A download, named for the batch and the table.
+    let id = location.rsplit('/').next().unwrap();
+    assert_eq!(
+        pq.header("content-disposition"),
+        Some(format!("attachment; filename=\"{id}-metrics.parquet\"; filename*=UTF-8''{id}-metrics.parquet").as_str())
+    );
+    for (path, name) in [
+        ("summary.parquet", "summary"),
+        ("summary.parquet?form=long", "summary-long"),
+    ] {
+        let r = app.get(&format!("{location}/{path}")).await;
+        assert!(
+            r.header("content-disposition")
+                .is_some_and(|h| h.contains(&format!("filename=\"{id}-{name}.parquet\""))),
+            "{path}: {:?}",
+            r.header("content-disposition")
+        );
+    }
+    // JSON stays inline.
+    assert!(
+        app.get(&format!("{location}/metrics"))
+            .await
+            .header("content-disposition")
+            .is_none()
+    );
     let (cols, _) = quadsim::output::read_parquet_columns(pq.body).unwrap();
     assert!(
         cols.iter()

@@ -262,6 +262,27 @@ async fn idempotent_inserts_replay_refuse_and_race_to_one_job(backend: Backend) 
             .unwrap(),
         Inserted::KeyReused
     );
+    // Read before an insert (a batch asks first, to spare a replay its expansion): the
+    // same answers, none for an unused key or another owner's.
+    assert_eq!(
+        s.find_key(&None, &idem).await.unwrap(),
+        Some(Inserted::Replayed(first.clone()))
+    );
+    assert_eq!(
+        s.find_key(&None, &other).await.unwrap(),
+        Some(Inserted::KeyReused)
+    );
+    let unused = Idempotency {
+        key: "unused".to_string(),
+        fingerprint: "fp-a".to_string(),
+    };
+    assert_eq!(s.find_key(&None, &unused).await.unwrap(), None);
+    assert_eq!(
+        s.find_key(&Some("someone".to_string()), &idem)
+            .await
+            .unwrap(),
+        None
+    );
     // Eight racing requests with one new key: one job, seven replays, no error.
     let race = Idempotency {
         key: "k2".to_string(),
