@@ -26,8 +26,8 @@ pub enum Rule {
     /// < 0.
     #[error("must be >= 0")]
     Negative,
-    /// Outside a closed range.
-    #[error("must be between {lo:e} and {hi:e} {unit}")]
+    /// Outside a closed range (a lowest of the smallest normal double reads "> 0").
+    #[error("{}", between(*lo, *hi, unit))]
     Between {
         /// Lowest accepted.
         lo: f64,
@@ -70,6 +70,15 @@ pub enum Rule {
     /// An estimator order outside 1 … 4.
     #[error("must be between 1 and 4")]
     OrderOutOfRange,
+    /// A duration shorter than one step of the run: the planner's polynomial over it has
+    /// derivatives that scale as its inverse powers (snap as T⁻⁴), which overflow long
+    /// before T reaches the smallest double, and no step could sample it.
+    #[error("must be at least one step of the run ({0} s)")]
+    BelowStep(f64),
+    /// A frequency above the step's Nyquist rate: the step cannot represent it (and at
+    /// 1e308 Hz, 2π f t overflows to a NaN).
+    #[error("must be at most half the step rate ({0} Hz)")]
+    AboveNyquist(f64),
     /// A believed layout whose rotor count is not the plant's.
     #[error("must list as many rotors as vehicle.rotors ({0})")]
     RotorCountOfPlant(usize),
@@ -189,6 +198,20 @@ impl fmt::Display for Other {
             Other::RampStart => "the ramp's start",
             Other::MinimumSpeed => "the lowest rotor speed",
         })
+    }
+}
+
+/// [`Rule::Between`]'s words: the smallest normal double as a lowest is "> 0".
+fn between(lo: f64, hi: f64, unit: &str) -> String {
+    let unit = if unit.is_empty() {
+        String::new()
+    } else {
+        format!(" {unit}")
+    };
+    if lo.to_bits() == f64::MIN_POSITIVE.to_bits() {
+        format!("must be > 0 and at most {hi:e}{unit}")
+    } else {
+        format!("must be between {lo:e} and {hi:e}{unit}")
     }
 }
 

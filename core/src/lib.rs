@@ -79,6 +79,7 @@ pub use sensor::{ImuParams, ImuSample, PositionSensorParams, SensorParams};
 /// The bounds a single value is checked against, for the file format's schema to state.
 pub mod bounds {
     pub use crate::check::MAX_COORDINATE_M;
+    pub use crate::disturbance::DRYDEN_MIN_AIRSPEED_M_S;
     pub use crate::estimator::ESTIMATOR_ORDERS;
     pub use crate::scenario::{
         APF_GAMMAS, DT_S, EMA_ALPHA, ESCAPE_ATTEMPTS, ESTIMATOR_C0_1_S, GRAVITY_M_S2, MASS_KG,

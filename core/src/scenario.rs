@@ -11,7 +11,7 @@ use std::sync::Arc;
 
 use crate::check::{Blocker, Checker, Invalid, Other, Rule};
 use crate::control::Controller;
-use crate::disturbance::{Disturbances, Profile};
+use crate::disturbance::{DRYDEN_MIN_AIRSPEED_M_S, Disturbances, Profile};
 use crate::estimator::{ESTIMATOR_ORDERS, EstimatorParams};
 use crate::field::{
     DisturbanceField, EstimatorField, Field, InitialField, ModelField, ObstacleField, PlannerField,
@@ -518,6 +518,9 @@ impl Parts {
         };
         problems.extend(world_problems(&self.obstacles, limits));
         problems.extend(self.disturbances.problems());
+        if let Some(s) = &settings {
+            problems.extend(self.step_problems(s.dt_s));
+        }
         if let Some(e) = &self.estimator {
             problems.extend(lift(e.problems(), Field::Estimator));
         }
@@ -544,6 +547,46 @@ impl Parts {
 }
 
 impl Parts {
+    /// The rules between the step and the parts' times and frequencies: what the numerics
+    /// can represent over the run (a planner's duration of at least one step, a sinusoid
+    /// below the step's Nyquist rate). Each value is first checked on its own.
+    fn step_problems(&self, dt_s: f64) -> Vec<Invalid<Field>> {
+        let mut c = Checker::new();
+        let mut at_least_a_step = |field: Field, t: f64| {
+            if t.is_finite() && t > 0.0 && t < dt_s {
+                c.push(field, Rule::BelowStep(dt_s));
+            }
+        };
+        match &self.planner {
+            PlannerParams::RestToRest(r) => {
+                at_least_a_step(Field::Planner(PlannerField::ArrivalTime), r.arrival_time_s);
+            }
+            PlannerParams::Waypoints(w) => {
+                for (i, p) in w.waypoints.iter().enumerate() {
+                    at_least_a_step(
+                        Field::Planner(PlannerField::WaypointDuration(i)),
+                        p.duration_s,
+                    );
+                }
+            }
+            PlannerParams::PotentialField(_) => {}
+        }
+        let nyquist_hz = 0.5 / dt_s;
+        for (i, w) in self.disturbances.wrenches.iter().enumerate() {
+            if let Profile::Sinusoid { frequency_hz, .. } = &w.profile {
+                for a in 0..3 {
+                    if frequency_hz[a].is_finite() && frequency_hz[a] > nyquist_hz {
+                        c.push(
+                            Field::Disturbance(i, DisturbanceField::Frequency(a)),
+                            Rule::AboveNyquist(nyquist_hz),
+                        );
+                    }
+                }
+            }
+        }
+        c.problems
+    }
+
     /// Every rule the controller's model breaks: the vehicle's own rules for each value it
     /// believes, and rotor coefficients only of a vehicle with rotors.
     fn model_problems(&self) -> Vec<Invalid<ModelField>> {
@@ -786,7 +829,14 @@ impl Disturbances {
             positive_speed(&mut c, F::W20, t.w20_m_s);
             c.positive(F::Altitude, t.altitude_m);
             if let Some(v) = t.airspeed_m_s {
-                positive_speed(&mut c, F::Airspeed, v);
+                // Taylor's floor bounds a given airspeed too: at 1e-300 m/s the filters'
+                // time constants L/V overflow and the first draw is a NaN.
+                c.within(
+                    F::Airspeed,
+                    v,
+                    (DRYDEN_MIN_AIRSPEED_M_S, WIND_SPEED_M_S),
+                    "m/s",
+                );
             }
         }
         out.extend(lift(c.problems, Field::Wind));

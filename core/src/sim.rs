@@ -272,6 +272,38 @@ fn divergence(s: &State) -> Option<&'static str> {
     }
 }
 
+/// The reason a step's inputs are not finite: the planner's reference or the
+/// environment's wrench and wind (validated inputs never make them so; this is the guard
+/// that no NaN from either reaches a sample, whatever a future model does). The rest of
+/// a sample is the state (tested by [`divergence`] every step), the controller's output
+/// (replaced when not finite, `Controller::compute`), the rotors' (from those) and the
+/// filter's (which ends the run itself when it stops being finite).
+// Asked of each sample written, not each step: at every step it cost 63 instructions
+// (1.7 %, callgrind, report-1). One sum each, not a test per number: a NaN or ±∞ anywhere
+// makes the sum non-finite (and finite values overflow it only near 1e308, far outside
+// every bound, which is no flight either).
+#[inline(always)]
+fn non_finite_input(r: &Reference, e: &External) -> Option<&'static str> {
+    let sum = |v: &Vec3| v.x + v.y + v.z;
+    let reference = sum(&r.position_m)
+        + sum(&r.velocity_m_s)
+        + sum(&r.acceleration_m_s2)
+        + sum(&r.jerk_m_s3)
+        + sum(&r.snap_m_s4)
+        + r.yaw_rad
+        + r.yaw_rate_rad_s
+        + r.yaw_acceleration_rad_s2;
+    if !reference.is_finite() {
+        return Some("non_finite_reference");
+    }
+    let environment =
+        sum(&e.force_world_n) + sum(&e.torque_body_nm) + sum(&e.wind_m_s) + sum(&e.drag_world_n);
+    if !environment.is_finite() {
+        return Some("non_finite_environment");
+    }
+    None
+}
+
 /// The rotors over one step: their state, commanded speeds and the step's command, with
 /// their speeds and wrench at the two offsets RK4's stages ask for (half the step, twice,
 /// and the whole step) worked out once.
@@ -556,7 +588,7 @@ impl<'s, const SENSED: bool> Stepper<'s, SENSED> {
         if let Some(reason) = divergence(&next).or(fault) {
             self.log
                 .push(t + self.scenario.settings.dt_s, EventKind::Diverged(reason));
-            if !due {
+            if !due && non_finite_input(&reference, &self.tick.external).is_none() {
                 // The run ends anyway; a stop request changes nothing.
                 let _ = self.write(observer, &reference);
             }
@@ -721,8 +753,15 @@ impl<'s, const SENSED: bool> Stepper<'s, SENSED> {
         terminal: Option<Outcome>,
     ) -> ControlFlow<Outcome, bool> {
         let due = self.n.is_multiple_of(self.scenario.settings.output_every);
-        if (due || terminal.is_some()) && self.write(observer, reference).is_break() {
-            return ControlFlow::Break(terminal.unwrap_or(Outcome::Stopped));
+        if due || terminal.is_some() {
+            if let Some(reason) = non_finite_input(reference, &self.tick.external) {
+                // The sample is not written: no NaN reaches an output.
+                self.log.push(self.tick.t_s, EventKind::Diverged(reason));
+                return ControlFlow::Break(Outcome::Diverged);
+            }
+            if self.write(observer, reference).is_break() {
+                return ControlFlow::Break(terminal.unwrap_or(Outcome::Stopped));
+            }
         }
         if let Some(o) = terminal {
             return ControlFlow::Break(o);

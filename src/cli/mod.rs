@@ -83,7 +83,16 @@ pub struct CompareArgs {
     /// Scenario file (JSON).
     pub file: PathBuf,
     /// Controllers, comma separated; gains from the file or the documented defaults.
-    #[arg(long, value_delimiter = ',', default_value = "hierarchical,geometric")]
+    // The kinds the format knows, so an unknown one is an error of this argument (with
+    // the kinds listed), not of the scenario file.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "hierarchical,geometric",
+        value_parser = clap::builder::PossibleValuesParser::new(
+            crate::scenario::ControllerFile::KINDS.iter().copied()
+        )
+    )]
     pub controllers: Vec<String>,
     /// Print the table as JSON.
     #[arg(long)]

@@ -236,7 +236,26 @@ impl ScenarioFile {
                     let to = v3(&p.position_m);
                     let duration_s = match (p.duration_s, speed) {
                         (Some(d), _) => d,
-                        (None, Some(speed)) => (to - from).norm() / speed,
+                        (None, Some(speed)) => {
+                            let length_m = (to - from).norm();
+                            let d = length_m / speed;
+                            let dt = self.simulation.dt_s;
+                            if length_m > 0.0 && dt.is_finite() && d < dt {
+                                // Said at the default's own field, with what made it.
+                                found.push((
+                                    rank(&Field::Planner(PlannerField::WaypointDuration(i))),
+                                    Problem {
+                                        path: format!("planner.waypoints[{i}].duration_s"),
+                                        message: format!(
+                                            "defaults to the leg's length over mean_speed_m_s ({length_m} m / {speed} m/s = {d:e} s), shorter than one step of the run ({dt} s): give a duration_s or a lower mean_speed_m_s"
+                                        ),
+                                    },
+                                ));
+                                dt
+                            } else {
+                                d
+                            }
+                        }
                         (None, None) => {
                             found.push((
                                 rank(&Field::Planner(PlannerField::WaypointDuration(i))),

@@ -105,6 +105,11 @@ pub(crate) mod bound {
     pub(crate) fn wind_speed(s: &mut Schema) {
         range(s, Some(b::MIN_POSITIVE), Some(b::WIND_SPEED_M_S));
     }
+    /// Taylor's airspeed: at least [`b::DRYDEN_MIN_AIRSPEED_M_S`], at most
+    /// [`b::WIND_SPEED_M_S`].
+    pub(crate) fn airspeed(s: &mut Schema) {
+        range(s, Some(b::DRYDEN_MIN_AIRSPEED_M_S), Some(b::WIND_SPEED_M_S));
+    }
     /// Each component ≥ 0.
     pub(crate) fn non_negative_items(s: &mut Schema) {
         if let Some(Value::Object(items)) = s.get_mut("items") {

@@ -91,12 +91,13 @@ fn number(x: &Value) -> String {
 fn bounds(node: &Value) -> Option<String> {
     let min = node.get("minimum").filter(|m| m.is_number());
     let max = node.get("maximum").filter(|m| m.is_number());
+    // The smallest normal double is how the schema says "> 0" (a subnormal is no value).
+    let positive = |m: &Value| m.as_f64().is_some_and(|m| m > 0.0 && m < 1e-300);
     match (min, max) {
+        (Some(lo), Some(hi)) if positive(lo) => Some(format!("> 0 and <= {}", number(hi))),
         (Some(lo), Some(hi)) => Some(format!("between {} and {}", number(lo), number(hi))),
         (Some(lo), None) if lo.as_f64() == Some(0.0) => Some(">= 0".into()),
-        (Some(lo), None) if lo.as_f64().is_some_and(|m| m > 0.0 && m < 1e-300) => {
-            Some("> 0".into())
-        }
+        (Some(lo), None) if positive(lo) => Some("> 0".into()),
         (Some(lo), None) => Some(format!(">= {}", number(lo))),
         (None, Some(hi)) => Some(format!("<= {}", number(hi))),
         (None, None) => None,
@@ -122,11 +123,27 @@ impl<'a> Walk<'a> {
             .or_else(|| node.get("anyOf"))
             .and_then(Value::as_array)
         {
-            let mut shapes: Vec<String> = variants
+            let variants: Vec<&Value> = variants
                 .iter()
-                .filter(|v| self.deref(v)["type"] != "null")
-                .map(|v| self.takes(v))
+                .map(|v| self.deref(v))
+                .filter(|v| v["type"] != "null")
                 .collect();
+            // Named values (a documented enum is a `oneOf` of `const`s): say which.
+            let names: Option<Vec<String>> = variants
+                .iter()
+                .map(|v| {
+                    v.get("const").map(|c| {
+                        format!(
+                            "`{}`",
+                            c.as_str().map_or_else(|| c.to_string(), str::to_string)
+                        )
+                    })
+                })
+                .collect();
+            if let Some(names) = names.filter(|n| !n.is_empty()) {
+                return format!("one of {}", names.join(", "));
+            }
+            let mut shapes: Vec<String> = variants.into_iter().map(|v| self.takes(v)).collect();
             shapes.dedup();
             return shapes.join(" or ");
         }

@@ -203,7 +203,14 @@ fn compare_prints_a_side_by_side_table_and_json() {
         "hierarchical,pid",
     ]);
     assert_eq!(out.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown controller `pid`"));
+    // An error of the argument, naming it and the kinds, not of the scenario file.
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("invalid value 'pid' for '--controllers"),
+        "{err}"
+    );
+    assert!(err.contains("hierarchical, geometric, passivity"), "{err}");
+    assert!(!err.contains("invalid scenario"), "{err}");
 }
 
 /// The README's first command: `quadsim demo` serves and shows a client session against

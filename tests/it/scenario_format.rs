@@ -4,22 +4,13 @@
 
 use proptest::prelude::*;
 use quadsim::scenario::{json_pointer, parse, parse_file};
+
+use crate::support::{numeric_leaves, problems, set_at};
 use quadsim_core::ResourceLimits;
 use serde_json::{Value, json};
 
 fn minimal() -> Value {
     json!({ "initial": { "position_m": [0, 0, -2] }, "planner": { "type": "poly7", "goal_m": [1, 0, -2] } })
-}
-
-fn problems(doc: &Value) -> Vec<(String, String)> {
-    match parse(doc.to_string().as_bytes(), &ResourceLimits::default()) {
-        Ok(_) => Vec::new(),
-        Err(p) => p
-            .problems
-            .into_iter()
-            .map(|p| (p.path, p.message))
-            .collect(),
-    }
 }
 
 #[test]
@@ -492,6 +483,8 @@ fn written(x: f64, integer: bool) -> Value {
 
 /// Problems of other checks than one value's bounds: they may name the same field.
 const NOT_BOUNDS: &[&str] = &[
+    "one step of the run",
+    "half the step rate",
     "the minimum thrust",
     "the smallest corner",
     " steps of dt",
@@ -509,27 +502,6 @@ const NOT_BOUNDS: &[&str] = &[
     "independently",
 ];
 
-fn numeric_leaves(v: &Value, path: &mut Vec<Value>, out: &mut Vec<(Vec<Value>, f64)>) {
-    match v {
-        Value::Number(n) => out.push((path.clone(), n.as_f64().unwrap())),
-        Value::Array(a) => {
-            for (i, x) in a.iter().enumerate() {
-                path.push(json!(i));
-                numeric_leaves(x, path, out);
-                path.pop();
-            }
-        }
-        Value::Object(m) => {
-            for (k, x) in m {
-                path.push(json!(k));
-                numeric_leaves(x, path, out);
-                path.pop();
-            }
-        }
-        _ => {}
-    }
-}
-
 fn pointer_of(path: &[Value]) -> String {
     path.iter()
         .map(|s| match s {
@@ -537,18 +509,6 @@ fn pointer_of(path: &[Value]) -> String {
             other => format!("/{other}"),
         })
         .collect()
-}
-
-fn set_at(doc: &mut Value, path: &[Value], x: Value) {
-    let mut at = doc;
-    for s in path {
-        at = match s {
-            Value::String(k) => &mut at[k.as_str()],
-            Value::Number(i) => &mut at[i.as_u64().unwrap() as usize],
-            _ => unreachable!(),
-        };
-    }
-    *at = x;
 }
 
 /// The committed `openapi/scenario.schema.json` is the generated schema, and at every
@@ -1516,4 +1476,32 @@ fn sensors_and_the_state_estimator_are_checked_at_their_paths_and_add_their_colu
         !set.columns()
             .any(|c| c.name.starts_with("est_3sigma") || c.name == "est_nees")
     );
+}
+
+/// Messages say what a field accepts: an unknown preset lists the presets, and a positive
+/// bound reads "> 0", never the smallest double it is stated with.
+#[test]
+fn messages_name_what_a_field_accepts() {
+    let mut doc = minimal();
+    doc["vehicle"] = json!({ "preset": "crazyfly" });
+    let p = problems(&doc);
+    assert_eq!(p[0].0, "vehicle.preset");
+    assert!(
+        p[0].1
+            .contains("one of `report`, `crazyflie2`, `hummingbird`, `firefly`"),
+        "{p:?}"
+    );
+    let mut doc = minimal();
+    doc["wind"] = json!({ "turbulence": { "w20_m_s": 1e4 } });
+    assert_eq!(
+        problems(&doc),
+        [(
+            "wind.turbulence.w20_m_s".to_string(),
+            "must be > 0 and at most 1e3 m/s".to_string()
+        )]
+    );
+    doc["wind"] = json!({ "turbulence": { "w20_m_s": "fast" } });
+    let p = problems(&doc);
+    assert!(p[0].1.contains("> 0 and <= "), "{p:?}");
+    assert!(!p[0].1.contains("e-308"), "{p:?}");
 }

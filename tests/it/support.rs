@@ -473,3 +473,53 @@ pub(crate) async fn metrics_without_ids(client: &reqwest::Client, base: &str, id
     assert!(columns.remove("job_id").is_some(), "{m}");
     m
 }
+
+/// A scenario document's problems as (path, message), none when it parses.
+pub(crate) fn problems(doc: &Value) -> Vec<(String, String)> {
+    match quadsim::scenario::parse(
+        doc.to_string().as_bytes(),
+        &quadsim_core::ResourceLimits::default(),
+    ) {
+        Ok(_) => Vec::new(),
+        Err(p) => p
+            .problems
+            .into_iter()
+            .map(|p| (p.path, p.message))
+            .collect(),
+    }
+}
+
+/// Every numeric leaf of a document: its path (keys and indices) and its value.
+pub(crate) fn numeric_leaves(v: &Value, path: &mut Vec<Value>, out: &mut Vec<(Vec<Value>, f64)>) {
+    match v {
+        Value::Number(n) => out.push((path.clone(), n.as_f64().unwrap())),
+        Value::Array(a) => {
+            for (i, x) in a.iter().enumerate() {
+                path.push(serde_json::json!(i));
+                numeric_leaves(x, path, out);
+                path.pop();
+            }
+        }
+        Value::Object(m) => {
+            for (k, x) in m {
+                path.push(serde_json::json!(k));
+                numeric_leaves(x, path, out);
+                path.pop();
+            }
+        }
+        _ => {}
+    }
+}
+
+/// Sets the leaf at `path` (as [`numeric_leaves`] gives it) to `x`.
+pub(crate) fn set_at(doc: &mut Value, path: &[Value], x: Value) {
+    let mut at = doc;
+    for s in path {
+        at = match s {
+            Value::String(k) => &mut at[k.as_str()],
+            Value::Number(i) => &mut at[i.as_u64().unwrap() as usize],
+            _ => unreachable!(),
+        };
+    }
+    *at = x;
+}

@@ -141,10 +141,10 @@ pub struct TurbulenceFile {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schemars(transform = bound::positive)]
     pub altitude_m: Option<f64>,
-    /// Airspeed of Taylor's frozen turbulence, m/s. Default: the mean wind speed, at
-    /// least 1 m/s.
+    /// Airspeed of Taylor's frozen turbulence, m/s, at least 1. Default: the mean wind
+    /// speed, at least 1 m/s.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[schemars(transform = bound::wind_speed)]
+    #[schemars(transform = bound::airspeed)]
     pub airspeed_m_s: Option<f64>,
 }
 
