@@ -339,12 +339,17 @@ fn spawn_reaper(
 ) -> tokio::task::JoinHandle<()> {
     let every = (lease / 2).clamp(Duration::from_millis(250), Duration::from_secs(5));
     tokio::spawn(async move {
+        let mut failing = Episode::default();
         loop {
             tokio::select! {
                 _ = tokio::time::sleep(every) => {}
                 _ = stop.changed() => return,
             }
-            match shared.store.reap_expired().await {
+            let pass = shared.store.reap_expired().await;
+            if pass.is_ok() && failing.succeeded() {
+                tracing::info!("lease reaper passes again");
+            }
+            match pass {
                 Ok(r) if r.requeued + r.failed > 0 => {
                     shared.metrics.lease_expired.inc_by(r.requeued + r.failed);
                     tracing::warn!(
@@ -357,10 +362,35 @@ fn spawn_reaper(
                     }
                 }
                 Ok(_) => {}
-                Err(e) => tracing::warn!(error = %e, "lease reaper pass failed"),
+                // Said when passes start failing, not at every pass: a full disk or an
+                // outage fails each one (every 0.25-5 s), and the store's health already
+                // says so once.
+                Err(e) if failing.failed() => tracing::warn!(
+                    error = %e,
+                    "lease reaper pass failed (said once until a pass succeeds again)"
+                ),
+                Err(_) => {}
             }
         }
     })
+}
+
+/// A run of failures of something retried: its first failure and its first success after
+/// are each said once.
+#[derive(Debug, Default)]
+struct Episode {
+    failing: bool,
+}
+
+impl Episode {
+    /// A failure: true when it starts an episode.
+    fn failed(&mut self) -> bool {
+        !std::mem::replace(&mut self.failing, true)
+    }
+    /// A success: true when it ends one.
+    fn succeeded(&mut self) -> bool {
+        std::mem::replace(&mut self.failing, false)
+    }
 }
 
 /// LISTEN for new jobs (wake the workers) and finished ones (wake long polls), so neither
@@ -631,4 +661,22 @@ pub async fn worker(args: WorkerArgs) -> Result<(), ServeError> {
     pool.stop().await;
     tracing::info!("stopped");
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Episode;
+
+    /// Five failing passes say one warning, the success after them one recovery, and a
+    /// success without a failure nothing.
+    #[test]
+    fn a_run_of_failures_is_said_once() {
+        let mut e = Episode::default();
+        assert!(!e.succeeded());
+        let said: Vec<bool> = (0..5).map(|_| e.failed()).collect();
+        assert_eq!(said, [true, false, false, false, false]);
+        assert!(e.succeeded());
+        assert!(!e.succeeded());
+        assert!(e.failed());
+    }
 }
