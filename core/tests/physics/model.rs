@@ -233,14 +233,7 @@ fn a_believed_layout_is_checked_at_the_model() {
         let mut spec = presets::report_tracking();
         spec.rotors = rotors;
         spec.model.rotors = Some(layout);
-        match Scenario::new(spec, &ResourceLimits::default()) {
-            Ok(_) => vec![],
-            Err(e) => e
-                .problems
-                .into_iter()
-                .map(|p| (p.field, p.rule))
-                .collect::<Vec<_>>(),
-        }
+        crate::support::problems(spec)
     };
     let x = || rotor::Layout::X.rotors(0.2).to_vec();
     assert_eq!(

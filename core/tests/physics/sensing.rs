@@ -439,14 +439,7 @@ fn a_filter_that_diverges_ends_the_run_naming_it() {
 /// probability in [0, 1), a filter only with both sensors.
 #[test]
 fn sensor_and_estimator_fields_are_checked() {
-    let problems = |parts: Parts| match Scenario::new(parts, &ResourceLimits::default()) {
-        Ok(_) => vec![],
-        Err(e) => e
-            .problems
-            .into_iter()
-            .map(|p| (p.field, p.rule))
-            .collect::<Vec<_>>(),
-    };
+    let problems = crate::support::problems;
     let mut imu = ImuParams::adis16448(2000.0);
     imu.gyro_noise_density_rad_s_sqrt_hz = -1.0;
     let position = PositionSensorParams {

@@ -5,7 +5,8 @@ use std::ops::ControlFlow;
 use quadsim_core::control::Controller;
 use quadsim_core::presets;
 use quadsim_core::{
-    Parts, PlannerParams, ResourceLimits, RestToRestParams, RunSummary, Sample, Scenario, run,
+    Field, Parts, PlannerParams, ResourceLimits, RestToRestParams, Rule, RunSummary, Sample,
+    Scenario, run,
 };
 
 /// Builds a scenario from a spec that must be valid.
@@ -13,6 +14,14 @@ pub(crate) fn scenario(spec: Parts) -> Scenario {
     match Scenario::new(spec, &ResourceLimits::default()) {
         Ok(s) => s,
         Err(e) => panic!("test spec rejected: {e}"),
+    }
+}
+
+/// Every problem of a spec, as (field, rule); none when it is valid.
+pub(crate) fn problems(spec: Parts) -> Vec<(Field, Rule)> {
+    match Scenario::new(spec, &ResourceLimits::default()) {
+        Ok(_) => vec![],
+        Err(e) => e.problems.into_iter().map(|p| (p.field, p.rule)).collect(),
     }
 }
 
