@@ -909,12 +909,13 @@ fn map(id: &str, runs: &[RunData], view: View, title: &str) -> String {
             t.first().copied().unwrap_or(0.0),
             t.last().copied().unwrap_or(1.0),
         );
-        let n = hx.len();
-        let pieces = 64.min(n.saturating_sub(1)).max(1);
+        // The last index (none for a run with no sample: one diverged before its first).
+        let last = hx.len().saturating_sub(1);
+        let pieces = 64.min(last).max(1);
         for k in 0..pieces {
             let (a, b) = (
-                k * (n - 1).max(1) / pieces,
-                ((k + 1) * (n - 1).max(1) / pieces).min(n.saturating_sub(1)),
+                k * last.max(1) / pieces,
+                ((k + 1) * last.max(1) / pieces).min(last),
             );
             if b <= a {
                 continue;
@@ -1042,4 +1043,29 @@ fn marker(
         ty = round2(ty),
         label = esc(&kind.replace('_', " ")),
     );
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::HashMap;
+
+    use super::RunData;
+    use super::report::run_report;
+
+    /// A run with no sample (its inputs stopped being finite before the first was
+    /// written) still has a report: every figure of it empty, none a panic.
+    #[test]
+    fn a_run_without_samples_has_a_report() {
+        let doc = serde_json::json!({ "initial": { "position_m": [0, 0, -1] },
+            "planner": { "type": "apf", "goal_m": [3, 0, -1] } });
+        let run = RunData {
+            label: "empty".into(),
+            columns: HashMap::new(),
+            scenario: crate::scenario::file_from_value(doc).ok(),
+            summary: serde_json::json!({ "outcome": "diverged", "metrics": { "steps": 0 },
+                "events": [{ "kind": "diverged", "reason": "non_finite_reference", "t_s": 0.0 }] }),
+        };
+        let page = run_report(&run);
+        assert!(page.contains("<html"), "{}", &page[..page.len().min(200)]);
+    }
 }
