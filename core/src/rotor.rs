@@ -35,6 +35,8 @@
 //! the step: ω(t₀ + h) = ω_c + (ω(t₀) − ω_c) e^{−h/τ} is the exact solution, and any stage
 //! of an integrator can read the speed at its own time off it instead of integrating it.
 
+use crate::check::{Checker, Invalid, Other, Rule};
+use crate::field::VehicleField;
 use crate::ground_effect::{CeilingEffect, GroundEffect};
 use crate::math::{Mat, Vec3};
 
@@ -571,5 +573,60 @@ fn decay(h_s: f64, tau_s: f64) -> f64 {
         0.0
     } else {
         (-h_s / tau_s).exp()
+    }
+}
+
+impl RotorSet {
+    /// Every rule the rotor set breaks: each parameter on its own, then (only when those
+    /// hold) whether the layout can make thrust, roll, pitch and yaw at all.
+    pub fn problems(&self) -> Vec<Invalid<VehicleField>> {
+        let r = self;
+        use VehicleField as F;
+        let p = &r.params;
+        let mut c = Checker::new();
+        if !(4..=MAX_ROTORS).contains(&p.rotors.len()) {
+            c.push(F::Rotors, Rule::RotorCount(MAX_ROTORS));
+        }
+        for (i, rotor) in p.rotors.iter().enumerate() {
+            c.coordinates(|axis| F::RotorPosition(i, axis), &rotor.position_m);
+        }
+        c.positive(F::RotorThrustCoefficient, p.thrust_coefficient_n_s2);
+        c.positive(F::RotorMomentCoefficient, p.moment_coefficient_nm_s2);
+        c.non_negative(F::RotorSpeedMin, p.speed_min_rad_s);
+        match crate::check::positive(p.speed_max_rad_s) {
+            Err(rule) => c.push(F::RotorSpeedMax, rule),
+            Ok(top) if top <= p.speed_min_rad_s => {
+                c.push(F::RotorSpeedMax, Rule::NotAbove(Other::MinimumSpeed));
+            }
+            Ok(_) => {}
+        }
+        if let Some(m) = &r.motor {
+            c.non_negative(F::MotorRise, m.rise_s);
+            c.non_negative(F::MotorFall, m.fall_s);
+        }
+        for axis in 0..3 {
+            c.non_negative(F::RotorDrag(axis), r.drag_n_s2_rad_m[axis]);
+        }
+        if let Some(ce) = &r.ceiling_effect {
+            c.positive(F::CeilingRadius, ce.radius_m);
+            c.coordinates(|_| F::CeilingZ, &Vec3::new(0.0, 0.0, ce.ceiling_z_m));
+        }
+        match r.ground_effect {
+            None => {}
+            Some(GroundEffect::SingleRotor { radius_m }) => {
+                c.positive(F::GroundEffectRadius, radius_m);
+            }
+            Some(GroundEffect::Multirotor {
+                radius_m,
+                spacing_m,
+            }) => {
+                c.positive(F::GroundEffectRadius, radius_m);
+                c.positive(F::GroundEffectSpacing, spacing_m);
+            }
+        }
+        if c.is_clean() && Mixer::new(p).is_none() {
+            c.push(F::Rotors, Rule::RotorLayout);
+        }
+        c.problems
     }
 }

@@ -17,7 +17,6 @@ use crate::field::{
     DisturbanceField, EstimatorField, Field, InitialField, ModelField, ObstacleField, PlannerField,
     SimulationField, SolidField, VehicleField, WindField,
 };
-use crate::ground_effect::GroundEffect;
 use crate::integrate::Integrator;
 use crate::math::{Mat3, Vec3};
 use crate::navigation::StateEstimatorParams;
@@ -25,7 +24,7 @@ use crate::plan::{
     EscapeStrategy, Filter, ForceUse, Planner, PotentialField, PotentialFieldParams, RestToRest,
     Waypoint, Waypoints, YawMode,
 };
-use crate::rotor::{MAX_ROTORS, Mixer, RotorParams, RotorSet};
+use crate::rotor::{Mixer, RotorParams, RotorSet};
 use crate::sensor::SensorParams;
 use crate::state::State;
 use crate::vehicle::{ModelParams, Vehicle};
@@ -403,7 +402,7 @@ impl Scenario {
             settings,
             disturbances,
             estimator,
-            // Checked by `rotor_problems`: the mixer exists.
+            // Checked by `RotorSet::problems`: the mixer exists.
             rotors: rotors.and_then(|r| Mixer::new(&r.params).map(|m| (m, r))),
             sensors,
             state_estimator,
@@ -531,7 +530,7 @@ impl Parts {
             });
         }
         if let Some(r) = &self.rotors {
-            problems.extend(lift(rotor_problems(r), Field::Vehicle));
+            problems.extend(lift(r.problems(), Field::Vehicle));
         }
         problems.extend(lift(self.model_problems(), Field::Model));
         problems.extend(lift(
@@ -635,7 +634,7 @@ impl Parts {
                     // The plant's own rotor rules are the vehicle's problems; a believed
                     // layout that cannot allocate is the model's.
                     if c.is_clean()
-                        && rotor_problems(r).is_empty()
+                        && r.problems().is_empty()
                         && Mixer::new(&believed_rotors(&r.params, m)).is_none()
                     {
                         c.push(ModelField::Layout, Rule::RotorLayout);
@@ -662,58 +661,6 @@ fn believed_rotors(plant: &RotorParams, model: &ModelParams) -> RotorParams {
         p.rotors.clone_from(rotors);
     }
     p
-}
-
-/// Every rule a rotor set breaks: each parameter on its own, then (only when those hold)
-/// whether the layout can make thrust, roll, pitch and yaw at all.
-fn rotor_problems(r: &RotorSet) -> Vec<Invalid<VehicleField>> {
-    use VehicleField as F;
-    let p = &r.params;
-    let mut c = Checker::new();
-    if !(4..=MAX_ROTORS).contains(&p.rotors.len()) {
-        c.push(F::Rotors, Rule::RotorCount(MAX_ROTORS));
-    }
-    for (i, rotor) in p.rotors.iter().enumerate() {
-        c.coordinates(|axis| F::RotorPosition(i, axis), &rotor.position_m);
-    }
-    c.positive(F::RotorThrustCoefficient, p.thrust_coefficient_n_s2);
-    c.positive(F::RotorMomentCoefficient, p.moment_coefficient_nm_s2);
-    c.non_negative(F::RotorSpeedMin, p.speed_min_rad_s);
-    match crate::check::positive(p.speed_max_rad_s) {
-        Err(rule) => c.push(F::RotorSpeedMax, rule),
-        Ok(top) if top <= p.speed_min_rad_s => {
-            c.push(F::RotorSpeedMax, Rule::NotAbove(Other::MinimumSpeed));
-        }
-        Ok(_) => {}
-    }
-    if let Some(m) = &r.motor {
-        c.non_negative(F::MotorRise, m.rise_s);
-        c.non_negative(F::MotorFall, m.fall_s);
-    }
-    for axis in 0..3 {
-        c.non_negative(F::RotorDrag(axis), r.drag_n_s2_rad_m[axis]);
-    }
-    if let Some(ce) = &r.ceiling_effect {
-        c.positive(F::CeilingRadius, ce.radius_m);
-        c.coordinates(|_| F::CeilingZ, &Vec3::new(0.0, 0.0, ce.ceiling_z_m));
-    }
-    match r.ground_effect {
-        None => {}
-        Some(GroundEffect::SingleRotor { radius_m }) => {
-            c.positive(F::GroundEffectRadius, radius_m);
-        }
-        Some(GroundEffect::Multirotor {
-            radius_m,
-            spacing_m,
-        }) => {
-            c.positive(F::GroundEffectRadius, radius_m);
-            c.positive(F::GroundEffectSpacing, spacing_m);
-        }
-    }
-    if c.is_clean() && Mixer::new(p).is_none() {
-        c.push(F::Rotors, Rule::RotorLayout);
-    }
-    c.problems
 }
 
 fn lift<F, G>(found: Vec<Invalid<F>>, wrap: impl Fn(F) -> G) -> Vec<Invalid<G>> {
