@@ -275,3 +275,89 @@ fn cloud_nearest_1e5(bencher: Bencher) {
         )))
     });
 }
+
+/// The report's high-gain move (report-2, 50 s) with its reference from each kind of
+/// planner: the rest-to-rest polynomial, minimum snap through four waypoints in the same
+/// 20 s, and the samples of that minimum-snap path every 0.1 s (201) as a sampled
+/// reference (the "at most 5 % against poly7").
+#[divan::bench(args = ["poly7", "min_snap", "sampled"])]
+fn reference_scenario(bencher: Bencher, kind: &str) {
+    use quadsim_core::plan::{MinSnapParams, SampledParams, SnapWaypoint};
+    let mut parts = report("2-hierarchical-high");
+    let points = [
+        [2.0, -2.0, -5.5],
+        [4.0, -2.0, -6.0],
+        [5.0, -3.5, -6.5],
+        [6.0, -4.0, -7.0],
+    ];
+    let min_snap = MinSnapParams {
+        waypoints: points
+            .iter()
+            .map(|p| SnapWaypoint {
+                position_m: Vec3::new(p[0], p[1], p[2]),
+                yaw_rad: std::f64::consts::FRAC_PI_4,
+                duration_s: 5.0,
+                velocity_m_s: None,
+                acceleration_m_s2: None,
+            })
+            .collect(),
+        start_time_s: 0.0,
+        refine_times: false,
+        max_speed_m_s: None,
+        max_acceleration_m_s2: None,
+        time_scaling: false,
+    };
+    match kind {
+        "min_snap" => parts.planner = PlannerParams::MinSnap(min_snap),
+        "sampled" => {
+            let start = parts.initial.position_m;
+            let spline = min_snap.build(start, 0.0).unwrap().spline;
+            let t_s: Vec<f64> = (0..=200).map(|k| f64::from(k) * 0.1).collect();
+            parts.planner = PlannerParams::Sampled(SampledParams {
+                position_m: t_s
+                    .iter()
+                    .map(|&t| spline.reference(t).position_m)
+                    .collect(),
+                yaw_rad: t_s.iter().map(|&t| spline.reference(t).yaw_rad).collect(),
+                t_s,
+                velocity_m_s: None,
+                acceleration_m_s2: None,
+            });
+        }
+        _ => {}
+    }
+    let scenario = Scenario::new(parts, &ResourceLimits::default()).unwrap();
+    whole_run(bencher, &scenario);
+}
+
+/// Building a minimum-snap spline through 1 000 waypoints (a seeded random walk, legs of
+/// 0.5–3 m at 1 m/s): the "< 50 ms".
+#[divan::bench]
+fn min_snap_build_1000(bencher: Bencher) {
+    use quadsim_core::plan::{Knot, MinSnap};
+    let mut rng = quadsim_core::rng::SplitMix64::new(7);
+    let mut p = Vec3::zeros();
+    let mut t = 0.0;
+    let knots: Vec<Knot> = (0..=1000)
+        .map(|i| {
+            if i > 0 {
+                let step = Vec3::new(
+                    rng.next_f64() - 0.5,
+                    rng.next_f64() - 0.5,
+                    rng.next_f64() - 0.5,
+                );
+                let length = 0.5 + 2.5 * rng.next_f64();
+                p += step.normalize() * length;
+                t += length;
+            }
+            Knot {
+                t_s: t,
+                position_m: p,
+                yaw_rad: 0.0,
+                velocity_m_s: None,
+                acceleration_m_s2: None,
+            }
+        })
+        .collect();
+    bencher.bench(|| MinSnap::new(black_box(&knots)));
+}

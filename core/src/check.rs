@@ -162,6 +162,39 @@ pub enum Rule {
         /// The limit.
         max: u64,
     },
+    /// A waypoint at the point before it: a leg of zero length.
+    #[error("must differ from the point before it")]
+    RepeatsPoint,
+    /// A sample closer to the one before it than one step: the spline's snap over it
+    /// scales as the gap's inverse fourth power, and no step could sample it.
+    #[error("must be at least one step of the run ({0} s) after the sample before it")]
+    CloserThanStep(f64),
+    /// Sample times that do not increase.
+    #[error("must be later than the sample before it")]
+    NotIncreasing,
+    /// Too few samples for the spline.
+    #[error("must have at least {0} samples")]
+    TooFewSamples(usize),
+    /// Too many samples.
+    #[error("at most {0} samples are allowed")]
+    TooManySamplePoints(usize),
+    /// A list whose length is not the sample count.
+    #[error("must have one entry per sample time ({0})")]
+    NotOnePerSample(usize),
+    /// A pinned value above the bound it must meet.
+    #[error("has a norm of {value:.6}, above the reference's bound ({limit})")]
+    PinnedAboveBound {
+        /// The pinned value's norm.
+        value: f64,
+        /// The bound.
+        limit: f64,
+    },
+    /// A bound that stretching time did not meet.
+    #[error("cannot be met by stretching time: the reference still peaks at {peak:.6}")]
+    Unmet {
+        /// The peak after the last stretch.
+        peak: f64,
+    },
     /// A point inside an obstacle.
     #[error("{verb} inside {obstacle} (clearance {clearance_m:.3} m)")]
     Inside {

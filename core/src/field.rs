@@ -125,6 +125,44 @@ pub enum PlannerField {
     WaypointDuration(usize),
     /// The distance to a field's waypoint at which it moves on to the next.
     SwitchRadius,
+    /// One waypoint's position as a whole (repeated, inside an obstacle).
+    WaypointPoint(usize),
+    /// One of the field's waypoints as a whole (inside an obstacle).
+    ApfWaypointPoint(usize),
+    /// One waypoint's pinned velocity, one axis (minimum snap).
+    WaypointVelocity(usize, usize),
+    /// One waypoint's pinned acceleration, one axis (minimum snap).
+    WaypointAcceleration(usize, usize),
+    /// One waypoint's pinned velocity as a whole (above the speed bound).
+    WaypointPinnedVelocity(usize),
+    /// One waypoint's pinned acceleration as a whole (above the acceleration bound).
+    WaypointPinnedAcceleration(usize),
+    /// The speed bound of a minimum-snap reference.
+    MaxSpeed,
+    /// The acceleration bound of a minimum-snap reference.
+    MaxAcceleration,
+    /// The sample times as a whole (their count).
+    SampleTimes,
+    /// One sample's time.
+    SampleTime(usize),
+    /// The sampled positions as a whole (their count).
+    SamplePositions,
+    /// One sample's position, one axis.
+    SamplePosition(usize, usize),
+    /// One sample's position as a whole (inside an obstacle).
+    SamplePoint(usize),
+    /// The sampled headings as a whole (their count).
+    SampleYaws,
+    /// One sample's heading.
+    SampleYaw(usize),
+    /// The sampled velocities as a whole (their count).
+    SampleVelocities,
+    /// One sample's velocity, one axis.
+    SampleVelocity(usize, usize),
+    /// The sampled accelerations as a whole (their count).
+    SampleAccelerations,
+    /// One sample's acceleration, one axis.
+    SampleAcceleration(usize, usize),
 }
 
 /// A field of a solid shape (cylinder, sphere, box).

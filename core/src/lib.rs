@@ -81,6 +81,7 @@ pub mod bounds {
     pub use crate::check::MAX_COORDINATE_M;
     pub use crate::disturbance::DRYDEN_MIN_AIRSPEED_M_S;
     pub use crate::estimator::ESTIMATOR_ORDERS;
+    pub use crate::plan::{MAX_SAMPLES, MIN_SAMPLES, PINNED_ACCELERATION_M_S2, PINNED_SPEED_M_S};
     pub use crate::scenario::{
         APF_GAMMAS, DT_S, EMA_ALPHA, ESCAPE_ATTEMPTS, ESTIMATOR_C0_1_S, GRAVITY_M_S2, MASS_KG,
         MAX_WAYPOINTS, NAME_MAX_CHARS, WIND_SPEED_M_S,

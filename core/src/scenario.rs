@@ -21,8 +21,8 @@ use crate::integrate::Integrator;
 use crate::math::{Mat3, Vec3};
 use crate::navigation::StateEstimatorParams;
 use crate::plan::{
-    EscapeStrategy, Filter, ForceUse, Planner, PotentialField, PotentialFieldParams, RestToRest,
-    Waypoint, Waypoints, YawMode,
+    EscapeStrategy, Filter, ForceUse, MinSnapParams, Peaks, Planner, PotentialField,
+    PotentialFieldParams, RestToRest, SampledParams, Waypoint, Waypoints, YawMode,
 };
 use crate::rotor::{Mixer, RotorParams, RotorSet};
 use crate::sensor::SensorParams;
@@ -75,8 +75,36 @@ pub enum PlannerParams {
     RestToRest(RestToRestParams),
     /// The polynomial through waypoints, stopping at each.
     Waypoints(WaypointParams),
+    /// Minimum snap through waypoints, at speed.
+    MinSnap(MinSnapParams),
+    /// A reference given as samples.
+    Sampled(SampledParams),
     /// The artificial potential field.
     PotentialField(PotentialFieldParams),
+}
+
+impl PlannerParams {
+    /// The points the reference must reach, each as a whole field: they must be clear of
+    /// every obstacle (the ground included).
+    fn points(&self) -> Vec<(PlannerField, Vec3)> {
+        use PlannerField as F;
+        match self {
+            PlannerParams::RestToRest(r) => vec![(F::GoalPoint, r.goal_m)],
+            PlannerParams::Waypoints(w) => (w.waypoints.iter().enumerate())
+                .map(|(i, p)| (F::WaypointPoint(i), p.position_m))
+                .collect(),
+            PlannerParams::MinSnap(w) => (w.waypoints.iter().enumerate())
+                .map(|(i, p)| (F::WaypointPoint(i), p.position_m))
+                .collect(),
+            PlannerParams::Sampled(s) => (s.position_m.iter().enumerate())
+                .map(|(i, p)| (F::SamplePoint(i), *p))
+                .collect(),
+            PlannerParams::PotentialField(a) => (a.waypoints.iter().enumerate())
+                .map(|(i, p)| (F::ApfWaypointPoint(i), *p))
+                .chain([(F::GoalPoint, a.goal_m)])
+                .collect(),
+        }
+    }
 }
 
 /// The polynomial through waypoints.
@@ -278,6 +306,9 @@ pub struct Scenario {
     pub(crate) sensors: SensorParams,
     pub(crate) state_estimator: Option<StateEstimatorParams>,
     pub(crate) seed: u64,
+    /// The reference's peaks when they are above the bounds it was only to be checked
+    /// against (logged as an event at the start).
+    pub(crate) reference_exceeds: Option<Peaks>,
 }
 
 impl Scenario {
@@ -333,19 +364,45 @@ impl Scenario {
                 },
             });
         }
-        if let PlannerParams::PotentialField(p) = &planner
-            && let Some((d, i)) = world.clearance(&p.goal_m)
-            && d < radius
-        {
-            problems.push(Invalid {
-                field: Field::Planner(PlannerField::GoalPoint),
-                rule: Rule::Inside {
-                    verb: "lies",
-                    obstacle: blocker(i),
-                    clearance_m: d - radius,
-                },
-            });
+        for (field, point) in planner.points() {
+            if let Some((d, i)) = world.clearance(&point)
+                && d < radius
+            {
+                problems.push(Invalid {
+                    field: Field::Planner(field),
+                    rule: Rule::Inside {
+                        verb: "lies",
+                        obstacle: blocker(i),
+                        clearance_m: d - radius,
+                    },
+                });
+            }
         }
+        // A minimum-snap path's first leg must have a length; its bounds, if stretching
+        // time must meet them, may still be unmet.
+        let built = match &planner {
+            PlannerParams::MinSnap(p) => {
+                if p.waypoints
+                    .first()
+                    .is_some_and(|w| (w.position_m - initial.position_m).norm() <= 0.0)
+                {
+                    problems.push(Invalid {
+                        field: Field::Planner(PlannerField::WaypointPoint(0)),
+                        rule: Rule::RepeatsPoint,
+                    });
+                    None
+                } else {
+                    match p.build(initial.position_m, initial.euler_rad.z) {
+                        Ok(b) => Some(b),
+                        Err(found) => {
+                            problems.extend(lift(found, Field::Planner));
+                            None
+                        }
+                    }
+                }
+            }
+            _ => None,
+        };
         if !problems.is_empty() {
             return Err(ScenarioError { problems });
         }
@@ -358,6 +415,7 @@ impl Scenario {
         state.velocity_m_s = initial.velocity_m_s;
         state.omega_body_rad_s = initial.omega_rad_s;
         let world = Arc::new(world);
+        let mut reference_exceeds = None;
         let planner = match planner {
             PlannerParams::RestToRest(p) => Planner::RestToRest(RestToRest {
                 start_m: initial.position_m,
@@ -373,6 +431,15 @@ impl Scenario {
                 p.start_time_s,
                 &p.waypoints,
             )),
+            PlannerParams::MinSnap(_) => match built {
+                Some(b) => {
+                    reference_exceeds = b.exceeded;
+                    Planner::MinSnap(b.spline)
+                }
+                // Built above whenever the problems are empty.
+                None => return Err(ScenarioError { problems }),
+            },
+            PlannerParams::Sampled(p) => Planner::MinSnap(p.build()),
             PlannerParams::PotentialField(p) => {
                 Planner::PotentialField(Box::new(PotentialField::new(
                     p,
@@ -407,6 +474,7 @@ impl Scenario {
             sensors,
             state_estimator,
             seed: simulation.seed,
+            reference_exceeds,
         })
     }
 
@@ -566,6 +634,25 @@ impl Parts {
                         Field::Planner(PlannerField::WaypointDuration(i)),
                         p.duration_s,
                     );
+                }
+            }
+            PlannerParams::MinSnap(w) => {
+                for (i, p) in w.waypoints.iter().enumerate() {
+                    at_least_a_step(
+                        Field::Planner(PlannerField::WaypointDuration(i)),
+                        p.duration_s,
+                    );
+                }
+            }
+            PlannerParams::Sampled(samples) => {
+                for (i, w) in samples.t_s.windows(2).enumerate() {
+                    let gap = w[1] - w[0];
+                    if gap.is_finite() && gap > 0.0 && gap < dt_s {
+                        c.push(
+                            Field::Planner(PlannerField::SampleTime(i + 1)),
+                            Rule::CloserThanStep(dt_s),
+                        );
+                    }
                 }
             }
             PlannerParams::PotentialField(_) => {}
@@ -887,6 +974,8 @@ impl PlannerParams {
                 }
                 c.non_negative(F::StartTime, w.start_time_s);
             }
+            PlannerParams::MinSnap(w) => return w.problems(MAX_WAYPOINTS),
+            PlannerParams::Sampled(samples) => return samples.problems(),
             PlannerParams::PotentialField(a) => {
                 c.coordinates(F::Goal, &a.goal_m);
                 waypoint_count(&mut c, a.waypoints.len(), false);

@@ -16,7 +16,7 @@ use crate::math::{
 };
 use crate::metrics::{Metrics, MetricsAccumulator, Observation};
 use crate::navigation::{Assessment, Eskf, StateEstimator, StateEstimatorParams};
-use crate::plan::{Planner, PlannerEvent};
+use crate::plan::{Peaks, Planner, PlannerEvent};
 use crate::reference::Reference;
 use crate::rotor::{MAX_ROTORS, Mixer, RotorSet, RotorState};
 use crate::scenario::Scenario;
@@ -181,6 +181,9 @@ pub enum EventKind {
     },
     /// The state stopped being finite or exceeded the bounds.
     Diverged(&'static str),
+    /// The reference goes faster or accelerates harder than its planner's bounds (logged
+    /// at the start, with its peaks, when the planner was not asked to stretch time).
+    ReferenceExceedsBounds(Peaks),
 }
 
 impl EventKind {
@@ -194,6 +197,7 @@ impl EventKind {
             EventKind::GoalReached(_) => "goal_reached",
             EventKind::Collision { .. } => "collision",
             EventKind::Diverged(_) => "diverged",
+            EventKind::ReferenceExceedsBounds(_) => "reference_exceeds_bounds",
         }
     }
 }
@@ -236,6 +240,14 @@ struct EventLog {
 }
 
 impl EventLog {
+    /// The log with what is known before the first step.
+    fn opening(mut self, scenario: &Scenario) -> EventLog {
+        if let Some(peaks) = scenario.reference_exceeds {
+            self.push(0.0, EventKind::ReferenceExceedsBounds(peaks));
+        }
+        self
+    }
+
     fn push(&mut self, t_s: f64, kind: EventKind) {
         if self.events.len() < MAX_EVENTS {
             self.events.push(Event { t_s, kind });
@@ -562,7 +574,8 @@ impl<'s, const SENSED: bool> Stepper<'s, SENSED> {
             log: EventLog {
                 events: Vec::with_capacity(MAX_EVENTS),
                 dropped: 0,
-            },
+            }
+            .opening(scenario),
             last_singularity: None,
             yaw_unwrapped: scenario.initial.euler_zyx_rad().z,
             reached: false,

@@ -1,6 +1,6 @@
 //! No heap allocation inside the step loop: a run allocates the same number of blocks
 //! whether it takes 1 000 or 100 000 steps (the setup clones the planner and controller
-//! and reserves the event log once), rotors and motor lag included. Counted with a global counting allocator, alone in
+//! and reserves the event log once), rotors, motor lag and a minimum-snap reference included. Counted with a global counting allocator, alone in
 //! this test binary (without libtest) so no other thread allocates meanwhile.
 
 use std::alloc::System;
@@ -56,6 +56,28 @@ fn main() {
                 rise_s: 0.01,
                 fall_s: 0.02,
             })));
+            s
+        }),
+        ("minimum snap through waypoints", {
+            use quadsim_core::plan::{MinSnapParams, SnapWaypoint};
+            let mut s = presets::report_tracking();
+            s.planner = quadsim_core::PlannerParams::MinSnap(MinSnapParams {
+                waypoints: [[3.0, -2.0, -5.5], [6.0, -4.0, -7.0]]
+                    .iter()
+                    .map(|p| SnapWaypoint {
+                        position_m: quadsim_core::Vec3::new(p[0], p[1], p[2]),
+                        yaw_rad: 0.0,
+                        duration_s: 0.4,
+                        velocity_m_s: None,
+                        acceleration_m_s2: None,
+                    })
+                    .collect(),
+                start_time_s: 0.0,
+                refine_times: false,
+                max_speed_m_s: None,
+                max_acceleration_m_s2: None,
+                time_scaling: false,
+            });
             s
         }),
         (

@@ -96,12 +96,20 @@ pub const EMBEDDED_SCENARIOS: &[(&str, &str)] = &[
         include_str!("../../scenarios/report-8-local-minimum-escape.json"),
     ),
     (
+        "sampled-1-lissajous",
+        include_str!("../../scenarios/sampled-1-lissajous.json"),
+    ),
+    (
         "waypoints-1-poly7-square",
         include_str!("../../scenarios/waypoints-1-poly7-square.json"),
     ),
     (
         "waypoints-2-apf-past-the-local-minimum",
         include_str!("../../scenarios/waypoints-2-apf-past-the-local-minimum.json"),
+    ),
+    (
+        "waypoints-3-min-snap-square",
+        include_str!("../../scenarios/waypoints-3-min-snap-square.json"),
     ),
     (
         "wrench-estimator-convergence",

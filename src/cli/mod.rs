@@ -22,6 +22,7 @@ use crate::runner::{
 use crate::scenario::{ScenarioFile, ScenarioProblems, parse};
 
 pub mod error;
+mod samples;
 
 pub use self::error::CliError;
 
@@ -75,6 +76,10 @@ pub struct RunArgs {
     /// Also write every figure as `DIR/NAME.svg` (created if missing) and `DIR/report.html`.
     #[arg(long, value_name = "DIR")]
     pub plots: Option<PathBuf>,
+    /// A sampled planner's samples from a CSV or Parquet file (columns `t_s`, `x_m`,
+    /// `y_m`, `z_m`, optionally `yaw_rad`, `vx_m_s`…, `ax_m_s2`…), in place of the file's.
+    #[arg(long, value_name = "FILE.csv|FILE.parquet")]
+    pub samples: Option<PathBuf>,
 }
 
 /// `quadsim compare`.
@@ -107,6 +112,9 @@ pub struct CompareArgs {
 pub struct ValidateArgs {
     /// Scenario file (JSON).
     pub file: PathBuf,
+    /// A sampled planner's samples from a CSV or Parquet file, as `run --samples`.
+    #[arg(long, value_name = "FILE.csv|FILE.parquet")]
+    pub samples: Option<PathBuf>,
 }
 
 fn describe(file: &Path, p: &ScenarioProblems) -> String {
@@ -123,8 +131,21 @@ fn describe(file: &Path, p: &ScenarioProblems) -> String {
 }
 
 fn load(file: &Path) -> Result<(ScenarioFile, quadsim_core::Scenario), CliError> {
-    let bytes = std::fs::read(file)
+    load_with(file, None)
+}
+
+/// The file, with a sampled planner's samples from `samples` when given.
+fn load_with(
+    file: &Path,
+    samples: Option<&Path>,
+) -> Result<(ScenarioFile, quadsim_core::Scenario), CliError> {
+    let mut bytes = std::fs::read(file)
         .map_err(|e| CliError::Usage(format!("{}: cannot read: {e}", file.display())))?;
+    // A file that is not JSON is reported by the parse, as without samples.
+    if let (Some(samples), Ok(doc)) = (samples, serde_json::from_slice::<Value>(&bytes)) {
+        let doc = samples::with_samples(doc, samples)?;
+        bytes = serde_json::to_vec(&doc).map_err(|e| CliError::Failed(e.to_string()))?;
+    }
     parse(&bytes, &ResourceLimits::default()).map_err(|p| CliError::Usage(describe(file, &p)))
 }
 
@@ -286,7 +307,7 @@ pub fn cmd_run(args: &RunArgs) -> Result<(), CliError> {
     if let Some(path) = &args.output {
         output_format(path)?;
     }
-    let (file, scenario) = load(&args.file)?;
+    let (file, scenario) = load_with(&args.file, args.samples.as_deref())?;
     let (meta, summary) = match (&args.plots, &args.output) {
         (Some(dir), output) => {
             let result = run_collect(&file, &scenario, progress(file.name.clone()));
@@ -401,7 +422,7 @@ pub fn cmd_compare(args: &CompareArgs) -> Result<(), CliError> {
 
 /// `quadsim validate`.
 pub fn cmd_validate(args: &ValidateArgs) -> Result<(), CliError> {
-    let (file, scenario) = load(&args.file)?;
+    let (file, scenario) = load_with(&args.file, args.samples.as_deref())?;
     let s = scenario.settings();
     out(&format!(
         "{}: valid ({}, {} steps of {} s, {} output rows)",

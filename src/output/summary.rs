@@ -230,7 +230,7 @@ pub struct EventDoc {
     /// When, s.
     pub t_s: Option<f64>,
     /// `singularity`, `local_minimum`, `escape_started`, `escape_ended`, `goal_reached`,
-    /// `collision` or `diverged`.
+    /// `collision`, `diverged` or `reference_exceeds_bounds`.
     pub kind: &'static str,
     /// Which singularity (singularity events).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -241,6 +241,12 @@ pub struct EventDoc {
     /// The obstacle touched: its index in the world (the ground is last when enabled).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub obstacle: Option<usize>,
+    /// The reference's highest speed, m/s (`reference_exceeds_bounds`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub peak_speed_m_s: Option<f64>,
+    /// The reference's highest acceleration, m/s² (`reference_exceeds_bounds`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub peak_acceleration_m_s2: Option<f64>,
     /// Why the run diverged.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub reason: Option<&'static str>,
@@ -254,6 +260,8 @@ impl EventDoc {
             singularity: None,
             position_m: None,
             obstacle: None,
+            peak_speed_m_s: None,
+            peak_acceleration_m_s2: None,
             reason: None,
         };
         match e.kind {
@@ -270,6 +278,10 @@ impl EventDoc {
                 doc.obstacle = Some(obstacle);
             }
             EventKind::Diverged(reason) => doc.reason = Some(reason),
+            EventKind::ReferenceExceedsBounds(p) => {
+                doc.peak_speed_m_s = num(p.speed_m_s);
+                doc.peak_acceleration_m_s2 = num(p.acceleration_m_s2);
+            }
         }
         doc
     }

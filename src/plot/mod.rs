@@ -752,6 +752,8 @@ fn goal_of(s: &ScenarioFile) -> [f64; 3] {
     match &s.planner {
         PlannerFile::Poly7(p) => p.goal_m,
         PlannerFile::Poly7Waypoints(w) => w.waypoints.last().map_or([0.0; 3], |p| p.position_m),
+        PlannerFile::MinSnap(w) => w.waypoints.last().map_or([0.0; 3], |p| p.position_m),
+        PlannerFile::Sampled(s) => s.samples.position_m.last().copied().unwrap_or([0.0; 3]),
         PlannerFile::Apf(a) => a.goal_m,
     }
 }

@@ -8,10 +8,10 @@ use serde::{Deserialize, Deserializer, Serialize};
 use serde_json::{Value, json};
 
 use quadsim_core::disturbance::{DrydenParams, Gust};
-use quadsim_core::plan::Waypoint;
 use quadsim_core::plan::{
     EscapeStrategy, Filter, ForceUse, PotentialFieldParams, StuckDetection, YawMode,
 };
+use quadsim_core::plan::{MinSnapParams, SampledParams, SnapWaypoint, Waypoint};
 use quadsim_core::vehicle::ActuatorLimits;
 use quadsim_core::{
     CloudBudget, DisturbanceField, Disturbances, Drag, EstimatorParams, Field, Frame, InitialState,
@@ -202,6 +202,64 @@ pub(crate) static SCHEMA: std::sync::LazyLock<Value> = std::sync::LazyLock::new(
 });
 
 impl ScenarioFile {
+    /// Each leg's duration: its own, or its length over `mean_speed_m_s` from the point
+    /// before (the start for the first). The mean speed is the format's (the core sees
+    /// durations), so it and the durations it gives are checked here.
+    fn leg_durations(
+        &self,
+        legs: impl Iterator<Item = ([f64; 3], Option<f64>)>,
+        mean_speed_m_s: Option<f64>,
+        found: &mut Vec<(Rank, Problem)>,
+    ) -> Vec<f64> {
+        let speed = match mean_speed_m_s.map(quadsim_core::Positive::new) {
+            Some(Err(rule)) => {
+                found.push((
+                    rank(&Field::Planner(PlannerField::Waypoints)),
+                    Problem::new("planner.mean_speed_m_s", &rule),
+                ));
+                Some(1.0)
+            }
+            Some(Ok(v)) => Some(v.get()),
+            None => None,
+        };
+        let mut from = v3(&self.initial.position_m);
+        let mut durations = Vec::new();
+        for (i, (to, duration_s)) in legs.enumerate() {
+            let to = v3(&to);
+            let at = || rank(&Field::Planner(PlannerField::WaypointDuration(i)));
+            let path = || format!("planner.waypoints[{i}].duration_s");
+            durations.push(match (duration_s, speed) {
+                (Some(d), _) => d,
+                (None, Some(speed)) => {
+                    let length_m = (to - from).norm();
+                    let d = length_m / speed;
+                    let dt = self.simulation.dt_s;
+                    if length_m > 0.0 && dt.is_finite() && d < dt {
+                        // Said at the default's own field, with what made it.
+                        found.push((at(), Problem {
+                            path: path(),
+                            message: format!(
+                                "defaults to the leg's length over mean_speed_m_s ({length_m} m / {speed} m/s = {d:e} s), shorter than one step of the run ({dt} s): give a duration_s or a lower mean_speed_m_s"
+                            ),
+                        }));
+                        dt
+                    } else {
+                        d
+                    }
+                }
+                (None, None) => {
+                    found.push((at(), Problem {
+                        path: path(),
+                        message: "is required without mean_speed_m_s".into(),
+                    }));
+                    1.0
+                }
+            });
+            from = to;
+        }
+        durations
+    }
+
     /// The core's parts: a field-by-field mapping, with the defaults that depend on
     /// other fields (the initial yaw) filled in, gains checked and clouds built. The
     /// problems found on the way are returned with the parts (whose failed pieces are
@@ -218,66 +276,62 @@ impl ScenarioFile {
                 start_time_s: p.start_time_s,
             }),
             PlannerFile::Poly7Waypoints(w) => {
-                // The mean speed is the format's (the core sees durations): checked here.
-                let speed = match w.mean_speed_m_s.map(quadsim_core::Positive::new) {
-                    Some(Err(rule)) => {
-                        found.push((
-                            rank(&Field::Planner(PlannerField::Waypoints)),
-                            Problem::new("planner.mean_speed_m_s", &rule),
-                        ));
-                        Some(1.0)
-                    }
-                    Some(Ok(v)) => Some(v.get()),
-                    None => None,
-                };
-                let (mut from, mut yaw) = (v3(&self.initial.position_m), initial_yaw);
-                let mut waypoints = Vec::with_capacity(w.waypoints.len());
-                for (i, p) in w.waypoints.iter().enumerate() {
-                    let to = v3(&p.position_m);
-                    let duration_s = match (p.duration_s, speed) {
-                        (Some(d), _) => d,
-                        (None, Some(speed)) => {
-                            let length_m = (to - from).norm();
-                            let d = length_m / speed;
-                            let dt = self.simulation.dt_s;
-                            if length_m > 0.0 && dt.is_finite() && d < dt {
-                                // Said at the default's own field, with what made it.
-                                found.push((
-                                    rank(&Field::Planner(PlannerField::WaypointDuration(i))),
-                                    Problem {
-                                        path: format!("planner.waypoints[{i}].duration_s"),
-                                        message: format!(
-                                            "defaults to the leg's length over mean_speed_m_s ({length_m} m / {speed} m/s = {d:e} s), shorter than one step of the run ({dt} s): give a duration_s or a lower mean_speed_m_s"
-                                        ),
-                                    },
-                                ));
-                                dt
-                            } else {
-                                d
-                            }
+                let legs = w.waypoints.iter().map(|p| (p.position_m, p.duration_s));
+                let durations = self.leg_durations(legs, w.mean_speed_m_s, &mut found);
+                let mut yaw = initial_yaw;
+                let waypoints = (w.waypoints.iter().zip(durations))
+                    .map(|(p, duration_s)| {
+                        yaw = p.yaw_rad.unwrap_or(yaw);
+                        Waypoint {
+                            position_m: v3(&p.position_m),
+                            yaw_rad: yaw,
+                            duration_s,
                         }
-                        (None, None) => {
-                            found.push((
-                                rank(&Field::Planner(PlannerField::WaypointDuration(i))),
-                                Problem {
-                                    path: format!("planner.waypoints[{i}].duration_s"),
-                                    message: "is required without mean_speed_m_s".into(),
-                                },
-                            ));
-                            1.0
-                        }
-                    };
-                    yaw = p.yaw_rad.unwrap_or(yaw);
-                    waypoints.push(Waypoint {
-                        position_m: to,
-                        yaw_rad: yaw,
-                        duration_s,
-                    });
-                    from = to;
-                }
+                    })
+                    .collect();
                 PlannerParams::Waypoints(WaypointParams {
                     waypoints,
                     start_time_s: w.start_time_s,
+                })
+            }
+            PlannerFile::MinSnap(w) => {
+                let legs = w.waypoints.iter().map(|p| (p.position_m, p.duration_s));
+                let durations = self.leg_durations(legs, w.mean_speed_m_s, &mut found);
+                let mut yaw = initial_yaw;
+                let waypoints = (w.waypoints.iter().zip(durations))
+                    .map(|(p, duration_s)| {
+                        yaw = p.yaw_rad.unwrap_or(yaw);
+                        SnapWaypoint {
+                            position_m: v3(&p.position_m),
+                            yaw_rad: yaw,
+                            duration_s,
+                            velocity_m_s: p.velocity_m_s.as_ref().map(v3),
+                            acceleration_m_s2: p.acceleration_m_s2.as_ref().map(v3),
+                        }
+                    })
+                    .collect();
+                PlannerParams::MinSnap(MinSnapParams {
+                    waypoints,
+                    start_time_s: w.start_time_s,
+                    refine_times: w.refine_times,
+                    max_speed_m_s: w.max_speed_m_s,
+                    max_acceleration_m_s2: w.max_acceleration_m_s2,
+                    time_scaling: w.time_scaling,
+                })
+            }
+            PlannerFile::Sampled(f) => {
+                let s = &f.samples;
+                let vectors =
+                    |v: &Option<Vec<[f64; 3]>>| v.as_ref().map(|v| v.iter().map(v3).collect());
+                PlannerParams::Sampled(SampledParams {
+                    t_s: s.t_s.clone(),
+                    position_m: s.position_m.iter().map(v3).collect(),
+                    yaw_rad: s
+                        .yaw_rad
+                        .clone()
+                        .unwrap_or_else(|| vec![initial_yaw; s.t_s.len()]),
+                    velocity_m_s: vectors(&s.velocity_m_s),
+                    acceleration_m_s2: vectors(&s.acceleration_m_s2),
                 })
             }
             PlannerFile::Apf(a) => PlannerParams::PotentialField(PotentialFieldParams {

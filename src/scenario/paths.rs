@@ -282,6 +282,27 @@ pub(crate) fn planner_path(f: PlannerField) -> String {
         F::WaypointDuration(i) => format!("waypoints[{i}].duration_s").into(),
         F::ApfWaypoint(i, a) => axis(&format!("waypoints[{i}]"), a).into(),
         F::SwitchRadius => "switch_radius_m".into(),
+        F::WaypointPoint(i) => format!("waypoints[{i}].position_m").into(),
+        F::ApfWaypointPoint(i) => format!("waypoints[{i}]").into(),
+        F::WaypointVelocity(i, a) => axis(&format!("waypoints[{i}].velocity_m_s"), a).into(),
+        F::WaypointAcceleration(i, a) => {
+            axis(&format!("waypoints[{i}].acceleration_m_s2"), a).into()
+        }
+        F::WaypointPinnedVelocity(i) => format!("waypoints[{i}].velocity_m_s").into(),
+        F::WaypointPinnedAcceleration(i) => format!("waypoints[{i}].acceleration_m_s2").into(),
+        F::MaxSpeed => "max_speed_m_s".into(),
+        F::MaxAcceleration => "max_acceleration_m_s2".into(),
+        F::SampleTimes => "samples.t_s".into(),
+        F::SampleTime(i) => axis("samples.t_s", i).into(),
+        F::SamplePositions => "samples.position_m".into(),
+        F::SamplePosition(i, a) => axis(&axis("samples.position_m", i), a).into(),
+        F::SamplePoint(i) => axis("samples.position_m", i).into(),
+        F::SampleYaws => "samples.yaw_rad".into(),
+        F::SampleYaw(i) => axis("samples.yaw_rad", i).into(),
+        F::SampleVelocities => "samples.velocity_m_s".into(),
+        F::SampleVelocity(i, a) => axis(&axis("samples.velocity_m_s", i), a).into(),
+        F::SampleAccelerations => "samples.acceleration_m_s2".into(),
+        F::SampleAcceleration(i, a) => axis(&axis("samples.acceleration_m_s2", i), a).into(),
     };
     format!("planner.{rest}")
 }
@@ -429,9 +450,13 @@ pub(crate) fn rank(f: &Field) -> Rank {
     match f {
         Field::Name => (0, 0, 0),
         Field::Vehicle(_) => (1, 0, 0),
-        Field::Initial(InitialField::StartPoint) | Field::Planner(PlannerField::GoalPoint) => {
-            (9, 0, 0)
-        }
+        Field::Initial(InitialField::StartPoint)
+        | Field::Planner(
+            PlannerField::GoalPoint
+            | PlannerField::WaypointPoint(_)
+            | PlannerField::ApfWaypointPoint(_)
+            | PlannerField::SamplePoint(_),
+        ) => (9, 0, 0),
         Field::Initial(_) => (2, 0, 0),
         Field::Planner(_) => (3, 0, 0),
         Field::Simulation(_) => (5, 0, 0),

@@ -89,6 +89,48 @@ pub(crate) mod bound {
             items.insert("maximum".into(), json!(b::MAX_COORDINATE_M));
         }
     }
+    /// [`b::MIN_SAMPLES`] to [`b::MAX_SAMPLES`] sample times.
+    pub(crate) fn sample_times(s: &mut Schema) {
+        s.insert("minItems".into(), json!(b::MIN_SAMPLES));
+        s.insert("maxItems".into(), json!(b::MAX_SAMPLES));
+    }
+    /// At most [`b::MAX_SAMPLES`] points, each coordinate within ±[`b::MAX_COORDINATE_M`].
+    pub(crate) fn sample_points(s: &mut Schema) {
+        waypoints(s);
+        s.insert("maxItems".into(), json!(b::MAX_SAMPLES));
+    }
+    /// Each component of a pinned velocity within ±[`b::PINNED_SPEED_M_S`].
+    pub(crate) fn pinned_velocity(s: &mut Schema) {
+        items_within(s, b::PINNED_SPEED_M_S);
+    }
+    /// Each component of a pinned acceleration within ±[`b::PINNED_ACCELERATION_M_S2`].
+    pub(crate) fn pinned_acceleration(s: &mut Schema) {
+        items_within(s, b::PINNED_ACCELERATION_M_S2);
+    }
+    /// A list of pinned velocities, as [`pinned_velocity`] each.
+    pub(crate) fn pinned_velocities(s: &mut Schema) {
+        rows_within(s, b::PINNED_SPEED_M_S);
+    }
+    /// A list of pinned accelerations, as [`pinned_acceleration`] each.
+    pub(crate) fn pinned_accelerations(s: &mut Schema) {
+        rows_within(s, b::PINNED_ACCELERATION_M_S2);
+    }
+    fn items_within(s: &mut Schema, max: f64) {
+        // An optional vector is `"type": ["array", "null"]`: its components are `items`.
+        if let Some(Value::Object(items)) = s.get_mut("items") {
+            items.insert("minimum".into(), json!(-max));
+            items.insert("maximum".into(), json!(max));
+        }
+    }
+    fn rows_within(s: &mut Schema, max: f64) {
+        // An optional list is `"type": ["array", "null"]`: its rows are `items`.
+        if let Some(Value::Object(row)) = s.get_mut("items")
+            && let Some(Value::Object(items)) = row.get_mut("items")
+        {
+            items.insert("minimum".into(), json!(-max));
+            items.insert("maximum".into(), json!(max));
+        }
+    }
     /// A non-empty list of at most [`b::MAX_WAYPOINTS`].
     pub(crate) fn waypoint_list(s: &mut Schema) {
         s.insert("minItems".into(), json!(1));

@@ -23,3 +23,4 @@ mod store;
 mod studies;
 mod study_tables;
 mod tidy;
+mod trajectories;

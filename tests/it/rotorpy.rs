@@ -305,3 +305,64 @@ fn an_imu_reads_what_rotorpys_reads() {
         );
     }
 }
+
+/// RotorPy's `MinSnap` (cvxopt's QP over the coefficients, continuity to snap, the speed
+/// bound inactive) and quadsim's minimum-snap spline (the closed form over the knots'
+/// derivatives) through the same waypoints with the same durations: the unconstrained
+/// optimum is unique, so positions, velocities and accelerations agree to 1e-6 (fixture
+/// `tests/fixtures/rotorpy_minsnap.json`, written by `tests/python/rotorpy_minsnap_crosscheck.py`;
+/// CI regenerates it from PyPI into `QUADSIM_ROTORPY_MINSNAP_FIXTURE`).
+#[test]
+fn min_snap_is_rotorpys_min_snap() {
+    use quadsim_core::plan::{Knot, MinSnap};
+    let path = std::env::var("QUADSIM_ROTORPY_MINSNAP_FIXTURE").unwrap_or_else(|_| {
+        concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/fixtures/rotorpy_minsnap.json"
+        )
+        .to_string()
+    });
+    let fixture: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    let cases = fixture["cases"].as_object().unwrap();
+    assert_eq!(cases.len(), 3);
+    for (name, case) in cases {
+        let points = case["waypoints"].as_array().unwrap();
+        let durations = case["durations_s"].as_array().unwrap();
+        let mut t = 0.0;
+        let knots: Vec<Knot> = points
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                if i > 0 {
+                    t += durations[i - 1].as_f64().unwrap();
+                }
+                Knot {
+                    t_s: t,
+                    position_m: v3(p),
+                    yaw_rad: 0.0,
+                    velocity_m_s: None,
+                    acceleration_m_s2: None,
+                }
+            })
+            .collect();
+        let spline = MinSnap::new(&knots);
+        let mut worst = [0.0_f64; 3];
+        for s in case["samples"].as_array().unwrap() {
+            let r = spline.reference(s["t_s"].as_f64().unwrap());
+            for (k, (ours, theirs)) in [
+                (r.position_m, &s["x"]),
+                (r.velocity_m_s, &s["x_dot"]),
+                (r.acceleration_m_s2, &s["x_ddot"]),
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                worst[k] = worst[k].max((ours - v3(theirs)).norm());
+            }
+        }
+        assert!(
+            worst.iter().all(|w| *w < 1e-6),
+            "{name}: position, velocity, acceleration gaps {worst:?}"
+        );
+    }
+}

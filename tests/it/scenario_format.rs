@@ -81,7 +81,7 @@ fn type_errors_name_the_field() {
     assert!(
         problems(&doc)[0]
             .1
-            .starts_with("unknown type `rrt`, expected one of `poly7`, `poly7_waypoints`, `apf`")
+            .starts_with("unknown type `rrt`, expected one of `poly7`, `poly7_waypoints`, `min_snap`, `sampled`, `apf`")
     );
 }
 
@@ -500,6 +500,8 @@ const NOT_BOUNDS: &[&str] = &[
     "below simulation.duration_s",
     "the lowest rotor speed",
     "independently",
+    "must differ from the point before it",
+    "later than the sample before it",
 ];
 
 fn pointer_of(path: &[Value]) -> String {
@@ -595,6 +597,23 @@ fn the_scenario_schema_states_the_validators_bounds_and_they_agree_at_each() {
         "planner": { "type": "poly7_waypoints", "mean_speed_m_s": 1.5, "start_time_s": 1,
                      "waypoints": [{ "position_m": [1, 0, -2], "yaw_rad": 0.5, "duration_s": 2 },
                                    { "position_m": [1, 1, -2] }] },
+        "simulation": { "duration_s": 1 }
+    }));
+    fixtures.push(json!({
+        "initial": { "position_m": [0, 0, -2] },
+        "planner": { "type": "min_snap", "mean_speed_m_s": 1.5, "start_time_s": 1,
+                     "refine_times": true, "max_speed_m_s": 3, "max_acceleration_m_s2": 4,
+                     "waypoints": [{ "position_m": [1, 0, -2], "yaw_rad": 0.5, "duration_s": 2,
+                                     "velocity_m_s": [0.5, 0.1, 0], "acceleration_m_s2": [0, 0.1, 0.2] },
+                                   { "position_m": [1, 1, -2] }] },
+        "simulation": { "duration_s": 1 }
+    }));
+    fixtures.push(json!({
+        "initial": { "position_m": [0, 0, -2] },
+        "planner": { "type": "sampled", "samples": {
+            "t_s": [0, 0.5, 1, 1.5], "position_m": [[0, 0, -2], [0.1, 0, -2], [0.3, 0.1, -2], [0.4, 0.2, -2]],
+            "yaw_rad": [0, 0.1, 0.2, 0.3], "velocity_m_s": [[0, 0, 0], [0.3, 0.1, 0], [0.3, 0.2, 0], [0, 0, 0]],
+            "acceleration_m_s2": [[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [0, 0, 0]] } },
         "simulation": { "duration_s": 1 }
     }));
     fixtures.push(json!({

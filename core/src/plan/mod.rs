@@ -2,15 +2,22 @@
 //! None depends on the controllers, nor on the vehicle's state: like the report's
 //! Simulink planners, they generate the trajectory open loop ("offline").
 
+mod min_snap;
 mod potential_field;
 mod rest_to_rest;
+mod splines;
 
+pub use min_snap::{Knot, MinSnap, Peaks, Unmet, refine_durations, scale_to_bounds, stretched};
 pub use potential_field::{
     ApfForces, EscapeStrategy, Filter, ForceUse, PotentialField, PotentialFieldParams,
     SWITCH_RADIUS_M, StuckDetection, YawMode, attractive_force, attractive_potential,
     repulsive_force, repulsive_potential,
 };
 pub use rest_to_rest::{RestToRest, Waypoint, Waypoints, poly7_basis};
+pub use splines::{
+    Built, MAX_SAMPLES, MIN_SAMPLES, MinSnapParams, PINNED_ACCELERATION_M_S2, PINNED_SPEED_M_S,
+    SampledParams, SnapWaypoint,
+};
 
 use crate::math::Vec3;
 use crate::reference::Reference;
@@ -47,6 +54,8 @@ pub enum Planner {
     RestToRest(RestToRest),
     /// The polynomial through waypoints, stopping at each.
     Waypoints(Waypoints),
+    /// A minimum-snap spline through knots (waypoints at speed, or a sampled reference).
+    MinSnap(MinSnap),
     /// Artificial potential field.
     PotentialField(Box<PotentialField>),
 }
@@ -58,6 +67,7 @@ impl Planner {
         match self {
             Planner::RestToRest(p) => p.reference(t_s),
             Planner::Waypoints(p) => p.reference(t_s),
+            Planner::MinSnap(p) => p.reference(t_s),
             Planner::PotentialField(p) => p.reference(),
         }
     }
@@ -66,7 +76,7 @@ impl Planner {
     #[inline]
     pub fn advance(&mut self, t_s: f64, dt_s: f64) -> [Option<PlannerEvent>; 2] {
         match self {
-            Planner::RestToRest(_) | Planner::Waypoints(_) => [None, None],
+            Planner::RestToRest(_) | Planner::Waypoints(_) | Planner::MinSnap(_) => [None, None],
             Planner::PotentialField(p) => p.advance(t_s, dt_s),
         }
     }
@@ -75,7 +85,9 @@ impl Planner {
     #[inline]
     pub fn forces(&self) -> ApfForces {
         match self {
-            Planner::RestToRest(_) | Planner::Waypoints(_) => ApfForces::default(),
+            Planner::RestToRest(_) | Planner::Waypoints(_) | Planner::MinSnap(_) => {
+                ApfForces::default()
+            }
             Planner::PotentialField(p) => p.forces(),
         }
     }
@@ -85,6 +97,7 @@ impl Planner {
         match self {
             Planner::RestToRest(p) => p.goal_m(),
             Planner::Waypoints(p) => p.goal_m(),
+            Planner::MinSnap(p) => p.goal_m(),
             Planner::PotentialField(p) => p.goal_m(),
         }
     }

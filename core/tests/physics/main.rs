@@ -13,6 +13,7 @@ mod disturbances;
 mod estimator;
 mod ground_effect;
 mod invariants;
+mod min_snap;
 mod model;
 mod planners;
 mod report;

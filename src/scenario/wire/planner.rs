@@ -6,13 +6,13 @@ use serde::de::Error as _;
 use serde::{Deserialize, Deserializer, Serialize};
 use serde_json::Value;
 
-use crate::scenario::paths::{PATH_MARK, body, object, tagged_body};
+use crate::scenario::paths::{PATH_MARK, body, is_false, object, tagged_body};
 use crate::scenario::schema::bound;
 use crate::scenario::wire::simulation::d_dt;
 use quadsim_core::Vec3;
 use quadsim_core::plan::{PotentialFieldParams, StuckDetection};
 
-/// `planner`: `{"type": "poly7", ...}` or `{"type": "apf", ...}`.
+/// `planner`: `{"type": "poly7" | "poly7_waypoints" | "min_snap" | "sampled" | "apf", ...}`.
 #[derive(Clone, Debug, PartialEq, Serialize, JsonSchema)]
 #[serde(tag = "type", rename_all = "snake_case")]
 pub enum PlannerFile {
@@ -20,6 +20,10 @@ pub enum PlannerFile {
     Poly7(Poly7File),
     /// The polynomial through waypoints, at rest at each.
     Poly7Waypoints(Poly7WaypointsFile),
+    /// Minimum snap through waypoints, at speed.
+    MinSnap(MinSnapFile),
+    /// A reference given as samples, through each on a minimum-snap spline.
+    Sampled(SampledFile),
     /// Artificial potential field.
     Apf(Box<ApfFile>),
 }
@@ -84,6 +88,112 @@ pub struct WaypointFile {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schemars(transform = bound::positive)]
     pub duration_s: Option<f64>,
+}
+
+/// `{"type": "min_snap"}`: piecewise degree-7 polynomials through the waypoints that
+/// minimise the integral of snap squared (Mellinger & Kumar 2011), continuous to the 6th
+/// derivative at a waypoint with nothing pinned (to the 5th with its velocity pinned, to
+/// snap with its acceleration), at rest at the start and the last waypoint unless a
+/// velocity or an acceleration is given there; the heading a minimum-jerk quintic through
+/// each waypoint's.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct MinSnapFile {
+    /// 1 to 1000 points after the start (required), each different from the one before.
+    #[schemars(transform = bound::waypoint_list)]
+    pub waypoints: Vec<SnapWaypointFile>,
+    /// The speed a leg without its own `duration_s` is flown at on average (its length
+    /// over this), m/s. Default none: every waypoint gives its `duration_s`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = bound::positive)]
+    pub mean_speed_m_s: Option<f64>,
+    /// When the path leaves the start, s. Default 0.
+    #[serde(default)]
+    #[schemars(transform = bound::non_negative)]
+    pub start_time_s: f64,
+    /// Redistribute the legs' durations to lower the cost with their total kept
+    /// (Richter et al. 2016). Default false.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub refine_times: bool,
+    /// The fastest the reference may go, m/s. Default none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = bound::positive)]
+    pub max_speed_m_s: Option<f64>,
+    /// The largest acceleration the reference may ask, m/s². Default none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = bound::positive)]
+    pub max_acceleration_m_s2: Option<f64>,
+    /// Stretch time uniformly until the bounds are met (a bound it cannot meet is
+    /// refused); false: a reference above them runs, with a `reference_exceeds_bounds`
+    /// event carrying its peaks. Default false.
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub time_scaling: bool,
+}
+
+/// One waypoint of `min_snap`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SnapWaypointFile {
+    /// NED, m (required).
+    #[schemars(transform = bound::coordinates)]
+    pub position_m: [f64; 3],
+    /// The heading there, rad. Default: the previous point's (the initial yaw for the
+    /// first).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub yaw_rad: Option<f64>,
+    /// How long the leg that ends here takes, s. Default: its length over
+    /// `mean_speed_m_s` (required without it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = bound::positive)]
+    pub duration_s: Option<f64>,
+    /// The velocity to pass with, NED, m/s, each component within ±1 000. Default free
+    /// (zero at the last).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = bound::pinned_velocity)]
+    pub velocity_m_s: Option<[f64; 3]>,
+    /// The acceleration to pass with, NED, m/s², each component within ±10 000. Default
+    /// free (zero at the last).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = bound::pinned_acceleration)]
+    pub acceleration_m_s2: Option<[f64; 3]>,
+}
+
+/// `{"type": "sampled"}`: a reference given as data (from a planner, a motion-capture
+/// log, a formula), flown through every sample at its time on the minimum-snap spline
+/// through them, which has jerk and snap for the controllers.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SampledFile {
+    /// The samples (required).
+    #[serde(deserialize_with = "object")]
+    pub samples: SamplesFile,
+}
+
+/// `planner.samples`: one entry per time in each list.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SamplesFile {
+    /// s, strictly increasing, each at least one step after the one before; 4 to 100 000
+    /// (required). The reference holds the first sample before the first time and the last
+    /// after the last.
+    #[schemars(transform = bound::sample_times)]
+    pub t_s: Vec<f64>,
+    /// NED, m (required).
+    #[schemars(transform = bound::sample_points)]
+    pub position_m: Vec<[f64; 3]>,
+    /// rad. Default: the initial yaw throughout.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub yaw_rad: Option<Vec<f64>>,
+    /// NED, m/s, pinned at every sample, each component within ±1 000. Default: free
+    /// inside, zero at the first and last.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = bound::pinned_velocities)]
+    pub velocity_m_s: Option<Vec<[f64; 3]>>,
+    /// NED, m/s², pinned at every sample, each component within ±10 000. Default: free
+    /// inside, zero at the first and last.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schemars(transform = bound::pinned_accelerations)]
+    pub acceleration_m_s2: Option<Vec<[f64; 3]>>,
 }
 
 /// The APF planner's fields.
@@ -360,6 +470,8 @@ pub(crate) fn d_gain() -> f64 {
 tagged!(PlannerFile by "type" {
     Poly7(Poly7File) = "poly7",
     Poly7Waypoints(Poly7WaypointsFile) = "poly7_waypoints",
+    MinSnap(MinSnapFile) = "min_snap",
+    Sampled(SampledFile) = "sampled",
     Apf(Box<ApfFile>) = "apf",
 });
 tagged!(FilterFile by "type" { Ema(EmaFile) = "ema" });
