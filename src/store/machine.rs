@@ -19,6 +19,7 @@ macro_rules! statements {
         lock: $lock:expr,
         probe: $probe:expr,
         reap_select: $reap_select:expr,
+        cancel_guard: $cancel_guard:expr,
         cancel_queued: $cancel_queued:expr,
         cancel_running: $cancel_running:expr
         ,
@@ -31,6 +32,7 @@ macro_rules! statements {
             claim: claim!(($($now)*), $lock, "", "1"),
             claim_siblings: claim!(($($now)*), $lock, " AND parent_id = $4", "$5"),
             reap_select: $reap_select,
+            cancel_guard: $cancel_guard,
             cancel_queued: $cancel_queued,
             cancel_running: $cancel_running,
             get: concat!("SELECT ", columns!(), " FROM jobs WHERE id = $1"),
@@ -188,6 +190,9 @@ pub(super) struct Statements {
     pub(super) claim: &'static str,
     pub(super) claim_siblings: &'static str,
     pub(super) reap_select: &'static str,
+    /// Run first in a cancel's transaction: PostgreSQL's lock wait bound (a cancel that
+    /// waits on a worker's rows gives up and is retried, instead of deadlocking with it).
+    pub(super) cancel_guard: &'static str,
     pub(super) cancel_queued: &'static str,
     pub(super) cancel_running: &'static str,
     pub(super) get: &'static str,
@@ -692,9 +697,29 @@ macro_rules! state_machine {
             }
 
             /// queued → cancelled at once; running ones flagged (their heartbeat reads it).
+            /// A cancel of many rows races the workers settling some of them: on PostgreSQL
+            /// either may wait on the other's rows. The cancel waits at most its guard's
+            /// bound, and a conflict (a deadlock, a lock not granted, a serialization
+            /// failure) is retried with backoff, [`CANCEL_ATTEMPTS`] times in all.
             pub(super) async fn request_cancel(&self, ids: &[String]) -> Result<u64, StoreError> {
                 let ids = serde_json::Value::from(ids.to_vec()).to_string();
+                let mut attempt = 1;
+                loop {
+                    match self.cancel_once(&ids).await {
+                        Err(e) if e.is_conflict() && attempt < super::CANCEL_ATTEMPTS => {
+                            tracing::debug!(attempt, "cancel conflicted with a worker, retried: {e}");
+                            let backoff_ms = 10u64 << attempt.min(6);
+                            tokio::time::sleep(std::time::Duration::from_millis(backoff_ms)).await;
+                            attempt += 1;
+                        }
+                        r => return r,
+                    }
+                }
+            }
+
+            async fn cancel_once(&self, ids: &str) -> Result<u64, StoreError> {
                 let (_turn, mut tx) = self.begin_write(Writer::Api).await?;
+                sqlx::query(Self::SQL.cancel_guard).execute(&mut *tx).await?;
                 let queued = sqlx::query(Self::SQL.cancel_queued)
                     .bind(&ids)
                     .execute(&mut *tx)

@@ -284,7 +284,24 @@ pub enum Fault {
     Permanent,
 }
 
+/// Tries of a cancel that conflicts with the workers (see `request_cancel`): with its
+/// backoff of 20, 40, … 640 ms, about 1.3 s of retrying at most.
+pub(crate) const CANCEL_ATTEMPTS: u32 = 7;
+
 impl StoreError {
+    /// A conflict with a concurrent transaction on PostgreSQL (deadlock detected, lock not
+    /// available, serialization failure): the same transaction again may well succeed.
+    pub fn is_conflict(&self) -> bool {
+        match self {
+            StoreError::Database(sqlx::Error::Database(db)) => {
+                db.try_downcast_ref::<sqlx::postgres::PgDatabaseError>()
+                    .is_some()
+                    && matches!(db.code().as_deref(), Some("40P01" | "40001" | "55P03"))
+            }
+            _ => false,
+        }
+    }
+
     /// Classifies the failure by the driver's error and, for database errors, by SQLite's
     /// primary result code or PostgreSQL's SQLSTATE.
     pub fn fault(&self) -> Fault {

@@ -283,6 +283,9 @@ impl PgStore {
         reap_select: "SELECT id, lease, lease_owner, attempts, errors, quadsim_now_ms() AS now \
                       FROM jobs WHERE state = 'running' AND lease_expires_at < quadsim_now_ms() \
                       ORDER BY lease_expires_at LIMIT 100 FOR UPDATE SKIP LOCKED",
+        // 200 ms: a worker holds a chunk's rows for one settle (milliseconds); a wait longer
+        // than that is a conflict, retried, well before PostgreSQL's 1 s deadlock check.
+        cancel_guard: "SET LOCAL lock_timeout = '200ms'",
         cancel_queued: "UPDATE jobs SET state = 'cancelled', finished_at = quadsim_now_ms(), \
                         cancel_requested = true \
                         WHERE id IN (SELECT json_array_elements_text($1::json)) \

@@ -470,6 +470,8 @@ impl SqliteStore {
              WHERE state = 'running' AND lease_expires_at < ", now!(), " \
              ORDER BY lease_expires_at LIMIT 100"
         ),
+        // One writer at a time: nothing to wait for.
+        cancel_guard: "SELECT 1",
         cancel_queued: concat!(
             "UPDATE jobs SET state = 'cancelled', finished_at = ", now!(), ", \
              cancel_requested = true \
