@@ -43,6 +43,7 @@ pub mod math;
 pub mod metrics;
 pub mod navigation;
 pub mod plan;
+mod planner_checks;
 pub mod presets;
 pub mod reference;
 pub mod rng;
