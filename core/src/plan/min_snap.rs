@@ -216,7 +216,7 @@ impl MinSnap {
         self.legs.position[last].iter().sum()
     }
 
-    /// The highest speed and acceleration: each leg sampled at [`PEAK_SAMPLES_PER_LEG`]
+    /// The highest speed and acceleration: each leg sampled at `PEAK_SAMPLES_PER_LEG` (64)
     /// points, and the largest sample refined by golden-section search between its
     /// neighbours (to 1e-12 of the leg), so a bound met here is met along the path.
     pub fn peaks(&self) -> Peaks {
@@ -262,7 +262,7 @@ fn leg_peak(f: impl Fn(f64) -> f64) -> f64 {
 
 /// The durations that minimise the snap cost through `knots` with their total kept
 /// (Richter et al. 2016 §3.3), starting from the knots' own; each leg at least
-/// [`REFINE_MIN_FRACTION`] of its first duration.
+/// `REFINE_MIN_FRACTION` (5 %) of its first duration.
 pub fn refine_durations(knots: &[Knot]) -> Vec<f64> {
     let first: Vec<f64> = knots.windows(2).map(|w| w[1].t_s - w[0].t_s).collect();
     let n = first.len();
