@@ -16,6 +16,7 @@ fn main() -> anyhow::Result<std::process::ExitCode> {
         Command::Batch(a) => quadsim::batch::cmd_batch(a),
         Command::Openapi(a) => cmd_openapi(a),
         Command::Schema => cmd_schema(),
+        Command::Healthcheck(a) => quadsim::cli::cmd_healthcheck(a),
         Command::Completions { shell } => cmd_completions(*shell),
         Command::Serve(a) => Ok(serve_blocking(quadsim::server::serve(a.clone()))?),
         Command::Demo(a) => Ok(serve_blocking(quadsim::demo::demo(a.clone()))?),

@@ -100,6 +100,10 @@ pub struct WorkerArgs {
     /// Store and workers.
     #[command(flatten)]
     pub backend: BackendArgs,
+    /// A file refreshed every 5 s while every worker thread lives and the store takes a
+    /// write; `quadsim healthcheck` reads it (a worker serves no HTTP to probe).
+    #[arg(long, env = "QUADSIM_HEALTH_FILE")]
+    pub health_file: Option<PathBuf>,
 }
 
 /// `quadsim serve` options; each flag has an environment variable.
@@ -370,6 +374,53 @@ fn spawn_reaper(
                     "lease reaper pass failed (said once until a pass succeeds again)"
                 ),
                 Err(_) => {}
+            }
+        }
+    })
+}
+
+/// How often a worker's health file is refreshed; `quadsim healthcheck --max-age-s`
+/// defaults to six of these.
+pub const HEALTH_EVERY: Duration = Duration::from_secs(5);
+
+/// Refreshes `file` every [`HEALTH_EVERY`] while `workers` threads are alive and the store
+/// takes a write (the readiness probe's write), so a hung pool or a lost store lets it go
+/// stale. Written to a temporary name and renamed: a reader never sees half a file.
+fn spawn_health_file(
+    shared: Arc<Shared>,
+    file: PathBuf,
+    workers: usize,
+    mut stop: watch::Receiver<bool>,
+) -> tokio::task::JoinHandle<()> {
+    tokio::spawn(async move {
+        let mut failing = Episode::default();
+        let temp = file.with_extension("tmp");
+        loop {
+            let alive = shared.alive.load(std::sync::atomic::Ordering::SeqCst);
+            let healthy = alive >= workers && shared.store.probe().await.is_ok();
+            if healthy {
+                let stamp = format!("{}\n", crate::timefmt::now_ms());
+                let wrote = async {
+                    tokio::fs::write(&temp, stamp).await?;
+                    tokio::fs::rename(&temp, &file).await
+                }
+                .await;
+                match wrote {
+                    Ok(()) if failing.succeeded() => {
+                        tracing::info!(file = %file.display(), "health file written again");
+                    }
+                    Ok(()) => {}
+                    Err(e) if failing.failed() => tracing::warn!(
+                        error = %e,
+                        file = %file.display(),
+                        "cannot write the health file (said once until it is written again)"
+                    ),
+                    Err(_) => {}
+                }
+            }
+            tokio::select! {
+                _ = tokio::time::sleep(HEALTH_EVERY) => {}
+                _ = stop.changed() => return,
             }
         }
     })
@@ -656,7 +707,18 @@ pub async fn worker(args: WorkerArgs) -> Result<(), ServeError> {
         pid = std::process::id(),
         "quadsim worker running"
     );
+    let health = args.health_file.clone().map(|file| {
+        spawn_health_file(
+            Arc::clone(&shared),
+            file,
+            args.backend.workers(),
+            pool.stopping(),
+        )
+    });
     shutdown_signal().await;
+    if let Some(h) = health {
+        h.abort();
+    }
     tracing::info!("shutting down: draining running jobs");
     pool.stop().await;
     tracing::info!("stopped");

@@ -107,11 +107,22 @@ spec:
             # One simulation thread per requested core.
             - name: QUADSIM_WORKERS
               value: "2"
+            # Refreshed every 5 s while the worker's threads live and the database takes
+            # a write; the liveness probe below reads it (a worker serves no HTTP).
+            - name: QUADSIM_HEALTH_FILE
+              value: /tmp/quadsim-health
             - name: QUADSIM_DATABASE_URL
               valueFrom:
                 secretKeyRef:
                   name: quadsim-db
                   key: url
+          livenessProbe:
+            exec:
+              command: ["quadsim", "healthcheck"]
+            # The first refresh comes at start; the file may be up to 30 s old.
+            initialDelaySeconds: 10
+            periodSeconds: 10
+            timeoutSeconds: 3
           resources:
             requests:
               cpu: "2"

@@ -22,9 +22,11 @@ use crate::runner::{
 use crate::scenario::{ScenarioFile, ScenarioProblems, parse};
 
 pub mod error;
+mod health;
 mod samples;
 
 pub use self::error::CliError;
+pub use self::health::{HealthcheckArgs, cmd_healthcheck};
 
 /// quadsim: quadrotor simulation for control and planning research (NED, SI units).
 #[derive(Debug, Parser)]
@@ -56,6 +58,9 @@ pub enum Command {
     /// Print the OpenAPI document of `quadsim serve` with these flags (its limits and its
     /// security); without flags, the committed `openapi/openapi.json`.
     Openapi(crate::server::ServeArgs),
+    /// Exit 0 when this container's process is healthy: `serve` answers `GET /readyz` with
+    /// 200, or a worker's health file is fresh (the image's HEALTHCHECK, a Kubernetes exec probe).
+    Healthcheck(HealthcheckArgs),
     /// Print the JSON Schema of a scenario file (the committed `openapi/scenario.schema.json`).
     Schema,
     /// Print a shell completion script (`quadsim completions bash > /etc/bash_completion.d/quadsim`).

@@ -8,6 +8,7 @@ mod api;
 mod checked_studies;
 mod cli;
 mod comparisons;
+mod container;
 mod finite;
 mod full_disk;
 mod golden;
