@@ -185,8 +185,17 @@ impl<'de> Deserialize<'de> for Root {
 /// one value against. Served at `/v1/schemas/scenario.json`, committed as
 /// `openapi/scenario.schema.json`.
 pub fn scenario_schema() -> Value {
-    SCHEMA.clone()
+    PUBLISHED.clone()
 }
+
+/// [`SCHEMA`] as published: its tagged unions discriminated (`if`/`then` on the tag), so
+/// that a validator reports a section against the variant it names. The structural check
+/// walks the `oneOf` form, which says the same.
+static PUBLISHED: std::sync::LazyLock<Value> = std::sync::LazyLock::new(|| {
+    let mut schema = SCHEMA.clone();
+    super::schema::discriminate(&mut schema);
+    schema
+});
 
 /// Generated once: the structural check reads it on every refused file.
 pub(crate) static SCHEMA: std::sync::LazyLock<Value> = std::sync::LazyLock::new(|| {

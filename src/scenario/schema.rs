@@ -2,7 +2,7 @@
 //! (the core's `bounds`) each field states for the validator's checks, and titles for the
 //! variants of tagged sections.
 
-use serde_json::Value;
+use serde_json::{Value, json};
 
 /// Names each variant of a tagged union (`ControllerFile`'s `{"type": "geometric", …}` is
 /// `GeometricController`), so that generated clients name their classes after what they
@@ -31,6 +31,64 @@ pub fn title_variants(name: &str, schema: &mut Value) {
             v["title"] = Value::String(format!("{pascal}{base}"));
         }
     }
+}
+
+/// Rewrites every tagged union of `schema` (a `oneOf` whose variants each fix one
+/// property to a string `const`, the same property in all) as a discriminated one: the tag
+/// is required and enumerated, and one `if`/`then` per variant applies that variant's
+/// schema to an object carrying its tag. The two accept the same documents, but a
+/// validator given a `oneOf` reports an object against every variant (check-jsonschema
+/// named the hierarchical branch's fields for a geometric section), while an `if`/`then`
+/// reports it against the variant its tag names only.
+pub(super) fn discriminate(schema: &mut Value) {
+    match schema {
+        Value::Object(node) => {
+            if let Some((tag, variants)) = node.get("oneOf").and_then(tagged) {
+                let tags: Vec<Value> = variants.iter().map(|(t, _)| json!(t)).collect();
+                let branches: Vec<Value> = variants
+                    .into_iter()
+                    .map(|(t, v)| {
+                        json!({
+                            "if": { "properties": { &tag: { "const": t } }, "required": [&tag] },
+                            "then": v,
+                        })
+                    })
+                    .collect();
+                node.remove("oneOf");
+                node.insert("type".into(), json!("object"));
+                node.insert("required".into(), json!([&tag]));
+                node.insert(
+                    "properties".into(),
+                    json!({ &tag: { "type": "string", "enum": tags } }),
+                );
+                node.insert("allOf".into(), Value::Array(branches));
+            }
+            for v in node.values_mut() {
+                discriminate(v);
+            }
+        }
+        Value::Array(items) => items.iter_mut().for_each(discriminate),
+        _ => {}
+    }
+}
+
+/// A tagged union's tag property and its variants by tag, or `None` for any other `oneOf`.
+fn tagged(one_of: &Value) -> Option<(String, Vec<(String, Value)>)> {
+    let variants = one_of.as_array()?;
+    let mut key: Option<String> = None;
+    let mut out = Vec::new();
+    for v in variants {
+        let (k, t) = v["properties"].as_object()?.iter().find_map(|(k, p)| {
+            p.get("const")
+                .and_then(Value::as_str)
+                .map(|t| (k.clone(), t.to_string()))
+        })?;
+        if key.get_or_insert_with(|| k.clone()) != &k {
+            return None;
+        }
+        out.push((t, v.clone()));
+    }
+    Some((key?, out))
 }
 
 // ---- The validator's single-value bounds, in the schema --------------------------------

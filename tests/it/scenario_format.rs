@@ -382,6 +382,18 @@ fn schema_at<'a>(root: &'a Value, path: &[Value], instance: &Value) -> (String, 
                 let name = r.trim_start_matches("#/$defs/");
                 at = format!("$defs/{name}");
                 node = &root["$defs"][name];
+            } else if let Some(branches) = node.get("allOf").and_then(Value::as_array) {
+                // A discriminated union: the `then` whose `if` names the instance's tag.
+                let chosen = branches.iter().enumerate().find(|(_, b)| {
+                    b["if"]["properties"].as_object().is_some_and(|props| {
+                        props
+                            .iter()
+                            .all(|(k, p)| instance.get(k) == Some(&p["const"]))
+                    })
+                });
+                let (i, b) = chosen.unwrap_or_else(|| panic!("no branch of {at} takes {instance}"));
+                at = format!("{at}/allOf/{i}/then");
+                node = &b["then"];
             } else if let Some(variants) = node
                 .get("oneOf")
                 .or_else(|| node.get("anyOf"))
