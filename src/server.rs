@@ -58,6 +58,11 @@ pub struct BackendArgs {
     /// Log format.
     #[arg(long, env = "QUADSIM_LOG_FORMAT", value_enum, default_value = "text")]
     pub log_format: LogFormat,
+    /// Disk the embedded store holds in reserve, MiB (0: none): given back when the disk
+    /// fills so the database can checkpoint and recover; writes are refused until the disk
+    /// has twice this free again.
+    #[arg(long, env = "QUADSIM_DISK_RESERVE_MIB", default_value_t = crate::store::DEFAULT_DISK_RESERVE_BYTES >> 20)]
+    pub disk_reserve_mib: u64,
 }
 
 impl BackendArgs {
@@ -78,9 +83,16 @@ impl BackendArgs {
                 self.max_attempts
             )));
         }
+        if self.disk_reserve_mib > 4096 {
+            return Err(ServeError::Config(format!(
+                "--disk-reserve-mib must be at most 4096, got {}",
+                self.disk_reserve_mib
+            )));
+        }
         Ok(StoreOptions {
             lease: Duration::from_secs_f64(self.lease_s),
             max_attempts: self.max_attempts,
+            disk_reserve_bytes: self.disk_reserve_mib << 20,
         })
     }
 

@@ -334,6 +334,7 @@ macro_rules! state_machine {
             }
 
             pub(super) async fn probe(&self) -> Result<(), StoreError> {
+                self.space_for_writes().await?;
                 sqlx::query(Self::SQL.probe).execute(&self.pool).await?;
                 Ok(())
             }

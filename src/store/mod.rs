@@ -11,9 +11,11 @@
 #[macro_use]
 mod machine;
 mod postgres;
+mod reserve;
 mod sqlite;
 
 pub use postgres::{CHANNEL, DONE_CHANNEL, PgStore};
+pub use reserve::RESERVE_FILE;
 pub use sqlite::SqliteStore;
 
 use std::time::Duration;
@@ -270,6 +272,10 @@ pub enum StoreError {
         "data directory {0} is in use by another quadsim process (the embedded store has one owner; share a queue through PostgreSQL with --database-url)"
     )]
     Locked(String),
+    /// The embedded store refuses writes while its disk reserve is released (the disk
+    /// filled; see `store::reserve`).
+    #[error("the disk is full: writes are refused until space is freed")]
+    DiskFull,
 }
 
 /// What a store failure means for whoever asked: a passing outage, a full disk, or
@@ -305,6 +311,9 @@ impl StoreError {
     /// Classifies the failure by the driver's error and, for database errors, by SQLite's
     /// primary result code or PostgreSQL's SQLSTATE.
     pub fn fault(&self) -> Fault {
+        if matches!(self, StoreError::DiskFull) {
+            return Fault::Full;
+        }
         let StoreError::Database(e) = self else {
             // Stored JSON that does not parse and an unknown stored value are a corrupt
             // row; a locked directory is a start-up refusal.
@@ -360,9 +369,24 @@ fn database_fault(code: &str, postgres: bool) -> Fault {
 pub struct StoreHealth {
     unreachable: std::sync::atomic::AtomicBool,
     full: std::sync::atomic::AtomicBool,
+    /// The embedded store's disk reserve, released when a call finds the disk full.
+    reserve: Option<std::sync::Arc<reserve::Reserve>>,
 }
 
 impl StoreHealth {
+    /// The health of a store that holds `reserve` on its disk.
+    pub(super) fn with_reserve(reserve: std::sync::Arc<reserve::Reserve>) -> StoreHealth {
+        StoreHealth {
+            reserve: Some(reserve),
+            ..StoreHealth::default()
+        }
+    }
+
+    /// The disk reserve, when the store holds one.
+    pub(super) fn reserve(&self) -> Option<&std::sync::Arc<reserve::Reserve>> {
+        self.reserve.as_ref()
+    }
+
     fn record<T>(&self, r: &Result<T, StoreError>, wrote: bool) {
         use std::sync::atomic::Ordering::SeqCst;
         match r {
@@ -386,6 +410,9 @@ impl StoreHealth {
                     if !self.full.swap(true, SeqCst) {
                         tracing::warn!(error = %e, "the job store is full; writes get 507 until space is freed");
                     }
+                    if let Some(r) = &self.reserve {
+                        r.release();
+                    }
                 }
                 Fault::Permanent => {}
             },
@@ -397,9 +424,11 @@ impl StoreHealth {
         !self.unreachable.load(std::sync::atomic::Ordering::SeqCst)
     }
 
-    /// False after a write failed for want of space until a write succeeds again.
+    /// False after a write failed for want of space until a write succeeds again, and
+    /// while the disk reserve is released.
     pub fn writable(&self) -> bool {
         !self.full.load(std::sync::atomic::Ordering::SeqCst)
+            && !self.reserve.as_ref().is_some_and(|r| r.is_released())
     }
 }
 
@@ -459,7 +488,14 @@ pub struct StoreOptions {
     pub lease: Duration,
     /// Runs started before a job whose worker keeps being lost fails for good.
     pub max_attempts: i64,
+    /// The embedded store's disk reserve, bytes (0: none); see `store::reserve`.
+    pub disk_reserve_bytes: u64,
 }
+
+/// 8 MiB: room for the WAL checkpoint to copy what at most a few seconds of writes left
+/// uncopied (the checkpointer copies every 500 ms; a submission's rows are ~1 KB a run, a
+/// settled result up to a few MB), small beside any disk a service runs on.
+pub const DEFAULT_DISK_RESERVE_BYTES: u64 = 8 << 20;
 
 impl Default for StoreOptions {
     /// 30 s: 150 missed heartbeats, far beyond a pause of the database or the network that
@@ -468,6 +504,7 @@ impl Default for StoreOptions {
         StoreOptions {
             lease: Duration::from_secs(30),
             max_attempts: 3,
+            disk_reserve_bytes: DEFAULT_DISK_RESERVE_BYTES,
         }
     }
 }

@@ -15,6 +15,7 @@ use sqlx::sqlite::{
 };
 
 use super::machine::{Migration, Statements, Writer};
+use super::reserve::Reserve;
 use super::{
     Chunk, Fault, GroupTally, Idempotency, Inserted, JobKind, JobRecord, JobState, Keep, ListQuery,
     NewJob, Reaped, Settle, StoreError, StoreHealth, StoreOptions,
@@ -199,7 +200,19 @@ fn spawn_checkpointer(
             }
         };
         let mut failing = false;
+        let mut pass: u64 = 0;
         while alive.strong_count() > 0 {
+            pass += 1;
+            // Every other pass (1 s) while the reserve is released: take it back once the
+            // disk has room, with nobody asking readiness. A try on a full disk stops at
+            // its first short write.
+            if let Some(reserve) = health
+                .reserve()
+                .filter(|r| r.is_released() && pass.is_multiple_of(2))
+            {
+                let reserve = std::sync::Arc::clone(reserve);
+                let _ = tokio::task::spawn_blocking(move || reserve.rearm()).await;
+            }
             match checkpoint(&mut conn, &wal, !health.writable()).await {
                 Ok(()) if failing => {
                     failing = false;
@@ -278,7 +291,8 @@ impl SqliteStore {
             .connect_with(connect.clone())
             .await?;
         let lock = std::sync::Arc::new(lock);
-        let health = std::sync::Arc::new(StoreHealth::default());
+        let reserve = std::sync::Arc::new(Reserve::open(dir, options.disk_reserve_bytes));
+        let health = std::sync::Arc::new(StoreHealth::with_reserve(reserve));
         let store = SqliteStore {
             pool,
             options,
@@ -381,6 +395,23 @@ impl SqliteStore {
 
     /// The process's clock, read here rather than by a statement: an insert holds the
     /// write lock, and every statement under it delays the next writer.
+    /// The readiness probe's first step: with the reserve released, take it again if the
+    /// disk now has room (then the probe's write proves the rest), else refuse.
+    async fn space_for_writes(&self) -> Result<(), StoreError> {
+        let Some(reserve) = self.health.reserve().filter(|r| r.is_released()) else {
+            return Ok(());
+        };
+        let reserve = std::sync::Arc::clone(reserve);
+        let held = tokio::task::spawn_blocking(move || reserve.rearm())
+            .await
+            .unwrap_or(false);
+        if held {
+            Ok(())
+        } else {
+            Err(StoreError::DiskFull)
+        }
+    }
+
     async fn clock(_tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>) -> Result<i64, StoreError> {
         Ok(crate::timefmt::now_ms())
     }
@@ -392,6 +423,11 @@ impl SqliteStore {
         &self,
         writer: Writer,
     ) -> Result<(WriteTurn, sqlx::Transaction<'_, sqlx::Sqlite>), StoreError> {
+        // While the reserve is released, no write may take the space the WAL checkpoint
+        // needs (a worker took freed space within a second in the review).
+        if self.health.reserve().is_some_and(|r| r.is_released()) {
+            return Err(StoreError::DiskFull);
+        }
         let turn = self.turns.take(writer).await;
         Ok((turn, self.pool.begin_with("BEGIN IMMEDIATE").await?))
     }

@@ -2,7 +2,9 @@
 //! these tests say SKIPPED and pass), filled to the last byte. Writes answer 507 and
 //! readiness says so; reads keep working; the service starts on a full disk; a claim whose
 //! commit fails hands no job to a worker, and nothing is counted that did not happen;
-//! space freed is used again.
+//! space freed is used again; readiness agrees with writability, and a disk freed by less
+//! than the store needs stays refused (not half-working) until enough is freed, then
+//! recovers without a restart (the disk reserve, `store::reserve`).
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -50,6 +52,17 @@ impl Tmpfs {
 
     fn free(&self) {
         std::fs::remove_file(self.dir.join("filler")).unwrap();
+    }
+
+    /// Frees `bytes` of the filler only.
+    fn free_some(&self, bytes: u64) {
+        let f = std::fs::OpenOptions::new()
+            .write(true)
+            .open(self.dir.join("filler"))
+            .unwrap();
+        let len = f.metadata().unwrap().len();
+        f.set_len(len.saturating_sub(bytes)).unwrap();
+        f.sync_all().unwrap();
     }
 }
 
@@ -211,4 +224,90 @@ async fn a_claim_that_cannot_commit_hands_out_nothing_and_counts_nothing() {
     let job = api.wait(&format!("/v1/jobs/{id}")).await;
     assert_eq!(job["state"], "succeeded", "{job}");
     assert_eq!(job["attempts"], 1, "{job}");
+}
+
+/// With the WAL holding room for the readiness probe's one-row write (the review's case:
+/// `/readyz` said pass while every POST was 507), the first 507 gives the reserve back and
+/// readiness says `full` from then on; freeing less than the store needs keeps both
+/// refusing, together; freeing enough brings both back within a second or two, with no
+/// restart, and the reserve is held again.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn readiness_agrees_with_writes_and_a_partly_freed_disk_recovers_without_a_restart() {
+    let Some(fs) = Tmpfs::mount("disk-full-reserve", 24) else {
+        return;
+    };
+    let data = fs.dir.join("data");
+    let (_sqlite, store) = sqlite(&data).await;
+    let reserve = data.join(quadsim::store::RESERVE_FILE);
+    assert_eq!(std::fs::metadata(&reserve).unwrap().len(), 8 << 20);
+    let app = test_app_on(store, 1, |_| {}, None);
+    for i in 0..3 {
+        let r = app
+            .post_json(
+                "/v1/jobs",
+                &short_scenario(&format!("before-{i}")),
+                &[("prefer", "wait=30")],
+            )
+            .await;
+        assert_eq!(r.status, 200);
+    }
+    fs.fill();
+
+    let agree = |ready: &Reply, post: &Reply| {
+        assert_eq!(
+            ready.status == 200,
+            post.status != 507,
+            "readiness {} vs POST {}: {}",
+            ready.status,
+            post.status,
+            String::from_utf8_lossy(&ready.body)
+        );
+    };
+    let post = app
+        .post_json("/v1/jobs", &short_scenario("full"), &[])
+        .await;
+    assert_eq!(post.status, 507, "{}", String::from_utf8_lossy(&post.body));
+    assert!(
+        !reserve.exists(),
+        "the reserve is given back on the first full write"
+    );
+    let ready = app.get("/readyz").await;
+    assert_eq!(ready.json()["checks"]["store"], "full");
+    agree(&ready, &post);
+    let metrics = String::from_utf8(app.get("/metrics").await.body).unwrap();
+    assert!(metrics.contains("quadsim_store_writable 0"), "{metrics}");
+
+    // Less than the store needs (twice its reserve): both stay refused, together.
+    fs.free_some(2 << 20);
+    for _ in 0..4 {
+        tokio::time::sleep(Duration::from_millis(600)).await;
+        let ready = app.get("/readyz").await;
+        let post = app
+            .post_json("/v1/jobs", &short_scenario("still"), &[])
+            .await;
+        assert_eq!(ready.status, 503);
+        agree(&ready, &post);
+    }
+
+    fs.free();
+    let started = std::time::Instant::now();
+    while app.get("/readyz").await.status != 200 {
+        assert!(
+            started.elapsed() < Duration::from_secs(5),
+            "no recovery in 5 s"
+        );
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    let r = app
+        .post_json(
+            "/v1/jobs",
+            &short_scenario("after"),
+            &[("prefer", "wait=30")],
+        )
+        .await;
+    assert_eq!(r.status, 200, "{}", String::from_utf8_lossy(&r.body));
+    assert_eq!(r.json()["state"], "succeeded");
+    assert_eq!(std::fs::metadata(&reserve).unwrap().len(), 8 << 20);
+    let metrics = String::from_utf8(app.get("/metrics").await.body).unwrap();
+    assert!(metrics.contains("quadsim_store_writable 1"), "{metrics}");
 }
