@@ -600,6 +600,9 @@ pub(super) async fn batch_summary(
         }
     };
     let parent = owned(&state, &caller, &id, Some(JobKind::Batch), "batch").await?;
+    // The aggregates keep every successful child's metrics (the quantiles are exact): a
+    // render slot bounds how many are held at once.
+    let _slot = state.render_slot().await?;
     let mut table = Aggregates::new(grid_paths(&parent));
     let finished = each_child(&state.shared.store, &id, |row| {
         table.push(row);

@@ -22,6 +22,7 @@ use crate::plot::study::{self as study_figures, StudyPoint};
 use crate::plot::{FIGURES, RunData, figure};
 use crate::problem::ProblemKind;
 use crate::store::{JobKind, JobRecord};
+use tokio::sync::OwnedSemaphorePermit;
 
 const SVG: &str = "image/svg+xml";
 const HTML: &str = "text/html; charset=utf-8";
@@ -39,19 +40,22 @@ fn figure_name(file: &str) -> Result<&str, ApiError> {
         })
 }
 
-/// Every run of a job (one) or comparison (one per controller), with its result's ETag.
+/// Every run of a job (one) or comparison (one per controller), with its result's ETag,
+/// read under the render slot returned with them: a figure or report holds every sample
+/// of its runs, so the slot, not the number of requests, bounds that memory.
 async fn runs_of(
     state: &AppState,
     caller: &Caller,
     id: &str,
     kind: JobKind,
-) -> Result<(Vec<(String, Vec<u8>)>, String), ApiError> {
+) -> Result<(OwnedSemaphorePermit, Vec<(String, Vec<u8>)>, String), ApiError> {
     let what = if kind == JobKind::Run {
         "job"
     } else {
         "comparison"
     };
     let top = owned(state, caller, id, Some(kind), what).await?;
+    let slot = state.render_slot().await?;
     let members: Vec<JobRecord> = if kind == JobKind::Run {
         vec![top]
     } else {
@@ -80,17 +84,18 @@ async fn runs_of(
         runs.push((label, bytes));
         etags.push(etag);
     }
-    Ok((runs, etags.join(",")))
+    Ok((slot, runs, etags.join(",")))
 }
 
+/// Decodes `runs` and draws them on the blocking pool, holding `slot` (taken before the
+/// runs were read) until done.
 async fn render(
-    state: &AppState,
+    slot: OwnedSemaphorePermit,
     runs: Vec<(String, Vec<u8>)>,
     draw: impl FnOnce(&[RunData]) -> Option<String> + Send + 'static,
 ) -> Result<Option<String>, ApiError> {
-    // A figure decodes every sample of its runs: one render slot, like a JSON result.
-    let _slot = state.render_slot().await?;
     tokio::task::spawn_blocking(move || -> Result<Option<String>, ApiError> {
+        let _slot = slot;
         let data = runs
             .into_iter()
             .map(|(label, bytes)| RunData::from_parquet(&label, bytes))
@@ -111,9 +116,9 @@ async fn plot(
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
     let name = figure_name(&file)?.to_string();
-    let (runs, etags) = runs_of(&state, &caller, &id, kind).await?;
+    let (slot, runs, etags) = runs_of(&state, &caller, &id, kind).await?;
     let n = name.clone();
-    let svg = render(&state, runs, move |data| figure(&n, data))
+    let svg = render(slot, runs, move |data| figure(&n, data))
         .await?
         .ok_or_else(|| ApiError::internal("figure missing"))?;
     let tag = format!("{}-{name}", content_hash(etags.as_bytes()));
@@ -147,8 +152,8 @@ async fn report(
     kind: JobKind,
     headers: HeaderMap,
 ) -> Result<Response, ApiError> {
-    let (runs, etags) = runs_of(&state, &caller, &id, kind).await?;
-    let html = render(&state, runs, move |data| {
+    let (slot, runs, etags) = runs_of(&state, &caller, &id, kind).await?;
+    let html = render(slot, runs, move |data| {
         Some(if kind == JobKind::Run {
             run_report(&data[0])
         } else {
@@ -203,14 +208,27 @@ pub(super) struct BatchPlotQuery {
     kind: Option<String>,
 }
 
-/// A batch's jobs as figure points for `metric`, with its swept and drawn paths.
+/// The points of a batch's figures and their paths: what [`study_points`] reads.
+struct StudyRead {
+    parent: JobRecord,
+    points: Vec<StudyPoint>,
+    grid: Vec<String>,
+    drawn: Vec<String>,
+    /// Held while the children are read and drawn: a study's points (and a report's
+    /// aggregates) grow with its children, so slots bound that memory, not requests.
+    slot: OwnedSemaphorePermit,
+}
+
+/// A batch's jobs as figure points for `metric`, with its swept and drawn paths, read
+/// under a render slot.
 async fn study_points(
     state: &AppState,
     caller: &Caller,
     id: &str,
     metric: &str,
-) -> Result<(JobRecord, Vec<StudyPoint>, Vec<String>, Vec<String>), ApiError> {
+) -> Result<StudyRead, ApiError> {
     let parent = owned(state, caller, id, Some(JobKind::Batch), "batch").await?;
+    let slot = state.render_slot().await?;
     let mut points = Vec::new();
     each_child(&state.shared.store, id, |row| {
         points.push(StudyPoint {
@@ -222,7 +240,13 @@ async fn study_points(
     })
     .await?;
     let (grid, drawn) = (grid_paths(&parent), drawn_paths(&parent));
-    Ok((parent, points, grid, drawn))
+    Ok(StudyRead {
+        parent,
+        points,
+        grid,
+        drawn,
+        slot,
+    })
 }
 
 /// What to draw: the figure kind and its paths, from the query and the study's shape.
@@ -327,11 +351,17 @@ pub(super) async fn batch_plot(
     ApiQuery(q): ApiQuery<BatchPlotQuery>,
 ) -> Result<Response, ApiError> {
     let metric = batch_metric(&file)?;
-    let (parent, points, grid, drawn) = study_points(&state, &caller, &id, &metric).await?;
+    let StudyRead {
+        parent,
+        points,
+        grid,
+        drawn,
+        slot,
+    } = study_points(&state, &caller, &id, &metric).await?;
     let (kind, x, by) = batch_choice(&q, &grid, &drawn, &points)?;
     let name = parent.name.clone();
-    let _slot = state.render_slot().await?;
     let svg = tokio::task::spawn_blocking(move || {
+        let _slot = slot;
         draw(&kind, &name, &metric, &x, by.as_deref(), &points)
     })
     .await
@@ -358,7 +388,13 @@ pub(super) async fn batch_report_page(
     Path(id): Path<String>,
 ) -> Result<Response, ApiError> {
     let metric = "position_error_max_m".to_string();
-    let (parent, points, grid, drawn) = study_points(&state, &caller, &id, &metric).await?;
+    let StudyRead {
+        parent,
+        points,
+        grid,
+        drawn,
+        slot,
+    } = study_points(&state, &caller, &id, &metric).await?;
     let mut aggregates = Aggregates::new(grid.clone());
     each_child(&state.shared.store, &id, |row| {
         aggregates.push(row);
@@ -367,8 +403,8 @@ pub(super) async fn batch_report_page(
     .await?;
     let table = aggregates.into_table(Vec::new());
     let name = parent.name.clone();
-    let _slot = state.render_slot().await?;
     let html = tokio::task::spawn_blocking(move || {
+        let _slot = slot;
         let mut figures = Vec::new();
         let q = |kind: &str| BatchPlotQuery {
             x: None,

@@ -524,6 +524,89 @@ async fn json_results_stream_and_renders_beyond_the_slots_get_503() {
     drop(hold);
 }
 
+/// Every heavy read waits for a render slot before it reads: a batch's summary (its
+/// aggregates hold every successful child's metrics), its report and figures, and a run's
+/// report all answer 503 `busy` while the one slot is held, then 200 once it is free.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn summaries_reports_and_figures_wait_for_a_render_slot() {
+    let app = test_app(
+        Backend::Sqlite,
+        "hard-render-slots",
+        1,
+        |c| {
+            c.max_renders = 1;
+            c.render_wait = Duration::from_millis(200);
+        },
+        None,
+    )
+    .await;
+    let r = app
+        .post_json(
+            "/v1/jobs",
+            &scenario_json("report-4-geometric"),
+            &[("prefer", "wait=30")],
+        )
+        .await;
+    assert_eq!(r.status, 200);
+    let job = r.json()["id"].as_str().unwrap().to_string();
+    let batch = app
+        .post_json(
+            "/v1/batches",
+            &json!({ "scenarios": [short_scenario("a"), short_scenario("b")] }),
+            &[],
+        )
+        .await;
+    assert_eq!(
+        batch.status,
+        202,
+        "{}",
+        String::from_utf8_lossy(&batch.body)
+    );
+    let batch = batch.json()["id"].as_str().unwrap().to_string();
+    let done = app.wait(&format!("/v1/batches/{batch}")).await;
+    assert_eq!(done["state"], "succeeded", "{done}");
+    let heavy = [
+        format!("/v1/batches/{batch}/summary"),
+        format!("/v1/batches/{batch}/report"),
+        format!("/v1/batches/{batch}/plots/position_error_max_m.svg"),
+        format!("/v1/jobs/{job}/report"),
+    ];
+    for uri in &heavy {
+        assert_eq!(app.get(uri).await.status, 200, "{uri}");
+    }
+    // A client that does not read its streamed result holds the one slot.
+    use tower::ServiceExt;
+    let hold = app
+        .router
+        .clone()
+        .oneshot(
+            axum::http::Request::builder()
+                .uri(format!("/v1/jobs/{job}/result"))
+                .body(axum::body::Body::empty())
+                .unwrap(),
+        )
+        .await
+        .unwrap();
+    assert_eq!(hold.status(), 200);
+    for uri in &heavy {
+        let r = app.get(uri).await;
+        assert_eq!(r.status, 503, "{uri} did not wait for a slot");
+        assert_eq!(r.json()["type"], "tag:quadsim,2026:problem/busy", "{uri}");
+    }
+    drop(hold);
+    for uri in &heavy {
+        let mut r = app.get(uri).await;
+        for _ in 0..20 {
+            if r.status == 200 {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+            r = app.get(uri).await;
+        }
+        assert_eq!(r.status, 200, "{uri}");
+    }
+}
+
 /// A TCP proxy to PostgreSQL that can cut the database off: while `outage` is true, open
 /// connections are dropped and new ones are accepted but never answered (a database host
 /// that went away: only a timeout ends a connection attempt).
