@@ -14,7 +14,8 @@ use tokio::io::{AsyncReadExt, AsyncWriteExt};
 use tokio::net::TcpStream;
 
 use crate::support::{
-    Backend, long_scenario, on_both_stores, post, scenario_json, scratch, short_scenario, test_app,
+    Backend, TestApp, long_scenario, on_both_stores, post, scenario_json, scratch, short_scenario,
+    test_app,
 };
 
 /// A server on the embedded store with its connection limits tightened for a test.
@@ -458,11 +459,13 @@ async fn headers_keys_and_bounds() {
     assert_eq!(page.header("x-content-type-options"), Some("nosniff"));
 }
 
-#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn json_results_stream_and_renders_beyond_the_slots_get_503() {
+/// An app with one render slot (waited for 200 ms) and a finished 50 s run at 100 Hz:
+/// about 5 MB of JSON result, far more than the chunks in flight, so a client that does
+/// not read it holds the slot.
+async fn one_render_slot(test: &str) -> (TestApp, String) {
     let app = test_app(
         Backend::Sqlite,
-        "hard-renders",
+        test,
         1,
         |c| {
             c.max_renders = 1;
@@ -471,7 +474,6 @@ async fn json_results_stream_and_renders_beyond_the_slots_get_503() {
         None,
     )
     .await;
-    // 50 s at 100 Hz: about 5 MB of JSON, far more than the chunks in flight.
     let r = app
         .post_json(
             "/v1/jobs",
@@ -481,6 +483,12 @@ async fn json_results_stream_and_renders_beyond_the_slots_get_503() {
         .await;
     assert_eq!(r.status, 200);
     let id = r.json()["id"].as_str().unwrap().to_string();
+    (app, id)
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn json_results_stream_and_renders_beyond_the_slots_get_503() {
+    let (app, id) = one_render_slot("hard-renders").await;
     let uri = format!("/v1/jobs/{id}/result");
     let req = || {
         axum::http::Request::builder()
@@ -529,26 +537,7 @@ async fn json_results_stream_and_renders_beyond_the_slots_get_503() {
 /// report all answer 503 `busy` while the one slot is held, then 200 once it is free.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn summaries_reports_and_figures_wait_for_a_render_slot() {
-    let app = test_app(
-        Backend::Sqlite,
-        "hard-render-slots",
-        1,
-        |c| {
-            c.max_renders = 1;
-            c.render_wait = Duration::from_millis(200);
-        },
-        None,
-    )
-    .await;
-    let r = app
-        .post_json(
-            "/v1/jobs",
-            &scenario_json("report-4-geometric"),
-            &[("prefer", "wait=30")],
-        )
-        .await;
-    assert_eq!(r.status, 200);
-    let job = r.json()["id"].as_str().unwrap().to_string();
+    let (app, job) = one_render_slot("hard-render-slots").await;
     let batch = app
         .post_json(
             "/v1/batches",
