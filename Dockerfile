@@ -8,7 +8,7 @@
 #   docker build --build-arg RUST_IMAGE=rust:1.95-bookworm@sha256:<digest> \
 #                --build-arg RUNTIME_IMAGE=gcr.io/distroless/cc-debian12:nonroot@sha256:<digest> .
 # and bump them the same way (the digest of the new tag). The defaults are tags: this
-# repository's CI has no registry access to resolve a digest (see ARCHITECTURE.md).
+# repository's CI has no registry access to resolve a digest (see DECISIONS.md).
 # Labels: --build-arg REVISION=$(git rev-parse HEAD) --build-arg SOURCE=<clone URL>.
 ARG RUST_IMAGE=rust:1.95-bookworm
 ARG RUNTIME_IMAGE=gcr.io/distroless/cc-debian12:nonroot
