@@ -205,12 +205,12 @@ impl PgStore {
         Ok(0)
     }
 
-    /// The database's clock, which every replica agrees on.
     /// The database server's disk is its own: nothing to check here.
     async fn space_for_writes(&self) -> Result<(), StoreError> {
         Ok(())
     }
 
+    /// The database's clock, which every replica agrees on.
     async fn clock(tx: &mut sqlx::Transaction<'_, sqlx::Postgres>) -> Result<i64, StoreError> {
         Ok(sqlx::query_scalar(Self::SQL.now)
             .fetch_one(&mut **tx)

@@ -393,8 +393,6 @@ impl SqliteStore {
         Ok(n)
     }
 
-    /// The process's clock, read here rather than by a statement: an insert holds the
-    /// write lock, and every statement under it delays the next writer.
     /// The readiness probe's first step: with the reserve released, take it again if the
     /// disk now has room (then the probe's write proves the rest), else refuse.
     async fn space_for_writes(&self) -> Result<(), StoreError> {
@@ -412,6 +410,8 @@ impl SqliteStore {
         }
     }
 
+    /// The process's clock, read here rather than by a statement: an insert holds the
+    /// write lock, and every statement under it delays the next writer.
     async fn clock(_tx: &mut sqlx::Transaction<'_, sqlx::Sqlite>) -> Result<i64, StoreError> {
         Ok(crate::timefmt::now_ms())
     }
