@@ -247,17 +247,7 @@ fn quadsim_batch_refuses_and_skips_the_draws_the_service_does() {
     body["on_invalid"] = json!("skip");
     // A dry run says what would run, and runs nothing.
     std::fs::write(&doc, body.to_string()).unwrap();
-    let dry = std::process::Command::new(env!("CARGO_BIN_EXE_quadsim"))
-        .arg("batch")
-        .arg(&doc)
-        .arg("--dry-run")
-        .output()
-        .unwrap();
-    assert!(
-        dry.status.success(),
-        "{}",
-        String::from_utf8_lossy(&dry.stderr)
-    );
+    let dry = crate::support::quadsim_ok(["batch".as_ref(), doc.as_os_str(), "--dry-run".as_ref()]);
     let d: Value = serde_json::from_slice(&dry.stdout).unwrap();
     assert_eq!(d["jobs"], n - bad.len());
     assert_eq!(d["skipped"], bad.len());

@@ -7,11 +7,7 @@ use std::process::{Command, Output};
 use serde_json::Value;
 
 fn quadsim(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_quadsim"))
-        .args(args)
-        .current_dir(crate::support::root())
-        .output()
-        .unwrap()
+    crate::support::quadsim(args)
 }
 
 #[test]

@@ -5,7 +5,6 @@
 //! self-contained page.
 
 use std::collections::HashSet;
-use std::process::Command;
 
 use serde_json::json;
 
@@ -27,17 +26,9 @@ fn cli_plots(scenario_and_suffix: &str) -> std::path::PathBuf {
 
 /// Runs `quadsim ARGS LAST` from the repository root and asserts that it succeeded.
 fn quadsim_cli(args: &[&str], last: &std::path::Path) {
-    let out = Command::new(env!("CARGO_BIN_EXE_quadsim"))
-        .args(args)
-        .arg(last)
-        .current_dir(crate::support::root())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let mut all: Vec<&std::ffi::OsStr> = args.iter().map(|a| a.as_ref()).collect();
+    all.push(last.as_os_str());
+    crate::support::quadsim_ok(all);
 }
 
 fn read(dir: &std::path::Path, name: &str) -> String {

@@ -4,7 +4,9 @@
 
 use serde_json::{Value, json};
 
-use crate::support::{Backend, TestApp, chunked_study, on_both_stores, short_scenario, test_app};
+use crate::support::{
+    Backend, TestApp, chunked_study, on_both_stores, quadsim_ok, short_scenario, test_app,
+};
 
 /// A Monte Carlo study: the report's gains under a mass drawn from N(1.2, 0.9²) (some
 /// draws ≤ 0, which no vehicle has) and a start drawn per axis.
@@ -292,18 +294,9 @@ async fn quadsim_batch_writes_the_table_the_service_serves(backend: Backend) {
     std::fs::write(&doc, body.to_string()).unwrap();
     let (m, sum) = (dir.join("metrics.json"), dir.join("summary.parquet"));
     let quadsim_batch = |args: &[&std::ffi::OsStr]| {
-        let out = std::process::Command::new(env!("CARGO_BIN_EXE_quadsim"))
-            .arg("batch")
-            .arg(&doc)
-            .args(args)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        out
+        let mut all: Vec<&std::ffi::OsStr> = vec!["batch".as_ref(), doc.as_os_str()];
+        all.extend_from_slice(args);
+        quadsim_ok(all)
     };
     let out = quadsim_batch(&[
         "--workers".as_ref(),
@@ -742,18 +735,14 @@ async fn the_shipped_robustness_study_keeps_its_golden_aggregates_and_moves_as_t
     // `quadsim batch` writes the same metrics table (but for job ids).
     let dir = crate::support::scratch("robustness-cli");
     let out_m = dir.join("metrics.json");
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_quadsim"))
-        .arg("batch")
-        .arg(&file)
-        .args(["--workers", "2", "--metrics"])
-        .arg(&out_m)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    quadsim_ok([
+        "batch".as_ref(),
+        file.as_os_str(),
+        "--workers".as_ref(),
+        "2".as_ref(),
+        "--metrics".as_ref(),
+        out_m.as_os_str(),
+    ]);
     let local: Value = serde_json::from_slice(&std::fs::read(&out_m).unwrap()).unwrap();
     for name in m["column_order"].as_array().unwrap() {
         let name = name.as_str().unwrap();

@@ -6,7 +6,7 @@
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use serde_json::{Value, json};
 
-use crate::support::{Backend, short_scenario, test_app};
+use crate::support::{Backend, quadsim, quadsim_ok, short_scenario, test_app};
 
 #[test]
 fn swept_strings_objects_counts_and_drawn_units_have_their_types() {
@@ -25,28 +25,21 @@ fn swept_strings_objects_counts_and_drawn_units_have_their_types() {
     let doc = dir.join("study.json");
     std::fs::write(&doc, body.to_string()).unwrap();
     let batch = |metrics: &str, summary: &str| {
-        let out = std::process::Command::new(env!("CARGO_BIN_EXE_quadsim"))
-            .arg("batch")
-            .arg(&doc)
-            .args(["--workers", "2", "--metrics"])
-            .arg(dir.join(metrics))
-            .arg("--summary")
-            .arg(dir.join(summary))
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        let (m, s) = (dir.join(metrics), dir.join(summary));
+        quadsim_ok([
+            "batch".as_ref(),
+            doc.as_os_str(),
+            "--workers".as_ref(),
+            "2".as_ref(),
+            "--metrics".as_ref(),
+            m.as_os_str(),
+            "--summary".as_ref(),
+            s.as_os_str(),
+        ]);
     };
     batch("metrics.json", "summary.json");
     // With no output file, a line per cell.
-    let printed = std::process::Command::new(env!("CARGO_BIN_EXE_quadsim"))
-        .arg("batch")
-        .arg(&doc)
-        .output()
-        .unwrap();
+    let printed = quadsim(["batch".as_ref(), doc.as_os_str()]);
     let text = String::from_utf8(printed.stdout).unwrap();
     assert_eq!(text.lines().count(), 5, "a header and four cells: {text}");
     let header: Vec<&str> = text.lines().next().unwrap().split_whitespace().collect();

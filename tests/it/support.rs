@@ -18,6 +18,30 @@ pub(crate) fn scenario_files() -> Vec<PathBuf> {
     v
 }
 
+/// Runs the `quadsim` executable with `args` from the repository root.
+pub(crate) fn quadsim<S: AsRef<std::ffi::OsStr>>(
+    args: impl IntoIterator<Item = S>,
+) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_quadsim"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .unwrap()
+}
+
+/// [`quadsim`], asserting that it succeeded (its stderr is the failure's message).
+pub(crate) fn quadsim_ok<S: AsRef<std::ffi::OsStr>>(
+    args: impl IntoIterator<Item = S>,
+) -> std::process::Output {
+    let out = quadsim(args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 /// A fresh scratch directory under the target directory.
 pub(crate) fn scratch(name: &str) -> PathBuf {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join(name);

@@ -4,7 +4,6 @@
 //! refused at its pointer before anything runs.
 
 use std::ops::ControlFlow;
-use std::process::Command;
 use std::sync::Arc;
 
 use serde_json::{Value, json};
@@ -12,7 +11,7 @@ use serde_json::{Value, json};
 use quadsim::scenario::parse;
 use quadsim_core::{ResourceLimits, Sample};
 
-use crate::support::{Backend, problems, scenario_json, scratch, test_app};
+use crate::support::{Backend, problems, quadsim, quadsim_ok, scenario_json, scratch, test_app};
 
 fn square(planner_type: &str) -> Value {
     let mut doc = scenario_json("waypoints-1-poly7-square");
@@ -293,16 +292,7 @@ fn the_cli_reads_samples_from_csv_and_parquet() {
     let with_file = dir.join("placeholder.json");
     std::fs::write(&with_file, placeholder.to_string()).unwrap();
     let run = |args: &[&std::ffi::OsStr]| {
-        let out = Command::new(env!("CARGO_BIN_EXE_quadsim"))
-            .args(args)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let mut v: Value = serde_json::from_slice(&out.stdout).unwrap();
+        let mut v: Value = serde_json::from_slice(&quadsim_ok(args).stdout).unwrap();
         v.as_object_mut().unwrap().remove("scenario_hash");
         v
     };
@@ -319,28 +309,22 @@ fn the_cli_reads_samples_from_csv_and_parquet() {
     }
     // A bad cell names its line and column; another planner refuses the flag.
     std::fs::write(dir.join("bad.csv"), "t_s,x_m,y_m,z_m\n0,0,0,-5\n1,x,0,-5\n").unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_quadsim"))
-        .args([
-            "run".as_ref(),
-            with_file.as_os_str(),
-            "--samples".as_ref(),
-            dir.join("bad.csv").as_os_str(),
-        ])
-        .output()
-        .unwrap();
+    let out = quadsim([
+        "run".as_ref(),
+        with_file.as_os_str(),
+        "--samples".as_ref(),
+        dir.join("bad.csv").as_os_str(),
+    ]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("line 3: `x_m` is not a number"));
     let square_file = dir.join("square.json");
     std::fs::write(&square_file, square("min_snap").to_string()).unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_quadsim"))
-        .args([
-            "run".as_ref(),
-            square_file.as_os_str(),
-            "--samples".as_ref(),
-            dir.join("ref.csv").as_os_str(),
-        ])
-        .output()
-        .unwrap();
+    let out = quadsim([
+        "run".as_ref(),
+        square_file.as_os_str(),
+        "--samples".as_ref(),
+        dir.join("ref.csv").as_os_str(),
+    ]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("must be {\"type\": \"sampled\"}"));
 }
