@@ -351,18 +351,18 @@ pub(super) async fn batch_plot(
     ApiQuery(q): ApiQuery<BatchPlotQuery>,
 ) -> Result<Response, ApiError> {
     let metric = batch_metric(&file)?;
-    let StudyRead {
-        parent,
-        points,
-        grid,
-        drawn,
-        slot,
-    } = study_points(&state, &caller, &id, &metric).await?;
-    let (kind, x, by) = batch_choice(&q, &grid, &drawn, &points)?;
-    let name = parent.name.clone();
+    let read = study_points(&state, &caller, &id, &metric).await?;
+    let (kind, x, by) = batch_choice(&q, &read.grid, &read.drawn, &read.points)?;
+    // `read.slot` stays with this handler until it returns, after the figure is drawn.
     let svg = tokio::task::spawn_blocking(move || {
-        let _slot = slot;
-        draw(&kind, &name, &metric, &x, by.as_deref(), &points)
+        draw(
+            &kind,
+            &read.parent.name,
+            &metric,
+            &x,
+            by.as_deref(),
+            &read.points,
+        )
     })
     .await
     .map_err(ApiError::internal)?;
@@ -388,23 +388,23 @@ pub(super) async fn batch_report_page(
     Path(id): Path<String>,
 ) -> Result<Response, ApiError> {
     let metric = "position_error_max_m".to_string();
-    let StudyRead {
-        parent,
-        points,
-        grid,
-        drawn,
-        slot,
-    } = study_points(&state, &caller, &id, &metric).await?;
-    let mut aggregates = Aggregates::new(grid.clone());
+    let read = study_points(&state, &caller, &id, &metric).await?;
+    let mut aggregates = Aggregates::new(read.grid.clone());
     each_child(&state.shared.store, &id, |row| {
         aggregates.push(row);
         Ok::<_, ApiError>(())
     })
     .await?;
     let table = aggregates.into_table(Vec::new());
-    let name = parent.name.clone();
     let html = tokio::task::spawn_blocking(move || {
-        let _slot = slot;
+        let StudyRead {
+            parent,
+            points,
+            grid,
+            drawn,
+            slot: _slot,
+        } = read;
+        let name = parent.name;
         let mut figures = Vec::new();
         let q = |kind: &str| BatchPlotQuery {
             x: None,
