@@ -24,6 +24,9 @@ pub(crate) struct Reserve {
     path: PathBuf,
     bytes: u64,
     released: AtomicBool,
+    /// Held while the file is written: the readiness probe and the checkpointer may both
+    /// try, and one's failed try must not remove the file the other just wrote.
+    writing: std::sync::Mutex<()>,
 }
 
 impl Reserve {
@@ -34,6 +37,7 @@ impl Reserve {
             path: dir.join(RESERVE_FILE),
             bytes,
             released: AtomicBool::new(true),
+            writing: std::sync::Mutex::new(()),
         };
         let held = std::fs::metadata(&reserve.path).is_ok_and(|m| m.len() == bytes);
         if bytes == 0 || held {
@@ -73,6 +77,10 @@ impl Reserve {
         if !self.is_released() {
             return true;
         }
+        let Ok(_writing) = self.writing.try_lock() else {
+            // Another try is under way: its answer is the one that counts.
+            return false;
+        };
         match self.write_twice_and_cut() {
             Ok(()) => {
                 if self.released.swap(false, SeqCst) {

@@ -40,7 +40,7 @@ fn quick() -> StoreOptions {
     StoreOptions {
         lease: Duration::from_millis(300),
         max_attempts: 2,
-        ..StoreOptions::default()
+        disk_reserve_bytes: 0,
     }
 }
 

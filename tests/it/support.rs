@@ -187,7 +187,13 @@ pub(crate) async fn test_app(
     tweak: impl FnOnce(&mut ApiConfig),
     before_run: Option<fn(&str)>,
 ) -> TestApp {
-    let store = open_store(backend, name, StoreOptions::default())
+    // No disk reserve: an app per test would leave 8 MiB behind each (the full-disk
+    // tests, which are about it, open their stores with the default).
+    let options = StoreOptions {
+        disk_reserve_bytes: 0,
+        ..StoreOptions::default()
+    };
+    let store = open_store(backend, name, options)
         .await
         .expect("the caller checked the backend is configured");
     test_app_on(store, workers, tweak, before_run)
