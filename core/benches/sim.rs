@@ -282,7 +282,7 @@ fn cloud_nearest_1e5(bencher: Bencher) {
 /// reference (the "at most 5 % against poly7").
 #[divan::bench(args = ["poly7", "min_snap", "sampled"])]
 fn reference_scenario(bencher: Bencher, kind: &str) {
-    use quadsim_core::plan::{MinSnapParams, SampledParams, SnapWaypoint};
+    use quadsim_core::plan::{MinSnapParams, SampledParams};
     let mut parts = report("2-hierarchical-high");
     let points = [
         [2.0, -2.0, -5.5],
@@ -290,23 +290,7 @@ fn reference_scenario(bencher: Bencher, kind: &str) {
         [5.0, -3.5, -6.5],
         [6.0, -4.0, -7.0],
     ];
-    let min_snap = MinSnapParams {
-        waypoints: points
-            .iter()
-            .map(|p| SnapWaypoint {
-                position_m: Vec3::new(p[0], p[1], p[2]),
-                yaw_rad: std::f64::consts::FRAC_PI_4,
-                duration_s: 5.0,
-                velocity_m_s: None,
-                acceleration_m_s2: None,
-            })
-            .collect(),
-        start_time_s: 0.0,
-        refine_times: false,
-        max_speed_m_s: None,
-        max_acceleration_m_s2: None,
-        time_scaling: false,
-    };
+    let min_snap = MinSnapParams::through(&points, std::f64::consts::FRAC_PI_4, 5.0);
     match kind {
         "min_snap" => parts.planner = PlannerParams::MinSnap(min_snap),
         "sampled" => {

@@ -59,25 +59,13 @@ fn main() {
             s
         }),
         ("minimum snap through waypoints", {
-            use quadsim_core::plan::{MinSnapParams, SnapWaypoint};
+            use quadsim_core::plan::MinSnapParams;
             let mut s = presets::report_tracking();
-            s.planner = quadsim_core::PlannerParams::MinSnap(MinSnapParams {
-                waypoints: [[3.0, -2.0, -5.5], [6.0, -4.0, -7.0]]
-                    .iter()
-                    .map(|p| SnapWaypoint {
-                        position_m: quadsim_core::Vec3::new(p[0], p[1], p[2]),
-                        yaw_rad: 0.0,
-                        duration_s: 0.4,
-                        velocity_m_s: None,
-                        acceleration_m_s2: None,
-                    })
-                    .collect(),
-                start_time_s: 0.0,
-                refine_times: false,
-                max_speed_m_s: None,
-                max_acceleration_m_s2: None,
-                time_scaling: false,
-            });
+            s.planner = quadsim_core::PlannerParams::MinSnap(MinSnapParams::through(
+                &[[3.0, -2.0, -5.5], [6.0, -4.0, -7.0]],
+                0.0,
+                0.4,
+            ));
             s
         }),
         (

@@ -82,6 +82,28 @@ pub struct Built {
 }
 
 impl MinSnapParams {
+    /// Through `points_m` (NED) at heading `yaw_rad`, each leg `duration_s` long: nothing
+    /// pinned, times as given, no bounds; the plain case benches and tests fly.
+    pub fn through(points_m: &[[f64; 3]], yaw_rad: f64, duration_s: f64) -> MinSnapParams {
+        MinSnapParams {
+            waypoints: points_m
+                .iter()
+                .map(|p| SnapWaypoint {
+                    position_m: Vec3::new(p[0], p[1], p[2]),
+                    yaw_rad,
+                    duration_s,
+                    velocity_m_s: None,
+                    acceleration_m_s2: None,
+                })
+                .collect(),
+            start_time_s: 0.0,
+            refine_times: false,
+            max_speed_m_s: None,
+            max_acceleration_m_s2: None,
+            time_scaling: false,
+        }
+    }
+
     /// Every rule its values break on their own (`max_waypoints`: the list's limit; the
     /// first waypoint against the start is the scenario's rule).
     pub fn problems(&self, max_waypoints: usize) -> Vec<Invalid<PlannerField>> {

@@ -324,23 +324,7 @@ fn the_peaks_sampled_per_leg_are_the_finely_sampled_ones() {
 }
 
 fn min_snap(points: &[[f64; 3]]) -> PlannerParams {
-    PlannerParams::MinSnap(MinSnapParams {
-        waypoints: points
-            .iter()
-            .map(|p| SnapWaypoint {
-                position_m: Vec3::new(p[0], p[1], p[2]),
-                yaw_rad: 0.0,
-                duration_s: 2.0,
-                velocity_m_s: None,
-                acceleration_m_s2: None,
-            })
-            .collect(),
-        start_time_s: 0.0,
-        refine_times: false,
-        max_speed_m_s: None,
-        max_acceleration_m_s2: None,
-        time_scaling: false,
-    })
+    PlannerParams::MinSnap(MinSnapParams::through(points, 0.0, 2.0))
 }
 
 #[test]
