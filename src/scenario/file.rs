@@ -210,6 +210,17 @@ pub(crate) static SCHEMA: std::sync::LazyLock<Value> = std::sync::LazyLock::new(
     root
 });
 
+/// Each waypoint's heading: its own, or the one before it (the start's for the first).
+fn headings(
+    given: impl Iterator<Item = Option<f64>>,
+    initial_yaw_rad: f64,
+) -> impl Iterator<Item = f64> {
+    given.scan(initial_yaw_rad, |yaw, g| {
+        *yaw = g.unwrap_or(*yaw);
+        Some(*yaw)
+    })
+}
+
 impl ScenarioFile {
     /// Each leg's duration: its own, or its length over `mean_speed_m_s` from the point
     /// before (the start for the first). The mean speed is the format's (the core sees
@@ -287,15 +298,12 @@ impl ScenarioFile {
             PlannerFile::Poly7Waypoints(w) => {
                 let legs = w.waypoints.iter().map(|p| (p.position_m, p.duration_s));
                 let durations = self.leg_durations(legs, w.mean_speed_m_s, &mut found);
-                let mut yaw = initial_yaw;
-                let waypoints = (w.waypoints.iter().zip(durations))
-                    .map(|(p, duration_s)| {
-                        yaw = p.yaw_rad.unwrap_or(yaw);
-                        Waypoint {
-                            position_m: v3(&p.position_m),
-                            yaw_rad: yaw,
-                            duration_s,
-                        }
+                let yaws = headings(w.waypoints.iter().map(|p| p.yaw_rad), initial_yaw);
+                let waypoints = (w.waypoints.iter().zip(durations).zip(yaws))
+                    .map(|((p, duration_s), yaw_rad)| Waypoint {
+                        position_m: v3(&p.position_m),
+                        yaw_rad,
+                        duration_s,
                     })
                     .collect();
                 PlannerParams::Waypoints(WaypointParams {
@@ -306,17 +314,14 @@ impl ScenarioFile {
             PlannerFile::MinSnap(w) => {
                 let legs = w.waypoints.iter().map(|p| (p.position_m, p.duration_s));
                 let durations = self.leg_durations(legs, w.mean_speed_m_s, &mut found);
-                let mut yaw = initial_yaw;
-                let waypoints = (w.waypoints.iter().zip(durations))
-                    .map(|(p, duration_s)| {
-                        yaw = p.yaw_rad.unwrap_or(yaw);
-                        SnapWaypoint {
-                            position_m: v3(&p.position_m),
-                            yaw_rad: yaw,
-                            duration_s,
-                            velocity_m_s: p.velocity_m_s.as_ref().map(v3),
-                            acceleration_m_s2: p.acceleration_m_s2.as_ref().map(v3),
-                        }
+                let yaws = headings(w.waypoints.iter().map(|p| p.yaw_rad), initial_yaw);
+                let waypoints = (w.waypoints.iter().zip(durations).zip(yaws))
+                    .map(|((p, duration_s), yaw_rad)| SnapWaypoint {
+                        position_m: v3(&p.position_m),
+                        yaw_rad,
+                        duration_s,
+                        velocity_m_s: p.velocity_m_s.as_ref().map(v3),
+                        acceleration_m_s2: p.acceleration_m_s2.as_ref().map(v3),
                     })
                     .collect();
                 PlannerParams::MinSnap(MinSnapParams {
