@@ -15,7 +15,7 @@ pub use self::columns::{
     ROTOR_SPEED_COLUMNS, Trajectory, TrajectoryCollector, every_column,
 };
 pub use self::parquet::{
-    NamedColumns, ParquetError, ParquetSink, read_parquet_columns, write_parquet,
+    NamedColumns, ParquetError, ParquetSink, UNITS_KEY, read_parquet_columns, write_parquet,
 };
 pub use self::stream::{
     ColumnarDoc, ParquetSource, StreamError, spool_file, write_run_json, write_stacked_json,

@@ -1,7 +1,8 @@
 //! The full result as Parquet: one row per sample, one Float64 column per [`COLUMNS`]
 //! entry (plus the nullable `min_clearance_m`), each field carrying its `unit` and
 //! `description` in its metadata; the file's key-value metadata holds the scenario, the
-//! summary, the engine version, the seed and the frame. Snappy-compressed (the one codec
+//! summary, the engine version, the seed, the frame and every column's unit
+//! (`quadsim.units`). Snappy-compressed (the one codec
 //! built in, to keep C out of the build).
 
 use std::collections::HashMap;
@@ -20,6 +21,7 @@ use quadsim_core::{RunSummary, Sample};
 
 use super::columns::{CLEARANCE_COLUMN, ColumnSet, Trajectory};
 use super::summary::{ResultMeta, summary_json};
+use serde_json::{Map, Value, json};
 
 /// Writing or reading Parquet failed.
 #[derive(Debug, thiserror::Error)]
@@ -39,6 +41,26 @@ fn field(name: &str, unit: &str, description: &str, nullable: bool) -> Field {
     ]))
 }
 
+/// The key of a Parquet file's key-value metadata that holds `{column: unit}` as JSON:
+/// the units where every reader finds them (polars and DuckDB read no Arrow field
+/// metadata; DuckDB's `parquet_kv_metadata` reads this).
+pub const UNITS_KEY: &str = "quadsim.units";
+
+/// `metadata` with [`UNITS_KEY`] set from the `unit` of each of `fields` that has one (an
+/// entry already there, as in a table read back from a file, is replaced).
+pub(super) fn with_units(fields: &[Field], metadata: &[(String, String)]) -> Vec<(String, String)> {
+    let units: Map<String, Value> = fields
+        .iter()
+        .filter_map(|f| Some((f.name().clone(), json!(f.metadata().get("unit")?))))
+        .collect();
+    metadata
+        .iter()
+        .filter(|(k, _)| k != UNITS_KEY)
+        .cloned()
+        .chain([(UNITS_KEY.to_string(), Value::Object(units).to_string())])
+        .collect()
+}
+
 /// Rows buffered before they are encoded: 8 192 rows × 48 columns × 8 bytes ≈ 3 MiB.
 const CHUNK_ROWS: usize = 8192;
 
@@ -47,9 +69,10 @@ const CHUNK_ROWS: usize = 8192;
 /// time.
 const ROW_GROUP_ROWS: usize = 65_536;
 
-/// The key-value metadata known before a run ends (the summary is added at the end).
-fn provenance(meta: &ResultMeta) -> Vec<(&'static str, String)> {
-    vec![
+/// The key-value metadata known before a run ends (the summary is added at the end; the
+/// units, from the fields, by [`with_units`]).
+fn provenance(meta: &ResultMeta) -> Vec<(String, String)> {
+    [
         ("quadsim.scenario", meta.scenario_json.clone()),
         ("quadsim.engine_version", meta.engine_version.clone()),
         ("quadsim.seed", meta.seed.to_string()),
@@ -58,6 +81,8 @@ fn provenance(meta: &ResultMeta) -> Vec<(&'static str, String)> {
         ("quadsim.frame", "NED".to_string()),
         ("quadsim.euler_order", "ZYX".to_string()),
     ]
+    .map(|(k, v)| (k.to_string(), v))
+    .into()
 }
 
 /// A result's Parquet, written as the run goes: samples are buffered 8 192 at a
@@ -88,13 +113,9 @@ impl<W: Write + Send> ParquetSink<W> {
             CLEARANCE_COLUMN.2,
             true,
         ));
-        let kv = provenance(meta);
+        let kv = with_units(&fields, &provenance(meta));
         let schema = Arc::new(
-            Schema::new(fields).with_metadata(
-                kv.iter()
-                    .map(|(k, v)| (k.to_string(), v.clone()))
-                    .collect::<HashMap<String, String>>(),
-            ),
+            Schema::new(fields).with_metadata(kv.iter().cloned().collect::<HashMap<_, _>>()),
         );
         // Simulated floats barely repeat: dictionaries cost time and then fall back, and
         // snappy finds little in raw IEEE bytes. BYTE_STREAM_SPLIT groups each byte
@@ -106,9 +127,7 @@ impl<W: Write + Send> ParquetSink<W> {
             .set_compression(Compression::SNAPPY)
             .set_max_row_group_row_count(Some(ROW_GROUP_ROWS))
             .set_key_value_metadata(Some(
-                kv.into_iter()
-                    .map(|(k, v)| KeyValue::new(k.to_string(), v))
-                    .collect(),
+                kv.into_iter().map(|(k, v)| KeyValue::new(k, v)).collect(),
             ))
             .build();
         // The Arrow schema (field units, and the summary in its metadata, where pyarrow's

@@ -24,7 +24,7 @@ use parquet::file::reader::ChunkReader;
 use serde_json::{Map, Value, json};
 
 use super::parquet::{ParquetError, key_values};
-use super::tables::{ENCODING_KEY, table_properties, table_schema, unit_field, unit_of};
+use super::tables::{ENCODING_KEY, table_layout, unit_field, unit_of};
 
 /// Rows decoded at a time: 8 192 rows of one Float64 column are 64 KiB.
 const BATCH_ROWS: usize = 8192;
@@ -416,9 +416,8 @@ pub fn write_stacked_parquet(
         });
         fields.push(unit_field(n, DataType::Float64, nullable, unit_of(n)));
     }
-    let schema = table_schema(fields, &metadata);
-    let props = table_properties(&metadata).build();
-    let mut writer = ArrowWriter::try_new(Vec::new(), Arc::clone(&schema), Some(props))?;
+    let (schema, props) = table_layout(fields, &metadata);
+    let mut writer = ArrowWriter::try_new(Vec::new(), Arc::clone(&schema), Some(props.build()))?;
     for (label, part) in labels.iter().zip(&parts) {
         for batch in part.batches(None)? {
             let batch = batch?;

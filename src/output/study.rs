@@ -34,9 +34,7 @@ use quadsim_core::Outcome;
 
 use super::stream::StreamError;
 use super::summary::{metric_value, table_metrics};
-use super::tables::{
-    ColumnData, Table, TableColumn, json_field, table_properties, table_schema, unit_field,
-};
+use super::tables::{ColumnData, Table, TableColumn, json_field, table_layout, unit_field};
 
 /// One job of a study as the tables see it.
 #[derive(Clone, Copy, Debug)]
@@ -242,8 +240,8 @@ impl<W: Write + Send> MetricsWriter<W> {
             };
             fields.push(unit_field(name, ty, true, unit_of_metric(name)));
         }
-        let schema = table_schema(fields, metadata);
-        let props = table_properties(metadata)
+        let (schema, props) = table_layout(fields, metadata);
+        let props = props
             .set_max_row_group_row_count(Some(METRICS_BATCH_ROWS))
             .build();
         let writer = ArrowWriter::try_new(out, Arc::clone(&schema), Some(props))?;

@@ -15,7 +15,7 @@ use parquet::file::properties::{WriterProperties, WriterPropertiesBuilder};
 use serde_json::{Map, Value, json};
 
 use super::columns::{CLEARANCE_COLUMN, every_column};
-use super::parquet::{ParquetError, read_parquet_columns};
+use super::parquet::{ParquetError, read_parquet_columns, with_units};
 
 /// One column's values.
 #[derive(Clone, Debug, PartialEq)]
@@ -152,34 +152,35 @@ impl Table {
                 }
             })
             .collect();
-        let schema = table_schema(fields, &self.metadata);
+        let (schema, props) = table_layout(fields, &self.metadata);
         let arrays: Vec<ArrayRef> = self.columns.iter().map(|c| c.data.to_array()).collect();
         let batch = RecordBatch::try_new(Arc::clone(&schema), arrays)?;
-        let props = table_properties(&self.metadata).build();
-        let mut writer = ArrowWriter::try_new(Vec::new(), schema, Some(props))?;
+        let mut writer = ArrowWriter::try_new(Vec::new(), schema, Some(props.build()))?;
         writer.write(&batch)?;
         Ok(writer.into_inner()?)
     }
 }
 
-/// A table's Arrow schema: its fields, and `metadata` as the schema's (where pyarrow's
-/// `schema.metadata` finds it).
-pub(super) fn table_schema(fields: Vec<Field>, metadata: &[(String, String)]) -> SchemaRef {
-    let metadata: HashMap<String, String> = metadata.iter().cloned().collect();
-    Arc::new(Schema::new(fields).with_metadata(metadata))
-}
-
-/// The writer properties of a table's Parquet: snappy (the one codec built in), and
-/// `metadata` as the file's key-value metadata.
-pub(super) fn table_properties(metadata: &[(String, String)]) -> WriterPropertiesBuilder {
-    WriterProperties::builder()
+/// A table's Arrow schema (its fields, and `metadata` as the schema's, where pyarrow's
+/// `schema.metadata` finds it) and its writer properties (snappy, the one codec built in,
+/// and `metadata` as the file's key-value metadata); both with the units entry.
+pub(super) fn table_layout(
+    fields: Vec<Field>,
+    metadata: &[(String, String)],
+) -> (SchemaRef, WriterPropertiesBuilder) {
+    let metadata = with_units(&fields, metadata);
+    let props = WriterProperties::builder()
         .set_compression(Compression::SNAPPY)
         .set_key_value_metadata(Some(
             metadata
                 .iter()
                 .map(|(k, v)| KeyValue::new(k.clone(), v.clone()))
                 .collect(),
-        ))
+        ));
+    let schema = Arc::new(
+        Schema::new(fields).with_metadata(metadata.into_iter().collect::<HashMap<_, _>>()),
+    );
+    (schema, props)
 }
 
 /// A field with its unit, when it has one, in its metadata.
