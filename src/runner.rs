@@ -240,6 +240,15 @@ pub fn run_comparison(
 /// figure's legend and one table's width.
 pub const COMPARED_CONTROLLERS: std::ops::RangeInclusive<usize> = 2..=8;
 
+/// A controller is marked best at a metric only when it beats every other by more than
+/// `max(BEST_ABSOLUTE, BEST_RELATIVE × |its value|)`: closer than that, two runs differ by
+/// less than a change of step size or seed moves them, and a table that stars 17.193 s
+/// over 17.196 s says more than the runs do.
+pub const BEST_RELATIVE: f64 = 1e-2;
+/// See [`BEST_RELATIVE`]: 1 nm, 1 nrad, 1 ns, … in each metric's SI unit, so that two
+/// errors at round-off (1e-12 against 3e-12 m) are not ranked.
+pub const BEST_ABSOLUTE: f64 = 1e-9;
+
 /// The side-by-side table of a comparison.
 #[derive(Debug, Serialize, JsonSchema)]
 pub struct ComparisonTable {
@@ -250,6 +259,17 @@ pub struct ComparisonTable {
     pub outcomes: serde_json::Map<String, Value>,
     /// One row per compared metric.
     pub rows: Vec<TableRow>,
+    /// How far a best value must be from every other to be marked.
+    pub best_rule: BestRule,
+}
+
+/// [`BEST_RELATIVE`] and [`BEST_ABSOLUTE`], as a table states them.
+#[derive(Debug, Serialize, JsonSchema)]
+pub struct BestRule {
+    /// A best value beats every other by more than this share of itself…
+    pub relative: f64,
+    /// …and by more than this, in the metric's unit.
+    pub absolute: f64,
 }
 
 /// One metric across the controllers.
@@ -257,13 +277,45 @@ pub struct ComparisonTable {
 pub struct TableRow {
     /// The metric's name in a run's `summary.metrics`.
     pub metric: &'static str,
-    /// Which way is better: `lower`, `higher` or `none`.
+    /// Its unit (SI; null for a ratio or a count).
+    pub unit: Option<String>,
+    /// Which way is better by definition: `lower`, `higher` or `none` (informative only:
+    /// a thrust range, a path length, a step count).
     pub better: &'static str,
     /// Each controller's value (null when absent).
     #[schemars(with = "BTreeMap<String, Option<f64>>")]
     pub values: serde_json::Map<String, Value>,
-    /// The controller with the best value; null without one, or when all are equal.
+    /// The controller with the best value: null for a `none` metric, and when no value
+    /// beats every other by the table's `best_rule`.
     pub best: Option<String>,
+}
+
+/// The index of the value that is best by `better` and beats every other by more than
+/// the [`BEST_RELATIVE`]/[`BEST_ABSOLUTE`] margin; `None` without one.
+fn best_of(numeric: &[Option<f64>], better: Better) -> Option<usize> {
+    let sign = match better {
+        Better::Lower => 1.0,
+        Better::Higher => -1.0,
+        Better::Neither => return None,
+    };
+    let (i, x) = numeric
+        .iter()
+        .enumerate()
+        .filter_map(|(i, v)| v.filter(|x| x.is_finite()).map(|x| (i, x)))
+        .min_by(|a, b| (sign * a.1).total_cmp(&(sign * b.1)))?;
+    let margin = BEST_ABSOLUTE.max(BEST_RELATIVE * x.abs());
+    let others: Vec<f64> = numeric
+        .iter()
+        .enumerate()
+        .filter(|(k, _)| *k != i)
+        .filter_map(|(_, v)| *v)
+        .collect();
+    // A value among others that are all absent (a run without the metric) is not "best".
+    (!others.is_empty()
+        && others
+            .iter()
+            .all(|y| !y.is_finite() || sign * (y - x) > margin))
+    .then_some(i)
 }
 
 /// The side-by-side table: one row per metric, one value per controller, the best marked.
@@ -275,34 +327,16 @@ pub fn comparison_table(labels: &[String], summaries: &[Value]) -> Value {
                 .map(|s| crate::output::metric_value(&s["metrics"], name))
                 .collect();
             let numeric: Vec<Option<f64>> = values.iter().map(Value::as_f64).collect();
-            let best = match better {
-                Better::Neither => None,
-                Better::Lower | Better::Higher => {
-                    let pick = numeric
-                        .iter()
-                        .enumerate()
-                        .filter_map(|(i, v)| v.map(|x| (i, x)));
-                    let best = if better == Better::Lower {
-                        pick.min_by(|a, b| a.1.total_cmp(&b.1))
-                    } else {
-                        pick.max_by(|a, b| a.1.total_cmp(&b.1))
-                    };
-                    // No winner when all are equal.
-                    best.filter(|(_, x)| {
-                        numeric.iter().flatten().any(|y| y.to_bits() != x.to_bits())
-                    })
-                    .map(|(i, _)| labels[i].clone())
-                }
-            };
             TableRow {
                 metric: name,
+                unit: crate::output::unit_of_metric(name),
                 better: match better {
                     Better::Lower => "lower",
                     Better::Higher => "higher",
                     Better::Neither => "none",
                 },
                 values: labels.iter().cloned().zip(values).collect(),
-                best,
+                best: best_of(&numeric, better).map(|i| labels[i].clone()),
             }
         })
         .collect();
@@ -314,6 +348,10 @@ pub fn comparison_table(labels: &[String], summaries: &[Value]) -> Value {
             .map(|(l, s)| (l.clone(), s["outcome"].clone()))
             .collect(),
         rows,
+        best_rule: BestRule {
+            relative: BEST_RELATIVE,
+            absolute: BEST_ABSOLUTE,
+        },
     };
     serde_json::to_value(table).unwrap_or(Value::Null)
 }

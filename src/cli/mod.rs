@@ -298,9 +298,10 @@ pub fn write_plots(dir: &Path, result: &RunResult) -> Result<(), CliError> {
     std::fs::create_dir_all(dir)
         .map_err(|e| CliError::Failed(format!("{}: {e}", dir.display())))?;
     let run = RunData::from_result(&result.meta.controller, result);
-    for (name, _) in FIGURES {
-        if let Some(svg) = figure(name, std::slice::from_ref(&run)) {
-            write_file(&dir.join(format!("{name}.svg")), &svg)?;
+    // A figure the run has nothing for (the APF's of a flight without it) is not written.
+    for f in FIGURES {
+        if let Some(svg) = figure(f.name, std::slice::from_ref(&run)) {
+            write_file(&dir.join(format!("{}.svg", f.name)), &svg)?;
         }
     }
     write_file(&dir.join("report.html"), &run_report(&run))
@@ -369,7 +370,11 @@ pub fn render_table(table: &Value) -> String {
         lines.push(line);
     }
     let mut s = crate::output::aligned(&lines);
-    s.push_str("(* = better)");
+    s.push_str(&format!(
+        "(* = best: beats every other by more than {} % of itself and {:e} in the metric's unit)",
+        table["best_rule"]["relative"].as_f64().unwrap_or(0.0) * 100.0,
+        table["best_rule"]["absolute"].as_f64().unwrap_or(0.0)
+    ));
     s
 }
 
