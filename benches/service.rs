@@ -576,7 +576,7 @@ fn plots() {
         let t = Instant::now();
         bytes = FIGURES
             .iter()
-            .filter_map(|(n, _)| figure(n, std::slice::from_ref(&run)))
+            .filter_map(|f| figure(f.name, std::slice::from_ref(&run)))
             .map(|s| s.len())
             .sum::<usize>();
         all.push(t.elapsed());

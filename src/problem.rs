@@ -58,6 +58,9 @@ problems! {
     IdempotencyKeyReused = ("idempotency-key-reused", 422, "Idempotency key reused");
     /// No such resource (or route, or figure) for this caller.
     NotFound = ("not-found", 404, "Not found");
+    /// The figure exists, and this run or comparison has nothing to draw in it (the APF's
+    /// forces of a flight without the APF planner, the wind of a calm one).
+    NoSuchFigure = ("no-such-figure", 404, "No such figure");
     /// The route does not take the method.
     MethodNotAllowed = ("method-not-allowed", 405, "Method not allowed");
     /// No representation matches `Accept`.

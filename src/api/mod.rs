@@ -323,7 +323,7 @@ fn operations(s: &mut Schemas, config: &ApiConfig) -> Vec<Operation> {
             "/v1/batches/{id}/plots/{file}",
             op(
                 "get_batch_plot",
-                "A summary metric over the batch's jobs (SVG): lines against a swept value (one per value of `by`), a heatmap of a two-path grid, a histogram, or a scatter against a drawn value; outcomes other than success are markers that never set the scale",
+                "A summary metric over the batch's jobs (SVG): lines against a swept value (one per value of `by`), a heatmap of a two-path grid, a histogram, a scatter against a drawn value, or a box plot per cell; histograms, scatters and boxes draw each cell of the swept paths in its own colour; outcomes other than success are markers that never set the scale",
                 vec![
                     id(),
                     file_param(
@@ -334,11 +334,11 @@ fn operations(s: &mut Schemas, config: &ApiConfig) -> Vec<Operation> {
                         "The metric: `METRIC.svg`.",
                     ),
                     json!({ "name": "x", "in": "query", "required": false, "schema": { "type": "string" },
-                            "description": "The swept or drawn JSON path on the x axis (default: the first swept path, else the first drawn one)." }),
+                            "description": "The swept or drawn JSON path on the x axis (default: a scatter's the first drawn path, else the first swept one; the other kinds' the first swept path, else the first drawn one)." }),
                     json!({ "name": "by", "in": "query", "required": false, "schema": { "type": "string" },
                             "description": "A second path: one line per value (lines), or the y axis (heatmap); default: the next swept path." }),
-                    json!({ "name": "kind", "in": "query", "required": false, "schema": { "type": "string", "enum": ["lines", "heatmap", "histogram", "scatter"] },
-                            "description": "The figure (default: lines for a grid, scatter for draws or a list)." }),
+                    json!({ "name": "kind", "in": "query", "required": false, "schema": { "type": "string", "enum": ["lines", "heatmap", "histogram", "scatter", "box"] },
+                            "description": "The figure (default: lines for a grid, scatter for draws or a list); a histogram, a scatter and a box plot draw each cell of the swept paths in its own colour." }),
                 ],
                 None,
                 with_errors(
@@ -614,14 +614,17 @@ fn drawing_operations(
 ) -> [Operation; 2] {
     use docs::{drawing_response, file_param, id_param, op, with_errors};
     let errors: &[(&str, &str)] = &[
-        ("404", "No such job (or not yours), or no such figure"),
+        (
+            "404",
+            "No such job (or not yours), no such figure, or nothing to draw in it (`no-such-figure`)",
+        ),
         ("409", "No result (yet): see Retry-After"),
         ("410", "A summary-only run that an earlier engine ran"),
     ];
     let figures = file_param(
         crate::plot::FIGURES
             .iter()
-            .map(|(n, _)| format!("{n}.svg"))
+            .map(|f| format!("{}.svg", f.name))
             .collect(),
         "The figure: `NAME.svg`.",
     );

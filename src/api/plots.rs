@@ -19,7 +19,7 @@ use crate::output::Aggregates;
 use crate::output::COMPARED_METRICS;
 use crate::plot::report::{batch_report, comparison_report, run_report};
 use crate::plot::study::{self as study_figures, StudyPoint};
-use crate::plot::{FIGURES, RunData, figure};
+use crate::plot::{FIGURES, RunData, caption, figure};
 use crate::problem::ProblemKind;
 use crate::store::{JobKind, JobRecord};
 use tokio::sync::OwnedSemaphorePermit;
@@ -30,9 +30,9 @@ const HTML: &str = "text/html; charset=utf-8";
 /// The figure name in `NAME.svg`, or 404 listing the names there are.
 fn figure_name(file: &str) -> Result<&str, ApiError> {
     file.strip_suffix(".svg")
-        .filter(|n| FIGURES.iter().any(|(f, _)| f == n))
+        .filter(|n| FIGURES.iter().any(|f| f.name == *n))
         .ok_or_else(|| {
-            let names: Vec<String> = FIGURES.iter().map(|(n, _)| format!("{n}.svg")).collect();
+            let names: Vec<String> = FIGURES.iter().map(|f| format!("{}.svg", f.name)).collect();
             ApiError::new(
                 ProblemKind::NotFound,
                 format!("figures are {}", names.join(", ")),
@@ -120,7 +120,20 @@ async fn plot(
     let n = name.clone();
     let svg = render(slot, runs, move |data| figure(&n, data))
         .await?
-        .ok_or_else(|| ApiError::internal("figure missing"))?;
+        .ok_or_else(|| {
+            ApiError::new(
+                ProblemKind::NoSuchFigure,
+                format!(
+                    "{name}.svg: this {} has nothing to draw in it ({})",
+                    if kind == JobKind::Run {
+                        "run"
+                    } else {
+                        "comparison"
+                    },
+                    caption(&name, 1).unwrap_or_default()
+                ),
+            )
+        })?;
     let tag = format!("{}-{name}", content_hash(etags.as_bytes()));
     Ok(immutable_as(&headers, &tag, SVG, svg.into_bytes()))
 }
@@ -199,12 +212,14 @@ pub(super) async fn comparison_page(
 /// Query of a batch figure.
 #[derive(Debug, Deserialize)]
 pub(super) struct BatchPlotQuery {
-    /// The x path (default: the first swept path, else the first drawn one).
+    /// The x path (default: a scatter's the first drawn path, else the first swept one;
+    /// the other kinds' the first swept path, else the first drawn one).
     x: Option<String>,
     /// The second path: one line per value (lines), or the y axis (heatmap).
     by: Option<String>,
-    /// `lines`, `heatmap`, `histogram` or `scatter` (default: lines for a grid, scatter
-    /// for draws or a list).
+    /// `lines`, `heatmap`, `histogram`, `scatter` or `box` (default: lines for a grid,
+    /// scatter for draws or a list); histograms, scatters and boxes are by cell of the
+    /// swept paths.
     kind: Option<String>,
 }
 
@@ -276,24 +291,39 @@ fn batch_choice(
             )))
         }
     };
-    let kind = match q.kind.as_deref() {
-        None if !grid.is_empty() && drawn.is_empty() => "lines",
-        None => "scatter",
-        Some(k @ ("lines" | "heatmap" | "histogram" | "scatter")) => k,
+    let asked = match q.kind.as_deref() {
+        None => None,
+        Some(k @ ("lines" | "heatmap" | "histogram" | "scatter" | "box")) => Some(k),
         Some(other) => {
             return Err(ApiError::bad_request(format!(
-                "kind: {other:?}; expected lines, heatmap, histogram or scatter"
+                "kind: {other:?}; expected lines, heatmap, histogram, scatter or box"
             )));
         }
     };
+    let only_swept = !grid.is_empty() && drawn.is_empty();
+    // The default for draws (or a list) is a scatter; for a grid, lines, or a box per
+    // cell when the swept values are not numbers (controller sections) to draw against.
+    let kind = asked.unwrap_or(if only_swept { "lines" } else { "scatter" });
+    // A scatter is against a drawn value (the swept ones colour it, by cell); the
+    // other kinds are against a swept one.
+    let (first, then) = if kind == "scatter" {
+        (drawn, grid)
+    } else {
+        (grid, drawn)
+    };
     let x = match &q.x {
         Some(x) => check(x)?,
-        None => grid
+        None => first
             .first()
-            .or(drawn.first())
+            .or(then.first())
             .cloned()
             .or_else(|| known.first().cloned())
             .ok_or_else(|| ApiError::bad_request("this batch has no values to plot against"))?,
+    };
+    let kind = if asked.is_none() && kind == "lines" && !points.iter().any(|p| p.at(&x).is_some()) {
+        "box"
+    } else {
+        kind
     };
     let by = match &q.by {
         Some(b) => Some(check(b)?),
@@ -324,19 +354,21 @@ fn batch_metric(file: &str) -> Result<String, ApiError> {
         })
 }
 
+/// Figure `kind` of `metric`: against `x` (by `by`), or by the cells of the swept `grid`.
 fn draw(
     kind: &str,
-    name: &str,
     metric: &str,
     x: &str,
     by: Option<&str>,
+    grid: &[String],
     points: &[StudyPoint],
 ) -> String {
     match (kind, by) {
-        ("heatmap", Some(by)) => study_figures::heatmap(name, metric, x, by, points),
-        ("histogram", _) => study_figures::histogram(name, metric, points),
-        ("scatter", _) => study_figures::scatter(name, metric, x, points),
-        _ => study_figures::lines(name, metric, x, by, points),
+        ("heatmap", Some(by)) => study_figures::heatmap(metric, x, by, points),
+        ("histogram", _) => study_figures::histogram(metric, grid, points),
+        ("box", _) => study_figures::boxes(metric, grid, points),
+        ("scatter", _) => study_figures::scatter(metric, x, grid, points),
+        _ => study_figures::lines(metric, x, by, points),
     }
 }
 
@@ -355,14 +387,7 @@ pub(super) async fn batch_plot(
     let (kind, x, by) = batch_choice(&q, &read.grid, &read.drawn, &read.points)?;
     // `read.slot` stays with this handler until it returns, after the figure is drawn.
     let svg = tokio::task::spawn_blocking(move || {
-        draw(
-            &kind,
-            &read.parent.name,
-            &metric,
-            &x,
-            by.as_deref(),
-            &read.points,
-        )
+        draw(&kind, &metric, &x, by.as_deref(), &read.grid, &read.points)
     })
     .await
     .map_err(ApiError::internal)?;
@@ -412,7 +437,12 @@ pub(super) async fn batch_report_page(
             kind: Some(kind.to_string()),
         };
         let mut kinds = Vec::new();
-        if !grid.is_empty() {
+        // Lines against the first swept path where its values are numbers; a box per
+        // cell where they are not (a sweep over controllers), or where draws fill a cell.
+        let numeric = grid
+            .first()
+            .is_some_and(|g| points.iter().any(|p| p.at(g).is_some()));
+        if numeric {
             kinds.push("lines");
         }
         if grid.len() >= 2 {
@@ -420,6 +450,10 @@ pub(super) async fn batch_report_page(
         }
         if !drawn.is_empty() || grid.is_empty() {
             kinds.extend(["histogram", "scatter"]);
+        }
+        // Several runs in a cell (draws over a grid): their spread, cell by cell.
+        if !grid.is_empty() && (!drawn.is_empty() || !numeric) {
+            kinds.push("box");
         }
         for kind in kinds {
             if let Ok((kind, x, by)) = batch_choice(&q(kind), &grid, &drawn, &points) {
@@ -431,7 +465,7 @@ pub(super) async fn batch_report_page(
                 );
                 figures.push((
                     caption,
-                    draw(&kind, &name, &metric, &x, by.as_deref(), &points),
+                    draw(&kind, &metric, &x, by.as_deref(), &grid, &points),
                 ));
             }
         }

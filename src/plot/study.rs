@@ -15,7 +15,8 @@ use std::fmt::Write;
 
 use serde_json::{Map, Value};
 
-use super::svg::{Frame, PALETTE, Series, Svg, WIDTH, esc, ramp, range};
+use super::svg::{DASHES, Frame, Mark, PALETTE, Series, Svg, Swatch, WIDTH, esc, ramp, range};
+use crate::output::unit_of_path;
 
 /// One job as a figure sees it.
 #[derive(Clone, Debug)]
@@ -38,7 +39,7 @@ impl StudyPoint {
     }
     /// The value at `path` as a number (a vector: its first component, as a swept gain's
     /// three are swept together).
-    fn at(&self, path: &str) -> Option<f64> {
+    pub fn at(&self, path: &str) -> Option<f64> {
         match self.label.get(path)? {
             Value::Number(n) => n.as_f64(),
             Value::Array(a) => a.first().and_then(Value::as_f64),
@@ -56,21 +57,90 @@ fn number(v: f64) -> String {
     }
 }
 
-/// Markers of the outcomes that are not a success: (outcome, colour, SVG path of the
-/// marker centred on 0,0).
-const MARKS: &[(&str, &str, &str)] = &[
-    ("diverged", "#d62728", "M-4,-4L4,4M-4,4L4,-4"),
-    ("collided", "#8c564b", "M-4,-4H4V4H-4Z"),
-    ("stuck", "#ff7f0e", "M0,-5L4.5,4H-4.5Z"),
-    ("failed", "#7f7f7f", "M-5,0H5M0,-5V5"),
-    ("cancelled", "#bcbd22", "M-4,0H4"),
+/// What a figure calls a swept or drawn value: a string itself, a number as written, an
+/// object (a controller section) by its `label` or else its `type` — a second, different
+/// object of that name is `geometric #2` —, anything else its JSON.
+#[derive(Default)]
+pub struct Names {
+    seen: Vec<(Value, String)>,
+}
+
+impl Names {
+    /// The name of `v` (the same value, the same name).
+    pub fn of(&mut self, v: &Value) -> String {
+        if let Some((_, n)) = self.seen.iter().find(|(w, _)| w == v) {
+            return n.clone();
+        }
+        let base = match v {
+            Value::String(s) => s.clone(),
+            Value::Object(o) => o
+                .get("label")
+                .or_else(|| o.get("type"))
+                .and_then(Value::as_str)
+                .map_or_else(|| v.to_string(), str::to_string),
+            other => other.to_string(),
+        };
+        let mut name = base.clone();
+        let mut k = 1;
+        while self.seen.iter().any(|(_, n)| *n == name) {
+            k += 1;
+            name = format!("{base} #{k}");
+        }
+        self.seen.push((v.clone(), name.clone()));
+        name
+    }
+}
+
+/// The study's cells (one per combination of the swept paths' values, in the order they
+/// first appear), each named (`controller = geometric, controller.kp = 4`) with its jobs.
+/// Without swept paths, one unnamed cell of every job.
+fn cells<'a>(points: &'a [StudyPoint], grid: &[String]) -> Vec<(String, Vec<&'a StudyPoint>)> {
+    let mut names: Vec<Names> = grid.iter().map(|_| Names::default()).collect();
+    let mut out: Vec<(Vec<Value>, String, Vec<&StudyPoint>)> = Vec::new();
+    for p in points {
+        let key: Vec<Value> = grid
+            .iter()
+            .map(|g| p.label.get(g).cloned().unwrap_or(Value::Null))
+            .collect();
+        match out.iter_mut().find(|(k, ..)| *k == key) {
+            Some(cell) => cell.2.push(p),
+            None => {
+                let name = grid
+                    .iter()
+                    .zip(&key)
+                    .zip(&mut names)
+                    .map(|((g, v), n)| format!("{g} = {}", n.of(v)))
+                    .collect::<Vec<_>>()
+                    .join(", ");
+                out.push((key, name, vec![p]));
+            }
+        }
+    }
+    out.into_iter().map(|(_, n, ps)| (n, ps)).collect()
+}
+
+/// Cell `i`'s (colour, dash, marker shape).
+fn cell_style(i: usize) -> (&'static str, &'static str, Mark) {
+    const SHAPES: [Mark; 4] = [Mark::Dot, Mark::Triangle, Mark::Square, Mark::Diamond];
+    let (c, d) = super::svg::style(i);
+    (c, d, SHAPES[i % SHAPES.len()])
+}
+
+/// Markers of the outcomes that are not a success: (outcome, colour, shape). Greys and
+/// black, told apart by shape: no series colour is reused.
+const MARKS: &[(&str, &str, Mark)] = &[
+    ("diverged", "#000000", Mark::Cross),
+    ("collided", "#555555", Mark::Square),
+    ("stuck", "#555555", Mark::Triangle),
+    ("failed", "#888888", Mark::Diamond),
+    ("cancelled", "#888888", Mark::Dot),
 ];
 
-fn mark_of(outcome: &str) -> (&'static str, &'static str) {
+fn mark_of(outcome: &str) -> (&'static str, Mark) {
     MARKS
         .iter()
         .find(|(o, _, _)| *o == outcome)
-        .map_or(("#7f7f7f", "M-3,-3H3V3H-3Z"), |(_, c, d)| (*c, *d))
+        .map_or(("#888888", Mark::Diamond), |(_, c, m)| (*c, *m))
 }
 
 /// A y (or colour) scale over the successful values, padded by `pad` of its span (a colour
@@ -89,17 +159,17 @@ fn scale(values: impl Iterator<Item = f64> + Clone, pad: f64) -> ((f64, f64), bo
 }
 
 /// Counts of the jobs that are not successes, by outcome, as legend entries.
-fn others(points: &[&StudyPoint]) -> Vec<(String, String, bool)> {
+fn others(points: &[&StudyPoint]) -> Vec<(String, Swatch)> {
     let mut n: BTreeMap<&str, usize> = BTreeMap::new();
     for p in points.iter().filter(|p| p.ok().is_none()) {
         *n.entry(p.outcome.as_str()).or_default() += 1;
     }
     n.into_iter()
         .map(|(o, k)| {
+            let (color, mark) = mark_of(o);
             (
                 format!("{o}: {k} (not drawn to scale)"),
-                mark_of(o).0.to_string(),
-                false,
+                Swatch::Mark(color.to_string(), mark),
             )
         })
         .collect()
@@ -109,13 +179,13 @@ fn others(points: &[&StudyPoint]) -> Vec<(String, String, bool)> {
 fn top_marks(f: &Frame, points: &[(f64, &StudyPoint)]) -> String {
     let mut s = String::new();
     for (x, p) in points.iter().filter(|(_, p)| p.ok().is_none()) {
-        let (color, d) = mark_of(&p.outcome);
+        let (color, mark) = mark_of(&p.outcome);
+        let y = f.sy(if f.log_y { 10f64.powf(f.y.1) } else { f.y.1 }) + 8.0;
         let _ = write!(
             s,
-            r#"<path class="outcome" data-outcome="{o}" data-x="{x}" transform="translate({px} {py})" d="{d}" stroke="{color}" stroke-width="2" fill="none"/>"#,
+            r#"<g class="outcome" data-outcome="{o}" data-x="{x}">{shape}</g>"#,
             o = esc(&p.outcome),
-            px = (f.sx(*x) * 100.0).round() / 100.0,
-            py = f.sy(if f.log_y { 10f64.powf(f.y.1) } else { f.y.1 }) + 8.0,
+            shape = mark.draw(f.sx(*x), y, 4.5, color),
         );
     }
     s
@@ -145,10 +215,11 @@ fn against<'a>(
     let f = Frame {
         title: title.clone(),
         x_label,
-        y_label: metric.to_string(),
+        y_label: metric_label(metric),
         x: range(pts.iter().map(|p| p.0), 0.05),
         y: (ylo, yhi),
         log_y,
+        x_categories: Vec::new(),
     };
     let mut svg = Svg::new("batch", &title);
     svg.axes(&f);
@@ -157,17 +228,22 @@ fn against<'a>(
 
 /// The metric against `x`, one line per value of `by` (if any), through the median of
 /// the successful runs at each x; every successful run is a dot.
-pub fn lines(name: &str, metric: &str, x: &str, by: Option<&str>, points: &[StudyPoint]) -> String {
+pub fn lines(metric: &str, x: &str, by: Option<&str>, points: &[StudyPoint]) -> String {
     let title = match by {
-        Some(b) => format!("{name} — {metric} against {x}, by {b}"),
-        None => format!("{name} — {metric} against {x}"),
+        Some(b) => format!("{metric} against {x}, by {b}"),
+        None => format!("{metric} against {x}"),
     };
-    let (pts, f, mut svg) = against(points, x, metric, title, format!("{x} (swept)"));
+    let x_label = match unit_of_path(x) {
+        Some(u) => format!("{x} ({u}, swept)"),
+        None => format!("{x} (swept)"),
+    };
+    let (pts, f, mut svg) = against(points, x, metric, title, x_label);
+    let mut names = Names::default();
     let mut groups: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
     for (xv, p) in &pts {
         let key = by
             .and_then(|b| p.label.get(b))
-            .map_or_else(String::new, Value::to_string);
+            .map_or_else(String::new, |v| names.of(v));
         let slot = match groups.iter().position(|(k, _)| *k == key) {
             Some(i) => i,
             None => {
@@ -201,7 +277,7 @@ pub fn lines(name: &str, metric: &str, x: &str, by: Option<&str>, points: &[Stud
             &Series {
                 label: label.clone(),
                 color: color.to_string(),
-                dashed: false,
+                dash: DASHES[i % DASHES.len()],
                 xs: through.iter().map(|p| p.0).collect(),
                 ys: through.iter().map(|p| p.1).collect(),
             },
@@ -211,8 +287,7 @@ pub fn lines(name: &str, metric: &str, x: &str, by: Option<&str>, points: &[Stud
         }
         legend.push((
             format!("{label} ({} runs)", line.len()),
-            color.to_string(),
-            false,
+            Swatch::Line(color.to_string(), DASHES[i % DASHES.len()]),
         ));
     }
     dots.push_str(&top_marks(&f, &pts));
@@ -226,84 +301,256 @@ pub fn lines(name: &str, metric: &str, x: &str, by: Option<&str>, points: &[Stud
     svg.finish()
 }
 
-/// Ends a one-colour figure: its marks, a note when nothing succeeded, and the legend
-/// (the successes, then every other outcome of `all`).
-fn finish(mut svg: Svg, marks: &str, successes: usize, empty: &str, all: &[&StudyPoint]) -> String {
-    svg.raw(marks);
+/// The metric against a (drawn) value `x`, each successful job a point in its cell's
+/// colour and shape (the cells of the swept `grid` paths), every other one an outcome
+/// marker along the top.
+pub fn scatter(metric: &str, x: &str, grid: &[String], points: &[StudyPoint]) -> String {
+    let title = format!("{metric} against {x}");
+    let x_label = match unit_of_path(x) {
+        Some(u) => format!("{x} ({u})"),
+        None => x.to_string(),
+    };
+    let (pts, f, mut svg) = against(points, x, metric, title, x_label);
+    let mut marks = String::new();
+    let mut legend = Vec::new();
+    let cells = cells(points, grid);
+    let many = cells.len() > 1;
+    let mut successes = 0;
+    for (i, (name, members)) in cells.iter().enumerate() {
+        let (color, _, shape) = cell_style(i);
+        let mut n = 0;
+        for p in members {
+            if let (Some(xv), Some(y)) = (p.at(x), p.ok()) {
+                let _ = write!(
+                    marks,
+                    r#"<g class="point" data-outcome="{o}" data-x="{xv}" data-y="{y}" data-cell="{c}">{m}</g>"#,
+                    o = esc(&p.outcome),
+                    c = esc(name),
+                    m = shape.draw(f.sx(xv), f.sy(y), 3.5, color),
+                );
+                n += 1;
+            }
+        }
+        successes += n;
+        let label = if many {
+            format!("{name}: {n} successful runs")
+        } else {
+            format!("success: {n} runs")
+        };
+        legend.push((label, Swatch::Mark(color.to_string(), shape)));
+    }
+    marks.push_str(&top_marks(&f, &pts));
+    svg.raw(&marks);
     svg.end_plot();
     if successes == 0 {
-        svg.note(empty);
+        svg.note("no successful run has both values");
     }
-    let mut legend = vec![(
-        format!("success: {successes} runs"),
-        PALETTE[0].to_string(),
-        false,
-    )];
-    legend.extend(others(all));
+    legend.extend(others(&pts.iter().map(|p| p.1).collect::<Vec<_>>()));
     svg.legend(&legend);
     svg.finish()
 }
 
-/// The metric against a (drawn) value `x`, each job a dot coloured by outcome.
-pub fn scatter(name: &str, metric: &str, x: &str, points: &[StudyPoint]) -> String {
-    let title = format!("{name} — {metric} against {x}");
-    let (pts, f, svg) = against(points, x, metric, title, x.to_string());
-    let mut dots = String::new();
-    let ok: Vec<&(f64, &StudyPoint)> = pts.iter().filter(|(_, p)| p.ok().is_some()).collect();
-    for (xv, p) in &ok {
-        dot(
-            &mut dots,
-            &f,
-            *xv,
-            p.ok().unwrap_or(0.0),
-            PALETTE[0],
-            &p.outcome,
-        );
-    }
-    dots.push_str(&top_marks(&f, &pts));
-    let all: Vec<&StudyPoint> = pts.iter().map(|p| p.1).collect();
-    let empty = "no successful run has both values";
-    finish(svg, &dots, ok.len(), empty, &all)
-}
-
-/// A histogram of the metric over the successful runs (√n bins, 5 to 50).
-pub fn histogram(name: &str, metric: &str, points: &[StudyPoint]) -> String {
+/// A histogram of the metric over the successful runs (√n bins, 5 to 50, shared by every
+/// cell): one cell, filled bars; several (the cells of the swept `grid` paths), each
+/// cell's counts as an outline in its colour and dash, overlaid.
+pub fn histogram(metric: &str, grid: &[String], points: &[StudyPoint]) -> String {
     let ys: Vec<f64> = points.iter().filter_map(StudyPoint::ok).collect();
     let (lo, hi) = range(ys.iter().copied(), 0.0);
     let bins = ((ys.len() as f64).sqrt().ceil() as usize).clamp(5, 50);
     let width = (hi - lo) / bins as f64;
-    let mut counts = vec![0usize; bins];
-    for y in &ys {
-        let i = (((y - lo) / width) as usize).min(bins - 1);
-        counts[i] += 1;
-    }
-    let top = counts.iter().copied().max().unwrap_or(0).max(1) as f64;
-    let title = format!("{name} — {metric} over the successful runs");
+    let bin = |y: f64| (((y - lo) / width) as usize).min(bins - 1);
+    let cells = cells(points, grid);
+    let counts: Vec<Vec<usize>> = cells
+        .iter()
+        .map(|(_, members)| {
+            let mut c = vec![0usize; bins];
+            for y in members.iter().filter_map(|p| p.ok()) {
+                c[bin(y)] += 1;
+            }
+            c
+        })
+        .collect();
+    let top = counts.iter().flatten().copied().max().unwrap_or(0).max(1) as f64;
+    let title = format!("{metric} over the successful runs");
     let f = Frame {
         title: title.clone(),
-        x_label: metric.to_string(),
+        x_label: metric_label(metric),
         y_label: "runs".to_string(),
         x: (lo, hi),
         y: (0.0, top * 1.1),
         log_y: false,
+        x_categories: Vec::new(),
     };
     let mut svg = Svg::new("batch", &title);
     svg.axes(&f);
     let mut bars = String::new();
-    for (i, n) in counts.iter().enumerate() {
-        let (x0, x1) = (lo + i as f64 * width, lo + (i + 1) as f64 * width);
-        let (px0, px1, py) = (f.sx(x0), f.sx(x1), f.sy(*n as f64));
-        let _ = write!(
-            bars,
-            r#"<rect class="bar" data-count="{n}" data-from="{x0}" data-to="{x1}" x="{a:.2}" y="{py:.2}" width="{w:.2}" height="{h:.2}" fill="{c}" stroke="white"/>"#,
-            a = px0,
-            w = (px1 - px0).max(0.0),
-            h = (f.sy(0.0) - py).max(0.0),
-            c = PALETTE[0]
-        );
+    let mut legend = Vec::new();
+    if let [only] = counts.as_slice() {
+        for (i, n) in only.iter().enumerate() {
+            let (x0, x1) = (lo + i as f64 * width, lo + (i + 1) as f64 * width);
+            let (px0, px1, py) = (f.sx(x0), f.sx(x1), f.sy(*n as f64));
+            let _ = write!(
+                bars,
+                r#"<rect class="bar" data-count="{n}" data-from="{x0}" data-to="{x1}" x="{a:.2}" y="{py:.2}" width="{w:.2}" height="{h:.2}" fill="{c}" stroke="white"/>"#,
+                a = px0,
+                w = (px1 - px0).max(0.0),
+                h = (f.sy(0.0) - py).max(0.0),
+                c = PALETTE[0]
+            );
+        }
+        legend.push((
+            format!("success: {} runs", ys.len()),
+            Swatch::Mark(PALETTE[0].to_string(), Mark::Square),
+        ));
+    } else {
+        for (k, ((name, _), c)) in cells.iter().zip(&counts).enumerate() {
+            let (color, dash, _) = cell_style(k);
+            // The outline of the cell's bars: up and across each bin, from 0 to 0.
+            let mut xs = vec![lo];
+            let mut yv = vec![0.0];
+            for (i, n) in c.iter().enumerate() {
+                let (x0, x1) = (lo + i as f64 * width, lo + (i + 1) as f64 * width);
+                xs.extend([x0, x1]);
+                yv.extend([*n as f64, *n as f64]);
+            }
+            xs.push(hi);
+            yv.push(0.0);
+            let total: usize = c.iter().sum();
+            let label = format!("{name}: {total} runs");
+            // The counts themselves, for a script (the outline is drawn, not read).
+            let _ = write!(
+                bars,
+                r#"<g class="bin-counts" data-cell="{}" data-counts="{}"/>"#,
+                esc(name),
+                c.iter().map(usize::to_string).collect::<Vec<_>>().join(" ")
+            );
+            svg.series(
+                &f,
+                &Series {
+                    label: label.clone(),
+                    color: color.to_string(),
+                    dash,
+                    xs,
+                    ys: yv,
+                },
+            );
+            legend.push((label, Swatch::Line(color.to_string(), dash)));
+        }
     }
-    let all: Vec<&StudyPoint> = points.iter().collect();
-    finish(svg, &bars, ys.len(), "no successful run", &all)
+    svg.raw(&bars);
+    svg.end_plot();
+    if ys.is_empty() {
+        svg.note("no successful run");
+    }
+    legend.extend(others(&points.iter().collect::<Vec<_>>()));
+    svg.legend(&legend);
+    svg.finish()
+}
+
+/// Tukey's box plot of the metric per cell of the swept `grid` paths, over its
+/// successful runs: the box from the first to the third quartile, the median across it,
+/// whiskers to the farthest value within 1.5 interquartile ranges, each value beyond a dot.
+pub fn boxes(metric: &str, grid: &[String], points: &[StudyPoint]) -> String {
+    let cells = cells(points, grid);
+    let values: Vec<Vec<f64>> = cells
+        .iter()
+        .map(|(_, m)| {
+            let mut v: Vec<f64> = m.iter().filter_map(|p| p.ok()).collect();
+            v.sort_by(f64::total_cmp);
+            v
+        })
+        .collect();
+    let ((ylo, yhi), log_y) = scale(values.iter().flatten().copied(), 0.08);
+    let title = format!("{metric} per cell");
+    let f = Frame {
+        title: title.clone(),
+        x_label: grid.join(", "),
+        y_label: metric_label(metric),
+        x: (-0.5, cells.len().max(1) as f64 - 0.5),
+        y: (ylo, yhi),
+        log_y,
+        x_categories: cells.iter().map(|(n, _)| short_cell(n)).collect(),
+    };
+    let mut svg = Svg::new("batch", &title);
+    svg.axes(&f);
+    let mut s = String::new();
+    let half = 0.3 * Frame::scale_x(&f);
+    for (i, v) in values.iter().enumerate() {
+        let (color, _, _) = cell_style(i);
+        let q = |p: f64| crate::output::quantile(v, p);
+        let (Some(q1), Some(q2), Some(q3)) = (q(0.25), q(0.5), q(0.75)) else {
+            continue;
+        };
+        let iqr = q3 - q1;
+        let lo = v
+            .iter()
+            .copied()
+            .find(|x| *x >= q1 - 1.5 * iqr)
+            .unwrap_or(q1);
+        let hi = v
+            .iter()
+            .rev()
+            .copied()
+            .find(|x| *x <= q3 + 1.5 * iqr)
+            .unwrap_or(q3);
+        let cx = f.sx(i as f64);
+        let _ = write!(
+            s,
+            r##"<g class="box" data-cell="{c}" data-q1="{q1}" data-median="{q2}" data-q3="{q3}" data-whiskers="{lo} {hi}" data-runs="{n}"><line x1="{cx:.2}" y1="{wl:.2}" x2="{cx:.2}" y2="{b1:.2}" stroke="#333"/><line x1="{cx:.2}" y1="{b3:.2}" x2="{cx:.2}" y2="{wh:.2}" stroke="#333"/><rect x="{bx:.2}" y="{by:.2}" width="{bw:.2}" height="{bh:.2}" fill="{color}" fill-opacity="0.55" stroke="#333"/><line x1="{bx:.2}" y1="{my:.2}" x2="{ex:.2}" y2="{my:.2}" stroke="#000" stroke-width="2"/>"##,
+            c = esc(&cells[i].0),
+            n = v.len(),
+            wl = f.sy(lo),
+            wh = f.sy(hi),
+            b1 = f.sy(q1),
+            b3 = f.sy(q3),
+            bx = cx - half,
+            ex = cx + half,
+            by = f.sy(q3),
+            bw = 2.0 * half,
+            bh = (f.sy(q1) - f.sy(q3)).max(0.5),
+            my = f.sy(q2),
+        );
+        for x in v.iter().filter(|x| **x < lo || **x > hi) {
+            s.push_str(&Mark::Dot.draw(cx, f.sy(*x), 2.5, color));
+        }
+        s.push_str("</g>");
+    }
+    svg.raw(&s);
+    svg.end_plot();
+    if values.iter().all(Vec::is_empty) {
+        svg.note("no successful run");
+    }
+    let mut legend: Vec<(String, Swatch)> = cells
+        .iter()
+        .zip(&values)
+        .enumerate()
+        .map(|(i, ((name, _), v))| {
+            let (color, _, _) = cell_style(i);
+            (
+                format!("{name}: {} successful runs", v.len()),
+                Swatch::Mark(color.to_string(), Mark::Square),
+            )
+        })
+        .collect();
+    legend.extend(others(&points.iter().collect::<Vec<_>>()));
+    svg.legend(&legend);
+    svg.finish()
+}
+
+/// A cell's name on a categorical axis: its values without their paths.
+fn short_cell(name: &str) -> String {
+    name.split(", ")
+        .map(|part| part.rsplit(" = ").next().unwrap_or(part))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// A metric as an axis label, with its unit.
+fn metric_label(metric: &str) -> String {
+    match crate::output::unit_of_metric(metric) {
+        Some(u) => format!("{metric} ({u})"),
+        None => metric.to_string(),
+    }
 }
 
 /// A heatmap cell: its successful runs' values, and the other jobs by outcome.
@@ -311,7 +558,7 @@ type Cell = (Vec<f64>, BTreeMap<String, usize>);
 
 /// The metric's median over each cell's successful runs, on the grid of `x` × `y`, with a
 /// colour bar; a cell with no successful run is grey and names its outcomes.
-pub fn heatmap(name: &str, metric: &str, x: &str, y: &str, points: &[StudyPoint]) -> String {
+pub fn heatmap(metric: &str, x: &str, y: &str, points: &[StudyPoint]) -> String {
     let distinct = |path: &str| {
         let mut v: Vec<Value> = Vec::new();
         for p in points {
@@ -350,7 +597,7 @@ pub fn heatmap(name: &str, metric: &str, x: &str, y: &str, points: &[StudyPoint]
         let v = if log_c { v.log10() } else { v };
         (v - clo) / (chi - clo)
     };
-    let title = format!("{name} — median {metric}");
+    let title = format!("median {metric}");
     let mut svg = Svg::new("batch", &title);
     let (left, top, pw, ph) = (110.0, 50.0, WIDTH - 110.0 - 150.0, 330.0);
     let (cw, ch) = (pw / xs.len().max(1) as f64, ph / ys.len().max(1) as f64);
@@ -389,13 +636,14 @@ pub fn heatmap(name: &str, metric: &str, x: &str, y: &str, points: &[StudyPoint]
             }
         }
     }
+    let (mut x_names, mut y_names) = (Names::default(), Names::default());
     for (i, xv) in xs.iter().enumerate() {
         let _ = write!(
             s,
             r#"<text class="x-tick" x="{:.2}" y="{:.2}" text-anchor="middle">{}</text>"#,
             left + (i as f64 + 0.5) * cw,
             top + ph + 16.0,
-            esc(&xv.to_string())
+            esc(&x_names.of(xv))
         );
     }
     for (j, yv) in ys.iter().enumerate() {
@@ -404,7 +652,7 @@ pub fn heatmap(name: &str, metric: &str, x: &str, y: &str, points: &[StudyPoint]
             r#"<text class="y-tick" x="{:.2}" y="{:.2}" text-anchor="end" dy="4">{}</text>"#,
             left - 6.0,
             top + ph - (j as f64 + 0.5) * ch,
-            esc(&yv.to_string())
+            esc(&y_names.of(yv))
         );
     }
     let _ = write!(
@@ -482,7 +730,7 @@ mod tests {
             point(2.0, 1.0, "completed", 0.2),
             point(3.0, 1.0, "diverged", 7e5),
         ];
-        let svg = lines("b", "m", "kv", None, &pts);
+        let svg = lines("m", "kv", None, &pts);
         assert!(svg.contains(r#"data-outcome="diverged""#));
         assert!(
             svg.contains(r#"data-y-scale="linear""#),
@@ -500,8 +748,8 @@ mod tests {
             point(1.0, 1.0, "completed", 1e-4),
             point(2.0, 1.0, "completed", 1.0),
         ];
-        assert!(scatter("b", "m", "kv", &pts).contains(r#"data-y-scale="log10""#));
-        let h = heatmap("b", "m", "kv", "kp", &pts);
+        assert!(scatter("m", "kv", &[], &pts).contains(r#"data-y-scale="log10""#));
+        let h = heatmap("m", "kv", "kp", &pts);
         assert!(h.contains(r#"data-log-colour="true""#));
     }
 }

@@ -2,9 +2,14 @@
 //! axes with "nice" ticks, legends. No fonts are read (text is left to the viewer's
 //! `sans-serif`), no clock, no randomness: the same data give the same bytes.
 //!
-//! Elements carry classes and `data-` attributes (`series`, `legend-entry`, `x-label`,
-//! `plot` with its data ranges and pixel box) so tests and scripts can check what was drawn
-//! without a renderer.
+//! The legend sits under the plot, outside it, in as many columns as fit: it covers no
+//! data whatever the data are, and the figure grows by its rows. Each run of a comparison
+//! has its own colour *and* dash pattern ([`style`]), so a line under another still
+//! shows, and in grey print; a sparse series also gets a dot at each point.
+//!
+//! Elements carry classes and `data-` attributes (`series` with its `data-color` and
+//! `data-dash`, `legend-entry`, `x-label`, `plot` with its data ranges and pixel box) so
+//! tests and scripts can check what was drawn without a renderer.
 
 use std::fmt::Write;
 
@@ -17,10 +22,42 @@ const RIGHT: f64 = 24.0;
 const TOP: f64 = 44.0;
 const BOTTOM: f64 = 56.0;
 
-/// Tableau 10: distinguishable, and readable by most colour-blind viewers.
+/// The series colours: Okabe and Ito's colour-blind-safe set (Okabe & Ito 2008, "Color
+/// Universal Design") without its black, which the norm lines use, and with Tol's wine
+/// (#882255) as the eighth; the markers of the maps are greys, which no series uses.
 pub const PALETTE: [&str; 8] = [
-    "#4e79a7", "#f28e2b", "#59a14f", "#e15759", "#76b7b2", "#edc948", "#b07aa1", "#9c755f",
+    "#0072b2", "#e69f00", "#009e73", "#d55e00", "#cc79a7", "#56b4e9", "#b8a000", "#882255",
 ];
+
+/// Dash patterns (SVG `stroke-dasharray`; "" is solid), one per run with [`PALETTE`]'s
+/// colour of the same index: eight runs, eight distinct (colour, dash) pairs.
+pub const DASHES: [&str; 8] = [
+    "",
+    "8 3",
+    "4 2 1 2",
+    "10 3 2 3",
+    "5 5",
+    "14 4",
+    "12 3 3 3",
+    "8 2 2 2 2 2",
+];
+
+/// The dash of a quantity drawn beside a run's own line (an estimate beside the acting
+/// value, ‖e_v‖ beside ‖e_p‖): in none of [`DASHES`], so its (colour, dash) pair is
+/// distinct from every run's.
+pub const SECOND_DASH: &str = "1 3";
+
+/// The colour of a norm drawn over its components (not a [`PALETTE`] colour).
+pub const NORM_COLOR: &str = "#222222";
+
+/// Run `i`'s (colour, dash) of a comparison.
+pub fn style(i: usize) -> (&'static str, &'static str) {
+    (PALETTE[i % PALETTE.len()], DASHES[i % DASHES.len()])
+}
+
+/// A series with at most this many finite points gets a dot at each (so a few samples are
+/// not read as a straight line).
+const SPARSE_POINTS: usize = 40;
 
 /// Escapes text for XML content and attribute values.
 pub fn esc(s: &str) -> String {
@@ -86,8 +123,8 @@ pub struct Series {
     pub label: String,
     /// Stroke colour.
     pub color: String,
-    /// Dashed?
-    pub dashed: bool,
+    /// `stroke-dasharray` ("" solid).
+    pub dash: &'static str,
     /// x values (increasing for time series; NaN breaks the line).
     pub xs: Vec<f64>,
     /// y values (NaN breaks the line).
@@ -109,6 +146,9 @@ pub struct Frame {
     pub y: (f64, f64),
     /// Log y axis?
     pub log_y: bool,
+    /// Names of the x positions 0, 1, … of a categorical axis (a box plot's cells); empty
+    /// for a numeric one.
+    pub x_categories: Vec<String>,
 }
 
 impl Frame {
@@ -151,11 +191,94 @@ pub fn range(values: impl Iterator<Item = f64>, pad: f64) -> (f64, f64) {
     (lo - span * pad, hi + span * pad)
 }
 
+/// A legend entry's swatch.
+#[derive(Clone, Debug)]
+pub enum Swatch {
+    /// A line of a colour and dash (a series).
+    Line(String, &'static str),
+    /// A marker of a colour and shape (a point, an event on a map).
+    Mark(String, Mark),
+    /// The time ramp of a path coloured by time, from `t0` to `t1` s: a colour bar.
+    Ramp(f64, f64),
+}
+
+/// A marker's shape.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Mark {
+    /// A filled circle.
+    Dot,
+    /// A triangle, point up.
+    Triangle,
+    /// A square.
+    Square,
+    /// A diamond.
+    Diamond,
+    /// An ×.
+    Cross,
+}
+
+impl Mark {
+    /// The shape centred at (x, y) px, `r` px from its centre to its edge, in `color`.
+    pub fn draw(self, x: f64, y: f64, r: f64, color: &str) -> String {
+        let stroke = r#"stroke="white" stroke-width="1.2""#;
+        match self {
+            Mark::Dot => format!(
+                r#"<circle cx="{}" cy="{}" r="{}" fill="{color}" {stroke}/>"#,
+                px(x),
+                px(y),
+                px(r)
+            ),
+            Mark::Triangle => format!(
+                r#"<path d="M{},{}L{},{}L{},{}Z" fill="{color}" {stroke}/>"#,
+                px(x),
+                px(y - r),
+                px(x + r),
+                px(y + 0.8 * r),
+                px(x - r),
+                px(y + 0.8 * r)
+            ),
+            Mark::Square => format!(
+                r#"<rect x="{}" y="{}" width="{w}" height="{w}" fill="{color}" {stroke}/>"#,
+                px(x - 0.85 * r),
+                px(y - 0.85 * r),
+                w = px(1.7 * r)
+            ),
+            Mark::Diamond => format!(
+                r#"<path d="M{},{}L{},{}L{},{}L{},{}Z" fill="{color}" {stroke}/>"#,
+                px(x),
+                px(y - r),
+                px(x + r),
+                px(y),
+                px(x),
+                px(y + r),
+                px(x - r),
+                px(y)
+            ),
+            Mark::Cross => format!(
+                r#"<path d="M{},{}L{},{}M{},{}L{},{}" stroke="{color}" stroke-width="2.4" fill="none"/>"#,
+                px(x - 0.8 * r),
+                px(y - 0.8 * r),
+                px(x + 0.8 * r),
+                px(y + 0.8 * r),
+                px(x + 0.8 * r),
+                px(y - 0.8 * r),
+                px(x - 0.8 * r),
+                px(y + 0.8 * r)
+            ),
+        }
+    }
+}
+
 /// The SVG document being written.
 pub struct Svg {
+    /// Everything after the opening tag (written at [`Svg::finish`], once the legend's
+    /// height is known).
     out: String,
     /// Unique per figure, so several figures inlined in one page keep their own clip.
     id: String,
+    title: String,
+    /// Px the legend adds under [`HEIGHT`].
+    legend_height: f64,
 }
 
 impl Svg {
@@ -164,15 +287,15 @@ impl Svg {
         let mut out = String::with_capacity(64 * 1024);
         let _ = write!(
             out,
-            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif" font-size="12"><title>{t}</title><rect width="{w}" height="{h}" fill="white"/><text class="title" x="{cx}" y="24" text-anchor="middle" font-size="15" font-weight="bold">{t}</text>"#,
-            w = WIDTH,
-            h = HEIGHT,
+            r#"<title>{t}</title><text class="title" x="{cx}" y="24" text-anchor="middle" font-size="15" font-weight="bold">{t}</text>"#,
             cx = WIDTH / 2.0,
             t = esc(title)
         );
         Svg {
             out,
             id: id.to_string(),
+            title: title.to_string(),
+            legend_height: 0.0,
         }
     }
 
@@ -189,15 +312,24 @@ impl Svg {
             self.out,
             r##"<defs><clipPath id="clip-{id}"><rect x="{l}" y="{t}" width="{pw}" height="{ph}"/></clipPath></defs><rect x="{l}" y="{t}" width="{pw}" height="{ph}" fill="none" stroke="#444"/>"##
         );
-        let (xt, xs) = nice_ticks(f.x.0, f.x.1, 8);
-        for v in xt {
+        let x_ticks: Vec<(f64, String)> = if f.x_categories.is_empty() {
+            let (xt, xs) = nice_ticks(f.x.0, f.x.1, 8);
+            xt.into_iter().map(|v| (v, tick_label(v, xs))).collect()
+        } else {
+            f.x_categories
+                .iter()
+                .enumerate()
+                .map(|(i, c)| (i as f64, c.clone()))
+                .collect()
+        };
+        for (v, lab) in x_ticks {
             let x = px(f.sx(v));
             let _ = write!(
                 self.out,
-                r##"<line x1="{x}" y1="{t}" x2="{x}" y2="{b}" stroke="#e6e6e6"/><text x="{x}" y="{ty}" text-anchor="middle">{lab}</text>"##,
+                r##"<line x1="{x}" y1="{t}" x2="{x}" y2="{b}" stroke="#e6e6e6"/><text class="x-tick" x="{x}" y="{ty}" text-anchor="middle">{lab}</text>"##,
                 b = px(t + ph),
                 ty = px(t + ph + 16.0),
-                lab = esc(&tick_label(v, xs))
+                lab = esc(&lab)
             );
         }
         let ticks: Vec<(f64, String)> = if f.log_y {
@@ -245,59 +377,131 @@ impl Svg {
 
     /// A series as one path, decimated to at most two points per pixel column (min and max
     /// of each column, in order): the drawn envelope is the data's, the data are untouched.
+    /// A sparse one gets a dot at each point.
     pub fn series(&mut self, f: &Frame, s: &Series) {
         let d = path_data(f, &s.xs, &s.ys);
         let _ = write!(
             self.out,
-            r#"<g class="series" data-label="{lab}"><path d="{d}" fill="none" stroke="{c}" stroke-width="1.6"{dash} stroke-linejoin="round"/></g>"#,
+            r#"<g class="series" data-label="{lab}" data-color="{c}" data-dash="{dash}"><path d="{d}" fill="none" stroke="{c}" stroke-width="1.6"{dash_attr} stroke-linejoin="round"/>"#,
             lab = esc(&s.label),
             c = s.color,
-            dash = if s.dashed {
-                r#" stroke-dasharray="6 4""#
-            } else {
-                ""
-            },
+            dash = s.dash,
+            dash_attr = dash_attr(s.dash),
         );
+        let finite = || {
+            s.xs.iter()
+                .zip(&s.ys)
+                .filter(|(x, y)| x.is_finite() && y.is_finite() && (!f.log_y || **y > 0.0))
+        };
+        if finite().count() <= SPARSE_POINTS {
+            for (x, y) in finite() {
+                let _ = write!(
+                    self.out,
+                    r#"<circle class="vertex" cx="{}" cy="{}" r="2.6" fill="{}"/>"#,
+                    px(f.sx(*x).clamp(-1e5, 1e5)),
+                    px(f.sy(*y).clamp(-1e5, 1e5)),
+                    s.color
+                );
+            }
+        }
+        self.out.push_str("</g>");
     }
 
-    /// The legend box, top right inside the plot.
-    pub fn legend(&mut self, entries: &[(String, String, bool)]) {
+    /// The legend entries of `series` (those with a label), each a line of its style.
+    pub fn keys(series: &[Series]) -> Vec<(String, Swatch)> {
+        series
+            .iter()
+            .filter(|s| !s.label.is_empty())
+            .map(|s| (s.label.clone(), Swatch::Line(s.color.clone(), s.dash)))
+            .collect()
+    }
+
+    /// The legend, under the plot and its x label: entries in rows of as many columns as
+    /// fit the width (each as wide as the widest), the figure made taller by its rows.
+    pub fn legend(&mut self, entries: &[(String, Swatch)]) {
         if entries.is_empty() {
             return;
         }
-        let width = entries
+        // 6.6 px a character of 11 px sans-serif (wider than most glyphs: nothing is
+        // clipped), 34 px of swatch and gap; a colour bar's entry holds its 120 px ramp.
+        let width_of = |(label, swatch): &(String, Swatch)| {
+            let swatch_px = if matches!(swatch, Swatch::Ramp(..)) {
+                RAMP_ENTRY
+            } else {
+                34.0
+            };
+            label.chars().count() as f64 * 6.6 + swatch_px + 16.0
+        };
+        let column = entries
             .iter()
-            .map(|(l, _, _)| l.chars().count())
-            .max()
-            .unwrap_or(0) as f64
-            * 6.8
-            + 40.0;
-        let (x, y) = (WIDTH - RIGHT - width - 8.0, TOP + 8.0);
-        let h = entries.len() as f64 * 17.0 + 8.0;
+            .map(width_of)
+            .fold(0.0, f64::max)
+            .min(WIDTH - 2.0 * LEGEND_SIDE);
+        let columns =
+            (((WIDTH - 2.0 * LEGEND_SIDE) / column).floor() as usize).clamp(1, entries.len());
+        let rows = entries.len().div_ceil(columns);
+        let top = HEIGHT;
+        self.legend_height = rows as f64 * LEGEND_ROW + 8.0;
+        let left = (WIDTH - column * columns as f64) / 2.0;
         let _ = write!(
             self.out,
-            r##"<g class="legend"><rect x="{x}" y="{y}" width="{w}" height="{h}" fill="white" fill-opacity="0.85" stroke="#bbb"/>"##,
-            x = px(x),
-            y = px(y),
-            w = px(width),
-            h = px(h)
+            r##"<g class="legend" data-px="{} {} {} {}">"##,
+            px(left),
+            px(top),
+            px(column * columns as f64),
+            px(self.legend_height)
         );
-        for (i, (label, color, dashed)) in entries.iter().enumerate() {
-            let ly = y + 14.0 + i as f64 * 17.0;
+        for (i, (label, swatch)) in entries.iter().enumerate() {
+            let x = left + (i % columns) as f64 * column;
+            let y = top + 12.0 + (i / columns) as f64 * LEGEND_ROW;
+            let mid = y - 4.0;
+            let text_x = match swatch {
+                Swatch::Line(color, dash) => {
+                    let _ = write!(
+                        self.out,
+                        r#"<line x1="{}" y1="{m}" x2="{}" y2="{m}" stroke="{color}" stroke-width="2.5"{}/>"#,
+                        px(x),
+                        px(x + 26.0),
+                        dash_attr(dash),
+                        m = px(mid),
+                    );
+                    x + 32.0
+                }
+                Swatch::Mark(color, mark) => {
+                    self.out.push_str(&mark.draw(x + 13.0, mid, 5.0, color));
+                    x + 32.0
+                }
+                Swatch::Ramp(t0, t1) => {
+                    let id = esc(&self.id);
+                    let _ = write!(self.out, r#"<defs><linearGradient id="ramp-{id}">"#);
+                    for k in 0..=4 {
+                        let _ = write!(
+                            self.out,
+                            r#"<stop offset="{}" stop-color="{}"/>"#,
+                            f64::from(k) / 4.0,
+                            ramp(f64::from(k) / 4.0)
+                        );
+                    }
+                    let _ = write!(
+                        self.out,
+                        r##"</linearGradient></defs><g class="colorbar" data-range="{t0} {t1}"><text x="{lx}" y="{y}" text-anchor="end" font-size="11">{a}</text><rect x="{bx}" y="{by}" width="120" height="9" fill="url(#ramp-{id})" stroke="#888"/><text x="{rx}" y="{y}" font-size="11">{b}</text></g>"##,
+                        lx = px(x + 44.0),
+                        y = px(y),
+                        bx = px(x + 48.0),
+                        by = px(mid - 4.5),
+                        rx = px(x + 172.0),
+                        a = esc(&format!("{} s", short(*t0))),
+                        b = esc(&format!("{} s", short(*t1))),
+                    );
+                    x + RAMP_ENTRY
+                }
+            };
             let _ = write!(
                 self.out,
-                r#"<line x1="{x1}" y1="{yy}" x2="{x2}" y2="{yy}" stroke="{color}" stroke-width="2.5"{dash}/><text class="legend-entry" x="{tx}" y="{ty}">{lab}</text>"#,
-                x1 = px(x + 8.0),
-                x2 = px(x + 30.0),
-                yy = px(ly - 4.0),
-                tx = px(x + 36.0),
-                ty = px(ly),
-                dash = if *dashed {
-                    r#" stroke-dasharray="5 3""#
-                } else {
-                    ""
-                },
-                lab = esc(label)
+                r#"<text class="legend-entry" x="{}" y="{}" font-size="11">{}</text>"#,
+                px(text_x),
+                px(y),
+                esc(label)
             );
         }
         self.out.push_str("</g>");
@@ -314,12 +518,47 @@ impl Svg {
         );
     }
 
-    /// Finishes the document.
-    pub fn finish(mut self) -> String {
-        self.out.push_str("</svg>\n");
-        self.out
+    /// Finishes the document: its size (the legend's rows under [`HEIGHT`]) and its white
+    /// background, then what was drawn.
+    pub fn finish(self) -> String {
+        let h = px(HEIGHT + self.legend_height);
+        let mut doc = String::with_capacity(self.out.len() + 300);
+        let _ = write!(
+            doc,
+            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif" font-size="12" data-title="{t}"><rect width="{w}" height="{h}" fill="white"/>"#,
+            w = WIDTH,
+            t = esc(&self.title),
+        );
+        doc.push_str(&self.out);
+        doc.push_str("</svg>\n");
+        doc
     }
 }
+
+/// ` stroke-dasharray="…"` of a dash, nothing for solid.
+fn dash_attr(dash: &str) -> String {
+    if dash.is_empty() {
+        String::new()
+    } else {
+        format!(r#" stroke-dasharray="{dash}""#)
+    }
+}
+
+/// A colour bar's legend swatch, px: its ends' labels (up to 44 px each: "1234.5 s" at
+/// 11 px) either side of its 120 px ramp, and a gap.
+const RAMP_ENTRY: f64 = 232.0;
+
+/// A number in few characters: up to three decimals, trailing zeros dropped (`50`, `29.44`).
+fn short(v: f64) -> String {
+    let s = format!("{v:.3}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" { "0".into() } else { s.to_string() }
+}
+
+/// The side margin of the legend, px.
+const LEGEND_SIDE: f64 = 16.0;
+/// The height of a legend row, px.
+const LEGEND_ROW: f64 = 17.0;
 
 /// Path data for (xs, ys): NaN starts a new subpath; points falling in one pixel column
 /// are reduced to that column's first, min, max and last.
@@ -431,6 +670,7 @@ mod tests {
             x: (0.0, 1.0),
             y: (-2.0, 2.0),
             log_y: false,
+            x_categories: Vec::new(),
         };
         let n = 100_000;
         let xs: Vec<f64> = (0..n).map(|i| i as f64 / n as f64).collect();

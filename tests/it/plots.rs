@@ -149,8 +149,9 @@ fn every_figure_parses_and_holds_its_series_labels_and_legend() {
         let doc = roxmltree::Document::parse(&text)
             .unwrap_or_else(|e| panic!("{name}.svg is not XML: {e}"));
         assert_eq!(doc.root_element().tag_name().name(), "svg");
+        // The title says what is drawn; the scenario's name is the page's, not each figure's.
         let title = text_of(&doc, "title");
-        assert!(title[0].contains("report-5-apf-hierarchical"), "{title:?}");
+        assert!(!title[0].contains("report-5"), "{title:?}");
         let labels = series_labels(&doc);
         assert_eq!(&labels, series, "{name}");
         for s in by_class(&doc, "series") {
@@ -172,7 +173,8 @@ fn every_figure_parses_and_holds_its_series_labels_and_legend() {
     assert!(plot.y.1 - plot.y.0 > 0.1, "{:?}", plot.y);
     // The report page holds every figure inline, and nothing external.
     let html = read(&dir, "report.html");
-    assert_eq!(html.matches("<svg ").count(), 10);
+    // Ten figures and the replay.
+    assert_eq!(html.matches("<figure ").count(), 11);
     assert!(!html.contains("<script") && !html.contains("src=") && !html.contains("href=\"http"));
     assert!(html.contains("goal_reached"));
 }
@@ -291,8 +293,18 @@ async fn the_api_draws_the_same_bytes_as_the_cli_and_reports_comparisons_and_bat
     let id = r.json()["id"].as_str().unwrap().to_string();
     let job = app.wait(&format!("/v1/jobs/{id}")).await;
     assert_eq!(job["state"], "succeeded");
-    for (name, _) in quadsim::plot::FIGURES {
+    for name in quadsim::plot::FIGURES.iter().map(|f| f.name) {
         let r = app.get(&format!("/v1/jobs/{id}/plots/{name}.svg")).await;
+        if !dir.join(format!("{name}.svg")).exists() {
+            // The CLI writes no figure the run has nothing for; the API answers 404.
+            assert_eq!(r.status, 404, "{name}");
+            assert_eq!(
+                r.json()["type"],
+                "tag:quadsim,2026:problem/no-such-figure",
+                "{name}"
+            );
+            continue;
+        }
         assert_eq!(r.status, 200, "{name}");
         assert_eq!(r.header("content-type"), Some("image/svg+xml"));
         assert_eq!(
@@ -353,7 +365,9 @@ async fn the_api_draws_the_same_bytes_as_the_cli_and_reports_comparisons_and_bat
     let html = String::from_utf8(page.body).unwrap();
     assert!(html.contains("<th>hierarchical</th><th>geometric</th>"));
     assert!(html.contains("class=\"best\""));
-    assert_eq!(html.matches("<svg ").count(), 10);
+    // The nine figures of a flight without the APF: its forces' figure is left out.
+    assert_eq!(html.matches("<figure ").count(), 10);
+    assert!(!html.contains("<figure id=\"apf_forces\">"));
     // A comparison whose runs were all deleted has nothing to draw: 409, not a 500
     // (found by schemathesis).
     let jobs = app.get(&format!("/v1/comparisons/{cid}")).await.json()["jobs"].clone();
@@ -419,15 +433,22 @@ async fn the_api_draws_the_same_bytes_as_the_cli_and_reports_comparisons_and_bat
 #[test]
 fn figures_are_deterministic() {
     let a = cli_plots("report-7-local-minimum");
-    let first: Vec<String> = quadsim::plot::FIGURES
+    let names: Vec<&str> = quadsim::plot::FIGURES
         .iter()
-        .map(|(n, _)| read(&a, &format!("{n}.svg")))
+        .map(|f| f.name)
+        .filter(|n| a.join(format!("{n}.svg")).exists())
+        .collect();
+    assert!(names.contains(&"trajectory_top"), "{names:?}");
+    let first: Vec<String> = names
+        .iter()
+        .map(|n| read(&a, &format!("{n}.svg")))
         .collect();
     let b = cli_plots("report-7-local-minimum");
-    for ((n, _), f) in quadsim::plot::FIGURES.iter().zip(&first) {
+    for (n, f) in names.iter().zip(&first) {
         assert_eq!(&read(&b, &format!("{n}.svg")), f, "{n}");
     }
-    let doc = roxmltree::Document::parse(&first[8]).unwrap();
+    let top = read(&a, "trajectory_top.svg");
+    let doc = roxmltree::Document::parse(&top).unwrap();
     assert!(
         by_class(&doc, "marker")
             .iter()
@@ -450,7 +471,11 @@ fn compare_writes_the_side_by_side_report() {
     );
     let html = std::fs::read_to_string(&page).unwrap();
     assert!(html.contains("<th>hierarchical</th><th>geometric</th>"));
-    assert_eq!(html.matches("<svg ").count(), 10);
+    assert_eq!(
+        html.matches("<figure ").count(),
+        11,
+        "the APF's forces with the APF, and the replay"
+    );
     // Every time-series figure has one line per controller.
     let start = html.find("<svg ").unwrap();
     let end = html[start..].find("</svg>").unwrap() + start + 6;
@@ -462,7 +487,8 @@ on_both_stores!(the_api_draws_the_same_bytes_as_the_cli_and_reports_comparisons_
 
 /// A disturbed, estimated run draws the wind (the 1-cosine gust on the mean wind shows in
 /// the east component's peak), the drag, and the external wrench against its estimate;
-/// its report holds those four figures besides the ten, and the side-by-side report of
+/// its report holds those four figures besides the nine of a flight without the APF
+/// (and the estimator's), and the side-by-side report of
 /// the three controllers overlays one acting and one estimated norm per controller.
 #[test]
 fn disturbance_figures_show_the_wind_the_drag_and_the_estimated_wrench() {
@@ -522,8 +548,10 @@ fn disturbance_figures_show_the_wind_the_drag_and_the_estimated_wrench() {
     let wind = read(&dir, "wind.svg");
     let plot = Plot::of(&roxmltree::Document::parse(&wind).unwrap());
     assert!(plot.y.1 >= 6.0 && plot.y.1 < 8.0, "{:?}", plot.y);
+    // The nine of a flight without the APF, these four and the replay.
     let html = read(&dir, "report.html");
-    assert_eq!(html.matches("<svg ").count(), 14);
+    assert_eq!(html.matches("<figure ").count(), 14);
+    assert!(!dir.join("apf_forces.svg").exists());
 
     let page = dir.join("cmp.html");
     quadsim_cli(
@@ -538,7 +566,7 @@ fn disturbance_figures_show_the_wind_the_drag_and_the_estimated_wrench() {
     );
     let html = std::fs::read_to_string(&page).unwrap();
     assert!(html.contains("<th>hierarchical</th><th>geometric</th><th>passivity</th>"));
-    assert_eq!(html.matches("<svg ").count(), 14);
+    assert_eq!(html.matches("<figure ").count(), 14);
     let start = html.find("<figure id=\"external_force\">").unwrap();
     let end = html[start..].find("</svg>").unwrap() + start + 6;
     let svg_start = html[start..].find("<svg ").unwrap() + start;
@@ -558,7 +586,8 @@ fn disturbance_figures_show_the_wind_the_drag_and_the_estimated_wrench() {
 }
 
 /// A run with rotors draws each rotor's speed and command; in the saturating Crazyflie
-/// move the speeds reach the 2 500 rad/s limit; its report holds the ten figures and this.
+/// move the speeds reach the 2 500 rad/s limit; its report holds the nine figures of a
+/// flight without the APF, and this.
 #[test]
 fn rotor_speed_figure_shows_each_rotor_and_its_command_up_to_the_limit() {
     let dir = cli_plots("crazyflie-2-saturation");
@@ -576,5 +605,129 @@ fn rotor_speed_figure_shows_each_rotor_and_its_command_up_to_the_limit() {
     let plot = Plot::of(&doc);
     assert!(plot.y.1 >= 2500.0 && plot.y.1 < 3000.0, "{:?}", plot.y);
     let html = read(&dir, "report.html");
-    assert_eq!(html.matches("<svg ").count(), 11);
+    assert_eq!(
+        html.matches("<figure ").count(),
+        11,
+        "nine (no APF), the rotors' and the replay"
+    );
+}
+
+/// The replay moves the vehicle along its path: the top view's vehicle starts where the
+/// path starts and ends where it ends (its keyframes the path's points), its body x axis
+/// points north as the report-5 flight does at the start, the time labels run from 0 to
+/// the end, and it plays without a script; a comparison's replay moves one vehicle a
+/// controller.
+#[test]
+fn the_replay_moves_each_vehicle_along_its_path_with_its_body_axes() {
+    let dir = cli_plots("report-5-apf-hierarchical");
+    let text = read(&dir, "animation.svg");
+    assert!(!text.contains("<script"));
+    let doc = roxmltree::Document::parse(&text).unwrap();
+    let panels: Vec<_> = by_class(&doc, "panel");
+    assert_eq!(panels.len(), 2, "from above and from the side");
+    let top = panels[0];
+    let vehicle = top
+        .descendants()
+        .find(|n| n.attribute("class") == Some("vehicle"))
+        .unwrap();
+    let motion = vehicle
+        .children()
+        .find(|n| n.has_tag_name("animateTransform"))
+        .unwrap();
+    let frames: Vec<(f64, f64)> = motion
+        .attribute("values")
+        .unwrap()
+        .split(';')
+        .map(|p| {
+            let v = nums(p);
+            (v[0], v[1])
+        })
+        .collect();
+    assert_eq!(frames.len(), 241);
+    // The keyframes lie on the drawn path: its pixel box holds them, and the first and
+    // last are the start (north 1 m, east −1 m) and the goal of report-5 in the frame.
+    let inner = top.descendants().find(|n| n.has_tag_name("svg")).unwrap();
+    let plot = inner
+        .descendants()
+        .find(|n| n.attribute("class") == Some("plot"))
+        .unwrap();
+    let px = nums(plot.attribute("data-px").unwrap());
+    let xr = nums(plot.attribute("data-x-range").unwrap());
+    let yr = nums(plot.attribute("data-y-range").unwrap());
+    let to_map = |(x, y): (f64, f64)| {
+        (
+            xr[0] + (x - px[0]) / px[2] * (xr[1] - xr[0]),
+            yr[0] + (px[1] + px[3] - y) / px[3] * (yr[1] - yr[0]),
+        )
+    };
+    let (east0, north0) = to_map(frames[0]);
+    assert!(
+        (east0 + 1.0).abs() < 0.05 && (north0 - 1.0).abs() < 0.05,
+        "{east0} {north0}"
+    );
+    let (east1, north1) = to_map(*frames.last().unwrap());
+    assert!(
+        (east1 + 1.0).abs() < 0.1 && (north1 - 19.0).abs() < 0.1,
+        "{east1} {north1}"
+    );
+    // Body x (forward) at the start: north, up on the map; body z (down) seen end-on.
+    let arms: Vec<_> = vehicle
+        .children()
+        .filter(|n| n.attribute("class") == Some("arm"))
+        .collect();
+    assert_eq!(arms.len(), 3);
+    let end = |a: &roxmltree::Node<'_, '_>| {
+        (
+            a.attribute("x2").unwrap().parse::<f64>().unwrap(),
+            a.attribute("y2").unwrap().parse::<f64>().unwrap(),
+        )
+    };
+    let (fx, fy) = end(&arms[0]);
+    assert!(fx.abs() < 1.0 && fy < -20.0, "forward is north: {fx} {fy}");
+    let (zx, zy) = end(&arms[2]);
+    assert!(
+        zx.abs() < 1.0 && zy.abs() < 1.0,
+        "down is end-on from above: {zx} {zy}"
+    );
+    let times: Vec<String> = top
+        .descendants()
+        .filter(|n| n.attribute("class") == Some("time"))
+        .map(|n| n.text().unwrap_or_default().to_string())
+        .collect();
+    assert_eq!(times.len(), 60);
+    assert_eq!(times[0], "t = 0.0 s");
+
+    let page = dir.join("cmp.html");
+    quadsim_cli(
+        &[
+            "compare",
+            "scenarios/report-5-apf-hierarchical.json",
+            "--controllers",
+            "hierarchical,geometric,passivity",
+            "--report",
+        ],
+        &page,
+    );
+    let html = std::fs::read_to_string(&page).unwrap();
+    let start = html.find("<figure id=\"animation\">").unwrap();
+    let svg_start = html[start..].find("<svg ").unwrap() + start;
+    let end = html[start..].find("</figure>").unwrap() + start;
+    let svg_end = html[svg_start..end].rfind("</svg>").unwrap() + svg_start + 6;
+    let doc = roxmltree::Document::parse(&html[svg_start..svg_end]).unwrap();
+    let labels: Vec<&str> = by_class(&doc, "vehicle")
+        .iter()
+        .filter_map(|n| n.attribute("data-label"))
+        .collect();
+    assert_eq!(
+        labels,
+        [
+            "hierarchical",
+            "geometric",
+            "passivity",
+            "hierarchical",
+            "geometric",
+            "passivity"
+        ],
+        "each controller's vehicle in both views"
+    );
 }

@@ -398,14 +398,35 @@ async fn a_study_has_its_figures_and_report(backend: Backend) {
     roxmltree::Document::parse(&heat).unwrap();
     assert_eq!(count(&heat, r#"class="cell""#), 4);
     assert!(heat.contains(r#"class="colour-bar""#));
+    // By cell of the 2 × 2 grid: four outlines, their counts summing to the successes.
     let hist = svg("kind=histogram").await;
     let doc = roxmltree::Document::parse(&hist).unwrap();
-    let in_bars: usize = doc
+    let cells: Vec<usize> = doc
         .descendants()
-        .filter(|n| n.attribute("class") == Some("bar"))
-        .map(|n| n.attribute("data-count").unwrap().parse::<usize>().unwrap())
-        .sum();
-    assert_eq!(in_bars, succeeded, "every successful run is in a bar");
+        .filter(|n| n.attribute("class") == Some("bin-counts"))
+        .map(|n| {
+            n.attribute("data-counts")
+                .unwrap()
+                .split(' ')
+                .map(|c| c.parse::<usize>().unwrap())
+                .sum()
+        })
+        .collect();
+    assert_eq!(cells.len(), 4, "one outline a cell");
+    assert_eq!(
+        cells.iter().sum::<usize>(),
+        succeeded,
+        "every successful run is counted"
+    );
+    assert_eq!(count(&hist, r#"class="series""#), 4);
+    let boxes = svg("kind=box").await;
+    roxmltree::Document::parse(&boxes).unwrap();
+    let with_runs = cells.iter().filter(|n| **n > 0).count();
+    assert_eq!(
+        count(&boxes, r#"class="box""#),
+        with_runs,
+        "a box a cell that has runs"
+    );
     let scatter = svg("kind=scatter&x=vehicle.mass_kg").await;
     assert_eq!(count(&scatter, r#"class="point""#), succeeded);
     assert_eq!(count(&scatter, r#"data-outcome="failed""#), failed);
@@ -424,8 +445,8 @@ async fn a_study_has_its_figures_and_report(backend: Backend) {
     let html = String::from_utf8(page.body).unwrap();
     assert_eq!(
         count(&html, "<svg"),
-        4,
-        "lines, heatmap, histogram, scatter"
+        5,
+        "lines, heatmap, histogram, scatter, and a box a cell (draws fill the cells)"
     );
     assert!(html.contains("success_rate_ci95_low"));
 }
