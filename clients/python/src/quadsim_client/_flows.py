@@ -18,6 +18,7 @@ from typing import Any, Dict, Generator, Iterable, List, Mapping, Optional, Sequ
 
 import httpx
 
+from ._display import Figure
 from .errors import JobFailed, ProblemError, WaitTimeout
 from .models import Job, JobPage, Validation
 from .tables import Table
@@ -197,7 +198,7 @@ def get_job_result_parquet(id: str) -> Flow:
 
 def get_job_plot(id: str, file: str) -> Flow:
     """A figure as SVG text (`file` is e.g. `position_error.svg`)."""
-    return (yield Request("GET", f"/v1/jobs/{id}/plots/{file}")).text
+    return Figure((yield Request("GET", f"/v1/jobs/{id}/plots/{file}")).text)
 
 
 def get_job_report(id: str) -> Flow:
@@ -244,7 +245,7 @@ def get_comparison_result_parquet(id: str) -> Flow:
 
 
 def get_comparison_plot(id: str, file: str) -> Flow:
-    return (yield Request("GET", f"/v1/comparisons/{id}/plots/{file}")).text
+    return Figure((yield Request("GET", f"/v1/comparisons/{id}/plots/{file}")).text)
 
 
 def get_comparison_report(id: str) -> Flow:
@@ -332,7 +333,7 @@ def get_batch_summary_parquet(id: str) -> Flow:
 
 def get_batch_plot(id: str, file: str, x: Optional[str] = None, by: Optional[str] = None, kind: Optional[str] = None) -> Flow:
     params = {k: v for k, v in [("x", x), ("by", by), ("kind", kind)] if v is not None}
-    return (yield Request("GET", f"/v1/batches/{id}/plots/{file}", params=params or None)).text
+    return Figure((yield Request("GET", f"/v1/batches/{id}/plots/{file}", params=params or None)).text)
 
 
 def get_batch_report(id: str) -> Flow:

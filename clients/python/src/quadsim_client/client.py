@@ -5,13 +5,14 @@ what a researcher holds on to (a run, a comparison, a study) in a handle."""
 from __future__ import annotations
 
 import asyncio
-import sys
 import time
 from typing import Any, AsyncIterator, Callable, Dict, Iterable, Iterator, List, Mapping, Optional
 
 import httpx
 
+from . import _display as d
 from . import _flows as f
+from ._display import Figure, Progress
 from .models import Job, JobPage, Validation
 from .tables import Table
 
@@ -41,20 +42,11 @@ def _build(client: Any, request: f.Request) -> httpx.Request:
     )
 
 
-def print_progress(job: Job) -> None:
-    """A one-line progress display on stderr (`wait(progress=True)`)."""
-    counts = job.counts or {}
-    total = sum(counts.values()) or 1
-    done = sum(counts.get(s, 0) for s in f.TERMINAL)
-    sys.stderr.write(f"\r{job.kind} {job.id[:13]} {job.state}: {done}/{total} jobs ({100 * done / total:.0f} %)")
-    if job.finished:
-        sys.stderr.write("\n")
-    sys.stderr.flush()
-
-
 def _progress(progress: Any) -> Optional[Callable[[Job], None]]:
+    """`progress=True`: a fresh `Progress` display; a callable: itself, called with the
+    job's view after each poll."""
     if progress is True:
-        return print_progress
+        return Progress()
     return progress or None
 
 
@@ -150,7 +142,7 @@ class Client:
     def get_job_result_parquet(self, id: str) -> Table:
         return self._drive(f.get_job_result_parquet(id))
 
-    def get_job_plot(self, id: str, file: str) -> str:
+    def get_job_plot(self, id: str, file: str) -> Figure:
         return self._drive(f.get_job_plot(id, file))
 
     def get_job_report(self, id: str) -> str:
@@ -171,7 +163,7 @@ class Client:
     def get_comparison_result_parquet(self, id: str) -> Table:
         return self._drive(f.get_comparison_result_parquet(id))
 
-    def get_comparison_plot(self, id: str, file: str) -> str:
+    def get_comparison_plot(self, id: str, file: str) -> Figure:
         return self._drive(f.get_comparison_plot(id, file))
 
     def get_comparison_report(self, id: str) -> str:
@@ -202,7 +194,7 @@ class Client:
     def get_batch_summary_parquet(self, id: str) -> Table:
         return self._drive(f.get_batch_summary_parquet(id))
 
-    def get_batch_plot(self, id: str, file: str, x: Optional[str] = None, by: Optional[str] = None, kind: Optional[str] = None) -> str:
+    def get_batch_plot(self, id: str, file: str, x: Optional[str] = None, by: Optional[str] = None, kind: Optional[str] = None) -> Figure:
         return self._drive(f.get_batch_plot(id, file, x, by, kind))
 
     def get_batch_report(self, id: str) -> str:
@@ -238,30 +230,41 @@ class Client:
 
 class _Handle:
     """What a run, a comparison and a study share: the job's view, its figures and its
-    report (through the client's `get_{kind}_plot` and `get_{kind}_report`)."""
+    report (through the client's `get_{kind}_plot` and `get_{kind}_report`), and a
+    handle made from an id (`Run.from_id(qs, id)`)."""
 
     _kind = "job"
 
     def __init__(self, client: Client, job: Job):
         self.client, self.job = client, job
 
+    @classmethod
+    def from_id(cls, client: Client, id: str):  # type: ignore[no-untyped-def]
+        """The handle of job `id` as the server shows it now (not waited for)."""
+        return cls(client, getattr(client, f"get_{cls._kind}")(id))
+
     @property
     def id(self) -> str:
         return self.job.id
 
-    def plot(self, file: str, **params: Any) -> str:
-        """A figure as SVG text (see the API's plot operations for `file` and params)."""
+    def plot(self, file: str, **params: Any) -> Figure:
+        """A figure as SVG text, which a notebook draws (see the API's plot operations for
+        `file` and params)."""
         return getattr(self.client, f"get_{self._kind}_plot")(self.id, file, **params)
 
     def report(self) -> str:
         """The self-contained HTML report."""
         return getattr(self.client, f"get_{self._kind}_report")(self.id)
 
+    def __repr__(self) -> str:
+        return f"<{type(self).__name__} {self.id} {self.job.state}>"
+
 
 class Run(_Handle):
     """A finished run; its samples are fetched once, when first asked for."""
 
     _samples: Optional[Table] = None
+    _map: Optional[str] = None
 
     @property
     def metrics(self) -> Dict[str, Any]:
@@ -273,18 +276,55 @@ class Run(_Handle):
             self._samples = self.client.get_job_result_parquet(self.id)
         return self._samples
 
+    def _repr_html_(self) -> str:
+        """Notebooks: the outcome, the key metrics and the path from above."""
+        if self._map is None and self.job.state == "succeeded":
+            self._map = self.plot("trajectory_top.svg")
+        return d.run_html(self.job, self._map)
+
+
+def _metrics_frame(job: Job) -> Any:
+    """A comparison's side-by-side table as a pandas DataFrame: one row per metric, one
+    column per controller (floats, NaN where a run has no value), in the server's order;
+    `attrs` holds each row's unit, which way is better, and the best controller."""
+    import pandas as pd
+
+    controllers, rows = d.comparison_rows(job)
+    values = [[(r.get("values") or {}).get(c) for c in controllers] for r in rows]
+    df = pd.DataFrame(values, index=[r["metric"] for r in rows], columns=controllers, dtype="float64")
+    df.index.name = "metric"
+    df.attrs["units"] = {r["metric"]: r["unit"] for r in rows if r.get("unit")}
+    df.attrs["better"] = {r["metric"]: r.get("better") for r in rows}
+    df.attrs["best"] = {r["metric"]: r.get("best") for r in rows}
+    return df
+
 
 class Comparison(_Handle):
-    """A finished comparison; `table` stacks every controller's samples (fetched once)."""
+    """A finished comparison: `metrics`, the side-by-side table; `samples`, every
+    controller's samples stacked (fetched once)."""
 
     _kind = "comparison"
-    _table: Optional[Table] = None
+    _samples: Optional[Table] = None
+
+    @property
+    def metrics(self) -> Any:
+        """The side-by-side metrics as a pandas DataFrame (needs pandas)."""
+        return _metrics_frame(self.job)
+
+    @property
+    def samples(self) -> Table:
+        """Every controller's samples in long form (a leading `controller` column)."""
+        if self._samples is None:
+            self._samples = self.client.get_comparison_result_parquet(self.id)
+        return self._samples
 
     @property
     def table(self) -> Table:
-        if self._table is None:
-            self._table = self.client.get_comparison_result_parquet(self.id)
-        return self._table
+        """The stacked samples under their first name; `samples` says what they are."""
+        return self.samples
+
+    def _repr_html_(self) -> str:
+        return d.comparison_html(self.job)
 
 
 class Study(_Handle):
@@ -293,6 +333,20 @@ class Study(_Handle):
     anew each time)."""
 
     _kind = "batch"
+
+    def run(self, index: int) -> Run:
+        """The study's run at `index` (0-based, in the study's order), as the server shows
+        it now."""
+        page = self.client.get_batch(self.id, after=index - 1, limit=1)
+        jobs = page.raw.get("jobs") or []
+        if index < 0 or not jobs:
+            raise IndexError(f"batch {self.id} has no run {index}")
+        return Run.from_id(self.client, jobs[0]["id"])
+
+    def _repr_html_(self) -> str:
+        """Notebooks: the progress, and the aggregates once there are any."""
+        aggregates = self.client.get_batch_summary(self.id) if self.job.finished else None
+        return d.study_html(self.job, aggregates)
 
     def wait(self, timeout_s: Optional[float] = None, progress: Any = None) -> "Study":
         """Long-polls until every child has ended; `progress=True` shows a line on stderr."""
@@ -399,7 +453,7 @@ class AsyncClient:
     async def get_job_result_parquet(self, id: str) -> Table:
         return await self._drive(f.get_job_result_parquet(id))
 
-    async def get_job_plot(self, id: str, file: str) -> str:
+    async def get_job_plot(self, id: str, file: str) -> Figure:
         return await self._drive(f.get_job_plot(id, file))
 
     async def get_job_report(self, id: str) -> str:
@@ -420,7 +474,7 @@ class AsyncClient:
     async def get_comparison_result_parquet(self, id: str) -> Table:
         return await self._drive(f.get_comparison_result_parquet(id))
 
-    async def get_comparison_plot(self, id: str, file: str) -> str:
+    async def get_comparison_plot(self, id: str, file: str) -> Figure:
         return await self._drive(f.get_comparison_plot(id, file))
 
     async def get_comparison_report(self, id: str) -> str:
@@ -451,7 +505,7 @@ class AsyncClient:
     async def get_batch_summary_parquet(self, id: str) -> Table:
         return await self._drive(f.get_batch_summary_parquet(id))
 
-    async def get_batch_plot(self, id: str, file: str, x: Optional[str] = None, by: Optional[str] = None, kind: Optional[str] = None) -> str:
+    async def get_batch_plot(self, id: str, file: str, x: Optional[str] = None, by: Optional[str] = None, kind: Optional[str] = None) -> Figure:
         return await self._drive(f.get_batch_plot(id, file, x, by, kind))
 
     async def get_batch_report(self, id: str) -> str:
@@ -475,7 +529,7 @@ class AsyncClient:
         return AsyncRun(self, await self._drive(f.run(scenario, timeout_s)))
 
     async def compare(self, scenario: Mapping[str, Any], controllers: Optional[Iterable[Any]] = None, timeout_s: Optional[float] = None) -> "AsyncComparison":
-        """Runs `scenario` under each controller (`await cmp.table()`)."""
+        """Runs `scenario` under each controller (`await cmp.samples()`)."""
         return AsyncComparison(self, await self._drive(f.compare(scenario, controllers, timeout_s)))
 
     async def batch(self, base: Optional[Mapping[str, Any]] = None, **study: Any) -> "AsyncStudy":
@@ -495,9 +549,21 @@ class _AsyncHandle:
     def id(self) -> str:
         return self.job.id
 
-    async def plot(self, file: str, **params: Any) -> str:
-        """A figure as SVG text."""
+    @classmethod
+    async def from_id(cls, client: AsyncClient, id: str):  # type: ignore[no-untyped-def]
+        """The handle of job `id` as the server shows it now (not waited for)."""
+        return cls(client, await getattr(client, f"get_{cls._kind}")(id))
+
+    async def plot(self, file: str, **params: Any) -> Figure:
+        """A figure as SVG text, which a notebook draws."""
         return await getattr(self.client, f"get_{self._kind}_plot")(self.id, file, **params)
+
+    def __repr__(self) -> str:
+        return f"<{type(self).__name__} {self.id} {self.job.state}>"
+
+    def _repr_html_(self) -> str:
+        """Notebooks: what the job's view holds (nothing is fetched: a repr cannot await)."""
+        return {"job": d.run_html, "comparison": d.comparison_html}.get(self._kind, d.study_html)(self.job)
 
     async def report(self) -> str:
         """The self-contained HTML report."""
@@ -520,15 +586,25 @@ class AsyncRun(_AsyncHandle):
 
 
 class AsyncComparison(_AsyncHandle):
-    """A finished comparison; `await cmp.table()` stacks every controller's samples."""
+    """A finished comparison: `cmp.metrics`, the side-by-side table; `await
+    cmp.samples()`, every controller's samples stacked."""
 
     _kind = "comparison"
-    _table: Optional[Table] = None
+    _samples: Optional[Table] = None
+
+    @property
+    def metrics(self) -> Any:
+        """The side-by-side metrics as a pandas DataFrame (already in the job's view)."""
+        return _metrics_frame(self.job)
+
+    async def samples(self) -> Table:
+        if self._samples is None:
+            self._samples = await self.client.get_comparison_result_parquet(self.id)
+        return self._samples
 
     async def table(self) -> Table:
-        if self._table is None:
-            self._table = await self.client.get_comparison_result_parquet(self.id)
-        return self._table
+        """The stacked samples under their first name; `samples` says what they are."""
+        return await self.samples()
 
 
 class AsyncStudy(_AsyncHandle):
@@ -539,6 +615,14 @@ class AsyncStudy(_AsyncHandle):
     async def wait(self, timeout_s: Optional[float] = None, progress: Any = None) -> "AsyncStudy":
         self.job = await self.client.wait(self.job, timeout_s, progress)
         return self
+
+    async def run(self, index: int) -> AsyncRun:
+        """The study's run at `index` (0-based), as the server shows it now."""
+        page = await self.client.get_batch(self.id, after=index - 1, limit=1)
+        jobs = page.raw.get("jobs") or []
+        if index < 0 or not jobs:
+            raise IndexError(f"batch {self.id} has no run {index}")
+        return await AsyncRun.from_id(self.client, jobs[0]["id"])
 
     async def cancel(self) -> "AsyncStudy":
         self.job = await self.client.cancel_batch(self.id)

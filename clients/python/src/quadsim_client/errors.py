@@ -29,6 +29,14 @@ class ProblemError(QuadsimError):
         self.errors: List[Dict[str, Any]] = list(problem.get("errors", []))
         super().__init__(f"{status} {self.title}: {self.detail or ''}".rstrip(": "))
 
+    def __str__(self) -> str:
+        """The status, title and detail, then each problem on a line of its own at its
+        pointer, so that a traceback shows what to fix."""
+        lines = [super().__str__()]
+        for e in self.errors:
+            lines.append(f"  {e.get('pointer') or '/'}: {e.get('detail', '')}")
+        return "\n".join(lines)
+
     @classmethod
     def from_response(cls, response: "httpx.Response") -> "ProblemError":
         try:
