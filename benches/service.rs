@@ -558,7 +558,7 @@ fn queue(server_rt: &tokio::runtime::Runtime, client_rt: &tokio::runtime::Runtim
 }
 
 /// Every figure and the report of the 50 s APF run at 100 Hz, from its stored Parquet
-/// (as the service draws them). Target: all figures under 200 ms.
+/// (as the service draws them). Target: all the run's figures under 50 ms.
 fn plots() {
     const REPS: usize = 10;
     let text = include_str!("../scenarios/report-5-apf-hierarchical.json");
@@ -568,17 +568,17 @@ fn plots() {
     let mut decode = Vec::new();
     let mut all = Vec::new();
     let mut page = Vec::new();
-    let mut bytes = 0;
+    let (mut figures, mut bytes) = (0, 0);
     for _ in 0..REPS {
         let t = Instant::now();
         let run = RunData::from_parquet("hierarchical", parquet.clone()).expect("read");
         decode.push(t.elapsed());
         let t = Instant::now();
-        bytes = FIGURES
+        let drawn: Vec<String> = FIGURES
             .iter()
             .filter_map(|f| figure(f.name, std::slice::from_ref(&run)))
-            .map(|s| s.len())
-            .sum::<usize>();
+            .collect();
+        (figures, bytes) = (drawn.len(), drawn.iter().map(String::len).sum::<usize>());
         all.push(t.elapsed());
         let t = Instant::now();
         std::hint::black_box(run_report(&run));
@@ -596,8 +596,7 @@ fn plots() {
     println!("| --- | --- |");
     println!("| read the stored Parquet | {:.2} |", ms(median(decode)));
     println!(
-        "| all {} figures ({} KB of SVG) | {:.2} |",
-        FIGURES.len(),
+        "| all {figures} figures the run has ({} KB of SVG) | {:.2} |",
         bytes / 1000,
         ms(median(all))
     );
