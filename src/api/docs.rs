@@ -1,5 +1,6 @@
 //! The OpenAPI 3.1 document, from the same declarations as the router: each route of the
-//! table in `api/mod.rs` is an [`Operation`] holding both its handler and its description,
+//! handler modules' lists (`operations` in each) is an [`Operation`] holding both its
+//! handler and its description,
 //! so a route cannot be served undocumented or documented unserved. Bodies' schemas are
 //! derived from their Rust types (schemars, JSON Schema 2020-12, which OpenAPI 3.1 uses):
 //! requests as serde reads them, responses as serde writes them. Limits come from the

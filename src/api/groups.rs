@@ -6,10 +6,19 @@
 use axum::extract::{Extension, Path, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
 use serde::Deserialize;
 use serde_json::{Value, json};
 
 use super::caching::{FormatQuery, attachment, immutable, is_fresh};
+use super::catalog::{
+    Catalog, RESULT_ERRORS, SUBMIT_ERRORS, TABLE_ERRORS, cancel_operation, keyed, state_operation,
+    table_operations,
+};
+use super::docs::{
+    Operation, accepted, batch_request, comparison_request, json_body, op, submission_headers,
+    with_errors,
+};
 use super::extract::{ApiQuery, Format, JsonBody, PARQUET_MEDIA_TYPE, json_value, negotiate};
 use super::lookup::{
     all_results, cancel_ids, each_child, each_child_blocking, grid_paths, group, label_columns,
@@ -621,4 +630,157 @@ pub(super) async fn batch_summary(
         Format::Parquet => table.to_parquet().map_err(ApiError::internal)?,
     };
     Ok(table_response(body.into(), format, finished, &name))
+}
+
+/// The routes of comparisons and batches: submit, read, cancel, and their tables.
+pub(super) fn operations(c: &mut Catalog<'_>) -> Vec<Operation> {
+    let body = c.config.max_body_bytes;
+    let batch_body = c.config.max_batch_body_bytes;
+    let comparison = comparison_request(c.s);
+    let mut ops = vec![
+        Operation {
+            body_limit: Some(body),
+            ..keyed(
+                "post",
+                "/v1/comparisons",
+                op(
+                    "submit_comparison",
+                    "One scenario under several controllers",
+                    submission_headers(),
+                    Some(json_body(comparison, "Scenario and controllers", body)),
+                    with_errors(
+                        c.s,
+                        accepted(
+                            c.job.clone(),
+                            &[
+                                "get_comparison",
+                                "get_comparison_result",
+                                "cancel_comparison",
+                            ],
+                        ),
+                        SUBMIT_ERRORS,
+                    ),
+                ),
+                post(submit_comparison),
+            )
+        },
+        state_operation(
+            c.s,
+            &c.job,
+            [
+                "/v1/comparisons/{id}",
+                "get_comparison",
+                "State and side-by-side metrics table",
+                "The comparison",
+            ],
+            vec![],
+            get(get_comparison),
+        ),
+        cancel_operation(
+            c.s,
+            &c.job,
+            [
+                "/v1/comparisons/{id}/cancel",
+                "cancel_comparison",
+                "Cancel every unfinished job",
+                "Finished",
+            ],
+            post(cancel_group),
+        ),
+    ];
+    let batch = batch_request(c.s, c.config);
+    let dry = c.s.response::<BatchDryRun>();
+    ops.extend([
+        Operation {
+            body_limit: Some(batch_body),
+            ..keyed(
+                "post",
+                "/v1/batches",
+                op(
+                    "submit_batch",
+                    "A list of scenarios, or a base with a sweep grid and Monte Carlo draws; every child is checked before any is queued (`?dry_run=true`: checked and answered, nothing queued)",
+                    {
+                        let mut params = submission_headers();
+                        params.push(json!({ "name": "dry_run", "in": "query", "required": false, "schema": { "type": "boolean", "default": false },
+                                            "description": "Check and expand the study, queue nothing: 200 with the jobs it would queue, its first children's values and its first invalid draw; 422 where the submission would be refused." }));
+                        params
+                    },
+                    Some(json_body(batch, "Scenarios, or a base with a sweep and draws", batch_body)),
+                    with_errors(
+                        c.s,
+                        {
+                            let mut answers = accepted(
+                                c.job.clone(),
+                                &["get_batch", "get_batch_metrics", "get_batch_summary", "cancel_batch"],
+                            );
+                            answers["200"]["description"] = json!("Finished within `Prefer: wait=N`, or a dry run's answer (`?dry_run=true`)");
+                            answers["200"]["content"]["application/json"]["schema"] = json!({ "anyOf": [c.job.clone(), dry] });
+                            answers
+                        },
+                        SUBMIT_ERRORS,
+                    ),
+                ),
+                post(submit_batch),
+            )
+        },
+        state_operation(
+            c.s,
+            &c.job,
+            [
+                "/v1/batches/{id}",
+                "get_batch",
+                "Counts by state, progress, and a page of the jobs (links.next and Link rel=next lead to the next page)",
+                "The batch",
+            ],
+            vec![
+                json!({ "name": "after", "in": "query", "required": false, "description": "Jobs after this position (the last job's on the previous page)", "schema": { "type": "integer" } }),
+                json!({ "name": "limit", "in": "query", "required": false, "description": format!("Jobs on the page (default {BATCH_PAGE})"), "schema": { "type": "integer", "minimum": 1, "maximum": MAX_BATCH_PAGE } }),
+            ],
+            get(get_batch),
+        ),
+        cancel_operation(
+            c.s,
+            &c.job,
+            ["/v1/batches/{id}/cancel", "cancel_batch", "Cancel every unfinished job", "Finished"],
+            post(cancel_group),
+        ),
+    ]);
+    ops.extend(table_operations(
+        c.s,
+        [
+            "/v1/comparisons/{id}/result",
+            "/v1/comparisons/{id}/result.parquet",
+        ],
+        "get_comparison_result",
+        "Every controller's samples with a controller column",
+        true,
+        RESULT_ERRORS,
+        vec![],
+        get(comparison_result),
+    ));
+    ops.extend(table_operations(
+        c.s,
+        [
+            "/v1/batches/{id}/metrics",
+            "/v1/batches/{id}/metrics.parquet",
+        ],
+        "get_batch_metrics",
+        "One row per job: swept and drawn values, outcome and summary metrics",
+        false,
+        TABLE_ERRORS,
+        vec![],
+        get(batch_metrics),
+    ));
+    ops.extend(table_operations(
+        c.s,
+        ["/v1/batches/{id}/summary", "/v1/batches/{id}/summary.parquet"],
+        "get_batch_summary",
+        "One row per grid cell (the whole batch without a grid): counts by state and outcome, the success rate (completed or goal_reached, over the runs that ended) with its 95 % Wilson interval, and each metric's count, mean, std, min, p5, p50, p95 and max over the successful runs; readable while the batch runs (Retry-After until it ends)",
+        false,
+        TABLE_ERRORS,
+        vec![json!({ "name": "form", "in": "query", "required": false, "schema": { "type": "string", "enum": ["wide", "long"], "default": "wide" },
+                     "description": "`wide`: one row per cell, a column per metric and statistic; `long`: one row per cell and statistic (`cell`, the swept values, `metric`, `stat`, `value`, `unit`)." })],
+        get(batch_summary),
+    ));
+    ops
 }

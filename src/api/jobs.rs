@@ -7,9 +7,18 @@ use axum::body::Body;
 use axum::extract::{Extension, Path, State};
 use axum::http::{HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
+use axum::routing::{delete, get, post};
 use serde::Deserialize;
+use serde_json::json;
 
 use super::caching::{FormatQuery, immutable, is_fresh};
+use super::catalog::{
+    Catalog, RESULT_ERRORS, SUBMIT_ERRORS, cancel_operation, keyed, state_operation,
+    table_operations,
+};
+use super::docs::{
+    Operation, accepted, id_param, json_body, json_response, op, submission_headers, with_errors,
+};
 use super::extract::{ApiQuery, Format, JsonBody, negotiate, parse_off_runtime};
 use super::lookup::{cancel_ids, owned, result_of};
 use super::problem::ApiError;
@@ -280,4 +289,103 @@ pub(super) async fn list(
         None,
         &extra,
     ))
+}
+
+/// The routes of single runs: submit, list, read, delete, cancel, and the result.
+pub(super) fn operations(c: &mut Catalog<'_>) -> Vec<Operation> {
+    let body = c.config.max_body_bytes;
+    let page = c.s.response::<JobPage>();
+    let mut ops = vec![
+        Operation {
+            body_limit: Some(body),
+            ..keyed(
+                "post",
+                "/v1/jobs",
+                op(
+                    "submit_job",
+                    "Submit a scenario",
+                    submission_headers(),
+                    Some(json_body(c.scenario.clone(), "A scenario file", body)),
+                    with_errors(
+                        c.s,
+                        accepted(c.job.clone(), &["get_job", "get_job_result", "cancel_job"]),
+                        SUBMIT_ERRORS,
+                    ),
+                ),
+                post(submit),
+            )
+        },
+        keyed(
+            "get",
+            "/v1/jobs",
+            op(
+                "list_jobs",
+                "List jobs, newest first (Link rel=next, with the same filters, leads to the next page)",
+                vec![
+                    json!({ "name": "state", "in": "query", "required": false, "schema": c.s.response::<JobState>(),
+                            "description": "Runs in this state (a parent's state is derived, so this lists runs)." }),
+                    json!({ "name": "kind", "in": "query", "required": false, "schema": c.s.response::<JobKind>() }),
+                    json!({ "name": "page_size", "in": "query", "required": false, "schema": { "type": "integer", "minimum": 0 },
+                            "description": format!("Jobs per page (0 or absent: {DEFAULT_PAGE}; at most {MAX_PAGE}).") }),
+                    json!({ "name": "page_token", "in": "query", "required": false, "schema": { "type": "string" },
+                            "description": "The previous page's next_page_token." }),
+                ],
+                None,
+                with_errors(
+                    c.s,
+                    json!({ "200": json_response("A page of jobs", page) }),
+                    &[("400", "Bad filter or page token")],
+                ),
+            ),
+            get(list),
+        ),
+        state_operation(
+            c.s,
+            &c.job,
+            ["/v1/jobs/{id}", "get_job", "A job's state", "The job"],
+            vec![],
+            get(get_job),
+        ),
+        keyed(
+            "delete",
+            "/v1/jobs/{id}",
+            op(
+                "delete_job",
+                "Delete a finished job and its result",
+                vec![id_param()],
+                None,
+                with_errors(
+                    c.s,
+                    json!({ "204": { "description": "Deleted" } }),
+                    &[
+                        ("404", "No such job (or not yours)"),
+                        ("409", "Not finished"),
+                    ],
+                ),
+            ),
+            delete(delete_job),
+        ),
+        cancel_operation(
+            c.s,
+            &c.job,
+            [
+                "/v1/jobs/{id}/cancel",
+                "cancel_job",
+                "Cancel (idempotent)",
+                "Cancelled or already finished",
+            ],
+            post(cancel),
+        ),
+    ];
+    ops.extend(table_operations(
+        c.s,
+        ["/v1/jobs/{id}/result", "/v1/jobs/{id}/result.parquet"],
+        "get_job_result",
+        "Samples and summary",
+        true,
+        RESULT_ERRORS,
+        vec![],
+        get(result),
+    ));
+    ops
 }

@@ -8,10 +8,13 @@ use axum::Json;
 use axum::extract::{Path, State};
 use axum::http::{HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use serde_json::Value;
+use axum::routing::{get, post};
+use serde_json::{Value, json};
 
 use crate::store::Fault;
 
+use super::catalog::{Catalog, keyed, open};
+use super::docs::{Access, Operation, Schemas, json_body, json_response, op, with_errors};
 use super::extract::{JsonBody, parse_off_runtime};
 use super::problem::ApiError;
 use super::state::AppState;
@@ -289,4 +292,179 @@ pub(super) async fn validate(
         output_rows: s.output_rows(),
     };
     Ok((StatusCode::OK, Json(doc)).into_response())
+}
+
+/// The routes of the service itself: the shipped scenarios and presets, the scenario
+/// schema, validation, the probes, the metrics and this document.
+pub(super) fn operations(c: &mut Catalog<'_>) -> Vec<Operation> {
+    let body = c.config.max_body_bytes;
+    let verdict = c.s.response::<Validation>();
+    let health = c.s.response::<Health>();
+    vec![
+        keyed(
+            "get",
+            "/v1/scenarios",
+            op(
+                "list_scenarios",
+                "The scenarios shipped in the binary",
+                vec![],
+                None,
+                json!({ "200": json_response("Names and descriptions", c.s.response::<ScenarioList>()) }),
+            ),
+            get(list_scenarios),
+        ),
+        keyed(
+            "get",
+            "/v1/vehicles",
+            op(
+                "list_vehicles",
+                "The vehicle presets (`vehicle.preset`) with every value each sets and its source",
+                vec![],
+                None,
+                json!({ "200": json_response("The presets", vehicle_list_schema(c.s)) }),
+            ),
+            get(list_vehicles),
+        ),
+        keyed(
+            "get",
+            "/v1/scenarios/{name}",
+            op(
+                "get_scenario",
+                "One shipped scenario file",
+                vec![
+                    json!({ "name": "name", "in": "path", "required": true, "schema": { "type": "string", "enum": EMBEDDED_SCENARIOS.iter().map(|(n, _)| *n).collect::<Vec<_>>() } }),
+                ],
+                None,
+                with_errors(
+                    c.s,
+                    json!({ "200": json_response("The file", c.scenario.clone()) }),
+                    &[("404", "No such scenario")],
+                ),
+            ),
+            get(get_scenario),
+        ),
+        // Editors fetch it to check a file as it is typed: no key needed.
+        open(
+            "get",
+            "/v1/schemas/scenario.json",
+            op(
+                "get_scenario_schema",
+                "The JSON Schema of a scenario file, with the bounds the validator checks each value against (what other checks remain is in the 422 of a submission)",
+                vec![],
+                None,
+                json!({ "200": { "description": "JSON Schema 2020-12", "content": { "application/schema+json": { "schema": { "type": "object" } } } } }),
+            ),
+            get(scenario_schema),
+        ),
+        Operation {
+            body_limit: Some(body),
+            ..keyed(
+                "post",
+                "/v1/scenarios/validate",
+                op(
+                    "validate_scenario",
+                    "Every problem with its JSON pointer; nothing is run",
+                    vec![],
+                    Some(json_body(c.scenario.clone(), "A scenario file", body)),
+                    with_errors(
+                        c.s,
+                        json!({ "200": json_response("The verdict", verdict) }),
+                        &[
+                            ("400", "Malformed JSON"),
+                            ("408", "The body did not arrive within the body timeout"),
+                            ("413", "Body too large"),
+                            ("415", "Not application/json"),
+                            (
+                                "422",
+                                "Invalid scenario: every problem with its JSON pointer",
+                            ),
+                        ],
+                    ),
+                ),
+                post(validate),
+            )
+        },
+        open(
+            "get",
+            "/healthz",
+            op(
+                "healthz",
+                "Liveness (checks nothing)",
+                vec![],
+                None,
+                json!({ "200": json_response("Alive", health.clone()) }),
+            ),
+            get(healthz),
+        ),
+        open(
+            "get",
+            "/readyz",
+            op(
+                "readyz",
+                "Readiness: store, workers, not draining",
+                vec![],
+                None,
+                json!({ "200": json_response("Ready", health.clone()), "503": json_response("Not ready", health) }),
+            ),
+            get(readyz),
+        ),
+        Operation {
+            access: Access::Metrics,
+            ..open(
+                "get",
+                "/metrics",
+                op(
+                    "metrics",
+                    "Prometheus metrics",
+                    vec![],
+                    None,
+                    with_errors(
+                        c.s,
+                        json!({ "200": { "description": "Text exposition format", "content": { "text/plain": { "schema": { "type": "string" } } } } }),
+                        &[("401", "Missing or invalid API key (with --metrics-auth)")],
+                    ),
+                ),
+                get(metrics),
+            )
+        },
+        open(
+            "get",
+            "/openapi.json",
+            op(
+                "openapi",
+                "This document",
+                vec![],
+                None,
+                json!({ "200": { "description": "OpenAPI 3.1", "content": { "application/json": { "schema": { "type": "object" } } } } }),
+            ),
+            get(openapi),
+        ),
+    ]
+}
+
+/// `GET /v1/vehicles`'s body, written out: its `vehicle` is the request schema of a
+/// scenario's `vehicle` (what the entry is for is being pasted into one), which a derived
+/// response schema would not be (it would require every field it always writes).
+fn vehicle_list_schema(s: &mut Schemas) -> Value {
+    let vehicle = s.request::<VehicleFile>();
+    let names: Vec<&str> = PresetFile::ALL.iter().map(|p| p.name()).collect();
+    let text = json!({ "type": "string" });
+    s.written(
+        "VehicleList",
+        json!({
+            "type": "object",
+            "description": "The vehicle presets a scenario's `vehicle.preset` names.",
+            "required": ["vehicles"],
+            "properties": { "vehicles": { "type": "array", "items": {
+                "type": "object",
+                "required": ["name", "description", "source", "vehicle"],
+                "properties": {
+                    "name": { "type": "string", "enum": names, "description": "The value of `vehicle.preset`." },
+                    "description": text,
+                    "source": { "type": "string", "description": "Where its values come from." },
+                    "vehicle": vehicle
+                }
+            } } }
+        }),
+    )
 }

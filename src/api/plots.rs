@@ -6,9 +6,13 @@
 use axum::extract::{Extension, Path, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::response::{IntoResponse, Response};
+use axum::routing::get;
 use serde::Deserialize;
+use serde_json::json;
 
 use super::caching::immutable_as;
+use super::catalog::{Catalog, drawing_operations, keyed};
+use super::docs::{Operation, drawing_response, file_param, id_param, op, with_errors};
 use super::extract::ApiQuery;
 use super::lookup::{drawn_paths, each_child, grid_paths, owned, result_of};
 use super::problem::ApiError;
@@ -479,4 +483,82 @@ pub(super) async fn batch_report_page(
         HeaderValue::from_static(REPORT_CSP),
     );
     Ok(res)
+}
+
+/// The routes of figures and reports: a run's, a comparison's, a batch's.
+pub(super) fn operations(c: &mut Catalog<'_>) -> Vec<Operation> {
+    let mut ops = Vec::new();
+    ops.extend(drawing_operations(
+        c.s,
+        [
+            "/v1/jobs/{id}/plots/{file}",
+            "/v1/jobs/{id}/report",
+            "job",
+            "the run",
+        ],
+        [get(job_plot), get(job_report)],
+    ));
+    ops.extend(drawing_operations(
+        c.s,
+        [
+            "/v1/comparisons/{id}/plots/{file}",
+            "/v1/comparisons/{id}/report",
+            "comparison",
+            "every controller, one line each",
+        ],
+        [get(comparison_plot), get(comparison_page)],
+    ));
+    ops.extend([
+        keyed(
+            "get",
+            "/v1/batches/{id}/plots/{file}",
+            op(
+                "get_batch_plot",
+                "A summary metric over the batch's jobs (SVG): lines against a swept value (one per value of `by`), a heatmap of a two-path grid, a histogram, a scatter against a drawn value, or a box plot per cell; histograms, scatters and boxes draw each cell of the swept paths in its own colour; outcomes other than success are markers that never set the scale",
+                vec![
+                    id_param(),
+                    file_param(
+                        COMPARED_METRICS
+                            .iter()
+                            .map(|(n, _)| format!("{n}.svg"))
+                            .collect(),
+                        "The metric: `METRIC.svg`.",
+                    ),
+                    json!({ "name": "x", "in": "query", "required": false, "schema": { "type": "string" },
+                            "description": "The swept or drawn JSON path on the x axis (default: a scatter's the first drawn path, else the first swept one; the other kinds' the first swept path, else the first drawn one)." }),
+                    json!({ "name": "by", "in": "query", "required": false, "schema": { "type": "string" },
+                            "description": "A second path: one line per value (lines), or the y axis (heatmap); default: the next swept path." }),
+                    json!({ "name": "kind", "in": "query", "required": false, "schema": { "type": "string", "enum": ["lines", "heatmap", "histogram", "scatter", "box"] },
+                            "description": "The figure (default: lines for a grid, scatter for draws or a list); a histogram, a scatter and a box plot draw each cell of the swept paths in its own colour." }),
+                ],
+                None,
+                with_errors(
+                    c.s,
+                    json!({ "200": drawing_response("The figure", "image/svg+xml", false) }),
+                    &[
+                        ("400", "x or by is not a path of the batch, or a bad kind"),
+                        ("404", "No such batch (or not yours), or no such metric"),
+                    ],
+                ),
+            ),
+            get(batch_plot),
+        ),
+        keyed(
+            "get",
+            "/v1/batches/{id}/report",
+            op(
+                "get_batch_report",
+                "One self-contained HTML page of a batch: the aggregates per cell and the study's figures",
+                vec![id_param()],
+                None,
+                with_errors(
+                    c.s,
+                    json!({ "200": drawing_response("The page", "text/html", false) }),
+                    &[("404", "No such batch (or not yours)")],
+                ),
+            ),
+            get(batch_report_page),
+        ),
+    ]);
+    ops
 }
