@@ -115,19 +115,14 @@ pub type StoredRun = (ResultMeta, RunSummary, Option<Vec<u8>>);
 /// Runs a stored job's scenario (`spec`, its canonical text, which is also the result's
 /// provenance), keeping what `keep` says: the worker's run and a summary-only job's
 /// replay are this one function, so a replay gives the bytes a stored result has.
-/// `before_run` sees the file first (a test seam of the worker).
 pub fn run_stored(
     spec: &str,
     limits: &ResourceLimits,
     keep: crate::store::Keep,
-    before_run: Option<fn(&str)>,
     on_progress: impl FnMut(f64) -> ControlFlow<()>,
 ) -> Result<StoredRun, StoredRunError> {
     let (file, scenario) =
         crate::scenario::parse(spec.as_bytes(), limits).map_err(StoredRunError::Invalid)?;
-    if let Some(hook) = before_run {
-        hook(&file.name);
-    }
     let meta = meta_for(&file, &scenario, spec.to_string());
     Ok(match keep {
         crate::store::Keep::Samples => {

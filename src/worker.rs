@@ -46,9 +46,9 @@ pub struct WorkerConfig {
     pub drain_timeout: Duration,
     /// Limits applied when a job's scenario is rebuilt.
     pub limits: ResourceLimits,
-    /// Test seam: called with the scenario name on the blocking thread before each run
-    /// (tests make it panic to check that a failing job leaves its worker alive). `None`
-    /// in production.
+    /// Test seam: called with the job's scenario (its canonical text) on the simulation
+    /// thread before each run (tests make it panic to check that a failing job leaves its
+    /// worker alive). `None` in production.
     pub before_run: Option<fn(&str)>,
 }
 
@@ -547,7 +547,11 @@ fn run_one(
     // (≈ 50 µs of CPU), far inside the timeout's resolution, and reading it at every
     // sample cost 0.5 ms of a 50 s job on this VM.
     let mut calls = 0u32;
-    let ran = run_stored(spec, limits, keep, before_run, |fraction| {
+    // The test seam: a test's hook sees the job's scenario (its canonical text) first.
+    if let Some(hook) = before_run {
+        hook(spec);
+    }
+    let ran = run_stored(spec, limits, keep, |fraction| {
         progress.store(fraction.clamp(0.0, 1.0).to_bits(), Ordering::Relaxed);
         if slot.cancel.load(Ordering::Relaxed) {
             return ControlFlow::Break(());

@@ -114,7 +114,7 @@ pub(super) async fn result_of(
         .run(move || {
             let study = parent_spec.as_deref().map(Study::from_parent_spec);
             let spec = Study::stored_spec(&spec, position, study.as_ref(), &limits)?;
-            run_stored(&spec, &limits, Keep::Samples, None, |_| {
+            run_stored(&spec, &limits, Keep::Samples, |_| {
                 if stop.load(Ordering::Relaxed) {
                     ControlFlow::Break(())
                 } else {

@@ -679,8 +679,12 @@ async fn batches_and_comparisons_can_be_cancelled_whole(backend: Backend) {
     );
 }
 
-fn panic_on_purpose(name: &str) {
-    assert!(name != "panic-please", "injected failure");
+/// The worker's test seam sees each job's scenario, as its canonical text, before it runs.
+fn panic_on_purpose(spec: &str) {
+    assert!(
+        !spec.contains(r#""name":"panic-please""#),
+        "injected failure"
+    );
 }
 
 async fn a_panicking_job_fails_alone_and_the_worker_lives_on(backend: Backend) {
