@@ -1,7 +1,7 @@
 """A study run in shards reads as one dataset: two `quadsim batch --shard K/2` parts of
 the metrics table opened with pyarrow.dataset, polars and DuckDB give the whole study's
-rows, typed as the whole run types them, and `quadsim batch merge` gives the whole run's
-summary.
+rows, typed as the whole run types them (DuckDB finds the units in `quadsim.units`), and
+`quadsim batch merge` gives the whole run's summary.
 
 Usage: python tests/python/shards_dataset.py PATH/TO/quadsim
 """
@@ -50,6 +50,10 @@ with tempfile.TemporaryDirectory() as d:
     ok = duckdb.sql(f"SELECT count(*), sum(steps), count(DISTINCT \"controller.kp\") FROM read_parquet('{glob}')").fetchall()[0]
     assert ok[0] == 12 and ok[2] == 2, ok
     assert ok[1] == sum(x for x in whole.column("steps").to_pylist() if x is not None), ok
+    # The units for readers that keep no field metadata, as the README reads them.
+    kv = duckdb.sql(f"SELECT decode(value) FROM parquet_kv_metadata('{d / 'whole.parquet'}') WHERE decode(key) = 'quadsim.units'").fetchall()
+    units = json.loads(kv[0][0])
+    assert units["vehicle.mass_kg"] == "kg" and units["position_error_max_m"] == "m" and "draw" not in units, units
     run("merge", *sorted((d / "parts").iterdir()), "--summary", d / "merged-summary.parquet")
     assert pq.read_table(d / "merged-summary.parquet").equals(pq.read_table(d / "whole-summary.parquet"))
-print("shards: 12 rows in 2 parts read as one dataset (pyarrow, polars, DuckDB); the merged summary is the whole run's")
+print("shards: 12 rows in 2 parts read as one dataset (pyarrow, polars, DuckDB, with the units from quadsim.units); the merged summary is the whole run's")
