@@ -151,17 +151,9 @@ pub(super) fn drawing_operations(
         None,
         answer("The page", "text/html"),
     );
-    let operation = |path, spec, route| Operation {
-        method: "get",
-        path,
-        access: Access::Key,
-        body_limit: None,
-        spec,
-        route,
-    };
     [
-        operation(plot_path, plot_spec, plot),
-        operation(report_path, report_spec, report),
+        keyed("get", plot_path, plot_spec, plot),
+        keyed("get", report_path, report_spec, report),
     ]
 }
 
@@ -183,20 +175,14 @@ pub(super) fn state_operation(
     let mut all = vec![id_param(), wait_param()];
     all.extend(params);
     let responses = json!({ "200": json_response(answer, job.clone()) });
-    Operation {
-        method: "get",
-        path,
-        access: Access::Key,
-        body_limit: None,
-        spec: op(
-            id,
-            summary,
-            all,
-            None,
-            with_errors(s, responses, STATE_ERRORS),
-        ),
-        route,
-    }
+    let spec = op(
+        id,
+        summary,
+        all,
+        None,
+        with_errors(s, responses, STATE_ERRORS),
+    );
+    keyed("get", path, spec, route)
 }
 
 /// `POST …/cancel` of a job of any kind (idempotent): `[path, operation id, summary, the
@@ -208,20 +194,13 @@ pub(super) fn cancel_operation(
     route: MethodRouter<AppState>,
 ) -> Operation {
     let responses = json!({ "200": json_response(done, job.clone()), "202": json_response("Stopping", job.clone()) });
-    Operation {
-        method: "post",
+    let errors = with_errors(s, responses, STATE_ERRORS);
+    keyed(
+        "post",
         path,
-        access: Access::Key,
-        body_limit: None,
-        spec: op(
-            id,
-            summary,
-            vec![id_param()],
-            None,
-            with_errors(s, responses, STATE_ERRORS),
-        ),
+        op(id, summary, vec![id_param()], None, errors),
         route,
-    }
+    )
 }
 
 /// A table's two operations: columnar JSON at `paths[0]`, and the same as a Parquet file
@@ -273,17 +252,10 @@ pub(super) fn table_operations(
             errors,
         ),
     );
-    let operation = |path, spec, route| Operation {
-        method: "get",
-        path,
-        access: Access::Key,
-        body_limit: None,
-        spec,
-        route,
-    };
     [
-        operation(paths[0], json, route.clone()),
-        operation(
+        keyed("get", paths[0], json, route.clone()),
+        keyed(
+            "get",
             paths[1],
             parquet,
             route.route_layer(middleware::map_request(as_parquet)),
