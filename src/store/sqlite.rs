@@ -341,15 +341,19 @@ impl SqliteStore {
         };
         // The queue limit, exactly, without counting the queue under the write lock on
         // every insert (O(depth) there doubled POST p99). Fast path: register these runs
-        // as in flight, then count what is committed outside the lock; if that and every
-        // run in flight fit, insert. Of two concurrent inserts the later to register sees
-        // the earlier (in flight, or counted), so together they cannot pass the limit.
-        // Near the limit: the exact path counts under the write lock, plus the fast-path
-        // runs in flight (each will commit), and only it ever refuses.
+        // as in flight, read every run in flight, then count what is committed outside
+        // the lock; if together they fit, insert. A run leaves the in-flight count only
+        // after its commit (and before its writer's turn passes), so whichever of the two
+        // reads comes second sees it: of two concurrent inserts the later to register sees
+        // the earlier, in flight or committed (or both, and falls back), and together they
+        // cannot pass the limit. Near the limit: the exact path counts under the write lock
+        // (its turn taken after every earlier writer left the in-flight count), plus the
+        // fast-path runs in flight (each will commit), and only it ever refuses.
         let runs = jobs.iter().filter(|j| j.queued()).count() as i64;
         let load = |i: usize| self.inserting[i].load(std::sync::atomic::Ordering::SeqCst);
         let fast = InFlight::register(&self.inserting[0], runs);
-        let mut in_flight = if self.queue_depth().await? + load(0) + load(1) <= max_queued {
+        let in_flight_now = load(0) + load(1);
+        let mut in_flight = if self.queue_depth().await? + in_flight_now <= max_queued {
             fast
         } else {
             drop(fast);
@@ -373,13 +377,17 @@ impl SqliteStore {
             }
         }
         Self::insert_rows(&mut tx, jobs, idem).await?;
-        // Released while the lock is still held: an exact check after this commit counts
-        // these runs as committed, never also as in flight.
+        tx.commit().await?;
+        // Released after the commit, while this writer's turn is still held: a fast-path
+        // count outside the lock never misses these runs (before: in flight; after:
+        // committed), and an exact check, which takes its turn after this, counts them as
+        // committed and never also as in flight. (Released before the commit, a
+        // concurrent fast path counted them neither way: 11 of a limit of 10 got in.)
         in_flight.runs = 0;
         in_flight
             .counter
             .fetch_sub(runs, std::sync::atomic::Ordering::SeqCst);
-        tx.commit().await?;
+        drop(_turn);
         Ok(Inserted::Created(top.id.clone()))
     }
 
