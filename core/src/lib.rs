@@ -73,8 +73,8 @@ pub use metrics::{Metrics, NavigationMetrics};
 pub use navigation::{Assessment, Bounds, EskfParams, StateEstimatorParams};
 pub use reference::Reference;
 pub use scenario::{
-    CloudBudget, InitialState, Parts, PlannerParams, ResourceLimits, RestToRestParams, RunSettings,
-    Scenario, ScenarioError, SimulationParams, WaypointParams,
+    CloudBudget, InitialState, Part, Parts, PlannerParams, ResourceLimits, RestToRestParams,
+    RunSettings, Scenario, ScenarioError, SimulationParams, StandIns, WaypointParams,
 };
 pub use sensor::{ImuParams, ImuSample, PositionSensorParams, SensorParams};
 /// The bounds a single value is checked against, for the file format's schema to state.

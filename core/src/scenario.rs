@@ -21,14 +21,14 @@ use crate::integrate::Integrator;
 use crate::math::{Mat3, Vec3};
 use crate::navigation::StateEstimatorParams;
 use crate::plan::{
-    MinSnapParams, Peaks, Planner, PotentialField, PotentialFieldParams, RestToRest, SampledParams,
-    Waypoint, Waypoints,
+    Built, MinSnapParams, Peaks, Planner, PotentialField, PotentialFieldParams, RestToRest,
+    SampledParams, Waypoint, Waypoints,
 };
 use crate::rotor::{Mixer, RotorParams, RotorSet};
 use crate::sensor::SensorParams;
 use crate::state::State;
 use crate::vehicle::{ModelParams, Vehicle};
-use crate::world::{Obstacle, Shape, World, sample_count, sample_surface};
+use crate::world::{Obstacle, Shape, World, clearance, sample_count, sample_surface};
 
 /// The initial state as a scenario gives it.
 #[derive(Clone, Debug, PartialEq)]
@@ -290,7 +290,11 @@ pub struct Scenario {
 impl Scenario {
     /// Checks every part against itself, the others and `limits`, and builds the scenario.
     pub fn new(parts: Parts, limits: &ResourceLimits) -> Result<Scenario, ScenarioError> {
-        let (mut problems, settings) = parts.check(limits);
+        let Checked {
+            problems,
+            settings,
+            built,
+        } = parts.check(limits, StandIns::NONE);
         let (Some(settings), true) = (settings, problems.is_empty()) else {
             return Err(ScenarioError { problems });
         };
@@ -319,70 +323,6 @@ impl Scenario {
                 influence_m: None,
             });
         }
-        // Start and goal must be clear of every obstacle (only once the parts are valid).
-        let radius = vehicle.collision_radius_m;
-        let blocker = |i: usize| {
-            if ground && i == world.obstacles.len() - 1 {
-                Blocker::Ground
-            } else {
-                Blocker::Obstacle(i)
-            }
-        };
-        if let Some((d, i)) = world.clearance(&initial.position_m)
-            && d < radius
-        {
-            problems.push(Invalid {
-                field: Field::Initial(InitialField::StartPoint),
-                rule: Rule::Inside {
-                    verb: "starts",
-                    obstacle: blocker(i),
-                    clearance_m: d - radius,
-                },
-            });
-        }
-        for (field, point) in planner.points() {
-            if let Some((d, i)) = world.clearance(&point)
-                && d < radius
-            {
-                problems.push(Invalid {
-                    field: Field::Planner(field),
-                    rule: Rule::Inside {
-                        verb: "lies",
-                        obstacle: blocker(i),
-                        clearance_m: d - radius,
-                    },
-                });
-            }
-        }
-        // A minimum-snap path's first leg must have a length; its bounds, if stretching
-        // time must meet them, may still be unmet.
-        let built = match &planner {
-            PlannerParams::MinSnap(p) => {
-                if p.waypoints
-                    .first()
-                    .is_some_and(|w| (w.position_m - initial.position_m).norm() <= 0.0)
-                {
-                    problems.push(Invalid {
-                        field: Field::Planner(PlannerField::WaypointPoint(0)),
-                        rule: Rule::RepeatsPoint,
-                    });
-                    None
-                } else {
-                    match p.build(initial.position_m, initial.euler_rad.z) {
-                        Ok(b) => Some(b),
-                        Err(found) => {
-                            problems.extend(lift(found, Field::Planner));
-                            None
-                        }
-                    }
-                }
-            }
-            _ => None,
-        };
-        if !problems.is_empty() {
-            return Err(ScenarioError { problems });
-        }
-
         vehicle.inertia_inv_kg_m2 = vehicle
             .inertia_kg_m2
             .try_inverse()
@@ -412,7 +352,7 @@ impl Scenario {
                     reference_exceeds = b.exceeded;
                     Planner::MinSnap(b.spline)
                 }
-                // Built above whenever the problems are empty.
+                // Built by the check whenever the problems are empty.
                 None => return Err(ScenarioError { problems }),
             },
             PlannerParams::Sampled(p) => Planner::MinSnap(p.build()),
@@ -530,15 +470,74 @@ impl Scenario {
     }
 }
 
-impl Parts {
-    /// Every problem of every part, without the rules that need the built world (the
-    /// start and the goal clear of the obstacles): what a caller reports when some parts
-    /// could not even be built.
-    pub fn problems(&self, limits: &ResourceLimits) -> Vec<Invalid<Field>> {
-        self.check(limits).0
+/// A section of a scenario, as [`StandIns`] names it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Part {
+    /// The name and description.
+    Name,
+    /// The vehicle (and its rotors).
+    Vehicle,
+    /// The initial state.
+    Initial,
+    /// The planner.
+    Planner,
+    /// The obstacles and the ground.
+    Obstacles,
+    /// The controller (and its model of the vehicle).
+    Controller,
+    /// The simulation settings.
+    Simulation,
+    /// The wrench disturbances and the wind.
+    Disturbances,
+    /// The wrench estimator.
+    Estimator,
+    /// The sensors.
+    Sensors,
+    /// The state estimator.
+    StateEstimator,
+}
+
+/// The parts a caller could not read and replaced with valid stand-ins (its defaults) so
+/// that the rest can still be checked: a rule that spans parts is left out when it reads a
+/// stand-in (its verdict would be on the stand-in, not on what was written). A part's own
+/// rules still run on its stand-in and find nothing.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct StandIns(u16);
+
+impl StandIns {
+    /// Every part is the caller's own.
+    pub const NONE: StandIns = StandIns(0);
+
+    /// These stand-ins and `part`.
+    #[must_use]
+    pub fn with(self, part: Part) -> StandIns {
+        StandIns(self.0 | 1 << part as u16)
     }
 
-    fn check(&self, limits: &ResourceLimits) -> (Vec<Invalid<Field>>, Option<RunSettings>) {
+    /// Whether `part` is a stand-in.
+    pub fn contains(self, part: Part) -> bool {
+        self.0 & 1 << part as u16 != 0
+    }
+}
+
+/// What [`Parts::check`] found: every problem, the run settings when the simulation
+/// section is valid, and a minimum-snap path when it could be built.
+struct Checked {
+    problems: Vec<Invalid<Field>>,
+    settings: Option<RunSettings>,
+    built: Option<Built>,
+}
+
+impl Parts {
+    /// Every problem of every part and between parts, with the parts in `stand_ins`
+    /// standing in for sections that could not be read: what a caller reports when it
+    /// cannot build the scenario. Each rule that spans parts runs wherever the parts it
+    /// reads are valid, so one answer holds every problem.
+    pub fn problems(&self, limits: &ResourceLimits, stand_ins: StandIns) -> Vec<Invalid<Field>> {
+        self.check(limits, stand_ins).problems
+    }
+
+    fn check(&self, limits: &ResourceLimits, stand_ins: StandIns) -> Checked {
         let mut c = Checker::<Field>::new();
         if self.name.chars().any(char::is_control) {
             // NUL and other control characters: PostgreSQL refuses NUL in text, and in a
@@ -561,13 +560,19 @@ impl Parts {
         };
         problems.extend(world_problems(&self.obstacles, limits));
         problems.extend(self.disturbances.problems());
-        if let Some(s) = &settings {
+        if let Some(s) = settings
+            .as_ref()
+            .filter(|_| !stand_ins.contains(Part::Simulation))
+        {
             problems.extend(self.step_problems(s.dt_s));
         }
         if let Some(e) = &self.estimator {
             problems.extend(lift(e.problems(), Field::Estimator));
         }
-        if self.estimator.is_none() && self.controller.compensates_estimate() {
+        if self.estimator.is_none()
+            && self.controller.compensates_estimate()
+            && !stand_ins.contains(Part::Estimator)
+        {
             problems.push(Invalid {
                 field: Field::Compensation,
                 rule: Rule::NeedsEstimator,
@@ -576,16 +581,112 @@ impl Parts {
         if let Some(r) = &self.rotors {
             problems.extend(lift(r.problems(), Field::Vehicle));
         }
-        problems.extend(lift(self.model_problems(), Field::Model));
-        problems.extend(lift(
-            self.sensors
-                .problems(self.simulation.dt_s, self.simulation.duration_s),
-            Field::Sensor,
-        ));
-        if let Some(e) = &self.state_estimator {
+        if !stand_ins.contains(Part::Vehicle) {
+            problems.extend(lift(self.model_problems(), Field::Model));
+        }
+        if !stand_ins.contains(Part::Simulation) {
+            problems.extend(lift(
+                self.sensors
+                    .problems(self.simulation.dt_s, self.simulation.duration_s),
+                Field::Sensor,
+            ));
+        }
+        if let Some(e) = &self.state_estimator
+            && !stand_ins.contains(Part::Sensors)
+        {
             problems.extend(lift(e.problems(&self.sensors), Field::StateEstimator));
         }
-        (problems, settings)
+        let (found, built) = self.world_rules(&problems, stand_ins);
+        problems.extend(found);
+        Checked {
+            problems,
+            settings,
+            built,
+        }
+    }
+
+    /// The rules between the obstacles and the points the vehicle must occupy (the start,
+    /// every goal and waypoint clear of each obstacle by the collision radius) and a
+    /// minimum-snap path's (a first leg of some length, bounds that stretching can meet,
+    /// checked by building it). Each runs only where the parts it reads are valid
+    /// (`found` so far names none of them) and none is a stand-in.
+    fn world_rules(
+        &self,
+        found: &[Invalid<Field>],
+        stand_ins: StandIns,
+    ) -> (Vec<Invalid<Field>>, Option<Built>) {
+        let valid = |part: Part, of: fn(&Field) -> bool| {
+            !stand_ins.contains(part) && !found.iter().any(|p| of(&p.field))
+        };
+        // Of the vehicle, these rules read only its collision radius.
+        let vehicle = valid(Part::Vehicle, |f| {
+            matches!(f, Field::Vehicle(VehicleField::CollisionRadius))
+        });
+        let initial = valid(Part::Initial, |f| matches!(f, Field::Initial(_)));
+        let planner = valid(Part::Planner, |f| matches!(f, Field::Planner(_)));
+        let obstacles = valid(Part::Obstacles, |f| {
+            matches!(f, Field::Obstacles | Field::Obstacle(..))
+        });
+        let mut problems = Vec::new();
+        let radius = self.vehicle.collision_radius_m;
+        // The ground last, as the built world has it.
+        let ground = Shape::Ground;
+        let shapes =
+            || (self.obstacles.iter().map(|o| &o.shape)).chain(self.ground.then_some(&ground));
+        let blocker = |i: usize| {
+            if self.ground && i == self.obstacles.len() {
+                Blocker::Ground
+            } else {
+                Blocker::Obstacle(i)
+            }
+        };
+        let inside = |point: &Vec3, verb: &'static str| {
+            let (d, i) = clearance(shapes(), point)?;
+            (d < radius).then(|| Rule::Inside {
+                verb,
+                obstacle: blocker(i),
+                clearance_m: d - radius,
+            })
+        };
+        if vehicle
+            && obstacles
+            && initial
+            && let Some(rule) = inside(&self.initial.position_m, "starts")
+        {
+            problems.push(Invalid {
+                field: Field::Initial(InitialField::StartPoint),
+                rule,
+            });
+        }
+        if vehicle && obstacles && planner {
+            for (field, point) in self.planner.points() {
+                if let Some(rule) = inside(&point, "lies") {
+                    problems.push(Invalid {
+                        field: Field::Planner(field),
+                        rule,
+                    });
+                }
+            }
+        }
+        let mut built = None;
+        if let (PlannerParams::MinSnap(p), true, true) = (&self.planner, initial, planner) {
+            let start_m = self.initial.position_m;
+            if p.waypoints
+                .first()
+                .is_some_and(|w| (w.position_m - start_m).norm() <= 0.0)
+            {
+                problems.push(Invalid {
+                    field: Field::Planner(PlannerField::WaypointPoint(0)),
+                    rule: Rule::RepeatsPoint,
+                });
+            } else {
+                match p.build(start_m, self.initial.euler_rad.z) {
+                    Ok(b) => built = Some(b),
+                    Err(found) => problems.extend(lift(found, Field::Planner)),
+                }
+            }
+        }
+        (problems, built)
     }
 }
 

@@ -206,15 +206,26 @@ impl World {
     /// or `None` in an empty world.
     #[inline]
     pub fn clearance(&self, p: &Vec3) -> Option<(f64, usize)> {
-        let mut best: Option<(f64, usize)> = None;
-        for (i, o) in self.obstacles.iter().enumerate() {
-            let d = o.shape.signed_distance(p);
-            if best.is_none_or(|(b, _)| d < b) {
-                best = Some((d, i));
-            }
-        }
-        best
+        clearance(self.obstacles.iter().map(|o| &o.shape), p)
     }
+}
+
+/// The smallest signed distance from `p` to any of `shapes` and the first nearest one's
+/// index, or `None` for no shape: the world's, and the scenario check's before a world
+/// is built.
+#[inline]
+pub(crate) fn clearance<'a>(
+    shapes: impl IntoIterator<Item = &'a Shape>,
+    p: &Vec3,
+) -> Option<(f64, usize)> {
+    let mut best: Option<(f64, usize)> = None;
+    for (i, shape) in shapes.into_iter().enumerate() {
+        let d = shape.signed_distance(p);
+        if best.is_none_or(|(b, _)| d < b) {
+            best = Some((d, i));
+        }
+    }
+    best
 }
 
 /// A static k-d tree over 3-D points with a tight bounding box per node and leaf buckets.

@@ -15,7 +15,7 @@ use super::waiting::wait_terminal;
 
 use crate::hash::{content_hash, scenario_hash};
 use crate::problem::ProblemKind;
-use crate::scenario::{ScenarioFile, ScenarioProblems, file_from_value};
+use crate::scenario::{ScenarioFile, ScenarioProblems, validate};
 use crate::store::{Idempotency, Inserted, JobKind, JobState, Keep, NewJob};
 
 /// A new UUIDv7 (time-ordered) id.
@@ -283,8 +283,7 @@ pub(super) fn parse_scenario(
     pointer: &str,
 ) -> Result<ScenarioFile, ApiError> {
     tokio::task::block_in_place(|| {
-        let file = file_from_value(v.clone())?;
-        file.to_scenario(&state.config.limits)?;
+        let (file, _) = validate(v, &state.config.limits)?;
         Ok(file)
     })
     .map_err(|p: ScenarioProblems| ApiError::invalid(&p, pointer))

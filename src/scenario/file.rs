@@ -15,9 +15,9 @@ use quadsim_core::plan::{MinSnapParams, SampledParams, SnapWaypoint, Waypoint};
 use quadsim_core::vehicle::ActuatorLimits;
 use quadsim_core::{
     CloudBudget, DisturbanceField, Disturbances, Drag, EstimatorParams, Field, Frame, InitialState,
-    Integrator, Mat3, Parts, PlannerField, PlannerParams, ResourceLimits, RestToRestParams,
-    Scenario, SimulationParams, Vec3, Vehicle, VehicleField, WaypointParams, Wind, WrenchProfile,
-    presets,
+    Integrator, Mat3, Part, Parts, PlannerField, PlannerParams, ResourceLimits, RestToRestParams,
+    Scenario, SimulationParams, StandIns, Vec3, Vehicle, VehicleField, WaypointParams, Wind,
+    WrenchProfile, presets,
 };
 
 use crate::scenario::paths::{
@@ -161,14 +161,124 @@ fn every_structural(doc: &Value, first: ScenarioProblems) -> ScenarioProblems {
     }
 }
 
-/// Parses and validates: JSON bytes to a runnable [`Scenario`].
+/// Parses and validates: JSON bytes to a runnable [`Scenario`]; when they are not one,
+/// every problem at once (see [`with_value_problems`]).
 pub fn parse(
     bytes: &[u8],
     limits: &ResourceLimits,
 ) -> Result<(ScenarioFile, Scenario), ScenarioProblems> {
-    let file = parse_file(bytes)?;
-    let scenario = file.to_scenario(limits)?;
-    Ok((file, scenario))
+    match parse_file(bytes) {
+        Ok(file) => {
+            let scenario = file.to_scenario(limits)?;
+            Ok((file, scenario))
+        }
+        Err(p) if p.syntax => Err(p),
+        Err(p) => Err(match serde_json::from_slice::<Value>(bytes) {
+            Ok(doc) => with_value_problems(&doc, p, limits),
+            Err(_) => p,
+        }),
+    }
+}
+
+/// Parses and validates a JSON value already parsed (a section of a comparison, a
+/// batch's child): [`parse`] without the bytes.
+pub fn validate(
+    value: &Value,
+    limits: &ResourceLimits,
+) -> Result<(ScenarioFile, Scenario), ScenarioProblems> {
+    match serde_path_to_error::deserialize(value) {
+        Ok(Root(file)) => {
+            let scenario = file.to_scenario(limits)?;
+            Ok((file, scenario))
+        }
+        Err(e) => Err(with_value_problems(
+            value,
+            every_structural(value, structural(e)),
+            limits,
+        )),
+    }
+}
+
+/// Valid stand-ins for the required sections, put in when one is missing or broken so
+/// that the rest can be checked.
+fn required_stand_ins() -> [(&'static str, Value); 2] {
+    [
+        ("initial", json!({"position_m": [0.0, 0.0, -1.0]})),
+        (
+            "planner",
+            json!({"type": "poly7", "goal_m": [0.0, 0.0, -2.0]}),
+        ),
+    ]
+}
+
+/// The top-level section of a problem's path: `vehicle` of `vehicle.rotors.layout`,
+/// `obstacles` of `obstacles[2].radius_m`, empty for the document itself.
+fn section(path: &str) -> &str {
+    path.split(['.', '[']).next().unwrap_or_default()
+}
+
+/// The core's part that a top-level section fills.
+fn part_of(section: &str) -> Option<Part> {
+    Some(match section {
+        "$schema" | "name" | "description" => Part::Name,
+        "vehicle" => Part::Vehicle,
+        "initial" => Part::Initial,
+        "planner" => Part::Planner,
+        "obstacles" | "ground" => Part::Obstacles,
+        "controller" => Part::Controller,
+        "simulation" => Part::Simulation,
+        "disturbances" | "wind" => Part::Disturbances,
+        "estimator" => Part::Estimator,
+        "sensors" => Part::Sensors,
+        "state_estimator" => Part::StateEstimator,
+        _ => return None,
+    })
+}
+
+/// Validation in one answer: `structural` (every structural problem of `doc`), then the
+/// value rules of every section that did parse and the rules between sections wherever
+/// the sections they read parsed. Each broken section is left out for its default (a
+/// required one for a valid stand-in), the core is told which parts stand in, and no
+/// problem is reported inside a broken section but its structural ones.
+fn with_value_problems(
+    doc: &Value,
+    mut structural: ScenarioProblems,
+    limits: &ResourceLimits,
+) -> ScenarioProblems {
+    let Some(map) = doc.as_object() else {
+        return structural;
+    };
+    let mut broken: Vec<&str> = structural
+        .problems
+        .iter()
+        .map(|p| section(&p.path))
+        .collect();
+    broken.sort_unstable();
+    broken.dedup();
+    let mut repaired = map.clone();
+    repaired.retain(|key, _| !broken.contains(&key.as_str()));
+    let mut stand_ins = broken
+        .iter()
+        .filter_map(|s| part_of(s))
+        .fold(StandIns::NONE, StandIns::with);
+    for (key, stand_in) in required_stand_ins() {
+        if !repaired.contains_key(key) {
+            repaired.insert(key.to_owned(), stand_in);
+            stand_ins = part_of(key).map_or(stand_ins, |p| stand_ins.with(p));
+        }
+    }
+    // A document that still does not read (a problem the sections cannot isolate) keeps
+    // its structural answer.
+    let Ok(Root(file)) = serde_json::from_value(Value::Object(repaired)) else {
+        return structural;
+    };
+    if let Err(values) = file.checked(limits, stand_ins) {
+        let broken: Vec<String> = broken.into_iter().map(str::to_owned).collect();
+        structural.problems.extend(
+            (values.problems.into_iter()).filter(|p| !broken.iter().any(|b| b == section(&p.path))),
+        );
+    }
+    structural
 }
 
 /// The whole document: an object.
@@ -584,15 +694,27 @@ impl ScenarioFile {
 
     /// Validates into a runnable scenario, reporting every problem at its path.
     pub fn to_scenario(&self, limits: &ResourceLimits) -> Result<Scenario, ScenarioProblems> {
+        self.checked(limits, StandIns::NONE)
+    }
+
+    /// [`Self::to_scenario`] with `stand_ins` for sections a caller could not read.
+    fn checked(
+        &self,
+        limits: &ResourceLimits,
+        stand_ins: StandIns,
+    ) -> Result<Scenario, ScenarioProblems> {
         let (parts, found) = self.to_parts(limits);
-        let core = if found.is_empty() {
+        let core = if found.is_empty() && stand_ins == StandIns::NONE {
             match Scenario::new(parts, limits) {
                 Ok(s) => return Ok(s),
                 Err(e) => e.problems,
             }
         } else {
-            // Some parts are stand-ins: the rules that need the whole world are left out.
-            parts.problems(limits)
+            // Some parts are stand-ins: the rules that read them are left out.
+            let stand_ins = (found.iter())
+                .filter_map(|(_, p)| part_of(section(&p.path)))
+                .fold(stand_ins, StandIns::with);
+            parts.problems(limits, stand_ins)
         };
         let listed = self.disturbances.len();
         let at = |f: Field| match f {

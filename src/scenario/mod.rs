@@ -24,7 +24,7 @@ pub mod structural;
 mod wire;
 
 pub use self::file::{
-    ScenarioFile, file_from_value, parse, parse_file, scenario_schema, structural,
+    ScenarioFile, file_from_value, parse, parse_file, scenario_schema, structural, validate,
 };
 pub use self::paths::json_pointer;
 pub use self::problem::{Problem, ScenarioProblems};

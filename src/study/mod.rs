@@ -24,7 +24,7 @@ use serde_json::{Map, Value, json};
 
 use crate::hash::fnv1a64;
 use crate::output::{LabelColumn, LabelKind};
-use crate::scenario::{ScenarioFile, ScenarioProblems, file_from_value, json_pointer};
+use crate::scenario::{ScenarioFile, ScenarioProblems, file_from_value, json_pointer, validate};
 use quadsim_core::ResourceLimits;
 
 /// Largest batch by default: a 10⁵-draw study is one request. Submission holds every
@@ -559,8 +559,7 @@ impl Study {
         child: &Child,
         limits: &ResourceLimits,
     ) -> Result<ScenarioFile, ScenarioProblems> {
-        let file = file_from_value(child.doc.clone())?;
-        file.to_scenario(limits)?;
+        let (file, _) = validate(&child.doc, limits)?;
         Ok(file)
     }
 

@@ -73,3 +73,30 @@ async fn compared_controllers_carry_the_labels_they_are_given() {
         assert_eq!(r.json()["errors"][0]["pointer"], pointer, "{entries}");
     }
 }
+
+/// A comparison's scenario (read from the parsed body, not from bytes) and a job's get
+/// the same one answer: the structural problem and the value rule of another section,
+/// each at its pointer.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_scenario_with_a_structural_and_a_value_fault_gets_both_in_one_422() {
+    let app = test_app(Backend::Sqlite, "compare-one-answer", 2, |_| {}, None).await;
+    let mut scenario = short_scenario("one-answer");
+    scenario["vehicle"] = json!({ "mass_kg": -1 });
+    scenario["simulation"]["seeed"] = json!(3);
+    let pointers = |r: &crate::support::Reply| -> Vec<String> {
+        assert_eq!(r.status, 422, "{}", String::from_utf8_lossy(&r.body));
+        let errors = r.json()["errors"].as_array().unwrap().clone();
+        errors
+            .iter()
+            .map(|e| e["pointer"].as_str().unwrap().to_owned())
+            .collect()
+    };
+    let body = json!({ "scenario": scenario, "controllers": [{ "type": "geometric" }, { "type": "hierarchical" }] });
+    let r = app.post_json("/v1/comparisons", &body, &[]).await;
+    assert_eq!(
+        pointers(&r),
+        ["/scenario/simulation/seeed", "/scenario/vehicle/mass_kg"]
+    );
+    let r = app.post_json("/v1/jobs", &scenario, &[]).await;
+    assert_eq!(pointers(&r), ["/simulation/seeed", "/vehicle/mass_kg"]);
+}

@@ -1536,3 +1536,75 @@ fn messages_name_what_a_field_accepts() {
     assert!(p[0].1.contains("> 0 and <= "), "{p:?}");
     assert!(!p[0].1.contains("e-308"), "{p:?}");
 }
+
+/// Validation in one answer: a file with one fault of each kind (structural, a value rule,
+/// a rule between parts) gets all of them at once, not in three rounds; a broken section,
+/// even a required one, stands in so the rest is still checked; and a rule between parts
+/// is left out when a part it reads is broken (its verdict would be on the stand-in).
+#[test]
+fn a_file_with_one_fault_of_each_kind_gets_every_problem_in_one_answer() {
+    let doc = json!({
+        "vehicle": { "mass_kg": -1 },
+        "initial": { "position_m": [0, 0, 0.01] },
+        "planner": { "type": "poly7", "goal_m": [1, 1, -1], "arrival_time_s": 0 },
+        "ground": true,
+        "controller": { "type": "geometric", "kx": [1, 2, 3] },
+        "simulation": { "dt_s": 0.01, "output_rate_hz": 1000 }
+    });
+    let p = problems(&doc);
+    let paths: Vec<&str> = p.iter().map(|(a, _)| a.as_str()).collect();
+    assert_eq!(
+        paths,
+        [
+            "controller.kx",
+            "vehicle.mass_kg",
+            "planner.arrival_time_s",
+            "simulation.output_rate_hz",
+            "initial.position_m",
+        ],
+        "{p:#?}"
+    );
+    assert!(p[1].1.starts_with("must be between"), "{p:#?}");
+    assert_eq!(p[3].1, "must be at most 1/dt");
+    assert!(p[4].1.starts_with("starts inside the ground"), "{p:#?}");
+
+    // A required section that does not read: its structural problem, and the rest
+    // checked around a stand-in (the start, which reads no planner, still inside).
+    let mut broken = doc.clone();
+    broken["planner"] = json!({ "type": "rest_to_rest", "goal_m": [1, 1, -1] });
+    let p = problems(&broken);
+    let paths: Vec<&str> = p.iter().map(|(a, _)| a.as_str()).collect();
+    assert_eq!(
+        paths,
+        [
+            "controller.kx",
+            "planner.type",
+            "vehicle.mass_kg",
+            "simulation.output_rate_hz",
+            "initial.position_m",
+        ],
+        "{p:#?}"
+    );
+    let mut missing = doc.clone();
+    missing.as_object_mut().unwrap().remove("initial");
+    let p = problems(&missing);
+    assert!(
+        p.iter()
+            .any(|(a, m)| a == "initial" && m.starts_with("missing field `initial`")),
+        "{p:#?}"
+    );
+    assert!(!p.iter().any(|(a, _)| a.starts_with("initial.")), "{p:#?}");
+    assert!(p.iter().any(|(a, _)| a == "planner.arrival_time_s"));
+
+    // A rule between parts that reads a broken section is left out: an arrival shorter
+    // than the default step would be refused, but the file's step is unreadable.
+    let mut doc = minimal();
+    doc["planner"]["arrival_time_s"] = json!(0.0005);
+    let p = problems(&doc);
+    assert_eq!(p.len(), 1, "{p:#?}");
+    assert_eq!(p[0].0, "planner.arrival_time_s");
+    doc["simulation"] = json!({ "dt_s": "fast" });
+    let p = problems(&doc);
+    let paths: Vec<&str> = p.iter().map(|(a, _)| a.as_str()).collect();
+    assert_eq!(paths, ["simulation.dt_s"], "{p:#?}");
+}
