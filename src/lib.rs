@@ -10,6 +10,7 @@ pub mod cli;
 pub mod demo;
 pub mod hash;
 pub mod listener;
+pub mod memory;
 pub mod output;
 pub mod plot;
 pub mod problem;

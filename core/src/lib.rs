@@ -27,6 +27,7 @@
 //! assert!(summary.metrics.position_error_final_m < 1e-3);
 //! assert_eq!(rows, 5001);
 //! ```
+#![forbid(unsafe_code)]
 
 pub mod airframe;
 pub mod check;

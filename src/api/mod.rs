@@ -47,7 +47,7 @@ pub use extract::{
 pub use meta::EMBEDDED_SCENARIOS;
 pub use problem::ApiError;
 pub use problem::{FieldProblem, Problem};
-pub use state::{ApiConfig, AppState, Caller};
+pub use state::{ApiConfig, AppState, Caller, RenderSlot};
 pub use views::{
     BriefLinks, Health, Job, JobBrief, JobLinks, JobPage, ReadinessChecks, ScenarioEntry,
     ScenarioList, ScenarioRef, Validation, VehicleEntry, VehicleList, WorkerCheck,

@@ -16,6 +16,7 @@ use super::docs::{Operation, drawing_response, file_param, id_param, op, with_er
 use super::extract::ApiQuery;
 use super::lookup::{drawn_paths, each_child, grid_paths, owned, result_of};
 use super::problem::ApiError;
+use super::state::RenderSlot;
 use super::state::{AppState, Caller};
 use super::views::label_text;
 use crate::hash::content_hash;
@@ -26,7 +27,6 @@ use crate::plot::study::{self as study_figures, StudyPoint};
 use crate::plot::{FIGURES, RunData, caption, figure};
 use crate::problem::ProblemKind;
 use crate::store::{JobKind, JobRecord};
-use tokio::sync::OwnedSemaphorePermit;
 
 const SVG: &str = "image/svg+xml";
 const HTML: &str = "text/html; charset=utf-8";
@@ -52,7 +52,7 @@ async fn runs_of(
     caller: &Caller,
     id: &str,
     kind: JobKind,
-) -> Result<(OwnedSemaphorePermit, Vec<(String, Vec<u8>)>, String), ApiError> {
+) -> Result<(RenderSlot, Vec<(String, Vec<u8>)>, String), ApiError> {
     let what = if kind == JobKind::Run {
         "job"
     } else {
@@ -94,7 +94,7 @@ async fn runs_of(
 /// Decodes `runs` and draws them on the blocking pool, holding `slot` (taken before the
 /// runs were read) until done.
 async fn render(
-    slot: OwnedSemaphorePermit,
+    slot: RenderSlot,
     runs: Vec<(String, Vec<u8>)>,
     draw: impl FnOnce(&[RunData]) -> Option<String> + Send + 'static,
 ) -> Result<Option<String>, ApiError> {
@@ -235,7 +235,7 @@ struct StudyRead {
     drawn: Vec<String>,
     /// Held while the children are read and drawn: a study's points (and a report's
     /// aggregates) grow with its children, so slots bound that memory, not requests.
-    slot: OwnedSemaphorePermit,
+    slot: RenderSlot,
 }
 
 /// A batch's jobs as figure points for `metric`, with its swept and drawn paths, read

@@ -8,9 +8,9 @@ use std::io::Write;
 use std::pin::Pin;
 use std::task::{Context, Poll};
 
+use super::state::RenderSlot;
 use axum::body::{Body, Bytes};
 use http_body::Frame;
-use tokio::sync::OwnedSemaphorePermit;
 use tokio::sync::mpsc;
 
 /// Bytes per chunk sent to the connection.
@@ -74,7 +74,7 @@ impl http_body::Body for ChannelBody {
 /// (the client sees a truncated response, never a complete-looking wrong one) and the
 /// cause is logged.
 pub(super) fn streamed<E: std::fmt::Display>(
-    slot: OwnedSemaphorePermit,
+    slot: RenderSlot,
     render: impl FnOnce(&mut (dyn Write + Send)) -> Result<(), E> + Send + 'static,
 ) -> Body {
     let (tx, rx) = mpsc::channel(IN_FLIGHT);

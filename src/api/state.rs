@@ -66,15 +66,43 @@ impl AppState {
     }
 
     /// A render slot, waited for at most `render_wait`; 503 `busy` with Retry-After after.
-    pub async fn render_slot(&self) -> Result<tokio::sync::OwnedSemaphorePermit, ApiError> {
+    pub async fn render_slot(&self) -> Result<RenderSlot, ApiError> {
         let slot = Arc::clone(&self.renders).acquire_owned();
         match tokio::time::timeout(self.config.render_wait, slot).await {
-            Ok(Ok(permit)) => Ok(permit),
+            Ok(Ok(permit)) => Ok(RenderSlot {
+                permit: Some(permit),
+                renders: Arc::clone(&self.renders),
+                slots: self.config.max_renders.max(1),
+            }),
             _ => Err(ApiError::new(
                 ProblemKind::Busy,
                 "every render slot is taken (JSON results, figures, reports); retry shortly",
             )
             .retry_after(1)),
+        }
+    }
+}
+
+/// A held render slot. The last one given back returns the memory the renders freed to
+/// the system ([`crate::memory`]), on the blocking pool: the heavy reads are bounded by
+/// the slots while they run, and hold nothing resident once none does.
+#[derive(Debug)]
+pub struct RenderSlot {
+    permit: Option<tokio::sync::OwnedSemaphorePermit>,
+    renders: Arc<tokio::sync::Semaphore>,
+    slots: usize,
+}
+
+impl Drop for RenderSlot {
+    fn drop(&mut self) {
+        drop(self.permit.take());
+        if self.renders.available_permits() == self.slots {
+            // Never on the async runtime's threads: a trim of a large heap takes
+            // milliseconds.
+            match tokio::runtime::Handle::try_current() {
+                Ok(runtime) => drop(runtime.spawn_blocking(crate::memory::return_freed)),
+                Err(_) => crate::memory::return_freed(),
+            }
         }
     }
 }

@@ -271,3 +271,70 @@ on_both_stores!(
     report_scenarios_over_http_match_quadsim_run,
     a_graceful_stop_releases_the_running_job_to_the_queue,
 );
+
+/// The resident set of process `pid`, and its peak, in KiB (Linux `/proc`).
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+fn resident_kib(pid: u32) -> (u64, u64) {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap();
+    let field = |name: &str| -> u64 {
+        let line = status.lines().find(|l| l.starts_with(name)).unwrap();
+        line.split_whitespace().nth(1).unwrap().parse().unwrap()
+    };
+    (field("VmRSS:"), field("VmHWM:"))
+}
+
+/// A report of a long run reads the whole result and frees it at the end; the last render
+/// slot given back returns that memory to the system, so the server's resident set after
+/// the report is back near where it was before, not near its peak (glibc kept it: at
+/// `7f60f31`, 453–512 MiB resident after reports of a 10⁶-row run, from 58 MiB, and
+/// three quarters of what reports of this test's run took).
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_report_gives_its_memory_back_once_it_is_done() {
+    let dir = scratch("process-report-memory");
+    let client = reqwest::Client::new();
+    let server = Proc::serve(&dir, 1);
+    let mut s = short_scenario("report-memory");
+    // 3·10⁵ rows: a report that reads ≈ 150 MiB.
+    s["simulation"]["duration_s"] = json!(300.0);
+    s["simulation"]["output_rate_hz"] = json!(1000.0);
+    let (status, job) = post(
+        &client,
+        format!("{}/v1/jobs", server.base()),
+        &s,
+        Some("wait=60"),
+    )
+    .await;
+    assert_eq!((status, &job["state"]), (200, &json!("succeeded")), "{job}");
+    let id = job["id"].as_str().unwrap();
+    let (before, _) = resident_kib(server.pid());
+    for _ in 0..2 {
+        let r = client
+            .get(format!("{}/v1/jobs/{id}/report", server.base()))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status().as_u16(), 200);
+        assert!(r.bytes().await.unwrap().len() > 10_000);
+    }
+    // The trim runs on the blocking pool once the slot is back.
+    let t0 = Instant::now();
+    let (after, peak) = loop {
+        let (after, peak) = resident_kib(server.pid());
+        let retained = after.saturating_sub(before);
+        if retained * 2 < peak - before || t0.elapsed() > Duration::from_secs(5) {
+            break (after, peak);
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    assert!(
+        peak - before > 64 * 1024,
+        "the report read its run: {before} → peak {peak} KiB"
+    );
+    // What stays is live: SQLite's page caches, 16 MiB per connection, filled by reading
+    // the 28 MB result (measured 27–82 of ≈ 270 MiB; before the trim, 180–210).
+    assert!(
+        (after.saturating_sub(before)) * 2 < peak - before,
+        "kept {after} KiB after the reports, from {before} KiB before and {peak} KiB at the peak"
+    );
+}
