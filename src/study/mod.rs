@@ -384,7 +384,7 @@ impl Study {
                     )
                     .collect();
                 let source = Source::Design {
-                    base: pin_model(base, varied.into_iter()),
+                    base: pin_model(&with_default_controller(base, &varied), varied.into_iter()),
                     axes,
                     draws,
                 };
@@ -877,6 +877,32 @@ const MODEL_OF_PLANT: &[(&str, &[&str])] = &[
     ),
     ("vehicle.rotors.layout", &["layout"]),
 ];
+
+/// The base with its default controller written out (the hierarchical controller with the
+/// report's gains, as its canonical form has it) when it states none and a varied path
+/// goes inside the controller: `controller.kp` then sweeps the default controller's gain,
+/// where laid over a base without the section it made a controller without its `type`.
+/// The base unchanged otherwise, and when it is not a valid scenario.
+fn with_default_controller(base: &Value, varied: &[&str]) -> Value {
+    let inside = |p: &&str| {
+        p.strip_prefix("controller")
+            .is_some_and(|r| r.starts_with(['.', '[']))
+    };
+    if base.get("controller").is_some() || !varied.iter().any(inside) {
+        return base.clone();
+    }
+    let canonical = file_from_value(base.clone())
+        .ok()
+        .and_then(|f| serde_json::from_str::<Value>(&f.canonical_json()).ok());
+    let mut with = base.clone();
+    if let (Some(c), Some(map)) = (
+        canonical.and_then(|c| c.get("controller").cloned()),
+        with.as_object_mut(),
+    ) {
+        map.insert("controller".into(), c);
+    }
+    with
+}
 
 /// The base with `controller.model` pinned to the base's own plant for every model value
 /// whose plant path the study varies (a path at or under one of [`MODEL_OF_PLANT`], a

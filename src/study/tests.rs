@@ -365,3 +365,41 @@ fn bad_distributions_are_refused_at_their_pointer() {
         "/draws/parameters/vehicle.mass_kg"
     );
 }
+
+/// A study that varies a gain of a base without a controller section varies the default
+/// controller's (hierarchical, the report's gains): its children validate, each with the
+/// swept or drawn gain and every other gain the default's. (Laid over the bare base, the
+/// path made a controller without its `type`, and every child was refused.)
+#[test]
+fn a_gain_varied_on_a_base_without_a_controller_varies_the_default_one() {
+    let base = json!({ "initial": { "position_m": [0.0, 0.0, -2.0] },
+                       "planner": { "type": "poly7", "goal_m": [1.0, 0.0, -2.0] } });
+    let default: Value =
+        serde_json::from_str(&file_from_value(base.clone()).unwrap().canonical_json()).unwrap();
+    let doc = json!({ "base": base, "sweep": { "controller.kp": [10, 60] },
+                      "draws": { "count": 2, "parameters": {
+                          "controller.kv": { "type": "uniform", "low": 1, "high": 2 } } } });
+    let study = Study::parse(&doc, 100).unwrap();
+    assert_eq!(study.len(), 4);
+    let limits = ResourceLimits::default();
+    for k in 0..4 {
+        let child = study.child(k).unwrap();
+        let file = Study::scenario(&child, &limits).unwrap();
+        let c: Value = serde_json::from_str(&file.canonical_json()).unwrap();
+        let c = &c["controller"];
+        assert_eq!(c["type"], "hierarchical");
+        let kp = if k < 2 { 10.0 } else { 60.0 };
+        assert_eq!(c["kp"], json!([kp, kp, kp]), "child {k}");
+        let kv = c["kv"][0].as_f64().unwrap();
+        assert!((1.0..2.0).contains(&kv), "child {k}: kv {kv}");
+        assert_eq!(c["k_eta_p"], default["controller"]["k_eta_p"]);
+        assert_eq!(c["k_eta_v"], default["controller"]["k_eta_v"]);
+    }
+    // A path to the whole controller leaves the base as it is.
+    let whole = json!({ "base": base, "sweep": { "controller": [{ "type": "geometric" }] } });
+    let study = Study::parse(&whole, 100).unwrap();
+    assert_eq!(
+        study.child(0).unwrap().doc["controller"],
+        json!({ "type": "geometric" })
+    );
+}
