@@ -162,7 +162,8 @@ fn every_structural(doc: &Value, first: ScenarioProblems) -> ScenarioProblems {
 }
 
 /// Parses and validates: JSON bytes to a runnable [`Scenario`]; when they are not one,
-/// every problem at once (see [`with_value_problems`]).
+/// every problem at once: the structural ones, and the value rules of every section that
+/// did read.
 pub fn parse(
     bytes: &[u8],
     limits: &ResourceLimits,
