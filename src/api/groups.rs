@@ -38,7 +38,7 @@ use crate::output::{
     Aggregates, LabelColumn, MetricsWriter, StreamError, long_form, spool_file, write_stacked_json,
     write_stacked_parquet, write_table_json,
 };
-use crate::scenario::{ControllerFile, ScenarioProblems, json_pointer, structural};
+use crate::scenario::{ControllerFile, ScenarioFile, ScenarioProblems, json_pointer, structural};
 use crate::store::{JobKind, Store, StoreError};
 use crate::study::{Refusal, Study, Verdict};
 
@@ -75,61 +75,39 @@ pub(super) async fn submit_comparison(
             ),
         ));
     }
+    // Every entry is checked, and every problem of every entry is answered at once.
     let mut files = Vec::new();
     let mut labels: Vec<String> = Vec::new();
+    let mut refused = Vec::new();
     for (i, entry) in entries.iter().enumerate() {
         let pointer = format!("/controllers/{i}");
-        let (e, given) = entry_label(entry, &pointer)?;
-        let e = &e;
-        let kind = e.get("type").and_then(Value::as_str).ok_or_else(|| {
-            problem_at(
-                format!("{pointer}/type"),
-                "missing controller `type`".into(),
-            )
-        })?;
-        let controller = match file.controller_overlaid(kind, e) {
-            None => {
-                return Err(problem_at(
-                    format!("{pointer}/type"),
-                    format!(
-                        "unknown controller `{kind}`; expected one of {}",
-                        ControllerFile::KINDS.join(", ")
-                    ),
-                ));
+        match compared(&file, entry, &pointer) {
+            Ok((candidate, kind, given)) => {
+                let label = match given {
+                    Some(l) => l,
+                    None if labels.contains(&kind) => format!("{kind}#{}", i + 1),
+                    None => kind,
+                };
+                if let Some(j) = labels.iter().position(|l| *l == label) {
+                    refused.push(problem_at(
+                        format!("{pointer}/label"),
+                        format!(
+                            "`{label}` names controller {j} already: give each a label of its own"
+                        ),
+                    ));
+                }
+                labels.push(label);
+                files.push(candidate);
             }
-            Some(Err(err)) => {
-                let p = structural(err).problems.remove(0);
-                return Err(problem_at(
-                    format!("{pointer}{}", json_pointer(&p.path)),
-                    p.message,
-                ));
+            Err(e) => {
+                refused.push(e);
+                // A place-holder keeps the later entries' indices in the messages.
+                labels.push(String::new());
             }
-            Some(Ok(c)) => c,
-        };
-        // Only the gains differ from the validated scenario: check the controller alone.
-        controller.to_core().map_err(|problems| {
-            ApiError::invalid(
-                &ScenarioProblems {
-                    problems,
-                    syntax: false,
-                },
-                &pointer,
-            )
-        })?;
-        let candidate = file.with_controller(controller);
-        let label = match given {
-            Some(l) => l,
-            None if labels.iter().any(|l| l == kind) => format!("{kind}#{}", i + 1),
-            None => kind.to_string(),
-        };
-        if let Some(j) = labels.iter().position(|l| *l == label) {
-            return Err(problem_at(
-                format!("{pointer}/label"),
-                format!("`{label}` names controller {j} already: give each a label of its own"),
-            ));
         }
-        labels.push(label);
-        files.push(candidate);
+    }
+    if !refused.is_empty() {
+        return Err(ApiError::joined(refused));
     }
     let spec = json!({ "scenario": serde_json::from_str::<Value>(&file.canonical_json()).unwrap_or(Value::Null), "controllers": labels });
     let mut rows = vec![parent_row(
@@ -350,6 +328,52 @@ pub(super) async fn submit_batch(
     admit(&state)?;
     let (id, replayed) = insert(&state, &rows, idem.as_ref()).await?;
     submitted(&state, &headers, id, replayed, JobKind::Batch).await
+}
+
+/// One compared controller's entry laid over `file`: the scenario with that controller,
+/// its kind, and the label it gives, or the entry's problem at `pointer`.
+fn compared(
+    file: &ScenarioFile,
+    entry: &Value,
+    pointer: &str,
+) -> Result<(ScenarioFile, String, Option<String>), ApiError> {
+    let (e, given) = entry_label(entry, pointer)?;
+    let kind = e.get("type").and_then(Value::as_str).ok_or_else(|| {
+        problem_at(
+            format!("{pointer}/type"),
+            "missing controller `type`".into(),
+        )
+    })?;
+    let controller = match file.controller_overlaid(kind, &e) {
+        None => {
+            return Err(problem_at(
+                format!("{pointer}/type"),
+                format!(
+                    "unknown controller `{kind}`; expected one of {}",
+                    ControllerFile::KINDS.join(", ")
+                ),
+            ));
+        }
+        Some(Err(err)) => {
+            let p = structural(err).problems.remove(0);
+            return Err(problem_at(
+                format!("{pointer}{}", json_pointer(&p.path)),
+                p.message,
+            ));
+        }
+        Some(Ok(c)) => c,
+    };
+    // Only the gains differ from the validated scenario: check the controller alone.
+    controller.to_core().map_err(|problems| {
+        ApiError::invalid(
+            &ScenarioProblems {
+                problems,
+                syntax: false,
+            },
+            pointer,
+        )
+    })?;
+    Ok((file.with_controller(controller), kind.to_string(), given))
 }
 
 /// A compared controller's entry without its `label`, and the label, checked.

@@ -95,6 +95,20 @@ impl ApiError {
             ..ApiError::new(ProblemKind::InvalidScenario, detail)
         }
     }
+    /// Several request problems in one answer: the first one's kind, every one's
+    /// `errors` in order.
+    pub fn joined(mut all: Vec<ApiError>) -> ApiError {
+        if all.len() == 1 {
+            return all.remove(0);
+        }
+        let kind = all.first().map_or(ProblemKind::InvalidRequest, |e| e.kind);
+        let errors: Vec<FieldProblem> = all.into_iter().flat_map(|e| e.errors).collect();
+        ApiError {
+            detail: format!("{} problems, listed in `errors`", errors.len()),
+            errors,
+            ..ApiError::new(kind, String::new())
+        }
+    }
     /// 500 for a failure of the server: the cause goes to the log, the client gets a fixed
     /// message with the request id (a server's internals are not the client's business,
     /// and may be secret).

@@ -76,7 +76,8 @@ async fn compared_controllers_carry_the_labels_they_are_given() {
 
 /// A comparison's scenario (read from the parsed body, not from bytes) and a job's get
 /// the same one answer: the structural problem and the value rule of another section,
-/// each at its pointer.
+/// each at its pointer; and a comparison's controllers are all checked, every bad entry
+/// in the same answer.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_scenario_with_a_structural_and_a_value_fault_gets_both_in_one_422() {
     let app = test_app(Backend::Sqlite, "compare-one-answer", 2, |_| {}, None).await;
@@ -99,4 +100,23 @@ async fn a_scenario_with_a_structural_and_a_value_fault_gets_both_in_one_422() {
     );
     let r = app.post_json("/v1/jobs", &scenario, &[]).await;
     assert_eq!(pointers(&r), ["/simulation/seeed", "/vehicle/mass_kg"]);
+    // Every compared controller is checked: each bad entry's problem, in one answer.
+    let body = json!({ "scenario": short_scenario("one-answer"), "controllers": [
+        { "type": "pid" },
+        { "type": "geometric", "kp": -1 },
+        { "type": "geometric", "label": "" },
+        { "type": "hierarchical", "gain": 3 } ] });
+    let r = app.post_json("/v1/comparisons", &body, &[]).await;
+    assert_eq!(
+        pointers(&r),
+        [
+            "/controllers/0/type",
+            "/controllers/1/kp/0",
+            "/controllers/1/kp/1",
+            "/controllers/1/kp/2",
+            "/controllers/2/label",
+            "/controllers/3/gain"
+        ]
+    );
+    assert_eq!(r.json()["detail"], "6 problems, listed in `errors`");
 }
