@@ -1,6 +1,7 @@
 //! The fields of a scenario that a problem can be about, typed: the core names every
 //! problem by one of these, never by a path; the file format maps each back to its JSON
-//! path.
+//! path. Also the scenario's parts ([`Part`]), by which a caller says which it could not
+//! read ([`StandIns`]).
 
 /// A field of the vehicle.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -371,4 +372,54 @@ pub enum Field {
     Sensor(SensorField),
     /// The state estimator.
     StateEstimator(StateEstimatorField),
+}
+
+/// A section of a scenario, as [`StandIns`] names it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Part {
+    /// The name and description.
+    Name,
+    /// The vehicle (and its rotors).
+    Vehicle,
+    /// The initial state.
+    Initial,
+    /// The planner.
+    Planner,
+    /// The obstacles and the ground.
+    Obstacles,
+    /// The controller (and its model of the vehicle).
+    Controller,
+    /// The simulation settings.
+    Simulation,
+    /// The wrench disturbances and the wind.
+    Disturbances,
+    /// The wrench estimator.
+    Estimator,
+    /// The sensors.
+    Sensors,
+    /// The state estimator.
+    StateEstimator,
+}
+
+/// The parts a caller could not read and replaced with valid stand-ins (its defaults) so
+/// that the rest can still be checked: a rule that spans parts is left out when it reads a
+/// stand-in (its verdict would be on the stand-in, not on what was written). A part's own
+/// rules still run on its stand-in and find nothing.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct StandIns(u16);
+
+impl StandIns {
+    /// Every part is the caller's own.
+    pub const NONE: StandIns = StandIns(0);
+
+    /// These stand-ins and `part`.
+    #[must_use]
+    pub fn with(self, part: Part) -> StandIns {
+        StandIns(self.0 | 1 << part as u16)
+    }
+
+    /// Whether `part` is a stand-in.
+    pub fn contains(self, part: Part) -> bool {
+        self.0 & 1 << part as u16 != 0
+    }
 }

@@ -65,8 +65,9 @@ pub use disturbance::{
 };
 pub use estimator::{Estimator, EstimatorParams};
 pub use field::{
-    DisturbanceField, EstimatorField, Field, InitialField, ModelField, ObstacleField, PlannerField,
-    SensorField, SimulationField, SolidField, StateEstimatorField, VehicleField, WindField,
+    DisturbanceField, EstimatorField, Field, InitialField, ModelField, ObstacleField, Part,
+    PlannerField, SensorField, SimulationField, SolidField, StandIns, StateEstimatorField,
+    VehicleField, WindField,
 };
 pub use integrate::Integrator;
 pub use math::{Mat3, Vec3, Vec4};
@@ -74,8 +75,8 @@ pub use metrics::{Metrics, NavigationMetrics};
 pub use navigation::{Assessment, Bounds, EskfParams, StateEstimatorParams};
 pub use reference::Reference;
 pub use scenario::{
-    CloudBudget, InitialState, Part, Parts, PlannerParams, ResourceLimits, RestToRestParams,
-    RunSettings, Scenario, ScenarioError, SimulationParams, StandIns, WaypointParams,
+    CloudBudget, InitialState, Parts, PlannerParams, ResourceLimits, RestToRestParams, RunSettings,
+    Scenario, ScenarioError, SimulationParams, WaypointParams,
 };
 pub use sensor::{ImuParams, ImuSample, PositionSensorParams, SensorParams};
 /// The bounds a single value is checked against, for the file format's schema to state.

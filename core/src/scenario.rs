@@ -14,8 +14,8 @@ use crate::control::Controller;
 use crate::disturbance::{DRYDEN_MIN_AIRSPEED_M_S, Disturbances, Profile};
 use crate::estimator::{ESTIMATOR_ORDERS, EstimatorParams};
 use crate::field::{
-    DisturbanceField, EstimatorField, Field, InitialField, ModelField, ObstacleField, PlannerField,
-    SimulationField, SolidField, VehicleField, WindField,
+    DisturbanceField, EstimatorField, Field, InitialField, ModelField, ObstacleField, Part,
+    PlannerField, SimulationField, SolidField, StandIns, VehicleField, WindField,
 };
 use crate::integrate::Integrator;
 use crate::math::{Mat3, Vec3};
@@ -467,56 +467,6 @@ impl Scenario {
     /// speed and command.
     pub fn rotor_count(&self) -> usize {
         self.rotors.as_ref().map_or(0, |(m, ..)| m.rotor_count())
-    }
-}
-
-/// A section of a scenario, as [`StandIns`] names it.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Part {
-    /// The name and description.
-    Name,
-    /// The vehicle (and its rotors).
-    Vehicle,
-    /// The initial state.
-    Initial,
-    /// The planner.
-    Planner,
-    /// The obstacles and the ground.
-    Obstacles,
-    /// The controller (and its model of the vehicle).
-    Controller,
-    /// The simulation settings.
-    Simulation,
-    /// The wrench disturbances and the wind.
-    Disturbances,
-    /// The wrench estimator.
-    Estimator,
-    /// The sensors.
-    Sensors,
-    /// The state estimator.
-    StateEstimator,
-}
-
-/// The parts a caller could not read and replaced with valid stand-ins (its defaults) so
-/// that the rest can still be checked: a rule that spans parts is left out when it reads a
-/// stand-in (its verdict would be on the stand-in, not on what was written). A part's own
-/// rules still run on its stand-in and find nothing.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
-pub struct StandIns(u16);
-
-impl StandIns {
-    /// Every part is the caller's own.
-    pub const NONE: StandIns = StandIns(0);
-
-    /// These stand-ins and `part`.
-    #[must_use]
-    pub fn with(self, part: Part) -> StandIns {
-        StandIns(self.0 | 1 << part as u16)
-    }
-
-    /// Whether `part` is a stand-in.
-    pub fn contains(self, part: Part) -> bool {
-        self.0 & 1 << part as u16 != 0
     }
 }
 
