@@ -784,10 +784,10 @@ struct BaseView<'a> {
 
 impl<'a> BaseView<'a> {
     fn new(base: &'a Value) -> BaseView<'a> {
-        let canonical = file_from_value(base.clone())
-            .ok()
-            .and_then(|f| serde_json::from_str(&f.canonical_json()).ok());
-        BaseView { base, canonical }
+        BaseView {
+            base,
+            canonical: canonical_of(base),
+        }
     }
 
     /// The value at the dotted `path` (`vehicle.mass_kg`, `initial.position_m.0`).
@@ -878,6 +878,13 @@ const MODEL_OF_PLANT: &[(&str, &[&str])] = &[
     ("vehicle.rotors.layout", &["layout"]),
 ];
 
+/// The canonical form of a base scenario (every default written out), or `None` when it
+/// is not a valid scenario file.
+fn canonical_of(base: &Value) -> Option<Value> {
+    let file = file_from_value(base.clone()).ok()?;
+    serde_json::from_str(&file.canonical_json()).ok()
+}
+
 /// The base with its default controller written out (the hierarchical controller with the
 /// report's gains, as its canonical form has it) when it states none and a varied path
 /// goes inside the controller: `controller.kp` then sweeps the default controller's gain,
@@ -891,9 +898,7 @@ fn with_default_controller(base: &Value, varied: &[&str]) -> Value {
     if base.get("controller").is_some() || !varied.iter().any(inside) {
         return base.clone();
     }
-    let canonical = file_from_value(base.clone())
-        .ok()
-        .and_then(|f| serde_json::from_str::<Value>(&f.canonical_json()).ok());
+    let canonical = canonical_of(base);
     let mut with = base.clone();
     if let (Some(c), Some(map)) = (
         canonical.and_then(|c| c.get("controller").cloned()),
@@ -931,10 +936,7 @@ fn pin_model<'a>(base: &Value, varied: impl Iterator<Item = &'a str>) -> Value {
     if fields.is_empty() {
         return base.clone();
     }
-    let Some(canonical) = file_from_value(base.clone())
-        .ok()
-        .and_then(|f| serde_json::from_str::<Value>(&f.canonical_json()).ok())
-    else {
+    let Some(canonical) = canonical_of(base) else {
         return base.clone();
     };
     let mut pinned = base.clone();
